@@ -1,18 +1,83 @@
-"""bbverify: runtime assurance with the Black-Box Simplex Architecture."""
+"""bbverify: runtime assurance with the Black-Box Simplex Architecture.
 
+The trusted part (decision module, checkers' certificates, the kernel, ``reach``)
+is small and imports no controller, solver or case study. Controllers are black
+boxes: the decision module accepts a proposed command sequence only when a
+certificate of permanent safety re-checks in the kernel, and otherwise keeps
+stepping through the last accepted sequence.
+"""
+
+from bbverify.architecture import BlackBoxSimplex, StepRecord
+from bbverify.certificates import (
+    AtRestCertificate,
+    Certificate,
+    InvariantCertificate,
+    RolloutCertificate,
+    TerminalCertificate,
+    from_dict,
+    load_certificate,
+    save_certificate,
+    to_dict,
+)
+from bbverify.checkers import (
+    AtRest,
+    Checker,
+    InsideInvariant,
+    SimulationChecker,
+    TerminalCondition,
+)
+from bbverify.decision import Config, Decision, DecisionModule, decide
 from bbverify.errors import (
     BBVerifyError,
+    ControllerFault,
     DimensionMismatch,
     InvalidArgument,
     MalformedCertificate,
     UnsupportedOperation,
 )
+from bbverify.kernel import Invariant, Problem
+from bbverify.plant import FunctionPlant, LinearPlant, Plant, SafetySpec
+from bbverify.sequence import CommandSequence
+from bbverify.trace import Trace
+from bbverify.verdict import CheckResult, Counterexample, Verdict
 
 __all__ = [
+    "AtRest",
+    "AtRestCertificate",
     "BBVerifyError",
+    "BlackBoxSimplex",
+    "Certificate",
+    "CheckResult",
+    "Checker",
+    "CommandSequence",
+    "Config",
+    "ControllerFault",
+    "Counterexample",
+    "Decision",
+    "DecisionModule",
     "DimensionMismatch",
+    "FunctionPlant",
+    "InsideInvariant",
     "InvalidArgument",
+    "Invariant",
+    "InvariantCertificate",
+    "LinearPlant",
     "MalformedCertificate",
+    "Plant",
+    "Problem",
+    "RolloutCertificate",
+    "SafetySpec",
+    "SimulationChecker",
+    "StepRecord",
+    "TerminalCertificate",
+    "TerminalCondition",
+    "Trace",
     "UnsupportedOperation",
+    "Verdict",
+    "decide",
+    "from_dict",
+    "load_certificate",
+    "save_certificate",
+    "to_dict",
 ]
 __version__ = "0.1.0"

@@ -1,11 +1,76 @@
-"""The ``bbverify`` command."""
+"""The ``bbverify`` command.
+
+Subcommands import their case study lazily, so ``bbverify --help`` stays fast and
+the trusted core never imports a case study.
+"""
 
 from __future__ import annotations
 
+import argparse
+import importlib
 import sys
+from collections.abc import Callable, Sequence
+
+__all__ = ["main"]
+
+# (group, name) -> (module, add_arguments function, run function, help)
+_COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
+    ("demo",): ("bbverify._demo_cli", "add_arguments", "run",
+                "run the built-in cart demo and print its summary"),
+}
 
 
-def main(argv: list[str] | None = None) -> int:
+def _load(module: str, attr: str) -> Callable[..., object]:
+    return getattr(importlib.import_module(module), attr)  # type: ignore[no-any-return]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="bbverify",
+        description="Runtime assurance with the Black-Box Simplex Architecture.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    groups: dict[str, argparse._SubParsersAction[argparse.ArgumentParser]] = {}
+    for path, (module, add, run, help_text) in _COMMANDS.items():
+        if len(path) == 1:
+            p = sub.add_parser(path[0], help=help_text, description=help_text)
+        else:
+            if path[0] not in groups:
+                group_parser = sub.add_parser(path[0], help=f"{path[0]} commands")
+                groups[path[0]] = group_parser.add_subparsers(dest="subcommand", metavar="SUBCOMMAND")
+                group_parser.set_defaults(_group_parser=group_parser)
+            p = groups[path[0]].add_parser(path[1], help=help_text, description=help_text)
+        try:
+            _load(module, add)(p)
+        except ImportError as exc:
+            p.set_defaults(_import_error=str(exc))
+        p.set_defaults(_run=(module, run))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``bbverify`` console script."""
-    print("bbverify: no commands yet", file=sys.stderr)
-    return 2
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        target = getattr(args, "_group_parser", parser)
+        target.print_help(sys.stderr)
+        return 2
+    if getattr(args, "_import_error", None):
+        print(
+            f"bbverify {args.command}: a dependency is missing ({args._import_error}); "
+            "install the project with its extras: pip install -e '.[test]'",
+            file=sys.stderr,
+        )
+        return 2
+    module, run = args._run
+    try:
+        return int(_load(module, run)(args) or 0)  # type: ignore[call-overload]
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,213 @@
+"""Certificates: frozen, plain-data evidence that a command sequence is permanently safe.
+
+A certificate holds no search logic. The kernel (:mod:`bbverify.kernel`) re-derives
+every claim from the plant model and the safety specification; a certificate is
+therefore only as strong as the kernel's check of it, never as the producer's word.
+
+Every certificate serialises to a JSON-compatible dict (:func:`to_dict`) and back
+(:func:`from_dict`), so that it can be stored and re-checked elsewhere.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.errors import MalformedCertificate
+
+__all__ = [
+    "AtRestCertificate",
+    "Certificate",
+    "InvariantCertificate",
+    "RolloutCertificate",
+    "TerminalCertificate",
+    "from_dict",
+    "load_certificate",
+    "register_certificate",
+    "save_certificate",
+    "to_dict",
+]
+
+FloatArray = NDArray[np.float64]
+
+_REGISTRY: dict[str, type[Certificate]] = {}
+
+
+def register_certificate(cls: type[Certificate]) -> type[Certificate]:
+    """Class decorator: make a certificate type known to :func:`from_dict`."""
+    _REGISTRY[cls.kind] = cls
+    return cls
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Base of all certificates. Subclasses are frozen dataclasses of plain data."""
+
+    kind: ClassVar[str] = "certificate"
+
+
+@dataclass(frozen=True)
+class TerminalCertificate(Certificate):
+    """Evidence that repeating ``command`` forever from ``state`` stays admissible.
+
+    Attributes
+    ----------
+    state
+        The final state of the rollout, shape ``(n,)``.
+    command
+        The repeated last command, shape ``(m,)``.
+    """
+
+    kind: ClassVar[str] = "terminal"
+    state: FloatArray = field(repr=False)
+    command: FloatArray = field(repr=False)
+
+
+@register_certificate
+@dataclass(frozen=True)
+class AtRestCertificate(TerminalCertificate):
+    """The state is a fixed point of the plant under the repeated command.
+
+    Claim: ``f(state, command, 0) == state`` exactly (bit for bit), and ``state`` is
+    admissible. Then repeating the command keeps the state forever, so it stays
+    admissible. Sound for deterministic plants only.
+    """
+
+    kind: ClassVar[str] = "at_rest"
+
+
+@register_certificate
+@dataclass(frozen=True)
+class InvariantCertificate(TerminalCertificate):
+    """The state lies in a user-supplied invariant set.
+
+    Claim: ``state`` is in the set named ``invariant`` of the problem. The problem's
+    author asserts (and is responsible for) the set being forward invariant under
+    the repeated command for every disturbance and contained in the admissible
+    states; the kernel checks membership and admissibility of ``state``.
+    """
+
+    kind: ClassVar[str] = "invariant"
+    invariant: str = ""
+
+
+@register_certificate
+@dataclass(frozen=True)
+class RolloutCertificate(Certificate):
+    """A deterministic rollout of a sequence and its terminal evidence.
+
+    Attributes
+    ----------
+    x0
+        The state the sequence starts from, shape ``(n,)``.
+    commands
+        The sequence, shape ``(k, m)``.
+    margins
+        The producer's minimum constraint margin at states ``x0 .. x_k``, shape
+        ``(k + 1,)``. Informative only: the kernel recomputes them.
+    terminal
+        Evidence for the final state ``x_k`` with the last command repeated.
+    tolerance
+        The margin every state had to clear (>= 0), an outward allowance for
+        rounding between the producer's arithmetic and the plant's.
+    """
+
+    kind: ClassVar[str] = "rollout"
+    x0: FloatArray = field(repr=False)
+    commands: FloatArray = field(repr=False)
+    margins: FloatArray = field(repr=False)
+    terminal: TerminalCertificate
+    tolerance: float = 0.0
+
+    @property
+    def horizon(self) -> int:
+        """k, the number of commands in the sequence."""
+        return int(self.commands.shape[0])
+
+
+def _encode(value: Any) -> Any:
+    if isinstance(value, Certificate):
+        return to_dict(value)
+    if isinstance(value, np.ndarray):
+        return {"__array__": value.tolist(), "dtype": str(value.dtype), "shape": list(value.shape)}
+    if isinstance(value, tuple):
+        return {"__tuple__": [_encode(v) for v in value]}
+    if isinstance(value, float | int | str | bool) or value is None:
+        if isinstance(value, float) and not np.isfinite(value):
+            return {"__float__": repr(value)}
+        return value
+    raise MalformedCertificate(f"certificate field: cannot serialise {type(value).__name__}")
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, dict):
+        if "__array__" in value:
+            arr = np.array(value["__array__"], dtype=value.get("dtype", "float64"))
+            arr = arr.reshape(value.get("shape", arr.shape))
+            arr.flags.writeable = False
+            return arr
+        if "__tuple__" in value:
+            return tuple(_decode(v) for v in value["__tuple__"])
+        if "__float__" in value:
+            return float(value["__float__"])
+        if "kind" in value:
+            return from_dict(value)
+        raise MalformedCertificate(f"certificate: unknown encoded object with keys {sorted(value)}")
+    if isinstance(value, list):
+        return [_decode(v) for v in value]
+    return value
+
+
+def to_dict(cert: Certificate) -> dict[str, Any]:
+    """Serialise ``cert`` to a JSON-compatible dict (arrays as nested lists)."""
+    out: dict[str, Any] = {"kind": cert.kind}
+    for f in fields(cert):
+        out[f.name] = _encode(getattr(cert, f.name))
+    return out
+
+
+def from_dict(data: dict[str, Any]) -> Certificate:
+    """Rebuild a certificate from :func:`to_dict`'s output.
+
+    Raises
+    ------
+    MalformedCertificate
+        If the kind is unknown or the fields do not match the kind.
+    """
+    if not isinstance(data, dict) or "kind" not in data:
+        raise MalformedCertificate("certificate: expected a dict with a 'kind' entry")
+    kind = data["kind"]
+    cls = _REGISTRY.get(kind)
+    if cls is None:
+        raise MalformedCertificate(
+            f"certificate: unknown kind {kind!r}; known kinds: {sorted(_REGISTRY)}"
+        )
+    names = {f.name for f in fields(cls)}
+    given = set(data) - {"kind"}
+    if given != names:
+        raise MalformedCertificate(
+            f"certificate {kind!r}: expected fields {sorted(names)}, got {sorted(given)}"
+        )
+    try:
+        return cls(**{name: _decode(data[name]) for name in names})
+    except (TypeError, ValueError) as exc:
+        raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
+
+
+def save_certificate(cert: Certificate, path: str | Path) -> None:
+    """Write ``cert`` as JSON to ``path``."""
+    Path(path).write_text(json.dumps(to_dict(cert)))
+
+
+def load_certificate(path: str | Path) -> Certificate:
+    """Read a certificate written by :func:`save_certificate`."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise MalformedCertificate(f"path: cannot read a certificate from {path}: {exc}") from None
+    return from_dict(data)

@@ -1,0 +1,162 @@
+"""Running untrusted controllers: in-process with a deadline, or in a worker process.
+
+In-process calls run in a daemon thread and are abandoned past their deadline (a
+controller that never returns leaks its thread, and can still hurt the process: use
+``isolation="process"`` for code you do not trust to that degree). In the worker
+process, the decision module never runs untrusted code: the worker is killed and
+restarted when it hangs or dies, and only plain data crosses back.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+import traceback
+from collections.abc import Callable
+from multiprocessing.connection import Connection
+from typing import Any
+
+__all__ = ["CallOutcome", "InProcessRunner", "ProcessRunner"]
+
+
+class CallOutcome:
+    """Result of one controller call: ``ok`` with ``value``, or a fault with ``reason``."""
+
+    __slots__ = ("ok", "reason", "value")
+
+    def __init__(self, ok: bool, value: Any = None, reason: str = "") -> None:
+        self.ok = ok
+        self.value = value
+        self.reason = reason
+
+
+class InProcessRunner:
+    """Call controllers in this process, each call capped by a deadline (seconds)."""
+
+    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
+        self._controllers = controllers
+
+    def call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
+        """Call controller ``name`` with ``args``; faults become a failed outcome."""
+        fn = self._controllers[name]
+        if deadline is None:
+            try:
+                return CallOutcome(True, fn(*args))
+            except Exception as exc:
+                return CallOutcome(False, reason=f"{name} raised {type(exc).__name__}: {exc}")
+        box: dict[str, Any] = {}
+
+        def target() -> None:
+            try:
+                box["value"] = fn(*args)
+            except BaseException as exc:
+                box["error"] = exc
+
+        worker = threading.Thread(target=target, daemon=True, name=f"bbverify-{name}")
+        worker.start()
+        worker.join(deadline)
+        if worker.is_alive():
+            return CallOutcome(False, reason=f"{name} exceeded its deadline of {deadline} s")
+        if "error" in box:
+            err = box["error"]
+            return CallOutcome(False, reason=f"{name} raised {type(err).__name__}: {err}")
+        return CallOutcome(True, box.get("value"))
+
+    def close(self) -> None:
+        """Nothing to release in-process."""
+
+
+def _worker_main(conn: Connection, controllers: dict[str, Callable[..., Any]]) -> None:
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        name, args = message
+        try:
+            value = controllers[name](*args)
+            conn.send(("ok", value))
+        except BaseException as exc:
+            try:
+                conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
+            except Exception:
+                conn.send(("error", f"{type(exc).__name__}", ""))
+
+
+class ProcessRunner:
+    """Call controllers in a worker process that is killed and restarted on faults.
+
+    The worker is started with the ``fork`` method where available, so controllers
+    need not be picklable; their return values must be.
+
+    Parameters
+    ----------
+    controllers
+        Name -> callable.
+    """
+
+    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
+        self._controllers = controllers
+        methods = mp.get_all_start_methods()
+        self._ctx: Any = mp.get_context("fork" if "fork" in methods else "spawn")
+        self._proc: Any = None
+        self._conn: Connection | None = None
+        self.restarts = 0
+        self._start()
+
+    def _start(self) -> None:
+        parent, child = self._ctx.Pipe(duplex=True)
+        proc = self._ctx.Process(
+            target=_worker_main, args=(child, self._controllers), daemon=True,
+            name="bbverify-controllers",
+        )
+        proc.start()
+        child.close()
+        self._proc, self._conn = proc, parent
+
+    def _restart(self) -> None:
+        self._kill()
+        self.restarts += 1
+        self._start()
+
+    def _kill(self) -> None:
+        if self._proc is not None and self._proc.is_alive():
+            self._proc.kill()
+        if self._proc is not None:
+            self._proc.join(5)
+        if self._conn is not None:
+            self._conn.close()
+        self._proc, self._conn = None, None
+
+    def call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
+        """Call controller ``name`` in the worker; hangs and crashes restart it."""
+        if self._conn is None or self._proc is None or not self._proc.is_alive():
+            self._restart()
+        conn = self._conn
+        assert conn is not None
+        try:
+            conn.send((name, args))
+            if not conn.poll(deadline):
+                self._restart()
+                return CallOutcome(False, reason=f"{name} exceeded its deadline of {deadline} s (worker restarted)")
+            reply = conn.recv()
+        except (EOFError, OSError, BrokenPipeError) as exc:
+            self._restart()
+            return CallOutcome(False, reason=f"{name}: worker process died ({type(exc).__name__}); restarted")
+        except Exception as exc:
+            self._restart()
+            return CallOutcome(False, reason=f"{name}: could not transfer the result ({exc})")
+        if reply[0] == "ok":
+            return CallOutcome(True, reply[1])
+        return CallOutcome(False, reason=f"{name} raised {reply[1]}")
+
+    def close(self) -> None:
+        """Stop the worker process."""
+        if self._conn is not None:
+            try:
+                self._conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+        self._kill()

@@ -1,0 +1,147 @@
+"""The trusted kernel: re-checks certificates independently of their producers.
+
+The kernel imports only the standard library, numpy, ``reach`` and the plain-data
+modules of bbverify (certificates, verdicts, errors, the plant protocol). It never
+imports a solver, torch, a controller or a case study (a test enforces this).
+
+Every claim of a certificate is re-derived: rollouts are re-simulated with the
+problem's plant, every margin is re-evaluated with the problem's safety
+specification, and the terminal evidence is re-checked by the function registered
+for its certificate type. Nothing the producer computed is reused except as the
+thing to be checked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.certificates import Certificate
+from bbverify.errors import MalformedCertificate
+from bbverify.plant import Plant, SafetySpec
+from bbverify.verdict import CheckResult
+
+__all__ = ["Invariant", "Problem", "check", "check_proposal", "register"]
+
+FloatArray = NDArray[np.float64]
+C = TypeVar("C", bound=Certificate)
+CheckFn = Callable[[Any, "Problem"], CheckResult]
+
+_CHECKS: dict[type[Certificate], CheckFn] = {}
+
+
+@dataclass(frozen=True)
+class Invariant:
+    """A user-supplied invariant set for :class:`~bbverify.certificates.InvariantCertificate`.
+
+    Attributes
+    ----------
+    contains
+        Membership test ``x -> bool``.
+    assumption
+        The argument that makes the set forward invariant and admissible, in words
+        (it is an assumption of the problem, reported with every verdict that uses it).
+    """
+
+    contains: Callable[[FloatArray], bool]
+    assumption: str
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What the kernel trusts: the plant model and the admissible states.
+
+    Attributes
+    ----------
+    plant
+        The model; assumed equal to the real plant (the architecture's assumption).
+    spec
+        The admissible states.
+    invariants
+        Named user invariants, for invariant terminal certificates.
+    tolerance
+        Every margin must be ``>= tolerance`` (an outward allowance for rounding).
+    extra
+        Case-specific trusted parameters (e.g. agent layout), read by registered checks.
+    """
+
+    plant: Plant
+    spec: SafetySpec
+    invariants: Mapping[str, Invariant] = field(default_factory=dict)
+    tolerance: float = 0.0
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+def register(cert_type: type[C]) -> Callable[[Callable[[C, Problem], CheckResult]], Callable[[C, Problem], CheckResult]]:
+    """Decorator: register the kernel check for one certificate type.
+
+    A registered check is part of the trusted base of every problem that uses its
+    certificate type; it must re-derive every claim.
+    """
+
+    def wrap(fn: Callable[[C, Problem], CheckResult]) -> Callable[[C, Problem], CheckResult]:
+        _CHECKS[cert_type] = fn
+        return fn
+
+    return wrap
+
+
+def check(cert: Certificate, problem: Problem) -> CheckResult:
+    """Re-check ``cert`` against ``problem``.
+
+    Returns
+    -------
+    CheckResult
+        SAFE (with ``cert``) when every claim re-derives, UNSAFE with the first
+        violation found on replay, UNKNOWN when the kernel cannot decide (e.g.
+        numerical trouble).
+
+    Raises
+    ------
+    MalformedCertificate
+        If ``cert`` has no registered check or malformed fields.
+    """
+    fn = _CHECKS.get(type(cert))
+    if fn is None:
+        raise MalformedCertificate(
+            f"cert: no kernel check is registered for {type(cert).__name__}; "
+            f"known: {sorted(t.__name__ for t in _CHECKS)}"
+        )
+    try:
+        return fn(cert, problem)
+    except MalformedCertificate:
+        raise
+    except FloatingPointError as exc:
+        return CheckResult.unknown(f"kernel: floating-point trouble: {exc}")
+
+
+def check_proposal(
+    cert: Certificate, problem: Problem, x: FloatArray, commands: FloatArray
+) -> CheckResult:
+    """Re-check ``cert`` as evidence for the sequence ``commands`` applied from ``x``.
+
+    A sequence-level certificate names its subject in two fields, ``x0`` (the state
+    the sequence starts from) and ``commands`` (the sequence, shape ``(k, m)``). Both
+    must equal the decision's own state and proposal bit for bit; otherwise the
+    certificate proves something about another sequence and the result is UNKNOWN.
+    Then :func:`check` re-derives the certificate's claims.
+    """
+    subject_x = getattr(cert, "x0", None)
+    subject_u = getattr(cert, "commands", None)
+    if subject_x is None or subject_u is None:
+        raise MalformedCertificate(
+            f"cert: {type(cert).__name__} does not name its subject (fields x0, commands)"
+        )
+    if not np.array_equal(np.asarray(subject_x), np.asarray(x)):
+        return CheckResult.unknown("kernel: the certificate is about a different state")
+    if not np.array_equal(np.asarray(subject_u), np.asarray(commands)):
+        return CheckResult.unknown("kernel: the certificate is about a different sequence")
+    return check(cert, problem)
+
+
+# The built-in checks register themselves on import.
+from bbverify.kernel import _rollout as _rollout  # noqa: E402

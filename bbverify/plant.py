@@ -1,0 +1,183 @@
+"""Discrete-time plant models ``x' = f(x, u, w)`` and safety specifications."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify._validation import as_finite_array
+from bbverify.errors import DimensionMismatch, InvalidArgument
+
+__all__ = ["FunctionPlant", "LinearPlant", "Plant", "SafetySpec"]
+
+FloatArray = NDArray[np.float64]
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A discrete-time plant ``x_{i+1} = f(x_i, u_i, w_i)``.
+
+    Attributes
+    ----------
+    state_dim, command_dim, disturbance_dim
+        n, m and the length of w (0 for a deterministic plant).
+    """
+
+    state_dim: int
+    command_dim: int
+    disturbance_dim: int
+
+    def step(self, x: FloatArray, u: FloatArray, w: FloatArray | None = None) -> FloatArray:
+        """Return the next state; ``w=None`` means the zero disturbance."""
+        ...
+
+
+class FunctionPlant:
+    """A plant given by a Python function ``f(x, u, w) -> x_next``.
+
+    Parameters
+    ----------
+    f
+        The dynamics. It receives read-only float64 arrays ``x`` (n,), ``u`` (m,) and
+        ``w`` (d,) (zeros when ``step`` is called with ``w=None``).
+    state_dim, command_dim
+        n and m.
+    disturbance_dim
+        d; 0 (the default) for a deterministic plant.
+
+    Raises
+    ------
+    InvalidArgument
+        On non-positive dimensions, or (from ``step``) when ``f`` returns a non-finite
+        state.
+    DimensionMismatch
+        From ``step``, when an argument or ``f``'s result has the wrong shape.
+    """
+
+    def __init__(
+        self,
+        f: Callable[[FloatArray, FloatArray, FloatArray], Any],
+        state_dim: int,
+        command_dim: int,
+        disturbance_dim: int = 0,
+    ) -> None:
+        for name, value in (("state_dim", state_dim), ("command_dim", command_dim)):
+            if int(value) != value or value < 1:
+                raise InvalidArgument(f"{name}: expected an integer >= 1, got {value!r}")
+        if int(disturbance_dim) != disturbance_dim or disturbance_dim < 0:
+            raise InvalidArgument(
+                f"disturbance_dim: expected an integer >= 0, got {disturbance_dim!r}"
+            )
+        self._f = f
+        self.state_dim = int(state_dim)
+        self.command_dim = int(command_dim)
+        self.disturbance_dim = int(disturbance_dim)
+        self._zero_w: FloatArray = np.zeros(self.disturbance_dim)
+        self._zero_w.flags.writeable = False
+
+    def step(self, x: FloatArray, u: FloatArray, w: FloatArray | None = None) -> FloatArray:
+        """Return ``f(x, u, w)``, validated to a finite state of shape (n,)."""
+        x = as_finite_array(x, "x", shape=(self.state_dim,))
+        u = as_finite_array(u, "u", shape=(self.command_dim,))
+        w = self._zero_w if w is None else as_finite_array(w, "w", shape=(self.disturbance_dim,))
+        out = np.asarray(self._f(x, u, w), dtype=np.float64)
+        if out.shape != (self.state_dim,):
+            raise DimensionMismatch(
+                f"plant: f returned shape {out.shape}, expected ({self.state_dim},)"
+            )
+        if not np.all(np.isfinite(out)):
+            raise InvalidArgument("plant: f returned a non-finite state")
+        return out
+
+
+class LinearPlant:
+    """The linear plant ``x' = A x + B u + E w``.
+
+    Parameters
+    ----------
+    A
+        (n, n) state matrix.
+    B
+        (n, m) input matrix.
+    E
+        (n, d) disturbance matrix, or ``None`` (the default) for a deterministic plant.
+
+    Raises
+    ------
+    DimensionMismatch
+        If the matrices' shapes do not chain.
+    """
+
+    def __init__(self, A: Any, B: Any, E: Any | None = None) -> None:
+        self.A = as_finite_array(A, "A", ndim=2)
+        n = self.A.shape[0]
+        if self.A.shape != (n, n):
+            raise DimensionMismatch(f"A: expected a square matrix, got shape {self.A.shape}")
+        self.B = as_finite_array(B, "B", ndim=2)
+        if self.B.shape[0] != n:
+            raise DimensionMismatch(f"B: expected {n} rows to match A, got shape {self.B.shape}")
+        self.E = None if E is None else as_finite_array(E, "E", ndim=2)
+        if self.E is not None and self.E.shape[0] != n:
+            raise DimensionMismatch(f"E: expected {n} rows to match A, got shape {self.E.shape}")
+        self.state_dim = n
+        self.command_dim = int(self.B.shape[1])
+        self.disturbance_dim = 0 if self.E is None else int(self.E.shape[1])
+
+    def step(self, x: FloatArray, u: FloatArray, w: FloatArray | None = None) -> FloatArray:
+        """Return ``A x + B u + E w``."""
+        x = as_finite_array(x, "x", shape=(self.state_dim,))
+        u = as_finite_array(u, "u", shape=(self.command_dim,))
+        out = self.A @ x + self.B @ u
+        if w is not None:
+            if self.E is None:
+                raise InvalidArgument("w: this LinearPlant has no disturbance input")
+            out = out + self.E @ as_finite_array(w, "w", shape=(self.disturbance_dim,))
+        return out
+
+
+@dataclass(frozen=True)
+class SafetySpec:
+    """Admissible states as named constraints with margins.
+
+    Parameters
+    ----------
+    constraints
+        Mapping from a constraint's name to a function ``margin(x) -> float``. The
+        state is admissible when every margin is ``>= 0``; the margin's magnitude is in
+        the constraint's own unit (e.g. distance minus d_min).
+
+    Examples
+    --------
+    >>> spec = SafetySpec({"wall": lambda x: 1.0 - abs(x[0])})
+    >>> spec.min_margin(np.array([0.5, 0.0]))
+    ('wall', 0.5)
+    """
+
+    constraints: Mapping[str, Callable[[FloatArray], float]]
+
+    def __post_init__(self) -> None:
+        if not self.constraints:
+            raise InvalidArgument("constraints: expected at least one named constraint")
+        for name, fn in self.constraints.items():
+            if not isinstance(name, str) or not callable(fn):
+                raise InvalidArgument(
+                    f"constraints: expected str -> callable, got {name!r} -> {type(fn).__name__}"
+                )
+
+    def margins(self, x: FloatArray) -> dict[str, float]:
+        """Every constraint's margin at ``x``; NaN margins become ``-inf`` (violated)."""
+        out: dict[str, float] = {}
+        for name, fn in self.constraints.items():
+            value = float(fn(x))
+            out[name] = value if np.isfinite(value) or value == np.inf else -np.inf
+        return out
+
+    def min_margin(self, x: FloatArray) -> tuple[str, float]:
+        """The tightest constraint at ``x`` and its margin."""
+        margins = self.margins(x)
+        name = min(margins, key=margins.__getitem__)
+        return name, margins[name]
