@@ -114,6 +114,9 @@ class SimulationChecker:
         Every margin must be ``>= tolerance`` (default 0).
     invariants
         Named user invariants, for :class:`InsideInvariant`.
+    command_spec
+        Admissible commands (margins over one command ``(m,)``), checked for every
+        command of the sequence; ``None`` admits every finite command.
 
     Notes
     -----
@@ -145,6 +148,7 @@ class SimulationChecker:
         *,
         tolerance: float = 0.0,
         invariants: Mapping[str, Invariant] | None = None,
+        command_spec: SafetySpec | None = None,
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidArgument(
@@ -164,7 +168,13 @@ class SimulationChecker:
         if not np.isfinite(tolerance) or tolerance < 0:
             raise InvalidArgument(f"tolerance: expected a finite number >= 0, got {tolerance!r}")
         self.terminal = terminal
-        self.problem = Problem(plant, spec, dict(invariants or {}), float(tolerance))
+        if command_spec is not None and not isinstance(command_spec, SafetySpec):
+            raise InvalidArgument(
+                f"command_spec: expected a SafetySpec or None, got {type(command_spec).__name__}"
+            )
+        self.problem = Problem(
+            plant, spec, dict(invariants or {}), float(tolerance), command_spec=command_spec
+        )
 
     @property
     def spec(self) -> SafetySpec:
@@ -185,6 +195,14 @@ class SimulationChecker:
                 f"{problem.plant.command_dim}"
             )
         commands = proposal.commands
+        if problem.command_spec is not None:
+            for i, u in enumerate(commands):
+                name, margin = problem.command_spec.min_margin(u)
+                if not margin >= problem.tolerance:
+                    return CheckResult.unsafe(
+                        Counterexample(i, f"command:{name}", margin, np.array(x)),
+                        f"command {i} violates {name!r} (margin {margin:.6g})",
+                    )
         margins = np.empty(len(proposal) + 1)
         state = x
         for i in range(len(proposal) + 1):

@@ -67,6 +67,9 @@ class Problem:
         Every margin must be ``>= tolerance`` (an outward allowance for rounding).
     extra
         Case-specific trusted parameters (e.g. agent layout), read by registered checks.
+    command_spec
+        Admissible commands (e.g. an acceleration bound), as margins over a command
+        ``(m,)``; ``None`` admits every finite command.
     """
 
     plant: Plant
@@ -74,6 +77,7 @@ class Problem:
     invariants: Mapping[str, Invariant] = field(default_factory=dict)
     tolerance: float = 0.0
     extra: Mapping[str, Any] = field(default_factory=dict)
+    command_spec: SafetySpec | None = None
 
 
 def register(cert_type: type[C]) -> Callable[[Callable[[C, Problem], CheckResult]], Callable[[C, Problem], CheckResult]]:

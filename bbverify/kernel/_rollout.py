@@ -53,6 +53,11 @@ def check_rollout(cert: RolloutCertificate, problem: Problem) -> CheckResult:
             f"kernel: certificate tolerance {cert.tolerance} is below the problem's "
             f"{problem.tolerance}"
         )
+    if problem.command_spec is not None:
+        for i, u in enumerate(commands):
+            name, margin = problem.command_spec.min_margin(u)
+            if not margin >= problem.tolerance:
+                return CheckResult.unsafe(Counterexample(i, f"command:{name}", margin, x.copy()))
     margins = np.empty(commands.shape[0] + 1)
     for i in range(commands.shape[0] + 1):
         _, margins[i] = problem.spec.min_margin(x)

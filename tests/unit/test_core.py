@@ -293,3 +293,19 @@ def test_check_result_requires_evidence():
         CheckResult(Verdict.SAFE, "trust me")
     with pytest.raises(InvalidArgument, match="counterexample"):
         CheckResult(Verdict.UNSAFE, "it is bad")
+
+
+def test_command_spec_rejects_out_of_bound_commands_in_checker_and_kernel():
+    plant = FunctionPlant(lambda x, u, w: x + u, state_dim=1, command_dim=1)
+    spec = SafetySpec({"below_one": lambda x: 1.0 - x[0]})
+    bound = SafetySpec({"accel": lambda u: 0.5 - abs(u[0])})
+    checker = SimulationChecker(plant, spec, AtRest(), command_spec=bound)
+    result = checker.check(np.zeros(1), CommandSequence([[0.6], [-0.6], [0.0]]))
+    assert result.verdict is Verdict.UNSAFE
+    assert result.counterexample.constraint == "command:accel"
+    ok = checker.check(np.zeros(1), CommandSequence([[0.5], [0.0]]))
+    forged = RolloutCertificate(
+        x0=ok.certificate.x0, commands=np.array([[0.6], [-0.6], [0.0]]),
+        margins=np.zeros(4), terminal=ok.certificate.terminal,
+    )
+    assert kernel.check(forged, checker.problem).verdict is Verdict.UNSAFE
