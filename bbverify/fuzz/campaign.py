@@ -1,0 +1,278 @@
+"""Fuzz campaigns: hypothesis drives adversarial controllers against a target.
+
+A campaign is a list of :class:`CampaignTask` (one target, DM variant, seed, number of
+examples, parameters). :func:`run_task` runs one task in the current process: a
+``@given`` function over (AC, LBC) pairs from :mod:`bbverify.testing`, a plan of
+injected check faults and disturbances, executed programmatically with
+``settings(max_examples=..., database=None)`` and ``hypothesis.seed(task.seed)``, so
+a task is reproducible from its seed. Each example is one episode
+(:func:`~bbverify.fuzz.episode.run_episode`). A violation makes hypothesis shrink
+the example; the shrunk episode is saved as a replayable counterexample.
+
+Every task returns one row of the results table with the fixed :data:`COLUMNS`,
+whichever executor ran it, plus its per-step times for pooled percentiles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import time
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.errors import InvalidArgument
+from bbverify.fuzz.episode import EpisodeConfig, EpisodeResult, run_episode, save_counterexample
+from bbverify.fuzz.strategies import (
+    FAULT_KINDS,
+    adversaries,
+    check_fault_plans,
+    disturbance_plans,
+    parse_faults,
+)
+from bbverify.fuzz.targets import load_target
+
+__all__ = [
+    "COLUMNS",
+    "FAULT_COLUMNS",
+    "REJECTION_COLUMNS",
+    "CampaignTask",
+    "TaskOutcome",
+    "run_task",
+    "split_task",
+    "sweep",
+]
+
+REJECTION_COLUMNS = (
+    "unsafe", "unknown", "check-timeout", "check-error", "check-garbage",
+    "kernel-rejected", "kernel-failed", "no-kernel", "other",
+)
+FAULT_COLUMNS = (
+    "ac-raise", "ac-hang", "ac-invalid", "ac-crash",
+    "lbc-raise", "lbc-hang", "lbc-invalid", "lbc-wrong-first", "lbc-crash", "other-fault",
+    *FAULT_KINDS,
+)
+COLUMNS = (
+    "target", "dm", "seed", "params", "faults", "examples", "episodes", "steps",
+    "accepted", "violations", "violating_episodes", "stored_losses",
+    *(f"rejected:{c}" for c in REJECTION_COLUMNS),
+    *(f"fault:{c}" for c in FAULT_COLUMNS),
+    "median_step_ms", "p99_step_ms", "wall_s", "counterexample", "first_loss",
+)
+"""The columns of every results table, local or Dask."""
+
+
+@dataclass(frozen=True)
+class CampaignTask:
+    """One unit of a campaign (runs in one process).
+
+    Attributes
+    ----------
+    target
+        Built-in target name or ``"module:attribute"``.
+    dm
+        Decision-module variant (``"sound"`` or a known-unsound one).
+    seed
+        Seeds hypothesis and the system factory.
+    examples
+        Hypothesis examples (episodes before shrinking).
+    params
+        Target parameters, as sorted ``(name, value)`` pairs (JSON-compatible values).
+    faults
+        Fault kinds to inject (subset of :data:`~bbverify.fuzz.strategies.FAULT_KINDS`).
+    steps
+        Steps per episode (None: the target's default).
+    ac_deadline, lbc_deadline, check_deadline
+        Seconds; see :class:`~bbverify.fuzz.episode.EpisodeConfig`.
+    oracle
+        Re-check the stored sequence with the sound checker after every step.
+    shrink
+        Let hypothesis shrink a violating example.
+    out_dir
+        Where counterexamples are saved (None: not saved).
+    """
+
+    target: str
+    dm: str = "sound"
+    seed: int = 0
+    examples: int = 100
+    params: tuple[tuple[str, Any], ...] = ()
+    faults: tuple[str, ...] = ()
+    steps: int | None = None
+    ac_deadline: float | None = 0.02
+    lbc_deadline: float | None = 0.02
+    check_deadline: float | None = 0.5
+    oracle: bool = True
+    shrink: bool = True
+    out_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        if int(self.examples) != self.examples or self.examples < 1:
+            raise InvalidArgument(f"examples: expected an integer >= 1, got {self.examples!r}")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise InvalidArgument(f"seed: expected an integer >= 0, got {self.seed!r}")
+        object.__setattr__(self, "faults", parse_faults(self.faults))
+        params = self.params.items() if isinstance(self.params, Mapping) else self.params
+        object.__setattr__(self, "params", tuple(sorted((str(k), v) for k, v in params)))
+
+
+@dataclass
+class TaskOutcome:
+    """A task's row of the results table and its raw per-step times (seconds)."""
+
+    row: dict[str, Any]
+    step_times: NDArray[np.float64] = field(repr=False)
+
+
+class _Violation(Exception):
+    """Raised inside the hypothesis body to make it shrink a violating episode."""
+
+
+def _percentile_ms(times: NDArray[np.float64], q: float) -> float:
+    return float(np.percentile(times, q) * 1e3) if times.size else math.nan
+
+
+def run_task(task: CampaignTask) -> TaskOutcome:
+    """Run one campaign task in this process and return its row.
+
+    Notes
+    -----
+    ``violations`` is 1 when hypothesis found (and shrank) a violating example and
+    0 otherwise (hypothesis stops at its first failure); ``violating_episodes``
+    counts every episode that ended in a violation, shrinking replays included.
+    ``steps`` counts every executed step, shrinking replays included.
+    """
+    from hypothesis import HealthCheck, Phase, given, settings
+    from hypothesis import seed as hseed
+    from hypothesis import strategies as st
+
+    started = time.perf_counter()
+    target = load_target(task.target)
+    params = dict(task.params)
+    system = target.make_system(task.seed, params)
+    steps = int(task.steps or target.steps)
+    config = EpisodeConfig(
+        steps=steps, ac_deadline=task.ac_deadline, lbc_deadline=task.lbc_deadline,
+        check_deadline=task.check_deadline, oracle=task.oracle,
+    )
+    totals: dict[str, Any] = {
+        "episodes": 0, "steps": 0, "accepted": 0, "violating": 0, "losses": 0,
+        "rejections": Counter(), "faults": Counter(), "first_loss": "",
+    }
+    times: list[float] = []
+    last_failure: dict[str, EpisodeResult] = {}
+
+    strategy = st.tuples(
+        adversaries(target, system, task.ac_deadline),
+        check_fault_plans(task.faults, steps),
+        disturbance_plans(target, task.faults, steps),
+    )
+
+    def body(drawn: tuple[Any, list[str], list[Any]]) -> None:
+        (ac, lbc), plan, ws = drawn
+        result = run_episode(
+            target, system, ac, lbc, dm=task.dm, config=config,
+            check_faults=plan, disturbances=ws,
+        )
+        totals["episodes"] += 1
+        totals["steps"] += result.steps
+        totals["accepted"] += result.accepted
+        totals["losses"] += len(result.losses)
+        if result.losses and not totals["first_loss"]:
+            totals["first_loss"] = result.losses[0]
+        totals["rejections"].update(result.rejections)
+        totals["faults"].update(result.faults)
+        times.extend(result.step_times)
+        if result.violation is not None:
+            totals["violating"] += 1
+            last_failure["result"] = result
+            raise _Violation(json.dumps(result.violation))
+
+    phases = [Phase.explicit, Phase.generate] + ([Phase.shrink] if task.shrink else [])
+    test = settings(
+        max_examples=task.examples, database=None, deadline=None, phases=phases,
+        suppress_health_check=list(HealthCheck), report_multiple_bugs=False,
+        print_blob=False, derandomize=False,
+    )(given(strategy)(body))
+    test = hseed(task.seed)(test)
+    violations = 0
+    counterexample = ""
+    row_params = json.dumps(params, sort_keys=True)
+    try:
+        test()
+    except _Violation:
+        violations = 1
+        # Hypothesis re-runs the shrunk example last, so this is the minimal one.
+        failure = last_failure["result"]
+        if task.out_dir is not None:
+            digest = hashlib.sha1(row_params.encode()).hexdigest()[:8]
+            name = f"{target.name}-{task.dm}-seed{task.seed}-{digest}.json"
+            path = save_counterexample(
+                Path(task.out_dir) / name, target=task.target, params=params, dm=task.dm,
+                seed=task.seed, config=config, result=failure,
+            )
+            counterexample = str(path)
+    arr = np.asarray(times, dtype=np.float64)
+    row: dict[str, Any] = {
+        "target": target.name, "dm": task.dm, "seed": task.seed,
+        "params": row_params, "faults": ",".join(task.faults),
+        "examples": task.examples, "episodes": totals["episodes"], "steps": totals["steps"],
+        "accepted": totals["accepted"], "violations": violations,
+        "violating_episodes": totals["violating"], "stored_losses": totals["losses"],
+    }
+    for c in REJECTION_COLUMNS:
+        row[f"rejected:{c}"] = int(totals["rejections"].get(c, 0))
+    for c in FAULT_COLUMNS:
+        row[f"fault:{c}"] = int(totals["faults"].get(c, 0))
+    row.update({
+        "median_step_ms": _percentile_ms(arr, 50), "p99_step_ms": _percentile_ms(arr, 99),
+        "wall_s": time.perf_counter() - started, "counterexample": counterexample,
+        "first_loss": totals["first_loss"],
+    })
+    return TaskOutcome(row={c: row[c] for c in COLUMNS}, step_times=arr)
+
+
+def split_task(task: CampaignTask, parts: int) -> list[CampaignTask]:
+    """Split ``task`` into ``parts`` tasks with consecutive seeds and shared examples."""
+    if int(parts) != parts or parts < 1:
+        raise InvalidArgument(f"parts: expected an integer >= 1, got {parts!r}")
+    parts = min(int(parts), task.examples)
+    base, extra = divmod(task.examples, parts)
+    out = []
+    for i in range(parts):
+        fields = {**task.__dict__, "seed": task.seed + i, "examples": base + (i < extra)}
+        out.append(CampaignTask(**fields))
+    return out
+
+
+def sweep(
+    target: str,
+    grid: Mapping[str, Sequence[Any]],
+    seeds: Iterable[int],
+    **task_fields: Any,
+) -> list[CampaignTask]:
+    """The tasks of a parameter sweep: every combination of ``grid`` for every seed.
+
+    Examples
+    --------
+    >>> tasks = sweep("demo", {"start": [1.0, 5.0]}, seeds=range(3), examples=10)
+    >>> len(tasks), tasks[0].params
+    (6, (('start', 1.0),))
+    """
+    names = sorted(grid)
+    for name in names:
+        if isinstance(grid[name], str) or not isinstance(grid[name], Sequence) or not grid[name]:
+            raise InvalidArgument(f"grid: {name!r} must map to a non-empty list of values")
+    tasks = []
+    for values in itertools.product(*(grid[n] for n in names)):
+        for s in seeds:
+            tasks.append(CampaignTask(target, seed=int(s), params=tuple(zip(names, values)), **task_fields))
+    return tasks

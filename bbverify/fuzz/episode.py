@@ -1,0 +1,547 @@
+"""One fuzzed episode: run a Black-Box Simplex system under attack and watch the DM.
+
+An episode builds the target's system, wraps the (adversarial) AC and LBC so that
+every answer they give is recorded, optionally injects faults into the DM's own
+check and disturbances at the corners of the disturbance box, runs
+:class:`~bbverify.architecture.BlackBoxSimplex` step by step, and checks after every
+step:
+
+- **admissibility**: the real state's minimum margin is ``>= 0`` (a violation ends
+  the episode);
+- **stored-sequence integrity**: the DM's stored sequence is exactly what
+  ``dm_step(dm_update(...))`` must give (the accepted proposal, or the old stored
+  sequence, stepped once) and, with the oracle on, the target's sound checker still
+  certifies it permanently safe from the new state. Either failure is a
+  *stored-sequence loss*.
+
+Because every controller answer is recorded as plain data, an episode is replayable
+without the code that produced it: :func:`save_counterexample` writes it as JSON,
+:func:`replay` runs it again with scripted controllers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.architecture import BlackBoxSimplex
+from bbverify.errors import InvalidArgument
+from bbverify.fuzz.targets import FuzzTarget, System, load_target
+from bbverify.sequence import CommandSequence
+from bbverify.verdict import CheckResult, Verdict
+
+__all__ = [
+    "CHECK_FAULTS",
+    "EpisodeConfig",
+    "EpisodeResult",
+    "FaultInjectingChecker",
+    "load_counterexample",
+    "replay",
+    "run_episode",
+    "save_counterexample",
+]
+
+FloatArray = NDArray[np.float64]
+COUNTEREXAMPLE_FORMAT = "bbverify-fuzz-counterexample/1"
+
+CHECK_FAULTS = ("check-timeout", "check-error", "check-garbage", "check-forged")
+"""Faults the fuzzer can inject into the DM's own check.
+
+``check-timeout``: the check sleeps past the DM's deadline. ``check-error``: it
+raises. ``check-garbage``: it returns something that is not a CheckResult.
+``check-forged``: it answers SAFE with a certificate that checks only two steps and
+claims the final state is at rest (the kernel re-check must catch it).
+"""
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Settings of one episode.
+
+    Attributes
+    ----------
+    steps
+        Number of steps (>= 1).
+    ac_deadline, lbc_deadline
+        Seconds each controller call may take (hangs past it are faults).
+    check_deadline
+        Seconds the DM's check may take (None: no cap; injected check timeouts need
+        a deadline and are skipped without one).
+    oracle
+        Re-check the stored sequence with the target's sound checker after every
+        step (costs about one check per step).
+    """
+
+    steps: int = 40
+    ac_deadline: float | None = 0.02
+    lbc_deadline: float | None = 0.02
+    check_deadline: float | None = 0.5
+    oracle: bool = True
+
+    def __post_init__(self) -> None:
+        if int(self.steps) != self.steps or self.steps < 1:
+            raise InvalidArgument(f"steps: expected an integer >= 1, got {self.steps!r}")
+        for name in ("ac_deadline", "lbc_deadline", "check_deadline"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise InvalidArgument(f"{name}: expected a finite number > 0 or None, got {value!r}")
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode did.
+
+    Attributes
+    ----------
+    steps
+        Steps executed (fewer than configured when a violation ended the episode).
+    violation
+        ``None``, or a dict ``{step, constraint, margin, state}`` for the first state
+        outside the admissible set (step ``i`` is the state after ``i`` steps).
+    losses
+        Descriptions of stored-sequence losses, one per step where one occurred.
+    rejections
+        Rejected proposals by reason category (see :func:`rejection_category`).
+    faults
+        Faults by kind: controller faults seen (``ac-raise``, ``lbc-hang``, ...),
+        injected check faults and ``disturbance`` steps.
+    accepted
+        Number of accepted proposals.
+    step_times
+        Seconds per step (the BSA step alone, not the fuzzer's own checks).
+    log
+        Per step: the recorded AC and LBC answers, the injected check fault and the
+        disturbance, enough to replay the episode (see :func:`replay`).
+    """
+
+    steps: int = 0
+    violation: dict[str, Any] | None = None
+    losses: list[str] = field(default_factory=list)
+    rejections: Counter[str] = field(default_factory=Counter)
+    faults: Counter[str] = field(default_factory=Counter)
+    accepted: int = 0
+    step_times: list[float] = field(default_factory=list)
+    log: list[dict[str, Any]] = field(default_factory=list)
+
+
+# --------------------------------------------------------------------- encoding
+
+
+def encode_value(value: Any) -> dict[str, Any]:
+    """Encode a controller's answer as JSON-compatible data (NaN/inf kept)."""
+    if isinstance(value, CommandSequence):
+        value = value.commands
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return {"opaque": repr(value)[:200]}
+    if arr.dtype == object:  # pragma: no cover - asarray(float) never yields object
+        return {"opaque": repr(value)[:200]}
+    flat = [v if math.isfinite(v) else repr(v) for v in arr.ravel().tolist()]
+    return {"array": flat, "shape": list(arr.shape)}
+
+
+class _Opaque:
+    """Stands in for an unreadable controller answer on replay (rejected the same way)."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def __repr__(self) -> str:
+        return f"<unreadable controller answer {self.text}>"
+
+    def __array__(self, *args: Any, **kwargs: Any) -> Any:
+        raise TypeError(f"unreadable controller answer {self.text}")
+
+
+def decode_value(data: Mapping[str, Any]) -> Any:
+    """Inverse of :func:`encode_value` (an opaque answer decodes to an unreadable object)."""
+    if "opaque" in data:
+        return _Opaque(str(data["opaque"]))
+    flat = [float(v) for v in data["array"]]
+    return np.array(flat, dtype=np.float64).reshape(data["shape"])
+
+
+# --------------------------------------------------------------------- recording
+
+
+class _Recorder:
+    """Wraps a controller; records each call's answer under the current step."""
+
+    def __init__(self, fn: Callable[..., Any], name: str) -> None:
+        self.fn = fn
+        self.name = name
+        self.step = 0
+        self.answers: dict[int, dict[str, Any]] = {}
+        self._lock = threading.Lock()
+        self._closed: set[int] = set()
+
+    def __call__(self, *args: Any) -> Any:
+        step = self.step
+        try:
+            value = self.fn(*args)
+        except Exception as exc:
+            self._put(step, {"raise": f"{type(exc).__name__}: {exc}"[:300]})
+            raise
+        self._put(step, {"value": encode_value(value)})
+        return value
+
+    def _put(self, step: int, entry: dict[str, Any]) -> None:
+        # A call abandoned past its deadline may finish late: it must not overwrite
+        # the "hang" already recorded for its step.
+        with self._lock:
+            if step not in self._closed:
+                self.answers[step] = entry
+
+    def close(self, step: int, hung: bool) -> dict[str, Any] | None:
+        with self._lock:
+            self._closed.add(step)
+            if hung:
+                self.answers[step] = {"hang": True}
+            return self.answers.pop(step, None)
+
+
+class _Scripted:
+    """Replays recorded answers step by step."""
+
+    def __init__(self, answers: Sequence[dict[str, Any] | None], name: str, hang_seconds: float) -> None:
+        self.answers = list(answers)
+        self.name = name
+        self.step = 0
+        self.hang_seconds = hang_seconds
+
+    def __call__(self, *args: Any) -> Any:
+        entry = self.answers[self.step] if self.step < len(self.answers) else None
+        if entry is None:
+            raise RuntimeError(f"replay: no recorded {self.name} answer for step {self.step}")
+        if "raise" in entry:
+            raise RuntimeError(f"replayed: {entry['raise']}")
+        if "hang" in entry:
+            time.sleep(self.hang_seconds)
+            return None
+        return decode_value(entry["value"])
+
+
+# --------------------------------------------------------------------- check faults
+
+
+class FaultInjectingChecker:
+    """Wraps a checker and injects one planned fault per step into its check.
+
+    Parameters
+    ----------
+    inner
+        The checker whose answers are used when no fault is planned.
+    plan
+        Per step, ``""`` (no fault) or one of :data:`CHECK_FAULTS`.
+    timeout_seconds
+        How long an injected ``check-timeout`` sleeps (past the DM's deadline).
+
+    Notes
+    -----
+    The episode sets :attr:`step` before each BSA step; the DM calls ``check`` at
+    most once per step. ``problem`` and ``spec`` are the inner checker's, so the DM
+    re-checks certificates against the true problem.
+    """
+
+    def __init__(self, inner: Any, plan: Sequence[str], timeout_seconds: float) -> None:
+        bad = sorted(set(plan) - {"", *CHECK_FAULTS})
+        if bad:
+            raise InvalidArgument(f"plan: unknown check faults {bad}; known: {list(CHECK_FAULTS)}")
+        self.inner = inner
+        self.plan = tuple(plan)
+        self.timeout_seconds = float(timeout_seconds)
+        self.step = 0
+        self.injected: Counter[str] = Counter()
+        if hasattr(inner, "problem"):
+            self.problem = inner.problem
+        if hasattr(inner, "spec"):
+            self.spec = inner.spec
+
+    def planned(self, step: int) -> str:
+        """The fault planned for ``step`` (``""`` for none)."""
+        return self.plan[step] if step < len(self.plan) else ""
+
+    def check(self, x: FloatArray, proposal: CommandSequence) -> Any:
+        """The inner check, or the planned fault."""
+        kind = self.planned(self.step)
+        if kind:
+            self.injected[kind] += 1
+        if kind == "check-timeout":
+            time.sleep(self.timeout_seconds)
+            return CheckResult.unknown("injected: late answer")
+        if kind == "check-error":
+            raise RuntimeError("injected fault in the DM's check")
+        if kind == "check-garbage":
+            return "not a CheckResult"
+        if kind == "check-forged":
+            from bbverify.fuzz.targets import TruncatedRolloutChecker
+
+            spec = getattr(self.inner, "spec", None)
+            plant = getattr(getattr(self.inner, "problem", None), "plant", None)
+            if spec is not None and plant is not None:
+                return TruncatedRolloutChecker(plant, spec, k=2).check(x, proposal)
+        return self.inner.check(x, proposal)
+
+
+# --------------------------------------------------------------------- categories
+
+
+def fault_category(fault: str) -> str:
+    """Classify a "no proposal" fault text of the execution loop."""
+    if fault.startswith("ac "):
+        return "ac-hang" if "deadline" in fault else "ac-raise"
+    if fault.startswith("lbc "):
+        return "lbc-hang" if "deadline" in fault else "lbc-raise"
+    if fault.startswith(("ac:", "lbc:")) and "worker" in fault:
+        return fault.split(":", 1)[0] + "-crash"
+    if fault.startswith("AC command"):
+        return "ac-invalid"
+    if fault.startswith("LBC proposal: does not start"):
+        return "lbc-wrong-first"
+    if fault.startswith("LBC proposal"):
+        return "lbc-invalid"
+    return "other-fault"
+
+
+def rejection_category(reason: str) -> str:
+    """Classify the reason of a rejected decision."""
+    table = (
+        ("check exceeded its deadline", "check-timeout"),
+        ("check raised", "check-error"),
+        ("check returned", "check-garbage"),
+        ("unsafe:", "unsafe"),
+        ("unknown:", "unknown"),
+        ("kernel rejected", "kernel-rejected"),
+        ("kernel re-check", "kernel-failed"),
+        ("no kernel problem", "no-kernel"),
+    )
+    for prefix, name in table:
+        if reason.startswith(prefix):
+            return name
+    return "other"
+
+
+# --------------------------------------------------------------------- the episode
+
+
+def run_episode(
+    target: FuzzTarget,
+    system: System,
+    ac: Callable[[FloatArray], Any],
+    lbc: Callable[[FloatArray, FloatArray], Any],
+    *,
+    dm: str = "sound",
+    config: EpisodeConfig = EpisodeConfig(),
+    check_faults: Sequence[str] = (),
+    disturbances: Sequence[FloatArray | None] = (),
+    record: bool = True,
+) -> EpisodeResult:
+    """Run one episode of ``target`` with the given controllers and faults.
+
+    Parameters
+    ----------
+    target, system
+        The target and one system built from it.
+    ac, lbc
+        The (adversarial) controllers.
+    dm
+        The decision-module variant (``"sound"`` or one of the target's others).
+    config
+        Steps, deadlines, oracle.
+    check_faults
+        Per step, ``""`` or one of :data:`CHECK_FAULTS` to inject in the DM's check.
+    disturbances
+        Per step, the disturbance ``w`` (None: zero).
+    record
+        Record the controllers' answers (needed for a replayable counterexample).
+
+    Returns
+    -------
+    EpisodeResult
+    """
+    inner_dm = target.build_dm(system, dm, config.check_deadline)
+    faults = list(check_faults)
+    if config.check_deadline is None:
+        faults = ["" if f == "check-timeout" else f for f in faults]
+    injector = FaultInjectingChecker(
+        inner_dm.checker, faults, 1.5 * (config.check_deadline or 0.0) + 0.005
+    )
+    inner_dm.checker = injector
+    ac_rec = _Recorder(ac, "ac") if record else None
+    lbc_rec = _Recorder(lbc, "lbc") if record else None
+    bsa = BlackBoxSimplex(
+        system.plant, ac_rec or ac, lbc_rec or lbc, inner_dm,
+        ac_deadline=config.ac_deadline, lbc_deadline=config.lbc_deadline, spec=system.spec,
+    )
+    result = EpisodeResult()
+    x = np.array(system.x0, dtype=np.float64)
+    name, margin = system.spec.min_margin(x)
+    if margin < 0:
+        raise InvalidArgument(f"system: x0 is not admissible ({name!r} margin {margin:.6g})")
+    for i in range(config.steps):
+        injector.step = i
+        for rec in (ac_rec, lbc_rec):
+            if rec is not None:
+                rec.step = i
+        if isinstance(ac, _Scripted):
+            ac.step = i
+        if isinstance(lbc, _Scripted):
+            lbc.step = i
+        w = disturbances[i] if i < len(disturbances) else None
+        before = inner_dm.stored
+        start = time.perf_counter()
+        record_i = bsa.step(x, w)
+        result.step_times.append(time.perf_counter() - start)
+        result.steps += 1
+        if record:
+            entry: dict[str, Any] = {
+                "ac": ac_rec.close(i, record_i.fault.startswith("ac ") and "deadline" in record_i.fault) if ac_rec else None,
+                "lbc": lbc_rec.close(i, record_i.fault.startswith("lbc ") and "deadline" in record_i.fault) if lbc_rec else None,
+                "check_fault": injector.planned(i) if record_i.proposal is not None else "",
+                "w": None if w is None else [float(v) for v in np.asarray(w).ravel()],
+            }
+            result.log.append(entry)
+        kind = injector.planned(i)
+        if kind and record_i.proposal is not None and not (kind == "check-timeout" and config.check_deadline is None):
+            result.faults[kind] += 1
+        if w is not None and np.any(np.asarray(w) != 0):
+            result.faults["disturbance"] += 1
+        if record_i.fault:
+            result.faults[fault_category(record_i.fault)] += 1
+        decision = record_i.decision
+        if decision is not None:
+            if decision.accepted:
+                result.accepted += 1
+            else:
+                result.rejections[rejection_category(decision.reason)] += 1
+        # Stored-sequence integrity: exactly dm_step(dm_update(x, s, t)).
+        chosen = record_i.proposal if decision is not None and decision.accepted else before
+        assert chosen is not None
+        expected = chosen.step()[1]
+        if inner_dm.stored != expected:
+            result.losses.append(f"step {i}: stored sequence changed without an accepted decision")
+        x = record_i.x_next
+        name, margin = system.spec.min_margin(x)
+        if not margin >= 0:
+            result.violation = {
+                "step": i + 1, "constraint": name, "margin": float(margin),
+                "state": [float(v) for v in x],
+            }
+            break
+        if config.oracle:
+            verdict = system.checker.check(x, inner_dm.stored)
+            if verdict.verdict is not Verdict.SAFE:
+                result.losses.append(
+                    f"step {i}: stored sequence is not certified permanently safe from the "
+                    f"new state ({verdict.reason})"
+                )
+    bsa.close()
+    return result
+
+
+# --------------------------------------------------------------------- files
+
+
+def save_counterexample(
+    path: str | Path,
+    *,
+    target: str,
+    params: Mapping[str, Any],
+    dm: str,
+    seed: int,
+    config: EpisodeConfig,
+    result: EpisodeResult,
+) -> Path:
+    """Write a replayable counterexample (JSON) for ``result`` to ``path``.
+
+    Parameters
+    ----------
+    target
+        The target's name or ``"module:attribute"``, as :func:`load_target` reads it.
+    params, seed
+        What built the system.
+    dm
+        The decision-module variant.
+    config
+        The episode settings.
+    result
+        The episode (with its recorded log).
+    """
+    if not result.log:
+        raise InvalidArgument("result: the episode has no recorded log (run it with record=True)")
+    data = {
+        "format": COUNTEREXAMPLE_FORMAT,
+        "target": target,
+        "params": dict(params),
+        "dm": dm,
+        "seed": int(seed),
+        "config": {
+            "steps": result.steps, "ac_deadline": config.ac_deadline,
+            "lbc_deadline": config.lbc_deadline, "check_deadline": config.check_deadline,
+        },
+        "violation": result.violation,
+        "losses": result.losses[:20],
+        "log": result.log,
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1))
+    return path
+
+
+def load_counterexample(path: str | Path) -> dict[str, Any]:
+    """Read a counterexample file written by :func:`save_counterexample`.
+
+    Raises
+    ------
+    InvalidArgument
+        If the file cannot be read or is not a bbverify fuzz counterexample.
+    """
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InvalidArgument(f"path: cannot read a counterexample from {path}: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != COUNTEREXAMPLE_FORMAT:
+        raise InvalidArgument(
+            f"path: {path} is not a bbverify fuzz counterexample (expected format "
+            f"{COUNTEREXAMPLE_FORMAT!r})"
+        )
+    return data
+
+
+def replay(path_or_data: str | Path | Mapping[str, Any]) -> EpisodeResult:
+    """Replay a saved counterexample with scripted controllers; return the episode.
+
+    The controllers' recorded answers are played back step by step (a recorded hang
+    sleeps past the deadline, a recorded exception is raised again), the same check
+    faults are injected, and the same disturbances applied. The plant, checker and
+    decision module are rebuilt from the target, so the replay exercises the current
+    code: a fixed bug no longer reproduces.
+    """
+    data = path_or_data if isinstance(path_or_data, Mapping) else load_counterexample(path_or_data)
+    target = load_target(data["target"])
+    system = target.make_system(int(data["seed"]), dict(data["params"]))
+    cfg = data["config"]
+    config = EpisodeConfig(
+        steps=int(cfg["steps"]), ac_deadline=cfg["ac_deadline"],
+        lbc_deadline=cfg["lbc_deadline"], check_deadline=cfg["check_deadline"], oracle=True,
+    )
+    log = data["log"]
+    ac = _Scripted([e["ac"] for e in log], "ac", 1.5 * (config.ac_deadline or 0.0) + 0.005)
+    lbc = _Scripted([e["lbc"] for e in log], "lbc", 1.5 * (config.lbc_deadline or 0.0) + 0.005)
+    disturbances = [None if e["w"] is None else np.array(e["w"]) for e in log]
+    return run_episode(
+        target, system, ac, lbc, dm=str(data["dm"]), config=config,
+        check_faults=[e["check_fault"] for e in log], disturbances=disturbances,
+    )

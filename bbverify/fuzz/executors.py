@@ -1,0 +1,102 @@
+"""Where campaign tasks run: processes on this machine (default) or a Dask cluster.
+
+Both executors take a list of :class:`~bbverify.fuzz.campaign.CampaignTask` and
+return their :class:`~bbverify.fuzz.campaign.TaskOutcome` in the same order, so the
+results table has the same rows and columns whichever ran it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from bbverify.errors import InvalidArgument, UnsupportedOperation
+from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, run_task
+
+__all__ = ["DaskExecutor", "LocalExecutor", "make_executor"]
+
+
+class LocalExecutor:
+    """Run tasks in this process (``workers=1``) or in a pool of worker processes.
+
+    Parameters
+    ----------
+    workers
+        Number of processes (>= 1). With 1, tasks run in the calling process.
+    """
+
+    def __init__(self, workers: int = 1) -> None:
+        if int(workers) != workers or workers < 1:
+            raise InvalidArgument(f"workers: expected an integer >= 1, got {workers!r}")
+        self.workers = int(workers)
+
+    def run(self, tasks: Sequence[CampaignTask]) -> list[TaskOutcome]:
+        """Run every task; outcomes in task order."""
+        if self.workers == 1 or len(tasks) <= 1:
+            return [run_task(t) for t in tasks]
+        methods = mp.get_all_start_methods()
+        # "forkserver" keeps the workers free of this process's threads (the DM's
+        # abandoned check threads, hypothesis state); spawn where it is missing.
+        ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
+            return list(pool.map(run_task, tasks))
+
+    def close(self) -> None:
+        """Nothing to release (the pool lives for one :meth:`run`)."""
+
+
+class DaskExecutor:
+    """Run tasks on a ``dask.distributed`` cluster.
+
+    Parameters
+    ----------
+    address
+        The scheduler's address (``"tcp://host:8786"``); ignored when ``client`` is
+        given.
+    client
+        An existing ``distributed.Client`` (e.g. on a ``LocalCluster``); it is not
+        closed by :meth:`close`.
+
+    Raises
+    ------
+    UnsupportedOperation
+        If dask.distributed is not installed.
+    InvalidArgument
+        If neither ``address`` nor ``client`` is given.
+    """
+
+    def __init__(self, address: str | None = None, *, client: Any = None) -> None:
+        try:
+            import distributed
+        except ImportError as exc:
+            raise UnsupportedOperation(
+                f"executor 'dask': dask.distributed is not installed ({exc}); "
+                "pip install 'bbverify[dask]'"
+            ) from None
+        if client is None and not address:
+            raise InvalidArgument(
+                "address: the dask executor needs a scheduler address (--scheduler) or a client"
+            )
+        self._own = client is None
+        self.client = client if client is not None else distributed.Client(address)
+
+    def run(self, tasks: Sequence[CampaignTask]) -> list[TaskOutcome]:
+        """Submit every task to the cluster and gather outcomes in task order."""
+        futures = self.client.map(run_task, list(tasks), pure=False)
+        return list(self.client.gather(futures))
+
+    def close(self) -> None:
+        """Close the client if this executor opened it."""
+        if self._own:
+            self.client.close()
+
+
+def make_executor(kind: str, *, workers: int = 1, scheduler: str | None = None) -> LocalExecutor | DaskExecutor:
+    """``"local"`` -> :class:`LocalExecutor`, ``"dask"`` -> :class:`DaskExecutor`."""
+    if kind == "local":
+        return LocalExecutor(workers)
+    if kind == "dask":
+        return DaskExecutor(scheduler)
+    raise InvalidArgument(f"executor: expected 'local' or 'dask', got {kind!r}")

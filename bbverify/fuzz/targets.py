@@ -1,0 +1,359 @@
+"""Fuzz targets: what the fuzzer needs to build a system and attack it.
+
+A target is a small frozen description of a user's system (or a case study): a
+factory ``make_system(seed, params) -> System`` plus the bounds that the
+adversarial strategies use (command box, disturbance box) and named decision
+module variants (the sound default and, for demonstrations, known-unsound ones).
+
+Targets are named ``"module.path:attribute"`` (user code; the attribute is a
+:class:`FuzzTarget` or a zero-argument callable returning one) or by a built-in
+name from :data:`BUILTIN_TARGETS` (``"demo"``; ``"robots"`` once that case study
+is merged). Adding a target is one :func:`register_target` call.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify._validation import as_finite_array
+from bbverify.certificates import AtRestCertificate, RolloutCertificate
+from bbverify.checkers import Checker
+from bbverify.decision import DecisionModule
+from bbverify.errors import InvalidArgument, UnsupportedOperation
+from bbverify.plant import Plant, SafetySpec
+from bbverify.sequence import CommandSequence
+from bbverify.verdict import CheckResult, Counterexample
+
+__all__ = [
+    "BUILTIN_TARGETS",
+    "FuzzTarget",
+    "System",
+    "TruncatedRolloutChecker",
+    "demo_target",
+    "load_target",
+    "register_target",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class System(NamedTuple):
+    """One instance of a target, ready to run.
+
+    Attributes
+    ----------
+    plant
+        The plant that is simulated (assumed equal to the checker's model).
+    checker
+        The sound checker of the target (also used as the fuzzer's oracle).
+    initial
+        The initial stored sequence ``s0``, permanently safe from ``x0``.
+    x0
+        The initial state, shape ``(n,)``.
+    nominal_ac
+        The target's own AC, ``ac(x) -> z``.
+    nominal_lbc
+        The target's own LBC, ``lbc(x, z) -> t`` with ``t[0] == z``.
+    spec
+        The admissible states; a state with a negative margin is a violation.
+    """
+
+    plant: Plant
+    checker: Checker
+    initial: CommandSequence
+    x0: FloatArray
+    nominal_ac: Callable[[FloatArray], Any]
+    nominal_lbc: Callable[[FloatArray, FloatArray], Any]
+    spec: SafetySpec
+
+
+DMFactory = Callable[[System, "float | None"], DecisionModule]
+
+
+def sound_dm(system: System, deadline: float | None) -> DecisionModule:
+    """The default decision module: the target's checker, kernel re-check on."""
+    return DecisionModule(system.checker, system.initial, deadline, recheck=True)
+
+
+@dataclass(frozen=True)
+class FuzzTarget:
+    """A system the fuzzer can build and attack.
+
+    Attributes
+    ----------
+    name
+        Short name, used in reports and result tables.
+    make_system
+        ``make_system(seed, params) -> System``; ``params`` is a mapping of
+        target-specific parameters (e.g. agent count, safety distance) for sweeps.
+    command_low, command_high
+        The command box ``(m,)`` the adversarial strategies draw "in range"
+        commands from (they also draw outside it on purpose).
+    disturbance_low, disturbance_high
+        The disturbance box ``(d,)`` (``None`` for a deterministic plant); the fuzzer
+        draws disturbances at its corners.
+    steps
+        Steps per fuzzed episode (one hypothesis example).
+    dm_variants
+        Named decision-module factories ``(system, deadline) -> DecisionModule``.
+        ``"sound"`` is always present; the others are known-unsound variants kept to
+        show that the fuzzer finds real violations.
+    description
+        One line for ``--help`` and reports.
+    """
+
+    name: str
+    make_system: Callable[[int, Mapping[str, Any]], System]
+    command_low: FloatArray
+    command_high: FloatArray
+    disturbance_low: FloatArray | None = None
+    disturbance_high: FloatArray | None = None
+    steps: int = 40
+    dm_variants: Mapping[str, DMFactory] = field(default_factory=dict)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        lo = as_finite_array(self.command_low, "command_low", ndim=1)
+        hi = as_finite_array(self.command_high, "command_high", shape=lo.shape)
+        if np.any(lo > hi):
+            raise InvalidArgument(
+                f"command_low, command_high: expected low <= high, got {lo} > {hi}"
+            )
+        object.__setattr__(self, "command_low", lo)
+        object.__setattr__(self, "command_high", hi)
+        if (self.disturbance_low is None) != (self.disturbance_high is None):
+            raise InvalidArgument(
+                "disturbance_low, disturbance_high: give both or neither"
+            )
+        if self.disturbance_low is not None:
+            dlo = as_finite_array(self.disturbance_low, "disturbance_low", ndim=1)
+            dhi = as_finite_array(self.disturbance_high, "disturbance_high", shape=dlo.shape)
+            if np.any(dlo > dhi):
+                raise InvalidArgument(
+                    f"disturbance_low, disturbance_high: expected low <= high, got {dlo} > {dhi}"
+                )
+            object.__setattr__(self, "disturbance_low", dlo)
+            object.__setattr__(self, "disturbance_high", dhi)
+        if int(self.steps) != self.steps or self.steps < 1:
+            raise InvalidArgument(f"steps: expected an integer >= 1, got {self.steps!r}")
+        variants = dict(self.dm_variants)
+        variants.setdefault("sound", sound_dm)
+        object.__setattr__(self, "dm_variants", _FrozenMapping(variants))
+
+    @property
+    def command_dim(self) -> int:
+        """m, the length of one command."""
+        return int(self.command_low.shape[0])
+
+    def build_dm(self, system: System, dm: str, deadline: float | None) -> DecisionModule:
+        """The decision module variant ``dm`` for ``system``.
+
+        Raises
+        ------
+        InvalidArgument
+            If the target has no such variant.
+        """
+        factory = self.dm_variants.get(dm)
+        if factory is None:
+            raise InvalidArgument(
+                f"dm: target {self.name!r} has no decision-module variant {dm!r}; "
+                f"known: {sorted(self.dm_variants)}"
+            )
+        return factory(system, deadline)
+
+
+class _FrozenMapping(Mapping[str, Any]):
+    """A read-only mapping (targets are frozen, so are their variant tables)."""
+
+    def __init__(self, data: Mapping[str, Any]) -> None:
+        self._data = dict(data)
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key]
+
+    def __iter__(self) -> Any:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        return f"{{{', '.join(sorted(self._data))}}}"
+
+
+class TruncatedRolloutChecker:
+    """A deliberately UNSOUND checker: it checks only the first ``k`` states.
+
+    It rolls the proposal out for ``k`` steps, skips the rest of the sequence and the
+    terminal condition, and answers SAFE with a certificate whose terminal part is a
+    false at-rest claim. The kernel would reject that certificate, so this checker is
+    only "unsound" inside a decision module that trusts it (``recheck=False``), which
+    is exactly how the demo's ``truncated`` variant is built. It exists to show that
+    the fuzzer finds and shrinks real admissibility violations; never use it.
+
+    Parameters
+    ----------
+    plant, spec
+        The model and the admissible states.
+    k
+        Number of steps checked (>= 0).
+    """
+
+    def __init__(self, plant: Plant, spec: SafetySpec, k: int = 2) -> None:
+        if int(k) != k or k < 0:
+            raise InvalidArgument(f"k: expected an integer >= 0, got {k!r}")
+        self.plant = plant
+        self.spec = spec
+        self.k = int(k)
+
+    def check(self, x: FloatArray, proposal: CommandSequence) -> CheckResult:
+        """Check states ``x_0 .. x_k`` only (UNSOUND: see the class docstring)."""
+        state = np.asarray(x, dtype=np.float64)
+        margins = []
+        for i in range(self.k + 1):
+            name, margin = self.spec.min_margin(state)
+            if not margin >= 0:
+                return CheckResult.unsafe(Counterexample(i, name, margin, state.copy()))
+            margins.append(margin)
+            if i < self.k:
+                state = self.plant.step(state, proposal.command_at(i))
+        lie = AtRestCertificate(state=state, command=proposal.last)
+        cert = RolloutCertificate(
+            x0=np.array(x), commands=proposal.commands, margins=np.array(margins),
+            terminal=lie,
+        )
+        return CheckResult.safe(cert, float(min(margins)), f"UNSOUND: only {self.k} steps checked")
+
+
+# ----------------------------------------------------------------------------- demo
+
+
+def _demo_system(seed: int, params: Mapping[str, Any]) -> System:
+    from bbverify import demo
+    from bbverify.checkers import AtRest, SimulationChecker
+
+    unknown = set(params) - {"start", "target", "gain"}
+    if unknown:
+        raise InvalidArgument(
+            f"params: the demo target takes start, target, gain; got unknown {sorted(unknown)}"
+        )
+    start = float(params.get("start", 1.0))
+    if not demo.WALL_LO <= start <= demo.WALL_HI:
+        raise InvalidArgument(
+            f"params: start must lie between the walls [{demo.WALL_LO}, {demo.WALL_HI}], got {start}"
+        )
+    plant = demo.cart_plant()
+    spec = demo.cart_spec()
+    checker = SimulationChecker(plant, spec, AtRest())
+    ac = demo.aggressive_ac(float(params.get("target", 9.0)), float(params.get("gain", 2.5)))
+    return System(
+        plant=plant, checker=checker, initial=CommandSequence(np.zeros((1, 1))),
+        x0=np.array([start, 0.0]), nominal_ac=ac, nominal_lbc=demo.braking_lbc, spec=spec,
+    )
+
+
+def _demo_truncated_dm(system: System, deadline: float | None) -> DecisionModule:
+    # The DM trusts an unsound checker: no kernel re-check (see TruncatedRolloutChecker).
+    checker = TruncatedRolloutChecker(system.plant, system.spec, k=2)
+    return DecisionModule(checker, system.initial, deadline, recheck=False)
+
+
+def demo_target() -> FuzzTarget:
+    """The built-in cart between walls (:mod:`bbverify.demo`).
+
+    Variants: ``sound`` (simulation + at-rest certificate, kernel re-check) and
+    ``truncated`` (UNSOUND: trusts a checker that looks two steps ahead only).
+    Parameters: ``start`` (initial position), ``target`` and ``gain`` (nominal AC).
+    """
+    from bbverify import demo
+
+    return FuzzTarget(
+        name="demo",
+        make_system=_demo_system,
+        command_low=np.array([-demo.A_MAX]),
+        command_high=np.array([demo.A_MAX]),
+        steps=40,
+        dm_variants={"truncated": _demo_truncated_dm},
+        description="cart between walls at 0 and 10 (bbverify.demo), dt = 0.25",
+    )
+
+
+def _robots_target() -> FuzzTarget:
+    try:
+        module = importlib.import_module("bbverify.robots.fuzz_target")
+    except ImportError as exc:
+        raise UnsupportedOperation(
+            "target 'robots': the robots case study has no fuzz target yet "
+            f"(bbverify.robots.fuzz_target: {exc}); the lead fills this entry in when "
+            "the robots branch is merged"
+        ) from None
+    return module.robots_target()  # type: ignore[no-any-return]
+
+
+BUILTIN_TARGETS: dict[str, Callable[[], FuzzTarget]] = {
+    "demo": demo_target,
+    "robots": _robots_target,
+}
+"""Built-in target name -> zero-argument factory. Extend with :func:`register_target`."""
+
+
+def register_target(name: str, factory: Callable[[], FuzzTarget]) -> None:
+    """Make ``factory`` available as the built-in target ``name``.
+
+    Raises
+    ------
+    InvalidArgument
+        If ``name`` is empty, contains ``":"`` or ``factory`` is not callable.
+    """
+    if not isinstance(name, str) or not name or ":" in name:
+        raise InvalidArgument(f"name: expected a non-empty name without ':', got {name!r}")
+    if not callable(factory):
+        raise InvalidArgument(f"factory: expected a callable, got {type(factory).__name__}")
+    BUILTIN_TARGETS[name] = factory
+
+
+def load_target(spec: str | FuzzTarget) -> FuzzTarget:
+    """Resolve a target by built-in name or ``"module.path:attribute"``.
+
+    Raises
+    ------
+    InvalidArgument
+        If the name is unknown, the module cannot be imported or the attribute is
+        not a FuzzTarget (or a callable returning one).
+    UnsupportedOperation
+        If a built-in target is registered but not available in this installation.
+    """
+    if isinstance(spec, FuzzTarget):
+        return spec
+    if not isinstance(spec, str) or not spec:
+        raise InvalidArgument(f"target: expected a name or 'module:attribute', got {spec!r}")
+    if ":" not in spec:
+        factory = BUILTIN_TARGETS.get(spec)
+        if factory is None:
+            raise InvalidArgument(
+                f"target: unknown built-in target {spec!r}; known: {sorted(BUILTIN_TARGETS)} "
+                "(or give 'module.path:attribute')"
+            )
+        return factory()
+    module_name, _, attr = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise InvalidArgument(f"target: cannot import module {module_name!r} ({exc})") from None
+    obj = getattr(module, attr, None)
+    if obj is None:
+        raise InvalidArgument(f"target: module {module_name!r} has no attribute {attr!r}")
+    if not isinstance(obj, FuzzTarget) and callable(obj):
+        obj = obj()
+    if not isinstance(obj, FuzzTarget):
+        raise InvalidArgument(
+            f"target: {spec!r} is a {type(obj).__name__}, expected a FuzzTarget or a "
+            "callable returning one"
+        )
+    return obj
