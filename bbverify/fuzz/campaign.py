@@ -16,6 +16,7 @@ whichever executor ran it, plus its per-step times for pooled percentiles.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import itertools
 import json
 import math
@@ -98,6 +99,10 @@ class CampaignTask:
         Let hypothesis shrink a violating example.
     out_dir
         Where counterexamples are saved (None: not saved).
+    adversaries
+        ``None`` (the strategies of :mod:`bbverify.testing`) or ``"module:attribute"``
+        naming a factory ``(target, system, deadline) -> SearchStrategy[(ac, lbc)]``
+        of your own (a string, so that the task still travels to worker processes).
     """
 
     target: str
@@ -109,10 +114,11 @@ class CampaignTask:
     steps: int | None = None
     ac_deadline: float | None = 0.02
     lbc_deadline: float | None = 0.02
-    check_deadline: float | None = 0.5
+    check_deadline: float | None = 0.1
     oracle: bool = True
     shrink: bool = True
     out_dir: str | None = None
+    adversaries: str | None = None
 
     def __post_init__(self) -> None:
         if int(self.examples) != self.examples or self.examples < 1:
@@ -138,6 +144,19 @@ class _Violation(Exception):
 
 def _percentile_ms(times: NDArray[np.float64], q: float) -> float:
     return float(np.percentile(times, q) * 1e3) if times.size else math.nan
+
+
+def _resolve(spec: str) -> Any:
+    module_name, sep, attr = spec.partition(":")
+    if not sep:
+        raise InvalidArgument(f"adversaries: expected 'module:attribute', got {spec!r}")
+    try:
+        fn = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise InvalidArgument(f"adversaries: cannot load {spec!r} ({exc})") from None
+    if not callable(fn):
+        raise InvalidArgument(f"adversaries: {spec!r} is not callable")
+    return fn
 
 
 def run_task(task: CampaignTask) -> TaskOutcome:
@@ -170,8 +189,9 @@ def run_task(task: CampaignTask) -> TaskOutcome:
     times: list[float] = []
     last_failure: dict[str, EpisodeResult] = {}
 
+    factory = adversaries if task.adversaries is None else _resolve(task.adversaries)
     strategy = st.tuples(
-        adversaries(target, system, task.ac_deadline),
+        factory(target, system, task.ac_deadline),
         check_fault_plans(task.faults, steps),
         disturbance_plans(target, task.faults, steps),
     )

@@ -85,7 +85,7 @@ class EpisodeConfig:
     steps: int = 40
     ac_deadline: float | None = 0.02
     lbc_deadline: float | None = 0.02
-    check_deadline: float | None = 0.5
+    check_deadline: float | None = 0.1
     oracle: bool = True
 
     def __post_init__(self) -> None:
