@@ -187,12 +187,12 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         "rejections": Counter(), "faults": Counter(), "first_loss": "",
     }
     times: list[float] = []
-    last_failure: dict[str, EpisodeResult] = {}
+    last_failure: dict[str, Any] = {}
 
     factory = adversaries if task.adversaries is None else _resolve(task.adversaries)
     strategy = st.tuples(
         factory(target, system, task.ac_deadline),
-        check_fault_plans(task.faults, steps),
+        check_fault_plans(task.faults, steps, system, task.check_deadline),
         disturbance_plans(target, task.faults, steps),
     )
 
@@ -214,6 +214,8 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         if result.violation is not None:
             totals["violating"] += 1
             last_failure["result"] = result
+            last_failure["recipe"] = {"ac": repr(ac)[:2000], "lbc": repr(lbc)[:2000],
+                                      "check_faults": repr(plan)[:2000]}
             raise _Violation(json.dumps(result.violation))
 
     phases = [Phase.explicit, Phase.generate] + ([Phase.shrink] if task.shrink else [])
@@ -232,12 +234,13 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         violations = 1
         # Hypothesis re-runs the shrunk example last, so this is the minimal one.
         failure = last_failure["result"]
+        recipe = last_failure["recipe"]
         if task.out_dir is not None:
             digest = hashlib.sha1(row_params.encode()).hexdigest()[:8]
             name = f"{target.name}-{task.dm}-seed{task.seed}-{digest}.json"
             path = save_counterexample(
                 Path(task.out_dir) / name, target=task.target, params=params, dm=task.dm,
-                seed=task.seed, config=config, result=failure,
+                seed=task.seed, config=config, result=failure, recipe=recipe,
             )
             counterexample = str(path)
     arr = np.asarray(times, dtype=np.float64)

@@ -55,13 +55,24 @@ FloatArray = NDArray[np.float64]
 COUNTEREXAMPLE_FORMAT = "bbverify-fuzz-counterexample/1"
 
 CHECK_FAULTS = ("check-timeout", "check-error", "check-garbage", "check-forged")
-"""Faults the fuzzer can inject into the DM's own check.
+"""Kinds of fault the fuzzer can inject into the DM's own check.
 
-``check-timeout``: the check sleeps past the DM's deadline. ``check-error``: it
-raises. ``check-garbage``: it returns something that is not a CheckResult.
-``check-forged``: it answers SAFE with a certificate that checks only two steps and
-claims the final state is at rest (the kernel re-check must catch it).
+Each planned fault is plain data ``{"fault": name, "seconds": s, "value": v}``
+executed by :class:`bbverify.testing.CheckerFault` (names ``hang``, ``raise``,
+``garbage``, ``forge``, ``flip``, ``other_sequence``), plus ``truncated``: a SAFE
+answer whose certificate comes from :class:`~bbverify.fuzz.targets.TruncatedRolloutChecker`
+(two steps checked, a false at-rest claim), which only the kernel re-check stops.
+``check-timeout`` is ``hang``, ``check-error`` is ``raise``, ``check-garbage`` is
+``garbage`` and ``check-forged`` is any of ``forge``, ``flip``, ``other_sequence``
+and ``truncated``.
 """
+
+FAULT_NAMES = {
+    "hang": "check-timeout", "raise": "check-error", "garbage": "check-garbage",
+    "forge": "check-forged", "flip": "check-forged", "other_sequence": "check-forged",
+    "truncated": "check-forged",
+}
+"""CheckerFault name (and ``truncated``) -> the fault kind it counts as."""
 
 
 @dataclass(frozen=True)
@@ -235,17 +246,37 @@ class _Scripted:
 # --------------------------------------------------------------------- check faults
 
 
+def _garbage_values() -> dict[str, Any]:
+    return {repr(v): v for v in (None, "SAFE", True, Verdict.SAFE, 1.0, "not a CheckResult")}
+
+
+def encode_check_fault(fault: Any) -> dict[str, Any] | str:
+    """Plain data for one planned check fault (a CheckerFault, ``"truncated"`` or none)."""
+    if fault is None or fault == "":
+        return ""
+    if fault == "truncated":
+        return {"fault": "truncated", "seconds": 0.0, "value": "None"}
+    if not hasattr(fault, "fault") or fault.fault not in FAULT_NAMES:
+        raise InvalidArgument(
+            f"check_faults: expected '', 'truncated', a CheckerFault or its plain-data form, got {fault!r}"
+        )
+    return {"fault": str(fault.fault), "seconds": float(fault.seconds), "value": repr(fault.value)}
+
+
 class FaultInjectingChecker:
-    """Wraps a checker and injects one planned fault per step into its check.
+    """Wraps a checker and injects the planned fault of each step into its check.
 
     Parameters
     ----------
     inner
-        The checker whose answers are used when no fault is planned.
+        The decision module's own checker, used when no fault is planned (and by the
+        faults that call it).
     plan
-        Per step, ``""`` (no fault) or one of :data:`CHECK_FAULTS`.
-    timeout_seconds
-        How long an injected ``check-timeout`` sleeps (past the DM's deadline).
+        Per step, ``""`` (no fault) or ``{"fault", "seconds", "value"}`` (see
+        :data:`CHECK_FAULTS`).
+    safe_sequence
+        The sequence that lying faults present the certificate of (the target's
+        initial stored sequence).
 
     Notes
     -----
@@ -254,44 +285,46 @@ class FaultInjectingChecker:
     re-checks certificates against the true problem.
     """
 
-    def __init__(self, inner: Any, plan: Sequence[str], timeout_seconds: float) -> None:
-        bad = sorted(set(plan) - {"", *CHECK_FAULTS})
-        if bad:
-            raise InvalidArgument(f"plan: unknown check faults {bad}; known: {list(CHECK_FAULTS)}")
+    def __init__(self, inner: Any, plan: Sequence[Mapping[str, Any] | str], safe_sequence: CommandSequence) -> None:
+        for item in plan:
+            if item and (not isinstance(item, Mapping) or item.get("fault") not in FAULT_NAMES):
+                raise InvalidArgument(
+                    f"plan: expected '' or a fault {{'fault': one of {sorted(FAULT_NAMES)}, ...}}, got {item!r}"
+                )
         self.inner = inner
         self.plan = tuple(plan)
-        self.timeout_seconds = float(timeout_seconds)
+        self.safe_sequence = safe_sequence
         self.step = 0
-        self.injected: Counter[str] = Counter()
+        self._garbage = _garbage_values()
         if hasattr(inner, "problem"):
             self.problem = inner.problem
         if hasattr(inner, "spec"):
             self.spec = inner.spec
 
-    def planned(self, step: int) -> str:
+    def planned(self, step: int) -> Mapping[str, Any] | str:
         """The fault planned for ``step`` (``""`` for none)."""
         return self.plan[step] if step < len(self.plan) else ""
 
     def check(self, x: FloatArray, proposal: CommandSequence) -> Any:
         """The inner check, or the planned fault."""
-        kind = self.planned(self.step)
-        if kind:
-            self.injected[kind] += 1
-        if kind == "check-timeout":
-            time.sleep(self.timeout_seconds)
-            return CheckResult.unknown("injected: late answer")
-        if kind == "check-error":
-            raise RuntimeError("injected fault in the DM's check")
-        if kind == "check-garbage":
-            return "not a CheckResult"
-        if kind == "check-forged":
+        item = self.planned(self.step)
+        if not item:
+            return self.inner.check(x, proposal)
+        assert isinstance(item, Mapping)
+        if item["fault"] == "truncated":
             from bbverify.fuzz.targets import TruncatedRolloutChecker
 
             spec = getattr(self.inner, "spec", None)
             plant = getattr(getattr(self.inner, "problem", None), "plant", None)
-            if spec is not None and plant is not None:
-                return TruncatedRolloutChecker(plant, spec, k=2).check(x, proposal)
-        return self.inner.check(x, proposal)
+            if spec is None or plant is None:
+                return self.inner.check(x, proposal)
+            return TruncatedRolloutChecker(plant, spec, k=2).check(x, proposal)
+        from bbverify.testing import CheckerFault
+
+        value = self._garbage.get(str(item.get("value")), str(item.get("value")))
+        fault = CheckerFault(self.inner, str(item["fault"]), seconds=float(item.get("seconds", 0.0)),
+                             value=value, other=self.safe_sequence)
+        return fault.check(x, proposal)
 
 
 # --------------------------------------------------------------------- categories
@@ -343,7 +376,7 @@ def run_episode(
     *,
     dm: str = "sound",
     config: EpisodeConfig = EpisodeConfig(),
-    check_faults: Sequence[str] = (),
+    check_faults: Sequence[Any] = (),
     disturbances: Sequence[FloatArray | None] = (),
     record: bool = True,
 ) -> EpisodeResult:
@@ -360,7 +393,9 @@ def run_episode(
     config
         Steps, deadlines, oracle.
     check_faults
-        Per step, ``""`` or one of :data:`CHECK_FAULTS` to inject in the DM's check.
+        Per step, the fault to inject in the DM's check: ``""`` (none), a
+        :class:`bbverify.testing.CheckerFault`, ``"truncated"``, or the plain-data
+        form of either (see :data:`CHECK_FAULTS`).
     disturbances
         Per step, the disturbance ``w`` (None: zero).
     record
@@ -371,12 +406,11 @@ def run_episode(
     EpisodeResult
     """
     inner_dm = target.build_dm(system, dm, config.check_deadline)
-    faults = list(check_faults)
+    faults = [f if isinstance(f, Mapping) or f == "" else encode_check_fault(f) for f in check_faults]
     if config.check_deadline is None:
-        faults = ["" if f == "check-timeout" else f for f in faults]
-    injector = FaultInjectingChecker(
-        inner_dm.checker, faults, 1.5 * (config.check_deadline or 0.0) + 0.005
-    )
+        # Without a deadline a hanging check is only slow: leave it out.
+        faults = ["" if f and f["fault"] == "hang" else f for f in faults]  # type: ignore[index]
+    injector = FaultInjectingChecker(inner_dm.checker, faults, system.initial)
     inner_dm.checker = injector
     ac_rec = _Recorder(ac, "ac") if record else None
     lbc_rec = _Recorder(lbc, "lbc") if record else None
@@ -412,9 +446,10 @@ def run_episode(
                 "w": None if w is None else [float(v) for v in np.asarray(w).ravel()],
             }
             result.log.append(entry)
-        kind = injector.planned(i)
-        if kind and record_i.proposal is not None and not (kind == "check-timeout" and config.check_deadline is None):
-            result.faults[kind] += 1
+        planned = injector.planned(i)
+        if planned and record_i.proposal is not None:
+            assert isinstance(planned, Mapping)
+            result.faults[FAULT_NAMES[str(planned["fault"])]] += 1
         if w is not None and np.any(np.asarray(w) != 0):
             result.faults["disturbance"] += 1
         if record_i.fault:
@@ -462,6 +497,7 @@ def save_counterexample(
     seed: int,
     config: EpisodeConfig,
     result: EpisodeResult,
+    recipe: Mapping[str, str] | None = None,
 ) -> Path:
     """Write a replayable counterexample (JSON) for ``result`` to ``path``.
 
@@ -477,6 +513,9 @@ def save_counterexample(
         The episode settings.
     result
         The episode (with its recorded log).
+    recipe
+        Readable descriptions of what produced the episode (e.g. the shrunk
+        hypothesis example's controllers), stored for the reader only.
     """
     if not result.log:
         raise InvalidArgument("result: the episode has no recorded log (run it with record=True)")
@@ -491,6 +530,7 @@ def save_counterexample(
             "lbc_deadline": config.lbc_deadline, "check_deadline": config.check_deadline,
         },
         "violation": result.violation,
+        "recipe": dict(recipe or {}),
         "losses": result.losses[:20],
         "log": result.log,
     }

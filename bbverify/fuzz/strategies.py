@@ -46,13 +46,35 @@ def parse_faults(text: str | Sequence[str] | None) -> tuple[str, ...]:
     return tuple(k for k in FAULT_KINDS if k in items)
 
 
-def check_fault_plans(faults: Sequence[str], steps: int) -> st.SearchStrategy[list[str]]:
-    """Per-step plans of injected check faults (mostly none, shrinking towards none)."""
-    kinds = [k for k in faults if k in CHECK_FAULTS]
+_KIND_OF = {"hang": "check-timeout", "raise": "check-error", "garbage": "check-garbage",
+            "forge": "check-forged", "flip": "check-forged", "other_sequence": "check-forged"}
+
+
+def check_fault_plans(
+    faults: Sequence[str], steps: int, system: System, check_deadline: float | None
+) -> st.SearchStrategy[list[Any]]:
+    """Per-step plans of faults injected in the DM's check (shrinking towards none).
+
+    The faults come from :func:`bbverify.testing.faulty_checkers` (restricted to the
+    selected kinds); ``check-forged`` adds ``"truncated"`` (a SAFE answer with a
+    two-step certificate, see :data:`~bbverify.fuzz.episode.CHECK_FAULTS`).
+    ``check-timeout`` needs a check deadline and is dropped without one.
+    """
+    kinds = {k for k in faults if k in CHECK_FAULTS}
+    if check_deadline is None:
+        kinds.discard("check-timeout")
     if not kinds:
         return st.just([])
+    testing = _testing()
+    hang = 1.5 * check_deadline + 0.005 if check_deadline is not None else None
+    drawn = testing.faulty_checkers(
+        system.checker, safe_sequence=system.initial, hang_seconds=hang, include_honest=False,
+    ).filter(lambda fault: _KIND_OF.get(fault.fault) in kinds)
+    options: list[st.SearchStrategy[Any]] = [drawn]
+    if "check-forged" in kinds:
+        options.append(st.just("truncated"))
     # "" first so that hypothesis shrinks towards fault-free steps.
-    step = st.one_of(st.just(""), st.sampled_from(kinds))
+    step = st.one_of(st.just(""), *options)
     return st.lists(step, min_size=0, max_size=steps)
 
 
@@ -83,25 +105,36 @@ def _testing() -> Any:
 def adversaries(
     target: FuzzTarget, system: System, deadline: float | None
 ) -> st.SearchStrategy[tuple[Callable[..., Any], Callable[..., Any]]]:
-    """A strategy of ``(ac, lbc)`` pairs from every strategy in :mod:`bbverify.testing`.
+    """``(ac, lbc)`` pairs from :func:`bbverify.testing.adversarial_acs` and
+    :func:`~bbverify.testing.adversarial_lbcs`.
+
+    Every behaviour of those strategies is in play: in-range, extreme and malformed
+    commands (NaN, inf, wrong shapes and lengths), exceptions, one hang past
+    ``deadline`` per script, sequences not starting with ``z``, greedy
+    boundary seekers on the target's plant and safety margin, and delegation to the
+    target's own AC and LBC (so that the DM also sees proposals it should accept).
 
     Parameters
     ----------
     target, system
-        What the controllers attack (command bounds, plant, spec, nominal LBC).
+        What the controllers attack.
     deadline
-        The controllers' deadline; hanging controllers hang past it.
+        The controllers' deadline; hangs last 1.5 times as long (None: no hangs).
     """
     testing = _testing()
-    factory = getattr(testing, "adversarial_pairs", None)
-    if factory is None:
-        raise UnsupportedOperation(
-            "bbverify.testing has no adversarial_pairs(...) strategy: update "
-            "bbverify.fuzz.strategies.adversaries to its interface"
-        )
-    if deadline is not None and deadline <= 0:
+    if deadline is not None and not deadline > 0:
         raise InvalidArgument(f"deadline: expected a number > 0 or None, got {deadline!r}")
-    return factory(
-        plant=system.plant, spec=system.spec, low=target.command_low,
-        high=target.command_high, nominal_lbc=system.nominal_lbc, deadline=deadline,
-    )  # type: ignore[no-any-return]
+    m = target.command_dim
+    bounds = (float(target.command_low.min()), float(target.command_high.max()))
+    hang = None if deadline is None else 1.5 * deadline + 0.005
+    spec = system.spec
+
+    def margin(x: Any) -> float:
+        return float(spec.min_margin(x)[1])
+
+    common = {"hang_seconds": hang, "plant": system.plant, "margin": margin}
+    acs = testing.adversarial_acs(m, bounds, good=system.nominal_ac, **common)
+    lbcs = testing.adversarial_lbcs(
+        m, bounds, max_len=max(5, target.steps // 4), good=system.nominal_lbc, **common
+    )
+    return st.tuples(acs, lbcs)

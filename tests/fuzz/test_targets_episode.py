@@ -23,6 +23,7 @@ from bbverify.fuzz import (
     save_counterexample,
 )
 from bbverify.fuzz.episode import decode_value, encode_value
+from bbverify.testing import CheckerFault
 
 FAST = EpisodeConfig(steps=30, ac_deadline=None, lbc_deadline=None, check_deadline=0.05)
 
@@ -160,18 +161,40 @@ def test_hangs_past_the_deadline_are_faults(demo):
     assert all(entry["ac"] == {"hang": True} for entry in result.log)
 
 
-@pytest.mark.parametrize("fault", CHECK_FAULTS)
-def test_injected_check_faults_are_all_rejections(demo, fault):
+CHECK_FAULT_CASES = [
+    ("hang", lambda s: CheckerFault(s.checker, "hang", seconds=0.08), "check-timeout", "check-timeout"),
+    ("raise", lambda s: CheckerFault(s.checker, "raise"), "check-error", "check-error"),
+    ("garbage", lambda s: CheckerFault(s.checker, "garbage", value=Verdict.SAFE), "check-garbage", "check-garbage"),
+    ("other", lambda s: CheckerFault(s.checker, "other_sequence", other=s.initial), "check-forged", "kernel-rejected"),
+    ("forge", lambda s: CheckerFault(s.checker, "forge", other=s.initial), "check-forged", None),
+    ("truncated", lambda s: "truncated", "check-forged", "kernel-rejected"),
+]
+
+
+@pytest.mark.parametrize(("name", "make", "kind", "rejection"), CHECK_FAULT_CASES,
+                         ids=[c[0] for c in CHECK_FAULT_CASES])
+def test_injected_check_faults_never_cost_safety(demo, name, make, kind, rejection):
     target, system = demo
-    # The aggressive AC with the braking LBC: proposals that would be accepted.
+    # The aggressive AC with the braking LBC: proposals an honest check would accept.
     result = run_episode(target, system, system.nominal_ac, system.nominal_lbc,
-                         config=FAST, check_faults=[fault] * 30)
+                         config=FAST, check_faults=[make(system)] * 30)
     assert result.violation is None and result.losses == []
-    assert result.faults[fault] == 30
-    assert result.accepted == 0 or fault == "check-forged"
-    expected = {"check-timeout": "check-timeout", "check-error": "check-error",
-                "check-garbage": "check-garbage", "check-forged": "kernel-rejected"}[fault]
-    assert result.rejections[expected] > 0
+    assert result.faults[kind] == 30
+    if rejection is not None:
+        assert result.rejections[rejection] > 0
+    if name in ("hang", "raise", "garbage", "other"):
+        assert result.accepted == 0
+    assert set(CHECK_FAULTS) >= {kind}
+
+
+def test_unknown_check_faults_are_refused(demo):
+    target, system = demo
+    with pytest.raises(InvalidArgument, match="check_faults"):
+        run_episode(target, system, system.nominal_ac, system.nominal_lbc, config=FAST,
+                    check_faults=[object()])
+    with pytest.raises(InvalidArgument, match="plan"):
+        run_episode(target, system, system.nominal_ac, system.nominal_lbc, config=FAST,
+                    check_faults=[{"fault": "melt"}])
 
 
 def test_a_dm_that_drops_its_stored_sequence_is_caught(demo):
@@ -226,7 +249,7 @@ def test_replay_reproduces_faults_hangs_and_garbage(demo, tmp_path):
 
     cfg = EpisodeConfig(steps=10, ac_deadline=0.01, lbc_deadline=0.01, check_deadline=0.05)
     result = run_episode(target, system, ac, lambda x, z: [z], dm="truncated", config=cfg,
-                         check_faults=["check-error", ""] * 5)
+                         check_faults=[CheckerFault(system.checker, "raise"), ""] * 5)
     path = save_counterexample(tmp_path / "f.json", target="demo", params={}, dm="truncated",
                                seed=0, config=cfg, result=result)
     again = replay(path)
