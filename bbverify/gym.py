@@ -296,7 +296,7 @@ class PlanarRobotsEnv(gym.Env):  # type: ignore[type-arg]
         self.radius = float(radius)
         self.a_max = float(a_max)
         self.max_steps = int(max_steps)
-        self.spec = planar_robots_spec(self.n_agents, half_width=half_width, d_min=d_min, v_max=v_max)
+        self.safety_spec = planar_robots_spec(self.n_agents, half_width=half_width, d_min=d_min, v_max=v_max)
         self.action_space = gym.spaces.Box(-a_max, a_max, (2 * self.n_agents,), dtype=np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (4 * self.n_agents,), dtype=np.float64)
         self._x = np.zeros(4 * self.n_agents)
@@ -321,6 +321,6 @@ class PlanarRobotsEnv(gym.Env):  # type: ignore[type-arg]
         self._t += 1
         p = self._x.reshape(-1, 4)[:, :2]
         reward = -float(np.linalg.norm(p - self._goals, axis=1).mean())
-        terminated = self.spec.min_margin(self._x)[1] < 0
+        terminated = self.safety_spec.min_margin(self._x)[1] < 0
         truncated = self._t >= self.max_steps
         return self._x.copy(), reward, bool(terminated), truncated, {}

@@ -69,6 +69,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--param", type=_param, action="append", default=[],
                         help="target parameter NAME=VALUE (JSON value), repeatable")
     parser.add_argument("--replay", type=Path, default=None, help="replay a saved counterexample and exit")
+    parser.add_argument("--adversaries", default=None,
+                        help="module:attribute of your own (ac, lbc) strategy factory (default: bbverify.testing)")
     _common(parser)
 
 
@@ -109,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             params=tuple(args.param), faults=parse_faults(args.faults), steps=args.steps,
             ac_deadline=args.deadline, lbc_deadline=args.deadline,
             check_deadline=args.check_deadline, oracle=not args.no_oracle,
-            out_dir=str(args.out),
+            out_dir=str(args.out), adversaries=args.adversaries,
         )
         tasks = split_task(task, args.workers) if args.workers > 1 or args.executor == "dask" else [task]
         start = time.perf_counter()
