@@ -10,7 +10,7 @@ transparency, never safety.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,6 +117,10 @@ class SimulationChecker:
     command_spec
         Admissible commands (margins over one command ``(m,)``), checked for every
         command of the sequence; ``None`` admits every finite command.
+    extra
+        Case-specific trusted parameters for the kernel's registered checks (e.g. an
+        agent layout read by a terminal certificate's check); see
+        :class:`~bbverify.kernel.Problem`.
 
     Notes
     -----
@@ -149,6 +153,7 @@ class SimulationChecker:
         tolerance: float = 0.0,
         invariants: Mapping[str, Invariant] | None = None,
         command_spec: SafetySpec | None = None,
+        extra: Mapping[str, Any] | None = None,
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidArgument(
@@ -172,8 +177,11 @@ class SimulationChecker:
             raise InvalidArgument(
                 f"command_spec: expected a SafetySpec or None, got {type(command_spec).__name__}"
             )
+        if extra is not None and not isinstance(extra, Mapping):
+            raise InvalidArgument(f"extra: expected a mapping or None, got {type(extra).__name__}")
         self.problem = Problem(
-            plant, spec, dict(invariants or {}), float(tolerance), command_spec=command_spec
+            plant, spec, dict(invariants or {}), float(tolerance), dict(extra or {}),
+            command_spec=command_spec,
         )
 
     @property
