@@ -1,0 +1,327 @@
+"""Centralised MPC controllers of the robot case study (untrusted).
+
+Both controllers solve Mehmood et al.'s problem (section 3.1, eq. for the
+centralised MPC) over horizon T,
+
+    min over a_0..a_{T-1} of  sum_{k=1..T} J(x_k) + lambda sum_{t} |a_t|^2
+    s.t. |a_{t,i}| <= a_max, |v_{k,i}| <= v_max,
+
+with the predicted states ``x_k`` of the double integrator, and
+
+* AC: ``J_ac = w_s sum_{i<j} 1/|p_i - p_j|^2 + w_t sum_i |p_i - r_i|^2``;
+* BC: ``J_bc = w_s sum_{i<j} 1/|p_i - p_j|^2 + w_d sum_i (1 - cos angle(p_i - c, v_i))``.
+
+The paper does not publish ``w_s, w_t, w_d, lambda``; ours are in
+:class:`MPCWeights` (chosen so that the paper's qualitative behaviour appears: the
+AC reaches the targets, the potential field alone does not guarantee separation,
+and an iteration-capped BC produces unsafe sequences). The cost at ``v = 0`` of the
+divergence term is undefined; we use ``|v|_eps = sqrt(|v|^2 + eps^2)``.
+
+The solver is scipy's SLSQP with analytic gradients and constraint Jacobians
+(``solver="slsqp"``, the default; see ``benchmarks/bench_robots.py`` for the
+comparison with sequential convex programming, ``solver="scp"``). The iteration
+cap ``max_iter`` gives the paper's unsafe variants: SLSQP stops early and its
+current iterate is used. Each call warm-starts from the previous solution shifted
+by one step. The optimiser works with bounds shrunk by ``bound_margin`` and the
+returned accelerations are saturated to ``|a_i| <= a_max``, so a command never
+violates the acceleration bound by a rounding error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.errors import InvalidArgument
+from bbverify.robots.model import RobotParams, agent_view
+
+__all__ = ["MPCController", "MPCWeights", "SolveInfo"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MPCWeights:
+    """Cost weights (the paper leaves them unpublished; these are ours).
+
+    Attributes
+    ----------
+    w_s
+        Separation (potential field) weight.
+    w_t
+        Target-seeking weight (AC).
+    w_d
+        Radial divergence weight (BC).
+    lam
+        Input penalty lambda.
+    eps
+        Speed regularisation of the divergence term (m/s).
+    """
+
+    w_s: float = 20.0
+    w_t: float = 1.0
+    w_d: float = 20.0
+    lam: float = 1.0
+    eps: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("w_s", "w_t", "w_d", "lam", "eps"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise InvalidArgument(f"{name}: expected a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """What the last solve did: iterations, status, cost, seconds."""
+
+    iterations: int
+    status: int
+    message: str
+    cost: float
+    seconds: float
+
+
+class MPCController:
+    """Centralised MPC for the AC (``role="ac"``) or the BC (``role="bc"``).
+
+    Parameters
+    ----------
+    params
+        Scene parameters (dt, bounds, horizon, number of agents).
+    role
+        ``"ac"`` (target seeking; :meth:`__call__` returns the first command) or
+        ``"bc"`` (radial divergence; :meth:`__call__` returns the whole sequence).
+    goals
+        The targets ``r_i``, shape ``(n, 2)`` (AC only).
+    center
+        The centre ``c`` of the divergence term (BC; default the origin).
+    weights
+        Cost weights.
+    max_iter
+        Iteration cap of the optimiser (small values give the unsafe variants).
+    solver
+        ``"slsqp"`` (default) or ``"scp"`` (sequential convex programming with cvxpy
+        and clarabel).
+    bound_margin
+        Relative shrink of ``a_max`` and ``v_max`` inside the optimiser.
+    seed
+        Seed of the tiny perturbation of the very first initial guess (it breaks the
+        exact symmetry of the start, as a real solver's rounding would).
+
+    Examples
+    --------
+    >>> from bbverify.robots.model import RobotParams, initial_state, targets
+    >>> p = RobotParams(n_agents=3, horizon=4)
+    >>> ac = MPCController(p, "ac", goals=targets(p))
+    >>> a = ac(initial_state(p))
+    >>> a.shape, bool(np.all(np.hypot(*a.reshape(3, 2).T) <= p.a_max))
+    ((6,), True)
+    """
+
+    def __init__(
+        self,
+        params: RobotParams,
+        role: str,
+        *,
+        goals: FloatArray | None = None,
+        center: FloatArray | None = None,
+        weights: MPCWeights = MPCWeights(),
+        max_iter: int = 100,
+        solver: str = "slsqp",
+        bound_margin: float = 0.01,
+        seed: int | None = 0,
+    ) -> None:
+        if role not in ("ac", "bc"):
+            raise InvalidArgument(f"role: expected 'ac' or 'bc', got {role!r}")
+        if solver not in ("slsqp", "scp"):
+            raise InvalidArgument(f"solver: expected 'slsqp' or 'scp', got {solver!r}")
+        if int(max_iter) != max_iter or max_iter < 1:
+            raise InvalidArgument(f"max_iter: expected an integer >= 1, got {max_iter!r}")
+        if not 0 <= bound_margin < 0.5:
+            raise InvalidArgument(f"bound_margin: expected a number in [0, 0.5), got {bound_margin!r}")
+        n, T = params.n_agents, params.horizon
+        if role == "ac":
+            if goals is None:
+                raise InvalidArgument("goals: the AC needs the targets, shape (n, 2)")
+            goals = np.asarray(goals, dtype=np.float64)
+            if goals.shape != (n, 2) or not np.all(np.isfinite(goals)):
+                raise InvalidArgument(f"goals: expected a finite array of shape ({n}, 2), got shape {goals.shape}")
+        self.params = params
+        self.role = role
+        self.goals = goals
+        self.center = np.zeros(2) if center is None else np.asarray(center, dtype=np.float64).reshape(2)
+        self.weights = weights
+        self.max_iter = int(max_iter)
+        self.solver = solver
+        self.a_bound = params.a_max * (1 - bound_margin)
+        self.v_bound = params.v_max * (1 - bound_margin)
+        dt = params.dt
+        t = np.arange(T)
+        # Predicted x_k for k = 1..T (row k-1): v_k = v0 + dt sum_{s<k} a_s and
+        # p_k = p0 + k dt v0 + dt^2 sum_{s<k} (k-1-s) a_s.
+        self._Mv = dt * (t[None, :] <= t[:, None]).astype(float)
+        self._Mp = dt * dt * np.clip(t[:, None] - t[None, :], 0, None).astype(float)
+        self._k = dt * (t + 1.0)
+        self._I, self._J = np.triu_indices(n, k=1)
+        self._rng = np.random.default_rng(seed)
+        self._warm: FloatArray | None = None
+        self.last_info: SolveInfo | None = None
+        self.last_plan: FloatArray | None = None
+        self._scp: Any = None
+        self.ftol = 1e-7
+
+    # --- prediction and cost -------------------------------------------------
+
+    def predict(self, x: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Predicted positions and velocities ``(T, n, 2)`` for accelerations ``a (T, n, 2)``."""
+        P0, V0 = agent_view(x, self.params.n_agents)
+        P = P0[None] + self._k[:, None, None] * V0[None] + np.einsum("ts,snk->tnk", self._Mp, a)
+        V = V0[None] + np.einsum("ts,snk->tnk", self._Mv, a)
+        return P, V
+
+    def cost(self, x: FloatArray, a_flat: FloatArray) -> tuple[float, FloatArray]:
+        """The MPC cost and its gradient with respect to the flat accelerations."""
+        n, T = self.params.n_agents, self.params.horizon
+        w = self.weights
+        a = a_flat.reshape(T, n, 2)
+        P, V = self.predict(x, a)
+        D = P[:, self._I] - P[:, self._J]  # (T, pairs, 2)
+        r2 = np.einsum("tpk,tpk->tp", D, D)
+        r2 = np.maximum(r2, 1e-9)
+        inv = 1.0 / r2
+        f = w.w_s * float(inv.sum()) + w.lam * float(np.einsum("tnk,tnk->", a, a))
+        g_pair = (-2.0 * w.w_s) * D * (inv * inv)[:, :, None]
+        gP = np.zeros_like(P)
+        np.add.at(gP, (slice(None), self._I), g_pair)
+        np.add.at(gP, (slice(None), self._J), -g_pair)
+        gV = np.zeros_like(V)
+        if self.role == "ac":
+            E = P - self.goals[None]
+            f += w.w_t * float(np.einsum("tnk,tnk->", E, E))
+            gP += 2.0 * w.w_t * E
+        else:
+            U = P - self.center[None, None]
+            nu = np.sqrt(np.einsum("tnk,tnk->tn", U, U) + 1e-12)
+            nv = np.sqrt(np.einsum("tnk,tnk->tn", V, V) + w.eps ** 2)
+            g = np.einsum("tnk,tnk->tn", U, V)
+            cosang = g / (nu * nv)
+            f += w.w_d * float(np.sum(1.0 - cosang))
+            gP += -w.w_d * (V / (nu * nv)[..., None] - (g / (nu ** 3 * nv))[..., None] * U)
+            gV += -w.w_d * (U / (nu * nv)[..., None] - (g / (nu * nv ** 3))[..., None] * V)
+        grad = (
+            np.einsum("ts,tnk->snk", self._Mp, gP)
+            + np.einsum("ts,tnk->snk", self._Mv, gV)
+            + 2.0 * w.lam * a
+        )
+        return f, grad.reshape(-1)
+
+    def _constraints(self, x: FloatArray) -> list[dict[str, Any]]:
+        n, T = self.params.n_agents, self.params.horizon
+        a2 = self.a_bound ** 2
+        v2 = self.v_bound ** 2
+        _, V0 = agent_view(x, n)
+        Mv = self._Mv
+        eye_n = np.eye(n)
+
+        def acc(a_flat: FloatArray) -> FloatArray:
+            a = a_flat.reshape(T, n, 2)
+            return (a2 - np.einsum("tnk,tnk->tn", a, a)).reshape(-1)
+
+        def acc_jac(a_flat: FloatArray) -> FloatArray:
+            a = a_flat.reshape(T, n, 2)
+            jac = np.zeros((T, n, T, n, 2))
+            tt, ii = np.meshgrid(np.arange(T), np.arange(n), indexing="ij")
+            jac[tt, ii, tt, ii, :] = -2.0 * a
+            return jac.reshape(T * n, T * n * 2)
+
+        def vel(a_flat: FloatArray) -> FloatArray:
+            V = V0[None] + np.einsum("ts,snk->tnk", Mv, a_flat.reshape(T, n, 2))
+            return (v2 - np.einsum("tnk,tnk->tn", V, V)).reshape(-1)
+
+        def vel_jac(a_flat: FloatArray) -> FloatArray:
+            V = V0[None] + np.einsum("ts,snk->tnk", Mv, a_flat.reshape(T, n, 2))
+            jac = -2.0 * np.einsum("ts,ij,tik->tisjk", Mv, eye_n, V)
+            return jac.reshape(T * n, T * n * 2)
+
+        return [
+            {"type": "ineq", "fun": acc, "jac": acc_jac},
+            {"type": "ineq", "fun": vel, "jac": vel_jac},
+        ]
+
+    # --- solving ---------------------------------------------------------------
+
+    def _initial_guess(self) -> FloatArray:
+        n, T = self.params.n_agents, self.params.horizon
+        if self._warm is None:
+            return self._rng.normal(0.0, 1e-3, T * n * 2)
+        prev = self._warm.reshape(T, n, 2)
+        guess = np.concatenate([prev[1:], np.zeros((1, n, 2))])
+        return guess.reshape(-1)
+
+    def plan(self, x: FloatArray) -> FloatArray:
+        """Solve from ``x``; return the planned accelerations, shape ``(T, 2n)``.
+
+        Every command is saturated to ``|a_i| <= a_max``.
+        """
+        import time
+
+        n, T = self.params.n_agents, self.params.horizon
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (4 * n,) or not np.all(np.isfinite(x)):
+            raise InvalidArgument(f"x: expected a finite state of shape ({4 * n},), got shape {x.shape}")
+        start = time.perf_counter()
+        guess = self._initial_guess()
+        if self.solver == "slsqp":
+            sol, iters, status, msg = self._solve_slsqp(x, guess)
+        else:
+            sol, iters, status, msg = self._solve_scp(x, guess)
+        if not np.all(np.isfinite(sol)):
+            sol = np.zeros_like(guess)
+            status, msg = -1, "non-finite solution replaced by zeros"
+        self._warm = sol.copy()
+        a = sol.reshape(T, n, 2)
+        norms = np.hypot(a[..., 0], a[..., 1])
+        scale = np.minimum(1.0, self.params.a_max * (1 - 1e-9) / np.maximum(norms, 1e-300))
+        a = a * scale[..., None]
+        cost = self.cost(x, a.reshape(-1))[0]
+        self.last_info = SolveInfo(iters, status, msg, cost, time.perf_counter() - start)
+        self.last_plan = a.reshape(T, 2 * n)
+        return self.last_plan
+
+    def _solve_slsqp(self, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
+        from scipy.optimize import minimize
+
+        # The cost grows with T n (and with the squared distances to the targets);
+        # SLSQP's ftol is absolute, so the objective is normalised by T n.
+        scale = 1.0 / (self.params.horizon * self.params.n_agents)
+
+        def fun(a: FloatArray) -> tuple[float, FloatArray]:
+            f, g = self.cost(x, a)
+            return f * scale, g * scale
+
+        from bbverify.robots._blas import single_threaded_blas
+
+        with single_threaded_blas():
+            res = minimize(
+                fun, guess, jac=True, method="SLSQP", constraints=self._constraints(x),
+                options={"maxiter": self.max_iter, "ftol": self.ftol},
+            )
+        return np.asarray(res.x, dtype=np.float64), int(res.nit), int(res.status), str(res.message)
+
+    def _solve_scp(self, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
+        from bbverify.robots._scp import solve_scp
+
+        return solve_scp(self, x, guess)
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        """AC: the first command ``(2n,)``; BC: the whole sequence ``(T, 2n)``."""
+        plan = self.plan(x)
+        return plan[0].copy() if self.role == "ac" else plan.copy()
+
+    def reset(self) -> None:
+        """Forget the warm start (the next call starts from a fresh guess)."""
+        self._warm = None

@@ -1,0 +1,369 @@
+"""Wiring of the robot case study: checker, LBC, Black-Box Simplex, scenario runs.
+
+The decision module's check (Mehmood et al., section 3.1): every state of the
+rollout of the proposal has all pairs at distance ``>= d_min`` (and speeds
+``<= v_max``), every command has ``|a_i| <= a_max``, and the final state carries a
+terminal certificate for the zero acceleration repeated forever:
+
+* ``certificate="exact"`` (default): :class:`~bbverify.robots.terminal.DivergenceTerminal`,
+  sound;
+* ``certificate="paper"``: :class:`~bbverify.robots.terminal.PaperRayTerminal`, the
+  paper's ray non-intersection check, UNSOUND (reproduction only).
+
+With ``between_samples=True`` the separation is also required between samples
+(positions moving linearly, exact segment distance).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.architecture import BlackBoxSimplex, StepRecord
+from bbverify.checkers import SimulationChecker
+from bbverify.decision import DecisionModule
+from bbverify.errors import InvalidArgument
+from bbverify.robots.model import (
+    RobotParams,
+    agent_view,
+    command_spec,
+    initial_state,
+    min_pair_distance,
+    robot_extra,
+    robot_plant,
+    robot_spec,
+    targets,
+)
+from bbverify.robots.mpc import MPCController, MPCWeights
+from bbverify.robots.terminal import DivergenceTerminal, PaperRayTerminal
+from bbverify.sequence import CommandSequence
+from bbverify.trace import Trace
+
+__all__ = [
+    "CERTIFICATES",
+    "RobotRun",
+    "RobotScenario",
+    "make_checker",
+    "make_lbc",
+    "make_system",
+    "paper_recovery_scenario",
+    "paper_stress_scenario",
+    "run_scenario",
+    "zero_sequence",
+]
+
+FloatArray = NDArray[np.float64]
+CERTIFICATES = ("exact", "paper")
+
+
+def make_checker(
+    params: RobotParams, certificate: str = "exact", *, between_samples: bool = False
+) -> SimulationChecker:
+    """The DM's deterministic checker for the robot plant.
+
+    Parameters
+    ----------
+    params
+        Scene parameters.
+    certificate
+        ``"exact"`` (sound divergence certificate, default) or ``"paper"`` (the
+        paper's unsound ray check).
+    between_samples
+        Also check the separation between samples.
+
+    Raises
+    ------
+    InvalidArgument
+        On an unknown ``certificate``.
+    """
+    if certificate not in CERTIFICATES:
+        raise InvalidArgument(f"certificate: expected one of {CERTIFICATES}, got {certificate!r}")
+    terminal = DivergenceTerminal() if certificate == "exact" else PaperRayTerminal()
+    return SimulationChecker(
+        robot_plant(params),
+        robot_spec(params, between_samples=between_samples),
+        terminal,
+        command_spec=command_spec(params),
+        extra=robot_extra(params, between_samples=between_samples),
+    )
+
+
+def zero_sequence(params: RobotParams) -> CommandSequence:
+    """The initial safe sequence: zero acceleration for every agent (repeated)."""
+    return CommandSequence(np.zeros((1, params.command_dim)))
+
+
+def make_lbc(
+    params: RobotParams, bc: Callable[[FloatArray], FloatArray]
+) -> Callable[[FloatArray, FloatArray], CommandSequence]:
+    """The paper's LBC: ``[z, bc(x'), 0]`` with ``x' = f(x, z)``.
+
+    Parameters
+    ----------
+    params
+        Scene parameters (for the model used to predict ``x'``).
+    bc
+        The baseline controller, ``bc(x) -> (T, 2n)`` sequence.
+    """
+    plant = robot_plant(params)
+    zero = np.zeros((1, params.command_dim))
+
+    def lbc(x: FloatArray, z: FloatArray) -> CommandSequence:
+        x_next = plant.step(x, z)
+        seq = np.asarray(bc(x_next), dtype=np.float64).reshape(-1, params.command_dim)
+        return CommandSequence(np.concatenate([np.asarray(z).reshape(1, -1), seq, zero]))
+
+    return lbc
+
+
+@dataclass(frozen=True)
+class RobotScenario:
+    """Everything that defines one reproducible run.
+
+    Attributes
+    ----------
+    n_agents, steps
+        Fleet size and the maximum number of steps.
+    certificate
+        ``"exact"`` or ``"paper"``.
+    between_samples
+        Require separation between samples too.
+    ac_max_iter, bc_max_iter
+        Iteration caps of the AC's and BC's optimisers (small: unsafe variants).
+    withhold_ac_after_rejection
+        After the first rejection, stop proposing (the controllers are withheld and
+        the stored sequence runs out), as in the paper's recovery figure.
+    jitter
+        Std. dev. (radians) of the seeded perturbation of the start angles; it breaks
+        the exact symmetry that would otherwise deadlock every agent at the centre.
+    seed
+        Seed of every random choice of the run.
+    weights
+        MPC cost weights.
+    solver
+        ``"slsqp"`` or ``"scp"``.
+    target_tol
+        An agent has reached its target within this distance.
+    stop_when_reached
+        End the run at the first step where every agent is at its target.
+    params
+        Physical parameters other than ``n_agents`` (defaults: the paper's).
+    """
+
+    n_agents: int = 7
+    steps: int = 40
+    certificate: str = "exact"
+    between_samples: bool = False
+    ac_max_iter: int = 100
+    bc_max_iter: int = 100
+    withhold_ac_after_rejection: bool = False
+    jitter: float = 0.01
+    seed: int = 0
+    weights: MPCWeights = field(default_factory=MPCWeights)
+    solver: str = "slsqp"
+    target_tol: float = 0.5
+    stop_when_reached: bool = False
+    params: RobotParams = field(default_factory=RobotParams)
+
+    @property
+    def robot_params(self) -> RobotParams:
+        """The parameters with this scenario's fleet size."""
+        return replace(self.params, n_agents=self.n_agents)
+
+
+class _Gate:
+    """Withholds the controllers after the first rejection (scenario option)."""
+
+    def __init__(self) -> None:
+        self.closed_at: int | None = None
+
+    def check(self) -> None:
+        if self.closed_at is not None:
+            raise RuntimeError(f"controllers withheld since the rejection at step {self.closed_at}")
+
+
+@dataclass
+class RobotSystem:
+    """A wired system: the BSA loop, its parts and its start."""
+
+    scenario: RobotScenario
+    params: RobotParams
+    bsa: BlackBoxSimplex
+    ac: MPCController
+    bc: MPCController
+    x0: FloatArray
+    goals: FloatArray
+    gate: _Gate
+    timings: dict[str, list[float]]
+
+
+def make_system(scenario: RobotScenario) -> RobotSystem:
+    """Build the BSA loop of ``scenario`` (controllers, LBC, checker, DM)."""
+    if scenario.certificate not in CERTIFICATES:
+        raise InvalidArgument(
+            f"certificate: expected one of {CERTIFICATES}, got {scenario.certificate!r}"
+        )
+    params = scenario.robot_params
+    x0 = initial_state(params, jitter=scenario.jitter, seed=scenario.seed)
+    goals = targets(params, x0)
+    ac = MPCController(params, "ac", goals=goals, weights=scenario.weights,
+                       max_iter=scenario.ac_max_iter, solver=scenario.solver, seed=scenario.seed)
+    bc = MPCController(params, "bc", weights=scenario.weights, max_iter=scenario.bc_max_iter,
+                       solver=scenario.solver, seed=scenario.seed + 1)
+    gate = _Gate()
+    timings: dict[str, list[float]] = {"ac": [], "bc": []}
+
+    def timed_ac(x: FloatArray) -> FloatArray:
+        gate.check()
+        start = time.perf_counter()
+        out = ac(x)
+        timings["ac"].append(time.perf_counter() - start)
+        return out
+
+    def timed_bc(x: FloatArray) -> FloatArray:
+        start = time.perf_counter()
+        out = bc(x)
+        timings["bc"].append(time.perf_counter() - start)
+        return out
+
+    checker = make_checker(params, scenario.certificate, between_samples=scenario.between_samples)
+    dm = DecisionModule(checker, zero_sequence(params))
+    bsa = BlackBoxSimplex(robot_plant(params), timed_ac, make_lbc(params, timed_bc), dm)
+    return RobotSystem(scenario, params, bsa, ac, bc, x0, goals, gate, timings)
+
+
+@dataclass(frozen=True)
+class RobotRun:
+    """The outcome of :func:`run_scenario`.
+
+    Attributes
+    ----------
+    scenario, params
+        What was run.
+    trace
+        The execution trace.
+    goals
+        The targets, ``(n, 2)``.
+    proposals
+        Per step, the proposal's commands ``(k, 2n)`` (None without a proposal).
+    ac_time, bc_time
+        Seconds of every AC and BC solve.
+    """
+
+    scenario: RobotScenario
+    params: RobotParams
+    trace: Trace
+    goals: FloatArray
+    proposals: tuple[FloatArray | None, ...]
+    ac_time: FloatArray
+    bc_time: FloatArray
+
+    @property
+    def min_separation(self) -> float:
+        """Smallest pairwise distance over the executed states."""
+        n = self.params.n_agents
+        return float(min(min_pair_distance(x, n) for x in self.trace.states))
+
+    @property
+    def distances_to_targets(self) -> FloatArray:
+        """Final distance of every agent to its target, ``(n,)``."""
+        P, _ = agent_view(self.trace.states[-1], self.params.n_agents)
+        return np.hypot(*(P - self.goals).T)
+
+    @property
+    def targets_reached(self) -> int:
+        """Number of agents within ``target_tol`` of their targets at the end."""
+        return int(np.sum(self.distances_to_targets <= self.scenario.target_tol))
+
+    def table(self) -> list[tuple[str, str]]:
+        """Rows ``(quantity, value)`` of the summary table."""
+        tr = self.trace
+        rej = tr.rejections
+        return [
+            ("agents", str(self.params.n_agents)),
+            ("steps", str(tr.steps)),
+            ("certificate", self.scenario.certificate),
+            ("rejections", f"{len(rej)}" + (f" at k = {', '.join(str(k + 1) for k in rej)}" if rej else "")),
+            ("steps on the stored sequence", str(sum(s == "stored" for s in tr.sources))),
+            ("controllers withheld", "yes" if self.scenario.withhold_ac_after_rejection and rej else "no"),
+            ("minimum separation", f"{self.min_separation:.4f} (d_min {self.params.d_min})"),
+            ("targets reached", f"{self.targets_reached} / {self.params.n_agents} (within {self.scenario.target_tol})"),
+            ("AC time per call (median)", _ms(self.ac_time)),
+            ("BC time per call (median)", _ms(self.bc_time)),
+            ("DM check time (median)", _ms(tr.check_time[tr.check_time > 0])),
+        ]
+
+
+def _ms(a: FloatArray) -> str:
+    return f"{1e3 * float(np.median(a)):.2f} ms" if a.size else "n/a"
+
+
+def run_scenario(
+    scenario: RobotScenario, progress: Callable[[int, StepRecord], None] | None = None
+) -> RobotRun:
+    """Run ``scenario`` (reproducibly: same scenario, same run).
+
+    Parameters
+    ----------
+    scenario
+        The run's definition.
+    progress
+        Called after each step with ``(i, record)``.
+    """
+    system = make_system(scenario)
+    proposals: list[FloatArray | None] = []
+    params = system.params
+
+    def on_step(i: int, record: StepRecord) -> None:
+        proposals.append(None if record.proposal is None else np.array(record.proposal.commands))
+        if (scenario.withhold_ac_after_rejection and system.gate.closed_at is None
+                and record.decision is not None and not record.decision.accepted):
+            system.gate.closed_at = i
+        if progress is not None:
+            progress(i, record)
+
+    x = system.x0
+    records: list[StepRecord] = []
+    for i in range(scenario.steps):
+        record = system.bsa.step(x)
+        records.append(record)
+        on_step(i, record)
+        x = record.x_next
+        if scenario.stop_when_reached:
+            P, V = agent_view(x, params.n_agents)
+            if np.all(np.hypot(*(P - system.goals).T) <= scenario.target_tol):
+                break
+    trace = system.bsa._trace(system.x0, records)
+    return RobotRun(
+        scenario, params, trace, system.goals, tuple(proposals),
+        np.array(system.timings["ac"]), np.array(system.timings["bc"]),
+    )
+
+
+def paper_recovery_scenario(**overrides: Any) -> RobotScenario:
+    """Scenario 1: 7 agents, an iteration-capped BC proposes an unsafe sequence.
+
+    The DM rejects it and the stored sequence recovers the fleet; the controllers
+    are withheld afterwards, as in the paper's figure (paper: rejection at k = 11,
+    final configuration at k = 32).
+    """
+    base: dict[str, Any] = {"n_agents": 7, "steps": 32, "bc_max_iter": 3,
+                            "withhold_ac_after_rejection": True}
+    base.update(overrides)
+    return RobotScenario(**base)
+
+
+def paper_stress_scenario(**overrides: Any) -> RobotScenario:
+    """Scenario 2: 12 agents, reverse switching, all agents reach their targets.
+
+    Paper: 10 rejections, all targets reached, minimum separation 1.724.
+    """
+    base: dict[str, Any] = {"n_agents": 12, "steps": 150, "ac_max_iter": 100,
+                            "bc_max_iter": 100, "stop_when_reached": True}
+    base.update(overrides)
+    return RobotScenario(**base)

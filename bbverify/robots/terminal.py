@@ -1,0 +1,153 @@
+"""Terminal conditions for coasting agents: the exact one (default) and the paper's.
+
+These are untrusted *producers*; the kernel checks in
+:mod:`bbverify.kernel.divergence` decide.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.certificates import TerminalCertificate
+from bbverify.kernel import Problem
+from bbverify.kernel.divergence import (
+    EXTRA_KEY,
+    DivergenceCertificate,
+    PaperRayCertificate,
+    pair_indices,
+)
+
+__all__ = ["DivergenceTerminal", "PaperRayTerminal", "closest_approach", "rays_intersect"]
+
+FloatArray = NDArray[np.float64]
+
+# Tilt of the witness toward dv: makes w.dv clearly positive where the closest-point
+# direction would give w.dv = 0 up to rounding, at the price of ~1e-6 relative
+# separation (the kernel's margin is 1e-9 relative).
+_TILT = 1e-6
+
+
+def closest_approach(dp: FloatArray, dv: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Closed-form ``min over t >= 0 of |dp + t dv|`` per row, and its minimiser.
+
+    Parameters
+    ----------
+    dp, dv
+        Relative positions and velocities, shape ``(k, 2)``.
+
+    Returns
+    -------
+    distance, t_star
+        Shape ``(k,)``: the minimum distance and the time where it occurs
+        (``t* = max(0, -dp.dv / |dv|^2)``, 0 when ``dv = 0``).
+
+    Examples
+    --------
+    >>> d, t = closest_approach(np.array([[-4.0, 1.0]]), np.array([[1.0, 0.0]]))
+    >>> float(d[0]), float(t[0])
+    (1.0, 4.0)
+    """
+    dp = np.asarray(dp, dtype=np.float64)
+    dv = np.asarray(dv, dtype=np.float64)
+    vv = np.einsum("ij,ij->i", dv, dv)
+    pv = np.einsum("ij,ij->i", dp, dv)
+    t = np.where((vv > 0) & (pv < 0), -pv / np.where(vv > 0, vv, 1.0), 0.0)
+    q = dp + t[:, None] * dv
+    return np.hypot(q[:, 0], q[:, 1]), t
+
+
+def _witnesses(dp: FloatArray, dv: FloatArray) -> FloatArray:
+    """Unit directions toward the closest point of each relative ray, tilted to dv."""
+    d, t = closest_approach(dp, dv)
+    q = dp + t[:, None] * dv
+    qn = np.where(d > 0, d, 1.0)
+    base = q / qn[:, None]
+    vn = np.hypot(dv[:, 0], dv[:, 1])
+    tilt = np.where(vn > 0, _TILT / np.where(vn > 0, vn, 1.0), 0.0)
+    w = base + tilt[:, None] * dv
+    return w / np.hypot(w[:, 0], w[:, 1])[:, None]
+
+
+def _agents(problem: Problem, x: FloatArray) -> tuple[int, FloatArray, FloatArray] | str:
+    decl = problem.extra.get(EXTRA_KEY)
+    if not isinstance(decl, dict):
+        return f"the problem does not declare {EXTRA_KEY!r}"
+    n = int(decl["n_agents"])
+    agents = np.asarray(x, dtype=np.float64).reshape(n, 4)
+    return n, agents[:, :2], agents[:, 2:]
+
+
+class DivergenceTerminal:
+    """Exact terminal condition: coasting pairs never come within ``d_min``.
+
+    For every pair, ``min over t >= 0 of |dp + t dv|`` (closed form, continuous
+    time, so it also covers the motion between samples) must exceed ``d_min``; the
+    certificate carries one witness direction per pair for the kernel.
+    """
+
+    name = "divergence"
+
+    def certify(self, problem: Problem, x: FloatArray, u: FloatArray) -> TerminalCertificate | str:
+        """Return a :class:`DivergenceCertificate` or the reason none exists."""
+        if np.any(np.asarray(u) != 0.0):
+            return "the last command is not zero acceleration"
+        got = _agents(problem, x)
+        if isinstance(got, str):
+            return got
+        n, P, V = got
+        d_min = float(problem.extra[EXTRA_KEY]["d_min"]) + problem.tolerance
+        I, J = pair_indices(n)
+        dp, dv = P[I] - P[J], V[I] - V[J]
+        dist, t = closest_approach(dp, dv)
+        bad = np.flatnonzero(dist <= d_min * (1 + 1e-6))
+        if bad.size:
+            k = int(bad[np.argmin(dist[bad])])
+            return (
+                f"agents {int(I[k])} and {int(J[k])} coast to distance {dist[k]:.4g} "
+                f"< d_min {d_min:g} after {t[k]:.3g} s"
+            )
+        return DivergenceCertificate(state=x, command=np.asarray(u), witnesses=_witnesses(dp, dv))
+
+
+def rays_intersect(p_i: FloatArray, v_i: FloatArray, p_j: FloatArray, v_j: FloatArray) -> bool:
+    """Float test: do the rays ``p_i + s v_i`` and ``p_j + t v_j`` (``s, t >= 0``) meet?
+
+    A fast producer-side version of the kernel's exact test; the kernel decides.
+    """
+    d = p_j - p_i
+    den = v_i[0] * v_j[1] - v_i[1] * v_j[0]
+    if den != 0:
+        s = (d[0] * v_j[1] - d[1] * v_j[0]) / den
+        t = (d[0] * v_i[1] - d[1] * v_i[0]) / den
+        return bool(s >= 0 and t >= 0)
+    # Parallel or degenerate: leave it to the exact kernel test (rare).
+    from bbverify.kernel.divergence import _fractions, _rays_intersect
+
+    return _rays_intersect(_fractions(p_i), _fractions(v_i), _fractions(p_j), _fractions(v_j))
+
+
+class PaperRayTerminal:
+    """The paper's terminal condition (UNSOUND): no two rays intersect.
+
+    Mehmood et al. (section 3.1) accept a final state when, for every pair, the rays
+    from the positions along the velocities do not intersect. That does not imply
+    separation: two agents on parallel rays (one overtaking the other), or an agent
+    passing just beside the start of another's ray, get closer than ``d_min`` without
+    their rays meeting. Use only to reproduce the paper.
+    """
+
+    name = "paper_rays"
+
+    def certify(self, problem: Problem, x: FloatArray, u: FloatArray) -> TerminalCertificate | str:
+        """Return a :class:`PaperRayCertificate` or the first pair whose rays meet."""
+        if np.any(np.asarray(u) != 0.0):
+            return "the last command is not zero acceleration"
+        got = _agents(problem, x)
+        if isinstance(got, str):
+            return got
+        n, P, V = got
+        for i, j in zip(*pair_indices(n)):
+            if rays_intersect(P[i], V[i], P[j], V[j]):
+                return f"the rays of agents {int(i)} and {int(j)} intersect"
+        return PaperRayCertificate(state=x, command=np.asarray(u))
