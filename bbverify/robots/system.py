@@ -48,6 +48,7 @@ __all__ = [
     "CERTIFICATES",
     "RobotRun",
     "RobotScenario",
+    "RobotSystem",
     "make_checker",
     "make_lbc",
     "make_system",

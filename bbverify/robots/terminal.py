@@ -50,22 +50,29 @@ def closest_approach(dp: FloatArray, dv: FloatArray) -> tuple[FloatArray, FloatA
     """
     dp = np.asarray(dp, dtype=np.float64)
     dv = np.asarray(dv, dtype=np.float64)
-    vv = np.einsum("ij,ij->i", dv, dv)
-    pv = np.einsum("ij,ij->i", dp, dv)
-    t = np.where((vv > 0) & (pv < 0), -pv / np.where(vv > 0, vv, 1.0), 0.0)
-    q = dp + t[:, None] * dv
+    # Work with the unit direction of dv: |dv|^2 underflows for tiny (even
+    # subnormal) velocities whose closest approach is still finite in distance.
+    vn = np.hypot(dv[:, 0], dv[:, 1])
+    moving = vn > 0
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        unit = np.where(moving[:, None], dv / np.where(moving, vn, 1.0)[:, None], 0.0)
+        along = np.einsum("ij,ij->i", dp, unit)
+        approaching = moving & (along < 0)
+        q = dp - np.where(approaching, along, 0.0)[:, None] * unit
+        t = np.where(approaching, -along / np.where(moving, vn, 1.0), 0.0)
     return np.hypot(q[:, 0], q[:, 1]), t
 
 
 def _witnesses(dp: FloatArray, dv: FloatArray) -> FloatArray:
     """Unit directions toward the closest point of each relative ray, tilted to dv."""
-    d, t = closest_approach(dp, dv)
-    q = dp + t[:, None] * dv
+    d, _ = closest_approach(dp, dv)
+    vn = np.hypot(dv[:, 0], dv[:, 1])
+    unit = np.where((vn > 0)[:, None], dv / np.where(vn > 0, vn, 1.0)[:, None], 0.0)
+    along = np.einsum("ij,ij->i", dp, unit)
+    q = dp - np.where(along < 0, along, 0.0)[:, None] * unit
     qn = np.where(d > 0, d, 1.0)
     base = q / qn[:, None]
-    vn = np.hypot(dv[:, 0], dv[:, 1])
-    tilt = np.where(vn > 0, _TILT / np.where(vn > 0, vn, 1.0), 0.0)
-    w = base + tilt[:, None] * dv
+    w = base + _TILT * unit
     return w / np.hypot(w[:, 0], w[:, 1])[:, None]
 
 

@@ -1,0 +1,263 @@
+"""Terminal certificates for coasting agents: the exact one holds, the paper's breaks.
+
+Every SAFE verdict is replayed independently of the producer and the kernel: the
+zero-acceleration motion is stepped with the plant for many samples, and the
+distance between samples is sampled densely.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, find, given, settings
+from hypothesis import strategies as st
+
+from bbverify import Verdict, from_dict, kernel, to_dict
+from bbverify.errors import MalformedCertificate
+from bbverify.kernel.divergence import (
+    DivergenceCertificate,
+    PaperRayCertificate,
+    _fractions,
+    _rays_intersect,
+    pair_indices,
+)
+from bbverify.robots.model import RobotParams, robot_plant
+from bbverify.robots.system import make_checker
+from bbverify.robots.terminal import DivergenceTerminal, PaperRayTerminal, closest_approach
+
+PARAMS = RobotParams(n_agents=2)
+D_MIN = PARAMS.d_min
+coord = st.floats(-10, 10, allow_nan=False, width=64)
+speed = st.floats(-2, 2, allow_nan=False, width=64)
+
+
+@st.composite
+def pair_states(draw):
+    """Two agents at least d_min apart, with velocities of bounded size."""
+    p1 = np.array([draw(coord), draw(coord)])
+    p2 = np.array([draw(coord), draw(coord)])
+    v1 = np.array([draw(speed), draw(speed)])
+    v2 = np.array([draw(speed), draw(speed)])
+    x = np.concatenate([p1, v1, p2, v2])
+    return x
+
+
+def replay_min_distance(x, n_agents=2, steps=400, substeps=8):
+    """Smallest pair distance under zero acceleration, by replaying the motion.
+
+    The plant is stepped once to confirm the coasting motion ``p + dt v``; then
+    ``steps`` samples and ``substeps`` points between consecutive samples (positions
+    moving linearly) are evaluated directly. A finite replay can miss a late closest
+    approach (a very slow relative motion), which only makes a soundness test
+    weaker, never wrong; the counterexample tests replay what they claim.
+    """
+    params = RobotParams(n_agents=n_agents)
+    nxt = robot_plant(params).step(x, np.zeros(2 * n_agents)).reshape(n_agents, 4)
+    agents = np.asarray(x).reshape(n_agents, 4)
+    P, V = agents[:, :2], agents[:, 2:]
+    np.testing.assert_allclose(nxt[:, :2], P + params.dt * V, rtol=1e-12, atol=1e-12)
+    times = np.arange(steps * substeps) * (params.dt / substeps)
+    Q = P[None] + times[:, None, None] * V[None]
+    I, J = pair_indices(n_agents)
+    d = Q[:, I] - Q[:, J]
+    return float(np.min(np.hypot(d[..., 0], d[..., 1])))
+
+
+def certify(x, variant):
+    checker = make_checker(PARAMS, variant)
+    terminal = DivergenceTerminal() if variant == "exact" else PaperRayTerminal()
+    cert = terminal.certify(checker.problem, x, np.zeros(4))
+    if isinstance(cert, str):
+        return None, checker.problem
+    return cert, checker.problem
+
+
+@given(pair_states())
+@settings(max_examples=300, deadline=None)
+def test_exact_certificate_is_sound_under_replay(x):
+    """Whenever the kernel accepts the exact certificate, the pair never collides."""
+    cert, problem = certify(x, "exact")
+    if cert is None:
+        return
+    result = kernel.check(cert, problem)
+    if result.verdict is Verdict.SAFE:
+        assert replay_min_distance(x, steps=1200, substeps=4) >= D_MIN
+
+
+@given(pair_states(), st.lists(st.floats(-3, 3, allow_nan=False), min_size=2, max_size=2))
+@settings(max_examples=300, deadline=None)
+def test_kernel_is_sound_for_adversarial_witnesses(x, w):
+    """A forged witness never makes the kernel accept a pair that later collides."""
+    cert = DivergenceCertificate(state=x, command=np.zeros(4), witnesses=np.array([w]))
+    problem = make_checker(PARAMS, "exact").problem
+    result = kernel.check(cert, problem)
+    if result.verdict is Verdict.SAFE:
+        assert replay_min_distance(x, steps=1200, substeps=4) >= D_MIN
+
+
+@given(pair_states())
+@settings(max_examples=200, deadline=None)
+def test_exact_certificate_is_complete_away_from_the_boundary(x):
+    """If the closed-form closest approach clears d_min by a little, it certifies."""
+    dp = (x[0:2] - x[4:6])[None]
+    dv = (x[2:4] - x[6:8])[None]
+    dist, _ = closest_approach(dp, dv)
+    cert, problem = certify(x, "exact")
+    assert (cert is not None) == bool(dist[0] > D_MIN * (1 + 1e-6))
+    slow = max(np.hypot(*x[2:4]), np.hypot(*x[6:8])) <= PARAMS.v_max
+    if dist[0] > D_MIN * (1 + 1e-5) and slow:
+        assert kernel.check(cert, problem).verdict is Verdict.SAFE
+
+
+def _paper_certifies_but_collides(x):
+    cert, problem = certify(x, "paper")
+    if cert is None or kernel.check(cert, problem).verdict is not Verdict.SAFE:
+        return False
+    return replay_min_distance(x, steps=200, substeps=4) < D_MIN
+
+
+def test_hypothesis_finds_a_collision_the_paper_certificate_accepts():
+    """The paper's ray check is unsound: hypothesis finds a counterexample by itself."""
+    x = find(
+        pair_states(), _paper_certifies_but_collides,
+        settings=settings(max_examples=5000, database=None, derandomize=True,
+                          suppress_health_check=list(HealthCheck)),
+    )
+    # Replay the counterexample: the paper's certificate re-checks in the kernel ...
+    cert, problem = certify(x, "paper")
+    assert kernel.check(cert, problem).verdict is Verdict.SAFE
+    # ... but the agents come closer than d_min later, and the exact one refuses.
+    assert replay_min_distance(x) < D_MIN
+    assert certify(x, "exact")[0] is None
+
+
+def test_overtaking_pair_is_the_classic_counterexample():
+    """Parallel lanes 1 apart, one agent overtaking: the rays never meet, yet the
+    agents pass within 1 < d_min."""
+    x = np.array([0.0, 0.0, 2.0, 0.0, 5.0, 1.0, 0.5, 0.0])
+    cert, problem = certify(x, "paper")
+    assert cert is not None
+    assert kernel.check(cert, problem).verdict is Verdict.SAFE
+    assert replay_min_distance(x) < D_MIN
+    assert certify(x, "exact")[0] is None
+
+
+@given(st.lists(st.integers(-3, 3), min_size=8, max_size=8))
+@settings(max_examples=400, deadline=None)
+def test_exact_ray_intersection_matches_a_brute_force_search(values):
+    """The kernel's exact ray test agrees with a rational grid search (small ints)."""
+    p_i, v_i, p_j, v_j = (np.array(values[k:k + 2], dtype=float) for k in range(0, 8, 2))
+    got = _rays_intersect(_fractions(p_i), _fractions(v_i), _fractions(p_j), _fractions(v_j))
+    # Brute force over a rational grid of s: for integer data with |entries| <= 3 a
+    # crossing of non-parallel rays is at s = a / b with 0 <= a <= 36, 1 <= b <= 18
+    # (Cramer's rule), and collinear rays meet at some s = 0, 1, 2, ...
+    from fractions import Fraction
+
+    grid = sorted({Fraction(a, b) for a in range(0, 80) for b in range(1, 19)})
+    pi, vi, pj, vj = (_fractions(a) for a in (p_i, v_i, p_j, v_j))
+    brute = False
+    for s in grid:
+        qx, qy = pi[0] + s * vi[0], pi[1] + s * vi[1]
+        dx, dy = qx - pj[0], qy - pj[1]
+        if vj[0] == 0 and vj[1] == 0:
+            brute = dx == 0 and dy == 0
+        elif dx * vj[1] - dy * vj[0] == 0 and dx * vj[0] + dy * vj[1] >= 0:
+            brute = True
+        if brute:
+            break
+    if not brute and not got:
+        return
+    if got and not brute:
+        # Meeting points beyond the grid's range: only possible for parallel rays
+        # going the same way along one line (they meet at infinitely many points).
+        cross = vi[0] * vj[1] - vi[1] * vj[0]
+        assert cross == 0
+        return
+    assert got == brute
+
+
+# --- refusals ---------------------------------------------------------------
+
+
+def _safe_cert():
+    x = np.array([0.0, 0.0, -1.0, 0.0, 5.0, 0.0, 1.0, 0.0])
+    cert, problem = certify(x, "exact")
+    assert cert is not None
+    return cert, problem
+
+
+def test_kernel_refuses_nonzero_command():
+    cert, problem = _safe_cert()
+    bad = dataclasses.replace(cert, command=np.array([0.0, 1e-12, 0.0, 0.0]))
+    assert kernel.check(bad, problem).verdict is Verdict.UNKNOWN
+
+
+def test_kernel_refuses_without_declared_layout():
+    cert, problem = _safe_cert()
+    bare = dataclasses.replace(problem, extra={})
+    assert "does not declare" in kernel.check(cert, bare).reason
+
+
+def test_kernel_refuses_undeclared_constraints():
+    from bbverify.plant import SafetySpec
+
+    cert, problem = _safe_cert()
+    spec = SafetySpec({**problem.spec.constraints, "arena": lambda x: 100 - abs(x[0])})
+    result = kernel.check(cert, dataclasses.replace(problem, spec=spec))
+    assert result.verdict is Verdict.UNKNOWN
+    assert "arena" in result.reason
+
+
+def test_kernel_refuses_a_plant_that_is_not_the_declared_integrator():
+    cert, problem = _safe_cert()
+    wrong = robot_plant(dataclasses.replace(PARAMS, dt=0.31))
+    result = kernel.check(cert, dataclasses.replace(problem, plant=wrong))
+    assert result.verdict is Verdict.UNKNOWN
+    assert "double integrator" in result.reason
+
+
+def test_kernel_refuses_a_plant_with_disturbances():
+    cert, problem = _safe_cert()
+    noisy = robot_plant(PARAMS, disturbance=True)
+    assert kernel.check(cert, dataclasses.replace(problem, plant=noisy)).verdict is Verdict.UNKNOWN
+
+
+def test_kernel_refuses_a_wrong_witness_and_names_the_pair():
+    cert, problem = _safe_cert()
+    bad = dataclasses.replace(cert, witnesses=-np.asarray(cert.witnesses))
+    result = kernel.check(bad, problem)
+    assert result.verdict is Verdict.UNKNOWN
+    assert "agents 0 and 1" in result.reason
+
+
+@pytest.mark.parametrize("witnesses", [np.zeros((2, 2)), np.full((1, 2), np.nan), np.zeros(2)])
+def test_malformed_witnesses_raise(witnesses):
+    cert, problem = _safe_cert()
+    with pytest.raises(MalformedCertificate, match="witnesses"):
+        kernel.check(dataclasses.replace(cert, witnesses=witnesses), problem)
+
+
+def test_inadmissible_state_is_unsafe():
+    x = np.array([0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+    cert = DivergenceCertificate(state=x, command=np.zeros(4), witnesses=np.array([[-1.0, 0.0]]))
+    problem = make_checker(PARAMS, "exact").problem
+    assert kernel.check(cert, problem).verdict is Verdict.UNSAFE
+
+
+def test_paper_kernel_names_the_intersecting_pair():
+    x = np.array([0.0, 0.0, 1.0, 1.0, 5.0, 0.0, -1.0, 1.0])
+    cert = PaperRayCertificate(state=x, command=np.zeros(4))
+    result = kernel.check(cert, make_checker(PARAMS, "paper").problem)
+    assert result.verdict is Verdict.UNKNOWN
+    assert "agents 0 and 1 intersect" in result.reason
+
+
+@pytest.mark.parametrize("variant", ["exact", "paper"])
+def test_certificates_round_trip_through_json_and_recheck(variant):
+    x = np.array([0.0, 0.0, -1.0, 0.5, 5.0, 0.0, 1.0, 0.0])
+    cert, problem = certify(x, variant)
+    back = from_dict(to_dict(cert))
+    assert type(back) is type(cert)
+    assert kernel.check(back, problem).verdict is Verdict.SAFE
