@@ -185,7 +185,7 @@ class _Gate:
 
     def check(self) -> None:
         if self.closed_at is not None:
-            raise RuntimeError(f"controllers withheld since the rejection at step {self.closed_at}")
+            raise RuntimeError(f"controllers withheld since the rejection at k = {self.closed_at + 1}")
 
 
 @dataclass
