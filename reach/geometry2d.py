@@ -1,0 +1,227 @@
+"""Batched exact 2-D geometry: zonotope vertices and point-to-convex-polygon distance.
+
+These are the only implementations of the two algorithms in the library: the set
+classes (:meth:`Zonotope.vertices`, :meth:`Zonotope.distance`, :meth:`Polygon.distance`)
+call them with a batch of one, and the reachability checker calls them on all the
+pair/step problems at once. Everything is plain numpy, so it runs without JIT.
+
+Conventions: a batch of ``B`` planar zonotopes has centres ``c`` of shape ``(B, 2)``
+and generators ``G`` of shape ``(B, 2, m)``, one generator per column.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reach import _tolerance as tol
+
+__all__ = [
+    "closest_point_coefficients",
+    "point_polygon_distance",
+    "zonotope_vertices",
+]
+
+
+def _canonical_generators(
+    G: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """Flip generators into the upper half plane and sort them by angle.
+
+    Returns the sorted flipped generators ``(B, 2, m)``, the flip signs ``(B, m)``
+    (+1 or -1, in original column order) and the sort order ``(B, m)``.
+    """
+    gx = G[:, 0, :]
+    gy = G[:, 1, :]
+    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
+    sign = np.where(flip, -1.0, 1.0)
+    H = G * sign[:, None, :]
+    # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
+    # two generators can only be mis-ordered when they are parallel to within ~1e-16
+    # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
+    # the rounding margin applied to every distance.
+    ang = np.arctan2(H[:, 1, :], H[:, 0, :])
+    order = np.argsort(ang, axis=1, kind="stable")
+    Hs = np.take_along_axis(H, order[:, None, :], axis=2)
+    return Hs, sign, order
+
+
+def zonotope_vertices(
+    c: NDArray[np.float64], G: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Return the 2m boundary vertices of each planar zonotope, counter-clockwise.
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (B, 2)
+        Centres.
+    G : numpy.ndarray, shape (B, 2, m)
+        Generators, one per column (zero or parallel generators allowed).
+
+    Returns
+    -------
+    numpy.ndarray, shape (B, 2m, 2)
+        Vertex ``t`` for ``t < m`` is ``c - sum g + 2 (g_(1) + ... + g_(t))`` with the
+        generators flipped into the upper half plane and sorted by angle; vertices
+        ``m .. 2m-1`` walk back along the upper chain. Zero or parallel generators
+        produce repeated or collinear points; the polygon is still the zonotope.
+
+    Notes
+    -----
+    Exact in real arithmetic (the boundary of a planar zonotope is the Minkowski sum
+    of its generator segments, traversed by angle). In floats each coordinate is a
+    sum of at most ``m + 1`` terms of magnitude ``|c| + sum |g|``.
+    """
+    Hs, _, _ = _canonical_generators(G)
+    B, _, m = Hs.shape
+    start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
+    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
+    lower = start[:, :, None] + np.concatenate(
+        [np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2
+    )
+    top = start + steps[:, :, -1]
+    upper = top[:, :, None] - np.concatenate([np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2)
+    V = np.concatenate([lower, upper], axis=2)  # (B, 2, 2m)
+    return np.transpose(V, (0, 2, 1))
+
+
+def point_polygon_distance(
+    V: NDArray[np.float64], q: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+    """Return the computed Euclidean distance from ``q`` to each convex polygon.
+
+    Parameters
+    ----------
+    V : numpy.ndarray, shape (B, N, 2)
+        Vertices of convex polygons in counter-clockwise order (repeated and collinear
+        vertices allowed; ``N = 1`` is a point, a back-and-forth list a segment).
+    q : numpy.ndarray, shape (B, 2)
+        Query points.
+
+    Returns
+    -------
+    dist : numpy.ndarray, shape (B,)
+        Computed distance (0 when ``q`` is inside), *without* rounding margin.
+    edge : numpy.ndarray of intp, shape (B,)
+        Index ``t`` of the closest edge ``V[t] -> V[t+1]``, or -1 when inside.
+    s : numpy.ndarray, shape (B,)
+        Position in [0, 1] of the closest point on that edge.
+
+    Notes
+    -----
+    Inside test: every edge cross product ``(V[t+1]-V[t]) x (q - V[t]) >= 0`` *and* ``q``
+    within the bounding box of the vertices (the box test makes the test exact for
+    degenerate polygons: a segment or a point). Outside: the minimum over edges of
+    the point-to-segment distance. The computed value overestimates the exact one by
+    at most a few ulps of ``|q| + max |V|`` (see :func:`reach._tolerance.margin`).
+    """
+    E = np.roll(V, -1, axis=1) - V  # (B, N, 2)
+    W = q[:, None, :] - V
+    cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
+    in_box = np.all((V.min(axis=1) <= q) & (q <= V.max(axis=1)), axis=1)
+    inside = np.all(cross >= 0.0, axis=1) & in_box
+    den = np.einsum("bni,bni->bn", E, E)
+    num = np.einsum("bni,bni->bn", W, E)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(den > 0.0, np.clip(num / np.where(den > 0.0, den, 1.0), 0.0, 1.0), 0.0)
+    D = W - s[..., None] * E
+    d = np.sqrt(np.einsum("bni,bni->bn", D, D))
+    edge = np.argmin(d, axis=1)
+    idx = np.arange(V.shape[0])
+    dist = np.where(inside, 0.0, d[idx, edge])
+    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, s[idx, edge])
+
+
+def distance_margin(
+    c: NDArray[np.float64], G: NDArray[np.float64], q: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Return the rounding margin of the zonotope-to-point distance, shape (B,).
+
+    Magnitude ``M = |q|_1 + |c|_1 + 2 sum_j |g_j|_1``, chain length ``m + 16`` (the
+    vertex sums, the edge projection and the norm).
+    """
+    M = np.abs(q).sum(axis=1) + np.abs(c).sum(axis=1) + 2.0 * np.abs(G).sum(axis=(1, 2))
+    return tol.margin(M, G.shape[2] + 16)
+
+
+def closest_point_coefficients(
+    c: NDArray[np.float64], G: NDArray[np.float64], q: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Return generator coefficients ``alpha`` in [-1, 1]^m of a closest point to ``q``.
+
+    For each planar zonotope ``Z = {c + G alpha}`` returns ``alpha`` such that
+    ``c + G alpha`` is (up to rounding) a point of ``Z`` closest to ``q``; when ``q``
+    is inside, ``c + G alpha`` is ``q`` itself. Used to turn a suspected violation into
+    a concrete initial state and disturbance sequence that can be replayed.
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (B, 2)
+    G : numpy.ndarray, shape (B, 2, m)
+    q : numpy.ndarray, shape (B, 2)
+
+    Returns
+    -------
+    numpy.ndarray, shape (B, m)
+        Coefficients in the original column order and orientation.
+    """
+    Hs, sign, order = _canonical_generators(G)
+    B, _, m = Hs.shape
+    V = zonotope_vertices(c, G)
+    dist, edge, s = point_polygon_distance(V, q)
+    coef_sorted = np.empty((B, m))
+    inside = edge < 0
+    # Outside: the closest point lies on edge t between vertices t and t+1.
+    for b in np.nonzero(~inside)[0]:
+        coef_sorted[b] = _edge_coefficients(int(edge[b]), float(s[b]), m)
+    # Inside: q = c + lam (p - c) with p the exit point of the ray from c through q,
+    # so alpha(q) = lam alpha(p) (alpha(c) = 0).
+    for b in np.nonzero(inside)[0]:
+        d = q[b] - c[b]
+        nd = float(np.hypot(d[0], d[1]))
+        if nd == 0.0:
+            coef_sorted[b] = 0.0
+            continue
+        Vb = V[b]
+        E = np.roll(Vb, -1, axis=0) - Vb
+        best_key: tuple[float, float] = (np.inf, np.inf)
+        best_t, best_s, best_mu = -1, 0.0, 1.0
+        for t in range(2 * m):
+            # Solve c + mu d = Vb[t] + s E[t] for (mu, s) by Cramer's rule.
+            den = d[1] * E[t, 0] - d[0] * E[t, 1]
+            if den == 0.0:
+                continue
+            r = Vb[t] - c[b]
+            mu = (r[1] * E[t, 0] - r[0] * E[t, 1]) / den
+            st = (d[0] * r[1] - d[1] * r[0]) / den
+            if not mu > 0.0:
+                continue
+            # The exit edge has st in [0, 1]; rounding at a vertex may push it a hair
+            # outside, so rank by the violation first, then by the exit distance.
+            key = (max(-st, st - 1.0, 0.0), mu)
+            if key < best_key:
+                best_key, best_t, best_s, best_mu = key, t, min(max(st, 0.0), 1.0), mu
+        if best_t < 0:
+            coef_sorted[b] = 0.0
+            continue
+        coef_sorted[b] = _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
+    coef = np.empty((B, m))
+    np.put_along_axis(coef, order, coef_sorted, axis=1)
+    return np.clip(coef * sign, -1.0, 1.0)
+
+
+def _edge_coefficients(t: int, s: float, m: int) -> NDArray[np.float64]:
+    """Coefficients (in sorted, flipped order) of the point at ``s`` on edge ``t``."""
+    a = np.empty(m)
+    if t < m:
+        # Lower chain: vertex t has +1 on the first t generators, -1 on the rest;
+        # walking the edge turns generator t from -1 to +1.
+        a[:t] = 1.0
+        a[t:] = -1.0
+        a[t] = -1.0 + 2.0 * s
+    else:
+        u = t - m
+        a[:u] = -1.0
+        a[u:] = 1.0
+        a[u] = 1.0 - 2.0 * s
+    return a

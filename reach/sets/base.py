@@ -1,0 +1,208 @@
+"""The set interface: :class:`ConvexSet`.
+
+Public methods validate their input and then call a private hook (``_support_impl``,
+``_support_vector_impl``, ...). Subclasses override hooks, never validators, so no
+implementation can skip a dimension or finiteness check (STYLE.md 1.8).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from bbverify.errors import UnsupportedOperation
+from reach._validate import as_matrix, as_vector
+
+if TYPE_CHECKING:
+    from reach.sets.box import Box
+
+__all__ = ["ConvexSet"]
+
+
+class ConvexSet(ABC):
+    """A non-empty, compact, convex subset of R^n with a support function.
+
+    Subclasses implement :attr:`dim`, :meth:`_support_impl` (the computed support value
+    *without* rounding margin), :meth:`_support_margin` (a bound on the rounding error
+    of that computation) and :meth:`_support_vector_impl`. Everything else has a sound
+    default built on those.
+
+    Notes
+    -----
+    Conventions: points and directions are 1-D arrays of shape ``(n,)``; a zonotope
+    generator matrix is ``(n, p)`` with one generator per column.
+
+    Every set is immutable: constructors copy their arrays and mark them read-only,
+    and operations return new sets.
+    """
+
+    __slots__ = ()
+
+    # ------------------------------------------------------------------ interface
+    @property
+    @abstractmethod
+    def dim(self) -> int:
+        """The ambient dimension n."""
+
+    @abstractmethod
+    def _support_impl(self, d: NDArray[np.float64]) -> float:
+        """Computed (unmargined) support value for a validated direction."""
+
+    @abstractmethod
+    def _support_margin(self, d: NDArray[np.float64]) -> float:
+        """Bound on the rounding error of :meth:`_support_impl` for ``d``."""
+
+    @abstractmethod
+    def _support_vector_impl(self, d: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A point of the set maximising ``d . x`` (computed in floats)."""
+
+    # ------------------------------------------------------------------ public API
+    def _direction(self, direction: ArrayLike, where: str) -> NDArray[np.float64]:
+        return as_vector(direction, where, "direction", self.dim)
+
+    def _point(self, point: ArrayLike, where: str) -> NDArray[np.float64]:
+        return as_vector(point, where, "point", self.dim)
+
+    def support(self, direction: ArrayLike) -> float:
+        """Return a sound upper bound of the support function ``rho(d) = max_{x in X} d.x``.
+
+        Parameters
+        ----------
+        direction : array_like, shape (n,)
+            Any finite direction ``d`` (need not be a unit vector; ``d = 0`` gives 0).
+
+        Returns
+        -------
+        float
+            The computed support value plus the outward rounding margin of
+            :mod:`reach._tolerance` (``2 gamma_(m+4) M``, ``M`` the magnitude of the
+            terms summed).
+
+        Raises
+        ------
+        DimensionMismatch
+            If ``direction`` does not have shape ``(dim,)``.
+        InvalidArgument
+            If ``direction`` has NaN or inf entries.
+
+        Notes
+        -----
+        Soundness: result >= exact support value, and exceeds the computed value by
+        the stated margin only.
+        """
+        d = self._direction(direction, "support")
+        return float(self._support_impl(d) + self._support_margin(d))
+
+    def support_vector(self, direction: ArrayLike) -> NDArray[np.float64]:
+        """Return a point of the set that maximises ``d . x`` (computed in floats).
+
+        Parameters
+        ----------
+        direction : array_like, shape (n,)
+            Any finite direction.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+            A maximiser (a vertex where the set has vertices). Its coordinates carry the
+            rounding of one affine evaluation; ``d . x <= support(d)`` always holds.
+
+        Raises
+        ------
+        DimensionMismatch, InvalidArgument
+            As for :meth:`support`.
+        """
+        d = self._direction(direction, "support_vector")
+        return self._support_vector_impl(d)
+
+    def box(self) -> Box:
+        """Return the interval hull, outward-rounded.
+
+        Returns
+        -------
+        Box
+            ``[lo, hi]`` with ``hi_i = support(e_i)`` and ``lo_i = -support(-e_i)``.
+
+        Notes
+        -----
+        The interval hull of a compact convex set is exact; the only slack is the
+        outward rounding margin. Subclasses override :meth:`_box_impl` for speed.
+        Soundness: result ⊇ exact set.
+        """
+        from reach.sets.box import Box
+
+        lo, hi = self._box_impl()
+        return Box(lo, hi)
+
+    def _box_impl(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        eye = np.eye(self.dim)
+        hi = np.array([self.support(e) for e in eye])
+        lo = np.array([-self.support(-e) for e in eye])
+        return lo, hi
+
+    def contains(self, point: ArrayLike) -> bool:
+        """Return whether ``point`` belongs to the set, erring towards True.
+
+        Parameters
+        ----------
+        point : array_like, shape (n,)
+            A finite point.
+
+        Returns
+        -------
+        bool
+            True for every point of the set. Points outside the set by less than the
+            rounding margin of the test may also return True (never a false negative).
+
+        Raises
+        ------
+        DimensionMismatch, InvalidArgument
+            Wrong shape or non-finite entries.
+        UnsupportedOperation
+            If the test is not decidable by this library for this set (for example a
+            zonotope in dimension > 2 with more generators than dimensions).
+        """
+        x = self._point(point, "contains")
+        return self._contains_impl(x)
+
+    def _contains_impl(self, x: NDArray[np.float64]) -> bool:
+        raise UnsupportedOperation(
+            f"contains: not decidable for {type(self).__name__} in dimension {self.dim}"
+        )
+
+    def is_empty(self) -> bool:
+        """Return False: every set of this library is non-empty by construction."""
+        return False
+
+    def support_many(self, directions: ArrayLike) -> NDArray[np.float64]:
+        """Return :meth:`support` for each row of ``directions`` (shape ``(k, n)``).
+
+        Soundness: each entry >= the exact support value (outward margin included).
+        """
+        D = as_matrix(directions, "support_many", "directions", cols=self.dim)
+        return np.array([self._support_impl(d) + self._support_margin(d) for d in D])
+
+    # ------------------------------------------------------------------ helpers
+    def is_equivalent(self, other: Any) -> bool:
+        """Return whether ``other`` is the same point set (not necessarily the same form).
+
+        Decided exactly for boxes and for 2-D sets (through their vertex lists);
+        otherwise raises :class:`UnsupportedOperation`.
+        """
+        from reach.sets.polygon import Polygon
+
+        if not isinstance(other, ConvexSet) or other.dim != self.dim:
+            return False
+        if self.dim == 2:
+            return Polygon._from_set(self) == Polygon._from_set(other)
+        from reach.sets.box import Box
+
+        if isinstance(self, Box) and isinstance(other, Box):
+            return self == other
+        raise UnsupportedOperation(
+            f"is_equivalent: not decidable for {type(self).__name__} and "
+            f"{type(other).__name__} in dimension {self.dim}"
+        )
