@@ -35,6 +35,9 @@ use it), and finite inputs (every constructor rejects NaN and inf).
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -52,6 +55,7 @@ UNIT_ROUNDOFF: float = 2.0**-53
 TINY: float = 2.0**-1000
 
 
+@functools.lru_cache(maxsize=256)
 def gamma(n_terms: int) -> float:
     """Return Higham's ``gamma_m = m u / (1 - m u)`` for ``m = n_terms``.
 
@@ -72,7 +76,7 @@ def gamma(n_terms: int) -> float:
         # Never happens for the sizes of this library (m ~ 1e15), but a silent wrong
         # bound would be worse than an error.
         raise OverflowError(f"gamma: n_terms={m} is too large for a rounding bound")
-    return float(np.nextafter(mu / (1.0 - mu), np.inf))
+    return math.nextafter(mu / (1.0 - mu), math.inf)
 
 
 def margin(magnitude: ArrayLike, n_terms: int) -> NDArray[np.float64]:
@@ -96,8 +100,7 @@ def margin(magnitude: ArrayLike, n_terms: int) -> NDArray[np.float64]:
     -----
     See the module docstring for the derivation.
     """
-    mag = np.asarray(magnitude, dtype=np.float64)
-    return 2.0 * gamma(n_terms + 4) * np.abs(mag) + TINY
+    return 2.0 * gamma(int(n_terms) + 4) * np.abs(magnitude) + TINY
 
 
 def round_up(x: ArrayLike, n_terms: int) -> NDArray[np.float64]:
@@ -119,5 +122,4 @@ def round_up(x: ArrayLike, n_terms: int) -> NDArray[np.float64]:
     numpy.ndarray
         An upper bound of the exact value of each entry.
     """
-    arr = np.asarray(x, dtype=np.float64)
-    return arr * (1.0 + 2.0 * gamma(n_terms + 4)) + TINY
+    return np.asarray(x, dtype=np.float64) * (1.0 + 2.0 * gamma(int(n_terms) + 4)) + TINY

@@ -1,0 +1,815 @@
+"""Discrete-time linear reachability ``x+ = A x + B u + w`` with zonotopes.
+
+Two entry points, one semantics:
+
+* :func:`reach_sequence` for a general (dense) linear system: a tuple of zonotopes
+  ``X_0 .. X_K``.
+* :class:`BlockReachPlan` / :func:`block_reach` for a product of ``N`` identical,
+  independent agents ``x_i+ = A x_i + B u_i + w_i`` (the robot scene): the
+  ``N s``-dimensional problem is never formed; generators stay in per-agent blocks
+  and all steps are propagated in a handful of vectorised products.
+
+Semantics (both): ``X_0 = c_0 + Z_0`` and ``X_{k+1} = A X_k ⊕ {B u_k} ⊕ W``, where the
+known commands ``u_k`` are folded into the centre (never into generators) and ``W`` is
+the per-step disturbance set (a zonotope or box, or none). ``X_k`` is the exact set of
+states reachable at step k over all initial states in ``X_0`` and all disturbance
+sequences in ``W^k``.
+
+Floating point: the centres and generators are computed in floats; each step carries
+an error radius ``e_k`` (a box) with a proof-level bound, so that the returned sets
+(``Zonotope(c_k, [G_k, diag(e_k)])``) and every query on a :class:`BlockReachSequence`
+contain the exact reach set. The bound (Higham-style, see :mod:`reach._tolerance`):
+with ``P_k`` the computed ``A^k``, ``|P_k - A^k| <= E_k`` where ``E_0 = 0`` and
+``E_k = |A| E_{k-1} + gamma_s |A| |P_{k-1}|``; every product ``fl(P x)`` then differs
+from ``A^k x`` by at most ``(gamma_N |P| + E) |x|`` entrywise, and the per-step error
+radius is the sum of these bounds over the centre, the generators, the commands and
+the disturbance, inflated by 3 (second-order terms) and rounded up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from bbverify.errors import DimensionMismatch, InvalidArgument
+from reach import _tolerance as tol
+from reach import geometry2d
+from reach._validate import as_matrix, frozen
+from reach.sets.box import Box
+from reach.sets.zonotope import Zonotope
+
+__all__ = [
+    "BlockLinearSystem",
+    "BlockReachPlan",
+    "BlockReachSequence",
+    "block_reach",
+    "direction_distance_bound",
+    "reach_sequence",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def _as_zonotope(S: Zonotope | Box | None, dim: int, where: str, name: str) -> Zonotope | None:
+    if S is None:
+        return None
+    if isinstance(S, Box):
+        S = S.to_zonotope()
+    if not isinstance(S, Zonotope):
+        raise InvalidArgument(f"{where}: {name} must be a Zonotope, Box or None, got {type(S).__name__}")
+    if S.dim != dim:
+        raise DimensionMismatch(f"{where}: {name} has dim {S.dim} but the system has {dim} states")
+    return S
+
+
+def _powers(A: FloatArray, K: int) -> tuple[FloatArray, FloatArray]:
+    """Computed powers ``P_k`` of ``A`` (k = 0..K) and entrywise bounds of ``|P_k - A^k|``."""
+    s = A.shape[0]
+    P = np.empty((K + 1, s, s))
+    E = np.zeros((K + 1, s, s))
+    P[0] = np.eye(s)
+    absA = np.abs(A)
+    g = tol.gamma(s)
+    for k in range(1, K + 1):
+        P[k] = A @ P[k - 1]
+        E[k] = tol.round_up(absA @ E[k - 1] + g * (absA @ np.abs(P[k - 1])), 2 * s + 2)
+    return P, E
+
+
+# ---------------------------------------------------------------------- dense systems
+def reach_sequence(
+    A: ArrayLike,
+    B: ArrayLike,
+    X0: Zonotope | Box,
+    commands: ArrayLike,
+    W: Zonotope | Box | None = None,
+) -> tuple[Zonotope, ...]:
+    """Return the reach sets ``X_0 .. X_K`` of ``x+ = A x + B u + w`` (sound in floats).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    X0 : Zonotope or Box, dim n
+        The initial set.
+    commands : array_like, shape (K, m)
+        Known commands, folded into the centres.
+    W : Zonotope, Box or None
+        Per-step disturbance set (dim n); ``None`` for none.
+
+    Returns
+    -------
+    tuple of Zonotope
+        ``K + 1`` zonotopes; ``X_k`` has the generators of ``A^k X_0``, one block per
+        past disturbance, and ``n`` diagonal columns for the rounding radius.
+
+    Notes
+    -----
+    Exact in real arithmetic; in floats each returned set contains the exact reach
+    set (module docstring). Soundness: result ⊇ exact reach set at every step.
+    """
+    A_ = as_matrix(A, "reach_sequence", "A")
+    n = A_.shape[0]
+    if A_.shape != (n, n):
+        raise DimensionMismatch(f"reach_sequence: A must be square, got shape {A_.shape}")
+    B_ = as_matrix(B, "reach_sequence", "B", rows=n)
+    U = as_matrix(commands, "reach_sequence", "commands", cols=B_.shape[1])
+    Z0 = _as_zonotope(X0, n, "reach_sequence", "X0")
+    if Z0 is None:
+        raise InvalidArgument("reach_sequence: X0 must be a Zonotope or Box, got None")
+    Wz = _as_zonotope(W, n, "reach_sequence", "W")
+    absA, absB = np.abs(A_), np.abs(B_)
+    c, G = Z0.center.copy(), Z0.generators.copy()
+    e = np.zeros(n)
+    out = [Zonotope._trusted(c, np.hstack([G, np.diag(e)]))]
+    for k in range(U.shape[0]):
+        mag = absA @ (np.abs(c) + np.abs(G).sum(axis=1)) + absB @ np.abs(U[k])
+        c = A_ @ c + B_ @ U[k]
+        G = A_ @ G
+        if Wz is not None:
+            mag = mag + np.abs(Wz.center)
+            c = c + Wz.center
+            G = np.hstack([G, Wz.generators])
+        nt = n + B_.shape[1] + 2
+        e = tol.round_up(absA @ e + 3.0 * tol.gamma(nt) * mag, n + nt)
+        out.append(Zonotope._trusted(c, np.hstack([G, np.diag(e)])))
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------- block systems
+@dataclass(frozen=True, eq=False)
+class BlockLinearSystem:
+    """``N`` identical independent agents ``x_i+ = A x_i + B u_i + w_i``.
+
+    Parameters
+    ----------
+    A : array_like, shape (s, s)
+        Per-agent state matrix.
+    B : array_like, shape (s, m)
+        Per-agent input matrix.
+    n_agents : int
+        ``N >= 1``.
+
+    Notes
+    -----
+    The full state is ``x = [x_1, ..., x_N]`` (agent-major, ``N s`` entries) and the
+    full command ``u = [u_1, ..., u_N]`` (``N m`` entries).
+    """
+
+    A: FloatArray = field(repr=False)
+    B: FloatArray = field(repr=False)
+    n_agents: int = 1
+
+    def __post_init__(self) -> None:
+        A = as_matrix(self.A, "BlockLinearSystem", "A")
+        if A.shape[0] != A.shape[1]:
+            raise DimensionMismatch(f"BlockLinearSystem: A must be square, got shape {A.shape}")
+        B = as_matrix(self.B, "BlockLinearSystem", "B", rows=A.shape[0])
+        if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, (int, np.integer)) or self.n_agents < 1:
+            raise InvalidArgument(f"BlockLinearSystem: n_agents must be an int >= 1, got {self.n_agents!r}")
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "n_agents", int(self.n_agents))
+
+    @classmethod
+    def double_integrator(cls, dt: float, n_agents: int) -> BlockLinearSystem:
+        """Return ``N`` planar double integrators ``p+ = p + dt v``, ``v+ = v + dt a``.
+
+        Agent state ``[px, py, vx, vy]``, command ``[ax, ay]``:
+        ``A = [[I, dt I], [0, I]]``, ``B = [[0], [dt I]]``.
+        """
+        h = float(dt)
+        if not np.isfinite(h) or h <= 0.0:
+            raise InvalidArgument(f"BlockLinearSystem.double_integrator: dt must be finite and > 0, got {dt!r}")
+        I2 = np.eye(2)
+        A = np.block([[I2, h * I2], [np.zeros((2, 2)), I2]])
+        B = np.vstack([np.zeros((2, 2)), h * I2])
+        return cls(A, B, n_agents)
+
+    @property
+    def agent_states(self) -> int:
+        """s, states per agent."""
+        return int(self.A.shape[0])
+
+    @property
+    def agent_inputs(self) -> int:
+        """m, commands per agent."""
+        return int(self.B.shape[1])
+
+    @property
+    def state_dim(self) -> int:
+        """``N s``."""
+        return self.n_agents * self.agent_states
+
+    @property
+    def command_dim(self) -> int:
+        """``N m``."""
+        return self.n_agents * self.agent_inputs
+
+    def dense(self) -> tuple[FloatArray, FloatArray]:
+        """Return the block-diagonal ``(A_full, B_full)`` (for tests and replay only)."""
+        N = self.n_agents
+        return np.kron(np.eye(N), self.A), np.kron(np.eye(N), self.B)
+
+
+class BlockReachPlan:
+    """Precomputed reachability of a :class:`BlockLinearSystem` over a fixed horizon.
+
+    Everything that depends only on the plant, the horizon, the shape of the initial
+    uncertainty and the disturbance set is computed once here: the powers of ``A``
+    with their rounding bounds, the propagated initial and disturbance generators,
+    and their norms. :meth:`propagate` then only moves the centres (the measured
+    state and the known commands) and costs a few small products per call.
+
+    Parameters
+    ----------
+    system : BlockLinearSystem
+    horizon : int
+        K >= 0, the number of steps.
+    initial : Zonotope, Box or array_like
+        The initial uncertainty of each agent around its measured state: a set of
+        dim s (its centre is a fixed offset), or a generator matrix ``(s, p)``
+        (shared shape), or ``(N, s, p)`` (one per agent). Each agent's uncertainty is
+        independent of the others'.
+    disturbance : Zonotope, Box or None
+        Per-agent, per-step disturbance ``W`` (dim s; independent across agents and
+        steps).
+
+    Raises
+    ------
+    InvalidArgument, DimensionMismatch
+        Bad types, shapes, an empty generator matrix, or non-finite entries.
+    """
+
+    def __init__(
+        self,
+        system: BlockLinearSystem,
+        horizon: int,
+        initial: Zonotope | Box | ArrayLike,
+        disturbance: Zonotope | Box | None = None,
+    ) -> None:
+        if not isinstance(system, BlockLinearSystem):
+            raise InvalidArgument(f"BlockReachPlan: system must be a BlockLinearSystem, got {type(system).__name__}")
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 0:
+            raise InvalidArgument(f"BlockReachPlan: horizon must be an int >= 0, got {horizon!r}")
+        N, s, m, K = system.n_agents, system.agent_states, system.agent_inputs, int(horizon)
+        offset, G0 = self._initial(initial, N, s)
+        Wz = _as_zonotope(disturbance, s, "BlockReachPlan", "disturbance")
+        self.system = system
+        self.horizon = K
+        self.disturbance = Wz
+        self.initial_offset = offset
+        self.initial_generators = G0
+        P, Perr = _powers(system.A, K)
+        # H[k, j] = P[k-1-j] for j < k: the transfer of an input at step j to step k.
+        H = np.zeros((K + 1, K, s, s))
+        Herr = np.zeros((K + 1, K, s, s))
+        for k in range(1, K + 1):
+            for j in range(k):
+                H[k, j] = P[k - 1 - j]
+                Herr[k, j] = Perr[k - 1 - j]
+        n_terms = s * (K + 1) + m + 8
+        g = 3.0 * tol.gamma(n_terms)
+        # Error coefficients are inflated once here, so that the per-call error radius
+        # (a sum of three non-negative products) needs no further rounding up.
+        up = 1.0 + 2.0 * tol.gamma(n_terms + 8)
+        self._P = frozen(P)
+        # Commands enter through H B, stored with column index (j, c) so that the
+        # centres cost one matmul; the disturbance centre through H 1 c_W.
+        HB = H @ system.B
+        self._HBflat = frozen(np.ascontiguousarray(HB.transpose(0, 2, 1, 3).reshape(K + 1, s, K * m)))
+        PE = g * (np.abs(P) + Perr) + Perr
+        HE = g * (np.abs(H) + Herr) + Herr
+        self._PE_row = frozen(up * PE.sum(axis=2))
+        self._HE_row = frozen(up * HE.sum(axis=(1, 3)))
+        self._b_row = float(np.abs(system.B).sum(axis=1).max())
+        # Initial generators: A^k G0, exact up to (gamma |P| + Perr) |G0|.
+        N0, p0 = G0.shape[0], G0.shape[2]
+        gens = (P @ G0.transpose(1, 0, 2).reshape(s, N0 * p0)).reshape(K + 1, s, N0, p0)
+        self.gens0 = frozen(np.ascontiguousarray(gens.transpose(0, 2, 1, 3)))
+        err_fixed = up * (PE @ np.abs(G0).sum(axis=2).max(axis=0)) + tol.TINY  # (K+1, s)
+        if Wz is None:
+            self.n_w = 0
+            self._Hcw = frozen(np.zeros((K + 1, s, 1)))
+            self._cw_max = 0.0
+            self.gens_w = frozen(np.zeros((K + 1, s, 0)))
+        else:
+            q = Wz.n_generators
+            self.n_w = q
+            self._Hcw = frozen(H.sum(axis=1) @ Wz.center[:, None])
+            self._cw_max = float(np.abs(Wz.center).max())
+            self.gens_w = frozen(np.einsum("kjab,bq->kajq", H, Wz.generators).reshape(K + 1, s, K * q))
+            err_fixed = err_fixed + up * np.einsum("kjab,b->ka", HE, np.abs(Wz.generators).sum(axis=1))
+        self._err_fixed = frozen(err_fixed)
+        # Per-step generator data shared by every propagation.
+        self.abs_rowsum = frozen(np.abs(self.gens0).sum(axis=3) + np.abs(self.gens_w).sum(axis=2)[:, None, :])
+        self.gen_magnitude = frozen(self.abs_rowsum.sum(axis=2).max(axis=1))  # (K+1,)
+        self.n_generators = p0 + self.gens_w.shape[2]
+        self._radius_cache: dict[tuple[int, ...], FloatArray] = {}
+        self._pair_cache: dict[tuple[bytes, bytes], FloatArray] = {}
+
+    @staticmethod
+    def _initial(initial: Zonotope | Box | ArrayLike, N: int, s: int) -> tuple[FloatArray, FloatArray]:
+        where = "BlockReachPlan"
+        if isinstance(initial, Box):
+            initial = initial.to_zonotope()
+        if isinstance(initial, Zonotope):
+            if initial.dim != s:
+                raise DimensionMismatch(f"{where}: initial has dim {initial.dim} but each agent has {s} states")
+            return initial.center, frozen(initial.generators[None].copy())
+        G = np.array(initial, dtype=np.float64)
+        if G.ndim == 2:
+            G = G[None]
+        if G.ndim != 3 or G.shape[0] not in (1, N) or G.shape[1] != s:
+            raise DimensionMismatch(
+                f"{where}: initial generators must have shape ({s}, p) or ({N}, {s}, p), got {np.shape(initial)}"
+            )
+        if G.shape[2] == 0:
+            raise InvalidArgument(
+                f"{where}: initial generators must have at least one column, got shape {np.shape(initial)}"
+            )
+        if not np.isfinite(G).all():
+            raise InvalidArgument(f"{where}: initial generators must be finite, got NaN or inf")
+        return frozen(np.zeros(s)), frozen(G)
+
+    def radius(self, dims: tuple[int, ...]) -> FloatArray:
+        """Return ``sum_j |g_j[dims]|_2`` per step (and agent if not shared), cached.
+
+        Shape ``(K+1, N0)``. With the rounding radius, it bounds how far any point of
+        an agent's projected reach set lies from its centre (rounded up).
+        """
+        key = tuple(int(d) for d in dims)
+        out = self._radius_cache.get(key)
+        if out is None:
+            d = list(key)
+            G0 = self.gens0[:, :, d, :]
+            Gw = self.gens_w[:, d, :]
+            r = np.sqrt(np.einsum("kidg,kidg->kig", G0, G0)).sum(axis=2) + np.sqrt(
+                np.einsum("kdg,kdg->kg", Gw, Gw)
+            ).sum(axis=1)[:, None]
+            out = frozen(tol.round_up(r, self.n_generators + 4))
+            self._radius_cache[key] = out
+        return out
+
+    def propagate(self, center0: ArrayLike, commands: ArrayLike) -> BlockReachSequence:
+        """Return the reach sequence from the measured state ``center0`` under ``commands``.
+
+        Parameters
+        ----------
+        center0 : array_like, shape (N s,) or (N, s)
+            The measured state; agent i's initial set is
+            ``center0_i + initial`` (offset and generators of the plan).
+        commands : array_like, shape (K, N m)
+            Known commands, folded into the centres.
+
+        Returns
+        -------
+        BlockReachSequence
+
+        Raises
+        ------
+        DimensionMismatch, InvalidArgument
+            Wrong shapes or non-finite entries.
+
+        Notes
+        -----
+        Soundness: every query of the result contains the exact reach set.
+        """
+        sysm = self.system
+        N, s, m, K = sysm.n_agents, sysm.agent_states, sysm.agent_inputs, self.horizon
+        c0 = np.asarray(center0, dtype=np.float64)
+        if c0.shape == (N * s,):
+            c0 = c0.reshape(N, s)
+        if c0.shape != (N, s):
+            raise DimensionMismatch(
+                f"BlockReachPlan.propagate: center0 must have shape ({N * s},) or ({N}, {s}), got {c0.shape}"
+            )
+        U = np.asarray(commands, dtype=np.float64)
+        if U.shape != (K, N * m):
+            raise DimensionMismatch(f"BlockReachPlan.propagate: commands must have shape ({K}, {N * m}), got {U.shape}")
+        if not (np.isfinite(c0).all() and np.isfinite(U).all()):
+            raise InvalidArgument("BlockReachPlan.propagate: center0 and commands must be finite, got NaN or inf")
+        return self._propagate(c0, U)
+
+    def _propagate(self, c0: FloatArray, U: FloatArray) -> BlockReachSequence:
+        sysm = self.system
+        N, s, m, K = sysm.n_agents, sysm.agent_states, sysm.agent_inputs, self.horizon
+        c0 = c0 + self.initial_offset
+        # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre.
+        Uflat = U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)
+        centers = (self._P @ c0.T + self._HBflat @ Uflat.T + self._Hcw).transpose(0, 2, 1)
+        # Rounding radius (module docstring), every |x| entry bounded by the largest.
+        mc = float(np.abs(c0).max())
+        mv = self._b_row * float(np.abs(U).max()) + self._cw_max if K else 0.0
+        err = self._PE_row * mc + self._HE_row * mv + self._err_fixed  # (K+1, s)
+        centers = np.ascontiguousarray(centers)
+        # One rounding margin per step for every query that sums a centre, the
+        # generators and the error radius (magnitude: all of them, doubled for pairs).
+        mag = s * np.abs(centers).max(axis=(1, 2)) + 2.0 * self.gen_magnitude + err.sum(axis=1)
+        margin = tol.margin(2.0 * mag, 2 * self.n_generators + 16)
+        return BlockReachSequence(
+            centers=frozen(centers), err=frozen(err), margin=frozen(margin), plan=self
+        )
+
+    def pair_matrix(self, I: NDArray[np.intp], J: NDArray[np.intp]) -> FloatArray:
+        """Return the (P, N) incidence matrix with ``+1`` at ``I[p]`` and ``-1`` at ``J[p]``.
+
+        ``D @ X`` computes the pair differences ``X_i - X_j`` exactly as a subtraction
+        would (the other terms are exact zeros). Cached per pair list.
+        """
+        key = (np.asarray(I).tobytes(), np.asarray(J).tobytes())
+        D = self._pair_cache.get(key)
+        if D is None:
+            P = len(I)
+            D = np.zeros((P, self.system.n_agents))
+            D[np.arange(P), I] = 1.0
+            D[np.arange(P), J] = -1.0
+            D = frozen(D)
+            self._pair_cache[key] = D
+        return D
+
+
+@dataclass(frozen=True, eq=False)
+class BlockReachSequence:
+    """Reach sets of a block system for steps ``0..K``, per agent (frozen).
+
+    Attributes
+    ----------
+    centers : ndarray, shape (K+1, N, s)
+        Centres ``c_{k,i}`` (commands folded in).
+    err : ndarray, shape (K+1, s)
+        Rounding radius, shared by all agents: the exact reach set of agent i at step
+        k is contained in ``Z(c_{k,i}, [gens0, gens_w]) ⊕ Box(±err_k)``.
+    margin : ndarray, shape (K+1,)
+        Rounding margin of any query that sums a centre (or a pair difference of
+        centres), the generators and ``err`` at step k (:mod:`reach._tolerance`).
+    plan : BlockReachPlan
+        The plan holding the generators: ``gens0`` of shape (K+1, N0, s, p0), the
+        images ``A^k G0`` of the initial generators (``N0 = 1`` when every agent has
+        the same uncertainty shape: each agent still has its own independent copy),
+        and ``gens_w`` of shape (K+1, s, K q), whose block j is ``A^{k-1-j} G_W`` for
+        ``j < k`` and zero otherwise.
+
+    Notes
+    -----
+    Agents are independent, so the joint reach set is the Cartesian product of the
+    agents' sets, and the set of differences ``x_i - x_j`` (``i != j``) is the zonotope
+    with centre ``c_i - c_j`` and generators ``[G_i, -G_j]``; with shared generator
+    shapes this is ``c_i - c_j + 2 Z(0, G)``.
+    """
+
+    centers: FloatArray = field(repr=False)
+    err: FloatArray = field(repr=False)
+    margin: FloatArray = field(repr=False)
+    plan: BlockReachPlan = field(repr=False)
+
+    @property
+    def horizon(self) -> int:
+        """K."""
+        return int(self.centers.shape[0] - 1)
+
+    @property
+    def n_agents(self) -> int:
+        """N."""
+        return int(self.centers.shape[1])
+
+    @property
+    def agent_states(self) -> int:
+        """s."""
+        return int(self.centers.shape[2])
+
+    @property
+    def gens0(self) -> FloatArray:
+        """Propagated initial generators, shape (K+1, N0, s, p0)."""
+        return self.plan.gens0
+
+    @property
+    def gens_w(self) -> FloatArray:
+        """Disturbance generators, shape (K+1, s, K q)."""
+        return self.plan.gens_w
+
+    @property
+    def shared_generators(self) -> bool:
+        """True when all agents have the same generator shape (``N0 = 1``)."""
+        return int(self.plan.gens0.shape[1]) == 1
+
+    def _g(self, i: NDArray[np.intp]) -> NDArray[np.intp]:
+        return np.zeros_like(i) if self.shared_generators else i
+
+    def agent(self, k: int, i: int, dims: tuple[int, ...] | None = None) -> Zonotope:
+        """Return agent i's reach set at step k (optionally projected on ``dims``).
+
+        Soundness: result ⊇ exact reach set (the rounding radius is included as
+        diagonal generators).
+        """
+        if not 0 <= k <= self.horizon:
+            raise InvalidArgument(f"BlockReachSequence.agent: step k must be in [0, {self.horizon}], got {k}")
+        if not 0 <= i < self.n_agents:
+            raise InvalidArgument(f"BlockReachSequence.agent: agent i must be in [0, {self.n_agents}), got {i}")
+        g0 = self.gens0[k, 0 if self.shared_generators else i]
+        cols = [g0, self.gens_w[k][:, : k * self.plan.n_w], np.diag(self.err[k])]
+        Z = Zonotope._trusted(self.centers[k, i], np.hstack(cols))
+        return Z if dims is None else Z.project(list(dims))
+
+    def joint(self, k: int) -> Zonotope:
+        """Return the full ``N s``-dimensional reach set at step k (block-diagonal).
+
+        Soundness: result ⊇ exact reach set. For tests and small problems only.
+        """
+        Z = self.agent(k, 0)
+        for i in range(1, self.n_agents):
+            Z = Z.cartesian_product(self.agent(k, i))
+        return Z
+
+    def box_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """Return the interval hulls of every agent at every step, outward-rounded.
+
+        Returns
+        -------
+        lo, hi : ndarray, shape (K+1, N, s)
+
+        Notes
+        -----
+        Soundness: ``[lo, hi]`` ⊇ the exact reach set of each agent at each step
+        (radius ``|G| 1 + err`` plus the margin of the sums).
+        """
+        r = self.plan.abs_rowsum + (self.err + self.margin[:, None])[:, None, :]
+        return self.centers - r, self.centers + r
+
+    # -------------------------------------------------------------- pair queries
+    def pair_min_projection(
+        self,
+        steps: NDArray[np.intp],
+        I: NDArray[np.intp],
+        J: NDArray[np.intp],
+        W: FloatArray,
+        dims: tuple[int, ...],
+    ) -> FloatArray:
+        """Return sound lower bounds of ``min w . (x_i - x_j)[dims]`` over the reach sets.
+
+        Parameters
+        ----------
+        steps : int array, shape (T,)
+        I, J : int arrays, shape (P,)
+            Agent pairs (``I[p] != J[p]``).
+        W : ndarray, shape (T, P, len(dims))
+            Directions ``w`` (any length).
+        dims : tuple of int
+            Coordinates of the agent state projected on (e.g. position ``(0, 1)``).
+
+        Returns
+        -------
+        ndarray, shape (T, P)
+            ``w . (c_i - c_j) - sum |w . g|`` over the generators of both agents, minus
+            the rounding radius and the margin: the exact minimum of the linear
+            function over the difference set (it is ``-rho(-w)``), rounded down.
+        """
+        d = list(dims)
+        C = self.centers[steps][:, :, d]  # (T, N, dd)
+        G0 = self.gens0[steps][:, :, d, :]  # (T, N0, dd, p0)
+        Gw = self.gens_w[steps][:, d, :]  # (T, dd, Kq)
+        E = self.err[steps][:, d]  # (T, dd)
+        dc = C[:, I] - C[:, J]
+        val = np.einsum("tpd,tpd->tp", W, dc)
+        if self.shared_generators:
+            # Both agents carry (independent copies of) the same generators.
+            G = np.concatenate([G0[:, 0], Gw], axis=2)
+            proj = 2.0 * np.abs(W @ G).sum(axis=2)
+        else:
+            proj = (
+                np.abs(np.einsum("tpd,tpdg->tpg", W, G0[:, I])).sum(axis=2)
+                + np.abs(np.einsum("tpd,tpdg->tpg", W, G0[:, J])).sum(axis=2)
+                + 2.0 * np.abs(W @ Gw).sum(axis=2)
+            )
+        aW = np.abs(W)
+        rad = proj + 2.0 * np.einsum("tpd,td->tp", aW, E)
+        mag = np.einsum("tpd,tpd->tp", aW, np.abs(C[:, I]) + np.abs(C[:, J])) + rad
+        n_terms = 2 * self.plan.n_generators + 3 * len(d) + 4
+        return val - rad - tol.margin(mag, n_terms)
+
+    def pair_difference(
+        self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, ...]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Return the difference zonotopes ``X_i - X_j`` projected on ``dims``, batched.
+
+        Parameters
+        ----------
+        steps, I, J : int arrays, shape (B,)
+            One (step, i, j) triple per problem.
+        dims : tuple of int
+
+        Returns
+        -------
+        c : ndarray, shape (B, dd)
+        G : ndarray, shape (B, dd, 2 p0 + 2 K q + dd)
+            Columns: agent i's initial and disturbance generators, the negated ones of
+            agent j, and the (diagonal) rounding radius ``2 err``.
+
+        Notes
+        -----
+        Soundness: ``Z(c, G)`` ⊇ the exact set of differences (rounding radius
+        included). The generator order is fixed, so coefficients can be mapped back
+        to agent i's and agent j's initial states and disturbances
+        (:meth:`split_coefficients`).
+        """
+        d = list(dims)
+        ci = self.centers[steps, I][:, d]
+        cj = self.centers[steps, J][:, d]
+        gi = self.gens0[steps, self._g(I)][:, d, :]
+        gj = self.gens0[steps, self._g(J)][:, d, :]
+        gw = self.gens_w[steps][:, d, :]
+        e = 2.0 * self.err[steps][:, d]
+        eye = np.eye(len(d))
+        G = np.concatenate([gi, gw, -gj, -gw, e[:, :, None] * eye[None]], axis=2)
+        return ci - cj, G
+
+    def split_coefficients(self, alpha: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Split coefficients of :meth:`pair_difference` generators per agent.
+
+        Returns ``(a0_i, aw_i, a0_j, aw_j)``: initial-generator coefficients
+        ``(p0,)`` and disturbance coefficients ``(K, q)`` of agents i and j, with the
+        sign convention ``x_i - x_j = c + G alpha``: agent i's point is
+        ``c_i + G0 a0_i + ...`` and agent j's is ``c_j + G0 a0_j + ...``.
+        """
+        p0 = self.gens0.shape[3]
+        kq = self.gens_w.shape[2]
+        K, q = self.horizon, self.plan.n_w
+        a = np.asarray(alpha, dtype=np.float64)
+        a0_i = a[:p0]
+        aw_i = a[p0 : p0 + kq]
+        a0_j = a[p0 + kq : 2 * p0 + kq]
+        aw_j = a[2 * p0 + kq : 2 * p0 + 2 * kq]
+        return a0_i, aw_i.reshape(K, q), a0_j, aw_j.reshape(K, q)
+
+    def separation_lower_bounds(
+        self,
+        I: NDArray[np.intp],
+        J: NDArray[np.intp],
+        dims: tuple[int, int],
+        threshold: float,
+    ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
+        """Return sound lower bounds of the distance between agents' projected sets.
+
+        Three tiers, each used only where the cheaper one is inconclusive (bound
+        ``<= threshold``):
+
+        0. radius bound ``|c_i - c_j| - R_i - R_j``, with ``R`` the sum of the
+           generators' Euclidean lengths plus ``|err|`` (no direction needed);
+        1. separating direction ``w = (c_i - c_j) / |c_i - c_j|``:
+           ``min_{z in X_i - X_j} w . z / |w|`` (:meth:`pair_min_projection`);
+        2. exact distance from the origin to the 2-D difference zonotope (vertices by
+           angular sort), minus its rounding margin.
+
+        Parameters
+        ----------
+        I, J : int arrays, shape (P,)
+            Agent pairs.
+        dims : (int, int)
+            The two position coordinates of the agent state.
+        threshold : float
+            The distance that must be exceeded (e.g. ``d_min``).
+
+        Returns
+        -------
+        lower : ndarray, shape (K+1, P)
+            Soundness: ``lower <= exact distance`` between the two agents' sets.
+        method : int8 ndarray, shape (K+1, P)
+            The tier that produced each entry (0, 1 or 2).
+        directions : ndarray, shape (K+1, P, 2)
+            The tier-1 directions (zero elsewhere).
+        """
+        lower = self.radius_separation(I, J, dims)
+        method = np.zeros(lower.shape, dtype=np.int8)
+        directions = np.zeros((*lower.shape, 2))
+        ks, ps = np.nonzero(lower <= threshold)
+        if ks.size:
+            d = list(dims)
+            dc = self.centers[ks, I[ps]][:, d] - self.centers[ks, J[ps]][:, d]
+            nrm = np.sqrt(np.einsum("bd,bd->b", dc, dc))
+            ok = nrm > 0.0
+            ks1, ps1 = ks[ok], ps[ok]
+            if ks1.size:
+                w = dc[ok] / nrm[ok][:, None]
+                mins = np.array([
+                    self.pair_min_projection(np.array([k]), I[[p]], J[[p]], wi[None, None, :], dims)[0, 0]
+                    for k, p, wi in zip(ks1, ps1, w)
+                ])
+                lb1 = direction_distance_bound(mins, w)
+                better = lb1 > lower[ks1, ps1]
+                lower[ks1[better], ps1[better]] = lb1[better]
+                method[ks1[better], ps1[better]] = 1
+                directions[ks1[better], ps1[better]] = w[better]
+            rest = lower[ks, ps] <= threshold
+            ks2, ps2 = ks[rest], ps[rest]
+            if ks2.size:
+                lower[ks2, ps2] = self.exact_pair_distance(ks2, I[ps2], J[ps2], dims)
+                method[ks2, ps2] = 2
+                directions[ks2, ps2] = 0.0
+        return lower, method, directions
+
+    def radius_separation(self, I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
+        """Return the tier-0 bound ``|c_i - c_j| - R_i - R_j`` (rounded down), (K+1, P).
+
+        Soundness: result <= exact distance between the two agents' projected sets
+        (every point of a set lies within ``R`` of its centre).
+        """
+        d = _dims_index(dims)
+        dc = self.plan.pair_matrix(I, J) @ self.centers[:, :, d]  # (K+1, P, 2)
+        nrm = np.hypot(dc[..., 0], dc[..., 1])
+        R = self._radius(dims)
+        if self.shared_generators:
+            return nrm - (2.0 * R[:, 0] + self.margin)[:, None]
+        return nrm - R[:, I] - R[:, J] - self.margin[:, None]
+
+    def _radius(self, dims: tuple[int, int]) -> FloatArray:
+        e = self.err[:, _dims_index(dims)]
+        return self.plan.radius(dims) + np.hypot(e[:, 0], e[:, 1])[:, None]
+
+    def exact_pair_distance(
+        self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, int]
+    ) -> FloatArray:
+        """Return sound lower bounds of the exact distance between agents' 2-D sets.
+
+        ``max(0, computed - margin)`` for the distance from the origin to the
+        difference zonotope of each (step, i, j) triple (shape (B,)).
+
+        Soundness: result <= exact distance.
+        """
+        c, G = self.pair_difference(steps, I, J, dims)
+        V = geometry2d.zonotope_vertices(c, G)
+        q = np.zeros_like(c)
+        dist, _, _ = geometry2d.point_polygon_distance(V, q)
+        return np.maximum(dist - geometry2d.distance_margin(c, G, q), 0.0)
+
+    def max_norm_upper(self, dims: tuple[int, int], threshold: float) -> FloatArray:
+        """Return sound upper bounds of ``max |x[dims]|_2`` over each agent's set.
+
+        Cheap bound ``|c| + R + |err|`` first (``R`` the sum of generator lengths);
+        where it exceeds ``threshold``, the exact maximum over the 2-D zonotope's
+        vertices (plus margin) replaces it.
+
+        Returns
+        -------
+        ndarray, shape (K+1, N)
+            Soundness: each entry >= the exact maximum norm over the reach set.
+        """
+        d = _dims_index(dims)
+        C = self.centers[:, :, d]
+        e = self.err[:, d]
+        R = self._radius(dims)
+        margin = self.margin[:, None]
+        out = np.hypot(C[..., 0], C[..., 1]) + R + margin
+        ks, iis = np.nonzero(out > threshold)
+        if ks.size:
+            eye = np.eye(2)
+            G = np.concatenate(
+                [self.gens0[ks, self._g(iis)][:, d, :], self.gens_w[ks][:, d, :], e[ks][:, :, None] * eye[None]],
+                axis=2,
+            )
+            V = geometry2d.zonotope_vertices(C[ks, iis], G)
+            exact = np.sqrt(np.einsum("bvd,bvd->bv", V, V)).max(axis=1)
+            out[ks, iis] = exact + np.broadcast_to(margin, out.shape)[ks, iis]
+        return out
+
+
+def _dims_index(dims: tuple[int, ...]) -> slice | list[int]:
+    """A slice for contiguous coordinates (a view, no copy), else a list."""
+    d = [int(x) for x in dims]
+    if d == list(range(d[0], d[0] + len(d))):
+        return slice(d[0], d[0] + len(d))
+    return d
+
+
+def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) -> FloatArray:
+    """Turn ``m = min_{z in D} w . z`` into a sound lower bound of ``dist(0, D)``.
+
+    For ``m > 0``, every ``z`` in D has ``|z| >= w . z / |w| >= m / |w|``; the norm is
+    rounded up and the quotient down. Returns ``m / |w|`` (rounded down) where
+    positive, else 0 (the bound says nothing). Shapes broadcast: ``w`` is ``(..., d)``.
+    """
+    w = np.asarray(w, dtype=np.float64)
+    nrm = np.sqrt(np.sum(w * w, axis=-1)) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    val = np.asarray(min_projection, dtype=np.float64) / nrm * (1.0 - 4.0 * tol.UNIT_ROUNDOFF)
+    out: FloatArray = np.where(val > 0.0, val, 0.0)
+    return out
+
+
+def block_reach(
+    system: BlockLinearSystem,
+    center0: ArrayLike,
+    initial: Zonotope | Box | ArrayLike,
+    commands: ArrayLike,
+    disturbance: Zonotope | Box | None = None,
+) -> BlockReachSequence:
+    """Return the reach sequence of a block system (a one-shot :class:`BlockReachPlan`).
+
+    See :class:`BlockReachPlan` and :meth:`BlockReachPlan.propagate` for the
+    parameters. For repeated checks of the same plant, horizon and uncertainty, build
+    the plan once and call ``propagate``.
+    """
+    U = np.asarray(commands, dtype=np.float64)
+    if U.ndim != 2:
+        raise DimensionMismatch(f"block_reach: commands must have shape (K, N m), got {U.shape}")
+    return BlockReachPlan(system, U.shape[0], initial, disturbance).propagate(center0, U)
