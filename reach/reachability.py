@@ -28,6 +28,7 @@ the disturbance, inflated by 3 (second-order terms) and rounded up.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -307,6 +308,8 @@ class BlockReachPlan:
         self.abs_rowsum = frozen(np.abs(self.gens0).sum(axis=3) + np.abs(self.gens_w).sum(axis=2)[:, None, :])
         self.gen_magnitude = frozen(self.abs_rowsum.sum(axis=2).max(axis=1))  # (K+1,)
         self.n_generators = p0 + self.gens_w.shape[2]
+        # Shared generator shape: initial and disturbance columns side by side.
+        self.gens_cat = frozen(np.concatenate([self.gens0[:, 0], self.gens_w], axis=2)) if N0 == 1 else None
         self._radius_cache: dict[tuple[int, ...], FloatArray] = {}
         self._pair_cache: dict[tuple[bytes, bytes], FloatArray] = {}
 
@@ -551,43 +554,75 @@ class BlockReachSequence:
 
         Parameters
         ----------
-        steps : int array, shape (T,)
-        I, J : int arrays, shape (P,)
-            Agent pairs (``I[p] != J[p]``).
-        W : ndarray, shape (T, P, len(dims))
-            Directions ``w`` (any length).
+        steps, I, J : int arrays, shape (B,)
+            One (step, i, j) triple per problem (``i != j``).
+        W : ndarray, shape (B, len(dims))
+            One direction ``w`` per problem (any length).
         dims : tuple of int
             Coordinates of the agent state projected on (e.g. position ``(0, 1)``).
 
         Returns
         -------
-        ndarray, shape (T, P)
-            ``w . (c_i - c_j) - sum |w . g|`` over the generators of both agents, minus
-            the rounding radius and the margin: the exact minimum of the linear
+        ndarray, shape (B,)
+            ``w . (c_i - c_j) - sum |w . g|`` over the generators of both agents and
+            the rounding radius, minus the margin: the exact minimum of the linear
             function over the difference set (it is ``-rho(-w)``), rounded down.
         """
-        d = list(dims)
-        C = self.centers[steps][:, :, d]  # (T, N, dd)
-        G0 = self.gens0[steps][:, :, d, :]  # (T, N0, dd, p0)
-        Gw = self.gens_w[steps][:, d, :]  # (T, dd, Kq)
-        E = self.err[steps][:, d]  # (T, dd)
-        dc = C[:, I] - C[:, J]
-        val = np.einsum("tpd,tpd->tp", W, dc)
+        d = _dims_index(tuple(dims))
+        W = np.asarray(W, dtype=np.float64)
+        ci = self.centers[steps, I][:, d]
+        cj = self.centers[steps, J][:, d]
+        val = (W * (ci - cj)).sum(axis=1)
         if self.shared_generators:
-            # Both agents carry (independent copies of) the same generators.
-            G = np.concatenate([G0[:, 0], Gw], axis=2)
-            proj = 2.0 * np.abs(W @ G).sum(axis=2)
+            # Both agents carry independent copies of the same generators.
+            Gs = self.plan.gens_cat[steps][:, d, :]
+            rad = 2.0 * np.abs(np.einsum("bd,bdg->bg", W, Gs)).sum(axis=1)
         else:
-            proj = (
-                np.abs(np.einsum("tpd,tpdg->tpg", W, G0[:, I])).sum(axis=2)
-                + np.abs(np.einsum("tpd,tpdg->tpg", W, G0[:, J])).sum(axis=2)
-                + 2.0 * np.abs(W @ Gw).sum(axis=2)
+            gw = self.gens_w[steps][:, d, :]
+            rad = (
+                np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, I][:, d, :])).sum(axis=1)
+                + np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, J][:, d, :])).sum(axis=1)
+                + 2.0 * np.abs(np.einsum("bd,bdg->bg", W, gw)).sum(axis=1)
             )
         aW = np.abs(W)
-        rad = proj + 2.0 * np.einsum("tpd,td->tp", aW, E)
-        mag = np.einsum("tpd,tpd->tp", aW, np.abs(C[:, I]) + np.abs(C[:, J])) + rad
-        n_terms = 2 * self.plan.n_generators + 3 * len(d) + 4
-        return val - rad - tol.margin(mag, n_terms)
+        rad = rad + 2.0 * (aW * self.err[steps][:, d]).sum(axis=1)
+        mag = (aW * (np.abs(ci) + np.abs(cj))).sum(axis=1) + rad
+        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+
+    def min_projection_at(self, k: int, I: NDArray[np.intp], J: NDArray[np.intp], W: FloatArray) -> FloatArray:
+        """Return sound lower bounds of ``min w . (x_i - x_j)`` at one step, many directions.
+
+        Parameters
+        ----------
+        k : int
+            The step.
+        I, J : int arrays, shape (P,)
+            Agent pairs.
+        W : ndarray, shape (P, R, s)
+            ``R`` full agent-state directions per pair (e.g. a position direction
+            padded with zeros and a velocity direction padded with zeros).
+
+        Returns
+        -------
+        ndarray, shape (P, R)
+            ``w . (c_i - c_j) - sum |w . g|`` over both agents' generators and the
+            rounding radius, minus the margin (Soundness: <= the exact minimum).
+        """
+        W = np.asarray(W, dtype=np.float64)
+        if not self.shared_generators:
+            P, R, s = W.shape
+            steps = np.full(P * R, k, dtype=np.intp)
+            Ir, Jr = np.repeat(I, R), np.repeat(J, R)
+            full = tuple(range(s))
+            return self.pair_min_projection(steps, Ir, Jr, W.reshape(P * R, s), full).reshape(P, R)
+        Ck = self.centers[k]
+        dc = self.plan.pair_matrix(I, J) @ Ck  # (P, s)
+        aW = np.abs(W)
+        # Shared generator shape: both agents' independent copies give 2 sum |w . g|.
+        rad = 2.0 * (np.abs(W @ self.plan.gens_cat[k]).sum(axis=2) + aW @ self.err[k])
+        mag = 2.0 * (aW @ np.abs(Ck).max(axis=0)) + rad
+        val = np.einsum("prs,ps->pr", W, dc)
+        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * W.shape[2] + 4)
 
     def pair_difference(
         self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, ...]
@@ -685,17 +720,14 @@ class BlockReachSequence:
         directions = np.zeros((*lower.shape, 2))
         ks, ps = np.nonzero(lower <= threshold)
         if ks.size:
-            d = list(dims)
+            d = _dims_index(tuple(dims))
             dc = self.centers[ks, I[ps]][:, d] - self.centers[ks, J[ps]][:, d]
             nrm = np.sqrt(np.einsum("bd,bd->b", dc, dc))
             ok = nrm > 0.0
             ks1, ps1 = ks[ok], ps[ok]
             if ks1.size:
                 w = dc[ok] / nrm[ok][:, None]
-                mins = np.array([
-                    self.pair_min_projection(np.array([k]), I[[p]], J[[p]], wi[None, None, :], dims)[0, 0]
-                    for k, p, wi in zip(ks1, ps1, w)
-                ])
+                mins = self.pair_min_projection(ks1, I[ps1], J[ps1], w, dims)
                 lb1 = direction_distance_bound(mins, w)
                 better = lb1 > lower[ks1, ps1]
                 lower[ks1[better], ps1[better]] = lb1[better]
@@ -715,7 +747,7 @@ class BlockReachSequence:
         Soundness: result <= exact distance between the two agents' projected sets
         (every point of a set lies within ``R`` of its centre).
         """
-        d = _dims_index(dims)
+        d = _dims_index(tuple(dims))
         dc = self.plan.pair_matrix(I, J) @ self.centers[:, :, d]  # (K+1, P, 2)
         nrm = np.hypot(dc[..., 0], dc[..., 1])
         R = self._radius(dims)
@@ -724,7 +756,7 @@ class BlockReachSequence:
         return nrm - R[:, I] - R[:, J] - self.margin[:, None]
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
-        e = self.err[:, _dims_index(dims)]
+        e = self.err[:, _dims_index(tuple(dims))]
         return self.plan.radius(dims) + np.hypot(e[:, 0], e[:, 1])[:, None]
 
     def exact_pair_distance(
@@ -755,7 +787,7 @@ class BlockReachSequence:
         ndarray, shape (K+1, N)
             Soundness: each entry >= the exact maximum norm over the reach set.
         """
-        d = _dims_index(dims)
+        d = _dims_index(tuple(dims))
         C = self.centers[:, :, d]
         e = self.err[:, d]
         R = self._radius(dims)
@@ -774,6 +806,7 @@ class BlockReachSequence:
         return out
 
 
+@functools.lru_cache(maxsize=64)
 def _dims_index(dims: tuple[int, ...]) -> slice | list[int]:
     """A slice for contiguous coordinates (a view, no copy), else a list."""
     d = [int(x) for x in dims]

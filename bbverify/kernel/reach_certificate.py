@@ -1,0 +1,336 @@
+"""Kernel check of reachability certificates for uncertain linear multi-agent plants.
+
+The problem (trusted) is a :class:`ReachSpec` stored in ``Problem.extra["reach"]``: the
+per-agent linear dynamics, the initial uncertainty around the measured state, the
+per-step disturbance set, and the limits (``d_min``, ``v_max``, ``a_max``). The
+certificate (:class:`ReachCertificate`, plain data) names its subject (``x0``,
+``commands``) and, for every step and pair, which sound bound proves the separation
+(and the direction it uses), plus one terminal direction per pair.
+
+:func:`check_reach_certificate` recomputes the reach sets itself from the problem and
+the subject (``reach.BlockReachPlan``), re-evaluates every claim with its own support
+functions and exact 2-D distances, and never reads a producer's number other than
+the directions and tier choices it is asked to check. A claim that does not
+re-derive gives UNKNOWN (the kernel has no replayed violation to call UNSAFE, except
+for a command over the acceleration bound, which is a concrete violation).
+
+Soundness (what is proved, under the stated assumptions)
+--------------------------------------------------------
+Assumptions: the plant is the model (``x+ = A x + B u + w`` per agent, agents
+independent), the true initial state lies in ``x0 + initial`` (per agent), every
+disturbance lies in ``disturbance`` during the checked horizon, and, for the terminal
+certificate, no disturbance acts after the horizon unless the spec says it persists
+(then no terminal certificate is accepted). Floating point: every bound is rounded
+outward by :mod:`reach._tolerance`.
+
+Claims: for every state reachable at steps ``0..K`` and every pair ``i < j``,
+``|p_i - p_j| > d_min``; ``|v_i| <= v_max``; every command has ``|a_i| <= a_max``; and
+for all real ``t >= 0`` after step K (zero command repeated, constant velocity),
+``|dp + t dv| > d_min`` because ``min w . dp > d_min`` and ``min w . dv >= 0`` over
+the difference set (minima are support-function values).
+
+This covers the sampled states (and the straight-line motion after the horizon); it
+does not bound the distance between samples during the horizon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.certificates import Certificate, register_certificate
+from bbverify.errors import InvalidArgument, MalformedCertificate
+from bbverify.kernel import Problem, register
+from bbverify.verdict import CheckResult, Counterexample
+from reach import _tolerance as tol
+from reach.reachability import (
+    BlockLinearSystem,
+    BlockReachPlan,
+    BlockReachSequence,
+    direction_distance_bound,
+)
+from reach.sets import Box, Zonotope
+
+__all__ = [
+    "ReachCertificate",
+    "ReachSpec",
+    "acceleration_margins",
+    "check_reach_certificate",
+    "is_constant_velocity",
+    "terminal_lower_bounds",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Tier codes of ``ReachCertificate.separation_method``.
+RADIUS, DIRECTION, EXACT = 0, 1, 2
+
+
+@dataclass(frozen=True, eq=False)
+class ReachSpec:
+    """The trusted reachability problem (goes in ``Problem.extra["reach"]``).
+
+    Attributes
+    ----------
+    system
+        N identical independent agents (:class:`reach.BlockLinearSystem`).
+    initial
+        Per-agent initial uncertainty around the measured state (dim s).
+    disturbance
+        Per-agent, per-step disturbance set (dim s), or None.
+    d_min, v_max, a_max
+        Pairwise separation (strict: distance > d_min), speed bound (``|v| <= v_max``)
+        and acceleration bound (``|a| <= a_max``, on the commands).
+    position_dims, velocity_dims
+        The agent-state coordinates of the position and velocity.
+    persistent_disturbance
+        True (default): the disturbance keeps acting after the horizon, so no
+        terminal certificate exists (the velocity uncertainty of a double integrator
+        then grows without bound) and proposals get UNKNOWN. False: an explicit
+        modelling assumption that the disturbance acts only during the checked
+        horizon.
+    """
+
+    system: BlockLinearSystem
+    initial: Zonotope
+    disturbance: Zonotope | None
+    d_min: float
+    v_max: float
+    a_max: float
+    position_dims: tuple[int, int] = (0, 1)
+    velocity_dims: tuple[int, int] = (2, 3)
+    persistent_disturbance: bool = True
+    _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
+    constant_velocity: bool = field(default=False, init=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.system, BlockLinearSystem):
+            raise InvalidArgument(f"system: expected a reach.BlockLinearSystem, got {type(self.system).__name__}")
+        s = self.system.agent_states
+        init = self.initial.to_zonotope() if isinstance(self.initial, Box) else self.initial
+        if not isinstance(init, Zonotope) or init.dim != s:
+            raise InvalidArgument(f"initial: expected a Zonotope or Box of dim {s}, got {self.initial!r}")
+        object.__setattr__(self, "initial", init)
+        dist = self.disturbance.to_zonotope() if isinstance(self.disturbance, Box) else self.disturbance
+        if dist is not None and (not isinstance(dist, Zonotope) or dist.dim != s):
+            raise InvalidArgument(f"disturbance: expected None or a Zonotope/Box of dim {s}, got {self.disturbance!r}")
+        object.__setattr__(self, "disturbance", dist)
+        for name in ("d_min", "v_max", "a_max"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value <= 0.0:
+                raise InvalidArgument(f"{name}: expected a finite number > 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, value)
+        for name in ("position_dims", "velocity_dims"):
+            dims = tuple(int(d) for d in getattr(self, name))
+            if len(dims) != 2 or not all(0 <= d < s for d in dims) or dims[0] == dims[1]:
+                raise InvalidArgument(f"{name}: expected two distinct coordinates in [0, {s}), got {getattr(self, name)!r}")
+            object.__setattr__(self, name, dims)
+        object.__setattr__(self, "constant_velocity", is_constant_velocity(self))
+        if self.system.agent_inputs != 2:
+            raise InvalidArgument(
+                f"system: the acceleration bound needs 2 commands per agent, got {self.system.agent_inputs}"
+            )
+
+    def plan(self, horizon: int) -> BlockReachPlan:
+        """The propagation plan for ``horizon`` steps (built once per horizon).
+
+        The plan depends only on this (trusted) spec, never on a proposal.
+        """
+        plan = self._plans.get(horizon)
+        if plan is None:
+            plan = BlockReachPlan(self.system, horizon, self.initial, self.disturbance)
+            self._plans[horizon] = plan
+        return plan
+
+    @property
+    def pairs(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """All pairs ``i < j`` in ``numpy.triu_indices`` order."""
+        I, J = np.triu_indices(self.system.n_agents, 1)
+        return I.astype(np.intp), J.astype(np.intp)
+
+
+@register_certificate
+@dataclass(frozen=True)
+class ReachCertificate(Certificate):
+    """Evidence that a sequence is permanently safe for every state in the uncertainty set.
+
+    Attributes
+    ----------
+    x0
+        The measured state the sequence starts from, shape ``(N s,)``.
+    commands
+        The sequence, shape ``(K, N m)``; its last command repeats forever.
+    separation_method
+        ``(K+1, P)`` int8 tier per step and pair (``numpy.triu_indices`` order):
+        0 radius bound, 1 separating direction, 2 exact 2-D distance.
+    separation_directions
+        ``(K+1, P, 2)`` the tier-1 directions (ignored elsewhere).
+    terminal_directions
+        ``(P, 2)`` a direction ``w`` per pair with ``min w . dp > d_min`` and
+        ``min w . dv >= 0`` over the final difference set.
+    margins
+        ``(K+1,)`` the producer's smallest separation margin per step (informative
+        only: the kernel recomputes it).
+    """
+
+    kind: ClassVar[str] = "reach"
+    x0: FloatArray = field(repr=False)
+    commands: FloatArray = field(repr=False)
+    separation_method: NDArray[np.int8] = field(repr=False)
+    separation_directions: FloatArray = field(repr=False)
+    terminal_directions: FloatArray = field(repr=False)
+    margins: FloatArray = field(repr=False)
+
+    @property
+    def horizon(self) -> int:
+        """K, the number of commands."""
+        return int(np.shape(self.commands)[0])
+
+
+def acceleration_margins(spec: ReachSpec, commands: FloatArray) -> FloatArray:
+    """Return ``a_max - |a_{k,i}|`` rounded down, shape (K, N).
+
+    ``hypot`` is correctly rounded to within one ulp, so subtracting one ulp-scale
+    margin of ``|a|`` makes each entry a sound lower bound of the exact margin.
+    """
+    N = spec.system.n_agents
+    U = np.asarray(commands, dtype=np.float64).reshape(commands.shape[0], N, 2)
+    norm = np.hypot(U[..., 0], U[..., 1])
+    return spec.a_max - norm - tol.margin(norm, 2)
+
+
+def is_constant_velocity(spec: ReachSpec) -> bool:
+    """Return whether zero command moves each agent as ``p+ = p + dt v``, ``v+ = v``.
+
+    Exact comparison of the model's matrices (the terminal certificate's dynamics).
+    """
+    A = spec.system.A
+    s = A.shape[0]
+    pd, vd = list(spec.position_dims), list(spec.velocity_dims)
+    if s != 4:
+        return False
+    dt = A[pd[0], vd[0]]
+    want = np.zeros((4, 4))
+    want[pd, pd] = 1.0
+    want[vd, vd] = 1.0
+    want[pd[0], vd[0]] = dt
+    want[pd[1], vd[1]] = dt
+    return bool(dt > 0.0 and np.array_equal(A, want))
+
+
+def terminal_lower_bounds(
+    seq: BlockReachSequence, spec: ReachSpec, W: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Return sound lower bounds of ``min w . dp`` and ``min w . dv`` per pair at step K.
+
+    ``W`` has shape (P, 2) (unit length is not required: the position bound is
+    divided by a rounded-up ``|w|``, the velocity bound only needs its sign).
+    """
+    I, J = spec.pairs
+    P = I.shape[0]
+    Wfull = np.zeros((P, 2, spec.system.agent_states))
+    Wfull[:, 0, list(spec.position_dims)] = W
+    Wfull[:, 1, list(spec.velocity_dims)] = W
+    m = seq.min_projection_at(seq.horizon, I, J, Wfull)
+    return direction_distance_bound(m[:, 0], W), m[:, 1]
+
+
+def _array(value: Any, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
+    arr = np.asarray(value)
+    if arr.shape != shape:
+        raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
+    try:
+        arr = arr.astype(dtype, copy=False)
+    except (TypeError, ValueError):
+        raise MalformedCertificate(f"certificate: {name} must be numeric") from None
+    if not np.all(np.isfinite(arr)):
+        raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
+    return arr
+
+
+@register(ReachCertificate)
+def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckResult:
+    """Re-derive every claim of a reachability certificate (see the module docstring)."""
+    spec = problem.extra.get("reach")
+    if not isinstance(spec, ReachSpec):
+        return CheckResult.unknown("kernel: the problem has no ReachSpec under extra['reach']")
+    sysm = spec.system
+    N, s = sysm.n_agents, sysm.agent_states
+    U0 = np.asarray(cert.commands)
+    if U0.ndim != 2 or U0.shape[0] < 1:
+        raise MalformedCertificate(f"certificate: commands must have shape (K >= 1, {sysm.command_dim}), got {U0.shape}")
+    K = U0.shape[0]
+    I, J = spec.pairs
+    P = I.shape[0]
+    x0 = _array(cert.x0, "x0", (N * s,))
+    U = _array(cert.commands, "commands", (K, sysm.command_dim))
+    method = _array(cert.separation_method, "separation_method", (K + 1, P), np.int64)
+    dirs = _array(cert.separation_directions, "separation_directions", (K + 1, P, 2))
+    tdirs = _array(cert.terminal_directions, "terminal_directions", (P, 2))
+    if not np.all(np.isin(method, (RADIUS, DIRECTION, EXACT))):
+        raise MalformedCertificate("certificate: separation_method entries must be 0, 1 or 2")
+
+    acc = acceleration_margins(spec, U)
+    if not np.all(acc >= 0.0):
+        k, i = np.argwhere(~(acc >= 0.0))[0]
+        return CheckResult.unsafe(
+            Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), x0.copy()),
+            f"kernel: command {int(k)} exceeds a_max for agent {int(i)}",
+        )
+
+    seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
+    pos, vel = spec.position_dims, spec.velocity_dims
+    lower = seq.radius_separation(I, J, pos)
+    ks, ps = np.nonzero(method == DIRECTION)
+    if ks.size:
+        w = dirs[ks, ps]
+        lower[ks, ps] = direction_distance_bound(seq.pair_min_projection(ks, I[ps], J[ps], w, pos), w)
+    ks, ps = np.nonzero(method == EXACT)
+    if ks.size:
+        lower[ks, ps] = seq.exact_pair_distance(ks, I[ps], J[ps], pos)
+    sep_margin = lower - spec.d_min
+    if not np.all(sep_margin > 0.0):
+        k, p = np.argwhere(~(sep_margin > 0.0))[0]
+        return CheckResult.unknown(
+            f"kernel: separation claim fails at step {int(k)} for agents ({int(I[p])}, {int(J[p])}): "
+            f"re-derived lower bound {lower[k, p]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
+        )
+
+    vmax = seq.max_norm_upper(vel, spec.v_max)
+    if not np.all(vmax <= spec.v_max):
+        k, i = np.argwhere(~(vmax <= spec.v_max))[0]
+        return CheckResult.unknown(
+            f"kernel: speed claim fails at step {int(k)} for agent {int(i)}: upper bound {vmax[k, i]:.6g} > v_max"
+        )
+
+    why = terminal_unsupported(spec, U)
+    if why:
+        return CheckResult.unknown(f"kernel: {why}")
+    dp_min, dv_min = terminal_lower_bounds(seq, spec, tdirs)
+    bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+    if bad.any():
+        p = int(np.argmax(bad))
+        return CheckResult.unknown(
+            f"kernel: terminal claim fails for agents ({int(I[p])}, {int(J[p])}): min w.dp = {dp_min[p]:.6g} "
+            f"(needs > {spec.d_min:.6g}), min w.dv = {dv_min[p]:.6g} (needs >= 0)"
+        )
+    margin = float(min(sep_margin.min(), (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))
+    return CheckResult.safe(cert, margin, "kernel: reach sets recomputed, separation, limits and terminal re-derived")
+
+
+def terminal_unsupported(spec: ReachSpec, commands: FloatArray) -> str:
+    """Return why the terminal divergence certificate cannot apply ('' when it can)."""
+    if spec.disturbance is not None and spec.persistent_disturbance:
+        return (
+            "no terminal certificate under a persistent disturbance: with zero command "
+            "the velocity uncertainty grows without bound (set persistent_disturbance=False "
+            "only if the disturbance stops acting after the horizon)"
+        )
+    if not np.all(commands[-1] == 0.0):
+        return "the terminal divergence certificate needs the last command (repeated forever) to be zero"
+    if not spec.constant_velocity:
+        return "the terminal divergence certificate needs constant-velocity dynamics under zero command"
+    return ""

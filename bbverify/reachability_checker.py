@@ -1,0 +1,402 @@
+"""ReachabilityChecker: the decision module's checker for uncertain linear multi-agent plants.
+
+It checks a proposed command sequence for *every* initial state in the uncertainty
+set around the measured state and every disturbance sequence: zonotope reach sets of
+each agent (commands folded into the centres, per-agent generator blocks), pairwise
+separation of the agents' position sets at every step (a cheap sound bound first, the
+exact 2-D zonotope distance only where the bound is inconclusive), the speed bound
+over the velocity sets, the acceleration bound on the commands, and the terminal
+divergence certificate over the final set (zero command forever).
+
+A SAFE result carries a :class:`~bbverify.kernel.reach_certificate.ReachCertificate`
+that the kernel re-checks from scratch. A suspected violation is turned into a
+concrete initial state and disturbance sequence (the generator coefficients of the
+closest point) and replayed on the plant; only a replayed violation is UNSAFE.
+"""
+
+from __future__ import annotations
+
+import argparse
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify._validation import as_finite_array
+from bbverify.errors import DimensionMismatch, InvalidArgument
+from bbverify.kernel import Problem
+from bbverify.kernel.reach_certificate import (
+    DIRECTION,
+    ReachCertificate,
+    ReachSpec,
+    acceleration_margins,
+    terminal_lower_bounds,
+    terminal_unsupported,
+)
+from bbverify.plant import LinearPlant, SafetySpec
+from bbverify.sequence import CommandSequence
+from bbverify.verdict import CheckResult, Counterexample
+from reach import geometry2d
+from reach.reachability import BlockLinearSystem, BlockReachSequence
+from reach.sets import Box, Zonotope
+
+__all__ = ["ReachabilityChecker", "add_arguments", "robot_scene", "run"]
+
+FloatArray = NDArray[np.float64]
+
+
+class ReachabilityChecker:
+    """Set-based checker for N identical, independent linear agents under uncertainty.
+
+    Parameters
+    ----------
+    system : reach.BlockLinearSystem
+        Per-agent dynamics ``x_i+ = A x_i + B u_i + w_i``, 2 commands (an
+        acceleration) per agent.
+    initial : Zonotope or Box
+        Each agent's initial uncertainty around its measured state (dim s), e.g. the
+        product of two outer 16-gons of L2 discs (position and velocity).
+    disturbance : Zonotope, Box or None
+        Per-agent, per-step disturbance set (dim s).
+    d_min, v_max, a_max : float
+        Separation (``> d_min``), speed (``<= v_max``) and acceleration
+        (``<= a_max``) bounds.
+    position_dims, velocity_dims : (int, int)
+        Coordinates of position and velocity in the agent state.
+    persistent_disturbance : bool
+        Whether the disturbance keeps acting after the horizon (default True: then
+        no terminal certificate exists and every proposal is UNKNOWN; see
+        :class:`~bbverify.kernel.reach_certificate.ReachSpec`).
+
+    Notes
+    -----
+    ``check(x, proposal)`` follows the checker protocol of
+    :class:`~bbverify.checkers.Checker`; ``problem`` is the kernel problem its
+    certificates are re-checked against.
+
+    Examples
+    --------
+    >>> from bbverify.reachability_checker import robot_scene
+    >>> checker, x, proposal = robot_scene("A")
+    >>> checker.check(x, proposal).verdict.name
+    'SAFE'
+    """
+
+    def __init__(
+        self,
+        system: BlockLinearSystem,
+        initial: Zonotope | Box,
+        disturbance: Zonotope | Box | None = None,
+        *,
+        d_min: float,
+        v_max: float,
+        a_max: float,
+        position_dims: tuple[int, int] = (0, 1),
+        velocity_dims: tuple[int, int] = (2, 3),
+        persistent_disturbance: bool = True,
+    ) -> None:
+        spec = ReachSpec(
+            system, initial, disturbance, d_min, v_max, a_max,  # type: ignore[arg-type]
+            position_dims, velocity_dims, bool(persistent_disturbance),
+        )
+        self.spec = spec
+        A, B = system.dense()
+        n = system.state_dim
+        plant = LinearPlant(A, B, np.eye(n) if spec.disturbance is not None else None)
+        I, J = spec.pairs
+        self._I, self._J = I, J
+        pos, vel = list(spec.position_dims), list(spec.velocity_dims)
+        N, s = system.n_agents, system.agent_states
+
+        def min_separation(x: FloatArray) -> float:
+            X = np.asarray(x).reshape(N, s)
+            d = X[I][:, pos] - X[J][:, pos]
+            return float(np.hypot(d[:, 0], d[:, 1]).min() - spec.d_min)
+
+        def max_speed(x: FloatArray) -> float:
+            V = np.asarray(x).reshape(N, s)[:, vel]
+            return float(spec.v_max - np.hypot(V[:, 0], V[:, 1]).max())
+
+        def accel(u: FloatArray) -> float:
+            A2 = np.asarray(u).reshape(N, 2)
+            return float(spec.a_max - np.hypot(A2[:, 0], A2[:, 1]).max())
+
+        # The point-wise spec serves replays and simulations; set-based claims are
+        # re-derived by the registered kernel check from extra["reach"].
+        self.problem = Problem(
+            plant,
+            SafetySpec({"separation": min_separation, "speed": max_speed}),
+            extra={"reach": spec},
+            command_spec=SafetySpec({"acceleration": accel}) if N * 2 == system.command_dim else None,
+        )
+
+    # ------------------------------------------------------------------ protocol
+    def check(self, x: FloatArray, proposal: CommandSequence) -> CheckResult:
+        """Check ``proposal`` from the measured state ``x`` for every state in the set.
+
+        Returns
+        -------
+        CheckResult
+            SAFE with a :class:`ReachCertificate`; UNSAFE with a replayed concrete
+            counterexample (an initial state in the set, a disturbance sequence in
+            the set, and the violating state); UNKNOWN when a bound is inconclusive
+            without a replayable violation, or no terminal certificate is found.
+        """
+        spec = self.spec
+        sysm = spec.system
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (sysm.state_dim,) or not np.isfinite(x).all():
+            x = as_finite_array(x, "x", shape=(sysm.state_dim,))  # raises the precise error
+        if not isinstance(proposal, CommandSequence):
+            raise InvalidArgument(f"proposal: expected a CommandSequence, got {type(proposal).__name__}")
+        if proposal.command_dim != sysm.command_dim:
+            raise DimensionMismatch(
+                f"proposal: commands have {proposal.command_dim} entries, the plant takes {sysm.command_dim}"
+            )
+        U = proposal.commands
+        K = U.shape[0]
+        acc = acceleration_margins(spec, U)
+        if not np.all(acc >= 0.0):
+            k, i = np.argwhere(~(acc >= 0.0))[0]
+            return CheckResult.unsafe(
+                Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
+                f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
+            )
+        seq = spec.plan(K)._propagate(x.reshape(sysm.n_agents, sysm.agent_states), U)
+        I, J = self._I, self._J
+        lower, method, dirs = seq.separation_lower_bounds(I, J, spec.position_dims, spec.d_min)
+        sep = lower - spec.d_min
+        if not np.all(sep > 0.0):
+            return self._separation_failure(seq, x, U, sep)
+        vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
+        if not np.all(vmax <= spec.v_max):
+            return self._speed_failure(seq, x, U, vmax)
+        why = terminal_unsupported(spec, U)
+        if why:
+            return CheckResult.unknown(f"terminal: {why}")
+        W = self._terminal_guess(seq)
+        dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
+        bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+        if bad.any():
+            W[bad] = self._terminal_directions(seq)[bad]
+            dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
+        bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+        if bad.any():
+            p = int(np.argmax(bad))
+            return CheckResult.unknown(
+                f"terminal: no divergence direction found for agents ({int(I[p])}, {int(J[p])}) over the "
+                f"final set (best min w.dp = {dp_min[p]:.6g}, min w.dv = {dv_min[p]:.6g})"
+            )
+        margins = sep.min(axis=1)
+        cert = ReachCertificate(
+            x0=x, commands=U, separation_method=method, separation_directions=dirs,
+            terminal_directions=W, margins=margins,
+        )
+        margin = float(min(margins.min(), (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))
+        return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
+
+    # ------------------------------------------------------------------ terminal
+    def _terminal_guess(self, seq: BlockReachSequence) -> FloatArray:
+        """First guess per pair (untrusted): the bisector of the relative position and
+        velocity directions at step K, which works for clearly diverging pairs."""
+        spec = self.spec
+        C = seq.plan.pair_matrix(self._I, self._J) @ seq.centers[seq.horizon]
+        dp = C[:, list(spec.position_dims)]
+        dv = C[:, list(spec.velocity_dims)]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            b = dp / np.hypot(dp[:, 0], dp[:, 1])[:, None] + dv / np.hypot(dv[:, 0], dv[:, 1])[:, None]
+        b = np.nan_to_num(b)
+        nb = np.hypot(b[:, 0], b[:, 1])
+        return np.where(nb[:, None] > 0.0, b / np.where(nb > 0.0, nb, 1.0)[:, None], 1.0)
+
+    def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
+        """Pick a direction per pair for the terminal certificate (untrusted search).
+
+        Tier 0 (closed form): with ``R_p, R_v`` the pair's radius bounds, the unit
+        directions with ``w . dp_c >= d_min + R_p`` and ``w . dv_c >= R_v`` form two
+        arcs; the midpoint of their intersection works for the exact supports too.
+        Tier 1, for pairs where the arcs miss: a grid of 256 directions scored with
+        the exact supports.
+        """
+        spec = self.spec
+        I, J = self._I, self._J
+        K = seq.horizon
+        C = seq.plan.pair_matrix(I, J) @ seq.centers[K]  # (P, s) pair differences
+        dp = C[:, list(spec.position_dims)]
+        dv = C[:, list(spec.velocity_dims)]
+        Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
+        Rv = 2.0 * seq._radius(spec.velocity_dims)[K].max() + seq.margin[K]
+        na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ha = np.arccos(np.clip(Rv / na, -1.0, 1.0))
+            hb = np.arccos(np.clip((spec.d_min + Rp) / nb, -1.0, 1.0))
+        ta = np.arctan2(dv[:, 1], dv[:, 0])
+        # Signed angle from dv to dp in (-pi, pi].
+        delta = np.arctan2(dv[:, 0] * dp[:, 1] - dv[:, 1] * dp[:, 0], (dv * dp).sum(axis=1))
+        lo = np.maximum(-ha, delta - hb)
+        hi = np.minimum(ha, delta + hb)
+        ok = (na > Rv) & (nb > spec.d_min + Rp) & (lo < hi)
+        theta = ta + 0.5 * (lo + hi)
+        W = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        if not ok.all():
+            W[~ok] = self._grid_directions(seq, np.nonzero(~ok)[0])
+        return W
+
+    def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
+        spec = self.spec
+        theta = np.linspace(-np.pi, np.pi, 256, endpoint=False)
+        grid = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (G, 2)
+        steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
+        I, J = self._I[ps], self._J[ps]
+        scores = []
+        for dims in (spec.position_dims, spec.velocity_dims):
+            c, G = seq.pair_difference(steps, I, J, dims)
+            scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
+        score = np.minimum(scores[0] - spec.d_min, scores[1])
+        return grid[np.argmax(score, axis=1)]
+
+    # ------------------------------------------------------------------ failures
+    def _separation_failure(
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, sep: FloatArray
+    ) -> CheckResult:
+        spec = self.spec
+        k, p = (int(v) for v in np.argwhere(~(sep > 0.0))[0])
+        i, j = int(self._I[p]), int(self._J[p])
+        c, G = seq.pair_difference(np.array([k]), np.array([i]), np.array([j]), spec.position_dims)
+        alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+        a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
+        x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
+        trace = self._replay(x_true, U, w_seq, k)
+        d = trace[k].reshape(spec.system.n_agents, -1)[:, list(spec.position_dims)]
+        dist = float(np.hypot(*(d[i] - d[j])))
+        if dist <= spec.d_min:
+            return CheckResult.unsafe(
+                Counterexample(k, f"separation({i},{j})", dist - spec.d_min, trace[k]),
+                f"agents {i} and {j} can come within {dist:.6g} <= d_min at step {k} "
+                "(replayed from an initial state and disturbances in the sets)",
+            )
+        return CheckResult.unknown(
+            f"separation of agents {i} and {j} at step {k} not proved (lower bound "
+            f"{sep[k, p] + spec.d_min:.6g}); the replayed closest point is at {dist:.6g} (rounding)"
+        )
+
+    def _speed_failure(self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, vmax: FloatArray) -> CheckResult:
+        spec = self.spec
+        k, i = (int(v) for v in np.argwhere(~(vmax <= spec.v_max))[0])
+        Z = seq.agent(k, i, spec.velocity_dims)
+        V = Z.vertices()
+        far = V[int(np.argmax(np.hypot(V[:, 0], V[:, 1])))]
+        alpha = np.sign(far @ Z.generators)  # columns: initial, disturbance blocks j < k, rounding
+        p0, q = seq.gens0.shape[3], seq.plan.n_w
+        aw = np.zeros((seq.horizon, q))
+        aw[:k] = alpha[p0 : p0 + k * q].reshape(k, q)
+        x_true, w_seq = self._witness(seq, x, {i: (alpha[:p0], aw)})
+        trace = self._replay(x_true, U, w_seq, k)
+        v = trace[k].reshape(spec.system.n_agents, -1)[i, list(spec.velocity_dims)]
+        speed = float(np.hypot(v[0], v[1]))
+        if speed > spec.v_max:
+            return CheckResult.unsafe(
+                Counterexample(k, f"speed[{i}]", spec.v_max - speed, trace[k]),
+                f"agent {i} can reach speed {speed:.6g} > v_max at step {k} (replayed)",
+            )
+        return CheckResult.unknown(
+            f"speed bound of agent {i} at step {k} not proved (upper bound {vmax[k, i]:.6g}); "
+            f"replayed farthest vertex has speed {speed:.6g}"
+        )
+
+    def _witness(
+        self, seq: BlockReachSequence, x: FloatArray, coefficients: dict[int, tuple[FloatArray, FloatArray]]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Map generator coefficients to a concrete initial state and disturbances.
+
+        ``coefficients[i] = (a0, aw)``: agent i's initial-generator coefficients
+        ``(p0,)`` and disturbance coefficients ``(K, q)`` (row j for the disturbance
+        of step j). Other agents sit at their centres. Returns the full initial state
+        and the disturbance sequence ``(K, N s)``.
+        """
+        spec = self.spec
+        N, s = spec.system.n_agents, spec.system.agent_states
+        K = seq.horizon
+        G0 = seq.plan.initial_generators
+        X0 = x.reshape(N, s) + seq.plan.initial_offset
+        Wd = np.zeros((K, N, s))
+        if spec.disturbance is not None:
+            Wd[:] = spec.disturbance.center
+        for agent, (a0, aw) in coefficients.items():
+            X0[agent] = X0[agent] + G0[0 if G0.shape[0] == 1 else agent] @ a0
+            if spec.disturbance is not None and aw.size:
+                Wd[:, agent] = spec.disturbance.center + aw @ spec.disturbance.generators.T
+        return X0.reshape(-1), Wd.reshape(K, N * s)
+
+    def _replay(self, x0: FloatArray, U: FloatArray, Wd: FloatArray, upto: int) -> list[FloatArray]:
+        plant = self.problem.plant
+        states = [np.asarray(x0, dtype=np.float64)]
+        for k in range(upto):
+            w = Wd[k] if plant.disturbance_dim else None
+            states.append(plant.step(states[-1], U[k], w))
+        return states
+
+
+# ---------------------------------------------------------------------- robot scene
+def robot_scene(case: str = "A", n_agents: int = 7, horizon: int = 12) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
+    """Return the paper's uncertain robot scene: a checker, a measured state, a proposal.
+
+    Agents on a circle of radius 4 (the paper's 7 agents after they have converged
+    part-way to the centre), moving inward at 1 m/s; the proposal brakes and turns
+    every agent radially outward at 0.8 m/s^2 for ``horizon - 1`` steps, then holds
+    zero acceleration (so the agents diverge forever). Double integrator, dt = 0.3,
+    d_min = 1.7, v_max = 2, a_max = 1.5 (paper section 3.1).
+
+    Case "A": position and velocity each uncertain in an L2 disc of radius 0.1,
+    bounded by an outer 16-gon (8 + 8 generators per agent, 112 in all).
+    Case "B": a tiny initial box (1e-6) and a per-step disturbance in
+    [-0.02, 0.02] on each of the 4 components of each agent (28 new generators a
+    step), with the disturbance assumed to stop after the horizon.
+    """
+    system = BlockLinearSystem.double_integrator(0.3, n_agents)
+    if case == "A":
+        disc = _outer_16gon(0.1)
+        initial = disc.cartesian_product(disc)
+        disturbance: Box | None = None
+    elif case == "B":
+        initial = Box(-1e-6 * np.ones(4), 1e-6 * np.ones(4)).to_zonotope()
+        disturbance = Box(-0.02 * np.ones(4), 0.02 * np.ones(4))
+    else:
+        raise InvalidArgument(f"case: expected 'A' or 'B', got {case!r}")
+    checker = ReachabilityChecker(
+        system, initial, disturbance, d_min=1.7, v_max=2.0, a_max=1.5,
+        persistent_disturbance=False,
+    )
+    ang = 2.0 * np.pi * np.arange(n_agents) / n_agents
+    radial = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    X = np.hstack([4.0 * radial, -1.0 * radial])
+    U = np.zeros((horizon, n_agents, 2))
+    U[: horizon - 1] = 0.8 * radial
+    return checker, X.reshape(-1), CommandSequence(U.reshape(horizon, -1))
+
+
+def _outer_16gon(radius: float) -> Zonotope:
+    """Zonotope of the outer 16-gon of an L2 disc of ``radius`` centred at 0 (8 generators)."""
+    from reach.sets import Polygon
+
+    return Polygon.outer_regular([0.0, 0.0], radius, 16).to_zonotope()
+
+
+# ---------------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``reach-check`` subcommand's arguments."""
+    parser.add_argument("--case", choices=["A", "B"], default="A", help="uncertainty case of the robot scene")
+    parser.add_argument("--agents", type=int, default=7, help="number of agents (default 7)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the robot scene's proposal under uncertainty and re-check it in the kernel."""
+    from bbverify.kernel import check_proposal
+
+    checker, x, proposal = robot_scene(args.case, args.agents)
+    result = checker.check(x, proposal)
+    print(f"checker: {result.verdict.name} ({result.reason}); min margin {result.min_margin:.6g}")
+    if result.certificate is None:
+        return 1
+    again = check_proposal(result.certificate, checker.problem, x, proposal.commands)
+    print(f"kernel:  {again.verdict.name} ({again.reason})")
+    return 0 if again.is_safe else 1
+
