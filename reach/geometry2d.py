@@ -46,6 +46,28 @@ def _canonical_generators(
     return Hs, sign, order
 
 
+def merged_generators(G: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return one zonotope's generators flipped, sorted by angle, zeros dropped and
+    parallel ones merged, shape (2, r) (r >= 0).
+
+    Two consecutive sorted generators whose computed cross product is <= 0 are parallel
+    (or ordered wrongly by rounding, which only happens when they are parallel to within
+    ~1e-16 rad); their sum spans the same segment set. The vertex list built from the
+    result has exactly ``2 r`` vertices and is centrally symmetric by construction.
+    """
+    Hs, _, _ = _canonical_generators(G[None, :, :])
+    H = Hs[0]
+    keep = np.any(H != 0.0, axis=0)
+    H = H[:, keep]
+    out: list[NDArray[np.float64]] = []
+    for g in H.T:
+        if out and out[-1][0] * g[1] - out[-1][1] * g[0] <= 0.0:
+            out[-1] = out[-1] + g
+        else:
+            out.append(g.copy())
+    return np.array(out).T if out else np.zeros((2, 0))
+
+
 def zonotope_vertices(
     c: NDArray[np.float64], G: NDArray[np.float64]
 ) -> NDArray[np.float64]:

@@ -173,6 +173,16 @@ class ConvexSet(ABC):
             f"contains: not decidable for {type(self).__name__} in dimension {self.dim}"
         )
 
+    def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
+        """Return ``n`` points of the set, shape (n, dim) (for tests and demos).
+
+        Raises
+        ------
+        UnsupportedOperation
+            If the subclass has no sampler.
+        """
+        raise UnsupportedOperation(f"sample: not implemented for {type(self).__name__}")
+
     def is_empty(self) -> bool:
         """Return False: every set of this library is non-empty by construction."""
         return False
@@ -189,20 +199,36 @@ class ConvexSet(ABC):
     def is_equivalent(self, other: Any) -> bool:
         """Return whether ``other`` is the same point set (not necessarily the same form).
 
-        Decided exactly for boxes and for 2-D sets (through their vertex lists);
-        otherwise raises :class:`UnsupportedOperation`.
+        Decided up to rounding by mutual containment: of the end points in 1-D, of
+        the vertices in 2-D (both sets' ``contains`` err towards True by the rounding
+        margin), of the corners for two boxes. Otherwise raises
+        :class:`UnsupportedOperation`.
         """
+        from reach.sets.box import Box
         from reach.sets.polygon import Polygon
 
         if not isinstance(other, ConvexSet) or other.dim != self.dim:
             return False
-        if self.dim == 2:
-            return Polygon._from_set(self) == Polygon._from_set(other)
-        from reach.sets.box import Box
-
-        if isinstance(self, Box) and isinstance(other, Box):
+        if self.dim == 1:
+            e = np.ones(1)
+            pts_a = [np.array([-self._support_impl(-e)]), np.array([self._support_impl(e)])]
+            pts_b = [np.array([-other._support_impl(-e)]), np.array([other._support_impl(e)])]
+        elif self.dim == 2:
+            pts_a = list(Polygon._from_set(self).vertices)
+            pts_b = list(Polygon._from_set(other).vertices)
+        elif isinstance(self, Box) and isinstance(other, Box):
             return self == other
-        raise UnsupportedOperation(
-            f"is_equivalent: not decidable for {type(self).__name__} and "
-            f"{type(other).__name__} in dimension {self.dim}"
-        )
+        else:
+            raise UnsupportedOperation(
+                f"is_equivalent: not decidable for {type(self).__name__} and "
+                f"{type(other).__name__} in dimension {self.dim}"
+            )
+        return all(other._contains_1d_2d(p) for p in pts_a) and all(self._contains_1d_2d(p) for p in pts_b)
+
+    def _contains_1d_2d(self, x: NDArray[np.float64]) -> bool:
+        if self.dim == 1:
+            e = np.ones(1)
+            hi = self._support_impl(e) + self._support_margin(e)
+            lo = -self._support_impl(-e) - self._support_margin(-e)
+            return bool(lo <= x[0] <= hi)
+        return self._contains_impl(x)

@@ -219,8 +219,10 @@ class Polygon(ConvexSet):
         return self._V[int(np.argmax(self._V @ d))].copy()
 
     def _box_impl(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        # Exact: the interval hull of a polygon is that of its vertices.
-        return self._V.min(axis=0), self._V.max(axis=0)
+        # The interval hull of a polygon is that of its vertices (exact); the margin
+        # covers points computed from the vertices (convex combinations, maps).
+        m = tol.margin(np.abs(self._V).max(axis=0), self.n_vertices + 2)
+        return self._V.min(axis=0) - m, self._V.max(axis=0) + m
 
     def _contains_impl(self, x: NDArray[np.float64]) -> bool:
         return self._distance_computed(x) <= self._distance_margin(x)
@@ -337,9 +339,11 @@ class Polygon(ConvexSet):
         Soundness: result ⊇ the polygon. In real arithmetic the zonotope equals the
         polygon; the rounding of the centre and half edges (and the measured symmetry
         defect) is absorbed by scaling the generators about the centre by
-        ``1 + 2 eps / r_in`` (``r_in`` the inradius about the centre, ``eps`` the
-        rounding bound), since ``(1 + delta) K ⊇ K ⊕ delta r_in B_2``. A polygon without
-        interior gets two axis-aligned generators of size ``eps`` instead.
+        ``1 + 4 eps / r_in`` (``r_in`` the inradius about the centre, ``eps`` the
+        rounding bound), since ``(1 + delta) K ⊇ K ⊕ delta r_in B_2``. A thin polygon
+        (extent > 16 r_in) or one without interior gets two axis-aligned generators
+        of size ``2 eps`` instead. Either way the result exceeds the polygon by a few
+        dozen ulps of its magnitude at most.
         """
         c, G, defect = self._symmetric_parts()
         if self.n_vertices <= 2:
@@ -347,9 +351,13 @@ class Polygon(ConvexSet):
         eps = defect + float(tol.margin(np.abs(c).sum() + 2.0 * np.abs(G).sum(), G.shape[1] + 4))
         N, _ = self.halfspaces()
         norms = np.hypot(N[:, 0], N[:, 1])
-        r_in = float(np.min(np.einsum("ij,ij->i", N, self._V - c) / norms))
-        if r_in > 4.0 * eps:
+        good = norms > 0.0
+        r_in = float(np.min(np.einsum("ij,ij->i", N[good], self._V[good] - c) / norms[good]))
+        extent = float(np.hypot(*(self._V - c).T).max())
+        if r_in > 4.0 * eps and extent <= 16.0 * r_in:
             # Rounding of the scaled entries is at most eps / 2 more; covered by the 4x.
+            # Scaling moves a vertex by 4 eps extent / r_in <= 64 eps: a fat polygon
+            # keeps k/2 generators at the price of a few more ulps.
             return Zonotope._trusted(c, G * (1.0 + 4.0 * eps / r_in))
         return Zonotope._trusted(c, np.hstack([G, 2.0 * eps * np.eye(2)]))
 

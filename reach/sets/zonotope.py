@@ -148,9 +148,11 @@ class Zonotope(ConvexSet):
         Notes
         -----
         Exact angular sort: generators are flipped into the upper half plane, sorted
-        by angle and summed (see :func:`reach.geometry2d.zonotope_vertices`). Repeated
-        and collinear points (zero or parallel generators) are removed, so ``k`` is the
-        true number of vertices (``k = 1`` for a point, 2 for a segment).
+        by angle and summed (see :func:`reach.geometry2d.zonotope_vertices`). Zero
+        generators are dropped and parallel ones merged first
+        (:func:`reach.geometry2d.merged_generators`), so ``k = 2r`` for ``r``
+        distinct directions (``k = 1`` for a point, 2 for a segment), and the list is
+        centrally symmetric.
 
         Raises
         ------
@@ -158,10 +160,11 @@ class Zonotope(ConvexSet):
             If ``dim != 2``.
         """
         self._require_2d("Zonotope.vertices")
-        V = geometry2d.zonotope_vertices(self._c[None, :], self._G[None, :, :])[0]
-        from reach.sets.polygon import _hull_ccw
-
-        return _hull_ccw(V)
+        H = geometry2d.merged_generators(self._G)
+        if H.shape[1] == 0:
+            return frozen(self._c[None, :].copy())
+        V = geometry2d.zonotope_vertices(self._c[None, :], H[None, :, :])[0]
+        return frozen(V if H.shape[1] > 1 else V[[0, 1]])
 
     def _distance_computed(self, x: NDArray[np.float64]) -> float:
         V = geometry2d.zonotope_vertices(self._c[None, :], self._G[None, :, :])
