@@ -22,7 +22,14 @@ from numpy.typing import NDArray
 from bbverify.robots.model import agent_view, robot_plant
 from bbverify.robots.system import RobotRun
 
-__all__ = ["animate", "default_snapshot_steps", "plot_trajectories", "plot_snapshots", "save_figures"]
+__all__ = [
+    "animate",
+    "default_snapshot_steps",
+    "plot_reach_sets",
+    "plot_snapshots",
+    "plot_trajectories",
+    "save_figures",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -167,12 +174,44 @@ def animate(run: RobotRun, path: str | Path, *, fps: int = 8) -> Path:
     return path
 
 
-def save_figures(run: RobotRun, out: str | Path, *, gif: bool = True) -> list[Path]:
+def plot_reach_sets(run: RobotRun, checker: Any, k: int, path: str | Path | None = None) -> Any:
+    """Reach sets of step ``k``'s proposal: one polygon per agent and step (paper fig.).
+
+    The deterministic rollout of the proposal from the state the DM saw is drawn as
+    dots; the black polygons are every agent's reachable positions under the
+    checker's uncertainty (sound over-approximations from the reach library).
+    """
+    from bbverify.robots.uncertain import reach_sets
+
+    plt = _mpl()
+    proposal = run.proposals[k]
+    if proposal is None:
+        raise ValueError(f"k: step {k} has no proposal")
+    x = run.trace.states[k] if run.observed is None else run.observed[k]
+    sets = reach_sets(checker, x, proposal)
+    roll = _rollout(run, x, proposal).reshape(len(proposal) + 1, run.params.n_agents, 4)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for step in sets:
+        for verts in step:
+            closed = np.vstack([verts, verts[:1]])
+            ax.plot(closed[:, 0], closed[:, 1], color="k", lw=0.7)
+    ax.scatter(roll[:, :, 0].ravel(), roll[:, :, 1].ravel(), s=5, color="tab:green", zorder=3)
+    ax.scatter(roll[0, :, 0], roll[0, :, 1], s=25, color="tab:red", zorder=4)
+    verdict = "accepted" if run.trace.accepted[k] else "rejected"
+    ax.set_title(f"reach sets of the proposal at k = {k + 1} ({verdict}), {len(proposal)} steps")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.2)
+    if path is not None:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+    return fig
+
+
+def save_figures(run: RobotRun, out: str | Path, *, gif: bool = True, stem: str | None = None) -> list[Path]:
     """Write the trajectory and snapshot PNGs (and the GIF) into ``out``."""
     plt = _mpl()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"robots_{run.params.n_agents}"
+    stem = stem or f"robots_{run.params.n_agents}"
     written = []
     fig = plot_trajectories(run, out / f"{stem}_trajectories.png")
     plt.close(fig)

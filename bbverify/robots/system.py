@@ -154,6 +154,9 @@ class RobotScenario:
         End the run at the first step where every agent is at its target.
     params
         Physical parameters other than ``n_agents`` (defaults: the paper's).
+    bound_margin
+        Relative shrink of ``a_max`` and ``v_max`` inside both MPCs (default 1%);
+        larger values leave room for uncertainty the controllers ignore.
     """
 
     n_agents: int = 7
@@ -170,6 +173,7 @@ class RobotScenario:
     target_tol: float = 0.5
     stop_when_reached: bool = False
     params: RobotParams = field(default_factory=RobotParams)
+    bound_margin: float = 0.01
 
     @property
     def robot_params(self) -> RobotParams:
@@ -213,9 +217,11 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
     x0 = initial_state(params, jitter=scenario.jitter, seed=scenario.seed)
     goals = targets(params, x0)
     ac = MPCController(params, "ac", goals=goals, weights=scenario.weights,
-                       max_iter=scenario.ac_max_iter, solver=scenario.solver, seed=scenario.seed)
+                       max_iter=scenario.ac_max_iter, solver=scenario.solver, seed=scenario.seed,
+                       bound_margin=scenario.bound_margin)
     bc = MPCController(params, "bc", weights=scenario.weights, max_iter=scenario.bc_max_iter,
-                       solver=scenario.solver, seed=scenario.seed + 1)
+                       solver=scenario.solver, seed=scenario.seed + 1,
+                       bound_margin=scenario.bound_margin)
     gate = _Gate()
     timings: dict[str, list[float]] = {"ac": [], "bc": []}
 
@@ -254,6 +260,9 @@ class RobotRun:
         Per step, the proposal's commands ``(k, 2n)`` (None without a proposal).
     ac_time, bc_time
         Seconds of every AC and BC solve.
+    observed
+        ``(steps, 4n)``: the state the controllers and the DM saw at each step, when
+        it differs from the true state (sensor uncertainty); ``None`` otherwise.
     """
 
     scenario: RobotScenario
@@ -263,6 +272,7 @@ class RobotRun:
     proposals: tuple[FloatArray | None, ...]
     ac_time: FloatArray
     bc_time: FloatArray
+    observed: FloatArray | None = None
 
     @property
     def min_separation(self) -> float:
