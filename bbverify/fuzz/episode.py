@@ -435,7 +435,10 @@ def run_episode(
         w = disturbances[i] if i < len(disturbances) else None
         before = inner_dm.stored
         start = time.perf_counter()
-        record_i = bsa.step(x, w)
+        # Adversaries send 1e308 on purpose: overflow in a rollout is expected, and
+        # its effect (an inf state) is rejected by the checks, so it is not reported.
+        with np.errstate(over="ignore"):
+            record_i = bsa.step(x, w)
         result.step_times.append(time.perf_counter() - start)
         result.steps += 1
         if record:

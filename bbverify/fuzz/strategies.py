@@ -124,7 +124,7 @@ def adversaries(
     testing = _testing()
     if deadline is not None and not deadline > 0:
         raise InvalidArgument(f"deadline: expected a number > 0 or None, got {deadline!r}")
-    m = target.command_dim
+    m = system.plant.command_dim
     bounds = (float(target.command_low.min()), float(target.command_high.max()))
     hang = None if deadline is None else 1.5 * deadline + 0.005
     spec = system.spec

@@ -7,8 +7,9 @@ module variants (the sound default and, for demonstrations, known-unsound ones).
 
 Targets are named ``"module.path:attribute"`` (user code; the attribute is a
 :class:`FuzzTarget` or a zero-argument callable returning one) or by a built-in
-name from :data:`BUILTIN_TARGETS` (``"demo"``; ``"robots"`` once that case study
-is merged). Adding a target is one :func:`register_target` call.
+name from :data:`BUILTIN_TARGETS` (``"demo"``, ``"robots"``). Adding a target
+(e.g. the aircraft case study) is a factory returning a :class:`FuzzTarget` and one
+:func:`register_target` call (or one entry in :data:`BUILTIN_TARGETS`).
 """
 
 from __future__ import annotations
@@ -62,6 +63,9 @@ class System(NamedTuple):
         The target's own LBC, ``lbc(x, z) -> t`` with ``t[0] == z``.
     spec
         The admissible states; a state with a negative margin is a violation.
+    extra
+        Target-specific data for the decision-module variants (e.g. scene
+        parameters); empty by default.
     """
 
     plant: Plant
@@ -71,6 +75,7 @@ class System(NamedTuple):
     nominal_ac: Callable[[FloatArray], Any]
     nominal_lbc: Callable[[FloatArray, FloatArray], Any]
     spec: SafetySpec
+    extra: Mapping[str, Any] = {}  # noqa: RUF012 - read only, never mutated
 
 
 DMFactory = Callable[[System, "float | None"], DecisionModule]
@@ -93,8 +98,10 @@ class FuzzTarget:
         ``make_system(seed, params) -> System``; ``params`` is a mapping of
         target-specific parameters (e.g. agent count, safety distance) for sweeps.
     command_low, command_high
-        The command box ``(m,)`` the adversarial strategies draw "in range"
-        commands from (they also draw outside it on purpose).
+        Bounds of the command entries that the adversarial strategies draw "in
+        range" values from (they also draw outside on purpose); the strategies use
+        the range ``[min(command_low), max(command_high)]`` for every entry, so a
+        length-1 array serves targets whose command size depends on a parameter.
     disturbance_low, disturbance_high
         The disturbance box ``(d,)`` (``None`` for a deterministic plant); the fuzzer
         draws disturbances at its corners.
@@ -145,11 +152,6 @@ class FuzzTarget:
         variants = dict(self.dm_variants)
         variants.setdefault("sound", sound_dm)
         object.__setattr__(self, "dm_variants", _FrozenMapping(variants))
-
-    @property
-    def command_dim(self) -> int:
-        """m, the length of one command."""
-        return int(self.command_low.shape[0])
 
     def build_dm(self, system: System, dm: str, deadline: float | None) -> DecisionModule:
         """The decision module variant ``dm`` for ``system``.
@@ -286,14 +288,14 @@ def demo_target() -> FuzzTarget:
 
 def _robots_target() -> FuzzTarget:
     try:
-        module = importlib.import_module("bbverify.robots.fuzz_target")
+        importlib.import_module("bbverify.robots")
     except ImportError as exc:
         raise UnsupportedOperation(
-            "target 'robots': the robots case study has no fuzz target yet "
-            f"(bbverify.robots.fuzz_target: {exc}); the lead fills this entry in when "
-            "the robots branch is merged"
+            f"target 'robots': the robots case study is not available ({exc})"
         ) from None
-    return module.robots_target()  # type: ignore[no-any-return]
+    from bbverify.fuzz.robots_target import robots_target
+
+    return robots_target()
 
 
 BUILTIN_TARGETS: dict[str, Callable[[], FuzzTarget]] = {

@@ -1,0 +1,147 @@
+"""The robot case study (:mod:`bbverify.robots`) as a fuzz target.
+
+The scene is the paper's (section 3.1): planar double integrators with dt = 0.3,
+``|a_i| <= a_max = 1.5``, ``|v_i| <= v_max = 2``, separation ``d_min = 1.7``, agents
+at rest on a circle with jittered angles, initial sequence zero acceleration. By
+default the fuzz scene is small (3 agents on a circle of radius 2.5) so that the
+adversaries can make agents interact within one episode; ``n_agents``, ``radius``,
+``d_min`` and ``jitter`` are target parameters for sweeps.
+
+The target's own controllers are cheap stand-ins for the paper's MPCs: a clipped PD
+controller to the opposite point, and an LBC of the paper's shape ``[z, ..., 0]``:
+after ``z`` it brakes until the coasting agents' closest approach (closed form)
+clears ``d_min``, then coasts (zero acceleration). The DM's guarantee does not depend on the
+controllers, and the MPCs take tens of milliseconds per call, which would cap a
+fuzz campaign at a few steps per second. The strategies draw every command entry
+in ``[-a_max / sqrt 2, a_max / sqrt 2]``, inside the norm bound ``|a_i| <= a_max``,
+so that in-range commands are admissible (and extremes are drawn too).
+
+Variants: ``sound`` (the exact divergence certificate,
+:class:`~bbverify.robots.DivergenceTerminal`, kernel re-check) and ``paper-ray``
+(the paper's ray non-intersection certificate, :class:`~bbverify.robots.PaperRayTerminal`,
+whose kernel check re-derives exactly the paper's claim: UNSOUND, kept to show the
+fuzzer finds its violations).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.decision import DecisionModule
+from bbverify.errors import InvalidArgument
+from bbverify.fuzz.targets import FuzzTarget, System
+from bbverify.sequence import CommandSequence
+
+__all__ = ["robots_target"]
+
+FloatArray = NDArray[np.float64]
+PARAMS = ("n_agents", "radius", "d_min", "jitter")
+
+
+def _clip_norms(a: FloatArray, a_max: float) -> FloatArray:
+    norms = np.hypot(a[:, 0], a[:, 1])
+    scale = np.where(norms > a_max, a_max / np.where(norms > 0, norms, 1.0), 1.0)
+    # Just inside the bound: the command spec is |a_i| <= a_max, checked in floats.
+    return a * scale[:, None] * (1 - 1e-9)
+
+
+def _braking(v: FloatArray, dt: float, a_max: float) -> FloatArray:
+    """Full braking; an agent that can stop this step gets the command that makes
+    ``v + dt a`` exactly 0 in floating point (so that coasting is exactly at rest)."""
+    a = _clip_norms(-v / dt, a_max)
+    can_stop = np.hypot(v[:, 0], v[:, 1]) * (1 + 1e-6) <= a_max * dt
+    for i in np.flatnonzero(can_stop):
+        for k in range(2):
+            ak = -v[i, k] / dt
+            for _ in range(8):
+                rest = v[i, k] + dt * ak
+                if rest == 0.0:
+                    break
+                ak = float(np.nextafter(ak, -np.inf if rest > 0 else np.inf))
+            a[i, k] = ak
+    return a
+
+
+def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
+    from bbverify.robots import (
+        RobotParams,
+        initial_state,
+        closest_approach,
+        make_checker,
+        robot_plant,
+        targets,
+        zero_sequence,
+    )
+
+    unknown = set(params) - set(PARAMS)
+    if unknown:
+        raise InvalidArgument(f"params: the robots target takes {list(PARAMS)}; got unknown {sorted(unknown)}")
+    rp = RobotParams(n_agents=int(params.get("n_agents", 3)), radius=float(params.get("radius", 2.5)))
+    if "d_min" in params:
+        rp = replace(rp, d_min=float(params["d_min"]))
+    x0 = initial_state(rp, jitter=float(params.get("jitter", 0.01)), seed=seed)
+    goals = targets(rp, x0)
+    n, dt, a_max = rp.n_agents, rp.dt, rp.a_max
+    plant = robot_plant(rp)
+
+    def ac(x: FloatArray) -> FloatArray:
+        s = np.asarray(x, dtype=np.float64).reshape(n, 4)
+        a = 0.8 * (goals - s[:, :2]) - 1.6 * s[:, 2:]
+        return _clip_norms(a, a_max).reshape(-1)
+
+    I, J = np.triu_indices(n, 1)
+    d_min = rp.d_min
+
+    def coasting_is_fine(state: FloatArray) -> bool:
+        # Producer-side heuristic (the DM decides): closest approach of every
+        # coasting pair, with a little room for the kernel's margin.
+        s = state.reshape(n, 4)
+        dist, _ = closest_approach(s[I, :2] - s[J, :2], s[I, 2:] - s[J, 2:])
+        return bool(np.all(dist > d_min * (1 + 1e-4)))
+
+    def lbc(x: FloatArray, z: FloatArray) -> CommandSequence:
+        state = plant.step(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+        rows = [np.asarray(z, dtype=np.float64)]
+        for _ in range(30):
+            if coasting_is_fine(state):
+                break
+            a = _braking(state.reshape(n, 4)[:, 2:], dt, a_max).reshape(-1)
+            rows.append(a)
+            state = plant.step(state, a)
+        rows.append(np.zeros(2 * n))
+        return CommandSequence(np.array(rows))
+
+    checker = make_checker(rp, "exact")
+    # The paper variant needs the same scene: its parameters travel with the system.
+    return System(plant=plant, checker=checker, initial=zero_sequence(rp), x0=x0,
+                  nominal_ac=ac, nominal_lbc=lbc, spec=checker.spec,
+                  extra={"robot_params": rp})
+
+
+def _paper_dm(system: System, deadline: float | None) -> DecisionModule:
+    from bbverify.robots import make_checker
+
+    rp = system.extra.get("robot_params")
+    if rp is None:
+        raise InvalidArgument("system: the paper-ray variant needs a system built by the robots target")
+    # Kernel re-check stays on: the kernel's paper-ray check is exactly the paper's
+    # (unsound) claim, so this DM is unsound end to end, as in the paper.
+    return DecisionModule(make_checker(rp, "paper"), system.initial, deadline, recheck=True)
+
+
+def robots_target() -> FuzzTarget:
+    """The robot case study as a fuzz target (see the module docstring)."""
+    return FuzzTarget(
+        name="robots",
+        make_system=_robots_system,
+        command_low=np.array([-1.5 / np.sqrt(2)]),
+        command_high=np.array([1.5 / np.sqrt(2)]),
+        steps=40,
+        dm_variants={"paper-ray": _paper_dm},
+        description="planar double-integrator robots (bbverify.robots), dt = 0.3, d_min = 1.7",
+    )
