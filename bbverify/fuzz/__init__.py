@@ -12,7 +12,14 @@
 The adversarial controller strategies come from :mod:`bbverify.testing`.
 """
 
-from bbverify.fuzz.campaign import COLUMNS, CampaignTask, TaskOutcome, run_task, split_task, sweep
+from bbverify.fuzz.campaign import (
+    COLUMNS,
+    CampaignTask,
+    TaskOutcome,
+    run_task,
+    split_task,
+    sweep,
+)
 from bbverify.fuzz.episode import (
     CHECK_FAULTS,
     EpisodeConfig,
@@ -24,7 +31,12 @@ from bbverify.fuzz.episode import (
     save_counterexample,
 )
 from bbverify.fuzz.executors import DaskExecutor, LocalExecutor, make_executor
-from bbverify.fuzz.reporting import format_summary, results_table, summarize, write_table
+from bbverify.fuzz.reporting import (
+    format_summary,
+    results_table,
+    summarize,
+    write_table,
+)
 from bbverify.fuzz.strategies import FAULT_KINDS, parse_faults
 from bbverify.fuzz.targets import (
     BUILTIN_TARGETS,

@@ -31,7 +31,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify.errors import InvalidArgument
-from bbverify.fuzz.episode import EpisodeConfig, EpisodeResult, run_episode, save_counterexample
+from bbverify.fuzz.episode import (
+    EpisodeConfig,
+    run_episode,
+    save_counterexample,
+)
 from bbverify.fuzz.strategies import (
     FAULT_KINDS,
     adversaries,

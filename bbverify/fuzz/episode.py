@@ -38,7 +38,7 @@ from bbverify.architecture import BlackBoxSimplex
 from bbverify.errors import InvalidArgument
 from bbverify.fuzz.targets import FuzzTarget, System, load_target
 from bbverify.sequence import CommandSequence
-from bbverify.verdict import CheckResult, Verdict
+from bbverify.verdict import Verdict
 
 __all__ = [
     "CHECK_FAULTS",

@@ -25,6 +25,14 @@ class LocalExecutor:
     ----------
     workers
         Number of processes (>= 1). With 1, tasks run in the calling process.
+
+    Notes
+    -----
+    Worker processes are started with ``forkserver`` (``spawn`` where it is
+    missing), not ``fork``: the calling process may hold threads (abandoned
+    controller calls, the DM's timed-out checks) that a fork would copy in an
+    undefined state. As with every non-fork start method, a script that uses
+    ``workers > 1`` must guard its entry point with ``if __name__ == "__main__":``.
     """
 
     def __init__(self, workers: int = 1) -> None:

@@ -11,7 +11,12 @@ from typing import Any
 import numpy as np
 
 from bbverify.errors import InvalidArgument, UnsupportedOperation
-from bbverify.fuzz.campaign import COLUMNS, FAULT_COLUMNS, REJECTION_COLUMNS, TaskOutcome
+from bbverify.fuzz.campaign import (
+    COLUMNS,
+    FAULT_COLUMNS,
+    REJECTION_COLUMNS,
+    TaskOutcome,
+)
 
 __all__ = ["format_summary", "results_table", "summarize", "write_table"]
 

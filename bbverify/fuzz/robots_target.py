@@ -70,8 +70,8 @@ def _braking(v: FloatArray, dt: float, a_max: float) -> FloatArray:
 def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
     from bbverify.robots import (
         RobotParams,
-        initial_state,
         closest_approach,
+        initial_state,
         make_checker,
         robot_plant,
         targets,
@@ -94,14 +94,14 @@ def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
         a = 0.8 * (goals - s[:, :2]) - 1.6 * s[:, 2:]
         return _clip_norms(a, a_max).reshape(-1)
 
-    I, J = np.triu_indices(n, 1)
+    first, second = np.triu_indices(n, 1)
     d_min = rp.d_min
 
     def coasting_is_fine(state: FloatArray) -> bool:
         # Producer-side heuristic (the DM decides): closest approach of every
         # coasting pair, with a little room for the kernel's margin.
         s = state.reshape(n, 4)
-        dist, _ = closest_approach(s[I, :2] - s[J, :2], s[I, 2:] - s[J, 2:])
+        dist, _ = closest_approach(s[first, :2] - s[second, :2], s[first, 2:] - s[second, 2:])
         return bool(np.all(dist > d_min * (1 + 1e-4)))
 
     def lbc(x: FloatArray, z: FloatArray) -> CommandSequence:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -75,7 +76,7 @@ class System(NamedTuple):
     nominal_ac: Callable[[FloatArray], Any]
     nominal_lbc: Callable[[FloatArray, FloatArray], Any]
     spec: SafetySpec
-    extra: Mapping[str, Any] = {}  # noqa: RUF012 - read only, never mutated
+    extra: Mapping[str, Any] = MappingProxyType({})
 
 
 DMFactory = Callable[[System, "float | None"], DecisionModule]

@@ -32,7 +32,8 @@ STEP_COUNTS = ("examples", "episodes", "steps", "accepted", "violations", "store
 def test_sound_dm_holds_under_every_adversary_and_fault():
     out = run_task(CampaignTask("demo", examples=40, faults=("all",), seed=3))
     row = out.row
-    assert row["violations"] == 0 and row["violating_episodes"] == 0
+    assert row["violations"] == 0
+    assert row["violating_episodes"] == 0
     assert row["stored_losses"] == 0
     assert row["steps"] == 40 * 40  # no episode ended early
     # Not vacuous: proposals were accepted, and the adversaries did misbehave.
@@ -48,7 +49,8 @@ def test_fuzzer_finds_shrinks_and_saves_a_real_violation_of_the_unsound_dm(tmp_p
     assert shrunk.row["violations"] == 1
     path = shrunk.row["counterexample"]
     data = load_counterexample(path)
-    assert data["dm"] == "truncated" and data["violation"]["margin"] < 0
+    assert data["dm"] == "truncated"
+    assert data["violation"]["margin"] < 0
     assert len(data["log"]) == data["violation"]["step"]  # the episode stops at it
     # Replaying the file with the current code reproduces the same violation ...
     again = replay(path)
@@ -97,7 +99,8 @@ def test_sweep_covers_the_grid():
 
 def test_custom_adversaries_hook_and_its_errors():
     out = run_task(CampaignTask("demo", examples=5, adversaries="fuzz_helpers:light_adversaries"))
-    assert out.row["steps"] == 5 * 40 and out.row["violations"] == 0
+    assert out.row["steps"] == 5 * 40
+    assert out.row["violations"] == 0
     with pytest.raises(InvalidArgument, match="module:attribute"):
         run_task(CampaignTask("demo", examples=1, adversaries="nocolon"))
     with pytest.raises(InvalidArgument, match="cannot load"):
@@ -110,14 +113,15 @@ def test_tables_have_the_fixed_columns(tmp_path):
     path = write_table(outcomes, tmp_path / "t.csv")
     with path.open() as fh:
         rows = list(csv.DictReader(fh))
-    assert tuple(rows[0]) == COLUMNS and len(rows) == 2
+    assert tuple(rows[0]) == COLUMNS
+    assert len(rows) == 2
     assert [json.loads(r["params"]) for r in rows] == [{"start": 1.0}, {"start": 6.0}]
     pd = pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
     pq = write_table(outcomes, tmp_path / "t.parquet")
     frame = pd.read_parquet(pq)
     assert tuple(frame.columns) == COLUMNS
-    with pytest.raises(InvalidArgument, match=".csv or .parquet"):
+    with pytest.raises(InvalidArgument, match=r"\.csv or \.parquet"):
         write_table(outcomes, tmp_path / "t.txt")
     summary = summarize(outcomes)
     assert summary["steps"] == sum(o.row["steps"] for o in outcomes)

@@ -30,7 +30,8 @@ def test_fuzz_sound_demo_exits_zero_and_reports(capsys, tmp_path):
     assert code == 0
     assert "steps fuzzed             400" in out
     assert "violations               0" in out
-    assert "rejections by reason" in out and "time per step" in out
+    assert "rejections by reason" in out
+    assert "time per step" in out
     assert (tmp_path / "t.csv").exists()
 
 

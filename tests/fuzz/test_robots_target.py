@@ -9,8 +9,15 @@ import pytest
 pytest.importorskip("bbverify.robots")
 pytest.importorskip("bbverify.testing")
 
-from bbverify import InvalidArgument, Verdict  # noqa: E402
-from bbverify.fuzz import CampaignTask, EpisodeConfig, load_target, replay, run_episode, run_task  # noqa: E402
+from bbverify import InvalidArgument, Verdict
+from bbverify.fuzz import (
+    CampaignTask,
+    EpisodeConfig,
+    load_target,
+    replay,
+    run_episode,
+    run_task,
+)
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +29,8 @@ def robots():
 def test_robots_target_builds_the_paper_scene(robots):
     target, system = robots
     assert set(target.dm_variants) == {"sound", "paper-ray"}
-    assert system.plant.state_dim == 12 and system.plant.command_dim == 6
+    assert system.plant.state_dim == 12
+    assert system.plant.command_dim == 6
     assert system.checker.check(system.x0, system.initial).verdict is Verdict.SAFE
     assert load_target("robots").make_system(0, {"n_agents": 4, "d_min": 1.0}).plant.command_dim == 8
     with pytest.raises(InvalidArgument, match="unknown"):
@@ -33,7 +41,9 @@ def test_nominal_robots_episode_is_clean(robots):
     target, system = robots
     cfg = EpisodeConfig(steps=30, ac_deadline=None, lbc_deadline=None, check_deadline=None)
     result = run_episode(target, system, system.nominal_ac, system.nominal_lbc, config=cfg)
-    assert result.violation is None and result.losses == [] and result.accepted > 0
+    assert result.violation is None
+    assert result.losses == []
+    assert result.accepted > 0
 
 
 def test_paper_ray_dm_crashes_where_the_exact_one_does_not(robots, tmp_path):
@@ -46,14 +56,18 @@ def test_paper_ray_dm_crashes_where_the_exact_one_does_not(robots, tmp_path):
                         dm="paper-ray", config=cfg)
     exact = run_episode(target, system, lambda x: z, lambda x, zz: [zz, np.zeros(6)],
                         dm="sound", config=cfg)
-    assert paper.violation is not None and paper.violation["constraint"] == "separation"
-    assert exact.violation is None and exact.losses == []
+    assert paper.violation is not None
+    assert paper.violation["constraint"] == "separation"
+    assert exact.violation is None
+    assert exact.losses == []
 
 
 def test_sound_robots_campaign_smoke():
     row = run_task(CampaignTask("robots", examples=15, faults=("all",), seed=1)).row
-    assert row["violations"] == 0 and row["stored_losses"] == 0
-    assert row["steps"] == 15 * 40 and row["accepted"] > 0
+    assert row["violations"] == 0
+    assert row["stored_losses"] == 0
+    assert row["steps"] == 15 * 40
+    assert row["accepted"] > 0
 
 
 @pytest.mark.slow
@@ -62,10 +76,12 @@ def test_fuzzer_finds_and_shrinks_the_paper_ray_violation(tmp_path):
                                 out_dir=str(tmp_path)))
     assert out.row["violations"] == 1
     again = replay(out.row["counterexample"])
-    assert again.violation is not None and again.violation["constraint"] == "separation"
+    assert again.violation is not None
+    assert again.violation["constraint"] == "separation"
 
 
 @pytest.mark.slow
 def test_sound_robots_campaign_long():
     row = run_task(CampaignTask("robots", examples=400, faults=("all",), seed=5)).row
-    assert row["violations"] == 0 and row["stored_losses"] == 0
+    assert row["violations"] == 0
+    assert row["stored_losses"] == 0

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from bbverify import BlackBoxSimplex, CommandSequence, DecisionModule, Verdict
+from bbverify import BlackBoxSimplex, DecisionModule, Verdict
 from bbverify.fuzz import demo_target
 
 # Behaviour of the controllers at call i, from a fixed pseudo-random schedule.

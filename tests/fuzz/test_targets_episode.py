@@ -7,7 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from bbverify import CommandSequence, InvalidArgument, UnsupportedOperation, Verdict, kernel
+from bbverify import (
+    CommandSequence,
+    InvalidArgument,
+    Verdict,
+    kernel,
+)
 from bbverify.decision import DecisionModule
 from bbverify.fuzz import (
     CHECK_FAULTS,
@@ -60,13 +65,12 @@ def test_bad_target_names_say_what_is_wrong(spec, match):
         load_target(spec)
 
 
-def test_robots_entry_is_registered_and_explains_itself():
-    try:
-        target = load_target("robots")
-    except UnsupportedOperation as exc:
-        assert "robots" in str(exc)
-    else:  # the robots case study has landed
-        assert isinstance(target, FuzzTarget)
+def test_robots_entry_is_registered():
+    from bbverify.fuzz import BUILTIN_TARGETS
+
+    assert "robots" in BUILTIN_TARGETS
+    pytest.importorskip("bbverify.robots")
+    assert load_target("robots").name == "robots"
 
 
 def test_register_target_adds_a_name(demo, monkeypatch):
@@ -118,9 +122,13 @@ def test_truncated_checker_really_is_unsound_and_the_kernel_catches_it(demo):
 def test_nominal_episode_is_clean_and_not_vacuous(demo):
     target, system = demo
     result = run_episode(target, system, system.nominal_ac, system.nominal_lbc, config=FAST)
-    assert result.steps == 30 and result.violation is None and result.losses == []
-    assert result.accepted > 0 and sum(result.rejections.values()) > 0
-    assert len(result.log) == 30 and len(result.step_times) == 30
+    assert result.steps == 30
+    assert result.violation is None
+    assert result.losses == []
+    assert result.accepted > 0
+    assert sum(result.rejections.values()) > 0
+    assert len(result.log) == 30
+    assert len(result.step_times) == 30
 
 
 def test_controller_faults_are_counted_by_kind(demo):
@@ -140,7 +148,8 @@ def test_controller_faults_are_counted_by_kind(demo):
         return [[-z[0]], [0.0]] if calls["n"] % 4 == 2 else [z, [-0.5]]
 
     result = run_episode(target, system, ac, lbc, config=FAST)
-    assert result.violation is None and result.losses == []
+    assert result.violation is None
+    assert result.losses == []
     assert result.faults["ac-raise"] > 0
     assert result.faults["ac-invalid"] > 0
     assert result.faults["lbc-wrong-first"] > 0
@@ -178,7 +187,8 @@ def test_injected_check_faults_never_cost_safety(demo, name, make, kind, rejecti
     # The aggressive AC with the braking LBC: proposals an honest check would accept.
     result = run_episode(target, system, system.nominal_ac, system.nominal_lbc,
                          config=FAST, check_faults=[make(system)] * 30)
-    assert result.violation is None and result.losses == []
+    assert result.violation is None
+    assert result.losses == []
     assert result.faults[kind] == 30
     if rejection is not None:
         assert result.rejections[rejection] > 0
@@ -222,7 +232,8 @@ def test_unsound_variant_violates_with_an_extreme_controller_and_replays(demo, t
     result = run_episode(target, system, ac, lbc, dm="truncated", config=FAST)
     assert result.violation is not None
     sound = run_episode(target, system, ac, lbc, dm="sound", config=FAST)
-    assert sound.violation is None and sound.losses == []
+    assert sound.violation is None
+    assert sound.losses == []
     path = save_counterexample(tmp_path / "cx.json", target="demo", params={}, dm="truncated",
                                seed=0, config=FAST, result=result)
     again = replay(path)

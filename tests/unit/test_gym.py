@@ -42,7 +42,7 @@ def test_random_policy_unwrapped_does_violate():
     env.reset(seed=1)
     crashed = False
     for _ in range(200):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        _, _, terminated, _truncated, _ = env.step(env.action_space.sample())
         if terminated:
             crashed = True
             break
@@ -79,8 +79,9 @@ def test_adversarial_agent_through_the_wrapper_has_zero_violations(data):
     env.reset(seed=data.draw(st.integers(0, 100)))
     action = st.one_of(testing.commands(2 * n, (-1.0, 1.0)), testing.malformed_commands(2 * n))
     for _ in range(60):
-        obs, _, terminated, _, info = env.step(data.draw(action))
-        assert info["bbverify"]["margin"] >= 0 and not terminated
+        _obs, _, terminated, _, info = env.step(data.draw(action))
+        assert info["bbverify"]["margin"] >= 0
+        assert not terminated
 
 
 def test_info_and_malformed_actions():
@@ -88,11 +89,14 @@ def test_info_and_malformed_actions():
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([np.nan, 0.0, 0.0, 0.0]))
     d = info["bbverify"]
-    assert d["proposed"] is None and not d["accepted"] and d["source"] == "stored"
+    assert d["proposed"] is None
+    assert not d["accepted"]
+    assert d["source"] == "stored"
     assert "finite" in d["reason"]
     np.testing.assert_array_equal(d["applied"], np.zeros(4))
     _, _, _, _, info = env.step(np.full(4, 0.5))
-    assert info["bbverify"]["accepted"] and info["bbverify"]["source"] == "advanced"
+    assert info["bbverify"]["accepted"]
+    assert info["bbverify"]["source"] == "advanced"
 
 
 def test_reset_restores_the_initial_sequence_and_checks_it():
