@@ -46,6 +46,7 @@ from bbverify.fuzz.targets import (
     demo_target,
     load_target,
     register_target,
+    simple_target,
 )
 
 __all__ = [
@@ -75,6 +76,7 @@ __all__ = [
     "run_episode",
     "run_task",
     "save_counterexample",
+    "simple_target",
     "split_task",
     "summarize",
     "sweep",

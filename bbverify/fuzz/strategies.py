@@ -79,7 +79,8 @@ def check_fault_plans(
 
 
 def disturbance_plans(target: FuzzTarget, faults: Sequence[str], steps: int) -> st.SearchStrategy[list[Any]]:
-    """Per-step disturbances at the corners of the target's disturbance box."""
+    """Per-step disturbances at the corners of the target's disturbance box: one corner
+    for the whole episode, or a corner (or none) drawn for every step."""
     if "disturbance" not in faults or target.disturbance_low is None:
         return st.just([])
     lo, hi = target.disturbance_low, target.disturbance_high
@@ -88,7 +89,11 @@ def disturbance_plans(target: FuzzTarget, faults: Sequence[str], steps: int) -> 
     corner = st.lists(st.booleans(), min_size=d, max_size=d).map(
         lambda bits: np.where(np.array(bits, dtype=bool), hi, lo)
     )
-    return st.lists(st.one_of(st.none(), corner), min_size=0, max_size=steps)
+    # A persistent push at one corner is the worst case of many plants; per-step
+    # corners (or none) cover the rest.
+    persistent = corner.map(lambda c: [c] * steps)
+    varying = st.lists(st.one_of(st.none(), corner), min_size=0, max_size=steps)
+    return st.one_of(persistent, varying)
 
 
 def _testing() -> Any:

@@ -40,6 +40,7 @@ __all__ = [
     "demo_target",
     "load_target",
     "register_target",
+    "simple_target",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -232,6 +233,81 @@ class TruncatedRolloutChecker:
             terminal=lie,
         )
         return CheckResult.safe(cert, float(min(margins)), f"UNSOUND: only {self.k} steps checked")
+
+
+def simple_target(
+    name: str,
+    *,
+    plant: Plant,
+    checker: Checker,
+    initial: CommandSequence,
+    x0: Any,
+    ac: Callable[[FloatArray], Any],
+    lbc: Callable[[FloatArray, FloatArray], Any],
+    command_bounds: tuple[float, float],
+    spec: SafetySpec | None = None,
+    disturbance_bounds: tuple[Any, Any] | None = None,
+    steps: int = 40,
+    dm_variants: Mapping[str, DMFactory] | None = None,
+    description: str = "",
+) -> FuzzTarget:
+    """A target for one fixed system of your own, in a few lines.
+
+    Parameters
+    ----------
+    name
+        Name in reports.
+    plant, checker, initial, x0, ac, lbc
+        Your system: the plant, the DM's checker, the initial stored sequence
+        (permanently safe from ``x0``), the initial state and your controllers.
+    command_bounds
+        ``(lo, hi)`` for every command entry (the strategies also draw outside).
+    spec
+        The admissible states (default: ``checker.spec``).
+    disturbance_bounds
+        ``(low, high)`` arrays of the disturbance box, for plants with disturbances.
+    steps, dm_variants, description
+        See :class:`FuzzTarget`.
+
+    Raises
+    ------
+    InvalidArgument
+        If no safety specification is given or found on the checker; and, from
+        ``make_system``, when parameters are passed (this target has none).
+
+    Examples
+    --------
+    >>> from bbverify import demo
+    >>> from bbverify.checkers import AtRest, SimulationChecker
+    >>> t = simple_target("cart", plant=demo.cart_plant(),
+    ...     checker=SimulationChecker(demo.cart_plant(), demo.cart_spec(), AtRest()),
+    ...     initial=CommandSequence([[0.0]]), x0=[1.0, 0.0], ac=demo.aggressive_ac(),
+    ...     lbc=demo.braking_lbc, command_bounds=(-1.0, 1.0))
+    >>> t.make_system(0, {}).x0.tolist()
+    [1.0, 0.0]
+    """
+    spec = spec if spec is not None else getattr(checker, "spec", None)
+    if not isinstance(spec, SafetySpec):
+        raise InvalidArgument("spec: give the safety specification (the checker has no .spec)")
+    if not isinstance(initial, CommandSequence):
+        raise InvalidArgument(f"initial: expected a CommandSequence, got {type(initial).__name__}")
+    state = as_finite_array(x0, "x0", shape=(plant.state_dim,))
+    system = System(plant, checker, initial, state, ac, lbc, spec)
+
+    def make_system(seed: int, params: Mapping[str, Any]) -> System:
+        if params:
+            raise InvalidArgument(f"params: target {name!r} takes no parameters, got {sorted(params)}")
+        return system
+
+    lo, hi = command_bounds
+    dlo, dhi = (None, None) if disturbance_bounds is None else disturbance_bounds
+    return FuzzTarget(
+        name=name, make_system=make_system, command_low=np.array([float(lo)]),
+        command_high=np.array([float(hi)]),
+        disturbance_low=None if dlo is None else np.asarray(dlo, dtype=np.float64),
+        disturbance_high=None if dhi is None else np.asarray(dhi, dtype=np.float64),
+        steps=steps, dm_variants=dict(dm_variants or {}), description=description,
+    )
 
 
 # ----------------------------------------------------------------------------- demo
