@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from bbverify.errors import BBVerifyError
-from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, split_task
+from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, split_task, sweep
 from bbverify.fuzz.episode import load_counterexample, replay
 from bbverify.fuzz.executors import make_executor
 from bbverify.fuzz.reporting import format_summary, summarize, write_table
@@ -37,6 +37,13 @@ def _param(text: str) -> tuple[str, Any]:
         return name, json.loads(value)
     except json.JSONDecodeError:
         return name, value
+
+
+def _sweep(text: str) -> tuple[str, list[Any]]:
+    name, sep, values = text.partition("=")
+    if not sep or not name or not values:
+        raise argparse.ArgumentTypeError(f"--sweep: expected NAME=V1,V2,..., got {text!r}")
+    return name, [_param(f"{name}={v}")[1] for v in values.split(",")]
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -65,9 +72,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--examples", type=int, default=100, help="hypothesis examples (default 100)")
     parser.add_argument("--steps", type=int, default=None, help="steps per example (default: the target's)")
     parser.add_argument("--dm", default="sound",
-                        help="decision-module variant: 'sound' (default) or a known-unsound one of the target (demo: truncated)")
+                        help="decision-module variant: 'sound' (default) or a known-unsound one of the target "
+                             "(demo: truncated; robots: paper-ray)")
     parser.add_argument("--param", type=_param, action="append", default=[],
                         help="target parameter NAME=VALUE (JSON value), repeatable")
+    parser.add_argument("--sweep", type=_sweep, action="append", default=[],
+                        help="sweep a target parameter: NAME=V1,V2,... (JSON values), repeatable; "
+                             "every combination runs as its own task (one row of --table)")
+    parser.add_argument("--seeds", type=int, default=1,
+                        help="with --sweep: seeds per combination, from --seed on (default 1)")
     parser.add_argument("--replay", type=Path, default=None, help="replay a saved counterexample and exit")
     parser.add_argument("--adversaries", default=None,
                         help="module:attribute of your own (ac, lbc) strategy factory (default: bbverify.testing)")
@@ -113,7 +126,21 @@ def run(args: argparse.Namespace) -> int:
             check_deadline=args.check_deadline, oracle=not args.no_oracle,
             out_dir=str(args.out), adversaries=args.adversaries,
         )
-        tasks = split_task(task, args.workers) if args.workers > 1 or args.executor == "dask" else [task]
+        if args.sweep:
+            if args.seeds < 1:
+                print("bbverify fuzz: --seeds must be >= 1", file=sys.stderr)
+                return 2
+            fields = {k: v for k, v in task.__dict__.items() if k not in ("target", "seed", "params")}
+            base = dict(task.params)
+            grid = dict(args.sweep)
+            tasks = [
+                CampaignTask(t.target, seed=t.seed, params={**base, **dict(t.params)}, **fields)
+                for t in sweep(args.target, grid, range(args.seed, args.seed + args.seeds))
+            ]
+        elif args.workers > 1 or args.executor == "dask":
+            tasks = split_task(task, args.workers)
+        else:
+            tasks = [task]
         start = time.perf_counter()
         outcomes = _execute(tasks, args)
         wall = time.perf_counter() - start

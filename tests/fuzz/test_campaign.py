@@ -163,8 +163,10 @@ def test_dask_executor_needs_an_address():
 def test_disturbances_at_the_bounds_hold_for_a_robust_dm_and_break_a_nominal_one(tmp_path):
     sound = run_task(CampaignTask("fuzz_helpers:disturbed_target", examples=30,
                                   faults=("disturbance",), **NO_HANG))
-    assert sound.row["violations"] == 0 and sound.row["stored_losses"] == 0
-    assert sound.row["fault:disturbance"] > 0 and sound.row["accepted"] > 0
+    assert sound.row["violations"] == 0
+    assert sound.row["stored_losses"] == 0
+    assert sound.row["fault:disturbance"] > 0
+    assert sound.row["accepted"] > 0
     broken = run_task(CampaignTask("fuzz_helpers:disturbed_target", dm="nominal", examples=300,
                                    faults=("disturbance",), out_dir=str(tmp_path), **NO_HANG))
     assert broken.row["violations"] == 1

@@ -80,3 +80,17 @@ def test_campaign_prints_the_reliability_table(capsys, tmp_path):
     for text in ("steps fuzzed", "faults by kind", "violations               0",
                  "stored-sequence losses   0", "median", "p99", "target met: True"):
         assert text in out, text
+
+
+def test_fuzz_sweep_writes_one_row_per_combination(capsys, tmp_path):
+    table = tmp_path / "sweep.csv"
+    code = _fuzz(["demo", "--examples", "3", "--sweep", "start=1.0,6.0", "--sweep", "gain=1.0,2.5",
+                  "--seeds", "2", "--deadline", "0.05", "--out", str(tmp_path), "--table", str(table)])
+    assert code == 0
+    import csv
+
+    rows = list(csv.DictReader(table.open()))
+    assert len(rows) == 2 * 2 * 2
+    assert {(r["params"], r["seed"]) for r in rows} == {
+        (f'{{"gain": {g}, "start": {s}}}', str(seed))
+        for g in (1.0, 2.5) for s in (1.0, 6.0) for seed in (0, 1)}
