@@ -47,6 +47,7 @@ from bbverify.fuzz.targets import (
     load_target,
     register_target,
     simple_target,
+    target_from_module,
 )
 
 __all__ = [
@@ -80,5 +81,6 @@ __all__ = [
     "split_task",
     "summarize",
     "sweep",
+    "target_from_module",
     "write_table",
 ]

@@ -41,6 +41,7 @@ __all__ = [
     "load_target",
     "register_target",
     "simple_target",
+    "target_from_module",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -397,8 +398,57 @@ def register_target(name: str, factory: Callable[[], FuzzTarget]) -> None:
     BUILTIN_TARGETS[name] = factory
 
 
+_MODULE_NAMES = ("plant", "initial", "x0", "ac", "lbc", "command_bounds")
+
+
+def target_from_module(module: Any) -> FuzzTarget:
+    """The target a user module exposes.
+
+    The module either has a ``fuzz_target`` (a :class:`FuzzTarget` or a callable
+    returning one), or exposes its system as module attributes: ``plant``,
+    ``checker`` (or ``spec``, checked by simulation with the at-rest terminal
+    condition), ``initial``, ``x0``, ``ac``, ``lbc`` and ``command_bounds``
+    (``(lo, hi)``), optionally ``disturbance_bounds`` and ``steps``.
+
+    Raises
+    ------
+    InvalidArgument
+        If an attribute is missing.
+    """
+    name = getattr(module, "__name__", "module")
+    found = getattr(module, "fuzz_target", None)
+    if found is not None:
+        found = found() if callable(found) and not isinstance(found, FuzzTarget) else found
+        if not isinstance(found, FuzzTarget):
+            raise InvalidArgument(f"target: {name}.fuzz_target is not a FuzzTarget")
+        return found
+    missing = [a for a in _MODULE_NAMES if not hasattr(module, a)]
+    if not hasattr(module, "checker") and not hasattr(module, "spec"):
+        missing.append("checker (or spec)")
+    if missing:
+        raise InvalidArgument(
+            f"target: module {name!r} has no fuzz_target and lacks {missing} "
+            f"(expected {list(_MODULE_NAMES)} and a checker or spec)"
+        )
+    checker = getattr(module, "checker", None)
+    spec = getattr(module, "spec", None)
+    if checker is None:
+        from bbverify.checkers import AtRest, SimulationChecker
+
+        checker = SimulationChecker(module.plant, spec, AtRest())
+    return simple_target(
+        name, plant=module.plant, checker=checker, initial=module.initial, x0=module.x0,
+        ac=module.ac, lbc=module.lbc, command_bounds=module.command_bounds, spec=spec,
+        disturbance_bounds=getattr(module, "disturbance_bounds", None),
+        steps=int(getattr(module, "steps", 40)),
+    )
+
+
 def load_target(spec: str | FuzzTarget) -> FuzzTarget:
-    """Resolve a target by built-in name or ``"module.path:attribute"``.
+    """Resolve a target by built-in name, ``"module.path:attribute"`` or module path.
+
+    A module path without ``":"`` names a module that exposes its system (see
+    :func:`target_from_module`).
 
     Raises
     ------
@@ -414,12 +464,16 @@ def load_target(spec: str | FuzzTarget) -> FuzzTarget:
         raise InvalidArgument(f"target: expected a name or 'module:attribute', got {spec!r}")
     if ":" not in spec:
         factory = BUILTIN_TARGETS.get(spec)
-        if factory is None:
+        if factory is not None:
+            return factory()
+        try:
+            module = importlib.import_module(spec)
+        except ImportError:
             raise InvalidArgument(
                 f"target: unknown built-in target {spec!r}; known: {sorted(BUILTIN_TARGETS)} "
-                "(or give 'module.path:attribute')"
-            )
-        return factory()
+                "(or give 'module.path:attribute', or a module exposing the system)"
+            ) from None
+        return target_from_module(module)
     module_name, _, attr = spec.partition(":")
     try:
         module = importlib.import_module(module_name)

@@ -305,3 +305,15 @@ def test_episode_config_validates():
         EpisodeConfig(steps=0)
     with pytest.raises(InvalidArgument, match="ac_deadline"):
         EpisodeConfig(ac_deadline=float("nan"))
+
+
+def test_a_module_exposing_its_system_is_a_target():
+    target = load_target("user_system")
+    assert target.name == "user_system" and target.steps == 15
+    system = target.make_system(0, {})
+    result = run_episode(target, system, system.nominal_ac, system.nominal_lbc, config=FAST)
+    assert result.violation is None and result.accepted > 0 and sum(result.rejections.values()) > 0
+    with pytest.raises(InvalidArgument, match="lacks"):
+        load_target("fuzz_helpers")
+    with pytest.raises(InvalidArgument, match="takes no parameters"):
+        target.make_system(0, {"x": 1})
