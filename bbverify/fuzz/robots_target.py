@@ -8,9 +8,12 @@ adversaries can make agents interact within one episode; ``n_agents``, ``radius`
 ``d_min`` and ``jitter`` are target parameters for sweeps.
 
 The target's own controllers are cheap stand-ins for the paper's MPCs: a clipped PD
-controller to the opposite point, and an LBC of the paper's shape ``[z, ..., 0]``:
-after ``z`` it brakes until the coasting agents' closest approach (closed form)
-clears ``d_min``, then coasts (zero acceleration). The DM's guarantee does not depend on the
+controller to the opposite point, and an LBC of the paper's shape ``[z, ..., 0]``
+designed around the paper's terminal test: after ``z`` it coasts at once (``[z, 0]``)
+when the coasting agents' closest approach (closed form) clears ``d_min`` or when no
+two of their rays meet (the paper's belief; the exact DM rejects such proposals
+when a pair would still pass within ``d_min``), and otherwise brakes until the
+closest approach clears ``d_min``, then coasts. The DM's guarantee does not depend on the
 controllers, and the MPCs take tens of milliseconds per call, which would cap a
 fuzz campaign at a few steps per second. The strategies draw every command entry
 in ``[-a_max / sqrt 2, a_max / sqrt 2]``, inside the norm bound ``|a_i| <= a_max``,
@@ -73,6 +76,7 @@ def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
         closest_approach,
         initial_state,
         make_checker,
+        rays_intersect,
         robot_plant,
         targets,
         zero_sequence,
@@ -104,9 +108,20 @@ def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
         dist, _ = closest_approach(s[first, :2] - s[second, :2], s[first, 2:] - s[second, 2:])
         return bool(np.all(dist > d_min * (1 + 1e-4)))
 
+    def rays_look_fine(state: FloatArray) -> bool:
+        s = state.reshape(n, 4)
+        return not any(
+            rays_intersect(s[i, :2], s[i, 2:], s[j, :2], s[j, 2:]) for i, j in zip(first, second)
+        )
+
     def lbc(x: FloatArray, z: FloatArray) -> CommandSequence:
         state = plant.step(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
         rows = [np.asarray(z, dtype=np.float64)]
+        if not coasting_is_fine(state) and rays_look_fine(state):
+            # What an LBC designed around the paper's terminal test proposes: coast
+            # right away, since no two rays meet (the exact DM rejects it when the
+            # coasting pair would still pass within d_min).
+            return CommandSequence(np.array([rows[0], np.zeros(2 * n)]))
         for _ in range(30):
             if coasting_is_fine(state):
                 break

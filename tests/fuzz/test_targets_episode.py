@@ -309,10 +309,13 @@ def test_episode_config_validates():
 
 def test_a_module_exposing_its_system_is_a_target():
     target = load_target("user_system")
-    assert target.name == "user_system" and target.steps == 15
+    assert target.name == "user_system"
+    assert target.steps == 15
     system = target.make_system(0, {})
     result = run_episode(target, system, system.nominal_ac, system.nominal_lbc, config=FAST)
-    assert result.violation is None and result.accepted > 0 and sum(result.rejections.values()) > 0
+    assert result.violation is None
+    assert result.accepted > 0
+    assert sum(result.rejections.values()) > 0
     with pytest.raises(InvalidArgument, match="lacks"):
         load_target("fuzz_helpers")
     with pytest.raises(InvalidArgument, match="takes no parameters"):
