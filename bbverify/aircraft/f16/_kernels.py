@@ -1,0 +1,363 @@
+"""Compiled per-aircraft autopilots, batched drivers and the fixed-step RK4 kernel.
+
+Same rule as ``_model``: scalar numba code that also runs with NUMBA_DISABLE_JIT=1.
+The public, validating wrappers live in ``dynamics``, ``autopilots``, ``limits``
+and ``simulate``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from bbverify.aircraft.f16._model import closed_loop_row
+
+__all__: list[str] = []
+
+# Autopilot mode codes (documented in bbverify.aircraft.f16.autopilots).
+MODE_STRAIGHT_LEVEL = 0
+MODE_BANK_HOLD = 1
+MODE_CIRCLE = 2
+MODE_WAYPOINT = 3
+MODE_REF_SL = 4
+MODE_REF_LEVEL = 5
+MODE_CONSTANT = 6
+NUM_MODES = 7
+NUM_PARAMS = 4
+
+_TWO_PI = 2.0 * math.pi
+_MAX_BANK = math.radians(65.0)  # np.deg2rad(65) in the reference
+_DESCENT_BANK = math.radians(15.0)
+
+# Reference hard domain: the reference simulator raises outside it.
+HARD_ALPHA = 2.0  # |alpha| < 2 rad
+HARD_VT_MIN = 200.0
+HARD_VT_MAX = 3000.0
+HARD_H_MIN = -10000.0
+HARD_H_MAX = 100000.0
+
+
+@njit(cache=True)
+def wrap_to_pi(a: float) -> float:
+    """Angle in [-pi, pi), computed like Python's ``a % (2 pi)`` then shifted."""
+    m = math.fmod(a, _TWO_PI)
+    if m != 0.0 and m < 0.0:
+        m += _TWO_PI
+    if m >= math.pi:
+        m -= _TWO_PI
+    return m
+
+
+@njit(cache=True)
+def _path_angle(x: np.ndarray) -> float:
+    alpha = x[1]
+    beta = x[2]
+    phi = x[3]
+    theta = x[4]
+    s = (math.cos(alpha) * math.sin(theta) - math.sin(alpha) * math.cos(theta) * math.cos(phi)) * math.cos(
+        beta
+    ) - (math.cos(theta) * math.sin(phi)) * math.sin(beta)
+    # The argument is a direction cosine; rounding can push it a hair past 1,
+    # where asin would return NaN. Clamping only changes such rounding cases.
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    return math.asin(s)
+
+
+@njit(cache=True)
+def _nz_wings_level(x: np.ndarray, h_cmd: float) -> float:
+    gamma = _path_angle(x)
+    h_dot = x[0] * math.sin(gamma)
+    return 0.005 * (h_cmd - x[11]) - 0.02 * h_dot
+
+
+@njit(cache=True)
+def _nz_track_altitude(x: np.ndarray, h_cmd: float) -> float:
+    phi = x[3]
+    nz_alt = _nz_wings_level(x, h_cmd)
+    nz_roll = 0.0
+    if phi != 0.0:
+        nz_roll = 1.0 / math.cos(phi) - 1.0
+    if h_cmd - x[11] > 0.0:
+        return nz_alt + nz_roll
+    if abs(phi) < _DESCENT_BANK:
+        return nz_alt + nz_roll
+    return max(0.0, nz_alt + nz_roll)
+
+
+@njit(cache=True)
+def _bank_law(x: np.ndarray, phi_cmd: float, h_cmd: float, v_cmd: float, u: np.ndarray) -> None:
+    phi_cmd = min(max(phi_cmd, -_MAX_BANK), _MAX_BANK)
+    ps = (phi_cmd - x[3]) * 0.75 - x[6] * 0.5
+    nz = _nz_track_altitude(x, h_cmd)
+    nz = max(-1.0, min(4.0, nz))
+    thr = 0.25 * (v_cmd - x[0])
+    thr = max(min(thr, 1.0), 0.0)
+    u[0] = nz
+    u[1] = ps
+    u[2] = 0.0
+    u[3] = thr
+
+
+@njit(cache=True)
+def autopilot_row(x: np.ndarray, mode: int, prm: np.ndarray, u: np.ndarray) -> None:
+    """Outer-loop command u = [Nz_ref, ps_ref, Ny_r_ref, throttle] for one aircraft.
+
+    Unknown mode codes give NaN commands; the public wrappers reject them first.
+    """
+    if mode == MODE_STRAIGHT_LEVEL:
+        _bank_law(x, 0.0, prm[0], prm[1], u)
+    elif mode == MODE_BANK_HOLD or mode == MODE_CIRCLE:
+        _bank_law(x, prm[0], prm[1], prm[2], u)
+    elif mode == MODE_WAYPOINT:
+        d_e = prm[0] - x[10]
+        d_n = prm[1] - x[9]
+        psi_cmd = wrap_to_pi(math.pi / 2.0 - math.atan2(d_n, d_e))
+        psi = wrap_to_pi(x[5])
+        psi_err = wrap_to_pi(psi_cmd - psi)
+        phi_cmd = psi_err * 5.0 - x[8] * 0.5
+        _bank_law(x, phi_cmd, prm[2], prm[3], u)
+    elif mode == MODE_REF_SL:
+        gamma = x[4] - x[1]
+        nz = 0.01 * (prm[0] - x[11]) - 15.0 * gamma
+        u[0] = min(max(-1.0, nz), 6.0)
+        u[1] = 0.0
+        u[2] = 0.0
+        u[3] = -0.5 * (x[0] - prm[1])
+    elif mode == MODE_REF_LEVEL:
+        nz = _nz_wings_level(x, prm[0])
+        u[0] = max(-1.0, min(4.0, nz))
+        u[1] = (0.0 - x[3]) * 0.75 - x[6] * 0.5
+        u[2] = 0.0
+        thr = 0.25 * (prm[1] - x[0])
+        u[3] = max(min(thr, 1.0), 0.0)
+    elif mode == MODE_CONSTANT:
+        u[0] = prm[0]
+        u[1] = prm[1]
+        u[2] = prm[2]
+        u[3] = prm[3]
+    else:
+        u[0] = np.nan
+        u[1] = np.nan
+        u[2] = np.nan
+        u[3] = np.nan
+
+
+# ------------------------------------------------------------- batched drivers
+@njit(cache=True)
+def derivative_batch(
+    x: np.ndarray, u_ref: np.ndarray, model: int, flags: int, xd: np.ndarray, ext: np.ndarray
+) -> None:
+    """xd[i] = f(x[i], u_ref[i]); ext[i] = [Nz, ps, Ny_r, u_out(7)]."""
+    u_deg = np.empty(4)
+    coef = np.empty(6)
+    damp = np.empty(9)
+    d2r = math.pi / 180.0
+    for i in range(x.shape[0]):
+        nz, ps, ny_r = closed_loop_row(x[i], u_ref[i], model, flags, xd[i], u_deg, coef, damp)
+        ext[i, 0] = nz
+        ext[i, 1] = ps
+        ext[i, 2] = ny_r
+        ext[i, 3] = u_deg[0]
+        ext[i, 4] = u_deg[1] * d2r
+        ext[i, 5] = u_deg[2] * d2r
+        ext[i, 6] = u_deg[3] * d2r
+        ext[i, 7] = u_ref[i, 0]
+        ext[i, 8] = u_ref[i, 1]
+        ext[i, 9] = u_ref[i, 2]
+
+
+@njit(cache=True)
+def autopilot_batch(x: np.ndarray, modes: np.ndarray, params: np.ndarray, u: np.ndarray) -> None:
+    """u[i] = autopilot(x[i], modes[i], params[i])."""
+    for i in range(x.shape[0]):
+        autopilot_row(x[i], modes[i], params[i], u[i])
+
+
+@njit(cache=True)
+def _closed_loop_field(
+    x: np.ndarray, modes: np.ndarray, params: np.ndarray, model: int, flags: int,
+    out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray, damp: np.ndarray,
+) -> None:  # fmt: skip
+    for i in range(x.shape[0]):
+        autopilot_row(x[i], modes[i], params[i], u)
+        closed_loop_row(x[i], u, model, flags, out[i], u_deg, coef, damp)
+
+
+@njit(cache=True)
+def closed_loop_batch(
+    x: np.ndarray, modes: np.ndarray, params: np.ndarray, model: int, flags: int, out: np.ndarray
+) -> None:
+    """out[i] = f(x[i], autopilot(x[i])): the autonomous fleet vector field."""
+    u = np.empty(4)
+    u_deg = np.empty(4)
+    coef = np.empty(6)
+    damp = np.empty(9)
+    _closed_loop_field(x, modes, params, model, flags, out, u, u_deg, coef, damp)
+
+
+# ------------------------------------------------------------------- limits
+@njit(cache=True)
+def margins_row(x: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> bool:
+    """Limit margins of one state (positive = inside); False when x is not finite.
+
+    bounds = [alpha_min, alpha_max, beta_abs_max, vt_min, vt_max, h_min, h_max,
+    mach_max]; out (8,) receives the margins in the same order (rad, rad, rad,
+    ft/s, ft/s, ft, ft, Mach). A non-finite state gets -inf in every margin.
+    """
+    finite = True
+    for j in range(x.shape[0]):
+        if not math.isfinite(x[j]):
+            finite = False
+            break
+    if not finite:
+        for j in range(out.shape[0]):
+            out[j] = -np.inf
+        return False
+    vt = x[0]
+    h = x[11]
+    out[0] = x[1] - bounds[0]
+    out[1] = bounds[1] - x[1]
+    out[2] = bounds[2] - abs(x[2])
+    out[3] = vt - bounds[3]
+    out[4] = bounds[4] - vt
+    out[5] = h - bounds[5]
+    out[6] = bounds[6] - h
+    tfac = 1.0 - 0.703e-5 * h
+    if h >= 35000.0:
+        temp = 390.0
+    else:
+        temp = 519.0 * tfac
+    if temp > 0.0:
+        out[7] = bounds[7] - vt / math.sqrt(1.4 * 1716.3 * temp)
+    else:
+        out[7] = -np.inf
+    return True
+
+
+@njit(cache=True)
+def in_hard_domain(x: np.ndarray) -> bool:
+    """Finite and inside the reference simulator's own domain (it raises outside)."""
+    for j in range(x.shape[0]):
+        if not math.isfinite(x[j]):
+            return False
+    if not (-HARD_ALPHA < x[1] < HARD_ALPHA):
+        return False
+    if not (HARD_VT_MIN <= x[0] <= HARD_VT_MAX):
+        return False
+    return HARD_H_MIN < x[11] < HARD_H_MAX
+
+
+@njit(cache=True)
+def _admissible_row(x: np.ndarray, bounds: np.ndarray, scratch: np.ndarray) -> bool:
+    if not margins_row(x, bounds, scratch):
+        return False
+    for j in range(scratch.shape[0]):
+        if not scratch[j] >= 0.0:
+            return False
+    return True
+
+
+# --------------------------------------------------------------- RK4 kernel
+@njit(cache=True)
+def rk4_segments(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
+    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
+    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """Fixed-step RK4 of the closed loop, autopilot evaluated at every stage.
+
+    Segment s (steps_per_segment steps) uses modes[s] and params[s]. Writes
+    states[j] = x at step j*record_every, positions[k] = (pn, pe) and
+    admissible[k] at every step k. Returns the number of steps completed: less
+    than the total when a state left the reference's hard domain (or stopped
+    being finite); the remaining rows then repeat the last good state and are
+    marked inadmissible.
+    """
+    n = x0.shape[0]
+    nseg = modes.shape[0]
+    total = nseg * steps_per_segment
+    x = x0.copy()
+    xs = np.empty_like(x)
+    k1 = np.empty_like(x)
+    k2 = np.empty_like(x)
+    k3 = np.empty_like(x)
+    k4 = np.empty_like(x)
+    u = np.empty(4)
+    u_deg = np.empty(4)
+    coef = np.empty(6)
+    damp = np.empty(9)
+    scratch = np.empty(8)
+    nv = x.shape[1]
+    half = 0.5 * dt
+    sixth = dt / 6.0
+
+    states[0] = x
+    ok = True
+    for i in range(n):
+        positions[0, i, 0] = x[i, 9]
+        positions[0, i, 1] = x[i, 10]
+        admissible[0, i] = _admissible_row(x[i], bounds, scratch)
+        if not in_hard_domain(x[i]):
+            ok = False
+    if not ok:
+        for kk in range(1, total + 1):
+            for i in range(n):
+                positions[kk, i, 0] = x[i, 9]
+                positions[kk, i, 1] = x[i, 10]
+                admissible[kk, i] = False
+        for j in range(1, states.shape[0]):
+            states[j] = x
+        return 0
+
+    step = 0
+    for s in range(nseg):
+        md = modes[s]
+        pr = params[s]
+        for _ in range(steps_per_segment):
+            _closed_loop_field(x, md, pr, model, flags, k1, u, u_deg, coef, damp)
+            for i in range(n):
+                for j in range(nv):
+                    xs[i, j] = x[i, j] + half * k1[i, j]
+            _closed_loop_field(xs, md, pr, model, flags, k2, u, u_deg, coef, damp)
+            for i in range(n):
+                for j in range(nv):
+                    xs[i, j] = x[i, j] + half * k2[i, j]
+            _closed_loop_field(xs, md, pr, model, flags, k3, u, u_deg, coef, damp)
+            for i in range(n):
+                for j in range(nv):
+                    xs[i, j] = x[i, j] + dt * k3[i, j]
+            _closed_loop_field(xs, md, pr, model, flags, k4, u, u_deg, coef, damp)
+            for i in range(n):
+                for j in range(nv):
+                    xs[i, j] = x[i, j] + sixth * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
+            good = True
+            for i in range(n):
+                if not in_hard_domain(xs[i]):
+                    good = False
+            if not good:
+                # keep the last good state; flag every remaining step
+                for kk in range(step + 1, total + 1):
+                    for i in range(n):
+                        positions[kk, i, 0] = x[i, 9]
+                        positions[kk, i, 1] = x[i, 10]
+                        admissible[kk, i] = False
+                first = step // record_every + 1
+                for j in range(first, states.shape[0]):
+                    states[j] = x
+                return step
+            for i in range(n):
+                for j in range(nv):
+                    x[i, j] = xs[i, j]
+            step += 1
+            for i in range(n):
+                positions[step, i, 0] = x[i, 9]
+                positions[step, i, 1] = x[i, 10]
+                admissible[step, i] = _admissible_row(x[i], bounds, scratch)
+            if step % record_every == 0:
+                states[step // record_every] = x
+    return step
