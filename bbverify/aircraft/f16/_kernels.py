@@ -41,10 +41,8 @@ HARD_H_MAX = 100000.0
 
 @njit(cache=True)
 def wrap_to_pi(a: float) -> float:
-    """Angle in [-pi, pi), computed like Python's ``a % (2 pi)`` then shifted."""
-    m = math.fmod(a, _TWO_PI)
-    if m != 0.0 and m < 0.0:
-        m += _TWO_PI
+    """Angle in [-pi, pi): ``a % (2 pi)`` (Python semantics, also in numba), shifted."""
+    m = a % _TWO_PI
     if m >= math.pi:
         m -= _TWO_PI
     return m

@@ -1,0 +1,539 @@
+"""Closed-loop fleet simulation: fixed-step RK4 (the plant and the DM's model) and scipy RK45.
+
+Array conventions: fleet states (N, 16) in the column order of
+``bbverify.aircraft.f16``; ``modes`` (S, N) int64 and ``params`` (S, N, NUM_PARAMS)
+float64 for S segments of equal duration (the autopilot modes in force during
+each segment, e.g. one ACAS Xu decision every 2 s).
+
+Fixed step
+----------
+``DT = 1/30 s``, the reference's own sample period, so that every reference
+sample and every 2 s decision time falls on a step. The autopilot is evaluated
+at every RK4 stage, as the reference's continuous autopilot is. Measured against
+the reference's tight integrator (DOP853 at rtol = atol = 1e-10, stored in
+``trajectories.npz``), RK4 at 1/30 s follows the 60 s runs ``trim``, ``sl``,
+``wp`` and ``enc1`` within 0.02 ft of horizontal position (see
+``tests/aircraft/test_f16_trajectories.py``, which asserts < 0.1 ft), which is far
+below the 5 ft target and far below the reference's own default RK45 error
+(up to ~15 ft). Halving the step changes nothing that matters; doubling it (1/15 s)
+still stays below 1 ft. The error budget is thus dominated by nothing in the
+integrator; 1/30 s is kept for its alignment with the reference's grid.
+
+Integrators
+-----------
+``integrator="rk4"`` (default) runs the whole loop (autopilot + derivative + RK4 +
+admissibility) in one compiled kernel. ``integrator="rk45"`` reproduces the
+reference: scipy ``RK45`` (rtol 1e-3, atol 1e-6 by default) on the same compiled
+closed-loop field, restarted whenever the segment's modes or parameters change,
+and sampled on the same ``dt`` grid through its dense output.
+
+Stopping
+--------
+The reference raises when a state leaves its domain (alpha outside (-2, 2) rad,
+vt outside [200, 3000] ft/s, h outside (-10000, 100000) ft) or stops being
+finite. Here the run stops at the last good step instead: ``Rollout.completed``
+is False, the remaining rows repeat the last good state and are marked
+inadmissible, so that no NaN and no fabricated motion reaches a safety check.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.aircraft.f16 import _constants as k
+from bbverify.aircraft.f16 import _kernels
+from bbverify.aircraft.f16._validate import as_rows, flags_code, model_code, positive_finite
+from bbverify.aircraft.f16.autopilots import NUM_PARAMS, REF_LEVEL, WAYPOINT, check_modes_params
+from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, ModelLimits
+from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
+
+__all__ = [
+    "DT",
+    "ModelDomainError",
+    "Rollout",
+    "rollout",
+    "rollout_segments",
+    "simulate",
+    "simulate_segments",
+    "simulate_waypoint_sequence",
+]
+
+DT = 1.0 / 30.0
+
+_STEP_TOL = 1e-9
+
+
+class ModelDomainError(BBVerifyError):
+    """A simulated state left the model's domain (or stopped being finite).
+
+    Raised by the array-returning :func:`rollout` and :func:`rollout_segments`;
+    :func:`simulate_segments` reports the same event through ``Rollout.completed``.
+    """
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """Result of a closed-loop simulation (all arrays read-only).
+
+    Attributes
+    ----------
+    states : (J+1, N, 16) float64
+        States every ``record_every`` steps, starting with x0.
+    times : (J+1,) float64
+        Their times, s.
+    positions : (K+1, N, 2) float64
+        (north, east) position at every step, ft: what a separation check needs.
+    step_times : (K+1,) float64
+        Times of every step, s.
+    admissible : (K+1, N) bool
+        ``bbverify.aircraft.f16.admissible`` at every step.
+    completed_steps : int
+        Steps actually integrated (== K unless the run stopped).
+    dt : float
+        The step (or, for RK45, the sample period), s.
+    """
+
+    states: NDArray[np.float64]
+    times: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    step_times: NDArray[np.float64]
+    admissible: NDArray[np.bool_]
+    completed_steps: int
+    dt: float
+
+    @property
+    def completed(self) -> bool:
+        """True when every requested step was integrated."""
+        return self.completed_steps == self.positions.shape[0] - 1
+
+    @property
+    def all_admissible(self) -> bool:
+        """True when the run completed and every aircraft was admissible at every step."""
+        return self.completed and bool(self.admissible.all())
+
+    def first_inadmissible_step(self) -> int | None:
+        """Index of the first step with an inadmissible aircraft, or None."""
+        bad = ~self.admissible.all(axis=1)
+        return int(np.argmax(bad)) if bad.any() else None
+
+
+def _steps_for(func: str, duration: float, dt: float) -> int:
+    steps = duration / dt
+    n = int(round(steps))
+    if n < 1 or abs(steps - n) > 1e-6 * max(1.0, steps):
+        raise InvalidArgument(
+            f"{func}: duration {duration} s must be a positive whole number of steps dt = {dt} s"
+        )
+    return n
+
+
+def _check_fleet(
+    func: str, x0: object, modes: object, params: object
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+    xs, _single = as_rows(func, "x0", x0, k.NUM_STATES)
+    n = xs.shape[0]
+    m = np.asarray(modes)
+    p = np.asarray(params, dtype=np.float64)
+    if m.ndim == 1:
+        m = m.reshape(1, -1)
+    if p.ndim == 2:
+        p = p.reshape(1, *p.shape)
+    if m.ndim != 2 or m.shape[1] != n:
+        raise DimensionMismatch(f"{func}: modes must have shape (S, {n}), got {np.shape(modes)}")
+    if p.ndim != 3 or p.shape[:2] != m.shape or p.shape[2] != NUM_PARAMS:
+        raise DimensionMismatch(
+            f"{func}: params must have shape ({m.shape[0]}, {n}, {NUM_PARAMS}), got {np.shape(params)}"
+        )
+    mm = np.empty(m.shape, dtype=np.int64)
+    pp = np.empty(p.shape)
+    for s in range(m.shape[0]):
+        mm[s], pp[s] = check_modes_params(f"{func} (segment {s})", m[s], p[s], n)
+    return xs, mm, pp
+
+
+def simulate_segments(
+    x0: object,
+    modes: object,
+    params: object,
+    segment_duration: float = 2.0,
+    dt: float = DT,
+    *,
+    record_every: int = 1,
+    model: str = "morelli",
+    integrator: str = "rk4",
+    limits: ModelLimits = DEFAULT_LIMITS,
+    rtol: float = 1e-3,
+    atol: float = 1e-6,
+    fix_double_damping: bool = False,
+    fix_ps_alpha: bool = False,
+) -> Rollout:
+    """Simulate a fleet whose autopilot modes change at segment boundaries.
+
+    Parameters
+    ----------
+    x0 : array_like, (N, 16) or (16,)
+        Initial fleet state.
+    modes : array_like of int, (S, N)
+        Mode code of each aircraft in each segment (a (N,) array means S = 1).
+    params : array_like, (S, N, NUM_PARAMS)
+        Parameter rows (a (N, NUM_PARAMS) array means S = 1).
+    segment_duration : float
+        Duration of each segment, s; a whole number of steps.
+    dt : float
+        Fixed RK4 step (RK45: the sample period), s. Default ``DT`` = 1/30 s.
+    record_every : int
+        Keep the full state every this many steps (positions and admissibility
+        are kept at every step). The total number of steps must be a multiple.
+    model : {"morelli", "stevens"}
+    integrator : {"rk4", "rk45"}
+    limits : ModelLimits
+        Bounds for the per-step admissibility flags.
+    rtol, atol : float
+        RK45 tolerances (the reference's scipy defaults).
+    fix_double_damping, fix_ps_alpha : bool
+        The documented corrections of ``derivative`` (off = the reference).
+
+    Returns
+    -------
+    Rollout
+
+    Raises
+    ------
+    DimensionMismatch, InvalidArgument
+        Bad shapes, non-finite input, unknown modes or model, a duration that is
+        not a whole number of steps, or an x0 outside the model's hard domain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from bbverify.aircraft.f16 import STRAIGHT_LEVEL, initial_state, simulate_segments
+    >>> x0 = initial_state(807.0, 1000.0, 0.0, 0.0, 0.0)
+    >>> r = simulate_segments(x0, [STRAIGHT_LEVEL], [[1000.0, 807.0, 0.0, 0.0]], 2.0)
+    >>> r.positions.shape, r.all_admissible
+    ((61, 1, 2), True)
+    """
+    func = "simulate_segments"
+    code = model_code(func, model)
+    flags = flags_code(fix_double_damping, fix_ps_alpha)
+    dt = positive_finite(func, "dt", dt)
+    segment_duration = positive_finite(func, "segment_duration", segment_duration)
+    xs, mm, pp = _check_fleet(func, x0, modes, params)
+    from bbverify.aircraft.f16._validate import check_hard_domain
+
+    check_hard_domain(func, xs)
+    sps = _steps_for(func, segment_duration, dt)
+    if not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise InvalidArgument(f"{func}: record_every must be a positive int, got {record_every!r}")
+    total = mm.shape[0] * sps
+    if total % record_every:
+        raise InvalidArgument(
+            f"{func}: record_every = {record_every} must divide the number of steps {total}"
+        )
+    if not isinstance(limits, ModelLimits):
+        raise InvalidArgument(f"{func}: limits must be a ModelLimits, got {type(limits).__name__}")
+    n = xs.shape[0]
+    states = np.empty((total // record_every + 1, n, k.NUM_STATES))
+    positions = np.empty((total + 1, n, 2))
+    adm = np.empty((total + 1, n), dtype=np.bool_)
+    bounds = limits.as_array()
+    if integrator == "rk4":
+        done = _kernels.rk4_segments(
+            xs, mm, pp, sps, dt, code, flags, int(record_every), bounds, states, positions, adm
+        )
+    elif integrator == "rk45":
+        done = _rk45_segments(
+            xs, mm, pp, sps, dt, code, flags, int(record_every), bounds, states, positions, adm,
+            float(rtol), float(atol),
+        )  # fmt: skip
+    else:
+        raise InvalidArgument(f"{func}: integrator must be 'rk4' or 'rk45', got {integrator!r}")
+    step_times = np.arange(total + 1) * dt
+    times = step_times[::record_every].copy()
+    for a in (states, positions, adm, step_times, times):
+        a.setflags(write=False)
+    return Rollout(states, times, positions, step_times, adm, int(done), dt)
+
+
+def simulate(
+    x0: object,
+    modes: object,
+    params: object,
+    duration: float,
+    dt: float = DT,
+    **kwargs: object,
+) -> Rollout:
+    """Simulate a fleet under fixed modes for ``duration`` seconds.
+
+    ``modes`` (N,), ``params`` (N, NUM_PARAMS); other arguments as in
+    :func:`simulate_segments` (keyword-only options pass through).
+
+    Returns
+    -------
+    Rollout
+    """
+    return simulate_segments(x0, modes, params, duration, dt, **kwargs)  # type: ignore[arg-type]
+
+
+def rollout(
+    x0: object,
+    modes: object,
+    params: object,
+    duration: float,
+    dt: float = DT,
+    record_every: int = 1,
+    model: str = "morelli",
+    **kwargs: object,
+) -> NDArray[np.float64]:
+    """Fixed-step RK4 rollout of a fleet under fixed modes: states (K+1, N, 16).
+
+    Parameters
+    ----------
+    x0 : array_like, (N, 16)
+    modes : array_like of int, (N,)
+    params : array_like, (N, NUM_PARAMS)
+    duration : float
+        s, a whole number of steps.
+    dt : float
+        Step, s (default ``DT``).
+    record_every : int
+        Keep every this many steps; K = duration / (dt record_every).
+    model : {"morelli", "stevens"}
+    **kwargs
+        Further keyword options of :func:`simulate_segments`.
+
+    Returns
+    -------
+    (K+1, N, 16) float64
+
+    Raises
+    ------
+    ModelDomainError
+        The run left the model's hard domain; use :func:`simulate` to get the
+        partial run with flags instead.
+    """
+    r = simulate_segments(
+        x0, modes, params, duration, dt, record_every=record_every, model=model, **kwargs  # type: ignore[arg-type]
+    )
+    if not r.completed:
+        raise ModelDomainError(
+            f"rollout: a state left the model's domain after {r.completed_steps} of "
+            f"{r.positions.shape[0] - 1} steps"
+        )
+    return r.states
+
+
+def rollout_segments(
+    x0: object,
+    modes: object,
+    params: object,
+    segment_duration: float = 2.0,
+    dt: float = DT,
+    record_every: int = 1,
+    model: str = "morelli",
+    **kwargs: object,
+) -> NDArray[np.float64]:
+    """Like :func:`rollout` with modes (S, N) and params (S, N, P) per segment: states (K+1, N, 16).
+
+    Raises
+    ------
+    ModelDomainError
+        The run left the model's hard domain (see :func:`simulate_segments`).
+    """
+    r = simulate_segments(
+        x0, modes, params, segment_duration, dt, record_every=record_every, model=model, **kwargs  # type: ignore[arg-type]
+    )
+    if not r.completed:
+        raise ModelDomainError(
+            f"rollout_segments: a state left the model's domain after {r.completed_steps} of "
+            f"{r.positions.shape[0] - 1} steps"
+        )
+    return r.states
+
+
+class _Stop(Exception):
+    pass
+
+
+def _rk45_segments(
+    xs: NDArray[np.float64], mm: NDArray[np.int64], pp: NDArray[np.float64], sps: int,
+    dt: float, code: int, flags: int, record_every: int, bounds: NDArray[np.float64],
+    states: NDArray[np.float64], positions: NDArray[np.float64], adm: NDArray[np.bool_],
+    rtol: float, atol: float,
+) -> int:  # fmt: skip
+    """scipy RK45 on the compiled closed-loop field, restarted when the modes change."""
+    from scipy.integrate import RK45
+
+    n = xs.shape[0]
+    total = mm.shape[0] * sps
+    scratch = np.empty(8)
+    field = np.empty_like(xs)
+    tol = _STEP_TOL * dt
+
+    def record(step: int, x: NDArray[np.float64]) -> None:
+        positions[step, :, 0] = x[:, k.PN]
+        positions[step, :, 1] = x[:, k.PE]
+        for i in range(n):
+            adm[step, i] = _kernels._admissible_row(x[i], bounds, scratch)
+        if step % record_every == 0:
+            states[step // record_every] = x
+
+    def fill_from(step: int, x: NDArray[np.float64]) -> None:
+        positions[step + 1 :, :, 0] = x[:, k.PN]
+        positions[step + 1 :, :, 1] = x[:, k.PE]
+        adm[step + 1 :] = False
+        states[step // record_every + 1 :] = x
+
+    def in_domain(x: NDArray[np.float64]) -> bool:
+        return all(_kernels.in_hard_domain(x[i]) for i in range(n))
+
+    def make_fun(md: NDArray[np.int64], pr: NDArray[np.float64]):  # noqa: ANN202
+        def fun(_t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
+            yy = np.ascontiguousarray(y.reshape(n, k.NUM_STATES))
+            if not in_domain(yy):
+                raise _Stop
+            _kernels.closed_loop_batch(yy, md, pr, code, flags, field)
+            return field.reshape(-1).copy()
+
+        return fun
+
+    x = xs.copy()
+    record(0, x)
+    if not in_domain(x):
+        fill_from(0, x)
+        return 0
+    step = 0
+    solver = None
+    try:
+        for s in range(mm.shape[0]):
+            changed = s > 0 and not (np.array_equal(mm[s], mm[s - 1]) and np.array_equal(pp[s], pp[s - 1]))
+            if solver is None or changed:
+                # like the reference: a new integrator from the sampled state
+                solver = RK45(make_fun(mm[s], pp[s]), step * dt, x.reshape(-1), total * dt, rtol=rtol, atol=atol)
+            seg_end = (s + 1) * sps
+            while step < seg_end:
+                target_t = (step + 1) * dt
+                while solver.t < target_t - tol and solver.status == "running":
+                    solver.step()
+                if solver.status == "failed" or solver.t < target_t - tol:
+                    raise _Stop
+                dense = solver.dense_output()
+                while step < seg_end and (step + 1) * dt <= solver.t + tol:
+                    xn = np.ascontiguousarray(np.asarray(dense((step + 1) * dt)).reshape(n, k.NUM_STATES))
+                    if not in_domain(xn):
+                        raise _Stop
+                    x = xn
+                    step += 1
+                    record(step, x)
+    except _Stop:
+        fill_from(step, x)
+    return step
+
+
+def simulate_waypoint_sequence(
+    x0: object,
+    waypoints: Sequence[tuple[float, float, float]],
+    v_set: float = 550.0,
+    duration: float = 60.0,
+    dt: float = DT,
+    *,
+    sample_dt: float = 1.0 / 30.0,
+    capture_radius: float = 250.0,
+    model: str = "morelli",
+) -> tuple[Rollout, NDArray[np.int64]]:
+    """The reference's waypoint autopilot for one aircraft, with its discrete waypoint index.
+
+    Flies ``WAYPOINT`` toward waypoints[i] = (E, N, h) and switches to i + 1 when the
+    slant range drops below ``capture_radius`` at a sample time (every
+    ``sample_dt``, as the reference checks). After the last waypoint it flies the
+    reference's "Done" mode (``REF_LEVEL`` at the last waypoint's altitude).
+
+    Parameters
+    ----------
+    x0 : array_like, (16,)
+    waypoints : sequence of (E, N, h)
+    v_set : float
+        Airspeed set point, ft/s (the reference uses 550).
+    duration : float
+        s, a whole number of samples.
+    dt : float
+        RK4 step; ``sample_dt`` must be a whole number of steps.
+    sample_dt : float
+        Period of the discrete mode checks, s.
+    capture_radius : float
+        ft.
+    model : {"morelli", "stevens"}
+
+    Returns
+    -------
+    rollout : Rollout
+        With states recorded at every sample.
+    waypoint_index : (M+1,) int64
+        The waypoint index in force after the check at each sample.
+
+    Raises
+    ------
+    InvalidArgument
+        Bad input (as :func:`simulate_segments`), or an empty waypoint list.
+    """
+    func = "simulate_waypoint_sequence"
+    wps = np.asarray(waypoints, dtype=np.float64)
+    if wps.ndim != 2 or wps.shape[1] != 3 or wps.shape[0] == 0 or not np.isfinite(wps).all():
+        raise InvalidArgument(f"{func}: waypoints must be a non-empty finite (M, 3) list, got {np.shape(waypoints)}")
+    xs, _ = as_rows(func, "x0", x0, k.NUM_STATES)
+    if xs.shape[0] != 1:
+        raise DimensionMismatch(f"{func}: x0 must be one aircraft (16,), got {xs.shape[0]} rows")
+    sps = _steps_for(func, sample_dt, dt)
+    samples = _steps_for(func, duration, sample_dt)
+    x = xs
+    idx = 0
+    states = [x[0].copy()]
+    positions = [x[None, :, [k.PN, k.PE]].copy()]
+    adms = [np.array([bool(_kernels._admissible_row(x[0], DEFAULT_LIMITS.as_array(), np.empty(8)))])]
+    index_hist = [0]
+
+    def check(xx: NDArray[np.float64], i: int) -> int:
+        if i < wps.shape[0]:
+            d = wps[i] - np.array([xx[k.PE], xx[k.PN], xx[k.H]])
+            if math.sqrt(float(d @ d)) < capture_radius:
+                i += 1
+        return i
+
+    idx = check(x[0], idx)
+    index_hist[0] = idx
+    completed = 0
+    for _ in range(samples):
+        if idx < wps.shape[0]:
+            mode = WAYPOINT
+            prm = [wps[idx, 0], wps[idx, 1], wps[idx, 2], v_set]
+        else:
+            mode = REF_LEVEL
+            prm = [wps[-1, 2], v_set, 0.0, 0.0]
+        r = simulate_segments(x, [mode], [prm], sample_dt, dt, record_every=sps, model=model)
+        positions.append(r.positions[1:])
+        adms.append(r.admissible[1:, 0])
+        completed += r.completed_steps
+        x = np.ascontiguousarray(r.states[-1])
+        states.append(x[0].copy())
+        if not r.completed:
+            # pad the remaining samples with the last good state, flagged
+            remaining = (samples - len(states) + 1) * sps
+            positions.append(np.repeat(x[None, :, [k.PN, k.PE]].reshape(1, 1, 2), remaining, axis=0))
+            adms.append(np.zeros(remaining, dtype=bool))
+            states.extend([x[0].copy()] * (samples - len(states) + 1))
+            index_hist.extend([idx] * (samples - len(index_hist) + 1))
+            break
+        idx = check(x[0], idx)
+        index_hist.append(idx)
+    st = np.array(states)[:, None, :]
+    pos = np.concatenate(positions, axis=0)
+    adm = np.concatenate([a.reshape(-1, 1) for a in adms], axis=0)
+    step_times = np.arange(pos.shape[0]) * dt
+    times = np.arange(st.shape[0]) * sample_dt
+    for a in (st, pos, adm, step_times, times):
+        a.setflags(write=False)
+    return Rollout(st, times, pos, step_times, adm, completed, dt), np.array(index_hist, dtype=np.int64)
