@@ -23,9 +23,12 @@ Modes and their parameter rows
     A steady circle: the same law as ``BANK_HOLD`` with a constant bank, positive
     = clockwise seen from above (right turn), negative = counterclockwise. The
     ideal level-turn radius is v^2 / (g tan|phi|) (:func:`turn_radius`): at
-    807 ft/s, 30 014 ft for 34 deg and 14 708 ft for 54 deg. The flown circle is
-    slightly different because the roll loop settles a little off phi_cmd; the
-    test ``test_circle_radius`` measures it (within 3 % at 807 ft/s, 54 deg).
+    807 ft/s, 30 013 ft for 34 deg and 14 708 ft for 54 deg. The model flies a
+    slightly wider circle: measured at 807 ft/s and 1000 ft after the roll-in
+    transient, the bank settles at phi_cmd (+0.1 deg) but the turn rate is
+    3.04 deg/s instead of the ideal 3.14 deg/s, giving a radius of about
+    15 200 ft for 54 deg and 31 070 ft for 34 deg (3.3 % and 3.5 % above ideal;
+    ``test_circle_radius`` re-measures the 54 deg case).
 ``WAYPOINT`` = 3, params ``[E, N, h_set, v_set]``
     PD heading loop toward the point (east E, north N): phi_cmd = 5 psi_err -
     0.5 r clipped to +-65 deg, then the ``BANK_HOLD`` law. These are the gains of
