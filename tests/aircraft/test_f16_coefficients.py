@@ -17,7 +17,9 @@ from bbverify.aircraft.f16 import _model as m
 RTOL = 1e-9
 
 
-def assert_rel(actual: np.ndarray, expected: np.ndarray, what: str, rtol: float = RTOL) -> None:
+def assert_rel(
+    actual: np.ndarray, expected: np.ndarray, what: str, rtol: float = RTOL
+) -> None:
     actual = np.asarray(actual, dtype=float)
     expected = np.asarray(expected, dtype=float)
     assert actual.shape == expected.shape, what
@@ -52,13 +54,19 @@ def atmos(shared_dir: Path) -> dict[str, np.ndarray]:
 
 
 # ----------------------------------------------------------------------- aero
-def test_morelli_coefficients_match_published_values(aero: dict[str, np.ndarray]) -> None:
+def test_morelli_coefficients_match_published_values(
+    aero: dict[str, np.ndarray],
+) -> None:
     for letter, ours in k.MORELLI_COEFFICIENTS.items():
-        np.testing.assert_array_equal(np.array(ours), aero[f"morelli_coef_{letter}"], err_msg=letter)
+        np.testing.assert_array_equal(
+            np.array(ours), aero[f"morelli_coef_{letter}"], err_msg=letter
+        )
 
 
 def test_geometry(aero: dict[str, np.ndarray]) -> None:
-    np.testing.assert_array_equal(aero["geometry"], [k.CBAR, k.B_SPAN, k.XCG, k.XCG_REF])
+    np.testing.assert_array_equal(
+        aero["geometry"], [k.CBAR, k.B_SPAN, k.XCG, k.XCG_REF]
+    )
 
 
 def test_morelli_model(aero: dict[str, np.ndarray]) -> None:
@@ -90,7 +98,9 @@ def test_morelli_model(aero: dict[str, np.ndarray]) -> None:
         ("dndr", m.stevens_dndr, ("alpha_deg", "beta_deg")),
     ],
 )
-def test_stevens_tables_random_points(aero: dict[str, np.ndarray], name: str, func, args) -> None:  # noqa: ANN001
+def test_stevens_tables_random_points(
+    aero: dict[str, np.ndarray], name: str, func, args
+) -> None:
     cols = [aero[a] for a in args]
     got = np.array([func(*(float(c[i]) for c in cols)) for i in range(2000)])
     assert_rel(got, aero[f"stevens_{name}"], f"stevens {name}")
@@ -103,7 +113,9 @@ def test_stevens_dampp(aero: dict[str, np.ndarray]) -> None:
     assert_rel(out, aero["stevens_dampp"], "dampp")
 
 
-def test_table_breakpoints_are_the_published_tables(aero: dict[str, np.ndarray]) -> None:
+def test_table_breakpoints_are_the_published_tables(
+    aero: dict[str, np.ndarray],
+) -> None:
     """Our typed-in tables equal the reference's lookups evaluated on the breakpoints
     (those evaluations carry a few ulps of interpolation rounding, hence 1e-13)."""
     np.testing.assert_array_equal(aero["alpha_nodes_deg"], np.arange(-10.0, 46.0, 5.0))
@@ -122,14 +134,24 @@ def test_stevens_lookup_reproduces_its_breakpoints(aero: dict[str, np.ndarray]) 
     is exact at nodes, including the |beta| symmetry of cl and cn)."""
     for i, a in enumerate(aero["alpha_nodes_deg"]):
         for j, e in enumerate(aero["el_nodes_deg"]):
-            assert m.stevens_cx(a, e) == pytest.approx(aero["cx_nodes"][i, j], abs=1e-15)
-            assert m.stevens_cm(a, e) == pytest.approx(aero["cm_nodes"][i, j], abs=1e-15)
+            assert m.stevens_cx(a, e) == pytest.approx(
+                aero["cx_nodes"][i, j], abs=1e-15
+            )
+            assert m.stevens_cm(a, e) == pytest.approx(
+                aero["cm_nodes"][i, j], abs=1e-15
+            )
         for j, b in enumerate(aero["beta_abs_nodes_deg"]):
             if b > 0:
-                assert m.stevens_cl(a, b) == pytest.approx(aero["cl_nodes"][i, j], abs=1e-15)
-                assert m.stevens_cl(a, -b) == pytest.approx(-aero["cl_nodes"][i, j], abs=1e-15)
+                assert m.stevens_cl(a, b) == pytest.approx(
+                    aero["cl_nodes"][i, j], abs=1e-15
+                )
+                assert m.stevens_cl(a, -b) == pytest.approx(
+                    -aero["cl_nodes"][i, j], abs=1e-15
+                )
         for j, b in enumerate(aero["beta_nodes_deg"]):
-            assert m.stevens_dnda(a, b) == pytest.approx(aero["dnda_nodes"][i, j], abs=1e-15)
+            assert m.stevens_dnda(a, b) == pytest.approx(
+                aero["dnda_nodes"][i, j], abs=1e-15
+            )
 
 
 def test_stevens_extrapolates_linearly_beyond_alpha_range() -> None:
@@ -142,7 +164,11 @@ def test_stevens_extrapolates_linearly_beyond_alpha_range() -> None:
 
 # --------------------------------------------------------------------- engine
 def test_thrust_grid(engine: dict[str, np.ndarray]) -> None:
-    pw, alt, mach = engine["thrust_grid_power"], engine["thrust_grid_alt"], engine["thrust_grid_mach"]
+    pw, alt, mach = (
+        engine["thrust_grid_power"],
+        engine["thrust_grid_alt"],
+        engine["thrust_grid_mach"],
+    )
     got = np.empty(engine["thrust_grid"].shape)
     for i, p in enumerate(pw):
         for j, h in enumerate(alt):
@@ -155,7 +181,11 @@ def test_thrust_random(engine: dict[str, np.ndarray]) -> None:
     got = np.array(
         [
             m.thrust(p, h, mm)
-            for p, h, mm in zip(engine["thrust_rand_power"], engine["thrust_rand_alt"], engine["thrust_rand_mach"])
+            for p, h, mm in zip(
+                engine["thrust_rand_power"],
+                engine["thrust_rand_alt"],
+                engine["thrust_rand_mach"],
+            )
         ]
     )
     assert_rel(got, engine["thrust_rand"], "thrust random")
@@ -168,9 +198,15 @@ def test_thrust_nodes_are_the_published_tables(engine: dict[str, np.ndarray]) ->
 
 
 def test_tgear_rtau_pdot(engine: dict[str, np.ndarray]) -> None:
-    assert_rel(np.array([m.tgear(t) for t in engine["tgear_throttle"]]), engine["tgear"], "tgear")
+    assert_rel(
+        np.array([m.tgear(t) for t in engine["tgear_throttle"]]),
+        engine["tgear"],
+        "tgear",
+    )
     assert_rel(np.array([m.rtau(v) for v in engine["rtau_dp"]]), engine["rtau"], "rtau")
-    got = np.array([[m.pdot(p3, p1) for p1 in engine["pdot_cpow"]] for p3 in engine["pdot_power"]])
+    got = np.array(
+        [[m.pdot(p3, p1) for p1 in engine["pdot_cpow"]] for p3 in engine["pdot_power"]]
+    )
     assert_rel(got, engine["pdot"], "pdot")
 
 

@@ -25,7 +25,9 @@ def assert_rel_cols(actual: np.ndarray, expected: np.ndarray, what: str) -> None
     expected = np.atleast_2d(np.asarray(expected, dtype=float).T).T
     assert actual.shape == expected.shape, what
     floor = 1e-9 * np.max(np.abs(expected), axis=0, keepdims=True)
-    rel = np.abs(actual - expected) / np.maximum(np.abs(expected), np.maximum(floor, 1e-300))
+    rel = np.abs(actual - expected) / np.maximum(
+        np.abs(expected), np.maximum(floor, 1e-300)
+    )
     assert np.isfinite(actual).all(), what
     worst = np.unravel_index(np.argmax(rel), rel.shape)
     assert rel.max() <= RTOL, f"{what}: max relative error {rel.max():.3e} at {worst}"
@@ -38,7 +40,9 @@ def dyn(shared_dir: Path) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("model", ["morelli", "stevens"])
-def test_closed_loop_derivative_all_rows(dyn: dict[str, np.ndarray], model: str) -> None:
+def test_closed_loop_derivative_all_rows(
+    dyn: dict[str, np.ndarray], model: str
+) -> None:
     xd = f16.derivative(dyn["x"], dyn["u_ref"], model=model)
     assert xd.shape == (2000, 16)
     assert_rel_cols(xd, dyn[f"xd_{model}"], f"xd {model}")
@@ -53,13 +57,17 @@ def test_closed_loop_outputs(dyn: dict[str, np.ndarray], model: str) -> None:
     assert_rel_cols(out.u_out, dyn[f"u_out_{model}"], "u_out")
     # surfaces in degrees, as in the reference's u_deg
     np.testing.assert_allclose(out.u_out[:, 0], dyn["u_deg"][:, 0], rtol=1e-12)
-    np.testing.assert_allclose(np.degrees(out.u_out[:, 1:4]), dyn["u_deg"][:, 1:], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        np.degrees(out.u_out[:, 1:4]), dyn["u_deg"][:, 1:], rtol=1e-9, atol=1e-12
+    )
     assert not out.xd.flags.writeable
 
 
 @pytest.mark.parametrize("model", ["morelli", "stevens"])
 def test_open_loop_plant(dyn: dict[str, np.ndarray], model: str) -> None:
-    xd, nz_ny_az_ay = f16.plant_derivative(dyn["x"][:, :13], dyn["plant_u_deg"], model=model)
+    xd, nz_ny_az_ay = f16.plant_derivative(
+        dyn["x"][:, :13], dyn["plant_u_deg"], model=model
+    )
     assert_rel_cols(xd, dyn[f"plant_xd_{model}"], f"plant xd {model}")
     assert_rel_cols(nz_ny_az_ay, dyn[f"plant_Nz_Ny_az_ay_{model}"], "Nz Ny az ay")
 
@@ -70,9 +78,15 @@ def test_trim_point(dyn: dict[str, np.ndarray], model: str) -> None:
     x[:13] = f16.XEQUIL
     xd = f16.derivative(x, np.zeros(4), model=model)
     assert_rel_cols(xd[None], dyn[f"trim_closed_xd_{model}"][None], "trim closed")
-    pxd, out = f16.plant_derivative(x[None, :13], np.asarray(f16.UEQUIL)[None], model=model)
-    np.testing.assert_allclose(pxd[0], dyn[f"trim_plant_xd_{model}"], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(out[0, :2], dyn[f"trim_plant_Nz_Ny_{model}"], rtol=1e-9, atol=1e-12)
+    pxd, out = f16.plant_derivative(
+        x[None, :13], np.asarray(f16.UEQUIL)[None], model=model
+    )
+    np.testing.assert_allclose(
+        pxd[0], dyn[f"trim_plant_xd_{model}"], rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        out[0, :2], dyn[f"trim_plant_Nz_Ny_{model}"], rtol=1e-9, atol=1e-12
+    )
 
 
 def test_trim_is_stevens_equilibrium_not_morelli(dyn: dict[str, np.ndarray]) -> None:

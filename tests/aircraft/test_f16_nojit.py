@@ -46,7 +46,13 @@ def _inputs() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarra
     rng = np.random.default_rng(7)
     x = np.zeros((6, 16))
     for i in range(6):
-        x[i] = f16.initial_state(450.0 + 80.0 * i, 2000.0 + 500.0 * i, rng.uniform(-3, 3), 100.0 * i, -50.0 * i)
+        x[i] = f16.initial_state(
+            450.0 + 80.0 * i,
+            2000.0 + 500.0 * i,
+            rng.uniform(-3, 3),
+            100.0 * i,
+            -50.0 * i,
+        )
     x[:, f16.ALPHA] += rng.uniform(-0.05, 0.3, 6)
     x[:, f16.BETA] = rng.uniform(-0.1, 0.1, 6)
     x[:, f16.PHI] = rng.uniform(-1.0, 1.0, 6)
@@ -54,7 +60,16 @@ def _inputs() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarra
     x[:, f16.POW] = rng.uniform(0.0, 100.0, 6)
     x[:, f16.INT_NZ :] = rng.uniform(-0.2, 0.2, (6, 3))
     u = rng.uniform([-0.5, -0.5, -0.1, 0.0], [3.0, 0.5, 0.1, 0.9], (6, 4))
-    modes = np.array([f16.BANK_HOLD, f16.WAYPOINT, f16.STRAIGHT_LEVEL, f16.CIRCLE, f16.REF_SL, f16.REF_LEVEL])
+    modes = np.array(
+        [
+            f16.BANK_HOLD,
+            f16.WAYPOINT,
+            f16.STRAIGHT_LEVEL,
+            f16.CIRCLE,
+            f16.REF_SL,
+            f16.REF_LEVEL,
+        ]
+    )
     params = np.array(
         [
             [np.radians(-54.0), 2500.0, 700.0, 0.0],
@@ -72,7 +87,9 @@ def _inputs() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarra
 def test_same_results_without_jit(tmp_path: Path) -> None:
     x, u, modes, params, x0 = _inputs()
     names = []
-    for name, arr in zip(("x", "u", "modes", "params", "x0"), (x, u, modes, params, x0)):
+    for name, arr in zip(
+        ("x", "u", "modes", "params", "x0"), (x, u, modes, params, x0)
+    ):
         np.save(tmp_path / f"{name}.npy", arr)
         names.append(str(tmp_path / f"{name}.npy"))
     out = tmp_path / "out.npz"
@@ -83,8 +100,21 @@ def test_same_results_without_jit(tmp_path: Path) -> None:
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     with np.load(out) as py:
-        np.testing.assert_allclose(py["xd_m"], f16.derivative(x, u, model="morelli"), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(py["xd_s"], f16.derivative(x, u, model="stevens"), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(py["u"], f16.autopilot(x, modes, params), rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(py["traj"], f16.rollout(x0, modes[:2], params[:2], 0.2), rtol=1e-11, atol=1e-9)
-        np.testing.assert_allclose(py["margins"], f16.limit_margins(x), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            py["xd_m"], f16.derivative(x, u, model="morelli"), rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            py["xd_s"], f16.derivative(x, u, model="stevens"), rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            py["u"], f16.autopilot(x, modes, params), rtol=1e-12, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            py["traj"],
+            f16.rollout(x0, modes[:2], params[:2], 0.2),
+            rtol=1e-11,
+            atol=1e-9,
+        )
+        np.testing.assert_allclose(
+            py["margins"], f16.limit_margins(x), rtol=1e-12, atol=1e-12
+        )

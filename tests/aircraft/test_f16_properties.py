@@ -53,7 +53,9 @@ def states(draw: st.DrawFn, n: int | None = None) -> np.ndarray:
 
 @st.composite
 def mode_rows(draw: st.DrawFn, n: int) -> tuple[np.ndarray, np.ndarray]:
-    modes = np.array([draw(st.sampled_from(list(f16.Mode))) for _ in range(n)], dtype=np.int64)
+    modes = np.array(
+        [draw(st.sampled_from(list(f16.Mode))) for _ in range(n)], dtype=np.int64
+    )
     params = np.zeros((n, f16.NUM_PARAMS))
     for i, m in enumerate(modes):
         h = draw(st.floats(0.0, 40000.0))
@@ -63,14 +65,21 @@ def mode_rows(draw: st.DrawFn, n: int) -> tuple[np.ndarray, np.ndarray]:
         elif m == f16.WAYPOINT:
             params[i] = [draw(st.floats(-1e5, 1e5)), draw(st.floats(-1e5, 1e5)), h, v]
         elif m == f16.CONSTANT:
-            params[i] = [draw(st.floats(-1.0, 6.0)), draw(st.floats(-1.0, 1.0)), draw(st.floats(-0.5, 0.5)), draw(st.floats(-0.2, 1.2))]
+            params[i] = [
+                draw(st.floats(-1.0, 6.0)),
+                draw(st.floats(-1.0, 1.0)),
+                draw(st.floats(-0.5, 0.5)),
+                draw(st.floats(-0.2, 1.2)),
+            ]
         else:
             params[i] = [h, v, 0.0, 0.0]
     return modes, params
 
 
 @given(x=states(), data=st.data(), model=st.sampled_from(["morelli", "stevens"]))
-def test_batched_derivative_equals_rows_in_any_order(x: np.ndarray, data: st.DataObject, model: str) -> None:
+def test_batched_derivative_equals_rows_in_any_order(
+    x: np.ndarray, data: st.DataObject, model: str
+) -> None:
     u = np.array([[data.draw(st.floats(-1.0, 6.0)), data.draw(st.floats(-2.0, 2.0)),
                    data.draw(st.floats(-1.0, 1.0)), data.draw(st.floats(-0.2, 1.2))] for _ in range(len(x))])  # fmt: skip
     batch = f16.derivative(x, u, model=model)
@@ -78,16 +87,21 @@ def test_batched_derivative_equals_rows_in_any_order(x: np.ndarray, data: st.Dat
     for i in range(len(x)):
         np.testing.assert_array_equal(f16.derivative(x[i], u[i], model=model), batch[i])
     perm = np.array(data.draw(st.permutations(range(len(x)))))
-    np.testing.assert_array_equal(f16.derivative(x[perm], u[perm], model=model), batch[perm])
+    np.testing.assert_array_equal(
+        f16.derivative(x[perm], u[perm], model=model), batch[perm]
+    )
 
 
 @settings(max_examples=30)
 @given(x=states(), data=st.data())
-def test_fleet_rollout_equals_solo_rollouts_and_flags_are_exact(x: np.ndarray, data: st.DataObject) -> None:
+def test_fleet_rollout_equals_solo_rollouts_and_flags_are_exact(
+    x: np.ndarray, data: st.DataObject
+) -> None:
     modes, params = data.draw(mode_rows(len(x)))
     r = f16.simulate(x, modes, params, 1.0)
     states_all = np.asarray(r.states)
-    assert np.isfinite(states_all).all() and np.isfinite(r.positions).all()
+    assert np.isfinite(states_all).all()
+    assert np.isfinite(r.positions).all()
     # flags are exactly the predicate on the produced states (up to a stop; after
     # it every step is flagged for every aircraft, checked below)
     for kk in range(r.completed_steps + 1):
@@ -97,11 +111,16 @@ def test_fleet_rollout_equals_solo_rollouts_and_flags_are_exact(x: np.ndarray, d
     for i in range(len(x)):
         solo = f16.simulate(x[i : i + 1], modes[i : i + 1], params[i : i + 1], 1.0)
         if r.completed:
-            np.testing.assert_array_equal(np.asarray(solo.states)[:, 0], states_all[:, i])
+            np.testing.assert_array_equal(
+                np.asarray(solo.states)[:, 0], states_all[:, i]
+            )
     if not r.completed:
         stop = r.completed_steps
         assert not r.admissible[stop + 1 :].any()
-        np.testing.assert_array_equal(states_all[stop + 1 :], np.broadcast_to(states_all[stop], states_all[stop + 1 :].shape))
+        np.testing.assert_array_equal(
+            states_all[stop + 1 :],
+            np.broadcast_to(states_all[stop], states_all[stop + 1 :].shape),
+        )
 
 
 @settings(max_examples=30)
@@ -115,7 +134,11 @@ def test_unchanged_segments_equal_one_run(x: np.ndarray, data: st.DataObject) ->
 
 
 @given(
-    x=st.lists(st.one_of(finite, st.just(math.nan), st.just(math.inf), st.just(-math.inf)), min_size=16, max_size=16)
+    x=st.lists(
+        st.one_of(finite, st.just(math.nan), st.just(math.inf), st.just(-math.inf)),
+        min_size=16,
+        max_size=16,
+    )
 )
 def test_margins_never_nan(x: list[float]) -> None:
     arr = np.array(x)
@@ -125,7 +148,8 @@ def test_margins_never_nan(x: list[float]) -> None:
     ok = bool(f16.admissible(arr))
     assert ok == (bool(np.isfinite(arr).all()) and bool((m >= 0).all()))
     if not np.isfinite(arr).all():
-        assert not ok and (m == -np.inf).all()
+        assert not ok
+        assert (m == -np.inf).all()
 
 
 @given(x=states())
@@ -149,16 +173,27 @@ def test_autopilot_command_ranges(x: np.ndarray, data: st.DataObject) -> None:
     modes, params = data.draw(mode_rows(len(x)))
     u = f16.autopilot(x, modes, params)
     assert np.isfinite(u).all()
-    bounded = np.isin(modes, [f16.STRAIGHT_LEVEL, f16.BANK_HOLD, f16.CIRCLE, f16.WAYPOINT, f16.REF_LEVEL])
-    assert (u[bounded, 0] >= -1.0).all() and (u[bounded, 0] <= 4.0).all()
-    assert (u[bounded, 3] >= 0.0).all() and (u[bounded, 3] <= 1.0).all()
+    bounded = np.isin(
+        modes,
+        [f16.STRAIGHT_LEVEL, f16.BANK_HOLD, f16.CIRCLE, f16.WAYPOINT, f16.REF_LEVEL],
+    )
+    assert (u[bounded, 0] >= -1.0).all()
+    assert (u[bounded, 0] <= 4.0).all()
+    assert (u[bounded, 3] >= 0.0).all()
+    assert (u[bounded, 3] <= 1.0).all()
     assert (u[bounded, 2] == 0.0).all()
     sl = modes == f16.REF_SL
-    assert (u[sl, 0] >= -1.0).all() and (u[sl, 0] <= 6.0).all()
+    assert (u[sl, 0] >= -1.0).all()
+    assert (u[sl, 0] <= 6.0).all()
     # the roll law with the +-65 deg clip, for the bank modes
     bank = np.isin(modes, [f16.BANK_HOLD, f16.CIRCLE])
     phi_cmd = np.clip(params[bank, 0], -math.radians(65), math.radians(65))
-    np.testing.assert_allclose(u[bank, 1], 0.75 * (phi_cmd - x[bank, f16.PHI]) - 0.5 * x[bank, f16.P], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        u[bank, 1],
+        0.75 * (phi_cmd - x[bank, f16.PHI]) - 0.5 * x[bank, f16.P],
+        rtol=1e-12,
+        atol=1e-12,
+    )
 
 
 def test_run_leaving_the_domain_stops_and_is_flagged() -> None:
@@ -175,13 +210,18 @@ def test_run_leaving_the_domain_stops_and_is_flagged() -> None:
     assert not r.admissible[stop + 1 :].any()
     assert not r.all_admissible
     assert np.isfinite(np.asarray(r.states)).all()
-    np.testing.assert_array_equal(r.positions[stop + 1 :], np.broadcast_to(r.positions[stop], r.positions[stop + 1 :].shape))
+    np.testing.assert_array_equal(
+        r.positions[stop + 1 :],
+        np.broadcast_to(r.positions[stop], r.positions[stop + 1 :].shape),
+    )
     first_bad = r.first_inadmissible_step()
-    assert first_bad is not None and first_bad <= stop + 1
+    assert first_bad is not None
+    assert first_bad <= stop + 1
     with pytest.raises(f16.ModelDomainError):
         f16.rollout(x0, [f16.CONSTANT], params, 30.0)
     r45 = f16.simulate(x0, [f16.CONSTANT], params, 30.0, integrator="rk45")
-    assert not r45.completed and np.isfinite(np.asarray(r45.states)).all()
+    assert not r45.completed
+    assert np.isfinite(np.asarray(r45.states)).all()
     assert not r45.admissible[r45.completed_steps + 1 :].any()
 
 
@@ -200,7 +240,13 @@ def test_straight_and_level_hold() -> None:
 def test_circle_radius() -> None:
     """CIRCLE at 807 ft/s and 54 deg bank flies the documented circle (~15 200 ft)."""
     x0 = f16.initial_state(807.0, 1000.0, 0.0, 0.0, 0.0)
-    r = f16.simulate(x0, [f16.CIRCLE], [[math.radians(54.0), 1000.0, 807.0, 0.0]], 120.0, record_every=3)
+    r = f16.simulate(
+        x0,
+        [f16.CIRCLE],
+        [[math.radians(54.0), 1000.0, 807.0, 0.0]],
+        120.0,
+        record_every=3,
+    )
     xs = np.asarray(r.states)[r.states.shape[0] // 2 :, 0]  # after the transient
     pn, pe = xs[:, f16.PN], xs[:, f16.PE]
     # algebraic circle fit
@@ -217,4 +263,6 @@ def test_circle_radius() -> None:
     assert xs[-1, f16.PSI] > xs[0, f16.PSI]
     assert np.std(np.hypot(pn - cn, pe - ce)) < 20.0
     assert r.all_admissible
-    assert f16.bank_for_radius(807.0, ideal) == pytest.approx(math.radians(54.0), rel=1e-12)
+    assert f16.bank_for_radius(807.0, ideal) == pytest.approx(
+        math.radians(54.0), rel=1e-12
+    )

@@ -22,7 +22,12 @@ import pytest
 
 import bbverify.aircraft.f16 as f16
 
-WAYPOINTS = [(1000.0, 3000.0, 4000.0), (3000.0, 8000.0, 3900.0), (-1000.0, 18000.0, 3750.0), (500.0, 28000.0, 4000.0)]
+WAYPOINTS = [
+    (1000.0, 3000.0, 4000.0),
+    (3000.0, 8000.0, 3900.0),
+    (-1000.0, 18000.0, 3750.0),
+    (500.0, 28000.0, 4000.0),
+]
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +47,14 @@ def fleet_ref(x: np.ndarray) -> np.ndarray:
 
 
 def horizontal_error(ours: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    return np.hypot(ours[..., f16.PN] - ref[..., f16.PN], ours[..., f16.PE] - ref[..., f16.PE])
+    return np.hypot(
+        ours[..., f16.PN] - ref[..., f16.PN], ours[..., f16.PE] - ref[..., f16.PE]
+    )
 
 
-def acas_replay(x0: np.ndarray, decision_cmd: np.ndarray, n_segments: int) -> tuple[np.ndarray, np.ndarray]:
+def acas_replay(
+    x0: np.ndarray, decision_cmd: np.ndarray, n_segments: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Modes and params replaying recorded advisories as in the F-16 reference.
 
     Equipped aircraft (the first decision_cmd.shape[1]) fly the bank set point of
@@ -123,7 +132,9 @@ def test_acas_encounter_replay_tight(traj: dict[str, np.ndarray], name: str) -> 
     assert sep.min() == pytest.approx(ref_sep.min(), abs=0.1)
 
 
-def test_enc2_advisory_sequences_differ_only_at_the_documented_flip(traj: dict[str, np.ndarray]) -> None:
+def test_enc2_advisory_sequences_differ_only_at_the_documented_flip(
+    traj: dict[str, np.ndarray],
+) -> None:
     """Compare advisory sequences across integrators, not positions after the flip."""
     default, tight = traj["enc2_decision_cmd"], traj["enc2_tight_decision_cmd"]
     diff = np.argwhere(default != tight)
@@ -132,7 +143,9 @@ def test_enc2_advisory_sequences_differ_only_at_the_documented_flip(traj: dict[s
 
 
 @pytest.mark.parametrize("name", ["enc1", "enc2", "sl"])
-def test_rk45_option_reproduces_reference_default_runs(traj: dict[str, np.ndarray], name: str) -> None:
+def test_rk45_option_reproduces_reference_default_runs(
+    traj: dict[str, np.ndarray], name: str
+) -> None:
     x0 = fleet_ref(traj[f"{name}_x"])[0]
     if name == "sl":
         modes = np.full((30, 1), f16.REF_SL)
@@ -157,11 +170,17 @@ def test_autopilot_matches_recorded_commands(traj: dict[str, np.ndarray]) -> Non
         u = f16.autopilot(x[kk], modes[seg], params[seg])
         np.testing.assert_allclose(u, u_ref[kk], rtol=1e-9, atol=1e-12)
     xs = fleet_ref(traj["sl_tight_x"])[:, 0]
-    u = f16.autopilot(xs, np.full(xs.shape[0], f16.REF_SL), np.tile([3600.0, 550.0, 0.0, 0.0], (xs.shape[0], 1)))
+    u = f16.autopilot(
+        xs,
+        np.full(xs.shape[0], f16.REF_SL),
+        np.tile([3600.0, 550.0, 0.0, 0.0], (xs.shape[0], 1)),
+    )
     np.testing.assert_allclose(u, traj["sl_tight_u_ref"], rtol=1e-9, atol=1e-12)
 
 
-def _scenario_replay(scen: dict[str, np.ndarray], name: str, integrator: str) -> tuple[np.ndarray, np.ndarray]:
+def _scenario_replay(
+    scen: dict[str, np.ndarray], name: str, integrator: str
+) -> tuple[np.ndarray, np.ndarray]:
     x0 = scen[f"{name}_init"]
     cmd = scen[f"{name}_decision_cmd"]
     modes, params = acas_replay(x0, cmd, 50)
@@ -174,7 +193,9 @@ def _scenario_replay(scen: dict[str, np.ndarray], name: str, integrator: str) ->
 
 def test_three_aircraft_circle_replay(scen: dict[str, np.ndarray]) -> None:
     states, _ = _scenario_replay(scen, "n3", "rk4")
-    err = np.hypot(states[:, :, f16.PN] - scen["n3_pos_n"], states[:, :, f16.PE] - scen["n3_pos_e"])
+    err = np.hypot(
+        states[:, :, f16.PN] - scen["n3_pos_n"], states[:, :, f16.PE] - scen["n3_pos_e"]
+    )
     # the reference ran default RK45 here (measured difference 0.47 ft over 100 s)
     assert err.max() < 2.0
     sep01 = np.hypot(*(states[:, 0, 9:11] - states[:, 1, 9:11]).T)
@@ -185,9 +206,18 @@ def test_three_aircraft_circle_replay(scen: dict[str, np.ndarray]) -> None:
 @pytest.mark.parametrize("name", ["n4", "n7", "n15"])
 def test_circle_scenarios_replay_rk45(scen: dict[str, np.ndarray], name: str) -> None:
     states, _ = _scenario_replay(scen, name, "rk45")
-    err = np.hypot(states[:, :, f16.PN] - scen[f"{name}_pos_n"], states[:, :, f16.PE] - scen[f"{name}_pos_e"])
-    assert err.max() < 0.05  # float32 storage of ~5e4 ft positions (measured <= 0.004 ft)
+    err = np.hypot(
+        states[:, :, f16.PN] - scen[f"{name}_pos_n"],
+        states[:, :, f16.PE] - scen[f"{name}_pos_e"],
+    )
+    assert (
+        err.max() < 0.05
+    )  # float32 storage of ~5e4 ft positions (measured <= 0.004 ft)
     n = states.shape[1]
-    ours = min(np.hypot(*(states[:, i, 9:11] - states[:, j, 9:11]).T).min() for i in range(n) for j in range(i + 1, n))
+    ours = min(
+        np.hypot(*(states[:, i, 9:11] - states[:, j, 9:11]).T).min()
+        for i in range(n)
+        for j in range(i + 1, n)
+    )
     ref = scen[f"{name}_pair_min_sep"][np.triu_indices(n, 1)].min()
     assert ours == pytest.approx(float(ref), abs=1e-3)

@@ -30,7 +30,6 @@ from __future__ import annotations
 from bbverify.aircraft.f16._constants import (
     ALPHA,
     BETA,
-    H,
     INT_NY_R,
     INT_NZ,
     INT_PS,
@@ -42,6 +41,7 @@ from bbverify.aircraft.f16._constants import (
     PSI,
     THETA,
     VT,
+    H,
     P,
     Q,
     R,

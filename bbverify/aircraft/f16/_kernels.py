@@ -54,9 +54,10 @@ def _path_angle(x: np.ndarray) -> float:
     beta = x[2]
     phi = x[3]
     theta = x[4]
-    s = (math.cos(alpha) * math.sin(theta) - math.sin(alpha) * math.cos(theta) * math.cos(phi)) * math.cos(
-        beta
-    ) - (math.cos(theta) * math.sin(phi)) * math.sin(beta)
+    s = (
+        math.cos(alpha) * math.sin(theta)
+        - math.sin(alpha) * math.cos(theta) * math.cos(phi)
+    ) * math.cos(beta) - (math.cos(theta) * math.sin(phi)) * math.sin(beta)
     # The argument is a direction cosine; rounding can push it a hair past 1,
     # where asin would return NaN. Clamping only changes such rounding cases.
     if s > 1.0:
@@ -88,7 +89,9 @@ def _nz_track_altitude(x: np.ndarray, h_cmd: float) -> float:
 
 
 @njit(cache=True)
-def _bank_law(x: np.ndarray, phi_cmd: float, h_cmd: float, v_cmd: float, u: np.ndarray) -> None:
+def _bank_law(
+    x: np.ndarray, phi_cmd: float, h_cmd: float, v_cmd: float, u: np.ndarray
+) -> None:
     phi_cmd = min(max(phi_cmd, -_MAX_BANK), _MAX_BANK)
     ps = (phi_cmd - x[3]) * 0.75 - x[6] * 0.5
     nz = _nz_track_altitude(x, h_cmd)
@@ -148,7 +151,12 @@ def autopilot_row(x: np.ndarray, mode: int, prm: np.ndarray, u: np.ndarray) -> N
 # ------------------------------------------------------------- batched drivers
 @njit(cache=True)
 def derivative_batch(
-    x: np.ndarray, u_ref: np.ndarray, model: int, flags: int, xd: np.ndarray, ext: np.ndarray
+    x: np.ndarray,
+    u_ref: np.ndarray,
+    model: int,
+    flags: int,
+    xd: np.ndarray,
+    ext: np.ndarray,
 ) -> None:
     """xd[i] = f(x[i], u_ref[i]); ext[i] = [Nz, ps, Ny_r, u_out(7)]."""
     u_deg = np.empty(4)
@@ -156,7 +164,9 @@ def derivative_batch(
     damp = np.empty(9)
     d2r = math.pi / 180.0
     for i in range(x.shape[0]):
-        nz, ps, ny_r = closed_loop_row(x[i], u_ref[i], model, flags, xd[i], u_deg, coef, damp)
+        nz, ps, ny_r = closed_loop_row(
+            x[i], u_ref[i], model, flags, xd[i], u_deg, coef, damp
+        )
         ext[i, 0] = nz
         ext[i, 1] = ps
         ext[i, 2] = ny_r
@@ -170,7 +180,9 @@ def derivative_batch(
 
 
 @njit(cache=True)
-def autopilot_batch(x: np.ndarray, modes: np.ndarray, params: np.ndarray, u: np.ndarray) -> None:
+def autopilot_batch(
+    x: np.ndarray, modes: np.ndarray, params: np.ndarray, u: np.ndarray
+) -> None:
     """u[i] = autopilot(x[i], modes[i], params[i])."""
     for i in range(x.shape[0]):
         autopilot_row(x[i], modes[i], params[i], u[i])
@@ -188,7 +200,12 @@ def _closed_loop_field(
 
 @njit(cache=True)
 def closed_loop_batch(
-    x: np.ndarray, modes: np.ndarray, params: np.ndarray, model: int, flags: int, out: np.ndarray
+    x: np.ndarray,
+    modes: np.ndarray,
+    params: np.ndarray,
+    model: int,
+    flags: int,
+    out: np.ndarray,
 ) -> None:
     """out[i] = f(x[i], autopilot(x[i])): the autonomous fleet vector field."""
     u = np.empty(4)
@@ -332,7 +349,9 @@ def rk4_segments(
             _closed_loop_field(xs, md, pr, model, flags, k4, u, u_deg, coef, damp)
             for i in range(n):
                 for j in range(nv):
-                    xs[i, j] = x[i, j] + sixth * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
+                    xs[i, j] = x[i, j] + sixth * (
+                        k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j]
+                    )
             good = True
             for i in range(n):
                 if not in_hard_domain(xs[i]):

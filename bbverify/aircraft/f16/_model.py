@@ -94,8 +94,8 @@ _KL = k.K_LQR
 def _fix(v: float) -> int:
     """Round toward zero (MATLAB ``fix``), as the Stevens lookups do."""
     if v > 0.0:
-        return int(math.floor(v))
-    return int(math.ceil(v))
+        return math.floor(v)
+    return math.ceil(v)
 
 
 @njit(cache=True)
@@ -291,7 +291,15 @@ def morelli(
     A, B, C, D, E, F, G, H = _MA, _MB, _MC, _MD, _ME, _MF, _MG, _MH
     I, J, K, L, M, N, O, P = _MI, _MJ, _MK, _ML, _MM, _MN, _MO, _MP  # noqa: E741
     Qc, Rc, Sc = _MQ, _MR, _MS
-    cx0 = A[0] + A[1] * a + A[2] * de * de + A[3] * de + A[4] * a * de + A[5] * a2 + A[6] * a3
+    cx0 = (
+        A[0]
+        + A[1] * a
+        + A[2] * de * de
+        + A[3] * de
+        + A[4] * a * de
+        + A[5] * a2
+        + A[6] * a3
+    )
     cxq = B[0] + B[1] * a + B[2] * a2 + B[3] * a3 + B[4] * a4
     cy0 = C[0] * bb + C[1] * da + C[2] * dr
     cyp = D[0] + D[1] * a + D[2] * a2 + D[3] * a3
@@ -304,8 +312,24 @@ def morelli(
     )  # fmt: skip
     clp = I[0] + I[1] * a + I[2] * a2 + I[3] * a3
     clr = J[0] + J[1] * a + J[2] * a2 + J[3] * a3 + J[4] * a4
-    clda = K[0] + K[1] * a + K[2] * bb + K[3] * a2 + K[4] * a * bb + K[5] * a2 * bb + K[6] * a3
-    cldr = L[0] + L[1] * a + L[2] * bb + L[3] * a * bb + L[4] * a2 * bb + L[5] * a3 * bb + L[6] * b2
+    clda = (
+        K[0]
+        + K[1] * a
+        + K[2] * bb
+        + K[3] * a2
+        + K[4] * a * bb
+        + K[5] * a2 * bb
+        + K[6] * a3
+    )
+    cldr = (
+        L[0]
+        + L[1] * a
+        + L[2] * bb
+        + L[3] * a * bb
+        + L[4] * a2 * bb
+        + L[5] * a3 * bb
+        + L[6] * b2
+    )
     cm0 = (
         M[0] + M[1] * a + M[2] * de + M[3] * a * de + M[4] * de * de
         + M[5] * a2 * de + M[6] * de * de * de + M[7] * a * de * de
@@ -321,7 +345,9 @@ def morelli(
         Rc[0] + Rc[1] * a + Rc[2] * bb + Rc[3] * a * bb + Rc[4] * a2 * bb
         + Rc[5] * a3 * bb + Rc[6] * a2 + Rc[7] * a3 + Rc[8] * b3 + Rc[9] * a * b3
     )  # fmt: skip
-    cndr = Sc[0] + Sc[1] * a + Sc[2] * bb + Sc[3] * a * bb + Sc[4] * a2 * bb + Sc[5] * a2
+    cndr = (
+        Sc[0] + Sc[1] * a + Sc[2] * bb + Sc[3] * a * bb + Sc[4] * a2 * bb + Sc[5] * a2
+    )
     cx = cx0 + cxq * qhat
     cy = cy0 + cyp * phat + cyr * rhat
     cz = cz0 + czq * qhat
@@ -330,7 +356,14 @@ def morelli(
     out[2] = cz
     out[3] = cl0 + clp * phat + clr * rhat + clda * da + cldr * dr
     out[4] = cm0 + cmq * qhat + cz * (xcgref - xcg)
-    out[5] = cn0 + cnp * phat + cnr * rhat + cnda * da + cndr * dr - cy * (xcgref - xcg) * (cbar / b)
+    out[5] = (
+        cn0
+        + cnp * phat
+        + cnr * rhat
+        + cnda * da
+        + cndr * dr
+        - cy * (xcgref - xcg) * (cbar / b)
+    )
 
 
 # ----------------------------------------------------- air data and engine [SL]
@@ -466,16 +499,31 @@ def plant_derivative(
         cxt = stevens_cx(alpha, el)
         cyt = stevens_cy(beta, ail, rdr)
         czt = stevens_cz(alpha, beta, el)
-        clt = stevens_cl(alpha, beta) + stevens_dlda(alpha, beta) * dail + stevens_dldr(alpha, beta) * drdr
+        clt = (
+            stevens_cl(alpha, beta)
+            + stevens_dlda(alpha, beta) * dail
+            + stevens_dldr(alpha, beta) * drdr
+        )
         cmt = stevens_cm(alpha, el)
-        cnt = stevens_cn(alpha, beta) + stevens_dnda(alpha, beta) * dail + stevens_dndr(alpha, beta) * drdr
+        cnt = (
+            stevens_cn(alpha, beta)
+            + stevens_dnda(alpha, beta) * dail
+            + stevens_dndr(alpha, beta) * drdr
+        )
     else:
         d2r = math.pi / 180.0
         morelli(
             alpha * d2r, beta * d2r, el * d2r, ail * d2r, rdr * d2r, p, q, r,
             cbar, b, vt, k.XCG, k.XCG_REF, coef,
         )  # fmt: skip
-        cxt, cyt, czt, clt, cmt, cnt = coef[0], coef[1], coef[2], coef[3], coef[4], coef[5]
+        cxt, cyt, czt, clt, cmt, cnt = (
+            coef[0],
+            coef[1],
+            coef[2],
+            coef[3],
+            coef[4],
+            coef[5],
+        )
 
     # QUIRK (reference): the Stevens damping derivatives are added for either model,
     # so under Morelli the rate damping is counted twice. FIX_DOUBLE_DAMPING drops
@@ -490,7 +538,11 @@ def plant_derivative(
         czt = czt + cq * damp[3]
         clt = clt + b2v * (damp[4] * r + damp[5] * p)
         cmt = cmt + cq * damp[6] + czt * (k.XCG_REF - k.XCG)
-        cnt = cnt + b2v * (damp[7] * r + damp[8] * p) - cyt * (k.XCG_REF - k.XCG) * cbar / b
+        cnt = (
+            cnt
+            + b2v * (damp[7] * r + damp[8] * p)
+            - cyt * (k.XCG_REF - k.XCG) * cbar / b
+        )
     else:
         cmt = cmt + czt * (k.XCG_REF - k.XCG)
         cnt = cnt - cyt * (k.XCG_REF - k.XCG) * cbar / b

@@ -47,7 +47,9 @@ def as_rows(
     try:
         arr = np.array(value, dtype=np.float64, order="C", copy=True)
     except (TypeError, ValueError) as exc:
-        raise InvalidArgument(f"{func}: {name} must be numeric, got {type(value).__name__}") from exc
+        raise InvalidArgument(
+            f"{func}: {name} must be numeric, got {type(value).__name__}"
+        ) from exc
     single = arr.ndim == 1
     if single:
         arr = arr.reshape(1, -1)
@@ -56,9 +58,7 @@ def as_rows(
             f"{func}: {name} must have shape ({width},) or (N, {width}), got {np.shape(value)}"
         )
     if n is not None and arr.shape[0] != n:
-        raise DimensionMismatch(
-            f"{func}: {name} has {arr.shape[0]} rows but x has {n}"
-        )
+        raise DimensionMismatch(f"{func}: {name} has {arr.shape[0]} rows but x has {n}")
     bad = ~np.isfinite(arr)
     if bad.any():
         i, j = np.argwhere(bad)[0]
@@ -75,8 +75,16 @@ def check_hard_domain(func: str, x: NDArray[np.float64]) -> None:
     """
     checks = (
         (np.abs(x[:, 1]) < _kernels.HARD_ALPHA, "alpha", "in (-2, 2) rad"),
-        ((x[:, 0] >= _kernels.HARD_VT_MIN) & (x[:, 0] <= _kernels.HARD_VT_MAX), "vt", "in [200, 3000] ft/s"),
-        ((x[:, 11] > _kernels.HARD_H_MIN) & (x[:, 11] < _kernels.HARD_H_MAX), "h", "in (-10000, 100000) ft"),
+        (
+            (x[:, 0] >= _kernels.HARD_VT_MIN) & (x[:, 0] <= _kernels.HARD_VT_MAX),
+            "vt",
+            "in [200, 3000] ft/s",
+        ),
+        (
+            (x[:, 11] > _kernels.HARD_H_MIN) & (x[:, 11] < _kernels.HARD_H_MAX),
+            "h",
+            "in (-10000, 100000) ft",
+        ),
     )
     for ok, name, expected in checks:
         if not ok.all():
@@ -93,7 +101,9 @@ def positive_finite(func: str, name: str, value: object) -> float:
     try:
         v = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError) as exc:
-        raise InvalidArgument(f"{func}: {name} must be a number, got {value!r}") from exc
+        raise InvalidArgument(
+            f"{func}: {name} must be a number, got {value!r}"
+        ) from exc
     if not np.isfinite(v) or v <= 0.0:
         raise InvalidArgument(f"{func}: {name} must be finite and > 0, got {value!r}")
     return v

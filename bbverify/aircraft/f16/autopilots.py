@@ -120,7 +120,9 @@ def check_modes_params(
     if m.shape != (n,):
         raise DimensionMismatch(f"{func}: modes must have shape ({n},), got {m.shape}")
     if not np.issubdtype(m.dtype, np.integer):
-        raise InvalidArgument(f"{func}: modes must be integer codes, got dtype {m.dtype}")
+        raise InvalidArgument(
+            f"{func}: modes must be integer codes, got dtype {m.dtype}"
+        )
     m = np.ascontiguousarray(m, dtype=np.int64)
     bad = (m < 0) | (m >= _kernels.NUM_MODES)
     if bad.any():
@@ -177,11 +179,15 @@ def autopilot(x: object, modes: object, params: object) -> NDArray[np.float64]:
     _kernels.autopilot_batch(xs, m, p, u)
     if not np.isfinite(u).all():
         i = int(np.argwhere(~np.isfinite(u))[0, 0])
-        raise InvalidArgument(f"autopilot: the command for x[{i}] is not finite (state {xs[i].tolist()})")
+        raise InvalidArgument(
+            f"autopilot: the command for x[{i}] is not finite (state {xs[i].tolist()})"
+        )
     return u[0] if single else u
 
 
-def advisory_params(advisory: object, h_set: float, v_set: float) -> NDArray[np.float64]:
+def advisory_params(
+    advisory: object, h_set: float, v_set: float
+) -> NDArray[np.float64]:
     """BANK_HOLD parameter rows flying ACAS Xu advisories (0 COC .. 4 SR).
 
     Parameters
@@ -203,10 +209,18 @@ def advisory_params(advisory: object, h_set: float, v_set: float) -> NDArray[np.
         An advisory code outside 0..4 or non-finite set points.
     """
     a = np.atleast_1d(np.asarray(advisory))
-    if not np.issubdtype(a.dtype, np.integer) or a.ndim != 1 or ((a < 0) | (a > 4)).any():
-        raise InvalidArgument(f"advisory_params: advisory must be integer codes in 0..4, got {advisory!r}")
+    if (
+        not np.issubdtype(a.dtype, np.integer)
+        or a.ndim != 1
+        or ((a < 0) | (a > 4)).any()
+    ):
+        raise InvalidArgument(
+            f"advisory_params: advisory must be integer codes in 0..4, got {advisory!r}"
+        )
     if not (math.isfinite(h_set) and math.isfinite(v_set)):
-        raise InvalidArgument(f"advisory_params: h_set and v_set must be finite, got {h_set}, {v_set}")
+        raise InvalidArgument(
+            f"advisory_params: h_set and v_set must be finite, got {h_set}, {v_set}"
+        )
     out = np.zeros((a.shape[0], NUM_PARAMS))
     out[:, 0] = np.radians(np.asarray(ADVISORY_BANK_DEG)[a])
     out[:, 1] = h_set
@@ -234,8 +248,14 @@ def turn_radius(v: float, phi: float) -> float:
     InvalidArgument
         Non-finite input, v <= 0 or |phi| >= pi/2.
     """
-    if not (math.isfinite(v) and math.isfinite(phi)) or v <= 0.0 or abs(phi) >= math.pi / 2:
-        raise InvalidArgument(f"turn_radius: need v > 0 and |phi| < pi/2, got v={v}, phi={phi}")
+    if (
+        not (math.isfinite(v) and math.isfinite(phi))
+        or v <= 0.0
+        or abs(phi) >= math.pi / 2
+    ):
+        raise InvalidArgument(
+            f"turn_radius: need v > 0 and |phi| < pi/2, got v={v}, phi={phi}"
+        )
     t = math.tan(abs(phi))
     return math.inf if t == 0.0 else v * v / (k.G0 * t)
 
@@ -261,5 +281,7 @@ def bank_for_radius(v: float, radius: float) -> float:
         Non-finite or non-positive input.
     """
     if not (math.isfinite(v) and math.isfinite(radius)) or v <= 0.0 or radius <= 0.0:
-        raise InvalidArgument(f"bank_for_radius: need v > 0 and radius > 0, got v={v}, radius={radius}")
+        raise InvalidArgument(
+            f"bank_for_radius: need v > 0 and radius > 0, got v={v}, radius={radius}"
+        )
     return math.atan(v * v / (k.G0 * radius))

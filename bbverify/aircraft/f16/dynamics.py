@@ -104,7 +104,9 @@ def _evaluate(
     check_hard_domain(func, xs)
     xd = np.empty_like(xs)
     ext = np.empty((xs.shape[0], 10))
-    _kernels.derivative_batch(xs, us, code, flags_code(fix_double_damping, fix_ps_alpha), xd, ext)
+    _kernels.derivative_batch(
+        xs, us, code, flags_code(fix_double_damping, fix_ps_alpha), xd, ext
+    )
     if not np.isfinite(xd).all():  # pragma: no cover - guarded by the domain check
         i = int(np.argwhere(~np.isfinite(xd))[0, 0])
         raise InvalidArgument(f"{func}: the derivative at x[{i}] is not finite")
@@ -194,14 +196,25 @@ def derivative_outputs(
     xs, xd, ext, _single = _evaluate(
         "derivative_outputs", x, u_ref, model, fix_double_damping, fix_ps_alpha
     )
-    arrays = (xd, ext[:, 0].copy(), ext[:, 1].copy(), ext[:, 2].copy(), ext[:, 3:].copy(), _extrapolated(xs))
+    arrays = (
+        xd,
+        ext[:, 0].copy(),
+        ext[:, 1].copy(),
+        ext[:, 2].copy(),
+        ext[:, 3:].copy(),
+        _extrapolated(xs),
+    )
     for a in arrays:
         a.setflags(write=False)
     return DerivativeOutputs(*arrays)
 
 
 def plant_derivative(
-    x: object, u_deg: object, model: str = "morelli", *, fix_double_damping: bool = False
+    x: object,
+    u_deg: object,
+    model: str = "morelli",
+    *,
+    fix_double_damping: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Open-loop 13-state plant derivative at given surface commands.
 
@@ -233,7 +246,9 @@ def plant_derivative(
     arr = np.asarray(x, dtype=np.float64)
     width = arr.shape[-1] if arr.ndim >= 1 else 0
     if width not in (k.NUM_PLANT_STATES, k.NUM_STATES):
-        raise DimensionMismatch(f"{func}: x must have 13 or 16 columns, got shape {arr.shape}")
+        raise DimensionMismatch(
+            f"{func}: x must have 13 or 16 columns, got shape {arr.shape}"
+        )
     xs, _ = as_rows(func, "x", arr, width)
     full = np.zeros((xs.shape[0], k.NUM_STATES))
     full[:, :width] = xs
@@ -280,7 +295,9 @@ def initial_state(
     """
     vals = np.array([vt, h, psi, pn, pe], dtype=np.float64)
     if not np.isfinite(vals).all():
-        raise InvalidArgument(f"initial_state: arguments must be finite, got {vals.tolist()}")
+        raise InvalidArgument(
+            f"initial_state: arguments must be finite, got {vals.tolist()}"
+        )
     x = np.zeros(k.NUM_STATES)
     x[: k.NUM_PLANT_STATES] = k.XEQUIL
     x[k.VT], x[k.H], x[k.PSI], x[k.PN], x[k.PE] = vals

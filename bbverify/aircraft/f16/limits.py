@@ -41,7 +41,13 @@ from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
 from bbverify.errors import DimensionMismatch, InvalidArgument
 
-__all__ = ["DEFAULT_LIMITS", "LIMIT_NAMES", "ModelLimits", "admissible", "limit_margins"]
+__all__ = [
+    "DEFAULT_LIMITS",
+    "LIMIT_NAMES",
+    "ModelLimits",
+    "admissible",
+    "limit_margins",
+]
 
 LIMIT_NAMES: tuple[str, ...] = (
     "alpha_min", "alpha_max", "beta_abs", "vt_min", "vt_max", "alt_min", "alt_max", "mach_max",
@@ -77,8 +83,14 @@ class ModelLimits:
         """Reject non-finite bounds and empty ranges."""
         vals = self.as_array()
         if not np.isfinite(vals).all():
-            raise InvalidArgument(f"ModelLimits: bounds must be finite, got {vals.tolist()}")
-        for lo, hi in (("alpha_min", "alpha_max"), ("vt_min", "vt_max"), ("alt_min", "alt_max")):
+            raise InvalidArgument(
+                f"ModelLimits: bounds must be finite, got {vals.tolist()}"
+            )
+        for lo, hi in (
+            ("alpha_min", "alpha_max"),
+            ("vt_min", "vt_max"),
+            ("alt_min", "alt_max"),
+        ):
             if getattr(self, lo) > getattr(self, hi):
                 raise InvalidArgument(
                     f"ModelLimits: {lo} = {getattr(self, lo)} exceeds {hi} = {getattr(self, hi)}"
@@ -103,11 +115,15 @@ def _rows(func: str, x: object) -> tuple[NDArray[np.float64], bool]:
     if single:
         arr = arr.reshape(1, -1)
     if arr.ndim != 2 or arr.shape[1] != k.NUM_STATES:
-        raise DimensionMismatch(f"{func}: x must have shape (16,) or (N, 16), got {np.shape(x)}")
+        raise DimensionMismatch(
+            f"{func}: x must have shape (16,) or (N, 16), got {np.shape(x)}"
+        )
     return arr, single
 
 
-def limit_margins(x: object, limits: ModelLimits = DEFAULT_LIMITS) -> NDArray[np.float64]:
+def limit_margins(
+    x: object, limits: ModelLimits = DEFAULT_LIMITS
+) -> NDArray[np.float64]:
     """Signed distance of each state to each model limit (>= 0 inside).
 
     Parameters

@@ -47,8 +47,18 @@ from numpy.typing import NDArray
 
 from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
-from bbverify.aircraft.f16._validate import as_rows, flags_code, model_code, positive_finite
-from bbverify.aircraft.f16.autopilots import NUM_PARAMS, REF_LEVEL, WAYPOINT, check_modes_params
+from bbverify.aircraft.f16._validate import (
+    as_rows,
+    flags_code,
+    model_code,
+    positive_finite,
+)
+from bbverify.aircraft.f16.autopilots import (
+    NUM_PARAMS,
+    REF_LEVEL,
+    WAYPOINT,
+    check_modes_params,
+)
 from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, ModelLimits
 from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
 
@@ -124,7 +134,7 @@ class Rollout:
 
 def _steps_for(func: str, duration: float, dt: float) -> int:
     steps = duration / dt
-    n = int(round(steps))
+    n = round(steps)
     if n < 1 or abs(steps - n) > 1e-6 * max(1.0, steps):
         raise InvalidArgument(
             f"{func}: duration {duration} s must be a positive whole number of steps dt = {dt} s"
@@ -144,7 +154,9 @@ def _check_fleet(
     if p.ndim == 2:
         p = p.reshape(1, *p.shape)
     if m.ndim != 2 or m.shape[1] != n:
-        raise DimensionMismatch(f"{func}: modes must have shape (S, {n}), got {np.shape(modes)}")
+        raise DimensionMismatch(
+            f"{func}: modes must have shape (S, {n}), got {np.shape(modes)}"
+        )
     if p.ndim != 3 or p.shape[:2] != m.shape or p.shape[2] != NUM_PARAMS:
         raise DimensionMismatch(
             f"{func}: params must have shape ({m.shape[0]}, {n}, {NUM_PARAMS}), got {np.shape(params)}"
@@ -228,14 +240,18 @@ def simulate_segments(
     check_hard_domain(func, xs)
     sps = _steps_for(func, segment_duration, dt)
     if not isinstance(record_every, (int, np.integer)) or record_every < 1:
-        raise InvalidArgument(f"{func}: record_every must be a positive int, got {record_every!r}")
+        raise InvalidArgument(
+            f"{func}: record_every must be a positive int, got {record_every!r}"
+        )
     total = mm.shape[0] * sps
     if total % record_every:
         raise InvalidArgument(
             f"{func}: record_every = {record_every} must divide the number of steps {total}"
         )
     if not isinstance(limits, ModelLimits):
-        raise InvalidArgument(f"{func}: limits must be a ModelLimits, got {type(limits).__name__}")
+        raise InvalidArgument(
+            f"{func}: limits must be a ModelLimits, got {type(limits).__name__}"
+        )
     n = xs.shape[0]
     states = np.empty((total // record_every + 1, n, k.NUM_STATES))
     positions = np.empty((total + 1, n, 2))
@@ -243,7 +259,18 @@ def simulate_segments(
     bounds = limits.as_array()
     if integrator == "rk4":
         done = _kernels.rk4_segments(
-            xs, mm, pp, sps, dt, code, flags, int(record_every), bounds, states, positions, adm
+            xs,
+            mm,
+            pp,
+            sps,
+            dt,
+            code,
+            flags,
+            int(record_every),
+            bounds,
+            states,
+            positions,
+            adm,
         )
     elif integrator == "rk45":
         done = _rk45_segments(
@@ -251,7 +278,9 @@ def simulate_segments(
             float(rtol), float(atol),
         )  # fmt: skip
     else:
-        raise InvalidArgument(f"{func}: integrator must be 'rk4' or 'rk45', got {integrator!r}")
+        raise InvalidArgument(
+            f"{func}: integrator must be 'rk4' or 'rk45', got {integrator!r}"
+        )
     step_times = np.arange(total + 1) * dt
     times = step_times[::record_every].copy()
     for a in (states, positions, adm, step_times, times):
@@ -317,7 +346,14 @@ def rollout(
         partial run with flags instead.
     """
     r = simulate_segments(
-        x0, modes, params, duration, dt, record_every=record_every, model=model, **kwargs  # type: ignore[arg-type]
+        x0,
+        modes,
+        params,
+        duration,
+        dt,
+        record_every=record_every,
+        model=model,
+        **kwargs,  # type: ignore[arg-type]
     )
     if not r.completed:
         raise ModelDomainError(
@@ -345,7 +381,14 @@ def rollout_segments(
         The run left the model's hard domain (see :func:`simulate_segments`).
     """
     r = simulate_segments(
-        x0, modes, params, segment_duration, dt, record_every=record_every, model=model, **kwargs  # type: ignore[arg-type]
+        x0,
+        modes,
+        params,
+        segment_duration,
+        dt,
+        record_every=record_every,
+        model=model,
+        **kwargs,  # type: ignore[arg-type]
     )
     if not r.completed:
         raise ModelDomainError(
@@ -391,7 +434,7 @@ def _rk45_segments(
     def in_domain(x: NDArray[np.float64]) -> bool:
         return all(_kernels.in_hard_domain(x[i]) for i in range(n))
 
-    def make_fun(md: NDArray[np.int64], pr: NDArray[np.float64]):  # noqa: ANN202
+    def make_fun(md: NDArray[np.int64], pr: NDArray[np.float64]):
         def fun(_t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
             yy = np.ascontiguousarray(y.reshape(n, k.NUM_STATES))
             if not in_domain(yy):
@@ -410,10 +453,19 @@ def _rk45_segments(
     solver = None
     try:
         for s in range(mm.shape[0]):
-            changed = s > 0 and not (np.array_equal(mm[s], mm[s - 1]) and np.array_equal(pp[s], pp[s - 1]))
+            changed = s > 0 and not (
+                np.array_equal(mm[s], mm[s - 1]) and np.array_equal(pp[s], pp[s - 1])
+            )
             if solver is None or changed:
                 # like the reference: a new integrator from the sampled state
-                solver = RK45(make_fun(mm[s], pp[s]), step * dt, x.reshape(-1), total * dt, rtol=rtol, atol=atol)
+                solver = RK45(
+                    make_fun(mm[s], pp[s]),
+                    step * dt,
+                    x.reshape(-1),
+                    total * dt,
+                    rtol=rtol,
+                    atol=atol,
+                )
             seg_end = (s + 1) * sps
             while step < seg_end:
                 target_t = (step + 1) * dt
@@ -423,7 +475,9 @@ def _rk45_segments(
                     raise _Stop
                 dense = solver.dense_output()
                 while step < seg_end and (step + 1) * dt <= solver.t + tol:
-                    xn = np.ascontiguousarray(np.asarray(dense((step + 1) * dt)).reshape(n, k.NUM_STATES))
+                    xn = np.ascontiguousarray(
+                        np.asarray(dense((step + 1) * dt)).reshape(n, k.NUM_STATES)
+                    )
                     if not in_domain(xn):
                         raise _Stop
                     x = xn
@@ -482,18 +536,37 @@ def simulate_waypoint_sequence(
     """
     func = "simulate_waypoint_sequence"
     wps = np.asarray(waypoints, dtype=np.float64)
-    if wps.ndim != 2 or wps.shape[1] != 3 or wps.shape[0] == 0 or not np.isfinite(wps).all():
-        raise InvalidArgument(f"{func}: waypoints must be a non-empty finite (M, 3) list, got {np.shape(waypoints)}")
+    if (
+        wps.ndim != 2
+        or wps.shape[1] != 3
+        or wps.shape[0] == 0
+        or not np.isfinite(wps).all()
+    ):
+        raise InvalidArgument(
+            f"{func}: waypoints must be a non-empty finite (M, 3) list, got {np.shape(waypoints)}"
+        )
     xs, _ = as_rows(func, "x0", x0, k.NUM_STATES)
     if xs.shape[0] != 1:
-        raise DimensionMismatch(f"{func}: x0 must be one aircraft (16,), got {xs.shape[0]} rows")
+        raise DimensionMismatch(
+            f"{func}: x0 must be one aircraft (16,), got {xs.shape[0]} rows"
+        )
     sps = _steps_for(func, sample_dt, dt)
     samples = _steps_for(func, duration, sample_dt)
     x = xs
     idx = 0
     states = [x[0].copy()]
     positions = [x[None, :, [k.PN, k.PE]].copy()]
-    adms = [np.array([bool(_kernels._admissible_row(x[0], DEFAULT_LIMITS.as_array(), np.empty(8)))])]
+    adms = [
+        np.array(
+            [
+                bool(
+                    _kernels._admissible_row(
+                        x[0], DEFAULT_LIMITS.as_array(), np.empty(8)
+                    )
+                )
+            ]
+        )
+    ]
     index_hist = [0]
 
     def check(xx: NDArray[np.float64], i: int) -> int:
@@ -513,7 +586,9 @@ def simulate_waypoint_sequence(
         else:
             mode = REF_LEVEL
             prm = [wps[-1, 2], v_set, 0.0, 0.0]
-        r = simulate_segments(x, [mode], [prm], sample_dt, dt, record_every=sps, model=model)
+        r = simulate_segments(
+            x, [mode], [prm], sample_dt, dt, record_every=sps, model=model
+        )
         positions.append(r.positions[1:])
         adms.append(r.admissible[1:, 0])
         completed += r.completed_steps
@@ -522,7 +597,9 @@ def simulate_waypoint_sequence(
         if not r.completed:
             # pad the remaining samples with the last good state, flagged
             remaining = (samples - len(states) + 1) * sps
-            positions.append(np.repeat(x[None, :, [k.PN, k.PE]].reshape(1, 1, 2), remaining, axis=0))
+            positions.append(
+                np.repeat(x[None, :, [k.PN, k.PE]].reshape(1, 1, 2), remaining, axis=0)
+            )
             adms.append(np.zeros(remaining, dtype=bool))
             states.extend([x[0].copy()] * (samples - len(states) + 1))
             index_hist.extend([idx] * (samples - len(index_hist) + 1))
@@ -536,4 +613,6 @@ def simulate_waypoint_sequence(
     times = np.arange(st.shape[0]) * sample_dt
     for a in (st, pos, adm, step_times, times):
         a.setflags(write=False)
-    return Rollout(st, times, pos, step_times, adm, completed, dt), np.array(index_hist, dtype=np.int64)
+    return Rollout(st, times, pos, step_times, adm, completed, dt), np.array(
+        index_hist, dtype=np.int64
+    )
