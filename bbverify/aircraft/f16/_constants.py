@@ -29,6 +29,8 @@ breakpoints -10, -5, ..., 45 deg (12 points).
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import numpy as np
 
 __all__: list[str] = []  # private module; the package re-exports what is public
@@ -1123,9 +1125,9 @@ MORELLI_S = (
     1.004297e-1,
 )
 
-MORELLI_COEFFICIENTS = {
+MORELLI_COEFFICIENTS = MappingProxyType({
     "a": MORELLI_A, "b": MORELLI_B, "c": MORELLI_C, "d": MORELLI_D, "e": MORELLI_E,
     "f": MORELLI_F, "g": MORELLI_G, "h": MORELLI_H, "i": MORELLI_I, "j": MORELLI_J,
     "k": MORELLI_K, "l": MORELLI_L, "m": MORELLI_M, "n": MORELLI_N, "o": MORELLI_O,
     "p": MORELLI_P, "q": MORELLI_Q, "r": MORELLI_R, "s": MORELLI_S,
-}  # fmt: skip
+})  # fmt: skip

@@ -10,14 +10,31 @@ Fixed step
 ``DT = 1/30 s``, the reference's own sample period, so that every reference
 sample and every 2 s decision time falls on a step. The autopilot is evaluated
 at every RK4 stage, as the reference's continuous autopilot is. Measured against
-the reference's tight integrator (DOP853 at rtol = atol = 1e-10, stored in
-``trajectories.npz``), RK4 at 1/30 s follows the 60 s runs ``trim``, ``sl``,
-``wp`` and ``enc1`` within 0.02 ft of horizontal position (see
-``tests/aircraft/test_f16_trajectories.py``, which asserts < 0.1 ft), which is far
-below the 5 ft target and far below the reference's own default RK45 error
-(up to ~15 ft). Halving the step changes nothing that matters; doubling it (1/15 s)
-still stays below 1 ft. The error budget is thus dominated by nothing in the
-integrator; 1/30 s is kept for its alignment with the reference's grid.
+the reference's tight integrator (DOP853 at rtol = atol = 1e-10, the
+``*_tight_`` runs of ``trajectories.npz``), the worst horizontal position error
+over the 60 s runs is
+
+============  ============  ============  ============
+run           dt = 1/15 s   dt = 1/30 s   dt = 1/60 s
+============  ============  ============  ============
+trim          1.4e-5 ft     1.0e-6 ft     6.5e-8 ft
+sl            4.1e-6 ft     2.5e-7 ft     1.6e-8 ft
+wp            4.5 ft        4.9 ft        0.34 ft
+enc1          0.062 ft      0.017 ft      0.043 ft
+enc2          0.47 ft       0.022 ft      0.065 ft
+============  ============  ============  ============
+
+against up to 3.2 ft (wp) for the reference's own default RK45. The ``wp`` run
+flies long turns at the 65 deg bank limit, where the RK4 truncation error is
+largest (it falls 15x from 1/30 to 1/60 s, fourth order); the ACAS Xu style runs
+(banks <= 54 deg) stay at a few hundredths of a foot, where the remaining
+differences come from the kinks of the saturations and clips in the closed loop,
+not from the step. 1/30 s meets the < 5 ft target on every run at half the cost
+of 1/60 s (15 aircraft for 60 s: ~50-75 ms against ~90-140 ms); pass
+``dt=1/60`` where aggressive 65 deg turns need the extra accuracy.
+
+Admissibility is checked at every step (and, under RK45, at every sample), not
+between steps.
 
 Integrators
 -----------
@@ -49,6 +66,7 @@ from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
 from bbverify.aircraft.f16._validate import (
     as_rows,
+    check_hard_domain,
     flags_code,
     model_code,
     positive_finite,
@@ -235,8 +253,6 @@ def simulate_segments(
     dt = positive_finite(func, "dt", dt)
     segment_duration = positive_finite(func, "segment_duration", segment_duration)
     xs, mm, pp = _check_fleet(func, x0, modes, params)
-    from bbverify.aircraft.f16._validate import check_hard_domain
-
     check_hard_domain(func, xs)
     sps = _steps_for(func, segment_duration, dt)
     if not isinstance(record_every, (int, np.integer)) or record_every < 1:
