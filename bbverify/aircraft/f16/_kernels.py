@@ -71,7 +71,7 @@ def _path_angle(x: np.ndarray) -> float:
 def _nz_wings_level(x: np.ndarray, h_cmd: float) -> float:
     gamma = _path_angle(x)
     h_dot = x[0] * math.sin(gamma)
-    return 0.005 * (h_cmd - x[11]) - 0.02 * h_dot
+    return float(0.005 * (h_cmd - x[11]) - 0.02 * h_dot)
 
 
 @njit(cache=True)
@@ -264,7 +264,7 @@ def in_hard_domain(x: np.ndarray) -> bool:
         return False
     if not (HARD_VT_MIN <= x[0] <= HARD_VT_MAX):
         return False
-    return HARD_H_MIN < x[11] < HARD_H_MAX
+    return bool(HARD_H_MIN < x[11] < HARD_H_MAX)
 
 
 @njit(cache=True)

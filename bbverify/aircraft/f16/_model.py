@@ -175,7 +175,7 @@ def _bilinear(
     u = a[kk, n]
     v = t + abs(da) * (a[ll, m] - t)
     w = u + abs(da) * (a[ll, n] - u)
-    return v + (w - v) * abs(db)
+    return float(v + (w - v) * abs(db))
 
 
 # ------------------------------------------------------- Stevens & Lewis tables
@@ -198,7 +198,7 @@ def stevens_cz(alpha_deg: float, beta_deg: float, el_deg: float) -> float:
     """Normal force coefficient CZ(alpha, beta, elevator), degrees [SL]."""
     kk, ll, da = _alpha_cell(alpha_deg)
     s = _CZ[kk] + abs(da) * (_CZ[ll] - _CZ[kk])
-    return s * (1.0 - (beta_deg / 57.3) ** 2) - 0.19 * (el_deg / 25.0)
+    return float(s * (1.0 - (beta_deg / 57.3) ** 2) - 0.19 * (el_deg / 25.0))
 
 
 @njit(cache=True)
@@ -455,11 +455,11 @@ def thrust(power: float, alt: float, rmach: float) -> float:
         s = _T_IDLE[i, m] * cdh + _T_IDLE[i + 1, m] * dh
         t = _T_IDLE[i, m + 1] * cdh + _T_IDLE[i + 1, m + 1] * dh
         tidl = s + (t - s) * dm
-        return tidl + (tmil - tidl) * power * 0.02
+        return float(tidl + (tmil - tidl) * power * 0.02)
     s = _T_MAX[i, m] * cdh + _T_MAX[i + 1, m] * dh
     t = _T_MAX[i, m + 1] * cdh + _T_MAX[i + 1, m + 1] * dh
     tmax = s + (t - s) * dm
-    return tmil + (tmax - tmil) * (power - 50.0) * 0.02
+    return float(tmil + (tmax - tmil) * (power - 50.0) * 0.02)
 
 
 # ------------------------------------------------------------------- the plant

@@ -51,7 +51,7 @@ import math
 from enum import IntEnum
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
@@ -103,7 +103,7 @@ ADVISORY_BANK_DEG: tuple[float, ...] = (0.0, -34.0, 34.0, -54.0, 54.0)
 
 
 def check_modes_params(
-    func: str, modes: object, params: object, n: int
+    func: str, modes: ArrayLike, params: ArrayLike, n: int
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Validate a fleet's (modes (n,), params (n, NUM_PARAMS)) and return contiguous copies.
 
@@ -142,7 +142,7 @@ def check_modes_params(
     return m, p
 
 
-def autopilot(x: object, modes: object, params: object) -> NDArray[np.float64]:
+def autopilot(x: ArrayLike, modes: ArrayLike, params: ArrayLike) -> NDArray[np.float64]:
     """Outer-loop commands of a fleet, a pure function of the state.
 
     Parameters
@@ -186,7 +186,7 @@ def autopilot(x: object, modes: object, params: object) -> NDArray[np.float64]:
 
 
 def advisory_params(
-    advisory: object, h_set: float, v_set: float
+    advisory: ArrayLike, h_set: float, v_set: float
 ) -> NDArray[np.float64]:
     """BANK_HOLD parameter rows flying ACAS Xu advisories (0 COC .. 4 SR).
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels, _model
@@ -85,8 +85,8 @@ def _extrapolated(x: NDArray[np.float64]) -> NDArray[np.bool_]:
 
 def _evaluate(
     func: str,
-    x: object,
-    u_ref: object,
+    x: ArrayLike,
+    u_ref: ArrayLike,
     model: str,
     fix_double_damping: bool,
     fix_ps_alpha: bool,
@@ -114,8 +114,8 @@ def _evaluate(
 
 
 def derivative(
-    x: object,
-    u_ref: object,
+    x: ArrayLike,
+    u_ref: ArrayLike,
     model: str = "morelli",
     *,
     fix_double_damping: bool = False,
@@ -175,8 +175,8 @@ def derivative(
 
 
 def derivative_outputs(
-    x: object,
-    u_ref: object,
+    x: ArrayLike,
+    u_ref: ArrayLike,
     model: str = "morelli",
     *,
     fix_double_damping: bool = False,
@@ -210,8 +210,8 @@ def derivative_outputs(
 
 
 def plant_derivative(
-    x: object,
-    u_deg: object,
+    x: ArrayLike,
+    u_deg: ArrayLike,
     model: str = "morelli",
     *,
     fix_double_damping: bool = False,

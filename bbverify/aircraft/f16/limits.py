@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
@@ -109,7 +109,7 @@ class ModelLimits:
 DEFAULT_LIMITS = ModelLimits()
 
 
-def _rows(func: str, x: object) -> tuple[NDArray[np.float64], bool]:
+def _rows(func: str, x: ArrayLike) -> tuple[NDArray[np.float64], bool]:
     arr = np.array(x, dtype=np.float64, order="C", copy=True)
     single = arr.ndim == 1
     if single:
@@ -122,7 +122,7 @@ def _rows(func: str, x: object) -> tuple[NDArray[np.float64], bool]:
 
 
 def limit_margins(
-    x: object, limits: ModelLimits = DEFAULT_LIMITS
+    x: ArrayLike, limits: ModelLimits = DEFAULT_LIMITS
 ) -> NDArray[np.float64]:
     """Signed distance of each state to each model limit (>= 0 inside).
 
@@ -153,7 +153,7 @@ def limit_margins(
     return out[0] if single else out
 
 
-def admissible(x: object, limits: ModelLimits = DEFAULT_LIMITS) -> NDArray[np.bool_]:
+def admissible(x: ArrayLike, limits: ModelLimits = DEFAULT_LIMITS) -> NDArray[np.bool_]:
     """Whether each state is finite and inside every model limit.
 
     Parameters
@@ -179,5 +179,5 @@ def admissible(x: object, limits: ModelLimits = DEFAULT_LIMITS) -> NDArray[np.bo
     True
     """
     m = limit_margins(x, limits)
-    ok = np.all(m >= 0.0, axis=-1)
+    ok: NDArray[np.bool_] = np.all(m >= 0.0, axis=-1)
     return ok

@@ -56,11 +56,11 @@ inadmissible, so that no NaN and no fabricated motion reaches a safety check.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
@@ -137,7 +137,7 @@ class Rollout:
     @property
     def completed(self) -> bool:
         """True when every requested step was integrated."""
-        return self.completed_steps == self.positions.shape[0] - 1
+        return bool(self.completed_steps == self.positions.shape[0] - 1)
 
     @property
     def all_admissible(self) -> bool:
@@ -161,7 +161,7 @@ def _steps_for(func: str, duration: float, dt: float) -> int:
 
 
 def _check_fleet(
-    func: str, x0: object, modes: object, params: object
+    func: str, x0: ArrayLike, modes: ArrayLike, params: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
     xs, _single = as_rows(func, "x0", x0, k.NUM_STATES)
     n = xs.shape[0]
@@ -187,9 +187,9 @@ def _check_fleet(
 
 
 def simulate_segments(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     segment_duration: float = 2.0,
     dt: float = DT,
     *,
@@ -305,9 +305,9 @@ def simulate_segments(
 
 
 def simulate(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     duration: float,
     dt: float = DT,
     **kwargs: object,
@@ -325,9 +325,9 @@ def simulate(
 
 
 def rollout(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     duration: float,
     dt: float = DT,
     record_every: int = 1,
@@ -380,9 +380,9 @@ def rollout(
 
 
 def rollout_segments(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     segment_duration: float = 2.0,
     dt: float = DT,
     record_every: int = 1,
@@ -450,7 +450,9 @@ def _rk45_segments(
     def in_domain(x: NDArray[np.float64]) -> bool:
         return all(_kernels.in_hard_domain(x[i]) for i in range(n))
 
-    def make_fun(md: NDArray[np.int64], pr: NDArray[np.float64]):
+    def make_fun(
+        md: NDArray[np.int64], pr: NDArray[np.float64]
+    ) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
         def fun(_t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
             yy = np.ascontiguousarray(y.reshape(n, k.NUM_STATES))
             if not in_domain(yy):
@@ -505,7 +507,7 @@ def _rk45_segments(
 
 
 def simulate_waypoint_sequence(
-    x0: object,
+    x0: ArrayLike,
     waypoints: Sequence[tuple[float, float, float]],
     v_set: float = 550.0,
     duration: float = 60.0,
@@ -625,8 +627,8 @@ def simulate_waypoint_sequence(
     st = np.array(states)[:, None, :]
     pos = np.concatenate(positions, axis=0)
     adm = np.concatenate([a.reshape(-1, 1) for a in adms], axis=0)
-    step_times = np.arange(pos.shape[0]) * dt
-    times = np.arange(st.shape[0]) * sample_dt
+    step_times = np.arange(pos.shape[0], dtype=np.float64) * dt
+    times = np.arange(st.shape[0], dtype=np.float64) * sample_dt
     for a in (st, pos, adm, step_times, times):
         a.setflags(write=False)
     return Rollout(st, times, pos, step_times, adm, completed, dt), np.array(
