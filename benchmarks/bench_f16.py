@@ -10,6 +10,10 @@ Contenders, all on the same closed loop (autopilot in the loop, Morelli model):
   the whole loop compiled);
 * ``rk45-scipy``: scipy ``RK45`` (rtol 1e-3, atol 1e-6, the reference's setting)
   on our compiled closed-loop field (``integrator="rk45"``);
+* ``rk45-pyloop``: scipy ``RK45`` (rtol 1e-3) whose right-hand side loops over
+  the aircraft in Python, calling our public ``autopilot`` and ``derivative`` per
+  aircraft: the structure of the reference's simulator (its 15-aircraft figure
+  was ~7.8x real time, 117 aircraft-seconds per second);
 * ``rk4-pyloop``: RK4 written in Python calling our compiled derivative and
   autopilot aircraft by aircraft (what a per-aircraft loop costs);
 * ``rk4-numpy``: RK4 over a numpy-batched (N, 16) re-implementation of the same
@@ -327,6 +331,28 @@ def np_rk4(
     return x
 
 
+def py_loop_rk45(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, duration: float
+) -> np.ndarray:
+    """scipy RK45 (rtol 1e-3) with a per-aircraft Python loop of the public API as RHS."""
+    from scipy.integrate import solve_ivp
+
+    n = x0.shape[0]
+
+    def fun(_t: float, y: np.ndarray) -> np.ndarray:
+        ys = y.reshape(n, 16)
+        out = np.empty_like(ys)
+        for i in range(n):
+            u = f16.autopilot(ys[i], modes[i : i + 1], params[i : i + 1])
+            out[i] = f16.derivative(ys[i], u)
+        return out.reshape(-1)
+
+    sol = solve_ivp(
+        fun, (0.0, duration), x0.reshape(-1), method="RK45", rtol=1e-3, atol=1e-6
+    )
+    return sol.y[:, -1].reshape(n, 16)
+
+
 def py_loop_rk4(
     x0: np.ndarray, modes: np.ndarray, params: np.ndarray, duration: float
 ) -> np.ndarray:
@@ -371,7 +397,7 @@ def main() -> None:
         "--duration", type=float, default=60.0, help="simulated seconds per run"
     )
     ap.add_argument("--slow-duration", type=float, default=10.0,
-                    help="simulated seconds for the slow Python-loop and numpy contenders")  # fmt: skip
+                    help="simulated seconds for the Python-loop and numpy contenders")  # fmt: skip
     args = ap.parse_args()
 
     t0 = time.perf_counter()
@@ -396,6 +422,7 @@ def main() -> None:
     )
     print(header)
     print("-" * len(header))
+    summary: dict[int, dict[str, float]] = {}
     for n in (1, 3, 15):
         x0, modes, params = fleet(n)
 
@@ -404,6 +431,9 @@ def main() -> None:
 
         def run_rk45(x0=x0, modes=modes, params=params) -> object:
             return f16.simulate(x0, modes, params, dur, integrator="rk45")
+
+        def run_rk45_pyloop(x0=x0, modes=modes, params=params) -> object:
+            return py_loop_rk45(x0, modes, params, slow)
 
         def run_pyloop(x0=x0, modes=modes, params=params) -> object:
             return py_loop_rk4(x0, modes, params, slow)
@@ -414,6 +444,7 @@ def main() -> None:
         runs = {
             "rk4-numba": (run_numba, dur),
             "rk45-scipy": (run_rk45, dur),
+            "rk45-pyloop": (run_rk45_pyloop, slow),
             "rk4-pyloop": (run_pyloop, slow),
             "rk4-numpy": (run_numpy, slow),
         }
@@ -431,6 +462,17 @@ def main() -> None:
         for name in runs:
             print(f"{n:>3} {name:>12} {walls[name] * 1e3:>10.1f} {rates[name]:>10.0f} "
                   f"{rates[name] / rates['rk45-scipy']:>8.1f}")  # fmt: skip
+
+        summary[n] = rates
+
+    r15 = summary[15]
+    print(
+        f"\nat 15 aircraft, rk4-numba is {r15['rk4-numba'] / r15['rk45-scipy']:.1f}x scipy RK45 on the"
+        f" compiled field, {r15['rk4-numba'] / r15['rk45-pyloop']:.0f}x RK45 over a per-aircraft Python"
+        f" loop, and {r15['rk4-numba'] / r15['rk4-numpy']:.0f}x the numpy-batched RK4;"
+        f" {r15['rk4-numba'] / 117.0:.0f}x the reference's quoted 15-aircraft figure"
+        " (7.8x real time = 117 aircraft-s/s, not re-measured here)"
+    )
 
     # the headline: a 60 s, 15-aircraft rollout with modes changing every 2 s
     x0, modes, params = fleet(15)

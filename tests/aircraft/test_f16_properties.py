@@ -163,6 +163,7 @@ def test_admissible_matches_documented_bounds(x: np.ndarray) -> None:
         & (np.abs(x[:, f16.BETA]) <= math.radians(30))
         & (x[:, f16.VT] >= 200) & (x[:, f16.VT] <= 3000)
         & (h >= 0) & (h <= 50000) & (mach <= 1.0)
+        & (0.5 * 2.377e-3 * (1 - 0.703e-5 * h) ** 4.14 * x[:, f16.VT] ** 2 <= 1200.0)
     )  # fmt: skip
     assert lim.alpha_max == pytest.approx(math.radians(45))
     np.testing.assert_array_equal(f16.admissible(x), expected)

@@ -221,8 +221,10 @@ def margins_row(x: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> bool:
     """Limit margins of one state (positive = inside); False when x is not finite.
 
     bounds = [alpha_min, alpha_max, beta_abs_max, vt_min, vt_max, h_min, h_max,
-    mach_max]; out (8,) receives the margins in the same order (rad, rad, rad,
-    ft/s, ft/s, ft, ft, Mach). A non-finite state gets -inf in every margin.
+    mach_max, qbar_max]; out (9,) receives the margins in the same order (rad,
+    rad, rad, ft/s, ft/s, ft, ft, Mach, lbf/ft^2). A non-finite state gets -inf in
+    every margin; so do the air-data margins where the atmosphere model has no
+    meaning (1 - 0.703e-5 h <= 0), so that no margin is ever NaN.
     """
     finite = True
     for j in range(x.shape[0]):
@@ -247,9 +249,14 @@ def margins_row(x: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> bool:
         temp = 390.0
     else:
         temp = 519.0 * tfac
-    if temp > 0.0:
+    if tfac > 0.0 and temp > 0.0:
         out[7] = bounds[7] - vt / math.sqrt(1.4 * 1716.3 * temp)
+        qbar = 0.5 * 2.377e-3 * tfac**4.14 * vt * vt
+        out[8] = bounds[8] - qbar if math.isfinite(qbar) else -np.inf
     else:
+        out[7] = -np.inf
+        out[8] = -np.inf
+    if not math.isfinite(out[7]):
         out[7] = -np.inf
     return True
 
@@ -306,7 +313,7 @@ def rk4_segments(
     u_deg = np.empty(4)
     coef = np.empty(6)
     damp = np.empty(9)
-    scratch = np.empty(8)
+    scratch = np.empty(9)
     nv = x.shape[1]
     half = 0.5 * dt
     sixth = dt / 6.0

@@ -17,7 +17,23 @@ margin            default bound               source
                                               clamps negative altitudes); also the ground
 ``alt_max``       h <= 50000 ft               last altitude breakpoint of the thrust tables
 ``mach_max``      Mach <= 1.0                 last Mach breakpoint of the thrust tables
+``qbar_max``      qbar <= 1200 lbf/ft^2       numerical: stability of the fixed-step RK4 at
+                                              ``DT`` = 1/30 s (see below)
 ================  ==========================  =============================================
+
+Why a dynamic-pressure limit: the LQR-controlled aircraft has a fast real pole
+that grows with dynamic pressure. Measured from finite-difference Jacobians of the
+closed loop at settled flight (straight, and in 65 deg turns, which change it by
+< 1 %): 23 rad/s at 600 ft/s near sea level (426 lbf/ft^2), 30 rad/s at 807 ft/s
+and 1000 ft (750), 55 rad/s at 1022, 69 rad/s at 1181 and 87 rad/s at Mach 0.99
+near sea level (1428). RK4 is stable on the negative real axis only for
+|lambda| dt <= 2.785; at dt = 1/30 s that is 83.6 rad/s, so near Mach 1 at low
+altitude the default integrator becomes (slowly) oscillatory and its rollouts
+stop being the model's trajectories. 1200 lbf/ft^2 keeps |lambda| dt below about
+2.35 at dt = 1/30 s (15 % margin) and leaves the whole table envelope below
+about 1005 ft/s at sea level. ``test_f16_stability.py`` re-measures both sides.
+For dt = 1/60 s the numerical bound doubles and ``qbar_max`` may be
+raised to 2400 (the Mach limit then binds first).
 
 The reference's own hard refusals (alpha in (-2, 2) rad, vt in [200, 3000] ft/s,
 h in (-10000, 100000) ft) are enforced separately by the derivative and the
@@ -25,7 +41,7 @@ integrators, which stop there; every state they accept but these limits reject i
 one where the model extrapolates.
 
 Margins are in the natural unit of each quantity: rad for the angles, ft/s, ft,
-and Mach. A non-finite state gets -inf in every margin (never NaN) and is never
+Mach and lbf/ft^2. A non-finite state gets -inf in every margin (never NaN) and is never
 admissible.
 """
 
@@ -51,6 +67,7 @@ __all__ = [
 
 LIMIT_NAMES: tuple[str, ...] = (
     "alpha_min", "alpha_max", "beta_abs", "vt_min", "vt_max", "alt_min", "alt_max", "mach_max",
+    "qbar_max",
 )  # fmt: skip
 
 
@@ -68,6 +85,8 @@ class ModelLimits:
         ft.
     mach_max : float
         Mach number.
+    qbar_max : float
+        Dynamic pressure, lbf/ft^2 (a numerical limit of the fixed-step RK4).
     """
 
     alpha_min: float = math.radians(k.TABLE_ALPHA_DEG[0])
@@ -78,6 +97,7 @@ class ModelLimits:
     alt_min: float = k.TABLE_ALT_FT[0]
     alt_max: float = k.TABLE_ALT_FT[1]
     mach_max: float = k.TABLE_MACH[1]
+    qbar_max: float = 1200.0
 
     def __post_init__(self) -> None:
         """Reject non-finite bounds and empty ranges."""
@@ -95,14 +115,16 @@ class ModelLimits:
                 raise InvalidArgument(
                     f"ModelLimits: {lo} = {getattr(self, lo)} exceeds {hi} = {getattr(self, hi)}"
                 )
-        if self.beta_abs_max < 0 or self.mach_max < 0:
-            raise InvalidArgument("ModelLimits: beta_abs_max and mach_max must be >= 0")
+        if self.beta_abs_max < 0 or self.mach_max < 0 or self.qbar_max < 0:
+            raise InvalidArgument(
+                "ModelLimits: beta_abs_max, mach_max and qbar_max must be >= 0"
+            )
 
     def as_array(self) -> NDArray[np.float64]:
-        """Bounds in kernel order [alpha_min, alpha_max, beta_abs_max, vt_min, vt_max, alt_min, alt_max, mach_max]."""
+        """Bounds in kernel order [alpha_min, alpha_max, beta_abs_max, vt_min, vt_max, alt_min, alt_max, mach_max, qbar_max]."""
         return np.array(
             [self.alpha_min, self.alpha_max, self.beta_abs_max, self.vt_min, self.vt_max,
-             self.alt_min, self.alt_max, self.mach_max]
+             self.alt_min, self.alt_max, self.mach_max, self.qbar_max]
         )  # fmt: skip
 
 
@@ -136,7 +158,7 @@ def limit_margins(
 
     Returns
     -------
-    (N, 8) or (8,) float64
+    (N, 9) or (9,) float64
         Columns in ``LIMIT_NAMES`` order. A row whose state is not finite is all
         -inf.
 

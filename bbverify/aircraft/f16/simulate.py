@@ -33,6 +33,12 @@ not from the step. 1/30 s meets the < 5 ft target on every run at half the cost
 of 1/60 s (15 aircraft for 60 s: ~50-75 ms against ~90-140 ms); pass
 ``dt=1/60`` where aggressive 65 deg turns need the extra accuracy.
 
+Stability: RK4 at 1/30 s is stable for the closed loop's fastest pole only up to
+a dynamic pressure of about 1400 lbf/ft^2 (Mach 0.95 at sea level); the default
+admissibility limit ``qbar_max`` = 1200 lbf/ft^2 (see ``limits``) flags every
+state beyond the verified-stable region, so a rollout that gets there is never
+reported admissible.
+
 Admissibility is checked at every step (and, under RK45, at every sample), not
 between steps.
 
@@ -429,7 +435,7 @@ def _rk45_segments(
 
     n = xs.shape[0]
     total = mm.shape[0] * sps
-    scratch = np.empty(8)
+    scratch = np.empty(9)
     field = np.empty_like(xs)
     tol = _STEP_TOL * dt
 
@@ -579,7 +585,7 @@ def simulate_waypoint_sequence(
             [
                 bool(
                     _kernels._admissible_row(
-                        x[0], DEFAULT_LIMITS.as_array(), np.empty(8)
+                        x[0], DEFAULT_LIMITS.as_array(), np.empty(9)
                     )
                 )
             ]
