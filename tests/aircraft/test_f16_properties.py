@@ -267,3 +267,20 @@ def test_circle_radius() -> None:
     assert f16.bank_for_radius(807.0, ideal) == pytest.approx(
         math.radians(54.0), rel=1e-12
     )
+
+
+@settings(max_examples=20)
+@given(x=states(n=3), data=st.data(), every=st.sampled_from([2, 3, 5, 10]))
+def test_record_every_subsamples_states_but_keeps_every_position(
+    x: np.ndarray, data: st.DataObject, every: int
+) -> None:
+    """Recording fewer states must not thin the positions/flags a safety check reads."""
+    modes, params = data.draw(mode_rows(3))
+    full = f16.simulate(x, modes, params, 1.0)
+    thin = f16.simulate(x, modes, params, 1.0, record_every=every)
+    np.testing.assert_array_equal(
+        np.asarray(thin.states), np.asarray(full.states)[::every]
+    )
+    np.testing.assert_array_equal(thin.positions, full.positions)
+    np.testing.assert_array_equal(thin.admissible, full.admissible)
+    np.testing.assert_array_equal(thin.times, full.step_times[::every])

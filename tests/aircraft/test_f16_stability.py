@@ -68,7 +68,10 @@ def test_fastest_pole_inside_the_limit_is_rk4_stable(vt: float, h: float) -> Non
 
 
 def test_beyond_the_limit_the_step_is_unstable_and_flagged() -> None:
-    vt, h = 1100.0, 100.0  # Mach 0.99 near sea level: inside the tables, outside qbar_max
+    vt, h = (
+        1100.0,
+        100.0,
+    )  # Mach 0.99 near sea level: inside the tables, outside qbar_max
     x = _settled(vt, h, f16.STRAIGHT_LEVEL, [h, vt, 0.0, 0.0])
     assert (
         _fastest_pole(x, f16.STRAIGHT_LEVEL, [h, vt, 0.0, 0.0]) * f16.DT

@@ -23,6 +23,16 @@ Commands ``u_ref`` (N, 4) = [Nz_ref, ps_ref, Ny_r_ref, throttle delta].
 Main entry points: :func:`derivative`, :func:`autopilot`, :func:`rollout`,
 :func:`rollout_segments`, :func:`simulate_segments` (positions and admissibility
 at every step), :func:`admissible`, :func:`limit_margins`, :func:`initial_state`.
+
+Design: the model is written once, as scalar per-aircraft functions compiled with
+numba (``_model``, ``_kernels``); fleets are loops over aircraft inside compiled
+code, and the whole fixed-step RK4 loop (autopilot at every stage, derivative,
+admissibility) runs in one compiled kernel. The same source runs as plain Python
+under ``NUMBA_DISABLE_JIT=1``. The default step ``DT`` = 1/30 s is justified by
+accuracy against the reference's tight integrator (``simulate``) and by
+numerical stability, which the admissibility limit ``qbar_max`` guards
+(``limits``). First use compiles the kernels (tens of seconds, cached on disk in
+``__pycache__`` afterwards).
 """
 
 from __future__ import annotations
