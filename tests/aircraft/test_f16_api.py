@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import bbverify.aircraft.f16 as f16
 
@@ -21,6 +22,8 @@ DOCUMENTED = {
     # simulation
     "DT", "Rollout", "ModelDomainError", "rollout", "rollout_segments", "simulate",
     "simulate_segments", "simulate_waypoint_sequence",
+    # reference scenario conventions
+    "WP_EXAMPLE_WAYPOINTS", "acas_replay", "straight_ahead_waypoint",
 }  # fmt: skip
 
 
@@ -80,3 +83,16 @@ def test_shapes_single_and_fleet() -> None:
     assert not r.states.flags.writeable
     assert f16.limit_margins(x).shape == (3, len(f16.LIMIT_NAMES))
     assert f16.admissible(x).shape == (3,)
+
+
+def test_reference_helpers() -> None:
+    x = f16.initial_state(807.0, 1000.0, np.pi, 25000.0, 0.0)  # heading south
+    east, north, h = f16.straight_ahead_waypoint(x)
+    assert (east, north, h) == pytest.approx((0.0, -75000.0, 1000.0), abs=1e-6)
+    x0 = np.stack([x, f16.initial_state(807.0, 1000.0, 0.0, 0.0, 0.0)])
+    modes, params = f16.acas_replay(x0, np.array([[3], [1], [0]]))
+    np.testing.assert_array_equal(modes, [[f16.BANK_HOLD, f16.WAYPOINT]] * 3)
+    np.testing.assert_allclose(np.degrees(params[:, 0, 0]), [-54.0, -34.0, 0.0])
+    np.testing.assert_allclose(
+        params[:, 1], [[0.0, 100000.0, 1000.0, 807.0]] * 3, atol=1e-9
+    )

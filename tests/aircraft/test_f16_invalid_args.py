@@ -213,6 +213,38 @@ CASES: list[tuple[str, Callable[..., Any], dict[str, Any], type[Exception], str]
         "must be finite",
     ),
     (
+        "replay cmd shape",
+        f16.acas_replay,
+        {"x0": np.stack([X0] * 2), "decision_cmd": np.zeros((3, 3), dtype=int)},
+        DimensionMismatch,
+        "decision_cmd must have shape",
+    ),
+    (
+        "replay segments",
+        f16.acas_replay,
+        {
+            "x0": np.stack([X0] * 2),
+            "decision_cmd": np.zeros((3, 1), dtype=int),
+            "n_segments": 4,
+        },
+        InvalidArgument,
+        "n_segments must be in 1..3",
+    ),
+    (
+        "replay advisory",
+        f16.acas_replay,
+        {"x0": np.stack([X0] * 2), "decision_cmd": np.full((3, 1), 7)},
+        InvalidArgument,
+        "codes in 0..4",
+    ),
+    (
+        "ahead fleet",
+        f16.straight_ahead_waypoint,
+        {"x": np.stack([X0] * 2)},
+        DimensionMismatch,
+        "one state",
+    ),
+    (
         "waypoints",
         f16.simulate_waypoint_sequence,
         {"x0": X0, "waypoints": []},

@@ -22,12 +22,8 @@ import pytest
 
 import bbverify.aircraft.f16 as f16
 
-WAYPOINTS = [
-    (1000.0, 3000.0, 4000.0),
-    (3000.0, 8000.0, 3900.0),
-    (-1000.0, 18000.0, 3750.0),
-    (500.0, 28000.0, 4000.0),
-]
+WAYPOINTS = f16.WP_EXAMPLE_WAYPOINTS
+acas_replay = f16.acas_replay
 
 
 @pytest.fixture(scope="module")
@@ -50,33 +46,6 @@ def horizontal_error(ours: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return np.hypot(
         ours[..., f16.PN] - ref[..., f16.PN], ours[..., f16.PE] - ref[..., f16.PE]
     )
-
-
-def acas_replay(
-    x0: np.ndarray, decision_cmd: np.ndarray, n_segments: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Modes and params replaying recorded advisories as in the F-16 reference.
-
-    Equipped aircraft (the first decision_cmd.shape[1]) fly the bank set point of
-    their advisory holding their start altitude and speed; the others fly the
-    waypoint autopilot toward a point 100000 ft straight ahead.
-    """
-    n = x0.shape[0]
-    n_acas = decision_cmd.shape[1]
-    modes = np.zeros((n_segments, n), dtype=np.int64)
-    params = np.zeros((n_segments, n, f16.NUM_PARAMS))
-    for a in range(n):
-        h, v = x0[a, f16.H], x0[a, f16.VT]
-        if a < n_acas:
-            modes[:, a] = f16.BANK_HOLD
-            params[:, a] = f16.advisory_params(decision_cmd[:n_segments, a], h, v)
-        else:
-            heading = np.pi / 2 - x0[a, f16.PSI]
-            east = x0[a, f16.PE] + 1e5 * np.cos(heading)
-            north = x0[a, f16.PN] + 1e5 * np.sin(heading)
-            modes[:, a] = f16.WAYPOINT
-            params[:, a] = [east, north, h, v]
-    return modes, params
 
 
 def test_trim_run(traj: dict[str, np.ndarray]) -> None:

@@ -88,6 +88,11 @@ from bbverify.aircraft.f16.limits import (
     admissible,
     limit_margins,
 )
+from bbverify.aircraft.f16.reference import (
+    WP_EXAMPLE_WAYPOINTS,
+    acas_replay,
+    straight_ahead_waypoint,
+)
 from bbverify.aircraft.f16.simulate import (
     DT,
     ModelDomainError,
@@ -130,12 +135,14 @@ __all__ = [
     "UEQUIL",
     "VT",
     "WAYPOINT",
+    "WP_EXAMPLE_WAYPOINTS",
     "XEQUIL",
     "DerivativeOutputs",
     "Mode",
     "ModelDomainError",
     "ModelLimits",
     "Rollout",
+    "acas_replay",
     "admissible",
     "advisory_params",
     "autopilot",
@@ -150,5 +157,6 @@ __all__ = [
     "simulate",
     "simulate_segments",
     "simulate_waypoint_sequence",
+    "straight_ahead_waypoint",
     "turn_radius",
 ]

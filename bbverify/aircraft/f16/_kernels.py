@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bbverify.aircraft.f16._model import closed_loop_row
+from bbverify.aircraft.f16._model import adc, closed_loop_row
 
 __all__: list[str] = []
 
@@ -244,20 +244,14 @@ def margins_row(x: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> bool:
     out[4] = bounds[4] - vt
     out[5] = h - bounds[5]
     out[6] = bounds[6] - h
-    tfac = 1.0 - 0.703e-5 * h
-    if h >= 35000.0:
-        temp = 390.0
-    else:
-        temp = 519.0 * tfac
-    if tfac > 0.0 and temp > 0.0:
-        out[7] = bounds[7] - vt / math.sqrt(1.4 * 1716.3 * temp)
-        qbar = 0.5 * 2.377e-3 * tfac**4.14 * vt * vt
+    if 1.0 - 0.703e-5 * h > 0.0:
+        mach, qbar = adc(vt, h)
+        out[7] = bounds[7] - mach if math.isfinite(mach) else -np.inf
         out[8] = bounds[8] - qbar if math.isfinite(qbar) else -np.inf
     else:
+        # above ~142000 ft the atmosphere model has no meaning (negative density base)
         out[7] = -np.inf
         out[8] = -np.inf
-    if not math.isfinite(out[7]):
-        out[7] = -np.inf
     return True
 
 

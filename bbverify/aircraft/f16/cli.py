@@ -20,13 +20,6 @@ import bbverify.aircraft.f16 as f16
 
 __all__ = ["add_arguments", "run"]
 
-_WAYPOINTS = [
-    (1000.0, 3000.0, 4000.0),
-    (3000.0, 8000.0, 3900.0),
-    (-1000.0, 18000.0, 3750.0),
-    (500.0, 28000.0, 4000.0),
-]
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``f16-check`` options to ``parser``.
@@ -45,27 +38,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dt", type=float, default=f16.DT, help="RK4 step, s (default 1/30)"
     )
-
-
-def _replay(x0: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n, n_acas, segs = x0.shape[0], cmd.shape[1], 30
-    modes = np.zeros((segs, n), dtype=np.int64)
-    params = np.zeros((segs, n, f16.NUM_PARAMS))
-    for a in range(n):
-        h, v = x0[a, f16.H], x0[a, f16.VT]
-        if a < n_acas:
-            modes[:, a] = f16.BANK_HOLD
-            params[:, a] = f16.advisory_params(cmd[:segs, a], h, v)
-        else:
-            heading = np.pi / 2 - x0[a, f16.PSI]
-            modes[:, a] = f16.WAYPOINT
-            params[:, a] = [
-                x0[a, f16.PE] + 1e5 * np.cos(heading),
-                x0[a, f16.PN] + 1e5 * np.sin(heading),
-                h,
-                v,
-            ]
-    return modes, params
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,11 +91,11 @@ def run(args: argparse.Namespace) -> int:
                 )
             elif name == "wp":
                 r, _ = f16.simulate_waypoint_sequence(
-                    x0[0], _WAYPOINTS, 550.0, 60.0, args.dt
+                    x0[0], f16.WP_EXAMPLE_WAYPOINTS, 550.0, 60.0, args.dt
                 )
                 st = np.asarray(r.states)
             else:
-                modes, params = _replay(x0, t[f"{name}_tight_decision_cmd"])
+                modes, params = f16.acas_replay(x0, t[f"{name}_tight_decision_cmd"], 30)
                 st = f16.rollout_segments(
                     x0, modes, params, 2.0, args.dt, record_every=every
                 )

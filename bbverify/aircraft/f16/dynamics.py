@@ -25,6 +25,7 @@ from bbverify.aircraft.f16._validate import (
     flags_code,
     model_code,
 )
+from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, LIMIT_NAMES, limit_margins
 from bbverify.errors import DimensionMismatch, InvalidArgument
 
 __all__ = [
@@ -66,21 +67,14 @@ class DerivativeOutputs:
     extrapolated: NDArray[np.bool_]
 
 
+_TABLE_COLUMNS = [LIMIT_NAMES.index(name) for name in
+                  ("alpha_min", "alpha_max", "beta_abs", "alt_min", "alt_max", "mach_max")]  # fmt: skip
+
+
 def _extrapolated(x: NDArray[np.float64]) -> NDArray[np.bool_]:
-    alpha_deg = np.degrees(x[:, 1])
-    beta_deg = np.degrees(x[:, 2])
-    h = x[:, 11]
-    tfac = 1.0 - 0.703e-5 * h
-    temp = np.where(h >= 35000.0, 390.0, 519.0 * tfac)
-    mach = x[:, 0] / np.sqrt(1.4 * 1716.3 * np.maximum(temp, 1e-300))
-    return (
-        (alpha_deg < k.TABLE_ALPHA_DEG[0])
-        | (alpha_deg > k.TABLE_ALPHA_DEG[1])
-        | (np.abs(beta_deg) > k.TABLE_BETA_DEG[1])
-        | (h < k.TABLE_ALT_FT[0])
-        | (h > k.TABLE_ALT_FT[1])
-        | (mach > k.TABLE_MACH[1])
-    )
+    # The default limits on alpha, beta, altitude and Mach are the tables' ranges.
+    margins = np.atleast_2d(limit_margins(x, DEFAULT_LIMITS))[:, _TABLE_COLUMNS]
+    return np.asarray((margins < 0.0).any(axis=1), dtype=np.bool_)
 
 
 def _evaluate(
