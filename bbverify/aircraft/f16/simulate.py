@@ -83,7 +83,7 @@ from bbverify.aircraft.f16.autopilots import (
     WAYPOINT,
     check_modes_params,
 )
-from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, ModelLimits
+from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, ModelLimits, admissible
 from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
 
 __all__ = [
@@ -580,17 +580,7 @@ def simulate_waypoint_sequence(
     idx = 0
     states = [x[0].copy()]
     positions = [x[None, :, [k.PN, k.PE]].copy()]
-    adms = [
-        np.array(
-            [
-                bool(
-                    _kernels._admissible_row(
-                        x[0], DEFAULT_LIMITS.as_array(), np.empty(9)
-                    )
-                )
-            ]
-        )
-    ]
+    adms = [np.atleast_1d(admissible(x[0]))]
     index_hist = [0]
 
     def check(xx: NDArray[np.float64], i: int) -> int:
