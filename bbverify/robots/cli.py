@@ -65,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.uncertainty is not None:
         try:
+            import bbverify.reachability_checker  # noqa: F401
             from bbverify.robots.uncertain import run_uncertain
         except ImportError as exc:
             print(f"{prog}: --uncertainty needs the reach library's ReachabilityChecker, "

@@ -182,6 +182,7 @@ def plot_reach_sets(run: RobotRun, checker: Any, k: int, path: str | Path | None
     checker's uncertainty (sound over-approximations from the reach library).
     """
     from bbverify.robots.uncertain import reach_sets
+    from bbverify.sequence import CommandSequence
 
     plt = _mpl()
     proposal = run.proposals[k]
@@ -197,8 +198,8 @@ def plot_reach_sets(run: RobotRun, checker: Any, k: int, path: str | Path | None
             ax.plot(closed[:, 0], closed[:, 1], color="k", lw=0.7)
     ax.scatter(roll[:, :, 0].ravel(), roll[:, :, 1].ravel(), s=5, color="tab:green", zorder=3)
     ax.scatter(roll[0, :, 0], roll[0, :, 1], s=25, color="tab:red", zorder=4)
-    verdict = "accepted" if run.trace.accepted[k] else "rejected"
-    ax.set_title(f"reach sets of the proposal at k = {k + 1} ({verdict}), {len(proposal)} steps")
+    verdict = checker.check(x, CommandSequence(proposal)).verdict.name
+    ax.set_title(f"reach sets of the proposal at k = {k + 1}: {verdict}, {len(proposal)} steps")
     ax.set_aspect("equal")
     ax.grid(alpha=0.2)
     if path is not None:

@@ -39,6 +39,7 @@ from bbverify.architecture import StepRecord
 from bbverify.decision import DecisionModule
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, robot_plant
+from bbverify.robots.mpc import MPCWeights
 from bbverify.robots.system import RobotRun, RobotScenario, make_system, zero_sequence
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "run_uncertain",
     "run_uncertain_scenario",
     "uncertain_checker",
+    "uncertain_scenario",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -81,6 +83,36 @@ def uncertain_checker(params: RobotParams, uncertainty: str) -> Any:
     )
 
 
+#: Relative shrink of the MPCs' bounds in the uncertain scenes (ours): the
+#: controllers still ignore the uncertainty, but plan below the limits by this much,
+#: so that the set-based check is not bound to fail on the speed limit alone (with
+#: the deterministic scenes' 1%, every proposal near full speed is rejected).
+BOUND_MARGINS = {"sensor": 0.15, "disturbance": 0.25}
+#: The BC's speed regularisation in the disturbance scene (ours): with eps = 1 m/s
+#: the divergence term rewards outward *speed*, not only direction, so the final
+#: relative velocities exceed the velocity spread of the disturbance (12 x 0.02
+#: per component) and divergence is provable over the final set.
+DISTURBANCE_EPS = 1.0
+
+
+def uncertain_scenario(uncertainty: str, **overrides: Any) -> RobotScenario:
+    """The 7-agent scene of the paper's uncertainty study, run to the targets.
+
+    Reverse switching is on (the controllers are not withheld after a rejection),
+    the MPCs plan with :data:`BOUND_MARGINS` below the limits (and, for the
+    disturbance scene, the BC uses :data:`DISTURBANCE_EPS`), and the run stops when
+    every agent is at its target (at most 70 steps).
+    """
+    if uncertainty not in UNCERTAINTIES:
+        raise InvalidArgument(f"uncertainty: expected one of {UNCERTAINTIES}, got {uncertainty!r}")
+    base: dict[str, Any] = {"n_agents": 7, "steps": 70, "stop_when_reached": True,
+                            "bound_margin": BOUND_MARGINS[uncertainty]}
+    if uncertainty == "disturbance":
+        base["weights"] = MPCWeights(eps=DISTURBANCE_EPS)
+    base.update(overrides)
+    return RobotScenario(**base)
+
+
 def _in_disc(rng: np.random.Generator, n: int, radius: float) -> FloatArray:
     """n points uniform in the disc of ``radius`` (inside the outer 16-gon)."""
     r = radius * np.sqrt(rng.uniform(0, 1, n))
@@ -108,6 +140,9 @@ def run_uncertain_scenario(
     records: list[StepRecord] = []
     x_true = system.x0
     for i in range(scenario.steps):
+        P = x_true.reshape(n, 4)[:, :2]
+        if scenario.stop_when_reached and i > 0 and np.all(np.hypot(*(P - system.goals).T) <= scenario.target_tol):
+            break
         if uncertainty == "sensor":
             noise = np.concatenate([_in_disc(rng, n, SENSOR_ERROR), _in_disc(rng, n, SENSOR_ERROR)], axis=1)
             x_seen = x_true + noise.reshape(-1) if i > 0 else x_true
@@ -150,9 +185,10 @@ def reach_sets(checker: Any, x: FloatArray, commands: FloatArray) -> list[list[F
 
 def run_uncertain(args: argparse.Namespace) -> int:
     """The CLI path of ``bbverify run robots --uncertainty ...``."""
-    from bbverify.robots.cli import _scenario
-
-    scenario = _scenario(args)
+    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver}
+    if args.steps is not None:
+        overrides["steps"] = args.steps
+    scenario = uncertain_scenario(args.uncertainty, **overrides)
     if args.certificate != "exact":
         print("bbverify run robots: --uncertainty always uses the set-based divergence "
               "certificate; --certificate paper is ignored", file=sys.stderr)

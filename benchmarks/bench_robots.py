@@ -1,0 +1,173 @@
+"""Benchmarks of the robot case study (run on demand, never in the test suite).
+
+    /work/venv/bin/python benchmarks/bench_robots.py [--quick] [--skip-run]
+
+Prints medians (and ratios against a baseline measured in the same run):
+
+1. MPC time per controller call, SLSQP vs sequential convex programming (SCP), for
+   7 and 12 agents, AC and BC, on states along a 7/12-agent run (the baseline is
+   SLSQP; the target is <= 0.3 s per call for 12 agents).
+2. The DM check time: deterministic (rollout + exact divergence certificate, and
+   the paper's ray check) and uncertain (the reach library's zonotope checker,
+   sensor and disturbance), each with its kernel re-check; the baseline is the
+   plain rollout of the deterministic check.
+3. A whole 12-agent stress run (wall time, per-step medians).
+
+The machine has 2 shared, noisy cores: medians over repeats, and the numbers move
+with the load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bbverify import kernel  # noqa: E402
+from bbverify.robots import (  # noqa: E402
+    MPCController,
+    RobotParams,
+    initial_state,
+    make_checker,
+    make_lbc,
+    paper_stress_scenario,
+    robot_plant,
+    run_scenario,
+    targets,
+)
+
+
+def states_along_run(n: int, steps: int) -> list[np.ndarray]:
+    """States visited by a (SLSQP) AC-only run from the start: early, crowded, late."""
+    params = RobotParams(n_agents=n)
+    x = initial_state(params, jitter=0.01, seed=0)
+    ac = MPCController(params, "ac", goals=targets(params, x))
+    plant = robot_plant(params)
+    out = [x]
+    for _ in range(steps):
+        x = plant.step(x, ac(x))
+        out.append(x)
+    return out
+
+
+def bench_mpc(n: int, samples: list[int], repeats: int) -> dict[str, float]:
+    params = RobotParams(n_agents=n)
+    states = states_along_run(n, max(samples) + 1)
+    goals = targets(params, states[0])
+    med = {}
+    for solver in ("slsqp", "scp"):
+        for role in ("ac", "bc"):
+            times = []
+            for k in samples:
+                for _ in range(repeats):
+                    # A fresh controller warm-started by one solve at the previous
+                    # state: the situation of a call inside a run.
+                    ctrl = MPCController(params, role, goals=goals if role == "ac" else None, solver=solver)
+                    ctrl.plan(states[max(k - 1, 0)])
+                    start = time.perf_counter()
+                    ctrl.plan(states[k])
+                    times.append(time.perf_counter() - start)
+            med[f"{solver}/{role}"] = float(np.median(times))
+    return med
+
+
+def _timeit(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def bench_dm(repeats: int) -> dict[str, float]:
+    params = RobotParams(n_agents=7)
+    states = states_along_run(7, 10)
+    x = states[10]
+    bc = MPCController(params, "bc")
+    ac = MPCController(params, "ac", goals=targets(params, states[0]))
+    proposal = make_lbc(params, bc)(x, ac(x))
+    out = {}
+    for variant in ("exact", "paper"):
+        checker = make_checker(params, variant)
+        result = checker.check(x, proposal)
+        out[f"deterministic {variant}: check"] = _timeit(lambda: checker.check(x, proposal), repeats)
+        if result.certificate is not None:
+            out[f"deterministic {variant}: kernel re-check"] = _timeit(
+                lambda: kernel.check_proposal(result.certificate, checker.problem, x, proposal.commands), repeats)
+    plant = robot_plant(params)
+    spec = make_checker(params).spec
+
+    def rollout() -> None:
+        s = x
+        for u in proposal.commands:
+            spec.min_margin(s)
+            s = plant.step(s, u)
+
+    out["baseline: plain rollout with margins"] = _timeit(rollout, repeats)
+    try:
+        from bbverify.robots.uncertain import uncertain_checker
+    except ImportError:
+        return out
+    for kind in ("sensor", "disturbance"):
+        checker = uncertain_checker(params, kind)
+        result = checker.check(x, proposal)
+        out[f"uncertain {kind}: check ({result.verdict.name})"] = _timeit(lambda: checker.check(x, proposal), repeats)
+        if result.certificate is not None:
+            out[f"uncertain {kind}: kernel re-check"] = _timeit(
+                lambda: kernel.check_proposal(result.certificate, checker.problem, x, proposal.commands), repeats)
+    # The paper's scene of the reach issue (box bounds of the reach sets at all steps).
+    from bbverify.reachability_checker import robot_scene
+
+    for case, kind in (("A", "sensor"), ("B", "disturbance")):
+        checker, xs, prop = robot_scene(case)
+        out[f"reach-issue scene {case} ({kind}): check"] = _timeit(lambda: checker.check(xs, prop), repeats)
+        plan = checker.spec.plan(len(prop))
+        out[f"reach-issue scene {case} ({kind}): box bounds, all steps"] = _timeit(
+            lambda: plan.propagate(xs, prop.commands).box_bounds(), repeats)
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="fewer samples")
+    parser.add_argument("--skip-run", action="store_true", help="skip the whole 12-agent run")
+    args = parser.parse_args()
+    repeats = 1 if args.quick else 3
+    samples = [3, 12] if args.quick else [2, 8, 12, 16, 20]
+    print(f"bench_robots  (pid {os.getpid()}, load average {os.getloadavg()[0]:.2f})")
+    print("\n1. MPC time per controller call (median over states along a run)")
+    for n in (7, 12):
+        med = bench_mpc(n, samples, repeats)
+        for role in ("ac", "bc"):
+            s, c = med[f"slsqp/{role}"], med[f"scp/{role}"]
+            print(f"   {n:2d} agents {role.upper()}: SLSQP {1e3 * s:8.1f} ms   SCP {1e3 * c:8.1f} ms   "
+                  f"SCP / SLSQP = {c / s:5.2f}" + ("   (target <= 300 ms)" if n == 12 else ""))
+    print("\n2. DM check time, 7 agents, a 12-command proposal at k = 10 (median)")
+    dm = bench_dm(20 if args.quick else 100)
+    base = dm["baseline: plain rollout with margins"]
+    for key, value in dm.items():
+        print(f"   {key:55s} {1e3 * value:8.3f} ms   x{value / base:6.2f} of the baseline")
+    if not args.skip_run:
+        print("\n3. Whole 12-agent stress run (SLSQP, exact certificate)")
+        start = time.perf_counter()
+        run = run_scenario(paper_stress_scenario())
+        wall = time.perf_counter() - start
+        tr = run.trace
+        print(f"   steps {tr.steps}, rejections {len(tr.rejections)}, min separation "
+              f"{run.min_separation:.4f}, targets {run.targets_reached}/12")
+        print(f"   wall {wall:.1f} s = {wall / tr.steps:.3f} s per step; medians: AC "
+              f"{1e3 * np.median(run.ac_time):.1f} ms, BC {1e3 * np.median(run.bc_time):.1f} ms, "
+              f"DM check {1e3 * np.median(tr.check_time):.2f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
