@@ -346,7 +346,7 @@ def run_scenario(
         on_step(i, record)
         x = record.x_next
         if scenario.stop_when_reached:
-            P, V = agent_view(x, params.n_agents)
+            P, _ = agent_view(x, params.n_agents)
             if np.all(np.hypot(*(P - system.goals).T) <= scenario.target_tol):
                 break
     trace = system.bsa._trace(system.x0, records)

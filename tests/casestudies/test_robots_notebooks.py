@@ -62,4 +62,5 @@ def test_notebook_runs_in_fast_mode(name, kernel_env):
         assert "paper : kernel: no two rays intersect" in text
         assert "exact : agents 0 and 1 coast" in text
     else:
-        assert "sensor" in text and "disturbance" in text
+        assert "sensor      : SAFE" in text
+        assert "disturbance :" in text

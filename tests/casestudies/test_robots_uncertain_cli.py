@@ -67,7 +67,8 @@ def test_cli_runs_prints_the_table_and_writes_figures(tmp_path, capsys):
     code = _cli(["--agents", "3", "--steps", "3", "--out", str(tmp_path), "--no-gif"])
     assert code == 0
     out, err = capsys.readouterr()
-    assert "minimum separation" in out and "rejections" in out and "DM check time" in out
+    for row in ("minimum separation", "rejections", "targets reached", "DM check time"):
+        assert row in out
     assert "k =   3/3" in err
     for name in ("robots_3_trajectories.png", "robots_3_snapshots.png", "robots_3_trace.npz"):
         assert (tmp_path / name).stat().st_size > 0

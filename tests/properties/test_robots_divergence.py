@@ -25,7 +25,11 @@ from bbverify.kernel.divergence import (
 )
 from bbverify.robots.model import RobotParams, robot_plant
 from bbverify.robots.system import make_checker
-from bbverify.robots.terminal import DivergenceTerminal, PaperRayTerminal, closest_approach
+from bbverify.robots.terminal import (
+    DivergenceTerminal,
+    PaperRayTerminal,
+    closest_approach,
+)
 
 PARAMS = RobotParams(n_agents=2)
 D_MIN = PARAMS.d_min
@@ -144,38 +148,39 @@ def test_overtaking_pair_is_the_classic_counterexample():
     assert certify(x, "exact")[0] is None
 
 
+def _orient(a, b, c):
+    v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    return (v > 0) - (v < 0)
+
+
+def _on_segment(a, b, c):
+    """c on the segment ab, given that the three points are collinear."""
+    return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
+
+def _segments_intersect(p1, q1, p2, q2):
+    """Classic orientation test in exact integer arithmetic (degenerate segments too)."""
+    o1, o2 = _orient(p1, q1, p2), _orient(p1, q1, q2)
+    o3, o4 = _orient(p2, q2, p1), _orient(p2, q2, q1)
+    if o1 != o2 and o3 != o4:
+        return True
+    return ((o1 == 0 and _on_segment(p1, q1, p2)) or (o2 == 0 and _on_segment(p1, q1, q2))
+            or (o3 == 0 and _on_segment(p2, q2, p1)) or (o4 == 0 and _on_segment(p2, q2, q1)))
+
+
 @given(st.lists(st.integers(-3, 3), min_size=8, max_size=8))
 @settings(max_examples=400, deadline=None)
-def test_exact_ray_intersection_matches_a_brute_force_search(values):
-    """The kernel's exact ray test agrees with a rational grid search (small ints)."""
-    p_i, v_i, p_j, v_j = (np.array(values[k:k + 2], dtype=float) for k in range(0, 8, 2))
-    got = _rays_intersect(_fractions(p_i), _fractions(v_i), _fractions(p_j), _fractions(v_j))
-    # Brute force over a rational grid of s: for integer data with |entries| <= 3 a
-    # crossing of non-parallel rays is at s = a / b with 0 <= a <= 36, 1 <= b <= 18
-    # (Cramer's rule), and collinear rays meet at some s = 0, 1, 2, ...
-    from fractions import Fraction
-
-    grid = sorted({Fraction(a, b) for a in range(0, 80) for b in range(1, 19)})
-    pi, vi, pj, vj = (_fractions(a) for a in (p_i, v_i, p_j, v_j))
-    brute = False
-    for s in grid:
-        qx, qy = pi[0] + s * vi[0], pi[1] + s * vi[1]
-        dx, dy = qx - pj[0], qy - pj[1]
-        if vj[0] == 0 and vj[1] == 0:
-            brute = dx == 0 and dy == 0
-        elif dx * vj[1] - dy * vj[0] == 0 and dx * vj[0] + dy * vj[1] >= 0:
-            brute = True
-        if brute:
-            break
-    if not brute and not got:
-        return
-    if got and not brute:
-        # Meeting points beyond the grid's range: only possible for parallel rays
-        # going the same way along one line (they meet at infinitely many points).
-        cross = vi[0] * vj[1] - vi[1] * vj[0]
-        assert cross == 0
-        return
-    assert got == brute
+def test_exact_ray_intersection_matches_a_segment_test(values):
+    """The kernel's exact ray test (Cramer's rule) agrees with an independent method:
+    the orientation test on long segments. For integer data with |entries| <= 3 two
+    rays that meet do so at ray parameters <= 36 (Cramer's rule bounds), so segments
+    of parameter length 100 meet exactly when the rays do."""
+    p_i, v_i, p_j, v_j = (values[k:k + 2] for k in range(0, 8, 2))
+    got = _rays_intersect(*(_fractions(np.array(a, dtype=float)) for a in (p_i, v_i, p_j, v_j)))
+    L = 100
+    end_i = (p_i[0] + L * v_i[0], p_i[1] + L * v_i[1])
+    end_j = (p_j[0] + L * v_j[0], p_j[1] + L * v_j[1])
+    assert got == _segments_intersect(tuple(p_i), end_i, tuple(p_j), end_j)
 
 
 # --- refusals ---------------------------------------------------------------
@@ -261,3 +266,17 @@ def test_certificates_round_trip_through_json_and_recheck(variant):
     back = from_dict(to_dict(cert))
     assert type(back) is type(cert)
     assert kernel.check(back, problem).verdict is Verdict.SAFE
+
+
+def test_divergence_kernel_module_imports_nothing_untrusted():
+    """bbverify.kernel.divergence is trusted: no case study, solver or plotting."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import sys, json, bbverify.kernel.divergence; "
+            "print(json.dumps(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = json.loads(out.stdout)
+    forbidden = ("bbverify.robots", "bbverify.aircraft", "scipy", "cvxpy", "torch", "matplotlib")
+    assert not [m for m in loaded if any(m == f or m.startswith(f + ".") for f in forbidden)]
