@@ -29,8 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bbverify import kernel
-from bbverify.robots import (
+from bbverify import CommandSequence, kernel  # noqa: E402
+from bbverify.robots import (  # noqa: E402
     MPCController,
     RobotParams,
     initial_state,
@@ -113,16 +113,26 @@ def bench_dm(repeats: int) -> dict[str, float]:
 
     out["baseline: plain rollout with margins"] = _timeit(rollout, repeats)
     try:
-        from bbverify.robots.uncertain import uncertain_checker
+        from bbverify.robots.uncertain import (
+            run_uncertain_scenario,
+            uncertain_checker,
+            uncertain_scenario,
+        )
     except ImportError:
         return out
+    # The uncertain scenes' own proposal at k = 10 (controllers planning below the
+    # limits, see bbverify.robots.uncertain.BOUND_MARGINS), from the measured state.
+    urun = run_uncertain_scenario(uncertain_scenario("sensor", steps=10), "sensor")
+    ux, uprop = urun.observed[9], CommandSequence(urun.proposals[9])
     for kind in ("sensor", "disturbance"):
         checker = uncertain_checker(params, kind)
-        result = checker.check(x, proposal)
-        out[f"uncertain {kind}: check ({result.verdict.name})"] = _timeit(lambda: checker.check(x, proposal), repeats)
+        result = checker.check(ux, uprop)
+        out[f"uncertain {kind}: check ({result.verdict.name})"] = _timeit(
+            lambda c=checker: c.check(ux, uprop), repeats)
         if result.certificate is not None:
             out[f"uncertain {kind}: kernel re-check"] = _timeit(
-                lambda: kernel.check_proposal(result.certificate, checker.problem, x, proposal.commands), repeats)
+                lambda c=checker, r=result: kernel.check_proposal(r.certificate, c.problem, ux, uprop.commands),
+                repeats)
     # The paper's scene of the reach issue (box bounds of the reach sets at all steps).
     from bbverify.reachability_checker import robot_scene
 
@@ -139,12 +149,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer samples")
     parser.add_argument("--skip-run", action="store_true", help="skip the whole 12-agent run")
+    parser.add_argument("--skip-mpc", action="store_true", help="skip the MPC comparison")
     args = parser.parse_args()
     repeats = 1 if args.quick else 3
     samples = [3, 12] if args.quick else [2, 8, 12, 16, 20]
     print(f"bench_robots  (pid {os.getpid()}, load average {os.getloadavg()[0]:.2f})")
     print("\n1. MPC time per controller call (median over states along a run)")
-    for n in (7, 12):
+    for n in () if args.skip_mpc else (7, 12):
         med = bench_mpc(n, samples, repeats)
         for role in ("ac", "bc"):
             s, c = med[f"slsqp/{role}"], med[f"scp/{role}"]

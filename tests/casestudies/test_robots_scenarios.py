@@ -132,3 +132,18 @@ def test_paper_stress_scenario_full_reverse_switching_and_all_targets():
     # Reverse switching: after some rejection the AC's command actuates again.
     assert any(run.trace.sources[k + 1:].count("advanced") for k in rej)
     assert run.targets_reached == run.params.n_agents
+
+
+def test_public_api_is_the_documented_list():
+    import bbverify.robots as robots
+
+    documented = {
+        "CERTIFICATES", "DivergenceTerminal", "MPCController", "MPCWeights", "PaperRayTerminal",
+        "RobotParams", "RobotRun", "RobotScenario", "RobotSystem", "SolveInfo", "agent_view",
+        "closest_approach", "command_spec", "initial_state", "make_checker", "make_lbc",
+        "make_system", "min_pair_distance", "min_segment_distance", "paper_recovery_scenario",
+        "paper_stress_scenario", "rays_intersect", "robot_extra", "robot_plant", "robot_spec",
+        "run_scenario", "targets", "zero_sequence",
+    }
+    assert set(robots.__all__) == documented
+    assert all(hasattr(robots, name) for name in robots.__all__)

@@ -11,6 +11,7 @@ acceleration that are sometimes permanently safe and often not.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
@@ -100,3 +101,44 @@ def test_exact_dm_keeps_every_pair_separated_under_adversarial_controllers(data)
     for i in range(len(stored) + 600):
         x = plant.step(x, stored.command_at(i))
         assert min_pair_distance(x, N) >= PARAMS.d_min
+
+
+def _radial_bc_sequence(x):
+    """A cheap stand-in BC for the public strategies' "good" delegate: push every
+    agent radially outward at half the bound for 4 steps (not always safe)."""
+    P = x.reshape(N, 4)[:, :2]
+    r = np.hypot(P[:, 0], P[:, 1])[:, None]
+    push = 0.75 * P / np.where(r > 0, r, 1.0)
+    return np.tile(push.reshape(-1), (4, 1))
+
+
+def test_public_adversarial_strategies_cannot_break_the_exact_dm():
+    """The adversarial AC and LBC strategies of bbverify.testing (when available)
+    as controllers of the robot plant: no collision, no speed or acceleration
+    violation, ever."""
+    testing = pytest.importorskip("bbverify.testing")
+    spec = make_checker(PARAMS, "exact").spec
+    plant = robot_plant(PARAMS)
+
+    def margin(x):
+        return spec.min_margin(x)[1]
+
+    def good_lbc(x, z):
+        nxt = plant.step(x, z)
+        return np.vstack([z, _radial_bc_sequence(nxt), np.zeros(2 * N)])
+
+    @given(
+        testing.adversarial_acs(2 * N, bounds=(-1.0, 1.0), plant=plant, margin=margin),
+        testing.adversarial_lbcs(2 * N, bounds=(-1.0, 1.0), plant=plant, margin=margin, good=good_lbc),
+    )
+    @settings(max_examples=30, deadline=None)
+    def run(ac, lbc):
+        dm = DecisionModule(make_checker(PARAMS, "exact"), zero_sequence(PARAMS))
+        trace = BlackBoxSimplex(plant, ac, lbc, dm).run(initial_state(PARAMS), 12)
+        for x in trace.states:
+            assert min_pair_distance(x, N) >= PARAMS.d_min
+            assert np.max(np.hypot(*x.reshape(N, 4)[:, 2:].T)) <= PARAMS.v_max
+        for u in trace.commands:
+            assert np.max(np.hypot(*u.reshape(N, 2).T)) <= PARAMS.a_max
+
+    run()
