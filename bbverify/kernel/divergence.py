@@ -296,7 +296,9 @@ def check_divergence(cert: DivergenceCertificate, problem: Problem) -> CheckResu
     ``w.dp - d |w| >= WITNESS_RTOL |w| (|dp| + d)`` and
     ``w.dv >= WITNESS_RTOL |w| |dv|``,
 
-    evaluated in floats (the right-hand sides are the stated outward margin).
+    evaluated in floats after scaling ``w`` to unit length (the right-hand sides are
+    the stated outward margin; every intermediate value must be finite, so that no
+    overflow can make a false inequality look true).
 
     Returns
     -------
@@ -318,15 +320,23 @@ def check_divergence(cert: DivergenceCertificate, problem: Problem) -> CheckResu
     d = layout["d_min"] + problem.tolerance
     dp = P[I] - P[J]
     dv = V[I] - V[J]
-    wn = np.hypot(W[:, 0], W[:, 1])
-    wdp = W[:, 0] * dp[:, 0] + W[:, 1] * dp[:, 1]
-    wdv = W[:, 0] * dv[:, 0] + W[:, 1] * dv[:, 1]
-    ok_p = wdp - d * wn >= WITNESS_RTOL * wn * (np.hypot(dp[:, 0], dp[:, 1]) + d)
-    ok_v = wdv >= WITNESS_RTOL * wn * np.hypot(dv[:, 0], dv[:, 1])
-    ok = ok_p & ok_v & (wn > 0)
+    # Normalise first: a huge witness would overflow a product to inf and make a
+    # false inequality look true (inf - finite >= anything). Every intermediate
+    # value must also be finite; a non-finite one fails its pair.
+    raw = np.hypot(W[:, 0], W[:, 1])
+    with np.errstate(all="ignore"):
+        W = W / np.where(raw > 0, raw, 1.0)[:, None]
+        wn = np.hypot(W[:, 0], W[:, 1])
+        wdp = W[:, 0] * dp[:, 0] + W[:, 1] * dp[:, 1]
+        wdv = W[:, 0] * dv[:, 0] + W[:, 1] * dv[:, 1]
+        ok_p = wdp - d * wn >= WITNESS_RTOL * wn * (np.hypot(dp[:, 0], dp[:, 1]) + d)
+        ok_v = wdv >= WITNESS_RTOL * wn * np.hypot(dv[:, 0], dv[:, 1])
+    finite = np.isfinite(wdp) & np.isfinite(wdv) & np.isfinite(dp).all(axis=1) & np.isfinite(dv).all(axis=1)
+    ok = ok_p & ok_v & (raw > 0) & finite
     if not np.all(ok):
         k = int(np.flatnonzero(~ok)[0])
-        what = "w.dp <= d_min |w|" if not ok_p[k] else "w.dv < 0"
+        what = ("non-finite values" if not finite[k] else
+                "w.dp <= d_min |w|" if not ok_p[k] else "w.dv < 0" if not ok_v[k] else "w = 0")
         return CheckResult.unknown(
             f"kernel: divergence witness of agents {int(I[k])} and {int(J[k])} fails "
             f"({what} with the outward margin)"

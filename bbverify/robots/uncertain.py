@@ -145,7 +145,7 @@ def run_uncertain_scenario(
             break
         if uncertainty == "sensor":
             noise = np.concatenate([_in_disc(rng, n, SENSOR_ERROR), _in_disc(rng, n, SENSOR_ERROR)], axis=1)
-            x_seen = x_true + noise.reshape(-1) if i > 0 else x_true
+            x_seen = x_true + noise.reshape(-1)
             record = system.bsa.step(x_seen)
             x_next = real.step(x_true, record.u)
         else:

@@ -280,3 +280,22 @@ def test_divergence_kernel_module_imports_nothing_untrusted():
     loaded = json.loads(out.stdout)
     forbidden = ("bbverify.robots", "bbverify.aircraft", "scipy", "cvxpy", "torch", "matplotlib")
     assert not [m for m in loaded if any(m == f or m.startswith(f + ".") for f in forbidden)]
+
+
+def test_a_huge_forged_witness_cannot_overflow_the_check_into_safe():
+    """Regression: with w = (1e308, 1e308) the products overflow to +inf and the
+    unnormalised inequalities read inf >= ...; this pair closes to 0.27 < d_min."""
+    x = np.array([1.9, -1.7, -0.95, 1.05, 0.0, 0.0, 0.95, -1.05])
+    assert replay_min_distance(x) < D_MIN
+    cert = DivergenceCertificate(state=x, command=np.zeros(4), witnesses=np.array([[1e308, 1e308]]))
+    result = kernel.check(cert, make_checker(PARAMS, "exact").problem)
+    assert result.verdict is Verdict.UNKNOWN
+
+
+@given(pair_states(), st.lists(st.floats(-1e308, 1e308, allow_nan=False), min_size=2, max_size=2))
+@settings(max_examples=200, deadline=None)
+def test_kernel_is_sound_for_witnesses_of_any_magnitude(x, w):
+    cert = DivergenceCertificate(state=x, command=np.zeros(4), witnesses=np.array([w]))
+    result = kernel.check(cert, make_checker(PARAMS, "exact").problem)
+    if result.verdict is Verdict.SAFE:
+        assert replay_min_distance(x, steps=1200, substeps=4) >= D_MIN
