@@ -299,3 +299,44 @@ def test_kernel_is_sound_for_witnesses_of_any_magnitude(x, w):
     result = kernel.check(cert, make_checker(PARAMS, "exact").problem)
     if result.verdict is Verdict.SAFE:
         assert replay_min_distance(x, steps=1200, substeps=4) >= D_MIN
+
+
+@st.composite
+def two_agent_proposals(draw):
+    """Two agents at rest 5.1 apart, and a few admissible accelerations then zero."""
+    k = draw(st.integers(1, 6))
+    inside = st.tuples(st.floats(0.0, 1.5), st.floats(0.0, 2 * np.pi)).map(
+        lambda rt: [rt[0] * np.cos(rt[1]), rt[0] * np.sin(rt[1])]
+    )
+    rows = [np.array(draw(inside) + draw(inside)) for _ in range(k)]
+    return np.vstack([*rows, np.zeros(4)])
+
+
+def test_hypothesis_finds_a_proposal_the_paper_dm_accepts_that_collides_later():
+    """In DM terms: with the paper's check the decision module accepts a sequence
+    after which the agents collide (replayed); the exact DM rejects the same one."""
+    from bbverify import CommandSequence, decide
+
+    x0 = np.array([0.0, 0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 0.0])
+    plant = robot_plant(PARAMS)
+    paper = make_checker(PARAMS, "paper")
+
+    def end_state(commands):
+        x = x0
+        for u in commands:
+            x = plant.step(x, u)
+        return x
+
+    def accepted_then_collides(commands):
+        if not decide(paper, x0, CommandSequence(commands)).accepted:
+            return False
+        return replay_min_distance(end_state(commands), steps=200, substeps=4) < D_MIN
+
+    commands = find(
+        two_agent_proposals(), accepted_then_collides,
+        settings=settings(max_examples=3000, database=None, derandomize=True,
+                          suppress_health_check=list(HealthCheck)),
+    )
+    assert decide(paper, x0, CommandSequence(commands)).accepted
+    assert replay_min_distance(end_state(commands)) < D_MIN
+    assert not decide(make_checker(PARAMS, "exact"), x0, CommandSequence(commands)).accepted
