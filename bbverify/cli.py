@@ -17,6 +17,10 @@ __all__ = ["main"]
 _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
     ("demo",): ("bbverify._demo_cli", "add_arguments", "run",
                 "run the built-in cart demo and print its summary"),
+    ("run", "robots"): ("bbverify.robots.cli", "add_arguments", "run",
+                        "run the multi-robot case study (Mehmood et al. 3.1): summary, figures, GIF"),
+    ("f16-check",): ("bbverify.aircraft.f16.cli", "add_arguments", "run",
+                     "re-measure the F-16 model's agreement with the reference vectors in ../shared"),
 }
 
 

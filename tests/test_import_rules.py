@@ -10,6 +10,7 @@ import pytest
 
 TRUSTED = [
     "bbverify.kernel",
+    "bbverify.kernel.divergence",
     "bbverify.decision",
     "bbverify.checkers",
     "bbverify.certificates",
