@@ -11,9 +11,11 @@ from bbverify.testing.finite import (
     FiniteInvariantCertificate,
     FiniteSystem,
     OptimalLBC,
+    RecoverableAC,
     fork_system,
     grid_double_integrator,
     optimal_dm,
+    recoverable_acs,
 )
 from bbverify.testing.strategies import (
     CheckerFault,
@@ -33,6 +35,7 @@ __all__ = [
     "FiniteInvariantCertificate",
     "FiniteSystem",
     "OptimalLBC",
+    "RecoverableAC",
     "ScriptedAC",
     "ScriptedLBC",
     "adversarial_acs",
@@ -44,4 +47,5 @@ __all__ = [
     "grid_double_integrator",
     "malformed_commands",
     "optimal_dm",
+    "recoverable_acs",
 ]

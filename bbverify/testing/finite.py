@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from bbverify import kernel
@@ -52,9 +53,11 @@ __all__ = [
     "FiniteInvariantCertificate",
     "FiniteSystem",
     "OptimalLBC",
+    "RecoverableAC",
     "fork_system",
     "grid_double_integrator",
     "optimal_dm",
+    "recoverable_acs",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -695,3 +698,57 @@ def fork_system() -> FiniteSystem:
     spec = SafetySpec({"not_crashed": lambda x: 2.5 - float(x[0])})
     return FiniteSystem([(0,), (1,), (2,), (3,)], [(0,), (1,)], [(0,), (1,)], f, spec,
                         name="fork")
+
+
+class RecoverableAC:
+    """An AC that outputs only recoverable commands (Theorem 2's hypothesis (i)).
+
+    Parameters
+    ----------
+    system
+        The finite system.
+    picks
+        Call i outputs ``recoverable_commands(x)[picks[i] % count]`` (the last pick
+        repeats once the list is used up).
+    uniform
+        Use uniformly recoverable commands (one sequence for every disturbance)
+        instead of the paper's recoverable commands.
+
+    Attributes
+    ----------
+    hypothesis_held
+        False once a state without any recoverable command was met (then the
+        first command of U is returned and Theorem 2 makes no claim).
+    """
+
+    def __init__(self, system: FiniteSystem, picks: Sequence[int], *, uniform: bool = False) -> None:
+        if not picks:
+            raise InvalidArgument("picks: expected at least one index, got none")
+        self.system = system
+        self.picks = tuple(int(p) for p in picks)
+        self.uniform = uniform
+        self.calls = 0
+        self.hypothesis_held = True
+
+    def __repr__(self) -> str:
+        kind = "uniformly " if self.uniform else ""
+        return f"RecoverableAC({self.system.name!r}, {kind}picks={list(self.picks)})"
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        """A recoverable command at ``x``."""
+        pick = self.picks[min(self.calls, len(self.picks) - 1)]
+        self.calls += 1
+        options = self.system.recoverable_commands(x, uniform=self.uniform)
+        if not options:
+            self.hypothesis_held = False
+            return np.array(self.system.commands[0], dtype=np.float64)
+        return np.array(options[pick % len(options)], dtype=np.float64)
+
+
+def recoverable_acs(system: FiniteSystem, *, uniform: bool = False,
+                    max_script: int = 12) -> st.SearchStrategy[RecoverableAC]:
+    """Hypothesis strategy: ACs that output only recoverable commands on ``system``."""
+    if not isinstance(system, FiniteSystem):
+        raise InvalidArgument(f"system: expected a FiniteSystem, got {type(system).__name__}")
+    return st.lists(st.integers(0, len(system.commands) - 1), min_size=1,
+                    max_size=max_script).map(lambda picks: RecoverableAC(system, picks, uniform=uniform))

@@ -33,6 +33,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -41,6 +42,7 @@ import numpy as np
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
+from bbverify.certificates import AtRestCertificate, RolloutCertificate
 from bbverify.errors import InvalidArgument
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Verdict
@@ -48,6 +50,7 @@ from bbverify.verdict import CheckResult, Verdict
 __all__ = [
     "Behaviour",
     "CheckerFault",
+    "Crash",
     "Delegate",
     "Hang",
     "Prefix",
@@ -237,6 +240,21 @@ class Hang(Behaviour):
         return f"Hang({self.seconds}, then={self.then!r})"
 
 
+class Crash(Behaviour):
+    """Kill the calling process at once (``os._exit``): only for ``isolation="process"``.
+
+    Never drawn by default; pass ``crash=True`` to the controller strategies only
+    when the system under test runs its controllers in a worker process.
+    """
+
+    def act(self, x: FloatArray, z: FloatArray | None) -> Any:
+        """Exit the process without cleanup."""
+        os._exit(17)
+
+    def __repr__(self) -> str:
+        return "Crash()"
+
+
 class SeekBoundary(Behaviour):
     """Greedy boundary seeking: the candidate whose next state has the least margin.
 
@@ -421,6 +439,8 @@ def adversarial_acs(
     margin: MarginFn | None = None,
     candidates: Sequence[FloatArray] | None = None,
     good: Callable[[FloatArray], Any] | None = None,
+    choices: Sequence[FloatArray] | None = None,
+    crash: bool = False,
     max_script: int = 6,
 ) -> st.SearchStrategy[ScriptedAC]:
     """Adversarial advanced controllers ``ac(x) -> z`` for commands of size ``m``.
@@ -439,6 +459,11 @@ def adversarial_acs(
         ``candidates`` (default: the bounds' ends and 0 in every coordinate).
     good
         A controller to delegate to sometimes (your real AC, say).
+    choices
+        A finite command set (for plants with finitely many commands): also
+        return its members, so that some proposals can be safe.
+    crash
+        Also draw :class:`Crash` (kills the process): only with process isolation.
     max_script
         Longest script; the last behaviour repeats forever.
 
@@ -461,9 +486,26 @@ def adversarial_acs(
         options.append(st.just(seeker))
     if good is not None:
         options.append(st.just(Delegate(good)))
+    finite = _choices(m, choices)
+    if finite is not None:
+        options.insert(0, finite.map(Return))
+    if crash:
+        options.append(st.just(Crash()))
     behaviour = st.one_of(*options)
     hang_st = None if hang is None else behaviour.map(lambda then: Hang(hang, then))
     return _scripts(behaviour, hang_st, max_script).map(ScriptedAC)
+
+
+def _choices(m: int, choices: Sequence[FloatArray] | None) -> st.SearchStrategy[FloatArray] | None:
+    if choices is None:
+        return None
+    arrs = [np.array(c, dtype=np.float64) for c in choices]
+    if not arrs or any(a.shape != (m,) for a in arrs):
+        raise InvalidArgument(
+            f"choices: expected a non-empty list of commands of shape ({m},), got "
+            f"{[a.shape for a in arrs]}"
+        )
+    return st.sampled_from(arrs)
 
 
 def _seeker(
@@ -493,6 +535,8 @@ def adversarial_lbcs(
     margin: MarginFn | None = None,
     candidates: Sequence[FloatArray] | None = None,
     good: Callable[[FloatArray, FloatArray], Any] | None = None,
+    choices: Sequence[FloatArray] | None = None,
+    crash: bool = False,
     max_script: int = 6,
 ) -> st.SearchStrategy[ScriptedLBC]:
     """Adversarial look-ahead baseline controllers ``lbc(x, z) -> t``.
@@ -512,6 +556,10 @@ def adversarial_lbcs(
     good
         A good LBC to delegate to sometimes (e.g. a braking LBC), so that some
         proposals are safe and the decision module has something to accept.
+    choices
+        A finite command set: also draw tails of its members.
+    crash
+        Also draw :class:`Crash` (kills the process): only with process isolation.
     max_script
         Longest script; the last behaviour repeats forever.
 
@@ -550,6 +598,12 @@ def adversarial_lbcs(
             lambda h: SeekBoundaryTail(seeker, h)))
     if good is not None:
         options.append(st.just(Delegate(good)))
+    finite = _choices(m, choices)
+    if finite is not None:
+        options.insert(0, st.lists(finite, max_size=int(max_len)).map(
+            lambda rows: Prefix(np.array(rows, dtype=np.float64).reshape(-1, m))))
+    if crash:
+        options.append(st.just(Crash()))
     behaviour = st.one_of(*options)
     hang_st = None if hang is None else behaviour.map(lambda then: Hang(hang, then))
     return _scripts(behaviour, hang_st, max_script).map(ScriptedLBC)
@@ -613,7 +667,12 @@ class CheckerFault:
         honest = self.inner.check(x, self.other if self.other is not None else proposal)
         cert = honest.certificate
         if cert is None or not dataclasses.is_dataclass(cert):
-            return CheckResult.unknown("forger found nothing to copy")
+            # Nothing to copy: invent evidence (a false at-rest claim at x).
+            xx = np.asarray(x, dtype=np.float64)
+            cert = RolloutCertificate(
+                x0=xx, commands=proposal.commands, margins=np.zeros(len(proposal) + 1),
+                terminal=AtRestCertificate(state=xx, command=proposal.last),
+            )
         names = {f.name for f in dataclasses.fields(cert)}
         changes: dict[str, Any] = {}
         if "x0" in names:
