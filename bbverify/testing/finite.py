@@ -674,8 +674,9 @@ def fork_system() -> FiniteSystem:
 
     States 0 (start), 1 (left), 2 (right), 3 (crashed, inadmissible); commands
     0 and 1. From the start, command 0 leads to left or right, as the disturbance
-    decides; command 1 crashes. In the left state only command 1 keeps it there
-    (0 crashes); in the right state only command 0 does (1 crashes).
+    decides; command 1 waits at the start (so ``[1]`` is a permanently safe
+    initial sequence). In the left state only command 1 keeps it there (0
+    crashes); in the right state only command 0 does (1 crashes).
 
     Command 0 at the start is *recoverable* (left has ``[1]``, right has ``[0]``)
     but *no* single sequence starting with 0 is permanently safe from the start:
@@ -688,7 +689,7 @@ def fork_system() -> FiniteSystem:
     def f(x: Any, u: Any, w: Any) -> tuple[float]:
         s, c, d = float(x[0]), float(u[0]), float(w[0])
         if s == 0.0:
-            return (1.0 + d,) if c == 0.0 else (crash,)
+            return (1.0 + d,) if c == 0.0 else ((0.0,) if c == 1.0 else (crash,))
         if s == 1.0:
             return (1.0,) if c == 1.0 else (crash,)
         if s == 2.0:
