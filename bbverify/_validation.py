@@ -33,6 +33,10 @@ def as_finite_array(
     DimensionMismatch
         If the number of dimensions or the shape differ from what is required.
     """
+    if value is None or isinstance(value, str | bytes):
+        raise InvalidArgument(
+            f"{name}: expected a numeric array, got {type(value).__name__}"
+        )
     try:
         arr = np.array(value, dtype=np.float64, copy=True)
     except (TypeError, ValueError) as exc:
@@ -47,7 +51,8 @@ def as_finite_array(
         if arr.ndim != len(shape) or any(
             want is not None and want != got for want, got in zip(shape, arr.shape)
         ):
-            want_text = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            want_text = "(" + ", ".join("*" if s is None else str(s) for s in shape) + (
+                ",)" if len(shape) == 1 else ")")
             raise DimensionMismatch(
                 f"{name}: expected shape {want_text}, got {arr.shape}"
             )
@@ -63,6 +68,8 @@ def as_finite_array(
 
 def as_positive_float(value: Any, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a finite float > 0 (or >= 0 with ``allow_zero``)."""
+    if isinstance(value, str | bytes | bool) or value is None:
+        raise InvalidArgument(f"{name}: expected a number, got {type(value).__name__}")
     try:
         out = float(value)
     except (TypeError, ValueError):
@@ -73,3 +80,10 @@ def as_positive_float(value: Any, name: str, *, allow_zero: bool = False) -> flo
         want = "a finite number >= 0" if allow_zero else "a finite number > 0"
         raise InvalidArgument(f"{name}: expected {want}, got {value!r}")
     return out
+
+
+def as_index(value: Any, name: str, *, minimum: int = 0) -> int:
+    """Return ``value`` as an int >= ``minimum``; floats, strings and bools are refused."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise InvalidArgument(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bbverify._validation import as_finite_array, as_positive_float
+from bbverify._validation import as_finite_array, as_index, as_positive_float
 from bbverify.decision import Decision, DecisionModule
 from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
 from bbverify.isolation import InProcessRunner, ProcessRunner
@@ -168,6 +168,8 @@ class BlackBoxSimplex:
             self._runner = ProcessRunner(controllers)
         else:
             raise InvalidArgument(f"isolation: expected None or 'process', got {isolation!r}")
+        if spec is not None and not isinstance(spec, SafetySpec):
+            raise InvalidArgument(f"spec: expected a SafetySpec or None, got {type(spec).__name__}")
         self.plant = plant
         self.dm = dm
         self.isolation = isolation
@@ -235,8 +237,17 @@ class BlackBoxSimplex:
         progress
             Called after every step with ``(i, record)``.
         """
-        if int(steps) != steps or steps < 0:
-            raise InvalidArgument(f"steps: expected an integer >= 0, got {steps!r}")
+        steps = as_index(steps, "steps")
+        if disturbance is not None and not callable(disturbance):
+            raise InvalidArgument(
+                f"disturbance: expected a callable disturbance(i, x) or None, got "
+                f"{type(disturbance).__name__}"
+            )
+        if progress is not None and not callable(progress):
+            raise InvalidArgument(
+                f"progress: expected a callable progress(i, record) or None, got "
+                f"{type(progress).__name__}"
+            )
         x = as_finite_array(x0, "x0", shape=(self.plant.state_dim,))
         records: list[StepRecord] = []
         for i in range(int(steps)):

@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from bbverify._validation import as_finite_array
+from bbverify._validation import as_finite_array, as_positive_float
 from bbverify.certificates import (
     AtRestCertificate,
     InvariantCertificate,
@@ -86,6 +86,8 @@ class InsideInvariant:
     """
 
     def __init__(self, name: str) -> None:
+        if not isinstance(name, str):
+            raise InvalidArgument(f"name: expected an invariant's name (str), got {type(name).__name__}")
         self.name = name
 
     def certify(self, problem: Problem, x: FloatArray, u: FloatArray) -> TerminalCertificate | str:
@@ -160,13 +162,17 @@ class SimulationChecker:
                 "plant: SimulationChecker needs a deterministic plant (disturbance_dim 0); "
                 "use a reachability checker for plants with disturbances"
             )
+        if not isinstance(admissible, SafetySpec | Mapping):
+            raise InvalidArgument(
+                f"admissible: expected a SafetySpec or a mapping name -> margin function, got "
+                f"{type(admissible).__name__}"
+            )
         spec = admissible if isinstance(admissible, SafetySpec) else SafetySpec(dict(admissible))  # type: ignore[arg-type]
         if not hasattr(terminal, "certify"):
             raise InvalidArgument(
                 f"terminal: expected a TerminalCondition with certify(), got {type(terminal).__name__}"
             )
-        if not np.isfinite(tolerance) or tolerance < 0:
-            raise InvalidArgument(f"tolerance: expected a finite number >= 0, got {tolerance!r}")
+        tolerance = as_positive_float(tolerance, "tolerance", allow_zero=True)
         self.terminal = terminal
         if command_spec is not None and not isinstance(command_spec, SafetySpec):
             raise InvalidArgument(

@@ -40,7 +40,7 @@ class Config:
 
     def __post_init__(self) -> None:
         if self.deadline is not None:
-            as_positive_float(self.deadline, "deadline")
+            object.__setattr__(self, "deadline", as_positive_float(self.deadline, "deadline"))
 
 
 @dataclass(frozen=True)
@@ -244,6 +244,10 @@ class DecisionModule:
             untrusted proposals before they get here.)
         """
         x = as_finite_array(x, "x", ndim=1)
+        if self.problem is not None and x.shape != (self.problem.plant.state_dim,):
+            raise DimensionMismatch(
+                f"x: expected shape ({self.problem.plant.state_dim},), got {x.shape}"
+            )
         if not isinstance(proposal, CommandSequence):
             raise InvalidArgument(
                 f"proposal: expected a CommandSequence, got {type(proposal).__name__}"

@@ -65,6 +65,8 @@ class FunctionPlant:
         command_dim: int,
         disturbance_dim: int = 0,
     ) -> None:
+        if not callable(f):
+            raise InvalidArgument(f"f: expected a callable f(x, u, w), got {type(f).__name__}")
         for name, value in (("state_dim", state_dim), ("command_dim", command_dim)):
             if int(value) != value or value < 1:
                 raise InvalidArgument(f"{name}: expected an integer >= 1, got {value!r}")
@@ -84,7 +86,14 @@ class FunctionPlant:
         x = as_finite_array(x, "x", shape=(self.state_dim,))
         u = as_finite_array(u, "u", shape=(self.command_dim,))
         w = self._zero_w if w is None else as_finite_array(w, "w", shape=(self.disturbance_dim,))
-        out = np.asarray(self._f(x, u, w), dtype=np.float64)
+        raw = self._f(x, u, w)
+        try:
+            out = np.asarray(raw, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidArgument(
+                f"plant: f returned {type(raw).__name__}, expected a numeric array of shape "
+                f"({self.state_dim},)"
+            ) from None
         if out.shape != (self.state_dim,):
             raise DimensionMismatch(
                 f"plant: f returned shape {out.shape}, expected ({self.state_dim},)"
@@ -115,11 +124,15 @@ class LinearPlant:
     def __init__(self, A: Any, B: Any, E: Any | None = None) -> None:
         self.A = as_finite_array(A, "A", ndim=2)
         n = self.A.shape[0]
+        if n == 0:
+            raise DimensionMismatch("A: expected at least one state, got shape (0, 0)")
         if self.A.shape != (n, n):
             raise DimensionMismatch(f"A: expected a square matrix, got shape {self.A.shape}")
         self.B = as_finite_array(B, "B", ndim=2)
         if self.B.shape[0] != n:
             raise DimensionMismatch(f"B: expected {n} rows to match A, got shape {self.B.shape}")
+        if self.B.shape[1] == 0:
+            raise DimensionMismatch("B: expected at least one input column, got 0")
         self.E = None if E is None else as_finite_array(E, "E", ndim=2)
         if self.E is not None and self.E.shape[0] != n:
             raise DimensionMismatch(f"E: expected {n} rows to match A, got shape {self.E.shape}")
@@ -160,6 +173,11 @@ class SafetySpec:
     constraints: Mapping[str, Callable[[FloatArray], float]]
 
     def __post_init__(self) -> None:
+        if not isinstance(self.constraints, Mapping):
+            raise InvalidArgument(
+                f"constraints: expected a mapping name -> margin function, got "
+                f"{type(self.constraints).__name__}"
+            )
         if not self.constraints:
             raise InvalidArgument("constraints: expected at least one named constraint")
         for name, fn in self.constraints.items():
@@ -172,7 +190,13 @@ class SafetySpec:
         """Every constraint's margin at ``x``; NaN margins become ``-inf`` (violated)."""
         out: dict[str, float] = {}
         for name, fn in self.constraints.items():
-            value = float(fn(x))
+            raw = fn(x)
+            try:
+                value = float(raw)
+            except (TypeError, ValueError):
+                raise InvalidArgument(
+                    f"constraints: margin {name!r} returned {type(raw).__name__}, expected a number"
+                ) from None
             out[name] = value if np.isfinite(value) or value == np.inf else -np.inf
         return out
 

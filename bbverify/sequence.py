@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bbverify._validation import as_finite_array
+from bbverify._validation import as_finite_array, as_index
 from bbverify.errors import DimensionMismatch, InvalidArgument
 
 __all__ = ["CommandSequence"]
@@ -70,9 +70,7 @@ class CommandSequence:
     def repeat(cls, command: Any, times: int = 1) -> CommandSequence:
         """Return the sequence holding ``command`` ``times`` times."""
         u = as_finite_array(command, "command", ndim=1)
-        if times < 1:
-            raise InvalidArgument(f"times: expected an integer >= 1, got {times}")
-        return cls(np.tile(u, (times, 1)))
+        return cls(np.tile(u, (as_index(times, "times", minimum=1), 1)))
 
     @property
     def commands(self) -> NDArray[np.float64]:
@@ -109,8 +107,7 @@ class CommandSequence:
 
     def command_at(self, i: int) -> NDArray[np.float64]:
         """The command applied at step ``i >= 0`` (the last one for ``i >= len``)."""
-        if i < 0:
-            raise InvalidArgument(f"i: expected a step index >= 0, got {i}")
+        i = as_index(i, "i")
         out: NDArray[np.float64] = self._commands[min(i, len(self) - 1)]
         return out
 

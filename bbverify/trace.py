@@ -129,8 +129,28 @@ class Trace:
 
     @classmethod
     def load(cls, path: str | Path) -> Trace:
-        """Load a trace written by :meth:`save`."""
+        """Load a trace written by :meth:`save`.
+
+        Raises
+        ------
+        InvalidArgument
+            If the suffix is not ``.npz`` or ``.json``, the file cannot be read, or
+            it does not hold a trace.
+        """
         path = Path(path)
+        if path.suffix not in (".json", ".npz"):
+            raise InvalidArgument(f"path: expected a .npz or .json file name, got {path.name!r}")
+        try:
+            return cls._load(path)
+        except OSError as exc:
+            raise InvalidArgument(f"path: cannot read a trace from {path}: {exc}") from None
+        except (KeyError, ValueError, TypeError, AttributeError) as exc:
+            raise InvalidArgument(
+                f"path: {path} does not hold a bbverify trace ({type(exc).__name__}: {exc})"
+            ) from None
+
+    @classmethod
+    def _load(cls, path: Path) -> Trace:
         if path.suffix == ".json":
             data = json.loads(path.read_text())
             texts = data

@@ -13,6 +13,7 @@ thing to be checked.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -21,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify.certificates import Certificate
-from bbverify.errors import MalformedCertificate
+from bbverify.errors import InvalidArgument, MalformedCertificate
 from bbverify.plant import Plant, SafetySpec
 from bbverify.verdict import CheckResult
 
@@ -49,6 +50,17 @@ class Invariant:
 
     contains: Callable[[FloatArray], bool]
     assumption: str
+
+    def __post_init__(self) -> None:
+        if not callable(self.contains):
+            raise InvalidArgument(
+                f"contains: expected a membership test x -> bool, got {type(self.contains).__name__}"
+            )
+        if not isinstance(self.assumption, str):
+            raise InvalidArgument(
+                f"assumption: expected the invariance argument as text, got "
+                f"{type(self.assumption).__name__}"
+            )
 
 
 @dataclass(frozen=True)
@@ -78,6 +90,22 @@ class Problem:
     tolerance: float = 0.0
     extra: Mapping[str, Any] = field(default_factory=dict)
     command_spec: SafetySpec | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.plant, Plant):
+            raise InvalidArgument(
+                f"plant: expected a Plant (state_dim, command_dim, disturbance_dim, step), got "
+                f"{type(self.plant).__name__}"
+            )
+        if not isinstance(self.spec, SafetySpec):
+            raise InvalidArgument(f"spec: expected a SafetySpec, got {type(self.spec).__name__}")
+        if self.command_spec is not None and not isinstance(self.command_spec, SafetySpec):
+            raise InvalidArgument(
+                f"command_spec: expected a SafetySpec or None, got {type(self.command_spec).__name__}"
+            )
+        tol = self.tolerance
+        if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 <= tol < float("inf"):
+            raise InvalidArgument(f"tolerance: expected a finite number >= 0, got {tol!r}")
 
 
 def register(cert_type: type[C]) -> Callable[[Callable[[C, Problem], CheckResult]], Callable[[C, Problem], CheckResult]]:
@@ -109,6 +137,8 @@ def check(cert: Certificate, problem: Problem) -> CheckResult:
     MalformedCertificate
         If ``cert`` has no registered check or malformed fields.
     """
+    if not isinstance(problem, Problem):
+        raise InvalidArgument(f"problem: expected a kernel Problem, got {type(problem).__name__}")
     fn = _CHECKS.get(type(cert))
     if fn is None:
         raise MalformedCertificate(

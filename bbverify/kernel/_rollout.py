@@ -19,7 +19,13 @@ FloatArray = NDArray[np.float64]
 
 
 def _vector(value: object, name: str, length: int) -> FloatArray:
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MalformedCertificate(
+            f"certificate: {name} must be a finite array of shape ({length},), got "
+            f"{type(value).__name__}"
+        ) from None
     if arr.shape != (length,) or not np.all(np.isfinite(arr)):
         raise MalformedCertificate(
             f"certificate: {name} must be a finite array of shape ({length},), got "
@@ -41,14 +47,21 @@ def check_rollout(cert: RolloutCertificate, problem: Problem) -> CheckResult:
     """Re-simulate the sequence, re-check every state and the terminal evidence."""
     n, m = problem.plant.state_dim, problem.plant.command_dim
     x = _vector(cert.x0, "x0", n)
-    commands = np.asarray(cert.commands, dtype=np.float64)
+    try:
+        commands = np.asarray(cert.commands, dtype=np.float64)
+        tolerance = float(cert.tolerance)
+    except (TypeError, ValueError):
+        raise MalformedCertificate(
+            "certificate: commands must be a numeric array (k, m) and tolerance a number, got "
+            f"{type(cert.commands).__name__} and {type(cert.tolerance).__name__}"
+        ) from None
     if commands.ndim != 2 or commands.shape[1] != m or commands.shape[0] < 1:
         raise MalformedCertificate(
             f"certificate: commands must have shape (k >= 1, {m}), got {commands.shape}"
         )
     if not np.all(np.isfinite(commands)):
         raise MalformedCertificate("certificate: commands hold NaN or inf")
-    if cert.tolerance < problem.tolerance:
+    if not tolerance >= problem.tolerance:
         return CheckResult.unknown(
             f"kernel: certificate tolerance {cert.tolerance} is below the problem's "
             f"{problem.tolerance}"
