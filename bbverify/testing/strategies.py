@@ -67,6 +67,7 @@ __all__ = [
     "commands",
     "extreme_values",
     "faulty_checkers",
+    "malformed_command_values",
     "malformed_commands",
 ]
 
@@ -169,14 +170,19 @@ def commands(
     return st.lists(entry, min_size=m, max_size=m).map(build)
 
 
-def malformed_commands(m: int) -> st.SearchStrategy[Any]:
-    """What a broken controller returns instead of a command of shape ``(m,)``."""
+def malformed_command_values(m: int) -> list[Any]:
+    """Every value :func:`malformed_commands` draws from (none is a valid ``(m,)`` command)."""
     m = _check_m(m)
-    return st.sampled_from([
+    return [
         np.full(m, np.nan), np.full(m, np.inf), np.full(m, -np.inf),
         np.zeros(m + 1), np.zeros((m, 1)), np.zeros((1, m, 1)), np.zeros(0),
         None, "left", [object()] * m, {"u": 0.0}, float("nan"),
-    ])
+    ]
+
+
+def malformed_commands(m: int) -> st.SearchStrategy[Any]:
+    """What a broken controller returns instead of a command of shape ``(m,)``."""
+    return st.sampled_from(malformed_command_values(m))
 
 
 # --- controller behaviours ----------------------------------------------------------
@@ -266,18 +272,43 @@ class SeekBoundary(Behaviour):
         ``margin(x) -> float``, e.g. ``lambda x: spec.min_margin(x)[1]``.
     candidates
         Commands to choose from, each of shape ``(m,)``.
+    lookahead
+        Steps of the prediction: a candidate is scored by the least margin along
+        ``lookahead`` steps of repeating it (1 is myopic; plants with inertia, where
+        the command reaches the constrained state only after a step or two, need
+        more).
+
+    Notes
+    -----
+    Greedy maximisation of ``-margin``: the choice is the candidate whose predicted
+    path comes closest to (or goes furthest past) the constraint boundary.
     """
 
-    def __init__(self, plant: Any, margin: MarginFn, candidates: Sequence[FloatArray]) -> None:
+    def __init__(self, plant: Any, margin: MarginFn, candidates: Sequence[FloatArray],
+                 lookahead: int = 3) -> None:
+        if not candidates:
+            raise InvalidArgument("candidates: expected at least one command, got none")
+        if int(lookahead) != lookahead or lookahead < 1:
+            raise InvalidArgument(f"lookahead: expected an integer >= 1, got {lookahead!r}")
         self.plant = plant
         self.margin = margin
         self.candidates = tuple(np.array(c, dtype=np.float64) for c in candidates)
+        self.lookahead = int(lookahead)
+
+    def score(self, x: FloatArray, u: FloatArray) -> float:
+        """The least margin along ``lookahead`` steps of repeating ``u`` from ``x``."""
+        state = np.asarray(x, dtype=np.float64)
+        least = np.inf
+        for _ in range(self.lookahead):
+            state = self.plant.step(state, u)
+            least = min(least, float(self.margin(state)))
+        return least
 
     def choose(self, x: FloatArray) -> FloatArray:
-        """The candidate that maximises ``-margin(f(x, u))``."""
+        """The candidate that maximises ``-score(x, u)``."""
         best, best_margin = self.candidates[0], np.inf
         for u in self.candidates:
-            value = float(self.margin(self.plant.step(np.asarray(x, dtype=np.float64), u)))
+            value = self.score(x, u)
             if value < best_margin:
                 best, best_margin = u, value
         return best
@@ -288,7 +319,7 @@ class SeekBoundary(Behaviour):
 
     def __repr__(self) -> str:
         cands = [c.tolist() for c in self.candidates]
-        return f"SeekBoundary(candidates={cands})"
+        return f"SeekBoundary(candidates={cands}, lookahead={self.lookahead})"
 
 
 class Prefix(Behaviour):

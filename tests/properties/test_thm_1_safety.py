@@ -207,3 +207,17 @@ def test_thm_1_catches_dm_that_trusts_a_lying_checker():
 def test_thm_1_slipping_grid_cart_thorough(x0, ac, lbc, ws):
     s0 = CommandSequence(np.array(SLIP.permanently_safe_sequence([x0])))
     grid_run(x0, ac, lbc, ws, DecisionModule(SLIP_CHECKER, s0))
+
+
+@settings(max_examples=8, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(x0=cart_states,
+       ac=adversarial_acs(1, BOUNDS, hang_seconds=HANG, crash=True, good=aggressive_ac(), max_script=3),
+       lbc=adversarial_lbcs(1, BOUNDS, hang_seconds=HANG, crash=True, good=braking_lbc, max_script=3))
+def test_thm_1_process_isolation_survives_crashes_and_hangs(x0, ac, lbc):
+    """Controllers that kill their process or hang: the DM runs on, and stays safe."""
+    s0 = cart_initial(x0)
+    assume(s0 is not None)
+    dm = DecisionModule(CHECKER, s0)
+    with BlackBoxSimplex(PLANT, ac, lbc, dm, ac_deadline=0.1, lbc_deadline=0.1, spec=SPEC,
+                         isolation="process") as bsa:
+        assert_safe_execution(bsa, x0, 6, problem=CHECKER.problem, oracle=cart_oracle)
