@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import z3
 
-TIMEOUT_MS = 20_000
+TIMEOUT_MS = 60_000  # generous: a loaded 2-core machine; every query takes < 5 s alone
 
 
 @dataclass(frozen=True)
@@ -63,19 +63,22 @@ def _sort(name: str, size: int | None) -> z3.SortRef:
 _FRESH = iter(range(1 << 30))
 
 
-def vocabulary(sizes: tuple[int, int, int, int] | None = None) -> Vocabulary:
+Sizes = tuple[int | None, int | None, int | None, int | None]
+
+
+def vocabulary(sizes: Sizes | None = None) -> Vocabulary:
     """Fresh sorts and uninterpreted functions.
 
     Parameters
     ----------
     sizes
         None: uninterpreted sorts (a proof covers every universe). Otherwise the
-        sizes of finite State, Cmd, Dist and Seq universes: a satisfying model there
-        is a genuine counter-model, and z3 finds one fast.
+        sizes of finite State, Cmd, Dist and Seq universes (None entries stay
+        uninterpreted): a satisfying model there is a genuine counter-model, and
+        z3 finds one fast. A one-element Dist is exactly a deterministic plant.
     """
     names = ("State", "Cmd", "Dist", "Seq")
-    State, Cmd, Dist, Seq = (_sort(n, None if sizes is None else k)
-                             for n, k in zip(names, sizes or (None,) * 4))
+    State, Cmd, Dist, Seq = (_sort(n, k) for n, k in zip(names, sizes or (None,) * 4))
     B = z3.BoolSort()
     return Vocabulary(
         State, Cmd, Dist, Seq,
@@ -134,7 +137,7 @@ THEOREM_1_HYPOTHESES = ("PS_unfold", "dm_update_def", "dm_correct", "s0_permanen
 COUNTER_MODEL_SIZES = (3, 2, 2, 3)
 
 
-def theorem_1_step(drop: str | None = None, sizes: tuple[int, int, int, int] | None = None,
+def theorem_1_step(drop: str | None = None, sizes: Sizes | None = None,
                    *, negate_goal: bool = True) -> str:
     """The inductive step of Theorem 1: one BSA step preserves "s is PS from x".
 
@@ -172,7 +175,7 @@ def theorem_1_step(drop: str | None = None, sizes: tuple[int, int, int, int] | N
     return _solve(hyps, drop, THEOREM_1_HYPOTHESES, *([z3.Not(goal)] if negate_goal else []))
 
 
-def theorem_1_execution(drop: str | None = None, sizes: tuple[int, int, int, int] | None = None,
+def theorem_1_execution(drop: str | None = None, sizes: Sizes | None = None,
                         horizon: int | None = None, *, negate_goal: bool = True) -> str:
     """Theorem 1 over a whole execution: every state of the run is admissible.
 
@@ -225,6 +228,25 @@ def theorem_1_execution(drop: str | None = None, sizes: tuple[int, int, int, int
     return _solve(hyps, drop, THEOREM_1_HYPOTHESES, *extra)
 
 
+def literal_acceptance_is_degenerate() -> str:
+    """Why the proofs need the decision bit (a finding about the paper's definitions).
+
+    With "accepted iff dm_update(x, s, t) = t" (and dm_update returning s or t), a
+    "correct" DM must find every sequence PS from every state: the query "some s
+    is not PS from some x" is unsat. Returns ``"unsat"`` when that is so.
+    """
+    v = vocabulary()
+    x, x0 = z3.Consts("x x0", v.State)
+    s, t, s0 = z3.Consts("s t s0", v.Seq)
+    upd = v.dm_update(x, s, t)
+    solver = z3.Solver()
+    solver.set("timeout", TIMEOUT_MS)
+    solver.add(z3.ForAll([x, s, t], z3.Or(upd == s, upd == t)))
+    solver.add(z3.ForAll([x, s, t], z3.Implies(upd == t, v.PS(x, t))))
+    solver.add(z3.Not(v.PS(x0, s0)))
+    return str(solver.check())
+
+
 # --- Theorem 2 ------------------------------------------------------------------------
 
 THEOREM_2_HYPOTHESES = (
@@ -234,9 +256,24 @@ THEOREM_2_HYPOTHESES = (
 )
 
 
+def _deterministic_sizes(sizes: Sizes | None, deterministic: bool) -> Sizes | None:
+    """A deterministic plant has one disturbance: a one-element Dist universe.
+
+    z3 proves the deterministic step unreliably when determinism is an axiom
+    ``forall w. w = w0`` over an uninterpreted sort (it times out on some runs);
+    over a one-element sort, quantifiers over W are expanded and the proof is
+    immediate. State, Cmd and Seq stay as given (uninterpreted by default), so the
+    proof still covers every deterministic plant.
+    """
+    if not deterministic:
+        return sizes
+    base = sizes or (None, None, None, None)
+    return (base[0], base[1], 1, base[3])
+
+
 def theorem_2_step(drop: str | None = None, *, recoverable: str = "paper",
                    deterministic: bool = True,
-                   sizes: tuple[int, int, int, int] | None = None,
+                   sizes: Sizes | None = None,
                    negate_goal: bool = True) -> str:
     """The step argument of Theorem 2: the AC's command actuates; the next state is admissible.
 
@@ -260,7 +297,7 @@ def theorem_2_step(drop: str | None = None, *, recoverable: str = "paper",
     """
     if recoverable not in ("paper", "uniform"):
         raise ValueError(f"recoverable: expected 'paper' or 'uniform', got {recoverable!r}")
-    v = vocabulary(sizes)
+    v = vocabulary(_deterministic_sizes(sizes, deterministic and drop != "deterministic"))
     x0, = z3.Consts("x0", v.State)
     s0, tstar = z3.Consts("s0 tstar", v.Seq)
     x, = z3.Consts("x", v.State)
@@ -293,7 +330,7 @@ def theorem_2_step(drop: str | None = None, *, recoverable: str = "paper",
     return _solve(hyps, drop, THEOREM_2_HYPOTHESES, *([z3.Not(goal)] if negate_goal else []))
 
 
-def theorem_2_execution(drop: str | None = None, sizes: tuple[int, int, int, int] | None = None,
+def theorem_2_execution(drop: str | None = None, sizes: Sizes | None = None,
                         horizon: int | None = None, *, step_lemma: bool = True,
                         negate_goal: bool = True) -> str:
     """Theorem 2 over a whole execution of a deterministic plant: ``u(i) = ac(x(i))`` for all i.
@@ -313,7 +350,7 @@ def theorem_2_execution(drop: str | None = None, sizes: tuple[int, int, int, int
         False in counter-model searches, since the lemma depends on the
         hypothesis being dropped.
     """
-    v = vocabulary(sizes)
+    v = vocabulary(_deterministic_sizes(sizes, drop != "deterministic"))
     Step = z3.IntSort()
     xs = z3.Function("x_at", Step, v.State)
     ss = z3.Function("s_at", Step, v.Seq)
@@ -388,6 +425,8 @@ def queries() -> list[tuple[str, str, Callable[[], str]]]:
         ("theorem_2_step(recoverable='uniform', deterministic=False)", "unsat",
          lambda: theorem_2_step(recoverable="uniform", deterministic=False)),
         ("theorem_2_execution()", "unsat", theorem_2_execution),
+        # Reading "accepted" as dm_update(x, s, t) == t makes "correct DM" degenerate.
+        ("literal_acceptance_is_degenerate()", "unsat", literal_acceptance_is_degenerate),
         # The paper's Theorem 2 needs determinism: a counter-model without it.
         (f"theorem_2_step(deterministic=False, sizes={k})", "sat",
          lambda: theorem_2_step(deterministic=False, sizes=k)),
