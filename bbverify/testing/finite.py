@@ -64,6 +64,7 @@ FloatArray = NDArray[np.float64]
 State = tuple[float, ...]
 Command = tuple[float, ...]
 Dist = tuple[float, ...]
+Vector = Sequence[float] | NDArray[np.float64]
 
 
 def _key(value: Any) -> tuple[float, ...]:
@@ -157,15 +158,15 @@ class FiniteSystem:
     def _margin(self, x: State) -> float:
         return self.spec.min_margin(np.array(x, dtype=np.float64))[1]
 
-    def f(self, x: Sequence[float], u: Sequence[float], w: Sequence[float]) -> State:
+    def f(self, x: Vector, u: Vector, w: Vector) -> State:
         """The dynamics on tuples, as an exact key."""
         return _key(self._f(tuple(x), tuple(u), tuple(w)))
 
-    def is_admissible(self, x: Sequence[float]) -> bool:
+    def is_admissible(self, x: Vector) -> bool:
         """True iff ``x`` is an admissible state of this system."""
         return _key(x) in self.states
 
-    def successors(self, x: Sequence[float], u: Sequence[float]) -> frozenset[State]:
+    def successors(self, x: Vector, u: Vector) -> frozenset[State]:
         """``{f(x, u, w) : w in W}``."""
         xk, uk = _key(x), _key(u)
         cached = self._succ.get((xk, uk))
@@ -173,7 +174,7 @@ class FiniteSystem:
             return cached
         return frozenset(self.f(xk, uk, w) for w in self.disturbances)
 
-    def post(self, states: Iterable[State], u: Sequence[float]) -> frozenset[State]:
+    def post(self, states: Iterable[State], u: Vector) -> frozenset[State]:
         """Every successor of every state of ``states`` under ``u``."""
         out: set[State] = set()
         for x in states:
@@ -187,7 +188,7 @@ class FiniteSystem:
 
     # --- exact permanent safety -------------------------------------------------------
 
-    def repeat_safe(self, u: Sequence[float]) -> frozenset[State]:
+    def repeat_safe(self, u: Vector) -> frozenset[State]:
         """States from which repeating ``u`` forever stays admissible for every w.
 
         Notes
@@ -222,7 +223,7 @@ class FiniteSystem:
         keys = tuple(_key(u) for u in arr)
         return keys if all(u in self.commands for u in keys) else None
 
-    def is_permanently_safe(self, x: Sequence[float], sequence: Any) -> bool:
+    def is_permanently_safe(self, x: Vector, sequence: Any) -> bool:
         """The exact oracle: is ``sequence`` permanently safe from ``x``?
 
         Parameters
@@ -250,7 +251,7 @@ class FiniteSystem:
         return belief <= self.repeat_safe(keys[-1])
 
     def permanently_safe_sequence(
-        self, states: Iterable[Sequence[float]], first: Sequence[float] | None = None
+        self, states: Iterable[Vector], first: Vector | None = None
     ) -> tuple[Command, ...] | None:
         """A shortest sequence permanently safe from *every* state in ``states``.
 
@@ -299,11 +300,11 @@ class FiniteSystem:
                     queue.append((nxt, (*prefix, u)))
         return None
 
-    def has_permanently_safe_sequence(self, x: Sequence[float]) -> bool:
+    def has_permanently_safe_sequence(self, x: Vector) -> bool:
         """True iff some sequence is permanently safe from ``x``."""
         return self.permanently_safe_sequence([x]) is not None
 
-    def is_recoverable(self, x: Sequence[float], u: Sequence[float]) -> bool:
+    def is_recoverable(self, x: Vector, u: Vector) -> bool:
         """The paper's recoverable command (Mehmood et al., section 2.2).
 
         For every disturbance w, ``f(x, u, w)`` has *some* permanently safe
@@ -313,7 +314,7 @@ class FiniteSystem:
             return False
         return all(self.has_permanently_safe_sequence(y) for y in self.successors(x, u))
 
-    def is_uniformly_recoverable(self, x: Sequence[float], u: Sequence[float]) -> bool:
+    def is_uniformly_recoverable(self, x: Vector, u: Vector) -> bool:
         """*One* sequence is permanently safe from every ``f(x, u, w)``.
 
         Equivalently (for admissible ``x``), some permanently safe sequence from
@@ -324,7 +325,7 @@ class FiniteSystem:
             return False
         return self.permanently_safe_sequence(self.successors(x, u)) is not None
 
-    def recoverable_commands(self, x: Sequence[float], *, uniform: bool = False) -> tuple[Command, ...]:
+    def recoverable_commands(self, x: Vector, *, uniform: bool = False) -> tuple[Command, ...]:
         """Every recoverable (or uniformly recoverable) command at ``x``."""
         test = self.is_uniformly_recoverable if uniform else self.is_recoverable
         return tuple(u for u in self.commands if test(x, u))

@@ -452,7 +452,7 @@ def _scripts(
 
     @st.composite
     def with_hang(draw: Any) -> list[Behaviour]:
-        script = draw(base)
+        script: list[Behaviour] = draw(base)
         if draw(st.booleans()):
             where = draw(st.integers(0, len(script) - 1))
             script = [*script[:where], draw(hang), *script[where:]]
@@ -710,7 +710,7 @@ class CheckerFault:
             changes["x0"] = np.asarray(x, dtype=np.float64)
         if "commands" in names:
             changes["commands"] = proposal.commands
-        forged = dataclasses.replace(cert, **changes)  # type: ignore[type-var]
+        forged = dataclasses.replace(cert, **changes)
         return CheckResult.safe(forged, 1.0, "forged")
 
 
