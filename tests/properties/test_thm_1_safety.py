@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, find, given, settings
+from hypothesis import HealthCheck, assume, find, given, settings, target
 from hypothesis import strategies as st
 
 from bbverify import (
@@ -93,7 +93,9 @@ def test_thm_1_demo_cart_any_controllers_any_check_faults(x0, ac, lbc, checker):
     assume(s0 is not None)
     dm = DecisionModule(checker, s0, deadline=DEADLINE, problem=CHECKER.problem)
     bsa = BlackBoxSimplex(PLANT, ac, lbc, dm, ac_deadline=DEADLINE, lbc_deadline=DEADLINE, spec=SPEC)
-    assert_safe_execution(bsa, x0, STEPS, problem=CHECKER.problem, oracle=cart_oracle)
+    records = assert_safe_execution(bsa, x0, STEPS, problem=CHECKER.problem, oracle=cart_oracle)
+    # Steer the search toward runs that graze the walls or the speed limit.
+    target(-min(SPEC.min_margin(r.x_next)[1] for r in records), label="closeness to the boundary")
 
 
 SLIP = grid_double_integrator(4, 2, slip=True)
@@ -129,6 +131,7 @@ def test_thm_1_slipping_grid_cart_every_disturbance(x0, ac, lbc, ws):
     s0 = CommandSequence(np.array(SLIP.permanently_safe_sequence([x0])))
     records = grid_run(x0, ac, lbc, ws, DecisionModule(SLIP_CHECKER, s0))
     assert len(records) == STEPS
+    target(float(sum(r.source == "advanced" for r in records)), label="accepted proposals")
 
 
 @given(x0=st.sampled_from(SLIP_STARTS), ac=grid_acs, lbc=grid_lbcs, ws=grid_disturbances,

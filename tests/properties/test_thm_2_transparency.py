@@ -184,3 +184,55 @@ def test_optimal_lbc_is_optimal_on_every_state_and_command():
                 assert GRID.is_permanently_safe(x, proposal)
             # Deterministic plant: recoverable == some safe sequence from x starts with z.
             assert GRID.is_recoverable(x, z) == GRID.is_uniformly_recoverable(x, z)
+
+
+# --- the optimal DM's certificate: the kernel re-derives every claim ---------------------
+
+def test_finite_invariant_certificate_round_trip_and_tampering():
+    from bbverify import from_dict, kernel, to_dict
+    from bbverify.testing import FiniteInvariantCertificate
+
+    checker = ExactChecker(SLIP)
+    x = np.array([-2.0, 2.0])
+    seq = SLIP.permanently_safe_sequence([tuple(x)])
+    assert seq is not None
+    assert len(seq) >= 2
+    result = checker.check(x, CommandSequence(np.array(seq)))
+    cert = result.certificate
+    assert isinstance(cert, FiniteInvariantCertificate)
+    again = from_dict(to_dict(cert))
+    assert kernel.check_proposal(again, checker.problem, x, cert.commands).is_safe
+    # Drop a state of the invariant: no longer closed (or no longer covering the rollout).
+    for i in range(len(cert.invariant)):
+        smaller = FiniteInvariantCertificate(x0=cert.x0, commands=cert.commands,
+                                             invariant=np.delete(cert.invariant, i, axis=0))
+        assert not kernel.check(smaller, checker.problem).is_safe
+    # Add an inadmissible state: replayed as UNSAFE.
+    bigger = FiniteInvariantCertificate(x0=cert.x0, commands=cert.commands,
+                                        invariant=np.vstack([cert.invariant, [[9.0, 0.0]]]))
+    assert kernel.check(bigger, checker.problem).verdict.name == "UNSAFE"
+    # The same invariant for a sequence that is not safe: rejected on replay.
+    bad = FiniteInvariantCertificate(x0=cert.x0, commands=np.array([[1.0], [0.0]]),
+                                     invariant=cert.invariant)
+    assert not kernel.check(bad, checker.problem).is_safe
+    # Without the disturbance set the kernel cannot check it.
+    import pytest
+
+    from bbverify import MalformedCertificate, Problem
+
+    with pytest.raises(MalformedCertificate, match="disturbances"):
+        kernel.check(cert, Problem(SLIP.plant(), SLIP.spec))
+
+
+def test_exact_checker_counterexamples_replay():
+    """An UNSAFE answer names an inadmissible state that some disturbance sequence reaches."""
+    checker = ExactChecker(SLIP)
+    x = (3.0, 1.0)
+    result = checker.check(np.array(x), CommandSequence([[0.0]]))
+    assert result.verdict.name == "UNSAFE"
+    cex = result.counterexample
+    reach = {x}
+    for _ in range(cex.step):
+        reach = set(SLIP.post(reach & SLIP.states, (0.0,)))
+    assert tuple(cex.state) in reach
+    assert tuple(cex.state) not in SLIP.states
