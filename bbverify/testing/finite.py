@@ -119,6 +119,8 @@ class FiniteSystem:
     ) -> None:
         if not isinstance(spec, SafetySpec):
             raise InvalidArgument(f"spec: expected a SafetySpec, got {type(spec).__name__}")
+        if not callable(f):
+            raise InvalidArgument(f"f: expected a callable f(x, u, w), got {type(f).__name__}")
         self.name = str(name)
         self.spec = spec
         self._f = f

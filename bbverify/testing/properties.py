@@ -124,6 +124,8 @@ def assert_safe_execution(
     TheoremViolation
         On the first failed clause.
     """
+    if not isinstance(bsa, BlackBoxSimplex):
+        raise InvalidArgument(f"bsa: expected a BlackBoxSimplex, got {type(bsa).__name__}")
     check_spec = spec if spec is not None else bsa.spec
     if not isinstance(check_spec, SafetySpec):
         raise InvalidArgument("spec: expected a SafetySpec (bsa has none to default to)")
