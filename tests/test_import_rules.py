@@ -20,7 +20,7 @@ TRUSTED = [
     "reach",
 ]
 FORBIDDEN = ("bbverify.robots", "bbverify.aircraft", "cvxpy", "clarabel", "torch", "scipy",
-             "onnx", "matplotlib", "numba", "z3")
+             "onnx", "matplotlib", "numba", "z3", "hypothesis", "bbverify.testing")
 
 
 @pytest.mark.parametrize("module", TRUSTED)
