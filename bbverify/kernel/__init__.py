@@ -179,4 +179,4 @@ def check_proposal(
 
 # The built-in checks register themselves on import.
 from bbverify.kernel import _rollout as _rollout  # noqa: E402
-from bbverify.kernel import divergence as _divergence  # noqa: E402
+from bbverify.kernel import divergence as _divergence  # noqa: E402, F401

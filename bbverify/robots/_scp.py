@@ -85,7 +85,7 @@ def solve_scp(ctrl: MPCController, x: FloatArray, guess: FloatArray) -> tuple[Fl
     rho = 1.0
     status, message = 9, "iteration limit reached"
     it = 0
-    for it in range(1, ctrl.max_iter + 1):
+    for it in range(1, ctrl.max_iter + 1):  # noqa: B007 - returned after the loop
         convex_grad = 2.0 * w.lam * a
         if ctrl.role == "ac":
             E = cp_aff + cvx.Mp @ a - goals
