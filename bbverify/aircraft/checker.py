@@ -1,0 +1,329 @@
+"""The DM's checker for F-16 fleets: producers of the aircraft certificates.
+
+:class:`FleetChecker` flies a proposed command sequence through the fleet model,
+checks model limits and horizontal separation at every integration step, and builds
+the terminal evidence for the repeated last command (diverging straight flight,
+circling, or the paper's condition). Its certificates re-check in the kernel
+(:mod:`bbverify.aircraft.certificates`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify import kernel
+from bbverify._validation import as_finite_array
+from bbverify.aircraft import f16
+from bbverify.aircraft.f16._constants import G0
+from bbverify.aircraft.certificates import (
+    CirclingCertificate,
+    DivergingFlightCertificate,
+    FleetRolloutCertificate,
+    PaperDivergenceCertificate,
+    check_flight,
+)
+from bbverify.aircraft.fleet import CIRCLE, STRAIGHT, FleetModel, FleetPlant, is_valid_codes
+from bbverify.aircraft.geometry import (
+    circling_pair_min_distance,
+    diverging_witness_margin,
+    pair_indices,
+    pairwise_distances,
+    ray_min_distance,
+)
+from bbverify.certificates import TerminalCertificate
+from bbverify.errors import DimensionMismatch, InvalidArgument
+from bbverify.plant import SafetySpec
+from bbverify.sequence import CommandSequence
+from bbverify.verdict import CheckResult, Counterexample
+
+__all__ = ["FleetChecker", "TerminalSettings", "fleet_problem"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TerminalSettings:
+    """Parameters of the terminal evidence the checker builds.
+
+    Attributes
+    ----------
+    kind
+        ``"diverging"`` (default, sound under A-SL) or ``"paper"`` (the paper's
+        condition, not sound).
+    settle, window
+        Seconds of straight flight flown before and during the settled window.
+    track_tol_deg
+        Track tolerance of the A-SL velocity set, deg.
+    speed_slack
+        Added on both sides of the observed window speeds, ft/s.
+    settled_roll_deg
+        Roll bound through the window.
+    circle_settle
+        Seconds of circling transient before the fitted period.
+    paper_tail, paper_increasing
+        The paper variant's tail and "increasing for several seconds".
+    """
+
+    kind: str = "diverging"
+    settle: float = 10.0
+    window: float = 6.0
+    track_tol_deg: float = 0.1
+    speed_slack: float = 1.0
+    settled_roll_deg: float = 0.5
+    circle_settle: float = 30.0
+    paper_tail: float = 6.0
+    paper_increasing: float = 4.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("diverging", "paper"):
+            raise InvalidArgument(f"kind: expected 'diverging' or 'paper', got {self.kind!r}")
+
+
+def _best_witness(
+    rel: FloatArray, dv: FloatArray, track_i: FloatArray, track_j: FloatArray,
+    speed_i: FloatArray, speed_j: FloatArray, tol: float, d: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per pair, the witness among directions between unit(dp) and unit(dv) that
+    maximises the smaller of the two margins (position margin over d, velocity
+    margin in ft/s scaled by 10 s); returns (w, position margin, velocity margin)."""
+    a_p = np.arctan2(rel[:, 1], rel[:, 0])
+    a_v = np.arctan2(dv[:, 1], dv[:, 0])
+    gap = np.mod(a_v - a_p + math.pi, 2 * math.pi) - math.pi
+    best_w = np.stack([np.cos(a_p), np.sin(a_p)], 1)
+    best_p, best_v = diverging_witness_margin(rel, best_w, track_i, track_j, speed_i, speed_j, tol)
+    best_score = np.minimum(best_p - d, 10.0 * best_v)
+    for f in np.linspace(0.1, 1.0, 10):
+        ang = a_p + f * gap
+        w = np.stack([np.cos(ang), np.sin(ang)], 1)
+        pm, vm = diverging_witness_margin(rel, w, track_i, track_j, speed_i, speed_j, tol)
+        score = np.minimum(pm - d, 10.0 * vm)
+        better = score > best_score
+        best_w[better], best_p[better], best_v[better], best_score[better] = (
+            w[better], pm[better], vm[better], score[better]
+        )
+    return best_w, best_p, best_v
+
+
+def fleet_problem(model: FleetModel, safety_distance: float) -> kernel.Problem:
+    """The kernel problem of a fleet with a horizontal safety distance (ft)."""
+    if not (math.isfinite(safety_distance) and safety_distance >= 0):
+        raise InvalidArgument(f"safety_distance: expected a finite number >= 0, got {safety_distance!r}")
+    n = model.n
+    i, j = pair_indices(n)
+
+    def separation(x: FloatArray) -> float:
+        if n == 1:
+            return math.inf
+        pos = x.reshape(n, f16.NUM_STATES)[:, [f16.PN, f16.PE]]
+        return float(pairwise_distances(pos).min() - safety_distance)
+
+    def limits(x: FloatArray) -> float:
+        return float(f16.limit_margins(x.reshape(n, f16.NUM_STATES)).min())
+
+    return kernel.Problem(
+        plant=FleetPlant(model),
+        spec=SafetySpec({"separation": separation, "model_limits": limits}),
+        extra={"fleet_model": model, "safety_distance": float(safety_distance)},
+        command_spec=SafetySpec({"code": lambda u: 0.0 if is_valid_codes(u) else -1.0}),
+    )
+
+
+class FleetChecker:
+    """Check fleet command sequences for permanent safety.
+
+    Parameters
+    ----------
+    model
+        The fleet model (the plant, by the architecture's assumption).
+    safety_distance
+        Horizontal separation every pair must keep at every integration step, ft.
+    terminal
+        How to certify the repeated STRAIGHT command (:class:`TerminalSettings`).
+
+    Notes
+    -----
+    A sequence must end in a command that has a terminal certificate: STRAIGHT for
+    every aircraft (diverging straight flight, or the paper's condition) or CIRCLE
+    for every aircraft (circling). Anything else is UNKNOWN.
+    """
+
+    def __init__(self, model: FleetModel, safety_distance: float, terminal: TerminalSettings | None = None) -> None:
+        self.model = model
+        self.safety_distance = float(safety_distance)
+        self.terminal = terminal or TerminalSettings()
+        self.problem = fleet_problem(model, self.safety_distance)
+
+    @property
+    def spec(self) -> SafetySpec:
+        """The per-state safety specification (used for trace margins)."""
+        return self.problem.spec
+
+    # --- producers of terminal evidence ------------------------------------------
+    def certify_terminal(self, state: FloatArray, command: FloatArray) -> TerminalCertificate | str:
+        """Terminal evidence for the repeated ``command`` from fleet ``state``, or why not."""
+        u = np.asarray(command, dtype=np.float64)
+        if np.all(u == STRAIGHT):
+            if self.terminal.kind == "paper":
+                return self._paper(state, u)
+            return self._diverging(state, u)
+        if np.all(u == CIRCLE):
+            return self._circling(state, u)
+        return "the last command is neither STRAIGHT nor CIRCLE for every aircraft"
+
+    def quick_diverging(self, state: FloatArray) -> bool:
+        """Cheap necessary-looking test: straight-line extrapolations stay apart now."""
+        n = self.model.n
+        if n == 1:
+            return True
+        x = np.asarray(state).reshape(n, f16.NUM_STATES)
+        pos = x[:, [f16.PN, f16.PE]]
+        vel = x[:, [f16.VT]] * np.stack([np.cos(x[:, f16.PSI]), np.sin(x[:, f16.PSI])], 1)
+        i, j = pair_indices(n)
+        return bool(np.all(ray_min_distance(pos[i] - pos[j], vel[i] - vel[j]) > self.safety_distance))
+
+    def _diverging(self, state: FloatArray, u: FloatArray) -> DivergingFlightCertificate | str:
+        ts, m, d = self.terminal, self.model, self.safety_distance
+        x = np.asarray(state).reshape(m.n, f16.NUM_STATES)
+        periods = int(round((ts.settle + ts.window) / m.period))
+        rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
+        failure = check_flight(rollout, d)
+        if failure is not None:
+            return f"flying straight: {failure.reason}"
+        k0 = int(round(ts.settle / m.dt))
+        roll = np.abs(np.asarray(rollout.states[k0:])[..., f16.PHI])
+        if roll.max() > math.radians(ts.settled_roll_deg):
+            return f"not settled after {ts.settle} s (roll {math.degrees(roll.max()):.1f} deg)"
+        dp = np.diff(np.asarray(rollout.positions[k0:]), axis=0) / m.dt
+        speed = np.hypot(dp[..., 0], dp[..., 1])
+        heading = np.arctan2(dp[..., 1], dp[..., 0])
+        track = heading[-1]
+        tol = math.radians(ts.track_tol_deg)
+        gap = np.abs(np.mod(heading - track + math.pi, 2 * math.pi) - math.pi)
+        if gap.max() > tol:
+            return f"track still turning in the window ({math.degrees(gap.max()):.2f} deg)"
+        lo = np.maximum(speed.min(axis=0) - ts.speed_slack, 0.0)
+        hi = speed.max(axis=0) + ts.speed_slack
+        if m.n == 1:
+            w = np.zeros((0, 2))
+        else:
+            i, j = pair_indices(m.n)
+            end = np.asarray(rollout.positions[-1])
+            rel = end[i] - end[j]
+            w, pos_m, vel_m = _best_witness(
+                rel, dp[-1, i] - dp[-1, j], track[i], track[j],
+                np.stack([lo[i], hi[i]], 1), np.stack([lo[j], hi[j]], 1), tol, d,
+            )
+            bad = (pos_m <= d) | (vel_m < 0)
+            if bad.any():
+                p = int(np.argmax(bad))
+                return f"pair {i[p]}-{j[p]} is not diverging (velocity margin {vel_m[p]:.2f} ft/s)"
+        return DivergingFlightCertificate(
+            state=np.asarray(state, dtype=np.float64).reshape(-1), command=u, settle=ts.settle,
+            window=ts.window, settled_roll_deg=ts.settled_roll_deg, track_tol=tol, track=track,
+            speed_lo=lo, speed_hi=hi, witness=w,
+        )
+
+    def _paper(self, state: FloatArray, u: FloatArray) -> PaperDivergenceCertificate | str:
+        ts, m = self.terminal, self.model
+        periods = int(round(ts.paper_tail / m.period))
+        rollout = m.simulate(np.asarray(state).reshape(m.n, -1), np.tile(u, (periods, 1)), record_every=1)
+        failure = check_flight(rollout, self.safety_distance)
+        if failure is not None:
+            return f"flying straight: {failure.reason}"
+        if np.any(np.abs(np.asarray(rollout.states[-1])[:, f16.PHI]) >= math.radians(15.0)):
+            return "roll not below 15 deg"
+        if m.n > 1:
+            k = int(round(ts.paper_increasing / m.dt))
+            dist = pairwise_distances(np.asarray(rollout.positions[-k - 1:]))
+            if not np.all(np.diff(dist, axis=0) > 0):
+                return "a pairwise distance is not increasing"
+        return PaperDivergenceCertificate(
+            state=np.asarray(state, dtype=np.float64).reshape(-1), command=u,
+            tail=ts.paper_tail, increasing=ts.paper_increasing,
+        )
+
+    def _circling(self, state: FloatArray, u: FloatArray) -> CirclingCertificate | str:
+        ts, m, d = self.terminal, self.model, self.safety_distance
+        x = np.asarray(state).reshape(m.n, f16.NUM_STATES)
+        # Ideal level-turn rate g tan(bank) / v gives the first window; a window of
+        # whole decision periods covering at least 1.1 turns.
+        omega = G0 * math.tan(math.radians(abs(m.circle_bank_deg))) / m.v_set
+        for _ in range(2):
+            window = m.period * math.ceil(1.1 * 2 * math.pi / abs(omega) / m.period)
+            periods = int(round((ts.circle_settle + window) / m.period))
+            rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
+            failure = check_flight(rollout, d)
+            if failure is not None:
+                return f"circling: {failure.reason}"
+            k0 = int(round(ts.circle_settle / m.dt))
+            pos = np.asarray(rollout.positions[k0:])
+            t = np.arange(pos.shape[0]) * m.dt
+            psi = np.unwrap(np.asarray(rollout.states[k0:])[..., f16.PSI], axis=0)
+            # The common rate: the mean heading rate over the window.
+            omega = float(np.mean((psi[-1] - psi[0]) / t[-1]))
+            if window + 1e-9 >= 2 * math.pi / abs(omega):
+                return self._fit_circles(state, u, pos, t, omega, window)
+        return "the turn is slower than the window allows"
+
+    def _fit_circles(
+        self, state: FloatArray, u: FloatArray, pos: FloatArray, t: FloatArray, omega: float, window: float
+    ) -> CirclingCertificate | str:
+        m, d = self.model, self.safety_distance
+        # Least squares for centre and the complex amplitude of a uniform circle with
+        # the common rate: p(t) = c + a cos(omega t) + b sin(omega t) per coordinate.
+        basis = np.stack([np.ones_like(t), np.cos(omega * t), np.sin(omega * t)], 1)
+        coef, *_ = np.linalg.lstsq(basis, pos.reshape(pos.shape[0], -1), rcond=None)
+        coef = coef.reshape(3, m.n, 2)
+        center = coef[0]
+        # p = c + r (cos(ph + w t), sin(ph + w t)): north = r cos ph cos wt - r sin ph sin wt.
+        r_cos, r_sin = coef[1, :, 0], -coef[2, :, 0]
+        radius = np.hypot(r_cos, r_sin)
+        phase = np.arctan2(r_sin, r_cos)
+        ang = phase[None] + omega * t[:, None]
+        ideal = center[None] + radius[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+        err = np.hypot(*(pos - ideal).transpose(2, 0, 1)).max(axis=0)
+        deviation = err * 1.05 + 1.0
+        if m.n > 1:
+            i, j = pair_indices(m.n)
+            low = circling_pair_min_distance(center[i], radius[i], phase[i], center[j], radius[j], phase[j])
+            low = low - deviation[i] - deviation[j]
+            if np.any(low <= d):
+                p = int(np.argmin(low))
+                return f"circles of aircraft {i[p]} and {j[p]} come within {low[p]:.0f} ft"
+        return CirclingCertificate(
+            state=np.asarray(state, dtype=np.float64).reshape(-1), command=u,
+            settle=self.terminal.circle_settle, window=window, omega=omega, center=center,
+            radius=radius, phase=phase, deviation=deviation,
+        )
+
+    # --- the checker protocol -----------------------------------------------------------
+    def check(self, x: FloatArray, proposal: CommandSequence) -> CheckResult:
+        """Fly ``proposal`` from fleet state ``x`` and certify it, or say why not."""
+        m, d = self.model, self.safety_distance
+        x = as_finite_array(x, "x", shape=(m.n * f16.NUM_STATES,))
+        if not isinstance(proposal, CommandSequence):
+            raise InvalidArgument(f"proposal: expected a CommandSequence, got {type(proposal).__name__}")
+        if proposal.command_dim != m.n:
+            raise DimensionMismatch(f"proposal: commands have {proposal.command_dim} entries, expected {m.n}")
+        commands = proposal.commands
+        for k, row in enumerate(commands):
+            if not is_valid_codes(row):
+                return CheckResult.unsafe(
+                    Counterexample(k, "command:code", -1.0, np.array(x)),
+                    f"command {k} holds an invalid code (integers 0..7 only)",
+                )
+        rollout = m.simulate(x.reshape(m.n, f16.NUM_STATES), commands)
+        failure = check_flight(rollout, d)
+        if failure is not None:
+            return failure
+        final = np.asarray(rollout.states[-1]).reshape(-1)
+        evidence = self.certify_terminal(final, commands[-1])
+        if isinstance(evidence, str):
+            return CheckResult.unknown(f"terminal not certified after {len(proposal)} commands: {evidence}")
+        sep = float(pairwise_distances(rollout.positions).min()) if m.n > 1 else math.inf
+        cert = FleetRolloutCertificate(x0=x, commands=commands, min_separation=sep, terminal=evidence)
+        return CheckResult.safe(cert, sep - d)

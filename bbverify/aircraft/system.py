@@ -1,0 +1,190 @@
+"""Assemble and run the aircraft case study: Black-Box Simplex and the original system."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.aircraft import f16
+from bbverify.aircraft.acasxu.advisory import NetworkSet, load_networks
+from bbverify.aircraft.checker import FleetChecker, TerminalSettings
+from bbverify.aircraft.controllers import AcasXuFleet, AcasXuLBC, WaypointAC, original_commands
+from bbverify.aircraft.fleet import CIRCLE, FleetModel, FleetPlant
+from bbverify.aircraft.geometry import pair_indices, pairwise_distances
+from bbverify.aircraft.scenarios import CircleScenario
+from bbverify.architecture import BlackBoxSimplex, StepRecord
+from bbverify.decision import DecisionModule
+from bbverify.errors import InvalidArgument
+from bbverify.sequence import CommandSequence
+from bbverify.trace import Trace
+
+__all__ = ["AircraftRun", "aircraft_system", "run_bsa", "run_original"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class AircraftRun:
+    """A finished aircraft run with the flown trajectory at every integration step.
+
+    Attributes
+    ----------
+    scenario
+        The scenario.
+    positions
+        ``(K + 1, N, 2)`` (north, east) at every integration step.
+    times
+        ``(K + 1,)`` s.
+    headings
+        ``(K + 1, N)`` psi, rad.
+    commands
+        ``(steps, N)`` the codes that actuated.
+    trace
+        The Black-Box Simplex trace (None for the original system).
+    safety_distance
+        The DM's bound (NaN for the original system).
+    timings
+        Per-step seconds: ``lbc``, ``check``, ``inference``, ``total``.
+    """
+
+    scenario: CircleScenario
+    positions: FloatArray
+    times: FloatArray
+    headings: FloatArray
+    commands: FloatArray
+    trace: Trace | None
+    safety_distance: float
+    timings: dict[str, FloatArray] = field(default_factory=dict)
+    label: str = ""
+
+    @property
+    def min_separation(self) -> tuple[float, float, int, int]:
+        """(distance ft, time s, i, j) of the closest approach over the whole flight."""
+        n = self.positions.shape[1]
+        if n < 2:
+            return math.inf, 0.0, 0, 0
+        dist = pairwise_distances(self.positions)
+        k, p = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        i, j = pair_indices(n)
+        return float(dist[k, p]), float(self.times[k]), int(i[p]), int(j[p])
+
+
+def _fly(model: FleetModel, x0: FloatArray, commands: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    rollout = model.simulate(x0, commands, record_every=1)
+    states = np.asarray(rollout.states)
+    return np.asarray(rollout.positions), np.asarray(rollout.step_times), states[..., f16.PSI]
+
+
+def aircraft_system(
+    scenario: CircleScenario,
+    safety_distance: float = 1500.0,
+    networks: NetworkSet | str | None = None,
+    terminal: Literal["diverging", "paper"] = "diverging",
+    horizon: int = 40,
+    lbc_coc: Literal["straight", "waypoint"] = "straight",
+    recheck: bool = True,
+    isolation: str | None = None,
+) -> tuple[BlackBoxSimplex, FloatArray, AcasXuLBC]:
+    """Build the BSA system of a scenario; returns (system, x0, lbc).
+
+    The initial stored sequence is "every aircraft circles clockwise forever"; it is
+    verified (circling certificate) before the system is returned.
+
+    Raises
+    ------
+    InvalidArgument
+        If the initial circling sequence cannot be certified at this safety distance.
+    """
+    nets = networks if isinstance(networks, NetworkSet) else load_networks(networks)
+    model = scenario.model()
+    checker = FleetChecker(model, safety_distance, TerminalSettings(kind=terminal))
+    s0 = CommandSequence(np.full((1, scenario.n), float(CIRCLE)))
+    dm = DecisionModule(checker, s0, recheck=recheck)
+    x0 = scenario.initial_state().reshape(-1)
+    first = dm.verify_initial(x0)
+    if not first.accepted:
+        raise InvalidArgument(
+            f"scenario: the initial circling sequence is not certified permanently safe at "
+            f"{safety_distance} ft ({first.reason}); use a larger circle or a smaller safety distance"
+        )
+    lbc = AcasXuLBC(model, nets, checker, horizon=horizon, coc=lbc_coc)
+    bsa = BlackBoxSimplex(FleetPlant(model), WaypointAC(scenario.n), lbc, dm, isolation=isolation)
+    return bsa, x0, lbc
+
+
+def run_bsa(
+    scenario: CircleScenario,
+    steps: int = 50,
+    safety_distance: float = 1500.0,
+    networks: NetworkSet | str | None = None,
+    terminal: Literal["diverging", "paper"] = "diverging",
+    horizon: int = 40,
+    recheck: bool = True,
+    progress: Callable[[int, StepRecord], None] | None = None,
+) -> AircraftRun:
+    """Run Black-Box Simplex on a scenario for ``steps`` decisions of 2 s."""
+    bsa, x0, lbc = aircraft_system(scenario, safety_distance, networks, terminal, horizon, recheck=recheck)
+    lbc_times, check_times, inference, totals = [], [], [], []
+
+    def on_step(i: int, record: StepRecord) -> None:
+        lbc_times.append(record.lbc_time)
+        check_times.append(0.0 if record.decision is None else record.decision.check_time)
+        inference.append(lbc.stats.inference_time - sum(inference))
+        totals.append(record.ac_time + record.lbc_time + check_times[-1])
+        if progress is not None:
+            progress(i, record)
+
+    with bsa:
+        trace = bsa.run(x0, steps, progress=on_step)
+    model = bsa.dm.checker.model  # type: ignore[attr-defined]
+    pos, times, psi = _fly(model, x0, trace.commands)
+    return AircraftRun(
+        scenario, pos, times, psi, trace.commands, trace, float(safety_distance),
+        {"lbc": np.array(lbc_times), "check": np.array(check_times),
+         "inference": np.array(inference), "total": np.array(totals)},
+        label=f"Black-Box Simplex ({terminal} certificate, {safety_distance:g} ft)",
+    )
+
+
+def run_original(
+    scenario: CircleScenario,
+    steps: int = 50,
+    networks: NetworkSet | str | None = None,
+    coc: Literal["waypoint", "level"] = "waypoint",
+    index_by: Literal["pair", "ownship"] = "pair",
+    integrator: str = "rk4",
+) -> AircraftRun:
+    """The original system: ACAS Xu drives every aircraft, no DM.
+
+    ``coc="waypoint"`` is the paper's architecture (clear-of-conflict hands back to the
+    AC's waypoint following); ``coc="level"`` is the F-16 reference's (wings level),
+    which reproduces its ``scenarios.npz`` runs.
+    """
+    if coc not in ("waypoint", "level"):
+        raise InvalidArgument(f"coc: expected 'waypoint' or 'level', got {coc!r}")
+    nets = networks if isinstance(networks, NetworkSet) else load_networks(networks)
+    model = scenario.model(integrator=integrator)
+    advisor = AcasXuFleet(nets, scenario.n, index_by=index_by)
+    x = scenario.initial_state()
+    commands = []
+    start = time.perf_counter()
+    for _ in range(steps):
+        u = original_commands(advisor.advise(x), coc)
+        commands.append(u)
+        rollout = model.simulate(x, u[None])
+        if not rollout.completed:
+            break
+        x = np.asarray(rollout.states[-1])
+    cmds = np.array(commands)
+    pos, times, psi = _fly(model, scenario.initial_state(), cmds)
+    total = time.perf_counter() - start
+    return AircraftRun(
+        scenario, pos, times, psi, cmds, None, math.nan, {"total": np.array([total])},
+        label=f"original system (COC = {coc})",
+    )
