@@ -211,11 +211,11 @@ class NetworkSet:
                 if bad.any():
                     r, c = np.argwhere(bad)[0]
                     row = int(np.flatnonzero(rows)[r])
+                    lo = -math.inf if net.input_min is None else float(net.input_min[c])
+                    hi = math.inf if net.input_max is None else float(net.input_max[c])
                     raise InvalidArgument(
-                        f"NetworkSet.scores: raw_inputs[{row}] {names[c]}={sub[r, c]!r} is "
-                        f"outside network {k}'s valid range "
-                        f"[{net.input_min[c] if net.input_min is not None else -np.inf}, "
-                        f"{net.input_max[c] if net.input_max is not None else np.inf}]"
+                        f"NetworkSet.scores: raw_inputs[{row}] {names[c]}={float(sub[r, c])!r} "
+                        f"is outside network {k}'s valid range [{lo}, {hi}]"
                     )
         return raw, p
 
