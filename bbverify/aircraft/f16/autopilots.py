@@ -23,9 +23,12 @@ Modes and their parameter rows
     A steady circle: the same law as ``BANK_HOLD`` with a constant bank, positive
     = clockwise seen from above (right turn), negative = counterclockwise. The
     ideal level-turn radius is v^2 / (g tan|phi|) (:func:`turn_radius`): at
-    807 ft/s, 30 014 ft for 34 deg and 14 708 ft for 54 deg. The flown circle is
-    slightly different because the roll loop settles a little off phi_cmd; the
-    test ``test_circle_radius`` measures it (within 3 % at 807 ft/s, 54 deg).
+    807 ft/s, 30 013 ft for 34 deg and 14 708 ft for 54 deg. The model flies a
+    slightly wider circle: measured at 807 ft/s and 1000 ft after the roll-in
+    transient, the bank settles at phi_cmd (+0.1 deg) but the turn rate is
+    3.04 deg/s instead of the ideal 3.14 deg/s, giving a radius of about
+    15 200 ft for 54 deg and 31 070 ft for 34 deg (3.3 % and 3.5 % above ideal;
+    ``test_circle_radius`` re-measures the 54 deg case).
 ``WAYPOINT`` = 3, params ``[E, N, h_set, v_set]``
     PD heading loop toward the point (east E, north N): phi_cmd = 5 psi_err -
     0.5 r clipped to +-65 deg, then the ``BANK_HOLD`` law. These are the gains of
@@ -117,7 +120,9 @@ def check_modes_params(
     if m.shape != (n,):
         raise DimensionMismatch(f"{func}: modes must have shape ({n},), got {m.shape}")
     if not np.issubdtype(m.dtype, np.integer):
-        raise InvalidArgument(f"{func}: modes must be integer codes, got dtype {m.dtype}")
+        raise InvalidArgument(
+            f"{func}: modes must be integer codes, got dtype {m.dtype}"
+        )
     m = np.ascontiguousarray(m, dtype=np.int64)
     bad = (m < 0) | (m >= _kernels.NUM_MODES)
     if bad.any():
@@ -174,11 +179,15 @@ def autopilot(x: object, modes: object, params: object) -> NDArray[np.float64]:
     _kernels.autopilot_batch(xs, m, p, u)
     if not np.isfinite(u).all():
         i = int(np.argwhere(~np.isfinite(u))[0, 0])
-        raise InvalidArgument(f"autopilot: the command for x[{i}] is not finite (state {xs[i].tolist()})")
+        raise InvalidArgument(
+            f"autopilot: the command for x[{i}] is not finite (state {xs[i].tolist()})"
+        )
     return u[0] if single else u
 
 
-def advisory_params(advisory: object, h_set: float, v_set: float) -> NDArray[np.float64]:
+def advisory_params(
+    advisory: object, h_set: float, v_set: float
+) -> NDArray[np.float64]:
     """BANK_HOLD parameter rows flying ACAS Xu advisories (0 COC .. 4 SR).
 
     Parameters
@@ -200,10 +209,18 @@ def advisory_params(advisory: object, h_set: float, v_set: float) -> NDArray[np.
         An advisory code outside 0..4 or non-finite set points.
     """
     a = np.atleast_1d(np.asarray(advisory))
-    if not np.issubdtype(a.dtype, np.integer) or a.ndim != 1 or ((a < 0) | (a > 4)).any():
-        raise InvalidArgument(f"advisory_params: advisory must be integer codes in 0..4, got {advisory!r}")
+    if (
+        not np.issubdtype(a.dtype, np.integer)
+        or a.ndim != 1
+        or ((a < 0) | (a > 4)).any()
+    ):
+        raise InvalidArgument(
+            f"advisory_params: advisory must be integer codes in 0..4, got {advisory!r}"
+        )
     if not (math.isfinite(h_set) and math.isfinite(v_set)):
-        raise InvalidArgument(f"advisory_params: h_set and v_set must be finite, got {h_set}, {v_set}")
+        raise InvalidArgument(
+            f"advisory_params: h_set and v_set must be finite, got {h_set}, {v_set}"
+        )
     out = np.zeros((a.shape[0], NUM_PARAMS))
     out[:, 0] = np.radians(np.asarray(ADVISORY_BANK_DEG)[a])
     out[:, 1] = h_set
@@ -231,8 +248,14 @@ def turn_radius(v: float, phi: float) -> float:
     InvalidArgument
         Non-finite input, v <= 0 or |phi| >= pi/2.
     """
-    if not (math.isfinite(v) and math.isfinite(phi)) or v <= 0.0 or abs(phi) >= math.pi / 2:
-        raise InvalidArgument(f"turn_radius: need v > 0 and |phi| < pi/2, got v={v}, phi={phi}")
+    if (
+        not (math.isfinite(v) and math.isfinite(phi))
+        or v <= 0.0
+        or abs(phi) >= math.pi / 2
+    ):
+        raise InvalidArgument(
+            f"turn_radius: need v > 0 and |phi| < pi/2, got v={v}, phi={phi}"
+        )
     t = math.tan(abs(phi))
     return math.inf if t == 0.0 else v * v / (k.G0 * t)
 
@@ -258,5 +281,7 @@ def bank_for_radius(v: float, radius: float) -> float:
         Non-finite or non-positive input.
     """
     if not (math.isfinite(v) and math.isfinite(radius)) or v <= 0.0 or radius <= 0.0:
-        raise InvalidArgument(f"bank_for_radius: need v > 0 and radius > 0, got v={v}, radius={radius}")
+        raise InvalidArgument(
+            f"bank_for_radius: need v > 0 and radius > 0, got v={v}, radius={radius}"
+        )
     return math.atan(v * v / (k.G0 * radius))
