@@ -17,6 +17,8 @@ __all__ = ["main"]
 _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
     ("demo",): ("bbverify._demo_cli", "add_arguments", "run",
                 "run the built-in cart demo and print its summary"),
+    ("run", "aircraft"): ("bbverify.aircraft.cli", "add_arguments", "run",
+                          "F-16 fleet with ACAS Xu under Black-Box Simplex (or the original system)"),
 }
 
 
