@@ -47,6 +47,7 @@ from bbverify.aircraft.geometry import (
     diverging_witness_margin,
     pair_indices,
     pairwise_distances,
+    swept_pairwise_distances,
 )
 from bbverify.certificates import Certificate, TerminalCertificate, register_certificate
 from bbverify.errors import MalformedCertificate
@@ -62,6 +63,15 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+def curvature_allowance(dt: float) -> float:
+    """Feet allowed for the true relative path straying from its chord over one step.
+
+    Two aircraft at <= 1200 ft/s (the ACAS Xu speed range) turning with radius >=
+    2000 ft (tighter than the model's load-factor limits allow at these speeds) stray
+    at most ``2 (1200 dt)^2 / (8 * 2000)`` ft from the chord: 0.2 ft at dt = 1/30 s.
+    """
+    return 2.0 * (1200.0 * dt) ** 2 / (8.0 * 2000.0)
 
 
 @register_certificate
@@ -204,7 +214,9 @@ def check_flight(
         )
     n = rollout.positions.shape[1]
     if n > 1:
-        dist = pairwise_distances(rollout.positions[:end])
+        # Between samples: the exact distance to the chord of each step, less the
+        # curvature allowance and the rounding slack.
+        dist = swept_pairwise_distances(rollout.positions[:end], curvature_allowance(rollout.dt))
         slack = ROUNDING * (1.0 + np.abs(rollout.positions[:end]).max())
         low = dist - slack < d
         if low.any():

@@ -23,6 +23,7 @@ __all__ = [
     "pair_indices",
     "pairwise_distances",
     "ray_min_distance",
+    "swept_pairwise_distances",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -61,6 +62,34 @@ def pairwise_distances(positions: FloatArray) -> FloatArray:
     d = pos[:, i, :] - pos[:, j, :]
     out = np.hypot(d[..., 0], d[..., 1])
     return out[0] if single else out
+
+
+def swept_pairwise_distances(positions: FloatArray, curvature_allowance: float = 0.0) -> FloatArray:
+    """Lower bound of every pair's distance over each integration step, ``(K, P)``.
+
+    Between samples k and k+1 the relative position is taken along the chord from
+    ``r_k`` to ``r_{k+1}``: the result is the exact distance from the origin to that
+    segment, minus ``curvature_allowance`` (the bound on how far the true relative path
+    strays from its chord; for two aircraft turning with radius >= R at speed v over a
+    step dt it is at most ``2 (v dt)^2 / (8 R)``).
+
+    Parameters
+    ----------
+    positions
+        ``(K + 1, N, 2)`` samples.
+    curvature_allowance
+        Feet subtracted from every segment distance.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    i, j = pair_indices(pos.shape[1])
+    rel = pos[:, i, :] - pos[:, j, :]
+    a, b = rel[:-1], rel[1:]
+    seg = b - a
+    seg2 = np.einsum("kpi,kpi->kp", seg, seg)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.clip(np.where(seg2 > 0, -np.einsum("kpi,kpi->kp", a, seg) / seg2, 0.0), 0.0, 1.0)
+    closest = a + t[..., None] * seg
+    return np.hypot(closest[..., 0], closest[..., 1]) - curvature_allowance
 
 
 def ray_min_distance(dp: FloatArray, dv: FloatArray) -> FloatArray:
