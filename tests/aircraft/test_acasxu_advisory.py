@@ -229,7 +229,8 @@ def test_cutoff_rows_are_coc_and_not_queried() -> None:
                     [1e6, 0, 0, 5.0, 5.0]])  # the last row is invalid for the network: never checked
     adv, scores = pair_advisories(ns, raw, [0, 0, 0])
     np.testing.assert_array_equal(adv, [3, COC, COC])
-    assert np.all(np.isfinite(scores[0])) and np.all(np.isnan(scores[1:]))
+    assert np.all(np.isfinite(scores[0]))
+    assert np.all(np.isnan(scores[1:]))
 
 
 # ------------------------------------------------------------- fleet logic
@@ -286,7 +287,8 @@ def test_fleet_matches_brute_force(seed: int, n: int, index_by: str) -> None:
             alerting = (fa.pair_advisory[i] != COC) & (np.arange(n) != i)
             assert d[j] <= d[alerting].min() + 1e-9
         else:
-            assert np.all(fa.pair_advisory[i] == COC) and fa.command[i] == COC
+            assert np.all(fa.pair_advisory[i] == COC)
+            assert fa.command[i] == COC
 
 
 def test_fleet_index_choice_matters() -> None:
@@ -299,6 +301,16 @@ def test_fleet_index_choice_matters() -> None:
     by_own = fleet_advisories(pn, pe, [0.0, math.pi], [807.0, 807.0], zeros, ns, index_by="ownship", prev_own=[4, 4])
     np.testing.assert_array_equal(by_pair.command, [1, 1])
     np.testing.assert_array_equal(by_own.command, [4, 4])
+
+
+def test_fleet_of_zero_and_one_aircraft() -> None:
+    ns = random_set(1)
+    none = fleet_advisories([], [], [], [], np.zeros((0, 0), int), ns)
+    assert none.command.shape == (0,)
+    assert none.pair_advisory.shape == (0, 0)
+    one = fleet_advisories([0.0], [0.0], [0.0], [807.0], np.zeros((1, 1), int), ns)
+    np.testing.assert_array_equal(one.command, [0])
+    np.testing.assert_array_equal(one.closest, [-1])
 
 
 def test_fleet_result_is_frozen() -> None:

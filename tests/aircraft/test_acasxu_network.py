@@ -149,7 +149,9 @@ def test_nnet_without_bounds_round_trips(tmp_path: Path) -> None:
     net = Network((np.eye(5),), (np.zeros(5),), ACASXU_INPUT_MEAN, ACASXU_INPUT_RANGE)
     save_nnet(net, tmp_path / "n.nnet")
     back = load_nnet(tmp_path / "n.nnet")
-    assert back.input_min is None and back.input_max is None and back.output_mean is None
+    assert back.input_min is None
+    assert back.input_max is None
+    assert back.output_mean is None
     assert back.same_as(net)
 
 
@@ -180,7 +182,7 @@ def test_missing_nnet_file(tmp_path: Path) -> None:
 @pytest.mark.parametrize("keep", [0.2, 0.6, 0.95])
 def test_truncated_nnet(good_nnet: Path, keep: float) -> None:
     bad = _rewrite(good_nnet, lambda ls: ls[: int(len(ls) * keep)])
-    with pytest.raises(NetworkFileError, match="truncated|ends early"):
+    with pytest.raises(NetworkFileError, match=r"truncated|ends early"):
         load_nnet(bad)
 
 
@@ -199,7 +201,7 @@ def test_wrong_layer_sizes_in_header(good_nnet: Path) -> None:
         ls[i - 1] = "3,5,5,8,"
         return ls
 
-    with pytest.raises(NetworkFileError, match=r"expected 5 values for row 0 of the weights of layer 1|expected"):
+    with pytest.raises(NetworkFileError, match=r"expected 5 values for row 7 of the weights of layer 0, got 1"):
         load_nnet(_rewrite(good_nnet, edit))
 
 
@@ -227,7 +229,7 @@ def test_non_finite_or_garbage_weight(good_nnet: Path, token: str) -> None:
         ls[i] = ",".join(fields)
         return ls
 
-    with pytest.raises(NetworkFileError, match="finite|as numbers"):
+    with pytest.raises(NetworkFileError, match=r"finite|as numbers"):
         load_nnet(_rewrite(good_nnet, edit))
 
 
@@ -331,7 +333,7 @@ def test_onnx_nan_weights(tmp_path: Path) -> None:
 def test_onnx_garbage_and_missing(tmp_path: Path) -> None:
     p = tmp_path / "bad.onnx"
     p.write_bytes(b"\x08\x03garbage" * 50)
-    with pytest.raises(NetworkFileError, match="not a readable ONNX model|unsupported graph"):
+    with pytest.raises(NetworkFileError, match="not a readable ONNX model"):
         load_onnx(p)
     with pytest.raises(MissingNetworkFile):
         load_onnx(tmp_path / "absent.onnx")
@@ -343,5 +345,5 @@ def test_onnx_truncated(tmp_path: Path) -> None:
     data = p.read_bytes()
     cut = tmp_path / "cut.onnx"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(NetworkFileError):
+    with pytest.raises(NetworkFileError, match="not a readable ONNX model"):
         load_onnx(cut)

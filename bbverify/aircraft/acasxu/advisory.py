@@ -31,7 +31,6 @@ from numpy.typing import NDArray
 from bbverify.aircraft.acasxu.network import (
     MissingNetworkFile,
     Network,
-    NetworkFileError,
     load_nnet,
     load_onnx,
 )
@@ -558,6 +557,9 @@ def fleet_advisories(
         net_idx = np.broadcast_to(po[:, None], (n, n))
     else:
         raise InvalidArgument(f"{who}: index_by must be 'pair' or 'ownship', got {index_by!r}")
+    if n == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return FleetAdvice(command=empty, pair_advisory=np.zeros((0, 0), dtype=np.int64), closest=empty)
     ii, jj = np.nonzero(~np.eye(n, dtype=bool))
     raw = _encounter_inputs(pn_a[ii], pe_a[ii], psi_a[ii], vt_a[ii], pn_a[jj], pe_a[jj], psi_a[jj], vt_a[jj])
     near = raw[:, 0] <= RANGE_CUTOFF_FT

@@ -18,7 +18,12 @@ from pathlib import Path
 from bbverify.aircraft.acasxu.advisory import OWN_NETWORK_NAMES, NetworkSet
 from bbverify.aircraft.acasxu.mdp import MDPConfig, ScoreTable, solve_mdp
 from bbverify.aircraft.acasxu.network import save_nnet
-from bbverify.aircraft.acasxu.train import TrainConfig, TrainResult, default_workers, train_networks
+from bbverify.aircraft.acasxu.train import (
+    TrainConfig,
+    TrainResult,
+    default_workers,
+    train_networks,
+)
 from bbverify.errors import InvalidArgument
 
 __all__ = ["BuildResult", "build_networks"]

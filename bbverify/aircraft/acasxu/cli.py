@@ -88,7 +88,8 @@ def run_report(args: argparse.Namespace) -> int:
 
     from bbverify.aircraft.acasxu.advisory import load_networks
     from bbverify.aircraft.acasxu.mdp import solve_mdp
-    from bbverify.aircraft.acasxu.report import format_agreements, run_report as _run
+    from bbverify.aircraft.acasxu.report import format_agreements
+    from bbverify.aircraft.acasxu.report import run_report as _run
     from bbverify.aircraft.acasxu.train import default_workers
 
     try:

@@ -321,7 +321,8 @@ def solve_speed_pair(cfg: MDPConfig, v_own: float, v_int: float) -> _SpeedSoluti
     q = np.empty((5, n, 5))
     residual = math.inf
     it = 0
-    for it in range(1, cfg.max_iter + 1):
+    while it < cfg.max_iter:
+        it += 1
         for prev in range(5):
             q[prev] = cost[:, prev, :] + cfg.discount * (mats[prev] @ v)
         v_new = q.min(axis=2).T

@@ -58,7 +58,17 @@ class TrainConfig:
     eps : float
         Scale of the asinh target transform (cost units).
     seed : int
-        Base seed; network k uses ``seed + k``.
+        Base seed; network k uses ``seed + k`` (weights), ``seed + 1000 + k``
+        (shuffling) and ``seed + 2000 + k`` (extra samples).
+    max_range : float
+        Grid states farther than this (ft) are left out of training.
+    ce_weight, ce_sharpness : float
+        Weight of a cross-entropy term on ``softmax(-ce_sharpness * output)`` against
+        the table's advisory, added to the mean squared error; it makes the network
+        rank the table's best advisory first where scores are close.
+    extra_samples : int
+        Off-grid training points per network with interpolated table targets (see
+        :func:`training_set`).
     """
 
     hidden: tuple[int, ...] = (50, 50, 50, 50, 50, 50)
@@ -70,10 +80,13 @@ class TrainConfig:
     max_range: float = 62000.0
     ce_weight: float = 1.0
     ce_sharpness: float = 4.0
+    extra_samples: int = 0
 
     def __post_init__(self) -> None:
         if not self.hidden or any((not isinstance(h, int)) or h < 1 for h in self.hidden):
             raise InvalidArgument(f"TrainConfig: hidden must be positive ints, got {self.hidden}")
+        if not isinstance(self.extra_samples, int) or self.extra_samples < 0:
+            raise InvalidArgument(f"TrainConfig: extra_samples must be an int >= 0, got {self.extra_samples!r}")
         for name in ("epochs", "batch_size"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
@@ -106,15 +119,36 @@ def score_targets(q: NDArray[Any], eps: float) -> NDArray[np.float64]:
     Returns
     -------
     ndarray, shape (M, 5)
-        Row ``i`` is a strictly increasing function of ``q[i]``: same arg-min, same order.
+        Row ``i`` is a strictly increasing function of ``q[i]`` in real arithmetic (same
+        order, same arg-min); in floats, scores closer than the rounding of the row mean
+        may tie.
     """
     q64 = np.asarray(q, dtype=np.float64)
     return np.arcsinh((q64 - q64.mean(axis=1, keepdims=True)) / eps)
 
 
-def training_set(table: ScoreTable, prev: int, max_range: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Raw inputs (n, 5) and table scores (n, 5) of every grid state with rho <= max_range."""
+def training_set(
+    table: ScoreTable, prev: int, max_range: float, extra_samples: int = 0, seed: int = 0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Raw inputs (n, 5) and table scores (n, 5) for network ``prev``.
+
+    Every grid state with rho <= max_range, plus ``extra_samples`` off-grid points
+    with interpolated table scores: half uniform over the table's box, half on
+    courses to a near miss (:func:`bbverify.aircraft.acasxu.report.encounter_queries`),
+    drawn with ``numpy.random.default_rng(seed)``.
+    """
     xs, qs = [], []
+    if extra_samples > 0:
+        from bbverify.aircraft.acasxu.report import encounter_queries, random_queries
+
+        c = table.config
+        speeds = (min(c.own_speeds + c.intruder_speeds), max(c.own_speeds + c.intruder_speeds))
+        rng = np.random.default_rng(seed)
+        half = extra_samples // 2
+        for raw, _ in (random_queries(half, rng, speeds), encounter_queries(extra_samples - half, rng, speeds)):
+            raw = raw[raw[:, 0] <= max_range]
+            xs.append(raw)
+            qs.append(table.scores(raw, np.full(raw.shape[0], prev, dtype=np.int64)))
     for io in range(len(table.config.own_speeds)):
         for ii in range(len(table.config.intruder_speeds)):
             x = table.grid_inputs(io, ii)
@@ -207,7 +241,10 @@ def train_networks(
     cfg = TrainConfig() if cfg is None else cfg
     if not isinstance(table, ScoreTable):
         raise InvalidArgument(f"train_networks: table must be a ScoreTable, got {type(table).__name__}")
-    tasks = [(*training_set(table, k, cfg.max_range), cfg, k) for k in range(5)]
+    tasks = [
+        (*training_set(table, k, cfg.max_range, cfg.extra_samples, cfg.seed + 2000 + k), cfg, k)
+        for k in range(5)
+    ]
     if executor is None:
         return tuple(_train_one(t) for t in tasks)
     return tuple(executor.map(_train_one, tasks))
