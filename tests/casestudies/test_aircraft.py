@@ -183,6 +183,7 @@ def test_bsa_smoke_three_aircraft_own_networks(own_networks):
     assert dmin >= SAFETY
     assert run.trace is not None
     assert run.trace.steps == 40
+    assert len(run.trace.rejections) >= 1
     for accepted, reason in zip(run.trace.accepted, run.trace.reasons):
         assert reason == "certified" if accepted else reason.startswith(("unsafe", "unknown", "kernel"))
 
