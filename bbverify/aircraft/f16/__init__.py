@@ -23,6 +23,16 @@ Commands ``u_ref`` (N, 4) = [Nz_ref, ps_ref, Ny_r_ref, throttle delta].
 Main entry points: :func:`derivative`, :func:`autopilot`, :func:`rollout`,
 :func:`rollout_segments`, :func:`simulate_segments` (positions and admissibility
 at every step), :func:`admissible`, :func:`limit_margins`, :func:`initial_state`.
+
+Design: the model is written once, as scalar per-aircraft functions compiled with
+numba (``_model``, ``_kernels``); fleets are loops over aircraft inside compiled
+code, and the whole fixed-step RK4 loop (autopilot at every stage, derivative,
+admissibility) runs in one compiled kernel. The same source runs as plain Python
+under ``NUMBA_DISABLE_JIT=1``. The default step ``DT`` = 1/30 s is justified by
+accuracy against the reference's tight integrator (``simulate``) and by
+numerical stability, which the admissibility limit ``qbar_max`` guards
+(``limits``). First use compiles the kernels (tens of seconds, cached on disk in
+``__pycache__`` afterwards).
 """
 
 from __future__ import annotations
@@ -78,6 +88,11 @@ from bbverify.aircraft.f16.limits import (
     admissible,
     limit_margins,
 )
+from bbverify.aircraft.f16.reference import (
+    WP_EXAMPLE_WAYPOINTS,
+    acas_replay,
+    straight_ahead_waypoint,
+)
 from bbverify.aircraft.f16.simulate import (
     DT,
     ModelDomainError,
@@ -120,12 +135,14 @@ __all__ = [
     "UEQUIL",
     "VT",
     "WAYPOINT",
+    "WP_EXAMPLE_WAYPOINTS",
     "XEQUIL",
     "DerivativeOutputs",
     "Mode",
     "ModelDomainError",
     "ModelLimits",
     "Rollout",
+    "acas_replay",
     "admissible",
     "advisory_params",
     "autopilot",
@@ -140,5 +157,6 @@ __all__ = [
     "simulate",
     "simulate_segments",
     "simulate_waypoint_sequence",
+    "straight_ahead_waypoint",
     "turn_radius",
 ]

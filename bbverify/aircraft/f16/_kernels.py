@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bbverify.aircraft.f16._model import closed_loop_row
+from bbverify.aircraft.f16._model import adc, closed_loop_row
 
 __all__: list[str] = []
 
@@ -71,7 +71,7 @@ def _path_angle(x: np.ndarray) -> float:
 def _nz_wings_level(x: np.ndarray, h_cmd: float) -> float:
     gamma = _path_angle(x)
     h_dot = x[0] * math.sin(gamma)
-    return 0.005 * (h_cmd - x[11]) - 0.02 * h_dot
+    return float(0.005 * (h_cmd - x[11]) - 0.02 * h_dot)
 
 
 @njit(cache=True)
@@ -221,8 +221,10 @@ def margins_row(x: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> bool:
     """Limit margins of one state (positive = inside); False when x is not finite.
 
     bounds = [alpha_min, alpha_max, beta_abs_max, vt_min, vt_max, h_min, h_max,
-    mach_max]; out (8,) receives the margins in the same order (rad, rad, rad,
-    ft/s, ft/s, ft, ft, Mach). A non-finite state gets -inf in every margin.
+    mach_max, qbar_max]; out (9,) receives the margins in the same order (rad,
+    rad, rad, ft/s, ft/s, ft, ft, Mach, lbf/ft^2). A non-finite state gets -inf in
+    every margin; so do the air-data margins where the atmosphere model has no
+    meaning (1 - 0.703e-5 h <= 0), so that no margin is ever NaN.
     """
     finite = True
     for j in range(x.shape[0]):
@@ -242,15 +244,14 @@ def margins_row(x: np.ndarray, bounds: np.ndarray, out: np.ndarray) -> bool:
     out[4] = bounds[4] - vt
     out[5] = h - bounds[5]
     out[6] = bounds[6] - h
-    tfac = 1.0 - 0.703e-5 * h
-    if h >= 35000.0:
-        temp = 390.0
+    if 1.0 - 0.703e-5 * h > 0.0:
+        mach, qbar = adc(vt, h)
+        out[7] = bounds[7] - mach if math.isfinite(mach) else -np.inf
+        out[8] = bounds[8] - qbar if math.isfinite(qbar) else -np.inf
     else:
-        temp = 519.0 * tfac
-    if temp > 0.0:
-        out[7] = bounds[7] - vt / math.sqrt(1.4 * 1716.3 * temp)
-    else:
+        # above ~142000 ft the atmosphere model has no meaning (negative density base)
         out[7] = -np.inf
+        out[8] = -np.inf
     return True
 
 
@@ -264,7 +265,7 @@ def in_hard_domain(x: np.ndarray) -> bool:
         return False
     if not (HARD_VT_MIN <= x[0] <= HARD_VT_MAX):
         return False
-    return HARD_H_MIN < x[11] < HARD_H_MAX
+    return bool(HARD_H_MIN < x[11] < HARD_H_MAX)
 
 
 @njit(cache=True)
@@ -306,7 +307,7 @@ def rk4_segments(
     u_deg = np.empty(4)
     coef = np.empty(6)
     damp = np.empty(9)
-    scratch = np.empty(8)
+    scratch = np.empty(9)
     nv = x.shape[1]
     half = 0.5 * dt
     sixth = dt / 6.0

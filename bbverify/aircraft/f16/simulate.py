@@ -33,6 +33,12 @@ not from the step. 1/30 s meets the < 5 ft target on every run at half the cost
 of 1/60 s (15 aircraft for 60 s: ~50-75 ms against ~90-140 ms); pass
 ``dt=1/60`` where aggressive 65 deg turns need the extra accuracy.
 
+Stability: RK4 at 1/30 s is stable for the closed loop's fastest pole only up to
+a dynamic pressure of about 1400 lbf/ft^2 (Mach 0.95 at sea level); the default
+admissibility limit ``qbar_max`` = 1200 lbf/ft^2 (see ``limits``) flags every
+state beyond the verified-stable region, so a rollout that gets there is never
+reported admissible.
+
 Admissibility is checked at every step (and, under RK45, at every sample), not
 between steps.
 
@@ -56,11 +62,11 @@ inadmissible, so that no NaN and no fabricated motion reaches a safety check.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bbverify.aircraft.f16 import _constants as k
 from bbverify.aircraft.f16 import _kernels
@@ -77,7 +83,7 @@ from bbverify.aircraft.f16.autopilots import (
     WAYPOINT,
     check_modes_params,
 )
-from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, ModelLimits
+from bbverify.aircraft.f16.limits import DEFAULT_LIMITS, ModelLimits, admissible
 from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
 
 __all__ = [
@@ -137,7 +143,7 @@ class Rollout:
     @property
     def completed(self) -> bool:
         """True when every requested step was integrated."""
-        return self.completed_steps == self.positions.shape[0] - 1
+        return bool(self.completed_steps == self.positions.shape[0] - 1)
 
     @property
     def all_admissible(self) -> bool:
@@ -161,7 +167,7 @@ def _steps_for(func: str, duration: float, dt: float) -> int:
 
 
 def _check_fleet(
-    func: str, x0: object, modes: object, params: object
+    func: str, x0: ArrayLike, modes: ArrayLike, params: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
     xs, _single = as_rows(func, "x0", x0, k.NUM_STATES)
     n = xs.shape[0]
@@ -187,9 +193,9 @@ def _check_fleet(
 
 
 def simulate_segments(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     segment_duration: float = 2.0,
     dt: float = DT,
     *,
@@ -305,9 +311,9 @@ def simulate_segments(
 
 
 def simulate(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     duration: float,
     dt: float = DT,
     **kwargs: object,
@@ -325,9 +331,9 @@ def simulate(
 
 
 def rollout(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     duration: float,
     dt: float = DT,
     record_every: int = 1,
@@ -380,9 +386,9 @@ def rollout(
 
 
 def rollout_segments(
-    x0: object,
-    modes: object,
-    params: object,
+    x0: ArrayLike,
+    modes: ArrayLike,
+    params: ArrayLike,
     segment_duration: float = 2.0,
     dt: float = DT,
     record_every: int = 1,
@@ -429,7 +435,7 @@ def _rk45_segments(
 
     n = xs.shape[0]
     total = mm.shape[0] * sps
-    scratch = np.empty(8)
+    scratch = np.empty(9)
     field = np.empty_like(xs)
     tol = _STEP_TOL * dt
 
@@ -450,7 +456,9 @@ def _rk45_segments(
     def in_domain(x: NDArray[np.float64]) -> bool:
         return all(_kernels.in_hard_domain(x[i]) for i in range(n))
 
-    def make_fun(md: NDArray[np.int64], pr: NDArray[np.float64]):
+    def make_fun(
+        md: NDArray[np.int64], pr: NDArray[np.float64]
+    ) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
         def fun(_t: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
             yy = np.ascontiguousarray(y.reshape(n, k.NUM_STATES))
             if not in_domain(yy):
@@ -505,7 +513,7 @@ def _rk45_segments(
 
 
 def simulate_waypoint_sequence(
-    x0: object,
+    x0: ArrayLike,
     waypoints: Sequence[tuple[float, float, float]],
     v_set: float = 550.0,
     duration: float = 60.0,
@@ -572,17 +580,7 @@ def simulate_waypoint_sequence(
     idx = 0
     states = [x[0].copy()]
     positions = [x[None, :, [k.PN, k.PE]].copy()]
-    adms = [
-        np.array(
-            [
-                bool(
-                    _kernels._admissible_row(
-                        x[0], DEFAULT_LIMITS.as_array(), np.empty(8)
-                    )
-                )
-            ]
-        )
-    ]
+    adms = [np.atleast_1d(admissible(x[0]))]
     index_hist = [0]
 
     def check(xx: NDArray[np.float64], i: int) -> int:
@@ -625,8 +623,8 @@ def simulate_waypoint_sequence(
     st = np.array(states)[:, None, :]
     pos = np.concatenate(positions, axis=0)
     adm = np.concatenate([a.reshape(-1, 1) for a in adms], axis=0)
-    step_times = np.arange(pos.shape[0]) * dt
-    times = np.arange(st.shape[0]) * sample_dt
+    step_times = np.arange(pos.shape[0], dtype=np.float64) * dt
+    times = np.arange(st.shape[0], dtype=np.float64) * sample_dt
     for a in (st, pos, adm, step_times, times):
         a.setflags(write=False)
     return Rollout(st, times, pos, step_times, adm, completed, dt), np.array(
