@@ -19,6 +19,8 @@ _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
                 "run the built-in cart demo and print its summary"),
     ("run", "robots"): ("bbverify.robots.cli", "add_arguments", "run",
                         "run the multi-robot case study (Mehmood et al. 3.1): summary, figures, GIF"),
+    ("run", "aircraft"): ("bbverify.aircraft.cli", "add_arguments", "run",
+                          "F-16 fleet with ACAS Xu under Black-Box Simplex (or the original system)"),
     ("f16-check",): ("bbverify.aircraft.f16.cli", "add_arguments", "run",
                      "re-measure the F-16 model's agreement with the reference vectors in ../shared"),
 }
