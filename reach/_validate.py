@@ -41,7 +41,7 @@ def _check_finite(arr: NDArray[np.float64], where: str, name: str) -> None:
         idx = tuple(int(i) for i in bad)
         raise InvalidArgument(
             f"{where}: {name} must be finite, but entry {idx if len(idx) != 1 else idx[0]}"
-            f" is {arr[tuple(bad)]!r}"
+            f" is {float(arr[tuple(bad)])!r}"
         )
 
 
@@ -79,6 +79,7 @@ def as_matrix(
     rows: int | None = None,
     cols: int | None = None,
     allow_empty_cols: bool = False,
+    allow_empty_rows: bool = False,
 ) -> NDArray[np.float64]:
     """Return ``value`` as a finite, read-only float64 matrix.
 
@@ -102,7 +103,7 @@ def as_matrix(
         raise DimensionMismatch(
             f"{where}: {name} must have {cols} columns, got shape {arr.shape}"
         )
-    if arr.shape[0] == 0:
+    if arr.shape[0] == 0 and not allow_empty_rows:
         raise InvalidArgument(f"{where}: {name} must have at least one row, got shape {arr.shape}")
     if arr.shape[1] == 0 and not allow_empty_cols:
         raise InvalidArgument(

@@ -147,7 +147,7 @@ def point_polygon_distance(
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(den > 0.0, np.clip(num / np.where(den > 0.0, den, 1.0), 0.0, 1.0), 0.0)
     D = W - s[..., None] * E
-    d = np.sqrt(np.einsum("bni,bni->bn", D, D))
+    d = np.hypot(D[..., 0], D[..., 1])  # hypot: no underflow of tiny distances
     edge = np.argmin(d, axis=1)
     idx = np.arange(V.shape[0])
     dist = np.where(inside, 0.0, d[idx, edge])
@@ -224,7 +224,14 @@ def closest_point_coefficients(
             if key < best_key:
                 best_key, best_t, best_s, best_mu = key, t, min(max(st, 0.0), 1.0), mu
         if best_t < 0:
-            coef_sorted[b] = 0.0
+            # Degenerate polygon (a segment) with the ray along it: q lies on the
+            # boundary, so the nearest edge point is q itself.
+            W = q[b] - Vb
+            den = np.einsum("ni,ni->n", E, E)
+            st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
+            dd = np.hypot(*(W - st_all[:, None] * E).T)
+            t = int(np.argmin(dd))
+            coef_sorted[b] = _edge_coefficients(t, float(st_all[t]), m)
             continue
         coef_sorted[b] = _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
     coef = np.empty((B, m))

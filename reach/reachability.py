@@ -116,7 +116,7 @@ def reach_sequence(
     if A_.shape != (n, n):
         raise DimensionMismatch(f"reach_sequence: A must be square, got shape {A_.shape}")
     B_ = as_matrix(B, "reach_sequence", "B", rows=n)
-    U = as_matrix(commands, "reach_sequence", "commands", cols=B_.shape[1])
+    U = as_matrix(commands, "reach_sequence", "commands", cols=B_.shape[1], allow_empty_rows=True)
     Z0 = _as_zonotope(X0, n, "reach_sequence", "X0")
     if Z0 is None:
         raise InvalidArgument("reach_sequence: X0 must be a Zonotope or Box, got None")
@@ -349,9 +349,8 @@ class BlockReachPlan:
             d = list(key)
             G0 = self.gens0[:, :, d, :]
             Gw = self.gens_w[:, d, :]
-            r = np.sqrt(np.einsum("kidg,kidg->kig", G0, G0)).sum(axis=2) + np.sqrt(
-                np.einsum("kdg,kdg->kg", Gw, Gw)
-            ).sum(axis=1)[:, None]
+            # hypot.reduce: Euclidean lengths without underflow or overflow.
+            r = np.hypot.reduce(G0, axis=2).sum(axis=2) + np.hypot.reduce(Gw, axis=1).sum(axis=1)[:, None]
             out = frozen(tol.round_up(r, self.n_generators + 4))
             self._radius_cache[key] = out
         return out
@@ -722,7 +721,7 @@ class BlockReachSequence:
         if ks.size:
             d = _dims_index(tuple(dims))
             dc = self.centers[ks, I[ps]][:, d] - self.centers[ks, J[ps]][:, d]
-            nrm = np.sqrt(np.einsum("bd,bd->b", dc, dc))
+            nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
             ks1, ps1 = ks[ok], ps[ok]
             if ks1.size:
@@ -801,7 +800,7 @@ class BlockReachSequence:
                 axis=2,
             )
             V = geometry2d.zonotope_vertices(C[ks, iis], G)
-            exact = np.sqrt(np.einsum("bvd,bvd->bv", V, V)).max(axis=1)
+            exact = np.hypot(V[..., 0], V[..., 1]).max(axis=1)
             out[ks, iis] = exact + np.broadcast_to(margin, out.shape)[ks, iis]
         return out
 
@@ -823,7 +822,8 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     positive, else 0 (the bound says nothing). Shapes broadcast: ``w`` is ``(..., d)``.
     """
     w = np.asarray(w, dtype=np.float64)
-    nrm = np.sqrt(np.sum(w * w, axis=-1)) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    # hypot.reduce is accurate to an ulp or so per step even for tiny or huge w.
+    nrm = np.hypot.reduce(w, axis=-1) * (1.0 + 4.0 * w.shape[-1] * tol.UNIT_ROUNDOFF)
     val = np.asarray(min_projection, dtype=np.float64) / nrm * (1.0 - 4.0 * tol.UNIT_ROUNDOFF)
     out: FloatArray = np.where(val > 0.0, val, 0.0)
     return out

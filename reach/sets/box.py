@@ -54,8 +54,8 @@ class Box(ConvexSet):
         if bad.size:
             i = int(bad[0])
             raise InvalidArgument(
-                f"Box: lo must be <= hi componentwise, but lo[{i}] = {lo_a[i]!r} > "
-                f"hi[{i}] = {hi_a[i]!r}"
+                f"Box: lo must be <= hi componentwise, but lo[{i}] = {float(lo_a[i])!r} > "
+                f"hi[{i}] = {float(hi_a[i])!r}"
             )
         self._lo = lo_a
         self._hi = hi_a
@@ -80,7 +80,7 @@ class Box(ConvexSet):
         if np.any(r < 0):
             i = int(np.nonzero(r < 0)[0][0])
             raise InvalidArgument(
-                f"Box.from_center_radius: radius must be >= 0, but radius[{i}] = {r[i]!r}"
+                f"Box.from_center_radius: radius must be >= 0, but radius[{i}] = {float(r[i])!r}"
             )
         return cls(np.nextafter(c - r, -np.inf), np.nextafter(c + r, np.inf))
 
