@@ -201,11 +201,14 @@ class ReachabilityChecker:
         C = seq.plan.pair_matrix(self._I, self._J) @ seq.centers[seq.horizon]
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            b = dp / np.hypot(dp[:, 0], dp[:, 1])[:, None] + dv / np.hypot(dv[:, 0], dv[:, 1])[:, None]
-        b = np.nan_to_num(b)
+        # Unit vectors (zero stays zero), their sum, normalised (zero -> (1, 0)).
+        b = dp / np.maximum(np.hypot(dp[:, 0], dp[:, 1]), 1e-300)[:, None]
+        b += dv / np.maximum(np.hypot(dv[:, 0], dv[:, 1]), 1e-300)[:, None]
         nb = np.hypot(b[:, 0], b[:, 1])
-        return np.where(nb[:, None] > 0.0, b / np.where(nb > 0.0, nb, 1.0)[:, None], 1.0)
+        zero = nb == 0.0
+        b[zero] = (1.0, 0.0)
+        nb[zero] = 1.0
+        return b / nb[:, None]
 
     def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
         """Pick a direction per pair for the terminal certificate (untrusted search).

@@ -588,8 +588,16 @@ class BlockReachSequence:
         mag = (aW * (np.abs(ci) + np.abs(cj))).sum(axis=1) + rad
         return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
 
-    def min_projection_at(self, k: int, I: NDArray[np.intp], J: NDArray[np.intp], W: FloatArray) -> FloatArray:
-        """Return sound lower bounds of ``min w . (x_i - x_j)`` at one step, many directions.
+    def min_projection_at(
+        self,
+        k: int,
+        I: NDArray[np.intp],
+        J: NDArray[np.intp],
+        W: FloatArray,
+        dims_list: tuple[tuple[int, ...], ...],
+    ) -> FloatArray:
+        """:meth:`pair_min_projection` at one step for many pairs, one direction per pair
+        applied to several coordinate groups at once (fast path).
 
         Parameters
         ----------
@@ -597,31 +605,33 @@ class BlockReachSequence:
             The step.
         I, J : int arrays, shape (P,)
             Agent pairs.
-        W : ndarray, shape (P, R, s)
-            ``R`` full agent-state directions per pair (e.g. a position direction
-            padded with zeros and a velocity direction padded with zeros).
+        W : ndarray, shape (P, dd)
+            One direction per pair.
+        dims_list : tuple of R tuples of dd ints
+            Coordinate groups, e.g. ``((0, 1), (2, 3))`` for position and velocity.
 
         Returns
         -------
-        ndarray, shape (P, R)
-            ``w . (c_i - c_j) - sum |w . g|`` over both agents' generators and the
-            rounding radius, minus the margin (Soundness: <= the exact minimum).
+        ndarray, shape (R, P)
+            Sound lower bounds of ``min w . (x_i - x_j)[dims]`` over the step-k reach
+            sets: ``w . (c_i - c_j) - sum |w . g|`` over both agents' generators and
+            the rounding radius, minus the margin.
         """
         W = np.asarray(W, dtype=np.float64)
+        R, dd = len(dims_list), W.shape[1]
         if not self.shared_generators:
-            P, R, s = W.shape
-            steps = np.full(P * R, k, dtype=np.intp)
-            Ir, Jr = np.repeat(I, R), np.repeat(J, R)
-            full = tuple(range(s))
-            return self.pair_min_projection(steps, Ir, Jr, W.reshape(P * R, s), full).reshape(P, R)
-        Ck = self.centers[k]
-        dc = self.plan.pair_matrix(I, J) @ Ck  # (P, s)
+            steps = np.full(len(I), k, dtype=np.intp)
+            return np.stack([self.pair_min_projection(steps, I, J, W, dims) for dims in dims_list])
+        idx = [int(d) for dims in dims_list for d in dims]
+        Ck = self.centers[k][:, idx]  # (N, R dd)
+        dc = (self.plan.pair_matrix(I, J) @ Ck).reshape(len(I), R, dd)
         aW = np.abs(W)
+        Gsel = self.plan.gens_cat[k][idx].reshape(R, dd, -1)
         # Shared generator shape: both agents' independent copies give 2 sum |w . g|.
-        rad = 2.0 * (np.abs(W @ self.plan.gens_cat[k]).sum(axis=2) + aW @ self.err[k])
-        mag = 2.0 * (aW @ np.abs(Ck).max(axis=0)) + rad
-        val = np.einsum("prs,ps->pr", W, dc)
-        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * W.shape[2] + 4)
+        rad = 2.0 * (np.abs(W @ Gsel).sum(axis=2) + (aW @ self.err[k][idx].reshape(R, dd).T).T)
+        mag = 2.0 * (aW @ np.abs(Ck).max(axis=0).reshape(R, dd).T).T + rad
+        val = (dc * W[:, None, :]).sum(axis=2).T
+        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * dd + 4)
 
     def pair_difference(
         self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, ...]
@@ -777,9 +787,10 @@ class BlockReachSequence:
     def max_norm_upper(self, dims: tuple[int, int], threshold: float) -> FloatArray:
         """Return sound upper bounds of ``max |x[dims]|_2`` over each agent's set.
 
-        Cheap bound ``|c| + R + |err|`` first (``R`` the sum of generator lengths);
-        where it exceeds ``threshold``, the exact maximum over the 2-D zonotope's
-        vertices (plus margin) replaces it.
+        Cheap bounds first: ``|c| + R + |err|`` (``R`` the sum of generator lengths)
+        and the farthest corner of the interval hull; where the smaller exceeds
+        ``threshold``, the exact maximum over the 2-D zonotope's vertices (plus
+        margin) replaces it.
 
         Returns
         -------
@@ -791,7 +802,12 @@ class BlockReachSequence:
         e = self.err[:, d]
         R = self._radius(dims)
         margin = self.margin[:, None]
-        out = np.hypot(C[..., 0], C[..., 1]) + R + margin
+        # Two sound upper bounds, the smaller wins: |c| + sum |g| (Euclidean lengths),
+        # and the farthest corner of the interval hull (exact for axis-aligned
+        # generators, e.g. a box disturbance on the velocity).
+        r = self.plan.abs_rowsum[:, :, d] + e[:, None, :]
+        corner = np.hypot(np.abs(C[..., 0]) + r[..., 0], np.abs(C[..., 1]) + r[..., 1])
+        out = np.minimum(np.hypot(C[..., 0], C[..., 1]) + R, corner) + margin
         ks, iis = np.nonzero(out > threshold)
         if ks.size:
             eye = np.eye(2)

@@ -105,6 +105,7 @@ class ReachSpec:
     persistent_disturbance: bool = True
     _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
     constant_velocity: bool = field(default=False, init=False)
+    _pairs: tuple[NDArray[np.intp], NDArray[np.intp]] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if not isinstance(self.system, BlockLinearSystem):
@@ -129,6 +130,11 @@ class ReachSpec:
                 raise InvalidArgument(f"{name}: expected two distinct coordinates in [0, {s}), got {getattr(self, name)!r}")
             object.__setattr__(self, name, dims)
         object.__setattr__(self, "constant_velocity", is_constant_velocity(self))
+        I, J = np.triu_indices(self.system.n_agents, 1)
+        I, J = I.astype(np.intp), J.astype(np.intp)
+        I.flags.writeable = False
+        J.flags.writeable = False
+        object.__setattr__(self, "_pairs", (I, J))
         if self.system.agent_inputs != 2:
             raise InvalidArgument(
                 f"system: the acceleration bound needs 2 commands per agent, got {self.system.agent_inputs}"
@@ -147,9 +153,8 @@ class ReachSpec:
 
     @property
     def pairs(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """All pairs ``i < j`` in ``numpy.triu_indices`` order."""
-        I, J = np.triu_indices(self.system.n_agents, 1)
-        return I.astype(np.intp), J.astype(np.intp)
+        """All pairs ``i < j`` in ``numpy.triu_indices`` order (read-only arrays)."""
+        return self._pairs
 
 
 @register_certificate
@@ -230,12 +235,8 @@ def terminal_lower_bounds(
     divided by a rounded-up ``|w|``, the velocity bound only needs its sign).
     """
     I, J = spec.pairs
-    P = I.shape[0]
-    Wfull = np.zeros((P, 2, spec.system.agent_states))
-    Wfull[:, 0, list(spec.position_dims)] = W
-    Wfull[:, 1, list(spec.velocity_dims)] = W
-    m = seq.min_projection_at(seq.horizon, I, J, Wfull)
-    return direction_distance_bound(m[:, 0], W), m[:, 1]
+    m = seq.min_projection_at(seq.horizon, I, J, W, (spec.position_dims, spec.velocity_dims))
+    return direction_distance_bound(m[0], W), m[1]
 
 
 def _array(value: Any, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
