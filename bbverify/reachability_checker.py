@@ -17,6 +17,7 @@ closest point) and replayed on the plant; only a replayed violation is UNSAFE.
 from __future__ import annotations
 
 import argparse
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -24,7 +25,6 @@ from bbverify._validation import as_finite_array
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.kernel import Problem
 from bbverify.kernel.reach_certificate import (
-    DIRECTION,
     ReachCertificate,
     ReachSpec,
     acceleration_margins,
@@ -101,14 +101,14 @@ class ReachabilityChecker:
         A, B = system.dense()
         n = system.state_dim
         plant = LinearPlant(A, B, np.eye(n) if spec.disturbance is not None else None)
-        I, J = spec.pairs
-        self._I, self._J = I, J
+        ia, ja = spec.pairs
+        self._I, self._J = ia, ja
         pos, vel = list(spec.position_dims), list(spec.velocity_dims)
         N, s = system.n_agents, system.agent_states
 
         def min_separation(x: FloatArray) -> float:
             X = np.asarray(x).reshape(N, s)
-            d = X[I][:, pos] - X[J][:, pos]
+            d = X[ia][:, pos] - X[ja][:, pos]
             return float(np.hypot(d[:, 0], d[:, 1]).min() - spec.d_min)
 
         def max_speed(x: FloatArray) -> float:
@@ -161,8 +161,8 @@ class ReachabilityChecker:
                 f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
             )
         seq = spec.plan(K)._propagate(x.reshape(sysm.n_agents, sysm.agent_states), U)
-        I, J = self._I, self._J
-        lower, method, dirs = seq.separation_lower_bounds(I, J, spec.position_dims, spec.d_min)
+        ia, ja = self._I, self._J
+        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
         sep = lower - spec.d_min
         if not np.all(sep > 0.0):
             return self._separation_failure(seq, x, U, sep)
@@ -182,7 +182,7 @@ class ReachabilityChecker:
         if bad.any():
             p = int(np.argmax(bad))
             return CheckResult.unknown(
-                f"terminal: no divergence direction found for agents ({int(I[p])}, {int(J[p])}) over the "
+                f"terminal: no divergence direction found for agents ({int(ia[p])}, {int(ja[p])}) over the "
                 f"final set (best min w.dp = {dp_min[p]:.6g}, min w.dv = {dv_min[p]:.6g})"
             )
         margins = sep.min(axis=1)
@@ -220,9 +220,9 @@ class ReachabilityChecker:
         the exact supports.
         """
         spec = self.spec
-        I, J = self._I, self._J
+        ia, ja = self._I, self._J
         K = seq.horizon
-        C = seq.plan.pair_matrix(I, J) @ seq.centers[K]  # (P, s) pair differences
+        C = seq.plan.pair_matrix(ia, ja) @ seq.centers[K]  # (P, s) pair differences
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
@@ -248,10 +248,10 @@ class ReachabilityChecker:
         theta = np.linspace(-np.pi, np.pi, 256, endpoint=False)
         grid = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (G, 2)
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
-        I, J = self._I[ps], self._J[ps]
+        ia, ja = self._I[ps], self._J[ps]
         scores = []
         for dims in (spec.position_dims, spec.velocity_dims):
-            c, G = seq.pair_difference(steps, I, J, dims)
+            c, G = seq.pair_difference(steps, ia, ja, dims)
             scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         return grid[np.argmax(score, axis=1)]

@@ -60,59 +60,64 @@ def main() -> None:
     args = parser.parse_args()
 
     for case in ("A", "B"):
-        checker, x, proposal = robot_scene(case)
-        spec = checker.spec
-        U = proposal.commands
-        K = U.shape[0]
-        t0 = time.perf_counter()
-        plan = spec.plan(K)
-        plan_ms = (time.perf_counter() - t0) * 1e3
-        A, B = spec.system.dense()
-        N = spec.system.n_agents
-        G0a = spec.initial.generators
-        G0 = np.kron(np.eye(N), G0a)  # (28, 112) for case A, (28, 28) for case B
-        c0 = x + np.tile(spec.initial.center, N)
-        Wg = None if spec.disturbance is None else np.kron(np.eye(N), spec.disturbance.generators)
-        result = checker.check(x, proposal)
-        seq = plan.propagate(x, U)
-        I, J = spec.pairs
-        ks = np.repeat(np.arange(K + 1), I.size)
-        Ip, Jp = np.tile(I, K + 1), np.tile(J, K + 1)
+        run_case(case, args.repeats, args.batch)
 
-        methods = {
-            "dense baseline (box bounds)": lambda: dense_box_bounds(A, B, c0, G0, U, Wg),
-            "block box bounds (all steps)": lambda: plan.propagate(x, U).box_bounds(),
-            "DM check (whole)": lambda: checker.check(x, proposal),
-            "DM check + kernel re-check": lambda: check_proposal(
-                checker.check(x, proposal).certificate, checker.problem, x, U
-            ),
-            "exact separation, all 273 pair-steps": lambda: seq.exact_pair_distance(ks, Ip, Jp, (0, 1)),
-        }
-        samples = {name: [] for name in methods}
-        for fn in methods.values():  # warm-up
-            for _ in range(20):
+
+def run_case(case: str, repeats: int, batch: int) -> None:
+    """Measure and print one uncertainty case."""
+    checker, x, proposal = robot_scene(case)
+    spec = checker.spec
+    U = proposal.commands
+    K = U.shape[0]
+    t0 = time.perf_counter()
+    plan = spec.plan(K)
+    plan_ms = (time.perf_counter() - t0) * 1e3
+    A, B = spec.system.dense()
+    N = spec.system.n_agents
+    G0a = spec.initial.generators
+    G0 = np.kron(np.eye(N), G0a)  # (28, 112) for case A, (28, 28) for case B
+    c0 = x + np.tile(spec.initial.center, N)
+    Wg = None if spec.disturbance is None else np.kron(np.eye(N), spec.disturbance.generators)
+    result = checker.check(x, proposal)
+    seq = plan.propagate(x, U)
+    ia, ja = spec.pairs
+    ks = np.repeat(np.arange(K + 1), ia.size)
+    Ip, Jp = np.tile(ia, K + 1), np.tile(ja, K + 1)
+
+    methods = {
+        "dense baseline (box bounds)": lambda: dense_box_bounds(A, B, c0, G0, U, Wg),
+        "block box bounds (all steps)": lambda: plan.propagate(x, U).box_bounds(),
+        "DM check (whole)": lambda: checker.check(x, proposal),
+        "DM check + kernel re-check": lambda: check_proposal(
+            checker.check(x, proposal).certificate, checker.problem, x, U
+        ),
+        "exact separation, all 273 pair-steps": lambda: seq.exact_pair_distance(ks, Ip, Jp, (0, 1)),
+    }
+    samples = {name: [] for name in methods}
+    for fn in methods.values():  # warm-up
+        for _ in range(20):
+            fn()
+    for _ in range(repeats):
+        for name, fn in methods.items():
+            t = time.perf_counter_ns()
+            for _ in range(batch):
                 fn()
-        for _ in range(args.repeats):
-            for name, fn in methods.items():
-                t = time.perf_counter_ns()
-                for _ in range(args.batch):
-                    fn()
-                samples[name].append((time.perf_counter_ns() - t) / args.batch / 1e3)
-        base = float(np.median(samples["dense baseline (box bounds)"]))
-        n_gens = G0.shape[1] + (0 if Wg is None else K * Wg.shape[1])
-        print(f"\nCase {case}: 7 agents, {K} steps, {n_gens} generators at step {K} "
-              f"(verdict {result.verdict.name}, tiers used {np.bincount(result.certificate.separation_method.ravel(), minlength=3).tolist() if result.certificate else '-'}; "
-              f"one-off plan build {plan_ms:.2f} ms)")
-        print(f"  {'method':40s} {'median us':>10s} {'IQR us':>14s} {'x baseline':>11s}")
-        for name, vals in samples.items():
-            med = float(np.median(vals))
-            q1, q3 = np.percentile(vals, [25, 75])
-            print(f"  {name:40s} {med:10.1f} {q1:6.1f}-{q3:6.1f} {med / base:11.3f}")
-        # The baseline and the block path compute the same boxes (up to the sound margin).
-        lo, hi = seq.box_bounds()
-        ref = dense_box_bounds(A, B, c0, G0, U, Wg)
-        gap = max(float(np.max(np.abs(lo.reshape(K + 1, -1)[k] - ref[k][0]))) for k in range(K + 1))
-        print(f"  max |block lo - dense lo| over all steps: {gap:.3g} (sound outward margin)")
+            samples[name].append((time.perf_counter_ns() - t) / batch / 1e3)
+    base = float(np.median(samples["dense baseline (box bounds)"]))
+    n_gens = G0.shape[1] + (0 if Wg is None else K * Wg.shape[1])
+    print(f"\nCase {case}: 7 agents, {K} steps, {n_gens} generators at step {K} "
+          f"(verdict {result.verdict.name}, tiers used {np.bincount(result.certificate.separation_method.ravel(), minlength=3).tolist() if result.certificate else '-'}; "
+          f"one-off plan build {plan_ms:.2f} ms)")
+    print(f"  {'method':40s} {'median us':>10s} {'IQR us':>14s} {'x baseline':>11s}")
+    for name, vals in samples.items():
+        med = float(np.median(vals))
+        q1, q3 = np.percentile(vals, [25, 75])
+        print(f"  {name:40s} {med:10.1f} {q1:6.1f}-{q3:6.1f} {med / base:11.3f}")
+    # The baseline and the block path compute the same boxes (up to the sound margin).
+    lo, _ = seq.box_bounds()
+    ref = dense_box_bounds(A, B, c0, G0, U, Wg)
+    gap = max(float(np.max(np.abs(lo.reshape(K + 1, -1)[k] - ref[k][0]))) for k in range(K + 1))
+    print(f"  max |block lo - dense lo| over all steps: {gap:.3g} (sound outward margin)")
 
 
 if __name__ == "__main__":

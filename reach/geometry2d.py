@@ -95,7 +95,7 @@ def zonotope_vertices(
     sum of at most ``m + 1`` terms of magnitude ``|c| + sum |g|``.
     """
     Hs, _, _ = _canonical_generators(G)
-    B, _, m = Hs.shape
+    B, _, _m = Hs.shape
     start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
     steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
     lower = start[:, :, None] + np.concatenate(
@@ -190,7 +190,7 @@ def closest_point_coefficients(
     Hs, sign, order = _canonical_generators(G)
     B, _, m = Hs.shape
     V = zonotope_vertices(c, G)
-    dist, edge, s = point_polygon_distance(V, q)
+    _dist, edge, s = point_polygon_distance(V, q)
     coef_sorted = np.empty((B, m))
     inside = edge < 0
     # Outside: the closest point lies on edge t between vertices t and t+1.

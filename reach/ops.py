@@ -24,6 +24,8 @@ def _check_pair(X: object, Y: object, where: str) -> None:
     for name, S in (("X", X), ("Y", Y)):
         if not isinstance(S, ConvexSet):
             raise InvalidArgument(f"{where}: {name} must be a ConvexSet, got {type(S).__name__}")
+    if not (isinstance(X, ConvexSet) and isinstance(Y, ConvexSet)):  # checked above
+        return
     if X.dim != Y.dim:
         raise DimensionMismatch(f"{where}: X has dim {X.dim} but Y has dim {Y.dim}")
 

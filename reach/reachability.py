@@ -179,7 +179,7 @@ class BlockLinearSystem:
         """Return ``N`` planar double integrators ``p+ = p + dt v``, ``v+ = v + dt a``.
 
         Agent state ``[px, py, vx, vy]``, command ``[ax, ay]``:
-        ``A = [[I, dt I], [0, I]]``, ``B = [[0], [dt I]]``.
+        ``A = [[ia, dt ia], [0, ia]]``, ``B = [[0], [dt ia]]``.
         """
         h = float(dt)
         if not np.isfinite(h) or h <= 0.0:
@@ -211,8 +211,10 @@ class BlockLinearSystem:
 
     def dense(self) -> tuple[FloatArray, FloatArray]:
         """Return the block-diagonal ``(A_full, B_full)`` (for tests and replay only)."""
-        N = self.n_agents
-        return np.kron(np.eye(N), self.A), np.kron(np.eye(N), self.B)
+        eye = np.eye(self.n_agents)
+        A: FloatArray = np.asarray(np.kron(eye, self.A), dtype=np.float64)
+        B: FloatArray = np.asarray(np.kron(eye, self.B), dtype=np.float64)
+        return A, B
 
 
 class BlockReachPlan:
@@ -271,7 +273,7 @@ class BlockReachPlan:
             for j in range(k):
                 H[k, j] = P[k - 1 - j]
                 Herr[k, j] = Perr[k - 1 - j]
-        n_terms = s * (K + 1) + m + 8
+        n_terms = (K + 1) * (s + m) + 8  # >= the longest dot product below
         g = 3.0 * tol.gamma(n_terms)
         # Error coefficients are inflated once here, so that the per-call error radius
         # (a sum of three non-negative products) needs no further rounding up.
@@ -280,7 +282,12 @@ class BlockReachPlan:
         # Commands enter through H B, stored with column index (j, c) so that the
         # centres cost one matmul; the disturbance centre through H 1 c_W.
         HB = H @ system.B
-        self._HBflat = frozen(np.ascontiguousarray(HB.transpose(0, 2, 1, 3).reshape(K + 1, s, K * m)))
+        HBflat = HB.transpose(0, 2, 1, 3).reshape(K + 1, s, K * m)
+        # All centres in one product: c_{k,i} = [P_k | HB_k] [c0_i; u_i] + H_k 1 c_W.
+        self._M = frozen(np.ascontiguousarray(np.concatenate([P, HBflat], axis=2).reshape((K + 1) * s, s + K * m)))
+        # Row sums bounding |c_k| from max|c0| and max|u| (for the rounding margin).
+        self._P_row = frozen(np.abs(P).sum(axis=2).max(axis=1))
+        self._HB_row = frozen(np.abs(HBflat).sum(axis=2).max(axis=1))
         PE = g * (np.abs(P) + Perr) + Perr
         HE = g * (np.abs(H) + Herr) + Herr
         self._PE_row = frozen(up * PE.sum(axis=2))
@@ -294,12 +301,14 @@ class BlockReachPlan:
         if Wz is None:
             self.n_w = 0
             self._Hcw = frozen(np.zeros((K + 1, s, 1)))
+            self._Hcw_max = frozen(np.zeros(K + 1))
             self._cw_max = 0.0
             self.gens_w = frozen(np.zeros((K + 1, s, 0)))
         else:
             q = Wz.n_generators
             self.n_w = q
             self._Hcw = frozen(H.sum(axis=1) @ Wz.center[:, None])
+            self._Hcw_max = frozen(tol.round_up(np.abs(self._Hcw).max(axis=(1, 2)), K * s))
             self._cw_max = float(np.abs(Wz.center).max())
             self.gens_w = frozen(np.einsum("kjab,bq->kajq", H, Wz.generators).reshape(K + 1, s, K * q))
             err_fixed = err_fixed + up * np.einsum("kjab,b->ka", HE, np.abs(Wz.generators).sum(axis=1))
@@ -398,36 +407,38 @@ class BlockReachPlan:
     def _propagate(self, c0: FloatArray, U: FloatArray) -> BlockReachSequence:
         sysm = self.system
         N, s, m, K = sysm.n_agents, sysm.agent_states, sysm.agent_inputs, self.horizon
-        c0 = c0 + self.initial_offset
-        # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre.
-        Uflat = U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)
-        centers = (self._P @ c0.T + self._HBflat @ Uflat.T + self._Hcw).transpose(0, 2, 1)
+        if self.initial_offset.any():
+            c0 = c0 + self.initial_offset
+        # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre,
+        # every step and agent in one product.
+        Z = np.concatenate([c0, U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)], axis=1)
+        centers = ((self._M @ Z.T).reshape(K + 1, s, N) + self._Hcw).transpose(0, 2, 1)
         # Rounding radius (module docstring), every |x| entry bounded by the largest.
         mc = float(np.abs(c0).max())
-        mv = self._b_row * float(np.abs(U).max()) + self._cw_max if K else 0.0
+        mu = float(np.abs(U).max()) if K else 0.0
+        mv = self._b_row * mu + self._cw_max
         err = self._PE_row * mc + self._HE_row * mv + self._err_fixed  # (K+1, s)
-        centers = np.ascontiguousarray(centers)
-        # One rounding margin per step for every query that sums a centre, the
-        # generators and the error radius (magnitude: all of them, doubled for pairs).
-        mag = s * np.abs(centers).max(axis=(1, 2)) + 2.0 * self.gen_magnitude + err.sum(axis=1)
+        # One rounding margin per step for every query that sums a centre (or a pair
+        # difference of centres), the generators and the error radius; |c_k| is
+        # bounded through the row sums of the propagation matrices.
+        cmax = self._P_row * mc + self._HB_row * mu + self._Hcw_max
+        mag = s * cmax + 2.0 * self.gen_magnitude + err.sum(axis=1)
         margin = tol.margin(2.0 * mag, 2 * self.n_generators + 16)
-        return BlockReachSequence(
-            centers=frozen(centers), err=frozen(err), margin=frozen(margin), plan=self
-        )
+        return BlockReachSequence(centers=frozen(centers), err=frozen(err), margin=frozen(margin), plan=self)
 
-    def pair_matrix(self, I: NDArray[np.intp], J: NDArray[np.intp]) -> FloatArray:
-        """Return the (P, N) incidence matrix with ``+1`` at ``I[p]`` and ``-1`` at ``J[p]``.
+    def pair_matrix(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
+        """Return the (P, N) incidence matrix with ``+1`` at ``ia[p]`` and ``-1`` at ``ja[p]``.
 
         ``D @ X`` computes the pair differences ``X_i - X_j`` exactly as a subtraction
         would (the other terms are exact zeros). Cached per pair list.
         """
-        key = (np.asarray(I).tobytes(), np.asarray(J).tobytes())
+        key = (np.asarray(ia).tobytes(), np.asarray(ja).tobytes())
         D = self._pair_cache.get(key)
         if D is None:
-            P = len(I)
+            P = len(ia)
             D = np.zeros((P, self.system.n_agents))
-            D[np.arange(P), I] = 1.0
-            D[np.arange(P), J] = -1.0
+            D[np.arange(P), ia] = 1.0
+            D[np.arange(P), ja] = -1.0
             D = frozen(D)
             self._pair_cache[key] = D
         return D
@@ -544,8 +555,8 @@ class BlockReachSequence:
     def pair_min_projection(
         self,
         steps: NDArray[np.intp],
-        I: NDArray[np.intp],
-        J: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
         W: FloatArray,
         dims: tuple[int, ...],
     ) -> FloatArray:
@@ -553,7 +564,7 @@ class BlockReachSequence:
 
         Parameters
         ----------
-        steps, I, J : int arrays, shape (B,)
+        steps, ia, ja : int arrays, shape (B,)
             One (step, i, j) triple per problem (``i != j``).
         W : ndarray, shape (B, len(dims))
             One direction ``w`` per problem (any length).
@@ -569,30 +580,32 @@ class BlockReachSequence:
         """
         d = _dims_index(tuple(dims))
         W = np.asarray(W, dtype=np.float64)
-        ci = self.centers[steps, I][:, d]
-        cj = self.centers[steps, J][:, d]
+        ci = self.centers[steps, ia][:, d]
+        cj = self.centers[steps, ja][:, d]
         val = (W * (ci - cj)).sum(axis=1)
-        if self.shared_generators:
+        gens_cat = self.plan.gens_cat
+        if gens_cat is not None:
             # Both agents carry independent copies of the same generators.
-            Gs = self.plan.gens_cat[steps][:, d, :]
+            Gs = gens_cat[steps][:, d, :]
             rad = 2.0 * np.abs(np.einsum("bd,bdg->bg", W, Gs)).sum(axis=1)
         else:
             gw = self.gens_w[steps][:, d, :]
             rad = (
-                np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, I][:, d, :])).sum(axis=1)
-                + np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, J][:, d, :])).sum(axis=1)
+                np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, ia][:, d, :])).sum(axis=1)
+                + np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, ja][:, d, :])).sum(axis=1)
                 + 2.0 * np.abs(np.einsum("bd,bdg->bg", W, gw)).sum(axis=1)
             )
         aW = np.abs(W)
         rad = rad + 2.0 * (aW * self.err[steps][:, d]).sum(axis=1)
         mag = (aW * (np.abs(ci) + np.abs(cj))).sum(axis=1) + rad
-        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+        out: FloatArray = val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+        return out
 
     def min_projection_at(
         self,
         k: int,
-        I: NDArray[np.intp],
-        J: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
         W: FloatArray,
         dims_list: tuple[tuple[int, ...], ...],
     ) -> FloatArray:
@@ -603,7 +616,7 @@ class BlockReachSequence:
         ----------
         k : int
             The step.
-        I, J : int arrays, shape (P,)
+        ia, ja : int arrays, shape (P,)
             Agent pairs.
         W : ndarray, shape (P, dd)
             One direction per pair.
@@ -619,28 +632,30 @@ class BlockReachSequence:
         """
         W = np.asarray(W, dtype=np.float64)
         R, dd = len(dims_list), W.shape[1]
-        if not self.shared_generators:
-            steps = np.full(len(I), k, dtype=np.intp)
-            return np.stack([self.pair_min_projection(steps, I, J, W, dims) for dims in dims_list])
+        gens_cat = self.plan.gens_cat
+        if gens_cat is None:
+            steps = np.full(len(ia), k, dtype=np.intp)
+            return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
         idx = [int(d) for dims in dims_list for d in dims]
         Ck = self.centers[k][:, idx]  # (N, R dd)
-        dc = (self.plan.pair_matrix(I, J) @ Ck).reshape(len(I), R, dd)
+        dc = (self.plan.pair_matrix(ia, ja) @ Ck).reshape(len(ia), R, dd)
         aW = np.abs(W)
-        Gsel = self.plan.gens_cat[k][idx].reshape(R, dd, -1)
+        Gsel = gens_cat[k][idx].reshape(R, dd, -1)
         # Shared generator shape: both agents' independent copies give 2 sum |w . g|.
         rad = 2.0 * (np.abs(W @ Gsel).sum(axis=2) + (aW @ self.err[k][idx].reshape(R, dd).T).T)
         mag = 2.0 * (aW @ np.abs(Ck).max(axis=0).reshape(R, dd).T).T + rad
         val = (dc * W[:, None, :]).sum(axis=2).T
-        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * dd + 4)
+        out: FloatArray = val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * dd + 4)
+        return out
 
     def pair_difference(
-        self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, ...]
+        self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, ...]
     ) -> tuple[FloatArray, FloatArray]:
         """Return the difference zonotopes ``X_i - X_j`` projected on ``dims``, batched.
 
         Parameters
         ----------
-        steps, I, J : int arrays, shape (B,)
+        steps, ia, ja : int arrays, shape (B,)
             One (step, i, j) triple per problem.
         dims : tuple of int
 
@@ -659,10 +674,10 @@ class BlockReachSequence:
         (:meth:`split_coefficients`).
         """
         d = list(dims)
-        ci = self.centers[steps, I][:, d]
-        cj = self.centers[steps, J][:, d]
-        gi = self.gens0[steps, self._g(I)][:, d, :]
-        gj = self.gens0[steps, self._g(J)][:, d, :]
+        ci = self.centers[steps, ia][:, d]
+        cj = self.centers[steps, ja][:, d]
+        gi = self.gens0[steps, self._g(ia)][:, d, :]
+        gj = self.gens0[steps, self._g(ja)][:, d, :]
         gw = self.gens_w[steps][:, d, :]
         e = 2.0 * self.err[steps][:, d]
         eye = np.eye(len(d))
@@ -689,8 +704,8 @@ class BlockReachSequence:
 
     def separation_lower_bounds(
         self,
-        I: NDArray[np.intp],
-        J: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
         dims: tuple[int, int],
         threshold: float,
     ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
@@ -708,7 +723,7 @@ class BlockReachSequence:
 
         Parameters
         ----------
-        I, J : int arrays, shape (P,)
+        ia, ja : int arrays, shape (P,)
             Agent pairs.
         dims : (int, int)
             The two position coordinates of the agent state.
@@ -724,19 +739,19 @@ class BlockReachSequence:
         directions : ndarray, shape (K+1, P, 2)
             The tier-1 directions (zero elsewhere).
         """
-        lower = self.radius_separation(I, J, dims)
+        lower = self.radius_separation(ia, ja, dims)
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((*lower.shape, 2))
         ks, ps = np.nonzero(lower <= threshold)
         if ks.size:
             d = _dims_index(tuple(dims))
-            dc = self.centers[ks, I[ps]][:, d] - self.centers[ks, J[ps]][:, d]
+            dc = self.centers[ks, ia[ps]][:, d] - self.centers[ks, ja[ps]][:, d]
             nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
             ks1, ps1 = ks[ok], ps[ok]
             if ks1.size:
                 w = dc[ok] / nrm[ok][:, None]
-                mins = self.pair_min_projection(ks1, I[ps1], J[ps1], w, dims)
+                mins = self.pair_min_projection(ks1, ia[ps1], ja[ps1], w, dims)
                 lb1 = direction_distance_bound(mins, w)
                 better = lb1 > lower[ks1, ps1]
                 lower[ks1[better], ps1[better]] = lb1[better]
@@ -745,31 +760,31 @@ class BlockReachSequence:
             rest = lower[ks, ps] <= threshold
             ks2, ps2 = ks[rest], ps[rest]
             if ks2.size:
-                lower[ks2, ps2] = self.exact_pair_distance(ks2, I[ps2], J[ps2], dims)
+                lower[ks2, ps2] = self.exact_pair_distance(ks2, ia[ps2], ja[ps2], dims)
                 method[ks2, ps2] = 2
                 directions[ks2, ps2] = 0.0
         return lower, method, directions
 
-    def radius_separation(self, I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
+    def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
         """Return the tier-0 bound ``|c_i - c_j| - R_i - R_j`` (rounded down), (K+1, P).
 
         Soundness: result <= exact distance between the two agents' projected sets
         (every point of a set lies within ``R`` of its centre).
         """
         d = _dims_index(tuple(dims))
-        dc = self.plan.pair_matrix(I, J) @ self.centers[:, :, d]  # (K+1, P, 2)
+        dc = self.plan.pair_matrix(ia, ja) @ self.centers[:, :, d]  # (K+1, P, 2)
         nrm = np.hypot(dc[..., 0], dc[..., 1])
         R = self._radius(dims)
         if self.shared_generators:
             return nrm - (2.0 * R[:, 0] + self.margin)[:, None]
-        return nrm - R[:, I] - R[:, J] - self.margin[:, None]
+        return nrm - R[:, ia] - R[:, ja] - self.margin[:, None]
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
         e = self.err[:, _dims_index(tuple(dims))]
         return self.plan.radius(dims) + np.hypot(e[:, 0], e[:, 1])[:, None]
 
     def exact_pair_distance(
-        self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, int]
+        self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
     ) -> FloatArray:
         """Return sound lower bounds of the exact distance between agents' 2-D sets.
 
@@ -778,7 +793,7 @@ class BlockReachSequence:
 
         Soundness: result <= exact distance.
         """
-        c, G = self.pair_difference(steps, I, J, dims)
+        c, G = self.pair_difference(steps, ia, ja, dims)
         V = geometry2d.zonotope_vertices(c, G)
         q = np.zeros_like(c)
         dist, _, _ = geometry2d.point_polygon_distance(V, q)

@@ -130,11 +130,11 @@ class ReachSpec:
                 raise InvalidArgument(f"{name}: expected two distinct coordinates in [0, {s}), got {getattr(self, name)!r}")
             object.__setattr__(self, name, dims)
         object.__setattr__(self, "constant_velocity", is_constant_velocity(self))
-        I, J = np.triu_indices(self.system.n_agents, 1)
-        I, J = I.astype(np.intp), J.astype(np.intp)
-        I.flags.writeable = False
-        J.flags.writeable = False
-        object.__setattr__(self, "_pairs", (I, J))
+        ia, ja = np.triu_indices(self.system.n_agents, 1)
+        ia, ja = ia.astype(np.intp), ja.astype(np.intp)
+        ia.flags.writeable = False
+        ja.flags.writeable = False
+        object.__setattr__(self, "_pairs", (ia, ja))
         if self.system.agent_inputs != 2:
             raise InvalidArgument(
                 f"system: the acceleration bound needs 2 commands per agent, got {self.system.agent_inputs}"
@@ -234,8 +234,8 @@ def terminal_lower_bounds(
     ``W`` has shape (P, 2) (unit length is not required: the position bound is
     divided by a rounded-up ``|w|``, the velocity bound only needs its sign).
     """
-    I, J = spec.pairs
-    m = seq.min_projection_at(seq.horizon, I, J, W, (spec.position_dims, spec.velocity_dims))
+    ia, ja = spec.pairs
+    m = seq.min_projection_at(seq.horizon, ia, ja, W, (spec.position_dims, spec.velocity_dims))
     return direction_distance_bound(m[0], W), m[1]
 
 
@@ -264,8 +264,8 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
     if U0.ndim != 2 or U0.shape[0] < 1:
         raise MalformedCertificate(f"certificate: commands must have shape (K >= 1, {sysm.command_dim}), got {U0.shape}")
     K = U0.shape[0]
-    I, J = spec.pairs
-    P = I.shape[0]
+    ia, ja = spec.pairs
+    P = ia.shape[0]
     x0 = _array(cert.x0, "x0", (N * s,))
     U = _array(cert.commands, "commands", (K, sysm.command_dim))
     method = _array(cert.separation_method, "separation_method", (K + 1, P), np.int64)
@@ -284,19 +284,19 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
 
     seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
     pos, vel = spec.position_dims, spec.velocity_dims
-    lower = seq.radius_separation(I, J, pos)
+    lower = seq.radius_separation(ia, ja, pos)
     ks, ps = np.nonzero(method == DIRECTION)
     if ks.size:
         w = dirs[ks, ps]
-        lower[ks, ps] = direction_distance_bound(seq.pair_min_projection(ks, I[ps], J[ps], w, pos), w)
+        lower[ks, ps] = direction_distance_bound(seq.pair_min_projection(ks, ia[ps], ja[ps], w, pos), w)
     ks, ps = np.nonzero(method == EXACT)
     if ks.size:
-        lower[ks, ps] = seq.exact_pair_distance(ks, I[ps], J[ps], pos)
+        lower[ks, ps] = seq.exact_pair_distance(ks, ia[ps], ja[ps], pos)
     sep_margin = lower - spec.d_min
     if not np.all(sep_margin > 0.0):
         k, p = np.argwhere(~(sep_margin > 0.0))[0]
         return CheckResult.unknown(
-            f"kernel: separation claim fails at step {int(k)} for agents ({int(I[p])}, {int(J[p])}): "
+            f"kernel: separation claim fails at step {int(k)} for agents ({int(ia[p])}, {int(ja[p])}): "
             f"re-derived lower bound {lower[k, p]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
         )
 
@@ -315,7 +315,7 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
     if bad.any():
         p = int(np.argmax(bad))
         return CheckResult.unknown(
-            f"kernel: terminal claim fails for agents ({int(I[p])}, {int(J[p])}): min w.dp = {dp_min[p]:.6g} "
+            f"kernel: terminal claim fails for agents ({int(ia[p])}, {int(ja[p])}): min w.dp = {dp_min[p]:.6g} "
             f"(needs > {spec.d_min:.6g}), min w.dv = {dv_min[p]:.6g} (needs >= 0)"
         )
     margin = float(min(sep_margin.min(), (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))

@@ -216,7 +216,8 @@ class Polygon(ConvexSet):
         return float(tol.margin(np.max(np.abs(self._V) @ np.abs(d)), 2))
 
     def _support_vector_impl(self, d: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self._V[int(np.argmax(self._V @ d))].copy()
+        out: NDArray[np.float64] = self._V[int(np.argmax(self._V @ d))].copy()
+        return out
 
     def _box_impl(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         # The interval hull of a polygon is that of its vertices (exact); the margin

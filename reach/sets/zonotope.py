@@ -46,7 +46,7 @@ class Zonotope(ConvexSet):
     (4, 2)
     """
 
-    __slots__ = ("_c", "_G")
+    __slots__ = ("_G", "_c")
 
     def __init__(self, center: ArrayLike, generators: ArrayLike) -> None:
         c = as_vector(center, "Zonotope", "center")
@@ -208,7 +208,10 @@ class Zonotope(ConvexSet):
         """
         self._require_2d("Zonotope.closest_point_coefficients")
         x = self._point(point, "Zonotope.closest_point_coefficients")
-        return geometry2d.closest_point_coefficients(self._c[None, :], self._G[None, :, :], x[None, :])[0]
+        out: NDArray[np.float64] = geometry2d.closest_point_coefficients(
+            self._c[None, :], self._G[None, :, :], x[None, :]
+        )[0]
+        return out
 
     def to_polygon(self) -> Polygon:
         """Return the 2-D zonotope as a :class:`Polygon` (same vertices; exact)."""

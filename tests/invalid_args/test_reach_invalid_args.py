@@ -9,7 +9,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bbverify import CommandSequence, DimensionMismatch, InvalidArgument, UnsupportedOperation
+from bbverify import (
+    CommandSequence,
+    DimensionMismatch,
+    InvalidArgument,
+    UnsupportedOperation,
+)
 from bbverify.reachability_checker import ReachabilityChecker, robot_scene
 from reach import (
     BlockLinearSystem,

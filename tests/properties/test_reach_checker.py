@@ -98,12 +98,12 @@ def test_safe_verdict_survives_sampled_trajectories(scene, seed):
     N = checker.spec.system.n_agents
     if result.verdict is Verdict.SAFE:
         traj = _sample_trajectories(checker, x, U, np.random.default_rng(seed))
-        I, J = np.triu_indices(N, 1)
-        dp = traj[:, :, I, :2] - traj[:, :, J, :2]
+        ia, ja = np.triu_indices(N, 1)
+        dp = traj[:, :, ia, :2] - traj[:, :, ja, :2]
         assert np.all(np.hypot(dp[..., 0], dp[..., 1]) > D_MIN)
         assert np.all(np.hypot(traj[..., 2], traj[..., 3]) <= V_MAX)
         assert np.all(np.hypot(*U.reshape(len(U), N, 2).transpose(2, 0, 1)) <= A_MAX)
-        dv = traj[:, -1, I, 2:] - traj[:, -1, J, 2:]
+        dv = traj[:, -1, ia, 2:] - traj[:, -1, ja, 2:]
         assert np.all(_tail_min_distance(dp[:, -1], dv) > D_MIN)
         again = check_proposal(result.certificate, checker.problem, x, U)
         assert again.verdict is Verdict.SAFE, again.reason
@@ -151,7 +151,8 @@ def test_at_rest_with_velocity_uncertainty_is_not_certified():
     checker = _checker(2, 0.05, 0.05, 0.0)
     x = np.array([0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0])
     result = checker.check(x, CommandSequence(np.zeros((3, 4))))
-    assert result.verdict is Verdict.UNKNOWN and "terminal" in result.reason
+    assert result.verdict is Verdict.UNKNOWN
+    assert "terminal" in result.reason
 
 
 def test_collision_course_is_unsafe_with_replayed_counterexample():
@@ -170,7 +171,8 @@ def test_over_acceleration_is_unsafe():
     U = proposal.commands.copy()
     U[0, 0] = 1.6
     result = checker.check(x, CommandSequence(U))
-    assert result.verdict is Verdict.UNSAFE and result.counterexample.constraint.startswith("acceleration")
+    assert result.verdict is Verdict.UNSAFE
+    assert result.counterexample.constraint.startswith("acceleration")
 
 
 def test_decision_module_accepts_certified_and_keeps_stored_on_unsafe():
@@ -191,7 +193,7 @@ def _tamper(cert, **changes):
 
 
 def test_kernel_rejects_tampered_terminal_direction():
-    checker, x, proposal, cert = _safe_scene()
+    checker, _x, _proposal, cert = _safe_scene()
     bad = _tamper(cert, terminal_directions=-cert.terminal_directions)
     assert check(bad, checker.problem).verdict is not Verdict.SAFE
 
@@ -206,7 +208,7 @@ def test_kernel_rejects_tampered_state():
 
 
 def test_kernel_rejects_tampered_commands():
-    checker, x, proposal, cert = _safe_scene()
+    checker, _x, _proposal, cert = _safe_scene()
     U = cert.commands.copy()
     U[-1, :] = 0.5  # last command no longer zero: no terminal certificate
     assert check(_tamper(cert, commands=U), checker.problem).verdict is not Verdict.SAFE
@@ -254,7 +256,7 @@ def test_certificate_round_trips_through_json(tmp_path):
 def test_malformed_certificate_raises():
     from bbverify import MalformedCertificate
 
-    checker, x, proposal, cert = _safe_scene()
+    checker, _x, _proposal, cert = _safe_scene()
     with pytest.raises(MalformedCertificate, match="terminal_directions"):
         check(_tamper(cert, terminal_directions=np.zeros((3, 2))), checker.problem)
     with pytest.raises(MalformedCertificate, match="NaN"):

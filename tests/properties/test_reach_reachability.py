@@ -69,18 +69,19 @@ def test_block_reach_contains_simulated_states(problem, seed):
     seq = BlockReachPlan(system, U.shape[0], G0, W).propagate(x0, U)
     traj = _simulate(system, G0, W, x0, U, rng, 40)
     lo, hi = seq.box_bounds()
-    assert np.all(traj >= lo) and np.all(traj <= hi)
+    assert np.all(traj >= lo)
+    assert np.all(traj <= hi)
     for k in range(seq.horizon + 1):
         for i in range(system.n_agents):
             Z = seq.agent(k, i)
             for d in np.vstack([rng.normal(size=(8, 4)), np.eye(4)]):
                 assert np.all(traj[:, k, i] @ d <= Z.support(d))
-    I, J = np.triu_indices(system.n_agents, 1)
-    lower, method, _ = seq.separation_lower_bounds(I, J, (0, 1), threshold=np.inf)
+    ia, ja = np.triu_indices(system.n_agents, 1)
+    lower, method, _ = seq.separation_lower_bounds(ia, ja, (0, 1), threshold=np.inf)
     assert np.all(method == 2)  # threshold inf: every pair goes to the exact tier
-    dist = np.hypot(*(traj[:, :, I, :2] - traj[:, :, J, :2]).transpose(3, 0, 1, 2))
+    dist = np.hypot(*(traj[:, :, ia, :2] - traj[:, :, ja, :2]).transpose(3, 0, 1, 2))
     assert np.all(dist >= lower[None])
-    lower0, _, _ = seq.separation_lower_bounds(I, J, (0, 1), threshold=-np.inf)
+    lower0, _, _ = seq.separation_lower_bounds(ia, ja, (0, 1), threshold=-np.inf)
     assert np.all(dist >= lower0[None])
     speed = np.hypot(traj[..., 2], traj[..., 3])
     assert np.all(speed <= seq.max_norm_upper((2, 3), threshold=0.0)[None])

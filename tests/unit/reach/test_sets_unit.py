@@ -71,20 +71,26 @@ def test_box_support_and_vertices():
     assert B.support([1.0, 1.0]) >= 3.0
     assert B.support([1.0, 1.0]) - 3.0 <= 1e-14
     assert B.vertices().shape == (4, 2)
-    assert B.contains([2.0, 1.0]) and not B.contains([2.0 + 1e-9, 1.0])
+    assert B.contains([2.0, 1.0])
+    assert not B.contains([2.0 + 1e-9, 1.0])
 
 
 def test_subset_and_disjoint_witnesses():
     Z = Zonotope([0.0, 0.0], [[1.0, 0.5], [0.0, 0.5]])
     ok, w = is_subset(Z, Box([-2, -2], [2, 2]), witness=True)
-    assert ok and w is None
+    assert ok
+    assert w is None
     ok, w = is_subset(Z, Box([-1, -1], [1, 1]), witness=True)
-    assert not ok and not Box([-1, -1], [1, 1]).contains(w) and Z.contains(w)
+    assert not ok
+    assert not Box([-1, -1], [1, 1]).contains(w)
+    assert Z.contains(w)
     Y = Zonotope([5.0, 0.0], np.eye(2))
     assert is_disjoint(Z, Y)
     Y2 = Zonotope([1.2, 0.2], np.eye(2))
     ok, x = is_disjoint(Z, Y2, witness=True)
-    assert not ok and Z.contains(x) and Y2.contains(x)
+    assert not ok
+    assert Z.contains(x)
+    assert Y2.contains(x)
 
 
 def test_tolerance_margin_bound():
