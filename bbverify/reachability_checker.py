@@ -198,17 +198,16 @@ class ReachabilityChecker:
         """First guess per pair (untrusted): the bisector of the relative position and
         velocity directions at step K, which works for clearly diverging pairs."""
         spec = self.spec
-        C = seq.plan.pair_matrix(self._I, self._J) @ seq.centers[seq.horizon]
-        dp = C[:, list(spec.position_dims)]
-        dv = C[:, list(spec.velocity_dims)]
-        # Unit vectors (zero stays zero), their sum, normalised (zero -> (1, 0)).
-        b = dp / np.maximum(np.hypot(dp[:, 0], dp[:, 1]), 1e-300)[:, None]
-        b += dv / np.maximum(np.hypot(dv[:, 0], dv[:, 1]), 1e-300)[:, None]
-        nb = np.hypot(b[:, 0], b[:, 1])
-        zero = nb == 0.0
-        b[zero] = (1.0, 0.0)
-        nb[zero] = 1.0
-        return b / nb[:, None]
+        pd = seq.pair_differences(self._I, self._J)[seq.horizon]  # (s, P)
+        (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        # Unit vectors (zero stays zero), their sum, normalised. A zero sum gives a zero
+        # direction, whose bounds fail, and the pair goes to the refined search.
+        np_ = np.maximum(np.hypot(pd[p0], pd[p1]), 1e-300)
+        nv = np.maximum(np.hypot(pd[v0], pd[v1]), 1e-300)
+        bx = pd[p0] / np_ + pd[v0] / nv
+        by = pd[p1] / np_ + pd[v1] / nv
+        nb = np.maximum(np.hypot(bx, by), 1e-300)
+        return np.stack([bx / nb, by / nb], axis=1)
 
     def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
         """Pick a direction per pair for the terminal certificate (untrusted search).
@@ -222,7 +221,7 @@ class ReachabilityChecker:
         spec = self.spec
         ia, ja = self._I, self._J
         K = seq.horizon
-        C = seq.plan.pair_matrix(ia, ja) @ seq.centers[K]  # (P, s) pair differences
+        C = seq.pair_differences(ia, ja)[K].T  # (P, s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]

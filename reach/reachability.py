@@ -317,10 +317,21 @@ class BlockReachPlan:
         self.abs_rowsum = frozen(np.abs(self.gens0).sum(axis=3) + np.abs(self.gens_w).sum(axis=2)[:, None, :])
         self.gen_magnitude = frozen(self.abs_rowsum.sum(axis=2).max(axis=1))  # (K+1,)
         self.n_generators = p0 + self.gens_w.shape[2]
+        # The per-step query margin is linear in max|c0| and max|u| (see _propagate):
+        # margin_k = mA_k max|c0| + mB_k max|u| + mC_k, coefficients inflated by 8 ulps
+        # for the three roundings of that evaluation.
+        gam = 4.0 * tol.gamma(2 * self.n_generators + 20) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF)
+        self._mA = frozen(gam * (s * self._P_row + self._PE_row.sum(axis=1)))
+        self._mB = frozen(gam * (s * self._HB_row + self._HE_row.sum(axis=1) * self._b_row))
+        self._mC = frozen(
+            gam * (s * self._Hcw_max + 2.0 * self.gen_magnitude + self._HE_row.sum(axis=1) * self._cw_max
+                   + self._err_fixed.sum(axis=1)) + tol.TINY
+        )
         # Shared generator shape: initial and disturbance columns side by side.
         self.gens_cat = frozen(np.concatenate([self.gens0[:, 0], self.gens_w], axis=2)) if N0 == 1 else None
         self._radius_cache: dict[tuple[int, ...], FloatArray] = {}
         self._pair_cache: dict[tuple[bytes, bytes], FloatArray] = {}
+        self._group_cache: dict[tuple[int, tuple[tuple[int, ...], ...]], FloatArray] = {}
 
     @staticmethod
     def _initial(initial: Zonotope | Box | ArrayLike, N: int, s: int) -> tuple[FloatArray, FloatArray]:
@@ -412,19 +423,28 @@ class BlockReachPlan:
         # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre,
         # every step and agent in one product.
         Z = np.concatenate([c0, U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)], axis=1)
-        centers = ((self._M @ Z.T).reshape(K + 1, s, N) + self._Hcw).transpose(0, 2, 1)
+        centers_t = (self._M @ Z.T).reshape(K + 1, s, N) + self._Hcw  # (K+1, s, N)
         # Rounding radius (module docstring), every |x| entry bounded by the largest.
         mc = float(np.abs(c0).max())
         mu = float(np.abs(U).max()) if K else 0.0
-        mv = self._b_row * mu + self._cw_max
-        err = self._PE_row * mc + self._HE_row * mv + self._err_fixed  # (K+1, s)
+        err = self._PE_row * mc + self._HE_row * (self._b_row * mu + self._cw_max) + self._err_fixed
         # One rounding margin per step for every query that sums a centre (or a pair
-        # difference of centres), the generators and the error radius; |c_k| is
-        # bounded through the row sums of the propagation matrices.
-        cmax = self._P_row * mc + self._HB_row * mu + self._Hcw_max
-        mag = s * cmax + 2.0 * self.gen_magnitude + err.sum(axis=1)
-        margin = tol.margin(2.0 * mag, 2 * self.n_generators + 16)
-        return BlockReachSequence(centers=frozen(centers), err=frozen(err), margin=frozen(margin), plan=self)
+        # difference of centres), the generators and the error radius, with |c_k|
+        # bounded through the row sums of the propagation matrices:
+        # 2 gamma (4 mag), mag = s |c_k| + 2 sum|g| + sum err (linear in mc, mu).
+        margin = self._mA * mc + self._mB * mu + self._mC
+        return BlockReachSequence(centers_t=frozen(centers_t), err=frozen(err), margin=frozen(margin), plan=self)
+
+    def grouped_generators(self, k: int, dims_list: tuple[tuple[int, ...], ...]) -> FloatArray:
+        """Shared generators of step k for coordinate groups side by side, (dd, R ng); cached."""
+        key = (k, dims_list)
+        out = self._group_cache.get(key)
+        if out is None:
+            if self.gens_cat is None:
+                raise InvalidArgument("grouped_generators: needs a shared generator shape")
+            out = frozen(np.concatenate([self.gens_cat[k][list(d)] for d in dims_list], axis=1))
+            self._group_cache[key] = out
+        return out
 
     def pair_matrix(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
         """Return the (P, N) incidence matrix with ``+1`` at ``ia[p]`` and ``-1`` at ``ja[p]``.
@@ -450,8 +470,9 @@ class BlockReachSequence:
 
     Attributes
     ----------
-    centers : ndarray, shape (K+1, N, s)
-        Centres ``c_{k,i}`` (commands folded in).
+    centers_t : ndarray, shape (K+1, s, N)
+        Centres ``c_{k,i}`` (commands folded in), coordinate-major; :attr:`centers`
+        is the (K+1, N, s) view.
     err : ndarray, shape (K+1, s)
         Rounding radius, shared by all agents: the exact reach set of agent i at step
         k is contained in ``Z(c_{k,i}, [gens0, gens_w]) ⊕ Box(±err_k)``.
@@ -473,10 +494,32 @@ class BlockReachSequence:
     shapes this is ``c_i - c_j + 2 Z(0, G)``.
     """
 
-    centers: FloatArray = field(repr=False)
+    centers_t: FloatArray = field(repr=False)
     err: FloatArray = field(repr=False)
     margin: FloatArray = field(repr=False)
     plan: BlockReachPlan = field(repr=False)
+    _cache: dict[tuple[bytes, bytes], FloatArray] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def centers(self) -> FloatArray:
+        """Centres ``c_{k,i}``, shape (K+1, N, s) (a read-only view of ``centers_t``)."""
+        out: FloatArray = self.centers_t.transpose(0, 2, 1)
+        return out
+
+    def pair_differences(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
+        """Centre differences ``c_i - c_j`` of every step and pair, shape (K+1, s, P).
+
+        One product with the pair incidence matrix (exact: the other terms are zeros);
+        cached per pair list.
+        """
+        key = (np.asarray(ia).tobytes(), np.asarray(ja).tobytes())
+        out = self._cache.get(key)
+        if out is None:
+            K1, s, N = self.centers_t.shape
+            D = self.plan.pair_matrix(ia, ja)
+            out = frozen((self.centers_t.reshape(K1 * s, N) @ D.T).reshape(K1, s, len(ia)))
+            self._cache[key] = out
+        return out
 
     @property
     def horizon(self) -> int:
@@ -631,21 +674,21 @@ class BlockReachSequence:
             the rounding radius, minus the margin.
         """
         W = np.asarray(W, dtype=np.float64)
-        R, dd = len(dims_list), W.shape[1]
+        R = len(dims_list)
         gens_cat = self.plan.gens_cat
         if gens_cat is None:
             steps = np.full(len(ia), k, dtype=np.intp)
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
-        idx = [int(d) for dims in dims_list for d in dims]
-        Ck = self.centers[k][:, idx]  # (N, R dd)
-        dc = (self.plan.pair_matrix(ia, ja) @ Ck).reshape(len(ia), R, dd)
-        aW = np.abs(W)
-        Gsel = gens_cat[k][idx].reshape(R, dd, -1)
-        # Shared generator shape: both agents' independent copies give 2 sum |w . g|.
-        rad = 2.0 * (np.abs(W @ Gsel).sum(axis=2) + (aW @ self.err[k][idx].reshape(R, dd).T).T)
-        mag = 2.0 * (aW @ np.abs(Ck).max(axis=0).reshape(R, dd).T).T + rad
-        val = (dc * W[:, None, :]).sum(axis=2).T
-        out: FloatArray = val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * dd + 4)
+        pdk = self.pair_differences(ia, ja)[k]  # (s, P)
+        val = np.stack([(W.T * pdk[list(dims)]).sum(axis=0) for dims in dims_list], axis=1)  # (P, R)
+        # Shared generator shape: both agents' independent copies give 2 sum |w . g|;
+        # one product against the coordinate groups side by side, (dd, R ng).
+        proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list)))
+        w1 = np.abs(W).sum(axis=1)  # |w|_1 bounds |w . e| for |e|_inf <= max err
+        rad = 2.0 * (proj.reshape(len(ia), R, -1).sum(axis=2) + (w1 * float(self.err[k].max()))[:, None])
+        # seq.margin[k] covers these sums for |w|_1 <= 2; scale for longer directions.
+        margin = float(self.margin[k]) * max(1.0, 0.5 * float(w1.max()))
+        out: FloatArray = (val - rad - margin).T
         return out
 
     def pair_difference(
@@ -771,9 +814,8 @@ class BlockReachSequence:
         Soundness: result <= exact distance between the two agents' projected sets
         (every point of a set lies within ``R`` of its centre).
         """
-        d = _dims_index(tuple(dims))
-        dc = self.plan.pair_matrix(ia, ja) @ self.centers[:, :, d]  # (K+1, P, 2)
-        nrm = np.hypot(dc[..., 0], dc[..., 1])
+        pd = self.pair_differences(ia, ja)
+        nrm = np.hypot(pd[:, dims[0]], pd[:, dims[1]])  # (K+1, P)
         R = self._radius(dims)
         if self.shared_generators:
             return nrm - (2.0 * R[:, 0] + self.margin)[:, None]
@@ -813,16 +855,16 @@ class BlockReachSequence:
             Soundness: each entry >= the exact maximum norm over the reach set.
         """
         d = _dims_index(tuple(dims))
-        C = self.centers[:, :, d]
+        cx, cy = self.centers_t[:, dims[0]], self.centers_t[:, dims[1]]  # (K+1, N)
         e = self.err[:, d]
-        R = self._radius(dims)
         margin = self.margin[:, None]
-        # Two sound upper bounds, the smaller wins: |c| + sum |g| (Euclidean lengths),
-        # and the farthest corner of the interval hull (exact for axis-aligned
-        # generators, e.g. a box disturbance on the velocity).
-        r = self.plan.abs_rowsum[:, :, d] + e[:, None, :]
-        corner = np.hypot(np.abs(C[..., 0]) + r[..., 0], np.abs(C[..., 1]) + r[..., 1])
-        out = np.minimum(np.hypot(C[..., 0], C[..., 1]) + R, corner) + margin
+        out = np.hypot(cx, cy) + self._radius(dims) + margin
+        if not (out <= threshold).all():
+            # Second sound bound, the smaller wins: the farthest corner of the interval
+            # hull (exact for axis-aligned generators, e.g. a box disturbance).
+            r = self.plan.abs_rowsum[:, :, d] + e[:, None, :]
+            corner = np.hypot(np.abs(cx) + r[..., 0], np.abs(cy) + r[..., 1]) + margin
+            out = np.minimum(out, corner)
         ks, iis = np.nonzero(out > threshold)
         if ks.size:
             eye = np.eye(2)
@@ -830,7 +872,7 @@ class BlockReachSequence:
                 [self.gens0[ks, self._g(iis)][:, d, :], self.gens_w[ks][:, d, :], e[ks][:, :, None] * eye[None]],
                 axis=2,
             )
-            V = geometry2d.zonotope_vertices(C[ks, iis], G)
+            V = geometry2d.zonotope_vertices(self.centers[ks, iis][:, d], G)
             exact = np.hypot(V[..., 0], V[..., 1]).max(axis=1)
             out[ks, iis] = exact + np.broadcast_to(margin, out.shape)[ks, iis]
         return out
