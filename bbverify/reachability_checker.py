@@ -338,10 +338,12 @@ class ReachabilityChecker:
 
 
 # ---------------------------------------------------------------------- robot scene
-def robot_scene(case: str = "A", n_agents: int = 7, horizon: int = 12) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
+def robot_scene(
+    case: str = "A", n_agents: int = 7, horizon: int = 12, radius: float = 4.0
+) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
     """Return the paper's uncertain robot scene: a checker, a measured state, a proposal.
 
-    Agents on a circle of radius 4 (the paper's 7 agents after they have converged
+    Agents on a circle of ``radius`` 4 (the paper's 7 agents after they have converged
     part-way to the centre), moving inward at 1 m/s; the proposal brakes and turns
     every agent radially outward at 0.8 m/s^2 for ``horizon - 1`` steps, then holds
     zero acceleration (so the agents diverge forever). Double integrator, dt = 0.3,
@@ -369,7 +371,7 @@ def robot_scene(case: str = "A", n_agents: int = 7, horizon: int = 12) -> tuple[
     )
     ang = 2.0 * np.pi * np.arange(n_agents) / n_agents
     radial = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    X = np.hstack([4.0 * radial, -1.0 * radial])
+    X = np.hstack([float(radius) * radial, -1.0 * radial])
     U = np.zeros((horizon, n_agents, 2))
     U[: horizon - 1] = 0.8 * radial
     return checker, X.reshape(-1), CommandSequence(U.reshape(horizon, -1))

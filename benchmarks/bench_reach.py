@@ -25,6 +25,10 @@ median time per call of:
 * exact separation, all pairs: the exact 2-D zonotope distance for all 21 x 13
   pair-steps (what the check would cost if no cheap bound were ever conclusive).
 
+A third run puts the agents on a circle of radius 3.35 instead of 4: a close call
+(radius 3.3 is UNSAFE, with a replayed counterexample), where 42 of the 273
+pair-steps need the separating-direction bound.
+
 and each median's ratio to the dense baseline measured in the same run.
 """
 
@@ -59,13 +63,13 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=200, help="calls per round and method")
     args = parser.parse_args()
 
-    for case in ("A", "B"):
-        run_case(case, args.repeats, args.batch)
+    for case, radius in (("A", 4.0), ("B", 4.0), ("A", 3.35)):
+        run_case(case, args.repeats, args.batch, radius)
 
 
-def run_case(case: str, repeats: int, batch: int) -> None:
-    """Measure and print one uncertainty case."""
-    checker, x, proposal = robot_scene(case)
+def run_case(case: str, repeats: int, batch: int, radius: float) -> None:
+    """Measure and print one uncertainty case (agents start on a circle of ``radius``)."""
+    checker, x, proposal = robot_scene(case, radius=radius)
     spec = checker.spec
     U = proposal.commands
     K = U.shape[0]
@@ -105,7 +109,7 @@ def run_case(case: str, repeats: int, batch: int) -> None:
             samples[name].append((time.perf_counter_ns() - t) / batch / 1e3)
     base = float(np.median(samples["dense baseline (box bounds)"]))
     n_gens = G0.shape[1] + (0 if Wg is None else K * Wg.shape[1])
-    print(f"\nCase {case}: 7 agents, {K} steps, {n_gens} generators at step {K} "
+    print(f"\nCase {case}, circle radius {radius}: 7 agents, {K} steps, {n_gens} generators at step {K} "
           f"(verdict {result.verdict.name}, tiers used {np.bincount(result.certificate.separation_method.ravel(), minlength=3).tolist() if result.certificate else '-'}; "
           f"one-off plan build {plan_ms:.2f} ms)")
     print(f"  {'method':40s} {'median us':>10s} {'IQR us':>14s} {'x baseline':>11s}")

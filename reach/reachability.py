@@ -321,11 +321,13 @@ class BlockReachPlan:
         # margin_k = mA_k max|c0| + mB_k max|u| + mC_k, coefficients inflated by 8 ulps
         # for the three roundings of that evaluation.
         gam = 4.0 * tol.gamma(2 * self.n_generators + 20) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF)
-        self._mA = frozen(gam * (s * self._P_row + self._PE_row.sum(axis=1)))
-        self._mB = frozen(gam * (s * self._HB_row + self._HE_row.sum(axis=1) * self._b_row))
+        sc = max(s, 2)
+        self._mA = frozen(gam * (sc * self._P_row + 2.0 * self._PE_row.sum(axis=1)))
+        self._mB = frozen(gam * (sc * self._HB_row + 2.0 * self._HE_row.sum(axis=1) * self._b_row))
         self._mC = frozen(
-            gam * (s * self._Hcw_max + 2.0 * self.gen_magnitude + self._HE_row.sum(axis=1) * self._cw_max
-                   + self._err_fixed.sum(axis=1)) + tol.TINY
+            gam * (sc * self._Hcw_max + 2.0 * self.gen_magnitude
+                   + 2.0 * (self._HE_row.sum(axis=1) * self._cw_max + self._err_fixed.sum(axis=1)))
+            + tol.TINY
         )
         # Shared generator shape: initial and disturbance columns side by side.
         self.gens_cat = frozen(np.concatenate([self.gens0[:, 0], self.gens_w], axis=2)) if N0 == 1 else None
@@ -431,7 +433,8 @@ class BlockReachPlan:
         # One rounding margin per step for every query that sums a centre (or a pair
         # difference of centres), the generators and the error radius, with |c_k|
         # bounded through the row sums of the propagation matrices:
-        # 2 gamma (4 mag), mag = s |c_k| + 2 sum|g| + sum err (linear in mc, mu).
+        # 4 gamma mag with mag = max(s, 2) |c_k| + 2 sum|g| + 2 sum err (linear in mc
+        # and mu): at least twice the magnitude of any such sum with |w|_1 <= 2.
         margin = self._mA * mc + self._mB * mu + self._mC
         return BlockReachSequence(centers_t=frozen(centers_t), err=frozen(err), margin=frozen(margin), plan=self)
 
@@ -477,8 +480,10 @@ class BlockReachSequence:
         Rounding radius, shared by all agents: the exact reach set of agent i at step
         k is contained in ``Z(c_{k,i}, [gens0, gens_w]) ⊕ Box(±err_k)``.
     margin : ndarray, shape (K+1,)
-        Rounding margin of any query that sums a centre (or a pair difference of
-        centres), the generators and ``err`` at step k (:mod:`reach._tolerance`).
+        Rounding margin of any query at step k that sums a centre (or a pair
+        difference of centres), the generators and ``err`` with weights ``|w|_1 <= 2``
+        (unit directions): ``4 gamma_(2p+20) (max(s, 2) |c|_max + 2 sum |g| + 2 sum
+        err)``, see :mod:`reach._tolerance`.
     plan : BlockReachPlan
         The plan holding the generators: ``gens0`` of shape (K+1, N0, s, p0), the
         images ``A^k G0`` of the initial generators (``N0 = 1`` when every agent has
