@@ -333,6 +333,7 @@ class BlockReachPlan:
         self.gens_cat = frozen(np.concatenate([self.gens0[:, 0], self.gens_w], axis=2)) if N0 == 1 else None
         self._radius_cache: dict[tuple[int, ...], FloatArray] = {}
         self._pair_cache: dict[tuple[bytes, bytes], FloatArray] = {}
+        self._last_pairs: tuple[NDArray[np.intp], NDArray[np.intp], FloatArray] | None = None
         self._group_cache: dict[tuple[int, tuple[tuple[int, ...], ...]], FloatArray] = {}
 
     @staticmethod
@@ -455,6 +456,9 @@ class BlockReachPlan:
         ``D @ X`` computes the pair differences ``X_i - X_j`` exactly as a subtraction
         would (the other terms are exact zeros). Cached per pair list.
         """
+        last = self._last_pairs
+        if last is not None and last[0] is ia and last[1] is ja:
+            return last[2]  # the same (read-only) pair arrays as last time
         key = (np.asarray(ia).tobytes(), np.asarray(ja).tobytes())
         D = self._pair_cache.get(key)
         if D is None:
@@ -464,6 +468,8 @@ class BlockReachPlan:
             D[np.arange(P), ja] = -1.0
             D = frozen(D)
             self._pair_cache[key] = D
+        if not (np.asarray(ia).flags.writeable or np.asarray(ja).flags.writeable):
+            self._last_pairs = (ia, ja, D)
         return D
 
 
@@ -503,7 +509,9 @@ class BlockReachSequence:
     err: FloatArray = field(repr=False)
     margin: FloatArray = field(repr=False)
     plan: BlockReachPlan = field(repr=False)
-    _cache: dict[tuple[bytes, bytes], FloatArray] = field(default_factory=dict, repr=False, compare=False)
+    _cache: dict[str, tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
 
     @property
     def centers(self) -> FloatArray:
@@ -515,15 +523,16 @@ class BlockReachSequence:
         """Centre differences ``c_i - c_j`` of every step and pair, shape (K+1, s, P).
 
         One product with the pair incidence matrix (exact: the other terms are zeros);
-        cached per pair list.
+        the last result is reused when called again with the same read-only arrays.
         """
-        key = (np.asarray(ia).tobytes(), np.asarray(ja).tobytes())
-        out = self._cache.get(key)
-        if out is None:
-            K1, s, N = self.centers_t.shape
-            D = self.plan.pair_matrix(ia, ja)
-            out = frozen((self.centers_t.reshape(K1 * s, N) @ D.T).reshape(K1, s, len(ia)))
-            self._cache[key] = out
+        last = self._cache.get("last")
+        if last is not None and last[0] is ia and last[1] is ja:
+            return last[2]  # the same read-only pair arrays as the previous call
+        K1, s, N = self.centers_t.shape
+        D = self.plan.pair_matrix(ia, ja)
+        out: FloatArray = frozen((self.centers_t.reshape(K1 * s, N) @ D.T).reshape(K1, s, len(ia)))
+        if not (np.asarray(ia).flags.writeable or np.asarray(ja).flags.writeable):
+            self._cache["last"] = (ia, ja, out)
         return out
 
     @property

@@ -353,7 +353,7 @@ class Polygon(ConvexSet):
         N, _ = self.halfspaces()
         norms = np.hypot(N[:, 0], N[:, 1])
         good = norms > 0.0
-        r_in = float(np.min(np.einsum("ij,ij->i", N[good], self._V[good] - c) / norms[good]))
+        r_in = float(np.min(np.einsum("ij,ij->i", N[good], self._V[good] - c) / norms[good])) if good.any() else 0.0
         extent = float(np.hypot(*(self._V - c).T).max())
         if r_in > 4.0 * eps and extent <= 16.0 * r_in:
             # Rounding of the scaled entries is at most eps / 2 more; covered by the 4x.
