@@ -12,6 +12,11 @@ A SAFE result carries a :class:`~bbverify.kernel.reach_certificate.ReachCertific
 that the kernel re-checks from scratch. A suspected violation is turned into a
 concrete initial state and disturbance sequence (the generator coefficients of the
 closest point) and replayed on the plant; only a replayed violation is UNSAFE.
+
+Not covered: collisions between sampling instants during the horizon (the
+separation is checked at the steps; after the horizon the straight-line motion is
+covered for all real t >= 0), and a disturbance that persists after the horizon
+(then no terminal certificate exists and the verdict is UNKNOWN).
 """
 
 from __future__ import annotations
@@ -343,11 +348,16 @@ def robot_scene(
 ) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
     """Return the paper's uncertain robot scene: a checker, a measured state, a proposal.
 
-    Agents on a circle of ``radius`` 4 (the paper's 7 agents after they have converged
-    part-way to the centre), moving inward at 1 m/s; the proposal brakes and turns
-    every agent radially outward at 0.8 m/s^2 for ``horizon - 1`` steps, then holds
-    zero acceleration (so the agents diverge forever). Double integrator, dt = 0.3,
-    d_min = 1.7, v_max = 2, a_max = 1.5 (paper section 3.1).
+    Agents evenly spaced on a circle of ``radius`` (default 4: the paper's 7 agents
+    after they have converged part-way to the centre), moving inward at 1 m/s; the
+    proposal brakes and turns every agent radially outward at 0.8 m/s^2 for
+    ``horizon - 1`` steps, then holds zero acceleration (so the agents diverge
+    forever). Double integrator, dt = 0.3, d_min = 1.7, v_max = 2, a_max = 1.5
+    (paper section 3.1). With 7 agents, radius 3.35 is a close call that is still
+    SAFE and 3.3 is UNSAFE (a replayed counterexample).
+
+    This is a synthetic proposal in the paper's setting (not the MPC's output), for
+    examples, tests and the benchmark.
 
     Case "A": position and velocity each uncertain in an L2 disc of radius 0.1,
     bounded by an outer 16-gon (8 + 8 generators per agent, 112 in all).

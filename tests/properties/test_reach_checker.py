@@ -261,3 +261,17 @@ def test_malformed_certificate_raises():
         check(_tamper(cert, terminal_directions=np.zeros((3, 2))), checker.problem)
     with pytest.raises(MalformedCertificate, match="NaN"):
         check(_tamper(cert, terminal_directions=np.full_like(cert.terminal_directions, np.nan)), checker.problem)
+
+
+def test_close_call_is_decided_sharply():
+    """Radius 3.35: SAFE (the direction tier is needed); 3.3: UNSAFE, and the replayed
+    counterexample is a real trajectory from the uncertainty set."""
+    checker, x, proposal = robot_scene("A", radius=3.35)
+    safe = checker.check(x, proposal)
+    assert safe.verdict is Verdict.SAFE
+    assert np.any(safe.certificate.separation_method == 1)
+    assert check_proposal(safe.certificate, checker.problem, x, proposal.commands).is_safe
+    checker, x, proposal = robot_scene("A", radius=3.3)
+    bad = checker.check(x, proposal)
+    assert bad.verdict is Verdict.UNSAFE
+    assert bad.counterexample.margin < 0.0
