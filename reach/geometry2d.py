@@ -139,6 +139,12 @@ def point_polygon_distance(
     """
     E = np.roll(V, -1, axis=1) - V  # (B, N, 2)
     W = q[:, None, :] - V
+    # Scale each problem by a power of two (exact) so that the products below neither
+    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
+    sc = np.ldexp(1.0, -ex)[:, None, None]
+    E = E * sc
+    W = W * sc
     cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
     in_box = np.all((V.min(axis=1) <= q) & (q <= V.max(axis=1)), axis=1)
     inside = np.all(cross >= 0.0, axis=1) & in_box
@@ -150,7 +156,7 @@ def point_polygon_distance(
     d = np.hypot(D[..., 0], D[..., 1])  # hypot: no underflow of tiny distances
     edge = np.argmin(d, axis=1)
     idx = np.arange(V.shape[0])
-    dist = np.where(inside, 0.0, d[idx, edge])
+    dist = np.where(inside, 0.0, d[idx, edge] / sc[:, 0, 0])
     return dist, np.where(inside, -1, edge), np.where(inside, 0.0, s[idx, edge])
 
 
