@@ -159,7 +159,8 @@ class ReachabilityChecker:
         U = proposal.commands
         K = U.shape[0]
         acc = acceleration_margins(spec, U)
-        if not np.all(acc >= 0.0):
+        acc_min = float(acc.min())
+        if not acc_min >= 0.0:
             k, i = np.argwhere(~(acc >= 0.0))[0]
             return CheckResult.unsafe(
                 Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
@@ -168,34 +169,38 @@ class ReachabilityChecker:
         seq = spec.plan(K)._propagate(x.reshape(sysm.n_agents, sysm.agent_states), U)
         ia, ja = self._I, self._J
         lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-        sep = lower - spec.d_min
-        if not np.all(sep > 0.0):
-            return self._separation_failure(seq, x, U, sep)
+        margins = lower.min(axis=1) - spec.d_min  # per step
+        if not margins.min() > 0.0:
+            return self._separation_failure(seq, x, U, lower - spec.d_min)
         vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
-        if not np.all(vmax <= spec.v_max):
+        speed_margin = spec.v_max - float(vmax.max())
+        if not speed_margin >= 0.0:
             return self._speed_failure(seq, x, U, vmax)
         why = terminal_unsupported(spec, U)
         if why:
             return CheckResult.unknown(f"terminal: {why}")
         W = self._terminal_guess(seq)
         dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
-        bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
-        if bad.any():
+        term_margin = float(dp_min.min()) - spec.d_min
+        if not (term_margin > 0.0 and dv_min.min() >= 0.0):
+            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
             W[bad] = self._terminal_directions(seq)[bad]
             dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
-        bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
-        if bad.any():
+            term_margin = float(dp_min.min()) - spec.d_min
+            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+        else:
+            bad = None
+        if bad is not None and bad.any():
             p = int(np.argmax(bad))
             return CheckResult.unknown(
                 f"terminal: no divergence direction found for agents ({int(ia[p])}, {int(ja[p])}) over the "
                 f"final set (best min w.dp = {dp_min[p]:.6g}, min w.dv = {dv_min[p]:.6g})"
             )
-        margins = sep.min(axis=1)
         cert = ReachCertificate(
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
             terminal_directions=W, margins=margins,
         )
-        margin = float(min(margins.min(), (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))
+        margin = min(float(margins.min()), term_margin, speed_margin, acc_min)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
 
     # ------------------------------------------------------------------ terminal

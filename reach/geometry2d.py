@@ -142,7 +142,7 @@ def point_polygon_distance(
     # Scale each problem by a power of two (exact) so that the products below neither
     # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
     _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
-    sc = np.ldexp(1.0, -ex)[:, None, None]
+    sc = np.ldexp(1.0, -np.clip(ex, -1020, 1020))[:, None, None]  # 2^1020 stays finite
     E = E * sc
     W = W * sc
     cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
