@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from bbverify.errors import DimensionMismatch, InvalidArgument
 
-__all__ = ["as_matrix", "as_vector", "frozen", "require_dim"]
+__all__ = ["as_matrix", "as_vector", "frozen"]
 
 
 def frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -111,11 +111,3 @@ def as_matrix(
         )
     _check_finite(arr, where, name)
     return frozen(arr)
-
-
-def require_dim(where: str, name: str, got: int, expected: int) -> None:
-    """Raise DimensionMismatch unless ``got == expected``."""
-    if got != expected:
-        raise DimensionMismatch(
-            f"{where}: {name} has dim {got} but the set has dim {expected}"
-        )

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bbverify.errors import UnsupportedOperation
-from reach._validate import as_matrix, as_vector
+from reach._validate import as_vector
 
 if TYPE_CHECKING:
     from reach.sets.box import Box
@@ -186,14 +186,6 @@ class ConvexSet(ABC):
     def is_empty(self) -> bool:
         """Return False: every set of this library is non-empty by construction."""
         return False
-
-    def support_many(self, directions: ArrayLike) -> NDArray[np.float64]:
-        """Return :meth:`support` for each row of ``directions`` (shape ``(k, n)``).
-
-        Soundness: each entry >= the exact support value (outward margin included).
-        """
-        D = as_matrix(directions, "support_many", "directions", cols=self.dim)
-        return np.array([self._support_impl(d) + self._support_margin(d) for d in D])
 
     # ------------------------------------------------------------------ helpers
     def is_equivalent(self, other: Any) -> bool:

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from reach import _tolerance as tol
-from reach._validate import as_matrix, as_vector, frozen
+from reach._validate import as_vector, frozen
 from reach.sets.base import ConvexSet
 
 if TYPE_CHECKING:
@@ -228,9 +228,3 @@ def _check_dims(dims: Sequence[int] | Any, n: int, where: str) -> NDArray[np.int
     if np.unique(idx).size != idx.size:
         raise InvalidArgument(f"{where}: dims must not repeat, got {idx.tolist()}")
     return idx
-
-
-def box_hull_of_points(points: ArrayLike) -> Box:
-    """Return the smallest box containing the rows of ``points`` (exact)."""
-    P = as_matrix(points, "box_hull_of_points", "points")
-    return Box(P.min(axis=0), P.max(axis=0))

@@ -119,3 +119,13 @@ def test_support_is_rounded_outward():
     assert Fraction(Z.support([1.0])) >= Fraction(0.1) + Fraction(0.2)
     assert Fraction(-Z.support([-1.0])) <= Fraction(0.1) - Fraction(0.2)
     assert math.isfinite(Z.support([1e300]))
+
+
+def test_zero_generators_and_symmetry_helpers():
+    Z = Zonotope([1.0, 0.0], [[1.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
+    R = Z.remove_zero_generators()
+    assert R.n_generators == 2
+    assert R.is_equivalent(Z)
+    assert Zonotope([0.0, 0.0], np.zeros((2, 2))).remove_zero_generators().n_generators == 1
+    assert Z.to_polygon().is_centrally_symmetric()
+    assert not Polygon([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]).is_centrally_symmetric()
