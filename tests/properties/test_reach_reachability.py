@@ -121,3 +121,23 @@ def test_exact_pair_distance_matches_zonotope_distance(problem, seed):
     exact = seq.exact_pair_distance(np.array([k]), np.array([0]), np.array([1]), (0, 1))[0]
     ref = D.distance(np.zeros(2))
     assert abs(exact - ref) <= 1e-9 * (1 + ref)
+
+
+@settings(max_examples=40)
+@given(block_problems(), SEEDS)
+def test_pair_min_projections_bound_sampled_differences(problem, seed):
+    """min_projection_at / pair_min_projection are lower bounds of w . (x_i - x_j)."""
+    system, G0, W, x0, U = problem
+    rng = np.random.default_rng(seed)
+    seq = BlockReachPlan(system, U.shape[0], G0, W).propagate(x0, U)
+    traj = _simulate(system, G0, W, x0, U, rng, 40)
+    ia, ja = np.triu_indices(system.n_agents, 1)
+    k = seq.horizon
+    Wd = rng.normal(size=(ia.size, 2)) * rng.choice([1e-3, 1.0, 50.0])
+    m = seq.min_projection_at(k, ia, ja, Wd, ((0, 1), (2, 3)))
+    for r, dims in enumerate(((0, 1), (2, 3))):
+        diff = traj[:, k, ia][..., list(dims)] - traj[:, k, ja][..., list(dims)]  # (n, P, 2)
+        vals = (diff * Wd[None]).sum(axis=2)
+        assert np.all(vals >= m[r][None])
+        steps = np.full(ia.size, k, dtype=np.intp)
+        assert np.all(vals >= seq.pair_min_projection(steps, ia, ja, Wd, dims)[None])
