@@ -230,11 +230,35 @@ class Zonotope(ConvexSet):
         Notes
         -----
         Exact in real arithmetic. Each computed entry carries the rounding of one
-        matrix product (at most ``gamma_n |M| |.|``); callers that need a sound float
-        result track that bound (as :mod:`reach.reachability` does for every step).
+        matrix product (at most ``gamma_n |M| |.|``), so in floats the result may miss
+        the exact image by that much; use :meth:`outer_linear_map` for a sound float
+        result (:mod:`reach.reachability` tracks the same bound for every step).
         """
         A = as_matrix(M, "Zonotope.linear_map", "M", cols=self.dim)
         return Zonotope._trusted(A @ self._c, A @ self._G)
+
+    def outer_linear_map(self, M: ArrayLike) -> Zonotope:
+        """Return a zonotope that contains ``{M x : x in Z}`` in floating point.
+
+        Parameters
+        ----------
+        M : array_like, shape (m, n)
+
+        Notes
+        -----
+        :meth:`linear_map` rounds each entry of ``M c`` and ``M G``; here the exact
+        image is covered by appending the diagonal box
+        ``round_up(gamma_(n+2) |M| (|c| + |G| 1))`` (one generator per output
+        coordinate; Higham's dot-product bound, see :mod:`reach._tolerance`).
+
+        Soundness: result ⊇ exact image.
+        """
+        A = as_matrix(M, "Zonotope.outer_linear_map", "M", cols=self.dim)
+        n = self.dim
+        e = tol.round_up(
+            tol.gamma(n + 2) * (np.abs(A) @ (np.abs(self._c) + np.abs(self._G).sum(axis=1))), n + self.n_generators + 4
+        )
+        return Zonotope._trusted(A @ self._c, np.hstack([A @ self._G, np.diag(e)]))
 
     def translate(self, v: ArrayLike) -> Zonotope:
         """Return ``Z + v = Z(c + v, G)`` (exact up to one rounding of ``c + v``)."""

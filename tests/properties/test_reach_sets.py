@@ -34,12 +34,38 @@ def _assert_points_in(Y, pts: np.ndarray, rng: np.random.Generator) -> None:
 
 
 @given(zonotopes(max_gens=5), SEEDS, st.data())
-def test_linear_map_is_sound(Z, seed, data):
+def test_outer_linear_map_is_sound_in_exact_arithmetic(Z, seed, data):
+    """Exact (rational) images of exact points of Z satisfy the float support bounds."""
+    from fractions import Fraction as F
+
     rng = np.random.default_rng(seed)
     m = data.draw(st.integers(1, 4))
     M = data.draw(hnp.arrays(np.float64, (m, Z.dim), elements=st.floats(-3, 3)))
+    Y = Z.outer_linear_map(M)
+    c = [F(v) for v in Z.center]
+    G = [[F(v) for v in row] for row in Z.generators]
+    for _ in range(6):
+        a = [F(int(v)) for v in rng.choice([-1, 0, 1], size=Z.n_generators)]
+        x = [c[i] + sum(G[i][j] * a[j] for j in range(Z.n_generators)) for i in range(Z.dim)]
+        y = [sum(F(M[r, i]) * x[i] for i in range(Z.dim)) for r in range(m)]
+        for d in _dirs(rng, m, 6):
+            assert F(Y.support(d)) >= sum(F(d[r]) * y[r] for r in range(m))
+        B = Y.box()
+        assert all(F(B.lo[r]) <= y[r] <= F(B.hi[r]) for r in range(m))
+
+
+@given(zonotopes(max_gens=5), SEEDS, st.data())
+def test_linear_map_matches_sampled_images(Z, seed, data):
+    """linear_map is exact in real arithmetic: sampled images are inside up to the
+    rounding of one matrix product (gamma |M| |x|)."""
+    rng = np.random.default_rng(seed)
+    m = data.draw(st.integers(1, 4))
+    M = data.draw(hnp.arrays(np.float64, (m, Z.dim), elements=st.floats(-3, 3)))
+    Y = Z.linear_map(M)
     pts = Z.sample(rng, 30) @ M.T
-    _assert_points_in(Z.linear_map(M), pts, rng)
+    slack = 1e-12 * (1.0 + np.abs(M) @ (np.abs(Z.center) + np.abs(Z.generators).sum(axis=1)))
+    for d in _dirs(rng, m):
+        assert np.all(pts @ d <= Y.support(d) + np.abs(d) @ slack)
 
 
 @given(zonotopes(dim=2, max_gens=4), zonotopes(dim=2, max_gens=4), SEEDS)
