@@ -10,12 +10,12 @@ transparency, never safety.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from bbverify._validation import as_finite_array
+from bbverify._validation import as_finite_array, as_positive_float
 from bbverify.certificates import (
     AtRestCertificate,
     InvariantCertificate,
@@ -86,6 +86,8 @@ class InsideInvariant:
     """
 
     def __init__(self, name: str) -> None:
+        if not isinstance(name, str):
+            raise InvalidArgument(f"name: expected an invariant's name (str), got {type(name).__name__}")
         self.name = name
 
     def certify(self, problem: Problem, x: FloatArray, u: FloatArray) -> TerminalCertificate | str:
@@ -117,6 +119,10 @@ class SimulationChecker:
     command_spec
         Admissible commands (margins over one command ``(m,)``), checked for every
         command of the sequence; ``None`` admits every finite command.
+    extra
+        Case-specific trusted parameters for the kernel's registered checks (e.g. an
+        agent layout read by a terminal certificate's check); see
+        :class:`~bbverify.kernel.Problem`.
 
     Notes
     -----
@@ -149,6 +155,7 @@ class SimulationChecker:
         tolerance: float = 0.0,
         invariants: Mapping[str, Invariant] | None = None,
         command_spec: SafetySpec | None = None,
+        extra: Mapping[str, Any] | None = None,
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidArgument(
@@ -160,20 +167,27 @@ class SimulationChecker:
                 "plant: SimulationChecker needs a deterministic plant (disturbance_dim 0); "
                 "use a reachability checker for plants with disturbances"
             )
+        if not isinstance(admissible, SafetySpec | Mapping):
+            raise InvalidArgument(
+                f"admissible: expected a SafetySpec or a mapping name -> margin function, got "
+                f"{type(admissible).__name__}"
+            )
         spec = admissible if isinstance(admissible, SafetySpec) else SafetySpec(dict(admissible))  # type: ignore[arg-type]
         if not hasattr(terminal, "certify"):
             raise InvalidArgument(
                 f"terminal: expected a TerminalCondition with certify(), got {type(terminal).__name__}"
             )
-        if not np.isfinite(tolerance) or tolerance < 0:
-            raise InvalidArgument(f"tolerance: expected a finite number >= 0, got {tolerance!r}")
+        tolerance = as_positive_float(tolerance, "tolerance", allow_zero=True)
         self.terminal = terminal
         if command_spec is not None and not isinstance(command_spec, SafetySpec):
             raise InvalidArgument(
                 f"command_spec: expected a SafetySpec or None, got {type(command_spec).__name__}"
             )
+        if extra is not None and not isinstance(extra, Mapping):
+            raise InvalidArgument(f"extra: expected a mapping or None, got {type(extra).__name__}")
         self.problem = Problem(
-            plant, spec, dict(invariants or {}), float(tolerance), command_spec=command_spec
+            plant, spec, dict(invariants or {}), float(tolerance), dict(extra or {}),
+            command_spec=command_spec,
         )
 
     @property
