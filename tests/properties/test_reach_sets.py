@@ -133,13 +133,7 @@ def test_exact_2d_distance_matches_brute_force(Z, q, seed):
     d = Z.distance(q)
     # Dense samples: the boundary (vertex chain, finely subdivided) plus the interior.
     V = Z.vertices()
-    if V.shape[0] >= 2:
-        t = np.linspace(0.0, 1.0, 400)[:, None]
-        E = np.roll(V, -1, axis=0)
-        boundary = np.vstack([(1 - t) * V[i] + t * E[i] for i in range(V.shape[0])])
-    else:
-        boundary = V
-    cloud = np.vstack([boundary, Z.sample(rng, 2000)])
+    cloud = np.vstack([_boundary_samples(V), Z.sample(rng, 2000)])
     brute = np.hypot(*(cloud - q).T).min()
     scale = 1.0 + np.abs(q).sum() + np.abs(Z.center).sum() + np.abs(Z.generators).sum()
     assert d <= brute + 1e-12 * scale
@@ -148,12 +142,24 @@ def test_exact_2d_distance_matches_brute_force(Z, q, seed):
         # (or q is within rounding of the set).
         assert _lp_member(Z, q) or brute <= 1e-9 * scale
     else:
-        edge = 0.0 if V.shape[0] < 2 else np.hypot(*(np.roll(V, -1, axis=0) - V).T).max()
-        assert brute - d <= edge / 399 + 1e-9 * scale
+        assert brute - d <= _longest_edge(V) / 399 + 1e-9 * scale
     a = Z.closest_point_coefficients(q)
     assert np.all(np.abs(a) <= 1.0)
     x = Z.center + Z.generators @ a
     assert abs(np.hypot(*(x - q)) - d) <= 1e-7 * scale
+
+
+def _boundary_samples(V: np.ndarray) -> np.ndarray:
+    """400 points on each edge of the closed vertex chain V (V itself for a point)."""
+    if V.shape[0] < 2:
+        return V
+    t = np.linspace(0.0, 1.0, 400)[:, None]
+    E = np.roll(V, -1, axis=0)
+    return np.vstack([(1 - t) * V[i] + t * E[i] for i in range(V.shape[0])])
+
+
+def _longest_edge(V: np.ndarray) -> float:
+    return 0.0 if V.shape[0] < 2 else float(np.hypot(*(np.roll(V, -1, axis=0) - V).T).max())
 
 
 def _lp_member(Z: Zonotope, q: np.ndarray) -> bool:
@@ -168,20 +174,13 @@ def _lp_member(Z: Zonotope, q: np.ndarray) -> bool:
 @given(polygons(), points(2))
 def test_polygon_distance_matches_brute_force(P, q):
     V = P.vertices
-    if V.shape[0] >= 2:
-        t = np.linspace(0.0, 1.0, 400)[:, None]
-        E = np.roll(V, -1, axis=0)
-        cloud = np.vstack([(1 - t) * V[i] + t * E[i] for i in range(V.shape[0])])
-    else:
-        cloud = V
-    brute = np.hypot(*(cloud - q).T).min()
+    brute = np.hypot(*(_boundary_samples(V) - q).T).min()
     d = P.distance(q)
     scale = 1.0 + np.abs(q).sum() + np.abs(V).sum()
     inside = P.contains(q)
     assert d <= brute + 1e-12 * scale
     if not inside:
-        edge = 0.0 if V.shape[0] < 2 else np.hypot(*(np.roll(V, -1, axis=0) - V).T).max()
-        assert brute - d <= edge / 399 + 1e-9 * scale
+        assert brute - d <= _longest_edge(V) / 399 + 1e-9 * scale
     else:
         assert d == 0.0
 
