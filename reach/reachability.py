@@ -116,7 +116,7 @@ def reach_sequence(
     if A_.shape != (n, n):
         raise DimensionMismatch(f"reach_sequence: A must be square, got shape {A_.shape}")
     B_ = as_matrix(B, "reach_sequence", "B", rows=n)
-    U = as_matrix(commands, "reach_sequence", "commands", cols=B_.shape[1])
+    U = as_matrix(commands, "reach_sequence", "commands", cols=B_.shape[1], allow_empty_rows=True)
     Z0 = _as_zonotope(X0, n, "reach_sequence", "X0")
     if Z0 is None:
         raise InvalidArgument("reach_sequence: X0 must be a Zonotope or Box, got None")
@@ -179,7 +179,7 @@ class BlockLinearSystem:
         """Return ``N`` planar double integrators ``p+ = p + dt v``, ``v+ = v + dt a``.
 
         Agent state ``[px, py, vx, vy]``, command ``[ax, ay]``:
-        ``A = [[I, dt I], [0, I]]``, ``B = [[0], [dt I]]``.
+        ``A = [[ia, dt ia], [0, ia]]``, ``B = [[0], [dt ia]]``.
         """
         h = float(dt)
         if not np.isfinite(h) or h <= 0.0:
@@ -211,8 +211,10 @@ class BlockLinearSystem:
 
     def dense(self) -> tuple[FloatArray, FloatArray]:
         """Return the block-diagonal ``(A_full, B_full)`` (for tests and replay only)."""
-        N = self.n_agents
-        return np.kron(np.eye(N), self.A), np.kron(np.eye(N), self.B)
+        eye = np.eye(self.n_agents)
+        A: FloatArray = np.asarray(np.kron(eye, self.A), dtype=np.float64)
+        B: FloatArray = np.asarray(np.kron(eye, self.B), dtype=np.float64)
+        return A, B
 
 
 class BlockReachPlan:
@@ -271,7 +273,7 @@ class BlockReachPlan:
             for j in range(k):
                 H[k, j] = P[k - 1 - j]
                 Herr[k, j] = Perr[k - 1 - j]
-        n_terms = s * (K + 1) + m + 8
+        n_terms = (K + 1) * (s + m) + 8  # >= the longest dot product below
         g = 3.0 * tol.gamma(n_terms)
         # Error coefficients are inflated once here, so that the per-call error radius
         # (a sum of three non-negative products) needs no further rounding up.
@@ -280,7 +282,12 @@ class BlockReachPlan:
         # Commands enter through H B, stored with column index (j, c) so that the
         # centres cost one matmul; the disturbance centre through H 1 c_W.
         HB = H @ system.B
-        self._HBflat = frozen(np.ascontiguousarray(HB.transpose(0, 2, 1, 3).reshape(K + 1, s, K * m)))
+        HBflat = HB.transpose(0, 2, 1, 3).reshape(K + 1, s, K * m)
+        # All centres in one product: c_{k,i} = [P_k | HB_k] [c0_i; u_i] + H_k 1 c_W.
+        self._M = frozen(np.ascontiguousarray(np.concatenate([P, HBflat], axis=2).reshape((K + 1) * s, s + K * m)))
+        # Row sums bounding |c_k| from max|c0| and max|u| (for the rounding margin).
+        self._P_row = frozen(np.abs(P).sum(axis=2).max(axis=1))
+        self._HB_row = frozen(np.abs(HBflat).sum(axis=2).max(axis=1))
         PE = g * (np.abs(P) + Perr) + Perr
         HE = g * (np.abs(H) + Herr) + Herr
         self._PE_row = frozen(up * PE.sum(axis=2))
@@ -294,12 +301,14 @@ class BlockReachPlan:
         if Wz is None:
             self.n_w = 0
             self._Hcw = frozen(np.zeros((K + 1, s, 1)))
+            self._Hcw_max = frozen(np.zeros(K + 1))
             self._cw_max = 0.0
             self.gens_w = frozen(np.zeros((K + 1, s, 0)))
         else:
             q = Wz.n_generators
             self.n_w = q
             self._Hcw = frozen(H.sum(axis=1) @ Wz.center[:, None])
+            self._Hcw_max = frozen(tol.round_up(np.abs(self._Hcw).max(axis=(1, 2)), K * s))
             self._cw_max = float(np.abs(Wz.center).max())
             self.gens_w = frozen(np.einsum("kjab,bq->kajq", H, Wz.generators).reshape(K + 1, s, K * q))
             err_fixed = err_fixed + up * np.einsum("kjab,b->ka", HE, np.abs(Wz.generators).sum(axis=1))
@@ -308,10 +317,24 @@ class BlockReachPlan:
         self.abs_rowsum = frozen(np.abs(self.gens0).sum(axis=3) + np.abs(self.gens_w).sum(axis=2)[:, None, :])
         self.gen_magnitude = frozen(self.abs_rowsum.sum(axis=2).max(axis=1))  # (K+1,)
         self.n_generators = p0 + self.gens_w.shape[2]
+        # The per-step query margin is linear in max|c0| and max|u| (see _propagate):
+        # margin_k = mA_k max|c0| + mB_k max|u| + mC_k, coefficients inflated by 8 ulps
+        # for the three roundings of that evaluation.
+        gam = 4.0 * tol.gamma(2 * self.n_generators + 20) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF)
+        sc = max(s, 2)
+        self._mA = frozen(gam * (sc * self._P_row + 2.0 * self._PE_row.sum(axis=1)))
+        self._mB = frozen(gam * (sc * self._HB_row + 2.0 * self._HE_row.sum(axis=1) * self._b_row))
+        self._mC = frozen(
+            gam * (sc * self._Hcw_max + 2.0 * self.gen_magnitude
+                   + 2.0 * (self._HE_row.sum(axis=1) * self._cw_max + self._err_fixed.sum(axis=1)))
+            + tol.TINY
+        )
         # Shared generator shape: initial and disturbance columns side by side.
         self.gens_cat = frozen(np.concatenate([self.gens0[:, 0], self.gens_w], axis=2)) if N0 == 1 else None
         self._radius_cache: dict[tuple[int, ...], FloatArray] = {}
         self._pair_cache: dict[tuple[bytes, bytes], FloatArray] = {}
+        self._last_pairs: tuple[NDArray[np.intp], NDArray[np.intp], FloatArray] | None = None
+        self._group_cache: dict[tuple[int, tuple[tuple[int, ...], ...]], FloatArray] = {}
 
     @staticmethod
     def _initial(initial: Zonotope | Box | ArrayLike, N: int, s: int) -> tuple[FloatArray, FloatArray]:
@@ -349,9 +372,8 @@ class BlockReachPlan:
             d = list(key)
             G0 = self.gens0[:, :, d, :]
             Gw = self.gens_w[:, d, :]
-            r = np.sqrt(np.einsum("kidg,kidg->kig", G0, G0)).sum(axis=2) + np.sqrt(
-                np.einsum("kdg,kdg->kg", Gw, Gw)
-            ).sum(axis=1)[:, None]
+            # hypot.reduce: Euclidean lengths without underflow or overflow.
+            r = np.hypot.reduce(G0, axis=2).sum(axis=2) + np.hypot.reduce(Gw, axis=1).sum(axis=1)[:, None]
             out = frozen(tol.round_up(r, self.n_generators + 4))
             self._radius_cache[key] = out
         return out
@@ -399,38 +421,55 @@ class BlockReachPlan:
     def _propagate(self, c0: FloatArray, U: FloatArray) -> BlockReachSequence:
         sysm = self.system
         N, s, m, K = sysm.n_agents, sysm.agent_states, sysm.agent_inputs, self.horizon
-        c0 = c0 + self.initial_offset
-        # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre.
-        Uflat = U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)
-        centers = (self._P @ c0.T + self._HBflat @ Uflat.T + self._Hcw).transpose(0, 2, 1)
+        if self.initial_offset.any():
+            c0 = c0 + self.initial_offset
+        # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre,
+        # every step and agent in one product.
+        Z = np.concatenate([c0, U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)], axis=1)
+        centers_t = (self._M @ Z.T).reshape(K + 1, s, N) + self._Hcw  # (K+1, s, N)
         # Rounding radius (module docstring), every |x| entry bounded by the largest.
         mc = float(np.abs(c0).max())
-        mv = self._b_row * float(np.abs(U).max()) + self._cw_max if K else 0.0
-        err = self._PE_row * mc + self._HE_row * mv + self._err_fixed  # (K+1, s)
-        centers = np.ascontiguousarray(centers)
-        # One rounding margin per step for every query that sums a centre, the
-        # generators and the error radius (magnitude: all of them, doubled for pairs).
-        mag = s * np.abs(centers).max(axis=(1, 2)) + 2.0 * self.gen_magnitude + err.sum(axis=1)
-        margin = tol.margin(2.0 * mag, 2 * self.n_generators + 16)
-        return BlockReachSequence(
-            centers=frozen(centers), err=frozen(err), margin=frozen(margin), plan=self
-        )
+        mu = float(np.abs(U).max()) if K else 0.0
+        err = self._PE_row * mc + self._HE_row * (self._b_row * mu + self._cw_max) + self._err_fixed
+        # One rounding margin per step for every query that sums a centre (or a pair
+        # difference of centres), the generators and the error radius, with |c_k|
+        # bounded through the row sums of the propagation matrices:
+        # 4 gamma mag with mag = max(s, 2) |c_k| + 2 sum|g| + 2 sum err (linear in mc
+        # and mu): at least twice the magnitude of any such sum with |w|_1 <= 2.
+        margin = self._mA * mc + self._mB * mu + self._mC
+        return BlockReachSequence(centers_t=frozen(centers_t), err=frozen(err), margin=frozen(margin), plan=self)
 
-    def pair_matrix(self, I: NDArray[np.intp], J: NDArray[np.intp]) -> FloatArray:
-        """Return the (P, N) incidence matrix with ``+1`` at ``I[p]`` and ``-1`` at ``J[p]``.
+    def grouped_generators(self, k: int, dims_list: tuple[tuple[int, ...], ...]) -> FloatArray:
+        """Shared generators of step k for coordinate groups side by side, (dd, R ng); cached."""
+        key = (k, dims_list)
+        out = self._group_cache.get(key)
+        if out is None:
+            if self.gens_cat is None:
+                raise InvalidArgument("grouped_generators: needs a shared generator shape")
+            out = frozen(np.concatenate([self.gens_cat[k][list(d)] for d in dims_list], axis=1))
+            self._group_cache[key] = out
+        return out
+
+    def pair_matrix(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
+        """Return the (P, N) incidence matrix with ``+1`` at ``ia[p]`` and ``-1`` at ``ja[p]``.
 
         ``D @ X`` computes the pair differences ``X_i - X_j`` exactly as a subtraction
         would (the other terms are exact zeros). Cached per pair list.
         """
-        key = (np.asarray(I).tobytes(), np.asarray(J).tobytes())
+        last = self._last_pairs
+        if last is not None and last[0] is ia and last[1] is ja:
+            return last[2]  # the same (read-only) pair arrays as last time
+        key = (np.asarray(ia).tobytes(), np.asarray(ja).tobytes())
         D = self._pair_cache.get(key)
         if D is None:
-            P = len(I)
+            P = len(ia)
             D = np.zeros((P, self.system.n_agents))
-            D[np.arange(P), I] = 1.0
-            D[np.arange(P), J] = -1.0
+            D[np.arange(P), ia] = 1.0
+            D[np.arange(P), ja] = -1.0
             D = frozen(D)
             self._pair_cache[key] = D
+        if not (np.asarray(ia).flags.writeable or np.asarray(ja).flags.writeable):
+            self._last_pairs = (ia, ja, D)
         return D
 
 
@@ -440,14 +479,17 @@ class BlockReachSequence:
 
     Attributes
     ----------
-    centers : ndarray, shape (K+1, N, s)
-        Centres ``c_{k,i}`` (commands folded in).
+    centers_t : ndarray, shape (K+1, s, N)
+        Centres ``c_{k,i}`` (commands folded in), coordinate-major; :attr:`centers`
+        is the (K+1, N, s) view.
     err : ndarray, shape (K+1, s)
         Rounding radius, shared by all agents: the exact reach set of agent i at step
         k is contained in ``Z(c_{k,i}, [gens0, gens_w]) ⊕ Box(±err_k)``.
     margin : ndarray, shape (K+1,)
-        Rounding margin of any query that sums a centre (or a pair difference of
-        centres), the generators and ``err`` at step k (:mod:`reach._tolerance`).
+        Rounding margin of any query at step k that sums a centre (or a pair
+        difference of centres), the generators and ``err`` with weights ``|w|_1 <= 2``
+        (unit directions): ``4 gamma_(2p+20) (max(s, 2) |c|_max + 2 sum |g| + 2 sum
+        err)``, see :mod:`reach._tolerance`.
     plan : BlockReachPlan
         The plan holding the generators: ``gens0`` of shape (K+1, N0, s, p0), the
         images ``A^k G0`` of the initial generators (``N0 = 1`` when every agent has
@@ -463,10 +505,35 @@ class BlockReachSequence:
     shapes this is ``c_i - c_j + 2 Z(0, G)``.
     """
 
-    centers: FloatArray = field(repr=False)
+    centers_t: FloatArray = field(repr=False)
     err: FloatArray = field(repr=False)
     margin: FloatArray = field(repr=False)
     plan: BlockReachPlan = field(repr=False)
+    _cache: dict[str, tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
+
+    @property
+    def centers(self) -> FloatArray:
+        """Centres ``c_{k,i}``, shape (K+1, N, s) (a read-only view of ``centers_t``)."""
+        out: FloatArray = self.centers_t.transpose(0, 2, 1)
+        return out
+
+    def pair_differences(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
+        """Centre differences ``c_i - c_j`` of every step and pair, shape (K+1, s, P).
+
+        One product with the pair incidence matrix (exact: the other terms are zeros);
+        the last result is reused when called again with the same read-only arrays.
+        """
+        last = self._cache.get("last")
+        if last is not None and last[0] is ia and last[1] is ja:
+            return last[2]  # the same read-only pair arrays as the previous call
+        K1, s, N = self.centers_t.shape
+        D = self.plan.pair_matrix(ia, ja)
+        out: FloatArray = frozen((self.centers_t.reshape(K1 * s, N) @ D.T).reshape(K1, s, len(ia)))
+        if not (np.asarray(ia).flags.writeable or np.asarray(ja).flags.writeable):
+            self._cache["last"] = (ia, ja, out)
+        return out
 
     @property
     def horizon(self) -> int:
@@ -545,8 +612,8 @@ class BlockReachSequence:
     def pair_min_projection(
         self,
         steps: NDArray[np.intp],
-        I: NDArray[np.intp],
-        J: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
         W: FloatArray,
         dims: tuple[int, ...],
     ) -> FloatArray:
@@ -554,7 +621,7 @@ class BlockReachSequence:
 
         Parameters
         ----------
-        steps, I, J : int arrays, shape (B,)
+        steps, ia, ja : int arrays, shape (B,)
             One (step, i, j) triple per problem (``i != j``).
         W : ndarray, shape (B, len(dims))
             One direction ``w`` per problem (any length).
@@ -570,68 +637,82 @@ class BlockReachSequence:
         """
         d = _dims_index(tuple(dims))
         W = np.asarray(W, dtype=np.float64)
-        ci = self.centers[steps, I][:, d]
-        cj = self.centers[steps, J][:, d]
+        ci = self.centers[steps, ia][:, d]
+        cj = self.centers[steps, ja][:, d]
         val = (W * (ci - cj)).sum(axis=1)
-        if self.shared_generators:
+        gens_cat = self.plan.gens_cat
+        if gens_cat is not None:
             # Both agents carry independent copies of the same generators.
-            Gs = self.plan.gens_cat[steps][:, d, :]
+            Gs = gens_cat[steps][:, d, :]
             rad = 2.0 * np.abs(np.einsum("bd,bdg->bg", W, Gs)).sum(axis=1)
         else:
             gw = self.gens_w[steps][:, d, :]
             rad = (
-                np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, I][:, d, :])).sum(axis=1)
-                + np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, J][:, d, :])).sum(axis=1)
+                np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, ia][:, d, :])).sum(axis=1)
+                + np.abs(np.einsum("bd,bdg->bg", W, self.gens0[steps, ja][:, d, :])).sum(axis=1)
                 + 2.0 * np.abs(np.einsum("bd,bdg->bg", W, gw)).sum(axis=1)
             )
         aW = np.abs(W)
         rad = rad + 2.0 * (aW * self.err[steps][:, d]).sum(axis=1)
         mag = (aW * (np.abs(ci) + np.abs(cj))).sum(axis=1) + rad
-        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+        out: FloatArray = val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+        return out
 
-    def min_projection_at(self, k: int, I: NDArray[np.intp], J: NDArray[np.intp], W: FloatArray) -> FloatArray:
-        """Return sound lower bounds of ``min w . (x_i - x_j)`` at one step, many directions.
+    def min_projection_at(
+        self,
+        k: int,
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
+        W: FloatArray,
+        dims_list: tuple[tuple[int, ...], ...],
+    ) -> FloatArray:
+        """:meth:`pair_min_projection` at one step for many pairs, one direction per pair
+        applied to several coordinate groups at once (fast path).
 
         Parameters
         ----------
         k : int
             The step.
-        I, J : int arrays, shape (P,)
+        ia, ja : int arrays, shape (P,)
             Agent pairs.
-        W : ndarray, shape (P, R, s)
-            ``R`` full agent-state directions per pair (e.g. a position direction
-            padded with zeros and a velocity direction padded with zeros).
+        W : ndarray, shape (P, dd)
+            One direction per pair.
+        dims_list : tuple of R tuples of dd ints
+            Coordinate groups, e.g. ``((0, 1), (2, 3))`` for position and velocity.
 
         Returns
         -------
-        ndarray, shape (P, R)
-            ``w . (c_i - c_j) - sum |w . g|`` over both agents' generators and the
-            rounding radius, minus the margin (Soundness: <= the exact minimum).
+        ndarray, shape (R, P)
+            Sound lower bounds of ``min w . (x_i - x_j)[dims]`` over the step-k reach
+            sets: ``w . (c_i - c_j) - sum |w . g|`` over both agents' generators and
+            the rounding radius, minus the margin.
         """
         W = np.asarray(W, dtype=np.float64)
-        if not self.shared_generators:
-            P, R, s = W.shape
-            steps = np.full(P * R, k, dtype=np.intp)
-            Ir, Jr = np.repeat(I, R), np.repeat(J, R)
-            full = tuple(range(s))
-            return self.pair_min_projection(steps, Ir, Jr, W.reshape(P * R, s), full).reshape(P, R)
-        Ck = self.centers[k]
-        dc = self.plan.pair_matrix(I, J) @ Ck  # (P, s)
-        aW = np.abs(W)
-        # Shared generator shape: both agents' independent copies give 2 sum |w . g|.
-        rad = 2.0 * (np.abs(W @ self.plan.gens_cat[k]).sum(axis=2) + aW @ self.err[k])
-        mag = 2.0 * (aW @ np.abs(Ck).max(axis=0)) + rad
-        val = np.einsum("prs,ps->pr", W, dc)
-        return val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * W.shape[2] + 4)
+        R = len(dims_list)
+        gens_cat = self.plan.gens_cat
+        if gens_cat is None:
+            steps = np.full(len(ia), k, dtype=np.intp)
+            return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
+        pdk = self.pair_differences(ia, ja)[k]  # (s, P)
+        val = np.stack([(W.T * pdk[list(dims)]).sum(axis=0) for dims in dims_list], axis=1)  # (P, R)
+        # Shared generator shape: both agents' independent copies give 2 sum |w . g|;
+        # one product against the coordinate groups side by side, (dd, R ng).
+        proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list)))
+        w1 = np.abs(W).sum(axis=1)  # |w|_1 bounds |w . e| for |e|_inf <= max err
+        rad = 2.0 * (proj.reshape(len(ia), R, -1).sum(axis=2) + (w1 * float(self.err[k].max()))[:, None])
+        # seq.margin[k] covers these sums for |w|_1 <= 2; scale for longer directions.
+        margin = float(self.margin[k]) * max(1.0, 0.5 * float(w1.max()))
+        out: FloatArray = (val - rad - margin).T
+        return out
 
     def pair_difference(
-        self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, ...]
+        self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, ...]
     ) -> tuple[FloatArray, FloatArray]:
         """Return the difference zonotopes ``X_i - X_j`` projected on ``dims``, batched.
 
         Parameters
         ----------
-        steps, I, J : int arrays, shape (B,)
+        steps, ia, ja : int arrays, shape (B,)
             One (step, i, j) triple per problem.
         dims : tuple of int
 
@@ -650,10 +731,10 @@ class BlockReachSequence:
         (:meth:`split_coefficients`).
         """
         d = list(dims)
-        ci = self.centers[steps, I][:, d]
-        cj = self.centers[steps, J][:, d]
-        gi = self.gens0[steps, self._g(I)][:, d, :]
-        gj = self.gens0[steps, self._g(J)][:, d, :]
+        ci = self.centers[steps, ia][:, d]
+        cj = self.centers[steps, ja][:, d]
+        gi = self.gens0[steps, self._g(ia)][:, d, :]
+        gj = self.gens0[steps, self._g(ja)][:, d, :]
         gw = self.gens_w[steps][:, d, :]
         e = 2.0 * self.err[steps][:, d]
         eye = np.eye(len(d))
@@ -680,8 +761,8 @@ class BlockReachSequence:
 
     def separation_lower_bounds(
         self,
-        I: NDArray[np.intp],
-        J: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
         dims: tuple[int, int],
         threshold: float,
     ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
@@ -699,7 +780,7 @@ class BlockReachSequence:
 
         Parameters
         ----------
-        I, J : int arrays, shape (P,)
+        ia, ja : int arrays, shape (P,)
             Agent pairs.
         dims : (int, int)
             The two position coordinates of the agent state.
@@ -715,19 +796,19 @@ class BlockReachSequence:
         directions : ndarray, shape (K+1, P, 2)
             The tier-1 directions (zero elsewhere).
         """
-        lower = self.radius_separation(I, J, dims)
+        lower = self.radius_separation(ia, ja, dims)
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((*lower.shape, 2))
         ks, ps = np.nonzero(lower <= threshold)
         if ks.size:
             d = _dims_index(tuple(dims))
-            dc = self.centers[ks, I[ps]][:, d] - self.centers[ks, J[ps]][:, d]
-            nrm = np.sqrt(np.einsum("bd,bd->b", dc, dc))
+            dc = self.centers[ks, ia[ps]][:, d] - self.centers[ks, ja[ps]][:, d]
+            nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
             ks1, ps1 = ks[ok], ps[ok]
             if ks1.size:
                 w = dc[ok] / nrm[ok][:, None]
-                mins = self.pair_min_projection(ks1, I[ps1], J[ps1], w, dims)
+                mins = self.pair_min_projection(ks1, ia[ps1], ja[ps1], w, dims)
                 lb1 = direction_distance_bound(mins, w)
                 better = lb1 > lower[ks1, ps1]
                 lower[ks1[better], ps1[better]] = lb1[better]
@@ -736,31 +817,30 @@ class BlockReachSequence:
             rest = lower[ks, ps] <= threshold
             ks2, ps2 = ks[rest], ps[rest]
             if ks2.size:
-                lower[ks2, ps2] = self.exact_pair_distance(ks2, I[ps2], J[ps2], dims)
+                lower[ks2, ps2] = self.exact_pair_distance(ks2, ia[ps2], ja[ps2], dims)
                 method[ks2, ps2] = 2
                 directions[ks2, ps2] = 0.0
         return lower, method, directions
 
-    def radius_separation(self, I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
+    def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
         """Return the tier-0 bound ``|c_i - c_j| - R_i - R_j`` (rounded down), (K+1, P).
 
         Soundness: result <= exact distance between the two agents' projected sets
         (every point of a set lies within ``R`` of its centre).
         """
-        d = _dims_index(tuple(dims))
-        dc = self.plan.pair_matrix(I, J) @ self.centers[:, :, d]  # (K+1, P, 2)
-        nrm = np.hypot(dc[..., 0], dc[..., 1])
+        pd = self.pair_differences(ia, ja)
+        nrm = np.hypot(pd[:, dims[0]], pd[:, dims[1]])  # (K+1, P)
         R = self._radius(dims)
         if self.shared_generators:
             return nrm - (2.0 * R[:, 0] + self.margin)[:, None]
-        return nrm - R[:, I] - R[:, J] - self.margin[:, None]
+        return nrm - R[:, ia] - R[:, ja] - self.margin[:, None]
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
         e = self.err[:, _dims_index(tuple(dims))]
         return self.plan.radius(dims) + np.hypot(e[:, 0], e[:, 1])[:, None]
 
     def exact_pair_distance(
-        self, steps: NDArray[np.intp], I: NDArray[np.intp], J: NDArray[np.intp], dims: tuple[int, int]
+        self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
     ) -> FloatArray:
         """Return sound lower bounds of the exact distance between agents' 2-D sets.
 
@@ -769,7 +849,7 @@ class BlockReachSequence:
 
         Soundness: result <= exact distance.
         """
-        c, G = self.pair_difference(steps, I, J, dims)
+        c, G = self.pair_difference(steps, ia, ja, dims)
         V = geometry2d.zonotope_vertices(c, G)
         q = np.zeros_like(c)
         dist, _, _ = geometry2d.point_polygon_distance(V, q)
@@ -778,9 +858,10 @@ class BlockReachSequence:
     def max_norm_upper(self, dims: tuple[int, int], threshold: float) -> FloatArray:
         """Return sound upper bounds of ``max |x[dims]|_2`` over each agent's set.
 
-        Cheap bound ``|c| + R + |err|`` first (``R`` the sum of generator lengths);
-        where it exceeds ``threshold``, the exact maximum over the 2-D zonotope's
-        vertices (plus margin) replaces it.
+        Cheap bounds first: ``|c| + R + |err|`` (``R`` the sum of generator lengths)
+        and the farthest corner of the interval hull; where the smaller exceeds
+        ``threshold``, the exact maximum over the 2-D zonotope's vertices (plus
+        margin) replaces it.
 
         Returns
         -------
@@ -788,11 +869,16 @@ class BlockReachSequence:
             Soundness: each entry >= the exact maximum norm over the reach set.
         """
         d = _dims_index(tuple(dims))
-        C = self.centers[:, :, d]
+        cx, cy = self.centers_t[:, dims[0]], self.centers_t[:, dims[1]]  # (K+1, N)
         e = self.err[:, d]
-        R = self._radius(dims)
         margin = self.margin[:, None]
-        out = np.hypot(C[..., 0], C[..., 1]) + R + margin
+        out = np.hypot(cx, cy) + self._radius(dims) + margin
+        if not (out <= threshold).all():
+            # Second sound bound, the smaller wins: the farthest corner of the interval
+            # hull (exact for axis-aligned generators, e.g. a box disturbance).
+            r = self.plan.abs_rowsum[:, :, d] + e[:, None, :]
+            corner = np.hypot(np.abs(cx) + r[..., 0], np.abs(cy) + r[..., 1]) + margin
+            out = np.minimum(out, corner)
         ks, iis = np.nonzero(out > threshold)
         if ks.size:
             eye = np.eye(2)
@@ -800,8 +886,8 @@ class BlockReachSequence:
                 [self.gens0[ks, self._g(iis)][:, d, :], self.gens_w[ks][:, d, :], e[ks][:, :, None] * eye[None]],
                 axis=2,
             )
-            V = geometry2d.zonotope_vertices(C[ks, iis], G)
-            exact = np.sqrt(np.einsum("bvd,bvd->bv", V, V)).max(axis=1)
+            V = geometry2d.zonotope_vertices(self.centers[ks, iis][:, d], G)
+            exact = np.hypot(V[..., 0], V[..., 1]).max(axis=1)
             out[ks, iis] = exact + np.broadcast_to(margin, out.shape)[ks, iis]
         return out
 
@@ -823,7 +909,8 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     positive, else 0 (the bound says nothing). Shapes broadcast: ``w`` is ``(..., d)``.
     """
     w = np.asarray(w, dtype=np.float64)
-    nrm = np.sqrt(np.sum(w * w, axis=-1)) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    # hypot.reduce is accurate to an ulp or so per step even for tiny or huge w.
+    nrm = np.hypot.reduce(w, axis=-1) * (1.0 + 4.0 * w.shape[-1] * tol.UNIT_ROUNDOFF)
     val = np.asarray(min_projection, dtype=np.float64) / nrm * (1.0 - 4.0 * tol.UNIT_ROUNDOFF)
     out: FloatArray = np.where(val > 0.0, val, 0.0)
     return out

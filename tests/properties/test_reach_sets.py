@@ -34,12 +34,38 @@ def _assert_points_in(Y, pts: np.ndarray, rng: np.random.Generator) -> None:
 
 
 @given(zonotopes(max_gens=5), SEEDS, st.data())
-def test_linear_map_is_sound(Z, seed, data):
+def test_outer_linear_map_is_sound_in_exact_arithmetic(Z, seed, data):
+    """Exact (rational) images of exact points of Z satisfy the float support bounds."""
+    from fractions import Fraction as F
+
     rng = np.random.default_rng(seed)
     m = data.draw(st.integers(1, 4))
     M = data.draw(hnp.arrays(np.float64, (m, Z.dim), elements=st.floats(-3, 3)))
+    Y = Z.outer_linear_map(M)
+    c = [F(v) for v in Z.center]
+    G = [[F(v) for v in row] for row in Z.generators]
+    for _ in range(6):
+        a = [F(int(v)) for v in rng.choice([-1, 0, 1], size=Z.n_generators)]
+        x = [c[i] + sum(G[i][j] * a[j] for j in range(Z.n_generators)) for i in range(Z.dim)]
+        y = [sum(F(M[r, i]) * x[i] for i in range(Z.dim)) for r in range(m)]
+        for d in _dirs(rng, m, 6):
+            assert F(Y.support(d)) >= sum(F(d[r]) * y[r] for r in range(m))
+        B = Y.box()
+        assert all(F(B.lo[r]) <= y[r] <= F(B.hi[r]) for r in range(m))
+
+
+@given(zonotopes(max_gens=5), SEEDS, st.data())
+def test_linear_map_matches_sampled_images(Z, seed, data):
+    """linear_map is exact in real arithmetic: sampled images are inside up to the
+    rounding of one matrix product (gamma |M| |x|)."""
+    rng = np.random.default_rng(seed)
+    m = data.draw(st.integers(1, 4))
+    M = data.draw(hnp.arrays(np.float64, (m, Z.dim), elements=st.floats(-3, 3)))
+    Y = Z.linear_map(M)
     pts = Z.sample(rng, 30) @ M.T
-    _assert_points_in(Z.linear_map(M), pts, rng)
+    slack = 1e-12 * (1.0 + np.abs(M) @ (np.abs(Z.center) + np.abs(Z.generators).sum(axis=1)))
+    for d in _dirs(rng, m):
+        assert np.all(pts @ d <= Y.support(d) + np.abs(d) @ slack)
 
 
 @given(zonotopes(dim=2, max_gens=4), zonotopes(dim=2, max_gens=4), SEEDS)
@@ -107,13 +133,7 @@ def test_exact_2d_distance_matches_brute_force(Z, q, seed):
     d = Z.distance(q)
     # Dense samples: the boundary (vertex chain, finely subdivided) plus the interior.
     V = Z.vertices()
-    if V.shape[0] >= 2:
-        t = np.linspace(0.0, 1.0, 400)[:, None]
-        E = np.roll(V, -1, axis=0)
-        boundary = np.vstack([(1 - t) * V[i] + t * E[i] for i in range(V.shape[0])])
-    else:
-        boundary = V
-    cloud = np.vstack([boundary, Z.sample(rng, 2000)])
+    cloud = np.vstack([_boundary_samples(V), Z.sample(rng, 2000)])
     brute = np.hypot(*(cloud - q).T).min()
     scale = 1.0 + np.abs(q).sum() + np.abs(Z.center).sum() + np.abs(Z.generators).sum()
     assert d <= brute + 1e-12 * scale
@@ -122,12 +142,24 @@ def test_exact_2d_distance_matches_brute_force(Z, q, seed):
         # (or q is within rounding of the set).
         assert _lp_member(Z, q) or brute <= 1e-9 * scale
     else:
-        edge = 0.0 if V.shape[0] < 2 else np.hypot(*(np.roll(V, -1, axis=0) - V).T).max()
-        assert brute - d <= edge / 399 + 1e-9 * scale
+        assert brute - d <= _longest_edge(V) / 399 + 1e-9 * scale
     a = Z.closest_point_coefficients(q)
     assert np.all(np.abs(a) <= 1.0)
     x = Z.center + Z.generators @ a
     assert abs(np.hypot(*(x - q)) - d) <= 1e-7 * scale
+
+
+def _boundary_samples(V: np.ndarray) -> np.ndarray:
+    """400 points on each edge of the closed vertex chain V (V itself for a point)."""
+    if V.shape[0] < 2:
+        return V
+    t = np.linspace(0.0, 1.0, 400)[:, None]
+    E = np.roll(V, -1, axis=0)
+    return np.vstack([(1 - t) * V[i] + t * E[i] for i in range(V.shape[0])])
+
+
+def _longest_edge(V: np.ndarray) -> float:
+    return 0.0 if V.shape[0] < 2 else float(np.hypot(*(np.roll(V, -1, axis=0) - V).T).max())
 
 
 def _lp_member(Z: Zonotope, q: np.ndarray) -> bool:
@@ -142,20 +174,13 @@ def _lp_member(Z: Zonotope, q: np.ndarray) -> bool:
 @given(polygons(), points(2))
 def test_polygon_distance_matches_brute_force(P, q):
     V = P.vertices
-    if V.shape[0] >= 2:
-        t = np.linspace(0.0, 1.0, 400)[:, None]
-        E = np.roll(V, -1, axis=0)
-        cloud = np.vstack([(1 - t) * V[i] + t * E[i] for i in range(V.shape[0])])
-    else:
-        cloud = V
-    brute = np.hypot(*(cloud - q).T).min()
+    brute = np.hypot(*(_boundary_samples(V) - q).T).min()
     d = P.distance(q)
     scale = 1.0 + np.abs(q).sum() + np.abs(V).sum()
     inside = P.contains(q)
     assert d <= brute + 1e-12 * scale
     if not inside:
-        edge = 0.0 if V.shape[0] < 2 else np.hypot(*(np.roll(V, -1, axis=0) - V).T).max()
-        assert brute - d <= edge / 399 + 1e-9 * scale
+        assert brute - d <= _longest_edge(V) / 399 + 1e-9 * scale
     else:
         assert d == 0.0
 
