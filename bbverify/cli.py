@@ -21,6 +21,9 @@ _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
                         "run the multi-robot case study (Mehmood et al. 3.1): summary, figures, GIF"),
     ("run", "aircraft"): ("bbverify.aircraft.cli", "add_arguments", "run",
                           "F-16 fleet with ACAS Xu under Black-Box Simplex (or the original system)"),
+    ("reach", "check"): ("bbverify.reachability_checker", "add_arguments", "run",
+                         "check the uncertain 7-robot scene with zonotope reachability and "
+                         "re-check the certificate in the kernel"),
     ("f16-check",): ("bbverify.aircraft.f16.cli", "add_arguments", "run",
                      "re-measure the F-16 model's agreement with the reference vectors in ../shared"),
 }
