@@ -75,7 +75,7 @@ def main() -> None:
                   f"over {len(ratios)} accepted proposals\n")
 
 
-def _proposal_at(run, i, networks):  # noqa: ANN001, ANN202
+def _proposal_at(run, i, networks):
     """Rebuild the proposal the LBC made at step i (the LBC is a function of the state)."""
     from bbverify.aircraft.controllers import AcasXuLBC, WaypointAC
 
@@ -85,7 +85,7 @@ def _proposal_at(run, i, networks):  # noqa: ANN001, ANN202
     x = run.trace.states[i]
     try:
         return CommandSequence(lbc(x, WaypointAC(scenario.n)(x)).commands)
-    except Exception:  # noqa: BLE001 - a benchmark skips what it cannot rebuild
+    except Exception:
         return None
 
 

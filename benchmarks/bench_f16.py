@@ -121,7 +121,7 @@ def _np_morelli(a, bb, de, da, dr, p, q, r, vt):
             out = out * v + co[j]
         return out
 
-    A, F, H, K, L, M, O, R, S = (c[x] for x in "afhklmors")  # noqa: E741
+    A, F, H, K, L, M, O, R, S = (c[x] for x in "afhklmors")
     a2, a3, b2 = a * a, a * a * a, bb * bb
     cx0 = (
         A[0]

@@ -29,8 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bbverify import CommandSequence, kernel  # noqa: E402
-from bbverify.robots import (  # noqa: E402
+from bbverify import CommandSequence, kernel
+from bbverify.robots import (
     MPCController,
     RobotParams,
     initial_state,

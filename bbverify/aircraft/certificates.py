@@ -239,7 +239,7 @@ def _repeat(command: FloatArray, model: FleetModel, seconds: float, code: int) -
             f"certificate: the repeated command must be code {code} for every aircraft"
         )
     periods = seconds / model.period
-    k = int(round(periods))
+    k = round(periods)
     if k < 1 or abs(periods - k) > 1e-9:
         raise MalformedCertificate(
             f"certificate: {seconds} s is not a whole number of {model.period} s periods"
@@ -293,7 +293,7 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
     x = _fleet_state(cert.state, model, "state")
     n = model.n
     tail = _repeat(cert.command, model, cert.settle + cert.window, STRAIGHT)
-    settle_steps = int(round(cert.settle / model.dt))
+    settle_steps = round(cert.settle / model.dt)
     rollout = model.simulate(x, tail, record_every=1)
     failure = check_flight(rollout, d)
     if failure is not None:
@@ -348,7 +348,7 @@ def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckR
     if cert.window + 1e-9 < 2 * math.pi / abs(cert.omega):
         return CheckResult.unknown("kernel: the window is shorter than one period")
     tail = _repeat(cert.command, model, cert.settle + cert.window, CIRCLE)
-    settle_steps = int(round(cert.settle / model.dt))
+    settle_steps = round(cert.settle / model.dt)
     rollout = model.simulate(x, tail, record_every=1)
     failure = check_flight(rollout, d)
     if failure is not None:
@@ -393,7 +393,7 @@ def check_paper(cert: PaperDivergenceCertificate, problem: kernel.Problem) -> Ch
     if np.any(roll >= math.radians(cert.roll_limit_deg)):
         return CheckResult.unknown("kernel: roll not below the paper's limit at the end")
     if model.n > 1:
-        k = int(round(cert.increasing / model.dt))
+        k = round(cert.increasing / model.dt)
         dist = pairwise_distances(np.asarray(rollout.positions[-k - 1:]))
         if not np.all(np.diff(dist, axis=0) > 0):
             return CheckResult.unknown("kernel: some pairwise distance is not increasing")

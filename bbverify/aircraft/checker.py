@@ -18,7 +18,6 @@ from numpy.typing import NDArray
 from bbverify import kernel
 from bbverify._validation import as_finite_array
 from bbverify.aircraft import f16
-from bbverify.aircraft.f16._constants import G0
 from bbverify.aircraft.certificates import (
     CirclingCertificate,
     DivergingFlightCertificate,
@@ -26,7 +25,14 @@ from bbverify.aircraft.certificates import (
     PaperDivergenceCertificate,
     check_flight,
 )
-from bbverify.aircraft.fleet import CIRCLE, STRAIGHT, FleetModel, FleetPlant, is_valid_codes
+from bbverify.aircraft.f16._constants import G0
+from bbverify.aircraft.fleet import (
+    CIRCLE,
+    STRAIGHT,
+    FleetModel,
+    FleetPlant,
+    is_valid_codes,
+)
 from bbverify.aircraft.geometry import (
     circling_pair_min_distance,
     diverging_witness_margin,
@@ -113,7 +119,6 @@ def fleet_problem(model: FleetModel, safety_distance: float) -> kernel.Problem:
     if not (math.isfinite(safety_distance) and safety_distance >= 0):
         raise InvalidArgument(f"safety_distance: expected a finite number >= 0, got {safety_distance!r}")
     n = model.n
-    i, j = pair_indices(n)
 
     def separation(x: FloatArray) -> float:
         if n == 1:
@@ -188,12 +193,12 @@ class FleetChecker:
     def _diverging(self, state: FloatArray, u: FloatArray) -> DivergingFlightCertificate | str:
         ts, m, d = self.terminal, self.model, self.safety_distance
         x = np.asarray(state).reshape(m.n, f16.NUM_STATES)
-        periods = int(round((ts.settle + ts.window) / m.period))
+        periods = round((ts.settle + ts.window) / m.period)
         rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
         failure = check_flight(rollout, d)
         if failure is not None:
             return f"flying straight: {failure.reason}"
-        k0 = int(round(ts.settle / m.dt))
+        k0 = round(ts.settle / m.dt)
         roll = np.abs(np.asarray(rollout.states[k0:])[..., f16.PHI])
         if roll.max() > math.radians(ts.settled_roll_deg):
             return f"not settled after {ts.settle} s (roll {math.degrees(roll.max()):.1f} deg)"
@@ -229,7 +234,7 @@ class FleetChecker:
 
     def _paper(self, state: FloatArray, u: FloatArray) -> PaperDivergenceCertificate | str:
         ts, m = self.terminal, self.model
-        periods = int(round(ts.paper_tail / m.period))
+        periods = round(ts.paper_tail / m.period)
         rollout = m.simulate(np.asarray(state).reshape(m.n, -1), np.tile(u, (periods, 1)), record_every=1)
         failure = check_flight(rollout, self.safety_distance)
         if failure is not None:
@@ -237,7 +242,7 @@ class FleetChecker:
         if np.any(np.abs(np.asarray(rollout.states[-1])[:, f16.PHI]) >= math.radians(15.0)):
             return "roll not below 15 deg"
         if m.n > 1:
-            k = int(round(ts.paper_increasing / m.dt))
+            k = round(ts.paper_increasing / m.dt)
             dist = pairwise_distances(np.asarray(rollout.positions[-k - 1:]))
             if not np.all(np.diff(dist, axis=0) > 0):
                 return "a pairwise distance is not increasing"
@@ -254,12 +259,12 @@ class FleetChecker:
         omega = G0 * math.tan(math.radians(abs(m.circle_bank_deg))) / m.v_set
         for _ in range(2):
             window = m.period * math.ceil(1.1 * 2 * math.pi / abs(omega) / m.period)
-            periods = int(round((ts.circle_settle + window) / m.period))
+            periods = round((ts.circle_settle + window) / m.period)
             rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
             failure = check_flight(rollout, d)
             if failure is not None:
                 return f"circling: {failure.reason}"
-            k0 = int(round(ts.circle_settle / m.dt))
+            k0 = round(ts.circle_settle / m.dt)
             pos = np.asarray(rollout.positions[k0:])
             t = np.arange(pos.shape[0]) * m.dt
             psi = np.unwrap(np.asarray(rollout.states[k0:])[..., f16.PSI], axis=0)

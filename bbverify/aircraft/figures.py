@@ -20,7 +20,7 @@ def _axes_limits(run: AircraftRun) -> tuple[tuple[float, float], tuple[float, fl
     return (east.min() - pad, east.max() + pad), (north.min() - pad, north.max() + pad)
 
 
-def _draw(ax, run: AircraftRun, k: int, *, future: bool = True) -> None:  # noqa: ANN001
+def _draw(ax, run: AircraftRun, k: int, *, future: bool = True) -> None:
     from matplotlib.markers import MarkerStyle
     from matplotlib.transforms import Affine2D
 
@@ -37,7 +37,7 @@ def _draw(ax, run: AircraftRun, k: int, *, future: bool = True) -> None:  # noqa
             ax.plot(pos[k:, a, 1], pos[k:, a, 0], ":", color=color, lw=0.8, alpha=0.8)
         # An aircraft glyph pointing along the heading (psi from north, clockwise).
         marker = MarkerStyle("^")
-        marker._transform = marker.get_transform() + Affine2D().rotate(-psi[k, a])  # noqa: SLF001
+        marker._transform = marker.get_transform() + Affine2D().rotate(-psi[k, a])
         ax.plot(pos[k, a, 1], pos[k, a, 0], marker=marker, color=color, ms=10, ls="none")
     if n > 1:
         ax.plot(pos[k, [i, j], 1], pos[k, [i, j], 0], "-", color="tab:red", lw=0.6, alpha=0.6)

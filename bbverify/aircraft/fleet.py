@@ -118,7 +118,7 @@ class FleetModel:
     @property
     def steps_per_period(self) -> int:
         """Integration steps per decision period."""
-        return int(round(self.period / self.dt))
+        return round(self.period / self.dt)
 
     def autopilot_arrays(self, codes: FloatArray) -> tuple[NDArray[np.int64], FloatArray]:
         """F-16 autopilot modes ``(S, N)`` and parameter rows ``(S, N, 4)`` for codes ``(S, N)``.

@@ -14,7 +14,12 @@ from numpy.typing import NDArray
 from bbverify.aircraft import f16
 from bbverify.aircraft.acasxu.advisory import NetworkSet, load_networks
 from bbverify.aircraft.checker import FleetChecker, TerminalSettings
-from bbverify.aircraft.controllers import AcasXuFleet, AcasXuLBC, WaypointAC, original_commands
+from bbverify.aircraft.controllers import (
+    AcasXuFleet,
+    AcasXuLBC,
+    WaypointAC,
+    original_commands,
+)
 from bbverify.aircraft.fleet import CIRCLE, FleetModel, FleetPlant
 from bbverify.aircraft.geometry import pair_indices, pairwise_distances
 from bbverify.aircraft.scenarios import CircleScenario

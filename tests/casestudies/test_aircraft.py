@@ -11,7 +11,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bbverify import CommandSequence, DecisionModule, Verdict, kernel
-from bbverify.aircraft import f16
 from bbverify.aircraft.acasxu.advisory import load_networks
 from bbverify.aircraft.certificates import (
     CirclingCertificate,
@@ -91,7 +90,7 @@ def test_circling_certificate_holds_over_long_simulation(n, diameter):
     dist = pairwise_distances(np.asarray(rollout.positions))
     assert dist.min() > SAFETY
     pos = np.asarray(rollout.positions)
-    k0 = int(round((2.0 + cert.settle) / model.dt))
+    k0 = round((2.0 + cert.settle) / model.dt)
     t = (np.arange(pos.shape[0]) - k0) * model.dt
     ang = cert.phase[None] + cert.omega * t[:, None]
     ideal = cert.center[None] + cert.radius[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
@@ -122,13 +121,14 @@ def test_diverging_certificates_hold_over_long_simulation(own_networks):
         rollout = model.simulate(term.state, np.full((300, model.n), float(STRAIGHT)), record_every=1)
         pos = np.asarray(rollout.positions)
         assert pairwise_distances(pos).min() > SAFETY
-        k0 = int(round((term.settle + term.window) / model.dt))
+        k0 = round((term.settle + term.window) / model.dt)
         dp = np.diff(pos[k0:], axis=0) / model.dt
         speed = np.hypot(dp[..., 0], dp[..., 1])
         track = np.arctan2(dp[..., 1], dp[..., 0])
         gap = np.abs(np.mod(track - term.track + math.pi, 2 * math.pi) - math.pi)
         assert gap.max() <= term.track_tol  # A-SL holds for 10 minutes
-        assert np.all(speed >= term.speed_lo) and np.all(speed <= term.speed_hi)
+        assert np.all(speed >= term.speed_lo)
+        assert np.all(speed <= term.speed_hi)
 
 
 def test_kernel_rejects_tampered_aircraft_certificates(own_networks):

@@ -292,7 +292,7 @@ def morelli(
     b2 = bb * bb
     b3 = b2 * bb
     A, B, C, D, E, F, G, H = _MA, _MB, _MC, _MD, _ME, _MF, _MG, _MH
-    I, J, K, L, M, N, O, P = _MI, _MJ, _MK, _ML, _MM, _MN, _MO, _MP  # noqa: E741
+    I, J, K, L, M, N, O, P = _MI, _MJ, _MK, _ML, _MM, _MN, _MO, _MP
     Qc, Rc, Sc = _MQ, _MR, _MS
     cx0 = (
         A[0]
