@@ -12,11 +12,17 @@ A SAFE result carries a :class:`~bbverify.kernel.reach_certificate.ReachCertific
 that the kernel re-checks from scratch. A suspected violation is turned into a
 concrete initial state and disturbance sequence (the generator coefficients of the
 closest point) and replayed on the plant; only a replayed violation is UNSAFE.
+
+Not covered: collisions between sampling instants during the horizon (the
+separation is checked at the steps; after the horizon the straight-line motion is
+covered for all real t >= 0), and a disturbance that persists after the horizon
+(then no terminal certificate exists and the verdict is UNKNOWN).
 """
 
 from __future__ import annotations
 
 import argparse
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -24,7 +30,6 @@ from bbverify._validation import as_finite_array
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.kernel import Problem
 from bbverify.kernel.reach_certificate import (
-    DIRECTION,
     ReachCertificate,
     ReachSpec,
     acceleration_margins,
@@ -101,14 +106,14 @@ class ReachabilityChecker:
         A, B = system.dense()
         n = system.state_dim
         plant = LinearPlant(A, B, np.eye(n) if spec.disturbance is not None else None)
-        I, J = spec.pairs
-        self._I, self._J = I, J
+        ia, ja = spec.pairs
+        self._I, self._J = ia, ja
         pos, vel = list(spec.position_dims), list(spec.velocity_dims)
         N, s = system.n_agents, system.agent_states
 
         def min_separation(x: FloatArray) -> float:
             X = np.asarray(x).reshape(N, s)
-            d = X[I][:, pos] - X[J][:, pos]
+            d = X[ia][:, pos] - X[ja][:, pos]
             return float(np.hypot(d[:, 0], d[:, 1]).min() - spec.d_min)
 
         def max_speed(x: FloatArray) -> float:
@@ -154,43 +159,48 @@ class ReachabilityChecker:
         U = proposal.commands
         K = U.shape[0]
         acc = acceleration_margins(spec, U)
-        if not np.all(acc >= 0.0):
+        acc_min = float(acc.min())
+        if not acc_min >= 0.0:
             k, i = np.argwhere(~(acc >= 0.0))[0]
             return CheckResult.unsafe(
                 Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
                 f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
             )
         seq = spec.plan(K)._propagate(x.reshape(sysm.n_agents, sysm.agent_states), U)
-        I, J = self._I, self._J
-        lower, method, dirs = seq.separation_lower_bounds(I, J, spec.position_dims, spec.d_min)
-        sep = lower - spec.d_min
-        if not np.all(sep > 0.0):
-            return self._separation_failure(seq, x, U, sep)
+        ia, ja = self._I, self._J
+        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+        margins = lower.min(axis=1) - spec.d_min  # per step
+        if not margins.min() > 0.0:
+            return self._separation_failure(seq, x, U, lower - spec.d_min)
         vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
-        if not np.all(vmax <= spec.v_max):
+        speed_margin = spec.v_max - float(vmax.max())
+        if not speed_margin >= 0.0:
             return self._speed_failure(seq, x, U, vmax)
         why = terminal_unsupported(spec, U)
         if why:
             return CheckResult.unknown(f"terminal: {why}")
         W = self._terminal_guess(seq)
         dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
-        bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
-        if bad.any():
+        term_margin = float(dp_min.min()) - spec.d_min
+        if not (term_margin > 0.0 and dv_min.min() >= 0.0):
+            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
             W[bad] = self._terminal_directions(seq)[bad]
             dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
-        bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
-        if bad.any():
+            term_margin = float(dp_min.min()) - spec.d_min
+            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+        else:
+            bad = None
+        if bad is not None and bad.any():
             p = int(np.argmax(bad))
             return CheckResult.unknown(
-                f"terminal: no divergence direction found for agents ({int(I[p])}, {int(J[p])}) over the "
+                f"terminal: no divergence direction found for agents ({int(ia[p])}, {int(ja[p])}) over the "
                 f"final set (best min w.dp = {dp_min[p]:.6g}, min w.dv = {dv_min[p]:.6g})"
             )
-        margins = sep.min(axis=1)
         cert = ReachCertificate(
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
             terminal_directions=W, margins=margins,
         )
-        margin = float(min(margins.min(), (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))
+        margin = min(float(margins.min()), term_margin, speed_margin, acc_min)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
 
     # ------------------------------------------------------------------ terminal
@@ -198,14 +208,16 @@ class ReachabilityChecker:
         """First guess per pair (untrusted): the bisector of the relative position and
         velocity directions at step K, which works for clearly diverging pairs."""
         spec = self.spec
-        C = seq.plan.pair_matrix(self._I, self._J) @ seq.centers[seq.horizon]
-        dp = C[:, list(spec.position_dims)]
-        dv = C[:, list(spec.velocity_dims)]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            b = dp / np.hypot(dp[:, 0], dp[:, 1])[:, None] + dv / np.hypot(dv[:, 0], dv[:, 1])[:, None]
-        b = np.nan_to_num(b)
-        nb = np.hypot(b[:, 0], b[:, 1])
-        return np.where(nb[:, None] > 0.0, b / np.where(nb > 0.0, nb, 1.0)[:, None], 1.0)
+        pd = seq.pair_differences(self._I, self._J)[seq.horizon]  # (s, P)
+        (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        # Unit vectors (zero stays zero), their sum, normalised. A zero sum gives a zero
+        # direction, whose bounds fail, and the pair goes to the refined search.
+        np_ = np.maximum(np.hypot(pd[p0], pd[p1]), 1e-300)
+        nv = np.maximum(np.hypot(pd[v0], pd[v1]), 1e-300)
+        bx = pd[p0] / np_ + pd[v0] / nv
+        by = pd[p1] / np_ + pd[v1] / nv
+        nb = np.maximum(np.hypot(bx, by), 1e-300)
+        return np.stack([bx / nb, by / nb], axis=1)
 
     def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
         """Pick a direction per pair for the terminal certificate (untrusted search).
@@ -217,9 +229,9 @@ class ReachabilityChecker:
         the exact supports.
         """
         spec = self.spec
-        I, J = self._I, self._J
+        ia, ja = self._I, self._J
         K = seq.horizon
-        C = seq.plan.pair_matrix(I, J) @ seq.centers[K]  # (P, s) pair differences
+        C = seq.pair_differences(ia, ja)[K].T  # (P, s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
@@ -245,10 +257,10 @@ class ReachabilityChecker:
         theta = np.linspace(-np.pi, np.pi, 256, endpoint=False)
         grid = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (G, 2)
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
-        I, J = self._I[ps], self._J[ps]
+        ia, ja = self._I[ps], self._J[ps]
         scores = []
         for dims in (spec.position_dims, spec.velocity_dims):
-            c, G = seq.pair_difference(steps, I, J, dims)
+            c, G = seq.pair_difference(steps, ia, ja, dims)
             scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         return grid[np.argmax(score, axis=1)]
@@ -336,14 +348,21 @@ class ReachabilityChecker:
 
 
 # ---------------------------------------------------------------------- robot scene
-def robot_scene(case: str = "A", n_agents: int = 7, horizon: int = 12) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
+def robot_scene(
+    case: str = "A", n_agents: int = 7, horizon: int = 12, radius: float = 4.0
+) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
     """Return the paper's uncertain robot scene: a checker, a measured state, a proposal.
 
-    Agents on a circle of radius 4 (the paper's 7 agents after they have converged
-    part-way to the centre), moving inward at 1 m/s; the proposal brakes and turns
-    every agent radially outward at 0.8 m/s^2 for ``horizon - 1`` steps, then holds
-    zero acceleration (so the agents diverge forever). Double integrator, dt = 0.3,
-    d_min = 1.7, v_max = 2, a_max = 1.5 (paper section 3.1).
+    Agents evenly spaced on a circle of ``radius`` (default 4: the paper's 7 agents
+    after they have converged part-way to the centre), moving inward at 1 m/s; the
+    proposal brakes and turns every agent radially outward at 0.8 m/s^2 for
+    ``horizon - 1`` steps, then holds zero acceleration (so the agents diverge
+    forever). Double integrator, dt = 0.3, d_min = 1.7, v_max = 2, a_max = 1.5
+    (paper section 3.1). With 7 agents, radius 3.35 is a close call that is still
+    SAFE and 3.3 is UNSAFE (a replayed counterexample).
+
+    This is a synthetic proposal in the paper's setting (not the MPC's output), for
+    examples, tests and the benchmark.
 
     Case "A": position and velocity each uncertain in an L2 disc of radius 0.1,
     bounded by an outer 16-gon (8 + 8 generators per agent, 112 in all).
@@ -367,7 +386,7 @@ def robot_scene(case: str = "A", n_agents: int = 7, horizon: int = 12) -> tuple[
     )
     ang = 2.0 * np.pi * np.arange(n_agents) / n_agents
     radial = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    X = np.hstack([4.0 * radial, -1.0 * radial])
+    X = np.hstack([float(radius) * radial, -1.0 * radial])
     U = np.zeros((horizon, n_agents, 2))
     U[: horizon - 1] = 0.8 * radial
     return checker, X.reshape(-1), CommandSequence(U.reshape(horizon, -1))

@@ -95,7 +95,7 @@ def zonotope_vertices(
     sum of at most ``m + 1`` terms of magnitude ``|c| + sum |g|``.
     """
     Hs, _, _ = _canonical_generators(G)
-    B, _, m = Hs.shape
+    B, _, _m = Hs.shape
     start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
     steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
     lower = start[:, :, None] + np.concatenate(
@@ -139,6 +139,12 @@ def point_polygon_distance(
     """
     E = np.roll(V, -1, axis=1) - V  # (B, N, 2)
     W = q[:, None, :] - V
+    # Scale each problem by a power of two (exact) so that the products below neither
+    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
+    sc = np.ldexp(1.0, -np.clip(ex, -1020, 1020))[:, None, None]  # 2^1020 stays finite
+    E = E * sc
+    W = W * sc
     cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
     in_box = np.all((V.min(axis=1) <= q) & (q <= V.max(axis=1)), axis=1)
     inside = np.all(cross >= 0.0, axis=1) & in_box
@@ -147,10 +153,10 @@ def point_polygon_distance(
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(den > 0.0, np.clip(num / np.where(den > 0.0, den, 1.0), 0.0, 1.0), 0.0)
     D = W - s[..., None] * E
-    d = np.sqrt(np.einsum("bni,bni->bn", D, D))
+    d = np.hypot(D[..., 0], D[..., 1])  # hypot: no underflow of tiny distances
     edge = np.argmin(d, axis=1)
     idx = np.arange(V.shape[0])
-    dist = np.where(inside, 0.0, d[idx, edge])
+    dist = np.where(inside, 0.0, d[idx, edge] / sc[:, 0, 0])
     return dist, np.where(inside, -1, edge), np.where(inside, 0.0, s[idx, edge])
 
 
@@ -190,7 +196,7 @@ def closest_point_coefficients(
     Hs, sign, order = _canonical_generators(G)
     B, _, m = Hs.shape
     V = zonotope_vertices(c, G)
-    dist, edge, s = point_polygon_distance(V, q)
+    _dist, edge, s = point_polygon_distance(V, q)
     coef_sorted = np.empty((B, m))
     inside = edge < 0
     # Outside: the closest point lies on edge t between vertices t and t+1.
@@ -224,7 +230,14 @@ def closest_point_coefficients(
             if key < best_key:
                 best_key, best_t, best_s, best_mu = key, t, min(max(st, 0.0), 1.0), mu
         if best_t < 0:
-            coef_sorted[b] = 0.0
+            # Degenerate polygon (a segment) with the ray along it: q lies on the
+            # boundary, so the nearest edge point is q itself.
+            W = q[b] - Vb
+            den = np.einsum("ni,ni->n", E, E)
+            st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
+            dd = np.hypot(*(W - st_all[:, None] * E).T)
+            t = int(np.argmin(dd))
+            coef_sorted[b] = _edge_coefficients(t, float(st_all[t]), m)
             continue
         coef_sorted[b] = _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
     coef = np.empty((B, m))

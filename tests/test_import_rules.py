@@ -10,6 +10,9 @@ import pytest
 
 TRUSTED = [
     "bbverify.kernel",
+    "bbverify.kernel.divergence",
+    "bbverify.kernel.reach_certificate",
+    "bbverify.reachability_checker",
     "bbverify.decision",
     "bbverify.checkers",
     "bbverify.certificates",
@@ -19,7 +22,7 @@ TRUSTED = [
     "reach",
 ]
 FORBIDDEN = ("bbverify.robots", "bbverify.aircraft", "cvxpy", "clarabel", "torch", "scipy",
-             "onnx", "matplotlib", "numba", "z3")
+             "onnx", "matplotlib", "numba", "z3", "hypothesis", "bbverify.testing")
 
 
 @pytest.mark.parametrize("module", TRUSTED)

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from bbverify import kernel
@@ -52,15 +53,18 @@ __all__ = [
     "FiniteInvariantCertificate",
     "FiniteSystem",
     "OptimalLBC",
+    "RecoverableAC",
     "fork_system",
     "grid_double_integrator",
     "optimal_dm",
+    "recoverable_acs",
 ]
 
 FloatArray = NDArray[np.float64]
 State = tuple[float, ...]
 Command = tuple[float, ...]
 Dist = tuple[float, ...]
+Vector = Sequence[float] | NDArray[np.float64]
 
 
 def _key(value: Any) -> tuple[float, ...]:
@@ -115,6 +119,8 @@ class FiniteSystem:
     ) -> None:
         if not isinstance(spec, SafetySpec):
             raise InvalidArgument(f"spec: expected a SafetySpec, got {type(spec).__name__}")
+        if not callable(f):
+            raise InvalidArgument(f"f: expected a callable f(x, u, w), got {type(f).__name__}")
         self.name = str(name)
         self.spec = spec
         self._f = f
@@ -154,15 +160,15 @@ class FiniteSystem:
     def _margin(self, x: State) -> float:
         return self.spec.min_margin(np.array(x, dtype=np.float64))[1]
 
-    def f(self, x: Sequence[float], u: Sequence[float], w: Sequence[float]) -> State:
+    def f(self, x: Vector, u: Vector, w: Vector) -> State:
         """The dynamics on tuples, as an exact key."""
         return _key(self._f(tuple(x), tuple(u), tuple(w)))
 
-    def is_admissible(self, x: Sequence[float]) -> bool:
+    def is_admissible(self, x: Vector) -> bool:
         """True iff ``x`` is an admissible state of this system."""
         return _key(x) in self.states
 
-    def successors(self, x: Sequence[float], u: Sequence[float]) -> frozenset[State]:
+    def successors(self, x: Vector, u: Vector) -> frozenset[State]:
         """``{f(x, u, w) : w in W}``."""
         xk, uk = _key(x), _key(u)
         cached = self._succ.get((xk, uk))
@@ -170,7 +176,7 @@ class FiniteSystem:
             return cached
         return frozenset(self.f(xk, uk, w) for w in self.disturbances)
 
-    def post(self, states: Iterable[State], u: Sequence[float]) -> frozenset[State]:
+    def post(self, states: Iterable[State], u: Vector) -> frozenset[State]:
         """Every successor of every state of ``states`` under ``u``."""
         out: set[State] = set()
         for x in states:
@@ -184,7 +190,7 @@ class FiniteSystem:
 
     # --- exact permanent safety -------------------------------------------------------
 
-    def repeat_safe(self, u: Sequence[float]) -> frozenset[State]:
+    def repeat_safe(self, u: Vector) -> frozenset[State]:
         """States from which repeating ``u`` forever stays admissible for every w.
 
         Notes
@@ -219,7 +225,7 @@ class FiniteSystem:
         keys = tuple(_key(u) for u in arr)
         return keys if all(u in self.commands for u in keys) else None
 
-    def is_permanently_safe(self, x: Sequence[float], sequence: Any) -> bool:
+    def is_permanently_safe(self, x: Vector, sequence: Any) -> bool:
         """The exact oracle: is ``sequence`` permanently safe from ``x``?
 
         Parameters
@@ -247,7 +253,7 @@ class FiniteSystem:
         return belief <= self.repeat_safe(keys[-1])
 
     def permanently_safe_sequence(
-        self, states: Iterable[Sequence[float]], first: Sequence[float] | None = None
+        self, states: Iterable[Vector], first: Vector | None = None
     ) -> tuple[Command, ...] | None:
         """A shortest sequence permanently safe from *every* state in ``states``.
 
@@ -296,11 +302,11 @@ class FiniteSystem:
                     queue.append((nxt, (*prefix, u)))
         return None
 
-    def has_permanently_safe_sequence(self, x: Sequence[float]) -> bool:
+    def has_permanently_safe_sequence(self, x: Vector) -> bool:
         """True iff some sequence is permanently safe from ``x``."""
         return self.permanently_safe_sequence([x]) is not None
 
-    def is_recoverable(self, x: Sequence[float], u: Sequence[float]) -> bool:
+    def is_recoverable(self, x: Vector, u: Vector) -> bool:
         """The paper's recoverable command (Mehmood et al., section 2.2).
 
         For every disturbance w, ``f(x, u, w)`` has *some* permanently safe
@@ -310,7 +316,7 @@ class FiniteSystem:
             return False
         return all(self.has_permanently_safe_sequence(y) for y in self.successors(x, u))
 
-    def is_uniformly_recoverable(self, x: Sequence[float], u: Sequence[float]) -> bool:
+    def is_uniformly_recoverable(self, x: Vector, u: Vector) -> bool:
         """*One* sequence is permanently safe from every ``f(x, u, w)``.
 
         Equivalently (for admissible ``x``), some permanently safe sequence from
@@ -321,7 +327,7 @@ class FiniteSystem:
             return False
         return self.permanently_safe_sequence(self.successors(x, u)) is not None
 
-    def recoverable_commands(self, x: Sequence[float], *, uniform: bool = False) -> tuple[Command, ...]:
+    def recoverable_commands(self, x: Vector, *, uniform: bool = False) -> tuple[Command, ...]:
         """Every recoverable (or uniformly recoverable) command at ``x``."""
         test = self.is_uniformly_recoverable if uniform else self.is_recoverable
         return tuple(u for u in self.commands if test(x, u))
@@ -671,8 +677,9 @@ def fork_system() -> FiniteSystem:
 
     States 0 (start), 1 (left), 2 (right), 3 (crashed, inadmissible); commands
     0 and 1. From the start, command 0 leads to left or right, as the disturbance
-    decides; command 1 crashes. In the left state only command 1 keeps it there
-    (0 crashes); in the right state only command 0 does (1 crashes).
+    decides; command 1 waits at the start (so ``[1]`` is a permanently safe
+    initial sequence). In the left state only command 1 keeps it there (0
+    crashes); in the right state only command 0 does (1 crashes).
 
     Command 0 at the start is *recoverable* (left has ``[1]``, right has ``[0]``)
     but *no* single sequence starting with 0 is permanently safe from the start:
@@ -685,7 +692,7 @@ def fork_system() -> FiniteSystem:
     def f(x: Any, u: Any, w: Any) -> tuple[float]:
         s, c, d = float(x[0]), float(u[0]), float(w[0])
         if s == 0.0:
-            return (1.0 + d,) if c == 0.0 else (crash,)
+            return (1.0 + d,) if c == 0.0 else ((0.0,) if c == 1.0 else (crash,))
         if s == 1.0:
             return (1.0,) if c == 1.0 else (crash,)
         if s == 2.0:
@@ -695,3 +702,57 @@ def fork_system() -> FiniteSystem:
     spec = SafetySpec({"not_crashed": lambda x: 2.5 - float(x[0])})
     return FiniteSystem([(0,), (1,), (2,), (3,)], [(0,), (1,)], [(0,), (1,)], f, spec,
                         name="fork")
+
+
+class RecoverableAC:
+    """An AC that outputs only recoverable commands (Theorem 2's hypothesis (i)).
+
+    Parameters
+    ----------
+    system
+        The finite system.
+    picks
+        Call i outputs ``recoverable_commands(x)[picks[i] % count]`` (the last pick
+        repeats once the list is used up).
+    uniform
+        Use uniformly recoverable commands (one sequence for every disturbance)
+        instead of the paper's recoverable commands.
+
+    Attributes
+    ----------
+    hypothesis_held
+        False once a state without any recoverable command was met (then the
+        first command of U is returned and Theorem 2 makes no claim).
+    """
+
+    def __init__(self, system: FiniteSystem, picks: Sequence[int], *, uniform: bool = False) -> None:
+        if not picks:
+            raise InvalidArgument("picks: expected at least one index, got none")
+        self.system = system
+        self.picks = tuple(int(p) for p in picks)
+        self.uniform = uniform
+        self.calls = 0
+        self.hypothesis_held = True
+
+    def __repr__(self) -> str:
+        kind = "uniformly " if self.uniform else ""
+        return f"RecoverableAC({self.system.name!r}, {kind}picks={list(self.picks)})"
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        """A recoverable command at ``x``."""
+        pick = self.picks[min(self.calls, len(self.picks) - 1)]
+        self.calls += 1
+        options = self.system.recoverable_commands(x, uniform=self.uniform)
+        if not options:
+            self.hypothesis_held = False
+            return np.array(self.system.commands[0], dtype=np.float64)
+        return np.array(options[pick % len(options)], dtype=np.float64)
+
+
+def recoverable_acs(system: FiniteSystem, *, uniform: bool = False,
+                    max_script: int = 12) -> st.SearchStrategy[RecoverableAC]:
+    """Hypothesis strategy: ACs that output only recoverable commands on ``system``."""
+    if not isinstance(system, FiniteSystem):
+        raise InvalidArgument(f"system: expected a FiniteSystem, got {type(system).__name__}")
+    return st.lists(st.integers(0, len(system.commands) - 1), min_size=1,
+                    max_size=max_script).map(lambda picks: RecoverableAC(system, picks, uniform=uniform))

@@ -33,6 +33,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -41,6 +42,7 @@ import numpy as np
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
+from bbverify.certificates import AtRestCertificate, RolloutCertificate
 from bbverify.errors import InvalidArgument
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Verdict
@@ -48,6 +50,7 @@ from bbverify.verdict import CheckResult, Verdict
 __all__ = [
     "Behaviour",
     "CheckerFault",
+    "Crash",
     "Delegate",
     "Hang",
     "Prefix",
@@ -64,6 +67,7 @@ __all__ = [
     "commands",
     "extreme_values",
     "faulty_checkers",
+    "malformed_command_values",
     "malformed_commands",
 ]
 
@@ -166,14 +170,19 @@ def commands(
     return st.lists(entry, min_size=m, max_size=m).map(build)
 
 
-def malformed_commands(m: int) -> st.SearchStrategy[Any]:
-    """What a broken controller returns instead of a command of shape ``(m,)``."""
+def malformed_command_values(m: int) -> list[Any]:
+    """Every value :func:`malformed_commands` draws from (none is a valid ``(m,)`` command)."""
     m = _check_m(m)
-    return st.sampled_from([
+    return [
         np.full(m, np.nan), np.full(m, np.inf), np.full(m, -np.inf),
         np.zeros(m + 1), np.zeros((m, 1)), np.zeros((1, m, 1)), np.zeros(0),
         None, "left", [object()] * m, {"u": 0.0}, float("nan"),
-    ])
+    ]
+
+
+def malformed_commands(m: int) -> st.SearchStrategy[Any]:
+    """What a broken controller returns instead of a command of shape ``(m,)``."""
+    return st.sampled_from(malformed_command_values(m))
 
 
 # --- controller behaviours ----------------------------------------------------------
@@ -237,6 +246,21 @@ class Hang(Behaviour):
         return f"Hang({self.seconds}, then={self.then!r})"
 
 
+class Crash(Behaviour):
+    """Kill the calling process at once (``os._exit``): only for ``isolation="process"``.
+
+    Never drawn by default; pass ``crash=True`` to the controller strategies only
+    when the system under test runs its controllers in a worker process.
+    """
+
+    def act(self, x: FloatArray, z: FloatArray | None) -> Any:
+        """Exit the process without cleanup."""
+        os._exit(17)
+
+    def __repr__(self) -> str:
+        return "Crash()"
+
+
 class SeekBoundary(Behaviour):
     """Greedy boundary seeking: the candidate whose next state has the least margin.
 
@@ -248,18 +272,43 @@ class SeekBoundary(Behaviour):
         ``margin(x) -> float``, e.g. ``lambda x: spec.min_margin(x)[1]``.
     candidates
         Commands to choose from, each of shape ``(m,)``.
+    lookahead
+        Steps of the prediction: a candidate is scored by the least margin along
+        ``lookahead`` steps of repeating it (1 is myopic; plants with inertia, where
+        the command reaches the constrained state only after a step or two, need
+        more).
+
+    Notes
+    -----
+    Greedy maximisation of ``-margin``: the choice is the candidate whose predicted
+    path comes closest to (or goes furthest past) the constraint boundary.
     """
 
-    def __init__(self, plant: Any, margin: MarginFn, candidates: Sequence[FloatArray]) -> None:
+    def __init__(self, plant: Any, margin: MarginFn, candidates: Sequence[FloatArray],
+                 lookahead: int = 3) -> None:
+        if not candidates:
+            raise InvalidArgument("candidates: expected at least one command, got none")
+        if int(lookahead) != lookahead or lookahead < 1:
+            raise InvalidArgument(f"lookahead: expected an integer >= 1, got {lookahead!r}")
         self.plant = plant
         self.margin = margin
         self.candidates = tuple(np.array(c, dtype=np.float64) for c in candidates)
+        self.lookahead = int(lookahead)
+
+    def score(self, x: FloatArray, u: FloatArray) -> float:
+        """The least margin along ``lookahead`` steps of repeating ``u`` from ``x``."""
+        state = np.asarray(x, dtype=np.float64)
+        least = np.inf
+        for _ in range(self.lookahead):
+            state = self.plant.step(state, u)
+            least = min(least, float(self.margin(state)))
+        return least
 
     def choose(self, x: FloatArray) -> FloatArray:
-        """The candidate that maximises ``-margin(f(x, u))``."""
+        """The candidate that maximises ``-score(x, u)``."""
         best, best_margin = self.candidates[0], np.inf
         for u in self.candidates:
-            value = float(self.margin(self.plant.step(np.asarray(x, dtype=np.float64), u)))
+            value = self.score(x, u)
             if value < best_margin:
                 best, best_margin = u, value
         return best
@@ -270,7 +319,7 @@ class SeekBoundary(Behaviour):
 
     def __repr__(self) -> str:
         cands = [c.tolist() for c in self.candidates]
-        return f"SeekBoundary(candidates={cands})"
+        return f"SeekBoundary(candidates={cands}, lookahead={self.lookahead})"
 
 
 class Prefix(Behaviour):
@@ -403,7 +452,7 @@ def _scripts(
 
     @st.composite
     def with_hang(draw: Any) -> list[Behaviour]:
-        script = draw(base)
+        script: list[Behaviour] = draw(base)
         if draw(st.booleans()):
             where = draw(st.integers(0, len(script) - 1))
             script = [*script[:where], draw(hang), *script[where:]]
@@ -421,6 +470,8 @@ def adversarial_acs(
     margin: MarginFn | None = None,
     candidates: Sequence[FloatArray] | None = None,
     good: Callable[[FloatArray], Any] | None = None,
+    choices: Sequence[FloatArray] | None = None,
+    crash: bool = False,
     max_script: int = 6,
 ) -> st.SearchStrategy[ScriptedAC]:
     """Adversarial advanced controllers ``ac(x) -> z`` for commands of size ``m``.
@@ -439,6 +490,11 @@ def adversarial_acs(
         ``candidates`` (default: the bounds' ends and 0 in every coordinate).
     good
         A controller to delegate to sometimes (your real AC, say).
+    choices
+        A finite command set (for plants with finitely many commands): also
+        return its members, so that some proposals can be safe.
+    crash
+        Also draw :class:`Crash` (kills the process): only with process isolation.
     max_script
         Longest script; the last behaviour repeats forever.
 
@@ -461,9 +517,26 @@ def adversarial_acs(
         options.append(st.just(seeker))
     if good is not None:
         options.append(st.just(Delegate(good)))
+    finite = _choices(m, choices)
+    if finite is not None:
+        options.insert(0, finite.map(Return))
+    if crash:
+        options.append(st.just(Crash()))
     behaviour = st.one_of(*options)
     hang_st = None if hang is None else behaviour.map(lambda then: Hang(hang, then))
     return _scripts(behaviour, hang_st, max_script).map(ScriptedAC)
+
+
+def _choices(m: int, choices: Sequence[FloatArray] | None) -> st.SearchStrategy[FloatArray] | None:
+    if choices is None:
+        return None
+    arrs = [np.array(c, dtype=np.float64) for c in choices]
+    if not arrs or any(a.shape != (m,) for a in arrs):
+        raise InvalidArgument(
+            f"choices: expected a non-empty list of commands of shape ({m},), got "
+            f"{[a.shape for a in arrs]}"
+        )
+    return st.sampled_from(arrs)
 
 
 def _seeker(
@@ -493,6 +566,8 @@ def adversarial_lbcs(
     margin: MarginFn | None = None,
     candidates: Sequence[FloatArray] | None = None,
     good: Callable[[FloatArray, FloatArray], Any] | None = None,
+    choices: Sequence[FloatArray] | None = None,
+    crash: bool = False,
     max_script: int = 6,
 ) -> st.SearchStrategy[ScriptedLBC]:
     """Adversarial look-ahead baseline controllers ``lbc(x, z) -> t``.
@@ -512,6 +587,10 @@ def adversarial_lbcs(
     good
         A good LBC to delegate to sometimes (e.g. a braking LBC), so that some
         proposals are safe and the decision module has something to accept.
+    choices
+        A finite command set: also draw tails of its members.
+    crash
+        Also draw :class:`Crash` (kills the process): only with process isolation.
     max_script
         Longest script; the last behaviour repeats forever.
 
@@ -550,6 +629,12 @@ def adversarial_lbcs(
             lambda h: SeekBoundaryTail(seeker, h)))
     if good is not None:
         options.append(st.just(Delegate(good)))
+    finite = _choices(m, choices)
+    if finite is not None:
+        options.insert(0, st.lists(finite, max_size=int(max_len)).map(
+            lambda rows: Prefix(np.array(rows, dtype=np.float64).reshape(-1, m))))
+    if crash:
+        options.append(st.just(Crash()))
     behaviour = st.one_of(*options)
     hang_st = None if hang is None else behaviour.map(lambda then: Hang(hang, then))
     return _scripts(behaviour, hang_st, max_script).map(ScriptedLBC)
@@ -613,14 +698,19 @@ class CheckerFault:
         honest = self.inner.check(x, self.other if self.other is not None else proposal)
         cert = honest.certificate
         if cert is None or not dataclasses.is_dataclass(cert):
-            return CheckResult.unknown("forger found nothing to copy")
+            # Nothing to copy: invent evidence (a false at-rest claim at x).
+            xx = np.asarray(x, dtype=np.float64)
+            cert = RolloutCertificate(
+                x0=xx, commands=proposal.commands, margins=np.zeros(len(proposal) + 1),
+                terminal=AtRestCertificate(state=xx, command=proposal.last),
+            )
         names = {f.name for f in dataclasses.fields(cert)}
         changes: dict[str, Any] = {}
         if "x0" in names:
             changes["x0"] = np.asarray(x, dtype=np.float64)
         if "commands" in names:
             changes["commands"] = proposal.commands
-        forged = dataclasses.replace(cert, **changes)  # type: ignore[type-var]
+        forged = dataclasses.replace(cert, **changes)
         return CheckResult.safe(forged, 1.0, "forged")
 
 

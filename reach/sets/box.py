@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from reach import _tolerance as tol
-from reach._validate import as_matrix, as_vector, frozen
+from reach._validate import as_vector, frozen
 from reach.sets.base import ConvexSet
 
 if TYPE_CHECKING:
@@ -54,8 +54,8 @@ class Box(ConvexSet):
         if bad.size:
             i = int(bad[0])
             raise InvalidArgument(
-                f"Box: lo must be <= hi componentwise, but lo[{i}] = {lo_a[i]!r} > "
-                f"hi[{i}] = {hi_a[i]!r}"
+                f"Box: lo must be <= hi componentwise, but lo[{i}] = {float(lo_a[i])!r} > "
+                f"hi[{i}] = {float(hi_a[i])!r}"
             )
         self._lo = lo_a
         self._hi = hi_a
@@ -80,7 +80,7 @@ class Box(ConvexSet):
         if np.any(r < 0):
             i = int(np.nonzero(r < 0)[0][0])
             raise InvalidArgument(
-                f"Box.from_center_radius: radius must be >= 0, but radius[{i}] = {r[i]!r}"
+                f"Box.from_center_radius: radius must be >= 0, but radius[{i}] = {float(r[i])!r}"
             )
         return cls(np.nextafter(c - r, -np.inf), np.nextafter(c + r, np.inf))
 
@@ -228,9 +228,3 @@ def _check_dims(dims: Sequence[int] | Any, n: int, where: str) -> NDArray[np.int
     if np.unique(idx).size != idx.size:
         raise InvalidArgument(f"{where}: dims must not repeat, got {idx.tolist()}")
     return idx
-
-
-def box_hull_of_points(points: ArrayLike) -> Box:
-    """Return the smallest box containing the rows of ``points`` (exact)."""
-    P = as_matrix(points, "box_hull_of_points", "points")
-    return Box(P.min(axis=0), P.max(axis=0))

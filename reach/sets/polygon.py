@@ -216,7 +216,8 @@ class Polygon(ConvexSet):
         return float(tol.margin(np.max(np.abs(self._V) @ np.abs(d)), 2))
 
     def _support_vector_impl(self, d: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self._V[int(np.argmax(self._V @ d))].copy()
+        out: NDArray[np.float64] = self._V[int(np.argmax(self._V @ d))].copy()
+        return out
 
     def _box_impl(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         # The interval hull of a polygon is that of its vertices (exact); the margin
@@ -352,7 +353,7 @@ class Polygon(ConvexSet):
         N, _ = self.halfspaces()
         norms = np.hypot(N[:, 0], N[:, 1])
         good = norms > 0.0
-        r_in = float(np.min(np.einsum("ij,ij->i", N[good], self._V[good] - c) / norms[good]))
+        r_in = float(np.min(np.einsum("ij,ij->i", N[good], self._V[good] - c) / norms[good])) if good.any() else 0.0
         extent = float(np.hypot(*(self._V - c).T).max())
         if r_in > 4.0 * eps and extent <= 16.0 * r_in:
             # Rounding of the scaled entries is at most eps / 2 more; covered by the 4x.

@@ -46,7 +46,7 @@ class Zonotope(ConvexSet):
     (4, 2)
     """
 
-    __slots__ = ("_c", "_G")
+    __slots__ = ("_G", "_c")
 
     def __init__(self, center: ArrayLike, generators: ArrayLike) -> None:
         c = as_vector(center, "Zonotope", "center")
@@ -208,7 +208,10 @@ class Zonotope(ConvexSet):
         """
         self._require_2d("Zonotope.closest_point_coefficients")
         x = self._point(point, "Zonotope.closest_point_coefficients")
-        return geometry2d.closest_point_coefficients(self._c[None, :], self._G[None, :, :], x[None, :])[0]
+        out: NDArray[np.float64] = geometry2d.closest_point_coefficients(
+            self._c[None, :], self._G[None, :, :], x[None, :]
+        )[0]
+        return out
 
     def to_polygon(self) -> Polygon:
         """Return the 2-D zonotope as a :class:`Polygon` (same vertices; exact)."""
@@ -227,11 +230,35 @@ class Zonotope(ConvexSet):
         Notes
         -----
         Exact in real arithmetic. Each computed entry carries the rounding of one
-        matrix product (at most ``gamma_n |M| |.|``); callers that need a sound float
-        result track that bound (as :mod:`reach.reachability` does for every step).
+        matrix product (at most ``gamma_n |M| |.|``), so in floats the result may miss
+        the exact image by that much; use :meth:`outer_linear_map` for a sound float
+        result (:mod:`reach.reachability` tracks the same bound for every step).
         """
         A = as_matrix(M, "Zonotope.linear_map", "M", cols=self.dim)
         return Zonotope._trusted(A @ self._c, A @ self._G)
+
+    def outer_linear_map(self, M: ArrayLike) -> Zonotope:
+        """Return a zonotope that contains ``{M x : x in Z}`` in floating point.
+
+        Parameters
+        ----------
+        M : array_like, shape (m, n)
+
+        Notes
+        -----
+        :meth:`linear_map` rounds each entry of ``M c`` and ``M G``; here the exact
+        image is covered by appending the diagonal box
+        ``round_up(gamma_(n+2) |M| (|c| + |G| 1))`` (one generator per output
+        coordinate; Higham's dot-product bound, see :mod:`reach._tolerance`).
+
+        Soundness: result ⊇ exact image.
+        """
+        A = as_matrix(M, "Zonotope.outer_linear_map", "M", cols=self.dim)
+        n = self.dim
+        e = tol.round_up(
+            tol.gamma(n + 2) * (np.abs(A) @ (np.abs(self._c) + np.abs(self._G).sum(axis=1))), n + self.n_generators + 4
+        )
+        return Zonotope._trusted(A @ self._c, np.hstack([A @ self._G, np.diag(e)]))
 
     def translate(self, v: ArrayLike) -> Zonotope:
         """Return ``Z + v = Z(c + v, G)`` (exact up to one rounding of ``c + v``)."""
