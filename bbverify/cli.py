@@ -24,6 +24,10 @@ _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
     ("reach", "check"): ("bbverify.reachability_checker", "add_arguments", "run",
                          "check the uncertain 7-robot scene with zonotope reachability and "
                          "re-check the certificate in the kernel"),
+    ("fuzz",): ("bbverify.fuzz.cli", "add_arguments", "run",
+                "fuzz a target's decision module with adversarial controllers and faults"),
+    ("campaign",): ("bbverify.fuzz.cli", "add_campaign_arguments", "run_campaign",
+                    "reliability campaign: >= 10^5 fuzzed steps over the built-in targets"),
     ("f16-check",): ("bbverify.aircraft.f16.cli", "add_arguments", "run",
                      "re-measure the F-16 model's agreement with the reference vectors in ../shared"),
 }
