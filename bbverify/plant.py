@@ -149,6 +149,12 @@ class LinearPlant:
             if self.E is None:
                 raise InvalidArgument("w: this LinearPlant has no disturbance input")
             out = out + self.E @ as_finite_array(w, "w", shape=(self.disturbance_dim,))
+        if not np.all(np.isfinite(out)):
+            # e.g. a command of 1e308 overflows: never hand a non-finite state on.
+            raise InvalidArgument(
+                "LinearPlant.step: the next state overflowed to inf or NaN; the command or "
+                "state is outside the range the model can represent"
+            )
         return out
 
 

@@ -309,3 +309,11 @@ def test_command_spec_rejects_out_of_bound_commands_in_checker_and_kernel():
         margins=np.zeros(4), terminal=ok.certificate.terminal,
     )
     assert kernel.check(forged, checker.problem).verdict is Verdict.UNSAFE
+
+
+def test_linear_plant_refuses_to_overflow_silently():
+    from bbverify import LinearPlant
+
+    plant = LinearPlant([[1.0]], [[1e10]])
+    with pytest.raises(InvalidArgument, match="overflowed"):
+        plant.step(np.zeros(1), np.array([1e300]))
