@@ -144,11 +144,13 @@ class LinearPlant:
         """Return ``A x + B u + E w``."""
         x = as_finite_array(x, "x", shape=(self.state_dim,))
         u = as_finite_array(u, "u", shape=(self.command_dim,))
-        out = self.A @ x + self.B @ u
-        if w is not None:
-            if self.E is None:
-                raise InvalidArgument("w: this LinearPlant has no disturbance input")
-            out = out + self.E @ as_finite_array(w, "w", shape=(self.disturbance_dim,))
+        if w is not None and self.E is None:
+            raise InvalidArgument("w: this LinearPlant has no disturbance input")
+        w_arr = None if w is None else as_finite_array(w, "w", shape=(self.disturbance_dim,))
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
+            out = self.A @ x + self.B @ u
+            if w_arr is not None and self.E is not None:
+                out = out + self.E @ w_arr
         if not np.all(np.isfinite(out)):
             # e.g. a command of 1e308 overflows: never hand a non-finite state on.
             raise InvalidArgument(
