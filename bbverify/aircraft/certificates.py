@@ -247,6 +247,17 @@ def _repeat(command: FloatArray, model: FleetModel, seconds: float, code: int) -
     return np.tile(u, (k, 1))
 
 
+def _fly_tail(
+    cert: TerminalCertificate, model: FleetModel, d: float, code: int, seconds: float
+) -> f16.Rollout | CheckResult:
+    """Re-fly the repeated command ``code`` for ``seconds`` from the certificate's state,
+    checked at every step; the rollout, or the UNSAFE result of its first violation."""
+    x = _fleet_state(cert.state, model, "state")
+    rollout = model.simulate(x, _repeat(cert.command, model, seconds, code), record_every=1)
+    failure = check_flight(rollout, d)
+    return rollout if failure is None else failure
+
+
 @kernel.register(FleetRolloutCertificate)
 def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly the sequence at every integration step, then re-check the terminal evidence."""
@@ -290,14 +301,11 @@ def _window_velocities(positions: FloatArray, dt: float) -> tuple[FloatArray, Fl
 def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly settle + window, re-check the settled window and every pair's witness."""
     model, d = fleet_problem_parts(problem)
-    x = _fleet_state(cert.state, model, "state")
     n = model.n
-    tail = _repeat(cert.command, model, cert.settle + cert.window, STRAIGHT)
+    rollout = _fly_tail(cert, model, d, STRAIGHT, cert.settle + cert.window)
+    if isinstance(rollout, CheckResult):
+        return rollout
     settle_steps = round(cert.settle / model.dt)
-    rollout = model.simulate(x, tail, record_every=1)
-    failure = check_flight(rollout, d)
-    if failure is not None:
-        return failure
     track, lo, hi = (np.asarray(a, dtype=np.float64) for a in (cert.track, cert.speed_lo, cert.speed_hi))
     if track.shape != (n,) or lo.shape != (n,) or hi.shape != (n,) or not (0 <= cert.track_tol < math.pi / 4):
         raise MalformedCertificate("certificate: track, speed_lo, speed_hi must be (N,) and 0 <= track_tol < pi/4")
@@ -341,18 +349,15 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
 def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly transient + one period, re-check the circle fits and the pair minima."""
     model, d = fleet_problem_parts(problem)
-    x = _fleet_state(cert.state, model, "state")
     n = model.n
     if not (math.isfinite(cert.omega) and cert.omega != 0):
         raise MalformedCertificate("certificate: omega must be finite and non-zero")
     if cert.window + 1e-9 < 2 * math.pi / abs(cert.omega):
         return CheckResult.unknown("kernel: the window is shorter than one period")
-    tail = _repeat(cert.command, model, cert.settle + cert.window, CIRCLE)
+    rollout = _fly_tail(cert, model, d, CIRCLE, cert.settle + cert.window)
+    if isinstance(rollout, CheckResult):
+        return rollout
     settle_steps = round(cert.settle / model.dt)
-    rollout = model.simulate(x, tail, record_every=1)
-    failure = check_flight(rollout, d)
-    if failure is not None:
-        return failure
     c, r, ph, dev = (np.asarray(a, dtype=np.float64) for a in (cert.center, cert.radius, cert.phase, cert.deviation))
     if c.shape != (n, 2) or r.shape != (n,) or ph.shape != (n,) or dev.shape != (n,) or np.any(dev < 0):
         raise MalformedCertificate("certificate: center (N, 2), radius, phase, deviation (N,) >= 0 required")
@@ -383,12 +388,9 @@ def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckR
 def check_paper(cert: PaperDivergenceCertificate, problem: kernel.Problem) -> CheckResult:
     """The paper's check, re-evaluated (sound only for the flown tail)."""
     model, d = fleet_problem_parts(problem)
-    x = _fleet_state(cert.state, model, "state")
-    tail = _repeat(cert.command, model, cert.tail, STRAIGHT)
-    rollout = model.simulate(x, tail, record_every=1)
-    failure = check_flight(rollout, d)
-    if failure is not None:
-        return failure
+    rollout = _fly_tail(cert, model, d, STRAIGHT, cert.tail)
+    if isinstance(rollout, CheckResult):
+        return rollout
     roll = np.abs(np.asarray(rollout.states[-1])[:, f16.PHI])
     if np.any(roll >= math.radians(cert.roll_limit_deg)):
         return CheckResult.unknown("kernel: roll not below the paper's limit at the end")
