@@ -204,7 +204,9 @@ def test_build_bytes_do_not_depend_on_workers(tmp_path: Path) -> None:
 
 def test_report_on_a_tiny_table(tiny_table: ScoreTable, tmp_path: Path) -> None:
     ours = load_networks()
-    rows, pngs = run_report(ours, tiny_table, ours, tmp_path, queries=300, plot_points=20)
+    rows, pngs = run_report(
+        ours, tiny_table, ours, tmp_path, queries=300, plot_points=16, plot_headings_deg=(180.0,), plot_previous=(2,)
+    )
     assert len(rows) == 6
     # Our set compared with itself agrees everywhere: the comparison can tell.
     self_rows = [r for r in rows if r.name.startswith("ours vs real")]
@@ -214,8 +216,8 @@ def test_report_on_a_tiny_table(tiny_table: ScoreTable, tmp_path: Path) -> None:
     text = format_agreements(rows)
     assert "ours vs table (random)" in text
     assert "%" in text
-    assert len(pngs) == 5
-    assert all(p.stat().st_size > 1000 for p in pngs)
+    assert [p.name for p in pngs] == ["policy_prev2.png"]
+    assert pngs[0].stat().st_size > 1000
 
 
 def test_query_sets_are_valid_inputs() -> None:
@@ -257,3 +259,42 @@ def test_shipped_files_come_from_the_default_build_settings() -> None:
     assert info["train_config"] == json.loads(json.dumps(asdict(TrainConfig())))
     assert info["converged"] is True
     assert min(info["train_agreement"]) > 0.9
+
+
+def test_cli_parsers_and_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import argparse
+
+    from bbverify.aircraft.acasxu import cli
+
+    p = argparse.ArgumentParser()
+    cli.add_report_arguments(p)
+    args = p.parse_args(["--networks", str(tmp_path / "absent"), "--out", str(tmp_path / "o")])
+    assert cli.run_report(args) == 2
+    assert "directory does not exist" in capsys.readouterr().err
+    b = argparse.ArgumentParser()
+    cli.add_build_arguments(b)
+    args = b.parse_args(["--out", str(tmp_path / "b"), "--workers", "0"])
+    assert cli.run_build(args) == 2
+    assert "workers must be a positive int" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_build_reproduces_the_shipped_files(tmp_path: Path) -> None:
+    """The full `bbverify acasxu build` (minutes) gives the shipped bytes."""
+    from bbverify.aircraft.acasxu import cli
+
+    assert cli.main(["build", "--out", str(tmp_path)]) == 0
+    for name in sorted(p.name for p in shipped_network_dir().iterdir() if p.suffix in (".nnet", ".json")):
+        assert (tmp_path / name).read_bytes() == (shipped_network_dir() / name).read_bytes(), name
+
+
+@pytest.mark.slow
+def test_report_command_with_the_real_networks(shared_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from bbverify.aircraft.acasxu import cli
+
+    code = cli.main(["report", "--networks", str(shared_dir / "acasxu"), "--out", str(tmp_path), "--queries", "2000"])
+    assert code == 0
+    out = capsys.readouterr().out
+    for row in ("ours vs table (random)", "real vs table (encounter)", "ours vs real (encounter)"):
+        assert row in out
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == [f"policy_prev{k}.png" for k in range(5)]

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import Executor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -350,7 +350,6 @@ class ScoreTable:
     q: NDArray[np.float32]
     iterations: NDArray[np.int64]
     residuals: NDArray[np.float64]
-    _flags: None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         c = self.config

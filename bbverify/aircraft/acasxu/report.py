@@ -159,6 +159,7 @@ def plot_policies(
     v_int: float = 807.0,
     extent: tuple[float, float, float, float] = (-15000.0, 45000.0, -30000.0, 30000.0),
     n: int = 240,
+    previous: tuple[int, ...] = (0, 1, 2, 3, 4),
 ) -> list[Path]:
     """One PNG per previous advisory: advisory over the relative plane.
 
@@ -169,6 +170,14 @@ def plot_policies(
         One row of panels per source (e.g. table, our networks, the real ones).
     psi_deg : tuple of float
         One column per intruder relative heading (deg, counterclockwise).
+    v_own, v_int : float
+        Speeds of the plotted encounters (ft/s).
+    extent : (x_min, x_max, y_min, y_max)
+        Plotted intruder positions (ft), x ahead of the ownship, y to its left.
+    n : int
+        Pixels per side of each panel.
+    previous : tuple of int
+        The previous advisories to plot (one file each).
 
     Returns
     -------
@@ -193,7 +202,7 @@ def plot_policies(
     cmap = ListedColormap(colors)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for k in range(5):
+    for k in previous:
         fig, axes = plt.subplots(
             len(sources), len(psi_deg), figsize=(4.2 * len(psi_deg), 3.9 * len(sources)), squeeze=False
         )
@@ -243,12 +252,40 @@ def table_policy(table: ScoreTable) -> Policy:
 def run_report(
     ours: NetworkSet, table: ScoreTable, real: NetworkSet | None, out_dir: Path,
     *, queries: int = 20000, seed: int = 0, plot_points: int = 240,
+    plot_headings_deg: tuple[float, ...] = (-180.0, -90.0, 90.0),
+    plot_previous: tuple[int, ...] = (0, 1, 2, 3, 4),
 ) -> tuple[list[Agreement], list[Path]]:
     """Compute the agreement figures and write the plots.
+
+    Parameters
+    ----------
+    ours : NetworkSet
+        Our networks (compared with the table).
+    table : ScoreTable
+        The value-iteration table they compress.
+    real : NetworkSet or None
+        The real ACAS Xu networks, compared with both when given.
+    out_dir : Path
+        Receives ``policy_prev{k}.png``.
+    queries : int
+        Queries per query set (random, encounter).
+    seed : int
+        Query sampling seed.
+    plot_points : int
+        Pixels per side of each policy panel.
+    plot_headings_deg : tuple of float
+        Intruder relative headings of the panel columns.
+    plot_previous : tuple of int
+        Previous advisories to plot (default: all five).
 
     Returns
     -------
     (agreements, png_paths)
+
+    Raises
+    ------
+    InvalidArgument
+        ``queries`` < 1.
     """
     if queries < 1:
         raise InvalidArgument(f"run_report: queries must be positive, got {queries}")
@@ -268,5 +305,5 @@ def run_report(
     sources: dict[str, Any] = {"table": table_policy(table), "ours": network_policy(ours)}
     if real is not None:
         sources["real ACAS Xu"] = network_policy(real)
-    pngs = plot_policies(out_dir, sources, n=plot_points)
+    pngs = plot_policies(out_dir, sources, n=plot_points, psi_deg=plot_headings_deg, previous=plot_previous)
     return rows, pngs
