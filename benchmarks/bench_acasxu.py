@@ -12,7 +12,8 @@ ft cut-off (the worst case: N(N-1) network queries per call), it times:
 - ``float64``: the same with ``precision="float64"``;
 - ``numpy, unchecked``: numpy float32 with ``check_ranges=False``.
 
-It prints the median per call (microseconds) and the ratio to the baseline and to torch.
+It prints the median per call (microseconds), timed round-robin over the variants, and
+the ratio to the baseline and to torch (above 1 = faster than that).
 """
 
 from __future__ import annotations
@@ -59,15 +60,19 @@ def loop_baseline(pn, pe, psi, vt, prev_pair, ns: NetworkSet) -> np.ndarray:
     return pair
 
 
-def median_us(f: Callable[[], object], repeats: int) -> float:
-    for _ in range(5):
-        f()
-    samples = []
+def interleaved_medians_us(variants: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median per-call time of each variant, timed round-robin so that machine noise
+    (2 shared cores) falls on all variants alike."""
+    for f in variants.values():
+        for _ in range(3):
+            f()
+    samples: dict[str, list[float]] = {k: [] for k in variants}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        f()
-        samples.append(time.perf_counter() - t0)
-    return 1e6 * statistics.median(samples)
+        for k, f in variants.items():
+            t0 = time.perf_counter()
+            f()
+            samples[k].append(time.perf_counter() - t0)
+    return {k: 1e6 * statistics.median(v) for k, v in samples.items()}
 
 
 def main() -> None:
@@ -95,7 +100,7 @@ def main() -> None:
             "float64": partial(fleet_advisories, *state, precision="float64"),
             "numpy, unchecked": partial(fleet_advisories, *state, check_ranges=False),
         }
-        times = {k: median_us(f, args.repeats if k != "loop (baseline)" else max(20, args.repeats // 10)) for k, f in variants.items()}
+        times = interleaved_medians_us(variants, args.repeats)
         for k, t in times.items():
             print(f"{n:>3} {n * (n - 1):>6} {k:<18} {t:>10.1f} {times['loop (baseline)'] / t:>7.1f}x {times['torch'] / t:>7.2f}x")
 

@@ -298,3 +298,13 @@ def test_report_command_with_the_real_networks(shared_dir: Path, tmp_path: Path,
     for row in ("ours vs table (random)", "real vs table (encounter)", "ours vs real (encounter)"):
         assert row in out
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [f"policy_prev{k}.png" for k in range(5)]
+
+
+def test_extra_training_samples_carry_interpolated_table_scores(tiny_table: ScoreTable) -> None:
+    raw0, q0 = training_set(tiny_table, 1, 62000.0)
+    raw, q = training_set(tiny_table, 1, 62000.0, extra_samples=400, seed=3)
+    extra = raw.shape[0] - raw0.shape[0]
+    assert 0 < extra <= 400
+    np.testing.assert_allclose(q[:extra], tiny_table.scores(raw[:extra], np.full(extra, 1)))
+    np.testing.assert_array_equal(raw[extra:], raw0)
+    assert np.all(raw[:, 0] <= 62000.0)

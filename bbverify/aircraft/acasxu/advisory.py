@@ -150,6 +150,8 @@ class NetworkSet:
     networks: tuple[Network, ...]
     source: str = ""
     _same_norm: bool = field(init=False, repr=False)
+    _lo: NDArray[np.float64] = field(init=False, repr=False)  # (5, 5) valid box per network
+    _hi: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         nets = tuple(self.networks)
@@ -170,6 +172,12 @@ class NetworkSet:
             for n in nets
         )
         object.__setattr__(self, "_same_norm", same)
+        object.__setattr__(self, "_lo", np.array(
+            [n.input_min if n.input_min is not None else np.full(5, -np.inf) for n in nets]
+        ))
+        object.__setattr__(self, "_hi", np.array(
+            [n.input_max if n.input_max is not None else np.full(5, np.inf) for n in nets]
+        ))
 
     def check_inputs(self, raw_inputs: Any, prev: Any) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Validate a batch of raw inputs and previous advisories.
@@ -197,25 +205,17 @@ class NetworkSet:
             raise DimensionMismatch(f"NetworkSet.scores: raw_inputs must have shape (M, 5), got shape {raw.shape}")
         raw = _float_array("raw_inputs", raw, None, "NetworkSet.scores")
         p = _int_array("prev", prev, (raw.shape[0],), "NetworkSet.scores")
-        names = ("rho", "theta", "psi", "v_own", "v_int")
-        for k, net in enumerate(self.networks):
-            rows = p == k
-            if not rows.any():
-                continue
-            for bound, below in ((net.input_min, True), (net.input_max, False)):
-                if bound is None:
-                    continue
-                sub = raw[rows]
-                bad = sub < bound - _SLACK if below else sub > bound + _SLACK
-                if bad.any():
-                    r, c = np.argwhere(bad)[0]
-                    row = int(np.flatnonzero(rows)[r])
-                    lo = -math.inf if net.input_min is None else float(net.input_min[c])
-                    hi = math.inf if net.input_max is None else float(net.input_max[c])
-                    raise InvalidArgument(
-                        f"NetworkSet.scores: raw_inputs[{row}] {names[c]}={float(sub[r, c])!r} "
-                        f"is outside network {k}'s valid range [{lo}, {hi}]"
-                    )
+        # Each row is checked against the box of the network it selects.
+        lo, hi = self._lo[p], self._hi[p]
+        bad = (raw < lo - _SLACK) | (raw > hi + _SLACK)
+        if bad.any():
+            row, c = (int(v) for v in np.argwhere(bad)[0])
+            names = ("rho", "theta", "psi", "v_own", "v_int")
+            raise InvalidArgument(
+                f"NetworkSet.scores: raw_inputs[{row}] {names[c]}={float(raw[row, c])!r} "
+                f"is outside network {int(p[row])}'s valid range "
+                f"[{float(lo[row, c])}, {float(hi[row, c])}]"
+            )
         return raw, p
 
     def scores(
@@ -515,8 +515,9 @@ def fleet_advisories(
     precision, backend
         As :meth:`NetworkSet.scores`.
     check_ranges : bool
-        Validate inputs (finite, advisories 0..4, network input ranges). Default True;
-        False skips the checks for a caller that has validated its states already.
+        Check every query against its network's valid input box (default True). False
+        skips only that check (shapes, finiteness and advisory codes are always
+        checked), for a caller that keeps speeds in [100, 1200] ft/s itself.
 
     Returns
     -------
