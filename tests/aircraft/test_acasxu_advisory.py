@@ -108,6 +108,7 @@ def test_float32_semantics_normalise_in_float64_then_cast() -> None:
         (np.array([[np.nan, 0, 0, 500, 500.0]]), np.zeros(1, int), InvalidArgument, "finite"),
         (np.array([[100.0, 0, 0, 50.0, 500.0]]), np.zeros(1, int), InvalidArgument, r"v_own=50.0 is outside network 0's valid range"),
         (np.array([[100.0, 4.0, 0, 500.0, 500.0]]), np.zeros(1, int), InvalidArgument, "theta=4.0"),
+        ([["x"] * 5], np.zeros(1, int), InvalidArgument, "raw_inputs must be numeric"),
     ],
 )
 def test_scores_reject_bad_input(raw, prev, exc, match) -> None:
@@ -218,6 +219,8 @@ def test_encounter_inputs_reject_bad_shapes() -> None:
         encounter_inputs(np.zeros((2, 4)), np.zeros((3, 4)))
     with pytest.raises(InvalidArgument, match="finite"):
         encounter_inputs(np.full((1, 4), np.nan), np.zeros((1, 4)))
+    with pytest.raises(InvalidArgument, match="own must be numeric"):
+        encounter_inputs([["a", "b", "c", "d"]], np.zeros((1, 4)))
 
 
 # ----------------------------------------------------------------- cut-off

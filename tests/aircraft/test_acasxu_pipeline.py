@@ -48,7 +48,7 @@ TINY = MDPConfig(
     own_speeds=(807.0,),
     intruder_speeds=(700.0, 900.0),
 )
-TINY_TRAIN = TrainConfig(hidden=(10, 10), epochs=2, batch_size=128)
+TINY_TRAIN = TrainConfig(hidden=(10, 10), epochs=2, batch_size=128, extra_samples=300)
 MIRROR = np.array([0, 2, 1, 4, 3])  # WL <-> WR, SL <-> SR
 
 

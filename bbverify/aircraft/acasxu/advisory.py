@@ -200,10 +200,9 @@ class NetworkSet:
             valid box (with the reference's 1e-6 slack); the message names the row and
             the input.
         """
-        raw = np.asarray(raw_inputs, dtype=np.float64)
+        raw = _float_array("raw_inputs", raw_inputs, None, "NetworkSet.scores")
         if raw.ndim != 2 or raw.shape[1] != 5:
             raise DimensionMismatch(f"NetworkSet.scores: raw_inputs must have shape (M, 5), got shape {raw.shape}")
-        raw = _float_array("raw_inputs", raw, None, "NetworkSet.scores")
         p = _int_array("prev", prev, (raw.shape[0],), "NetworkSet.scores")
         # Each row is checked against the box of the network it selects.
         lo, hi = self._lo[p], self._hi[p]
@@ -384,14 +383,12 @@ def encounter_inputs(own: Any, intr: Any) -> NDArray[np.float64]:
     ``wrap(a) = a mod 2pi``, then minus 2pi if the result is >= pi (range [-pi, pi)).
     The range cut-off is not applied here; see :data:`RANGE_CUTOFF_FT`.
     """
-    o = np.asarray(own, dtype=np.float64)
-    i = np.asarray(intr, dtype=np.float64)
+    o = _float_array("own", own, None, "encounter_inputs")
+    i = _float_array("intr", intr, None, "encounter_inputs")
     if o.ndim != 2 or o.shape[1] != 4:
         raise DimensionMismatch(f"encounter_inputs: own must have shape (M, 4), got shape {o.shape}")
     if i.shape != o.shape:
         raise DimensionMismatch(f"encounter_inputs: intr must have shape {o.shape} like own, got shape {i.shape}")
-    _float_array("own", o, None, "encounter_inputs")
-    _float_array("intr", i, None, "encounter_inputs")
     return _encounter_inputs(o[:, 0], o[:, 1], o[:, 2], o[:, 3], i[:, 0], i[:, 1], i[:, 2], i[:, 3])
 
 
@@ -437,13 +434,17 @@ def pair_advisories(
     DimensionMismatch, InvalidArgument
         As :meth:`NetworkSet.scores` (the cut-off rows are not range-checked).
     """
-    raw = np.asarray(raw_inputs, dtype=np.float64)
+    try:
+        raw = np.asarray(raw_inputs, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgument(f"pair_advisories: raw_inputs must be numeric, got {type(raw_inputs).__name__}") from exc
     if raw.ndim != 2 or raw.shape[1] != 5:
         raise DimensionMismatch(f"pair_advisories: raw_inputs must have shape (M, 5), got shape {raw.shape}")
     p = _int_array("prev", prev, (raw.shape[0],), "pair_advisories")
-    near = raw[:, 0] <= RANGE_CUTOFF_FT  # NaN rho compares False, then fails below
     if np.any(np.isnan(raw[:, 0])):
         raise InvalidArgument("pair_advisories: raw_inputs rho must not be NaN")
+    # Rows beyond the cut-off are never queried, so their other inputs are not checked.
+    near = raw[:, 0] <= RANGE_CUTOFF_FT
     scores = np.full((raw.shape[0], 5), np.nan)
     adv = np.zeros(raw.shape[0], dtype=np.int64)
     if near.any():

@@ -9,7 +9,9 @@ Used by ``bbverify acasxu report``. Two query sets:
   with random headings; kept when rho <= 60760 ft. Previous advisory uniform.
 
 The table's advisory of a query is the arg-min of its multilinear interpolation
-(:meth:`ScoreTable.scores`).
+(:meth:`ScoreTable.scores`). Our networks' training set also draws off-grid points from
+these two distributions (with other seeds, see :mod:`.train`), so "ours vs table" is an
+in-distribution figure, not a held-out one from a different distribution.
 """
 
 from __future__ import annotations
