@@ -301,7 +301,7 @@ def test_report_command_with_the_real_networks(shared_dir: Path, tmp_path: Path,
 
 
 def test_extra_training_samples_carry_interpolated_table_scores(tiny_table: ScoreTable) -> None:
-    raw0, q0 = training_set(tiny_table, 1, 62000.0)
+    raw0, _ = training_set(tiny_table, 1, 62000.0)
     raw, q = training_set(tiny_table, 1, 62000.0, extra_samples=400, seed=3)
     extra = raw.shape[0] - raw0.shape[0]
     assert 0 < extra <= 400

@@ -293,7 +293,7 @@ class NetworkSet:
         -------
         ndarray of int64, shape (M,)
         """
-        return np.argmin(self.scores(raw_inputs, prev, **options), axis=1)
+        return np.asarray(np.argmin(self.scores(raw_inputs, prev, **options), axis=1), dtype=np.int64)
 
 
 def shipped_network_dir() -> Path:

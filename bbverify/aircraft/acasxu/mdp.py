@@ -284,15 +284,15 @@ def cost_table(cfg: MDPConfig, v_own: float, v_int: float) -> NDArray[np.float64
         factor = 1.0 if prev == 0 else 0.1
         for a in range(5):
             if a == 0:
-                extra = coc_pen / factor
-            else:
-                extra = 5e-4 * factor + (2e-3 * factor if a >= 3 else 0.0)
-                if prev != 0 and (prev % 2) != (a % 2):
-                    extra = extra + 5e-2  # reversal
-                elif a > prev:
-                    extra = extra + 1e-3  # strengthening (prev COC -> alert included, as in HCAS)
-                elif a < prev:
-                    extra = extra + 2e-4  # weakening
+                c[:, prev, a] = prox + coc_pen / factor
+                continue
+            extra = 5e-4 * factor + (2e-3 * factor if a >= 3 else 0.0)
+            if prev != 0 and (prev % 2) != (a % 2):
+                extra += 5e-2  # reversal
+            elif a > prev:
+                extra += 1e-3  # strengthening (prev COC -> alert included, as in HCAS)
+            elif a < prev:
+                extra += 2e-4  # weakening
             c[:, prev, a] = prox + extra
     return c
 
@@ -428,7 +428,7 @@ class ScoreTable:
 
     def advisories(self, raw_inputs: Any, prev: Any) -> NDArray[np.int64]:
         """Arg-min of :meth:`scores` (ties to the lowest index)."""
-        return np.argmin(self.scores(raw_inputs, prev), axis=1)
+        return np.asarray(np.argmin(self.scores(raw_inputs, prev), axis=1), dtype=np.int64)
 
 
 def _solve_task(args: tuple[MDPConfig, float, float]) -> _SpeedSolution:

@@ -74,7 +74,7 @@ class UnsupportedNetworkGraph(NetworkFileError, UnsupportedOperation):
 
 
 def _frozen(a: NDArray[Any], dtype: type = np.float64) -> NDArray[Any]:
-    out = np.array(a, dtype=dtype, copy=True)
+    out: NDArray[Any] = np.array(a, dtype=dtype, copy=True)
     out.flags.writeable = False
     return out
 

@@ -129,7 +129,7 @@ def score_targets(q: NDArray[Any], eps: float) -> NDArray[np.float64]:
         may tie.
     """
     q64 = np.asarray(q, dtype=np.float64)
-    return np.arcsinh((q64 - q64.mean(axis=1, keepdims=True)) / eps)
+    return np.asarray(np.arcsinh((q64 - q64.mean(axis=1, keepdims=True)) / eps), dtype=np.float64)
 
 
 def training_set(
@@ -206,7 +206,7 @@ def _train_one(args: tuple[NDArray[np.float64], NDArray[np.float64], TrainConfig
                 loss = loss + cfg.ce_weight * torch.nn.functional.cross_entropy(
                     -cfg.ce_sharpness * pred, labels[idx]
                 )
-            loss.backward()
+            loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             sched.step()
             total += float(loss.detach()) * idx.shape[0]
