@@ -52,7 +52,11 @@ __all__ = [
     "DEFAULT_RANGES_FT",
     "MDPConfig",
     "ScoreTable",
+    "cost_table",
     "solve_mdp",
+    "solve_speed_pair",
+    "step_relative",
+    "transition_matrices",
 ]
 
 #: Range cut points (ft): the HorizontalCAS grid, extended past the 60760 ft cut-off.

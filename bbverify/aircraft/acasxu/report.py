@@ -33,8 +33,13 @@ __all__ = [
     "Agreement",
     "agreement",
     "encounter_queries",
+    "format_agreements",
+    "network_policy",
+    "plane_queries",
     "plot_policies",
     "random_queries",
+    "run_report",
+    "table_policy",
 ]
 
 Policy = Callable[[NDArray[np.float64], NDArray[np.int64]], NDArray[np.int64]]

@@ -44,7 +44,14 @@ from bbverify.aircraft.acasxu.network import (
 )
 from bbverify.errors import InvalidArgument
 
-__all__ = ["TrainConfig", "TrainResult", "score_targets", "train_networks"]
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "default_workers",
+    "score_targets",
+    "train_networks",
+    "training_set",
+]
 
 
 @dataclass(frozen=True)
