@@ -347,3 +347,13 @@ def test_onnx_truncated(tmp_path: Path) -> None:
     cut.write_bytes(data[: len(data) // 2])
     with pytest.raises(NetworkFileError, match="not a readable ONNX model"):
         load_onnx(cut)
+
+
+def test_onnx_layer_sizes_that_do_not_chain(tmp_path: Path) -> None:
+    rng = np.random.default_rng(10)
+    fake = type("F", (), {
+        "weights": (rng.normal(size=(6, 5)), rng.normal(size=(5, 7))),  # 6 outputs, then 7 inputs
+        "biases": (rng.normal(size=6), rng.normal(size=5)),
+    })
+    with pytest.raises(NetworkFileError, match="layer sizes must chain"):
+        load_onnx(_onnx_mlp(tmp_path / "m.onnx", fake, old_style=True))  # type: ignore[arg-type]
