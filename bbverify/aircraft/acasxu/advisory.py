@@ -150,6 +150,8 @@ class NetworkSet:
     networks: tuple[Network, ...]
     source: str = ""
     _same_norm: bool = field(init=False, repr=False)
+    _lo: NDArray[np.float64] = field(init=False, repr=False)  # (5, 5) valid box per network
+    _hi: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         nets = tuple(self.networks)
@@ -170,6 +172,12 @@ class NetworkSet:
             for n in nets
         )
         object.__setattr__(self, "_same_norm", same)
+        object.__setattr__(self, "_lo", np.array(
+            [n.input_min if n.input_min is not None else np.full(5, -np.inf) for n in nets]
+        ))
+        object.__setattr__(self, "_hi", np.array(
+            [n.input_max if n.input_max is not None else np.full(5, np.inf) for n in nets]
+        ))
 
     def check_inputs(self, raw_inputs: Any, prev: Any) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Validate a batch of raw inputs and previous advisories.
@@ -192,30 +200,21 @@ class NetworkSet:
             valid box (with the reference's 1e-6 slack); the message names the row and
             the input.
         """
-        raw = np.asarray(raw_inputs, dtype=np.float64)
+        raw = _float_array("raw_inputs", raw_inputs, None, "NetworkSet.scores")
         if raw.ndim != 2 or raw.shape[1] != 5:
             raise DimensionMismatch(f"NetworkSet.scores: raw_inputs must have shape (M, 5), got shape {raw.shape}")
-        raw = _float_array("raw_inputs", raw, None, "NetworkSet.scores")
         p = _int_array("prev", prev, (raw.shape[0],), "NetworkSet.scores")
-        names = ("rho", "theta", "psi", "v_own", "v_int")
-        for k, net in enumerate(self.networks):
-            rows = p == k
-            if not rows.any():
-                continue
-            for bound, below in ((net.input_min, True), (net.input_max, False)):
-                if bound is None:
-                    continue
-                sub = raw[rows]
-                bad = sub < bound - _SLACK if below else sub > bound + _SLACK
-                if bad.any():
-                    r, c = np.argwhere(bad)[0]
-                    row = int(np.flatnonzero(rows)[r])
-                    lo = -math.inf if net.input_min is None else float(net.input_min[c])
-                    hi = math.inf if net.input_max is None else float(net.input_max[c])
-                    raise InvalidArgument(
-                        f"NetworkSet.scores: raw_inputs[{row}] {names[c]}={float(sub[r, c])!r} "
-                        f"is outside network {k}'s valid range [{lo}, {hi}]"
-                    )
+        # Each row is checked against the box of the network it selects.
+        lo, hi = self._lo[p], self._hi[p]
+        bad = (raw < lo - _SLACK) | (raw > hi + _SLACK)
+        if bad.any():
+            row, c = (int(v) for v in np.argwhere(bad)[0])
+            names = ("rho", "theta", "psi", "v_own", "v_int")
+            raise InvalidArgument(
+                f"NetworkSet.scores: raw_inputs[{row}] {names[c]}={float(raw[row, c])!r} "
+                f"is outside network {int(p[row])}'s valid range "
+                f"[{float(lo[row, c])}, {float(hi[row, c])}]"
+            )
         return raw, p
 
     def scores(
@@ -294,7 +293,7 @@ class NetworkSet:
         -------
         ndarray of int64, shape (M,)
         """
-        return np.argmin(self.scores(raw_inputs, prev, **options), axis=1)
+        return np.asarray(np.argmin(self.scores(raw_inputs, prev, **options), axis=1), dtype=np.int64)
 
 
 def shipped_network_dir() -> Path:
@@ -384,14 +383,12 @@ def encounter_inputs(own: Any, intr: Any) -> NDArray[np.float64]:
     ``wrap(a) = a mod 2pi``, then minus 2pi if the result is >= pi (range [-pi, pi)).
     The range cut-off is not applied here; see :data:`RANGE_CUTOFF_FT`.
     """
-    o = np.asarray(own, dtype=np.float64)
-    i = np.asarray(intr, dtype=np.float64)
+    o = _float_array("own", own, None, "encounter_inputs")
+    i = _float_array("intr", intr, None, "encounter_inputs")
     if o.ndim != 2 or o.shape[1] != 4:
         raise DimensionMismatch(f"encounter_inputs: own must have shape (M, 4), got shape {o.shape}")
     if i.shape != o.shape:
         raise DimensionMismatch(f"encounter_inputs: intr must have shape {o.shape} like own, got shape {i.shape}")
-    _float_array("own", o, None, "encounter_inputs")
-    _float_array("intr", i, None, "encounter_inputs")
     return _encounter_inputs(o[:, 0], o[:, 1], o[:, 2], o[:, 3], i[:, 0], i[:, 1], i[:, 2], i[:, 3])
 
 
@@ -437,13 +434,17 @@ def pair_advisories(
     DimensionMismatch, InvalidArgument
         As :meth:`NetworkSet.scores` (the cut-off rows are not range-checked).
     """
-    raw = np.asarray(raw_inputs, dtype=np.float64)
+    try:
+        raw = np.asarray(raw_inputs, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgument(f"pair_advisories: raw_inputs must be numeric, got {type(raw_inputs).__name__}") from exc
     if raw.ndim != 2 or raw.shape[1] != 5:
         raise DimensionMismatch(f"pair_advisories: raw_inputs must have shape (M, 5), got shape {raw.shape}")
     p = _int_array("prev", prev, (raw.shape[0],), "pair_advisories")
-    near = raw[:, 0] <= RANGE_CUTOFF_FT  # NaN rho compares False, then fails below
     if np.any(np.isnan(raw[:, 0])):
         raise InvalidArgument("pair_advisories: raw_inputs rho must not be NaN")
+    # Rows beyond the cut-off are never queried, so their other inputs are not checked.
+    near = raw[:, 0] <= RANGE_CUTOFF_FT
     scores = np.full((raw.shape[0], 5), np.nan)
     adv = np.zeros(raw.shape[0], dtype=np.int64)
     if near.any():
@@ -515,8 +516,9 @@ def fleet_advisories(
     precision, backend
         As :meth:`NetworkSet.scores`.
     check_ranges : bool
-        Validate inputs (finite, advisories 0..4, network input ranges). Default True;
-        False skips the checks for a caller that has validated its states already.
+        Check every query against its network's valid input box (default True). False
+        skips only that check (shapes, finiteness and advisory codes are always
+        checked), for a caller that keeps speeds in [100, 1200] ft/s itself.
 
     Returns
     -------
