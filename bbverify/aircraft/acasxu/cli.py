@@ -61,7 +61,7 @@ def run_build(args: argparse.Namespace) -> int:
           f"max residual {t.residuals.max():.2e}, converged: {t.converged}")
     for k, r in enumerate(res.results):
         print(f"network prev={k}: training loss {r.final_loss:.5f}, "
-              f"advisory agreement on the training grid {100 * r.train_agreement:.2f}%")
+              f"advisory agreement with the table on its training set {100 * r.train_agreement:.2f}%")
     print(f"time: MDP {res.seconds_mdp:.1f} s, training {res.seconds_train:.1f} s, "
           f"total {time.perf_counter() - t0:.1f} s")
     print("wrote: " + ", ".join(str(f) for f in res.files))

@@ -117,7 +117,7 @@ class TrainResult:
 
     network: Network
     final_loss: float
-    train_agreement: float  # fraction of training rows whose arg-min matches the table
+    train_agreement: float  # fraction of training rows (grid and extra) whose arg-min matches the table
 
 
 def score_targets(q: NDArray[Any], eps: float) -> NDArray[np.float64]:
