@@ -28,6 +28,10 @@ _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
                 "fuzz a target's decision module with adversarial controllers and faults"),
     ("campaign",): ("bbverify.fuzz.cli", "add_campaign_arguments", "run_campaign",
                     "reliability campaign: >= 10^5 fuzzed steps over the built-in targets"),
+    ("acasxu", "build"): ("bbverify.aircraft.acasxu.cli", "add_build_arguments", "run_build",
+                          "solve the MDP and train our ACAS Xu-style networks (about 8 min on 2 cores)"),
+    ("acasxu", "report"): ("bbverify.aircraft.acasxu.cli", "add_report_arguments", "run_report",
+                           "agreement of ACAS Xu networks with the table and each other; policy plots"),
     ("f16-check",): ("bbverify.aircraft.f16.cli", "add_arguments", "run",
                      "re-measure the F-16 model's agreement with the reference vectors in ../shared"),
 }
