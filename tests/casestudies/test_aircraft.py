@@ -248,3 +248,61 @@ def test_adversarial_controllers_never_break_separation(data):
 def test_paper_scenarios_are_safe(real_networks, n, diameter, safety):
     run = run_bsa(CircleScenario(n, diameter), steps=60, safety_distance=safety, networks=real_networks)
     assert run.min_separation[0] >= safety
+
+
+def _fleet_choices(n):
+    codes = [WAYPOINT, STRAIGHT, 0, 1, 2, 3, 4, CIRCLE]
+    return [np.full(n, float(c)) for c in codes] + [np.array([1.0, 2.0, 5.0])[:n]]
+
+
+@settings(max_examples=10, deadline=None)
+@given(data=st.data())
+def test_testing_strategies_never_break_separation_for_three_aircraft(data):
+    """bbverify.testing's adversarial ACs and LBCs (hangs, NaN, garbage, wrong first
+    command, real codes) drive a 3-aircraft fleet: separation and limits always hold."""
+    from bbverify.testing import adversarial_acs, adversarial_lbcs
+
+    n = 3
+    choices = _fleet_choices(n)
+    ac = data.draw(adversarial_acs(n, (0.0, 7.0), hang_seconds=0.3, choices=choices))
+    lbc = data.draw(adversarial_lbcs(n, (0.0, 7.0), hang_seconds=0.3, choices=choices))
+    scenario = CircleScenario(n, 40000.0)
+    model = scenario.model()
+    checker = FleetChecker(model, SAFETY)
+    dm = DecisionModule(checker, CommandSequence(np.full((1, n), float(CIRCLE))))
+    x0 = scenario.initial_state().reshape(-1)
+    with BlackBoxSimplex(FleetPlant(model), ac, lbc, dm, ac_deadline=0.1, lbc_deadline=0.1) as bsa:
+        trace = bsa.run(x0, steps=8)
+    rollout = model.simulate(x0, trace.commands, record_every=1)
+    assert rollout.all_admissible
+    assert pairwise_distances(np.asarray(rollout.positions)).min() >= SAFETY
+
+
+def test_separation_check_catches_an_incorrect_dm():
+    """The assertion above can fail: a DM that trusts a lying checker lets the AC's
+    collision course through, and the same separation check sees it."""
+    from bbverify.testing.mutants import unchecked_dm
+
+    n = 3
+    scenario = CircleScenario(n, 40000.0)
+    model = scenario.model()
+    honest = FleetChecker(model, SAFETY)
+    s0 = CommandSequence(np.full((1, n), float(CIRCLE)))
+    safe_cert = honest.check(scenario.initial_state().reshape(-1), s0)
+
+    class Liar:
+        problem = honest.problem
+
+        def check(self, x, proposal):
+            return safe_cert  # SAFE, with a certificate about another state and sequence
+
+    dm = unchecked_dm(Liar(), s0)
+    x0 = scenario.initial_state().reshape(-1)
+    waypoint = np.full(n, float(WAYPOINT))
+    with BlackBoxSimplex(FleetPlant(model), lambda x: waypoint, lambda x, z: [z], dm) as bsa:
+        trace = bsa.run(x0, steps=20)
+    rollout = model.simulate(x0, trace.commands, record_every=1)
+    assert pairwise_distances(np.asarray(rollout.positions)).min() < SAFETY
+    # The correct DM (kernel re-check) rejects every one of the liar's answers.
+    correct = DecisionModule(Liar(), s0)
+    assert not correct.update(x0, CommandSequence(waypoint[None])).accepted
