@@ -137,7 +137,12 @@ def adversaries(
     def margin(x: Any) -> float:
         return float(spec.min_margin(x)[1])
 
-    common = {"hang_seconds": hang, "plant": system.plant, "margin": margin}
+    common: dict[str, Any] = {"hang_seconds": hang, "plant": system.plant, "margin": margin}
+    # Targets with a finite command set (e.g. the aircraft's codes) name it, so that
+    # some drawn proposals are made of real commands.
+    choices = system.extra.get("command_choices") if system.extra else None
+    if choices is not None:
+        common["choices"] = choices
     acs = testing.adversarial_acs(m, bounds, good=system.nominal_ac, **common)
     lbcs = testing.adversarial_lbcs(
         m, bounds, max_len=max(5, target.steps // 4), good=system.nominal_lbc, **common

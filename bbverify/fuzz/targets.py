@@ -376,9 +376,22 @@ def _robots_target() -> FuzzTarget:
     return robots_target()
 
 
+def _aircraft_target() -> FuzzTarget:
+    try:
+        importlib.import_module("bbverify.aircraft.checker")
+    except ImportError as exc:
+        raise UnsupportedOperation(
+            f"target 'aircraft': the aircraft case study is not available ({exc})"
+        ) from None
+    from bbverify.fuzz.aircraft_target import aircraft_target
+
+    return aircraft_target()
+
+
 BUILTIN_TARGETS: dict[str, Callable[[], FuzzTarget]] = {
     "demo": demo_target,
     "robots": _robots_target,
+    "aircraft": _aircraft_target,
 }
 """Built-in target name -> zero-argument factory. Extend with :func:`register_target`."""
 
