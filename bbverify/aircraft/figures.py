@@ -104,6 +104,7 @@ def animate_run(run: AircraftRun, path: str | Path, *, frames: int = 80, fps: in
         ax.set_xlim(*xl)
         ax.set_ylim(*yl)
         ax.set_title(f"{run.label}\nt = {run.times[ks[f]]:.0f} s")
+        fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.9)
 
     anim = FuncAnimation(fig, update, frames=len(ks))
     path = Path(path)
