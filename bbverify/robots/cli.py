@@ -15,8 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-from bbverify.architecture import StepRecord
-
 __all__ = ["add_arguments", "run"]
 
 
@@ -72,18 +70,11 @@ def run(args: argparse.Namespace) -> int:
                   f"which is not available here ({exc})", file=sys.stderr)
             return 2
         return int(run_uncertain(args))
-    from bbverify.robots.system import run_scenario
+    from bbverify.robots.system import run_scenario, step_printer
 
     scenario = _scenario(args)
     start = time.perf_counter()
-
-    def progress(i: int, record: StepRecord) -> None:
-        if args.quiet:
-            return
-        d = record.decision
-        what = ("accepted" if d.accepted else f"REJECTED: {d.reason}") if d is not None else f"no proposal ({record.fault})"
-        print(f"[{time.perf_counter() - start:7.1f} s] k = {i + 1:3d}/{scenario.steps}  "
-              f"{record.source:8s}  {what[:100]}", file=sys.stderr, flush=True)
+    progress = step_printer(scenario.steps, quiet=args.quiet)
 
     result = run_scenario(scenario, progress=progress)
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")

@@ -16,6 +16,7 @@ With ``between_samples=True`` the separation is also required between samples
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -378,3 +379,18 @@ def paper_stress_scenario(**overrides: Any) -> RobotScenario:
                             "bc_max_iter": 100, "stop_when_reached": True}
     base.update(overrides)
     return RobotScenario(**base)
+
+
+def step_printer(steps: int, *, quiet: bool = False) -> Callable[[int, StepRecord], None]:
+    """A progress callback for :func:`run_scenario`: one line per step on stderr."""
+    start = time.perf_counter()
+
+    def progress(i: int, record: StepRecord) -> None:
+        if quiet:
+            return
+        d = record.decision
+        what = ("accepted" if d.accepted else f"REJECTED: {d.reason}") if d is not None else f"no proposal ({record.fault})"
+        print(f"[{time.perf_counter() - start:7.1f} s] k = {i + 1:3d}/{steps}  "
+              f"{record.source:8s}  {what[:100]}", file=sys.stderr, flush=True)
+
+    return progress

@@ -40,7 +40,13 @@ from bbverify.decision import DecisionModule
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, robot_plant
 from bbverify.robots.mpc import MPCWeights
-from bbverify.robots.system import RobotRun, RobotScenario, make_system, zero_sequence
+from bbverify.robots.system import (
+    RobotRun,
+    RobotScenario,
+    make_system,
+    step_printer,
+    zero_sequence,
+)
 
 __all__ = [
     "DISTURBANCE",
@@ -193,14 +199,7 @@ def run_uncertain(args: argparse.Namespace) -> int:
         print("bbverify run robots: --uncertainty always uses the set-based divergence "
               "certificate; --certificate paper is ignored", file=sys.stderr)
     start = time.perf_counter()
-
-    def progress(i: int, record: StepRecord) -> None:
-        if args.quiet:
-            return
-        d = record.decision
-        what = ("accepted" if d.accepted else f"REJECTED: {d.reason}") if d is not None else f"no proposal ({record.fault})"
-        print(f"[{time.perf_counter() - start:7.1f} s] k = {i + 1:3d}/{scenario.steps}  "
-              f"{record.source:8s}  {what[:100]}", file=sys.stderr, flush=True)
+    progress = step_printer(scenario.steps, quiet=args.quiet)
 
     result = run_uncertain_scenario(scenario, args.uncertainty, progress)
     print(f"Robots under Black-Box Simplex with {args.uncertainty} uncertainty: "
