@@ -89,8 +89,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _execute(tasks: list[CampaignTask], args: argparse.Namespace) -> list[TaskOutcome]:
     executor = make_executor(args.executor, workers=args.workers, scheduler=args.scheduler)
+    start = time.perf_counter()
+    steps = 0
+
+    def progress(done: int, total: int, outcome: TaskOutcome) -> None:
+        nonlocal steps
+        steps += int(outcome.row.get("steps", 0))
+        print(f"\r  {done}/{total} tasks, {steps} steps, {time.perf_counter() - start:.0f} s",
+              end="" if done < total else "\n", file=sys.stderr, flush=True)
+
     try:
-        return executor.run(tasks)
+        return executor.run(tasks, progress=progress)
     finally:
         executor.close()
 

@@ -8,14 +8,17 @@ results table has the same rows and columns whichever ran it.
 from __future__ import annotations
 
 import multiprocessing as mp
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from bbverify.errors import InvalidArgument, UnsupportedOperation
 from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, run_task
 
-__all__ = ["DaskExecutor", "LocalExecutor", "make_executor"]
+__all__ = ["DaskExecutor", "LocalExecutor", "Progress", "make_executor"]
+
+#: ``progress(done, total, outcome)``: called as each task finishes (any order).
+Progress = Callable[[int, int, TaskOutcome], None]
 
 
 class LocalExecutor:
@@ -40,16 +43,26 @@ class LocalExecutor:
             raise InvalidArgument(f"workers: expected an integer >= 1, got {workers!r}")
         self.workers = int(workers)
 
-    def run(self, tasks: Sequence[CampaignTask]) -> list[TaskOutcome]:
-        """Run every task; outcomes in task order."""
+    def run(self, tasks: Sequence[CampaignTask], progress: Progress | None = None) -> list[TaskOutcome]:
+        """Run every task; outcomes in task order. ``progress(done, total, outcome)``
+        is called as each task finishes."""
         if self.workers == 1 or len(tasks) <= 1:
-            return [run_task(t) for t in tasks]
+            out = []
+            for t in tasks:
+                out.append(run_task(t))
+                if progress is not None:
+                    progress(len(out), len(tasks), out[-1])
+            return out
         methods = mp.get_all_start_methods()
         # "forkserver" keeps the workers free of this process's threads (the DM's
         # abandoned check threads, hypothesis state); spawn where it is missing.
         ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
         with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
-            return list(pool.map(run_task, tasks))
+            futures = [pool.submit(run_task, t) for t in tasks]
+            if progress is not None:
+                for done, fut in enumerate(as_completed(futures), 1):
+                    progress(done, len(tasks), fut.result())
+            return [f.result() for f in futures]
 
     def close(self) -> None:
         """Nothing to release (the pool lives for one :meth:`run`)."""
@@ -90,9 +103,14 @@ class DaskExecutor:
         self._own = client is None
         self.client = client if client is not None else distributed.Client(address)
 
-    def run(self, tasks: Sequence[CampaignTask]) -> list[TaskOutcome]:
+    def run(self, tasks: Sequence[CampaignTask], progress: Progress | None = None) -> list[TaskOutcome]:
         """Submit every task to the cluster and gather outcomes in task order."""
         futures = self.client.map(run_task, list(tasks), pure=False)
+        if progress is not None:
+            from distributed import as_completed as dask_completed
+
+            for done, fut in enumerate(dask_completed(futures), 1):
+                progress(done, len(futures), fut.result())
         return list(self.client.gather(futures))
 
     def close(self) -> None:
