@@ -125,10 +125,12 @@ def rays_intersect(p_i: FloatArray, v_i: FloatArray, p_j: FloatArray, v_j: Float
     d = p_j - p_i
     den = v_i[0] * v_j[1] - v_i[1] * v_j[0]
     if den != 0:
-        s = (d[0] * v_j[1] - d[1] * v_j[0]) / den
-        t = (d[0] * v_i[1] - d[1] * v_i[0]) / den
-        return bool(s >= 0 and t >= 0)
-    # Parallel or degenerate: leave it to the exact kernel test (rare).
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            s = (d[0] * v_j[1] - d[1] * v_j[0]) / den
+            t = (d[0] * v_i[1] - d[1] * v_i[0]) / den
+        if np.isfinite(s) and np.isfinite(t):
+            return bool(s >= 0 and t >= 0)
+    # Parallel, degenerate or out of float range: the exact kernel test (rare).
     from bbverify.kernel.divergence import _fractions, _rays_intersect
 
     return _rays_intersect(_fractions(p_i), _fractions(v_i), _fractions(p_j), _fractions(v_j))
