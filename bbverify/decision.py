@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,6 +12,7 @@ from bbverify import kernel
 from bbverify._validation import as_finite_array, as_positive_float
 from bbverify.checkers import Checker
 from bbverify.errors import DimensionMismatch, InvalidArgument
+from bbverify.isolation import run_with_deadline
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Verdict
 
@@ -71,32 +70,6 @@ class Decision:
     kernel_verdict: Verdict | None = None
 
 
-def _run_with_deadline(fn: Any, deadline: float | None) -> tuple[str, Any]:
-    """Run ``fn()``; return ("ok", value), ("error", exc) or ("timeout", None)."""
-    if deadline is None:
-        try:
-            return "ok", fn()
-        except Exception as exc:
-            return "error", exc
-    box: dict[str, Any] = {}
-
-    def target() -> None:
-        try:
-            box["ok"] = fn()
-        except BaseException as exc:
-            box["error"] = exc
-
-    # A daemon thread: a check that never returns is abandoned, not awaited.
-    worker = threading.Thread(target=target, daemon=True, name="bbverify-check")
-    worker.start()
-    worker.join(deadline)
-    if worker.is_alive():
-        return "timeout", None
-    if "error" in box:
-        return "error", box["error"]
-    return "ok", box.get("ok")
-
-
 def decide(
     checker: Checker,
     x: FloatArray,
@@ -136,7 +109,7 @@ def decide(
                kernel_verdict: Verdict | None = None) -> Decision:
         return Decision(False, verdict, reason, time.perf_counter() - start, result, kernel_verdict)
 
-    status, value = _run_with_deadline(lambda: checker.check(x, proposal), config.deadline)
+    status, value = run_with_deadline(lambda: checker.check(x, proposal), config.deadline, "bbverify-check")
     if status == "timeout":
         return reject(f"check exceeded its deadline of {config.deadline} s")
     if status == "error":
@@ -158,7 +131,7 @@ def decide(
             )
         cert = result.certificate
         assert cert is not None  # guaranteed by CheckResult's own validation
-        rechecked = _run_with_deadline(
+        rechecked = run_with_deadline(
             lambda: kernel.check_proposal(cert, problem, x, proposal.commands), config.deadline
         )
         if rechecked[0] != "ok" or not isinstance(rechecked[1], CheckResult):

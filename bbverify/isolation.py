@@ -16,7 +16,37 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
-__all__ = ["CallOutcome", "InProcessRunner", "ProcessRunner"]
+__all__ = ["CallOutcome", "InProcessRunner", "ProcessRunner", "run_with_deadline"]
+
+
+def run_with_deadline(fn: Callable[[], Any], deadline: float | None, name: str = "bbverify-call") -> tuple[str, Any]:
+    """Run ``fn()``; return ``("ok", value)``, ``("error", exc)`` or ``("timeout", None)``.
+
+    Without a deadline ``fn`` runs here. With one it runs in a daemon thread that is
+    abandoned, not awaited, when the deadline passes (it cannot be killed: use the
+    worker process of :class:`ProcessRunner` for code that must be stopped).
+    """
+    if deadline is None:
+        try:
+            return "ok", fn()
+        except Exception as exc:  # a failure is data for the caller
+            return "error", exc
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["ok"] = fn()
+        except BaseException as exc:
+            box["error"] = exc
+
+    worker = threading.Thread(target=target, daemon=True, name=name)
+    worker.start()
+    worker.join(deadline)
+    if worker.is_alive():
+        return "timeout", None
+    if "error" in box:
+        return "error", box["error"]
+    return "ok", box.get("ok")
 
 
 class CallOutcome:
@@ -39,28 +69,12 @@ class InProcessRunner:
     def call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
         """Call controller ``name`` with ``args``; faults become a failed outcome."""
         fn = self._controllers[name]
-        if deadline is None:
-            try:
-                return CallOutcome(True, fn(*args))
-            except Exception as exc:
-                return CallOutcome(False, reason=f"{name} raised {type(exc).__name__}: {exc}")
-        box: dict[str, Any] = {}
-
-        def target() -> None:
-            try:
-                box["value"] = fn(*args)
-            except BaseException as exc:
-                box["error"] = exc
-
-        worker = threading.Thread(target=target, daemon=True, name=f"bbverify-{name}")
-        worker.start()
-        worker.join(deadline)
-        if worker.is_alive():
+        status, value = run_with_deadline(lambda: fn(*args), deadline, name=f"bbverify-{name}")
+        if status == "timeout":
             return CallOutcome(False, reason=f"{name} exceeded its deadline of {deadline} s")
-        if "error" in box:
-            err = box["error"]
-            return CallOutcome(False, reason=f"{name} raised {type(err).__name__}: {err}")
-        return CallOutcome(True, box.get("value"))
+        if status == "error":
+            return CallOutcome(False, reason=f"{name} raised {type(value).__name__}: {value}")
+        return CallOutcome(True, value)
 
     def close(self) -> None:
         """Nothing to release in-process."""

@@ -213,7 +213,7 @@ class Return(Behaviour):
         return self.value
 
     def __repr__(self) -> str:
-        return f"Return({_fmt(self.value)})"
+        return f"{type(self).__name__}({_fmt(self.value)})"
 
 
 class Raise(Behaviour):
@@ -353,18 +353,8 @@ class WrongStart(Behaviour):
         return f"WrongStart(offset={self.offset!r}, tail={self.tail.tolist()})"
 
 
-class Raw(Behaviour):
+class Raw(Return):
     """LBC: return ``value`` whatever ``z`` is (malformed, empty, wrong shape, ...)."""
-
-    def __init__(self, value: Any) -> None:
-        self.value = value
-
-    def act(self, x: FloatArray, z: FloatArray | None) -> Any:
-        """Return the stored value."""
-        return self.value
-
-    def __repr__(self) -> str:
-        return f"Raw({_fmt(self.value)})"
 
 
 class Delegate(Behaviour):
