@@ -135,12 +135,18 @@ def run_bsa(
 ) -> AircraftRun:
     """Run Black-Box Simplex on a scenario for ``steps`` decisions of 2 s."""
     bsa, x0, lbc = aircraft_system(scenario, safety_distance, networks, terminal, horizon, recheck=recheck)
-    lbc_times, check_times, inference, totals = [], [], [], []
+    lbc_times: list[float] = []
+    check_times: list[float] = []
+    inference: list[float] = []
+    totals: list[float] = []
+    seen_inference = 0.0  # the LBC's cumulative network time at the previous step
 
     def on_step(i: int, record: StepRecord) -> None:
+        nonlocal seen_inference
         lbc_times.append(record.lbc_time)
         check_times.append(0.0 if record.decision is None else record.decision.check_time)
-        inference.append(lbc.stats.inference_time - sum(inference))
+        inference.append(lbc.stats.inference_time - seen_inference)
+        seen_inference = lbc.stats.inference_time
         totals.append(record.ac_time + record.lbc_time + check_times[-1])
         if progress is not None:
             progress(i, record)
