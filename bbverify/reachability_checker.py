@@ -110,6 +110,7 @@ class ReachabilityChecker:
         self._I, self._J = ia, ja
         pos, vel = list(spec.position_dims), list(spec.velocity_dims)
         N, s = system.n_agents, system.agent_states
+        self._agents_states = (N, s)
 
         def min_separation(x: FloatArray) -> float:
             X = np.asarray(x).reshape(N, s)
@@ -146,18 +147,16 @@ class ReachabilityChecker:
             without a replayable violation, or no terminal certificate is found.
         """
         spec = self.spec
-        sysm = spec.system
+        N, s = self._agents_states
         x = np.asarray(x, dtype=np.float64)
-        if x.shape != (sysm.state_dim,) or not np.isfinite(x).all():
-            x = as_finite_array(x, "x", shape=(sysm.state_dim,))  # raises the precise error
+        if x.shape != (N * s,) or not np.isfinite(x).all():
+            x = as_finite_array(x, "x", shape=(N * s,))  # raises the precise error
         if not isinstance(proposal, CommandSequence):
             raise InvalidArgument(f"proposal: expected a CommandSequence, got {type(proposal).__name__}")
-        if proposal.command_dim != sysm.command_dim:
-            raise DimensionMismatch(
-                f"proposal: commands have {proposal.command_dim} entries, the plant takes {sysm.command_dim}"
-            )
         U = proposal.commands
-        K = U.shape[0]
+        K, m = U.shape
+        if m != 2 * N:
+            raise DimensionMismatch(f"proposal: commands have {m} entries, the plant takes {2 * N}")
         acc = acceleration_margins(spec, U)
         acc_min = float(acc.min())
         if not acc_min >= 0.0:
@@ -166,11 +165,12 @@ class ReachabilityChecker:
                 Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
                 f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
             )
-        seq = spec.plan(K)._propagate(x.reshape(sysm.n_agents, sysm.agent_states), U)
+        seq = spec.plan(K)._propagate(x.reshape(N, s), U)
         ia, ja = self._I, self._J
         lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
         margins = lower.min(axis=1) - spec.d_min  # per step
-        if not margins.min() > 0.0:
+        sep_margin = float(margins.min())
+        if not sep_margin > 0.0:
             return self._separation_failure(seq, x, U, lower - spec.d_min)
         vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
         speed_margin = spec.v_max - float(vmax.max())
@@ -200,7 +200,7 @@ class ReachabilityChecker:
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
             terminal_directions=W, margins=margins,
         )
-        margin = min(float(margins.min()), term_margin, speed_margin, acc_min)
+        margin = min(sep_margin, term_margin, speed_margin, acc_min)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
 
     # ------------------------------------------------------------------ terminal
@@ -210,14 +210,13 @@ class ReachabilityChecker:
         spec = self.spec
         pd = seq.pair_differences(self._I, self._J)[seq.horizon]  # (s, P)
         (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        # Q[0] holds the x components of dp and dv, Q[1] the y components: (2, 2, P).
+        Q = pd[[p0, v0, p1, v1]].reshape(2, 2, -1)
         # Unit vectors (zero stays zero), their sum, normalised. A zero sum gives a zero
         # direction, whose bounds fail, and the pair goes to the refined search.
-        np_ = np.maximum(np.hypot(pd[p0], pd[p1]), 1e-300)
-        nv = np.maximum(np.hypot(pd[v0], pd[v1]), 1e-300)
-        bx = pd[p0] / np_ + pd[v0] / nv
-        by = pd[p1] / np_ + pd[v1] / nv
-        nb = np.maximum(np.hypot(bx, by), 1e-300)
-        return np.stack([bx / nb, by / nb], axis=1)
+        b = (Q / np.maximum(np.hypot(Q[0], Q[1]), 1e-300)).sum(axis=1)  # (2, P): the sum's x, y
+        out: FloatArray = (b / np.maximum(np.hypot(b[0], b[1]), 1e-300)).T
+        return out
 
     def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
         """Pick a direction per pair for the terminal certificate (untrusted search).
@@ -358,8 +357,8 @@ def robot_scene(
     proposal brakes and turns every agent radially outward at 0.8 m/s^2 for
     ``horizon - 1`` steps, then holds zero acceleration (so the agents diverge
     forever). Double integrator, dt = 0.3, d_min = 1.7, v_max = 2, a_max = 1.5
-    (paper section 3.1). With 7 agents, radius 3.35 is a close call that is still
-    SAFE and 3.3 is UNSAFE (a replayed counterexample).
+    (paper section 3.1). With 7 agents, radius 3.338 is a close call that is still
+    SAFE and 3.337 is UNSAFE (a replayed counterexample).
 
     This is a synthetic proposal in the paper's setting (not the MPC's output), for
     examples, tests and the benchmark.

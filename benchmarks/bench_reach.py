@@ -25,9 +25,8 @@ median time per call of:
 * exact separation, all pairs: the exact 2-D zonotope distance for all 21 x 13
   pair-steps (what the check would cost if no cheap bound were ever conclusive).
 
-A third run puts the agents on a circle of radius 3.35 instead of 4: a close call
-(radius 3.3 is UNSAFE, with a replayed counterexample), where 42 of the 273
-pair-steps need the separating-direction bound.
+A third run puts the agents on a circle of radius 3.338 instead of 4: a close call
+(radius 3.337 is UNSAFE, with a replayed counterexample); the tiers used are printed.
 
 and each median's ratio to the dense baseline measured in the same run.
 """
@@ -63,7 +62,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=200, help="calls per round and method")
     args = parser.parse_args()
 
-    for case, radius in (("A", 4.0), ("B", 4.0), ("A", 3.35)):
+    for case, radius in (("A", 4.0), ("B", 4.0), ("A", 3.338)):
         run_case(case, args.repeats, args.batch, radius)
 
 

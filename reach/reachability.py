@@ -329,6 +329,18 @@ class BlockReachPlan:
                    + 2.0 * (self._HE_row.sum(axis=1) * self._cw_max + self._err_fixed.sum(axis=1)))
             + tol.TINY
         )
+        # err and margin of a propagation are linear in (max|c0|, max|u|, 1): one
+        # (3, (K+1)(s+1)) coefficient matrix evaluates both with a single product. The
+        # products precomputed here are rounded up; the runtime 3-term sums of
+        # non-negative terms are covered by the inflation ``up`` (err) and the 8 ulps
+        # of ``gam`` (margin) already in the coefficients.
+        self._bound_coef = frozen(np.vstack([
+            np.concatenate([self._PE_row.ravel(), self._mA]),
+            np.concatenate([tol.round_up(self._HE_row * self._b_row, 2).ravel(), self._mB]),
+            np.concatenate([tol.round_up(self._HE_row * self._cw_max + self._err_fixed, 2).ravel(), self._mC]),
+        ]))
+        self._has_offset = bool(np.any(offset))
+        self._has_cw = bool(np.any(self._Hcw))
         # Shared generator shape: initial and disturbance columns side by side.
         self.gens_cat = frozen(np.concatenate([self.gens0[:, 0], self.gens_w], axis=2)) if N0 == 1 else None
         self._radius_cache: dict[tuple[int, ...], FloatArray] = {}
@@ -361,22 +373,54 @@ class BlockReachPlan:
         return frozen(np.zeros(s)), frozen(G)
 
     def radius(self, dims: tuple[int, ...]) -> FloatArray:
-        """Return ``sum_j |g_j[dims]|_2`` per step (and agent if not shared), cached.
+        """Return an upper bound of ``max |z|_2`` over each centred projected generator set, cached.
 
-        Shape ``(K+1, N0)``. With the rounding radius, it bounds how far any point of
-        an agent's projected reach set lies from its centre (rounded up).
+        Shape ``(K+1, N0)``, per step (and agent if not shared). With the rounding
+        radius, it bounds how far any point of an agent's projected reach set lies
+        from its centre.
+
+        Two sound bounds, the smaller wins: the sum of the generators' Euclidean
+        lengths (any dimension), and, for two coordinates, the largest vertex norm
+        of the centred 2-D zonotope (exact in real arithmetic: a convex function
+        peaks at a vertex) plus the rounding slack of the vertex sums. For the
+        outer 16-gon of a disc the vertex bound is about 3 times smaller. Both are
+        rounded up. Independent of the commands and the measured state, so it is
+        computed once per plan.
         """
-        key = tuple(int(d) for d in dims)
-        out = self._radius_cache.get(key)
+        out = self._radius_cache.get(dims)
         if out is None:
+            key = tuple(int(d) for d in dims)
             d = list(key)
             G0 = self.gens0[:, :, d, :]
             Gw = self.gens_w[:, d, :]
             # hypot.reduce: Euclidean lengths without underflow or overflow.
             r = np.hypot.reduce(G0, axis=2).sum(axis=2) + np.hypot.reduce(Gw, axis=1).sum(axis=1)[:, None]
-            out = frozen(tol.round_up(r, self.n_generators + 4))
+            out = tol.round_up(r, self.n_generators + 4)
+            if len(d) == 2:
+                out = np.minimum(out, self._vertex_radius(G0, Gw))
+            out = frozen(out)
             self._radius_cache[key] = out
+            self._radius_cache[tuple(dims)] = out
         return out
+
+    def _vertex_radius(self, G0: FloatArray, Gw: FloatArray) -> FloatArray:
+        """Upper bound of the largest vertex norm of each centred 2-D zonotope, (K+1, N0).
+
+        ``G0`` is (K+1, N0, 2, p0), ``Gw`` (K+1, 2, K q). Each computed vertex
+        coordinate is a sum of at most ``2 m + 2`` terms of magnitude at most
+        ``3 sum_j |g_j|`` (the lowest vertex and twice a partial sum), so it is off by
+        at most ``3 gamma_(2m+2) sum_j |g_j|`` per coordinate; that slack (as a 2-D
+        norm) is added before rounding up.
+        """
+        K1, N0 = G0.shape[:2]
+        G = np.concatenate([G0, np.broadcast_to(Gw[:, None], (K1, N0, *Gw.shape[1:]))], axis=3)
+        G = G.reshape(K1 * N0, 2, -1)
+        m = G.shape[2]
+        V = geometry2d.zonotope_vertices(np.zeros((K1 * N0, 2)), G)
+        vmax = np.hypot(V[..., 0], V[..., 1]).max(axis=1)
+        a = np.abs(G).sum(axis=2)  # (B, 2)
+        slack = 3.0 * tol.gamma(2 * m + 2) * np.hypot(a[:, 0], a[:, 1])
+        return tol.round_up(vmax + slack, 4).reshape(K1, N0)
 
     def propagate(self, center0: ArrayLike, commands: ArrayLike) -> BlockReachSequence:
         """Return the reach sequence from the measured state ``center0`` under ``commands``.
@@ -421,23 +465,26 @@ class BlockReachPlan:
     def _propagate(self, c0: FloatArray, U: FloatArray) -> BlockReachSequence:
         sysm = self.system
         N, s, m, K = sysm.n_agents, sysm.agent_states, sysm.agent_inputs, self.horizon
-        if self.initial_offset.any():
+        if self._has_offset:
             c0 = c0 + self.initial_offset
         # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre,
         # every step and agent in one product.
         Z = np.concatenate([c0, U.reshape(K, N, m).transpose(1, 0, 2).reshape(N, K * m)], axis=1)
-        centers_t = (self._M @ Z.T).reshape(K + 1, s, N) + self._Hcw  # (K+1, s, N)
-        # Rounding radius (module docstring), every |x| entry bounded by the largest.
-        mc = float(np.abs(c0).max())
-        mu = float(np.abs(U).max()) if K else 0.0
-        err = self._PE_row * mc + self._HE_row * (self._b_row * mu + self._cw_max) + self._err_fixed
+        centers_t = (self._M @ Z.T).reshape(K + 1, s, N)
+        if self._has_cw:
+            centers_t += self._Hcw
+        # Rounding radius (module docstring), every |x| entry bounded by the largest:
+        # err_k = PE_k max|c0| + HE_k (|B| max|u| + max|c_W|) + err_fixed_k.
         # One rounding margin per step for every query that sums a centre (or a pair
         # difference of centres), the generators and the error radius, with |c_k|
         # bounded through the row sums of the propagation matrices:
         # 4 gamma mag with mag = max(s, 2) |c_k| + 2 sum|g| + 2 sum err (linear in mc
         # and mu): at least twice the magnitude of any such sum with |w|_1 <= 2.
-        margin = self._mA * mc + self._mB * mu + self._mC
-        return BlockReachSequence(centers_t=frozen(centers_t), err=frozen(err), margin=frozen(margin), plan=self)
+        # Both come from one product with the plan's coefficient matrix.
+        absZ = np.abs(Z)
+        bounds = np.array([absZ[:, :s].max(), absZ[:, s:].max() if K else 0.0, 1.0]) @ self._bound_coef
+        err = bounds[: (K + 1) * s].reshape(K + 1, s)
+        return BlockReachSequence(centers_t=frozen(centers_t), err=frozen(err), margin=frozen(bounds[(K + 1) * s :]), plan=self)
 
     def grouped_generators(self, k: int, dims_list: tuple[tuple[int, ...], ...]) -> FloatArray:
         """Shared generators of step k for coordinate groups side by side, (dd, R ng); cached."""
@@ -538,17 +585,17 @@ class BlockReachSequence:
     @property
     def horizon(self) -> int:
         """K."""
-        return int(self.centers.shape[0] - 1)
+        return int(self.centers_t.shape[0] - 1)
 
     @property
     def n_agents(self) -> int:
         """N."""
-        return int(self.centers.shape[1])
+        return int(self.centers_t.shape[2])
 
     @property
     def agent_states(self) -> int:
         """s."""
-        return int(self.centers.shape[2])
+        return int(self.centers_t.shape[1])
 
     @property
     def gens0(self) -> FloatArray:
@@ -693,16 +740,17 @@ class BlockReachSequence:
         if gens_cat is None:
             steps = np.full(len(ia), k, dtype=np.intp)
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
+        P, dd = W.shape
         pdk = self.pair_differences(ia, ja)[k]  # (s, P)
-        val = np.stack([(W.T * pdk[list(dims)]).sum(axis=0) for dims in dims_list], axis=1)  # (P, R)
+        # The coordinate groups' centre differences in one gather, (R, dd, P).
+        val = (W.T * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
         # Shared generator shape: both agents' independent copies give 2 sum |w . g|;
         # one product against the coordinate groups side by side, (dd, R ng).
-        proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list)))
+        proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list))).reshape(P, R, -1).sum(axis=2)
         w1 = np.abs(W).sum(axis=1)  # |w|_1 bounds |w . e| for |e|_inf <= max err
-        rad = 2.0 * (proj.reshape(len(ia), R, -1).sum(axis=2) + (w1 * float(self.err[k].max()))[:, None])
         # seq.margin[k] covers these sums for |w|_1 <= 2; scale for longer directions.
         margin = float(self.margin[k]) * max(1.0, 0.5 * float(w1.max()))
-        out: FloatArray = (val - rad - margin).T
+        out: FloatArray = val - 2.0 * (proj.T + w1 * float(self.err[k].max())) - margin
         return out
 
     def pair_difference(
@@ -799,8 +847,9 @@ class BlockReachSequence:
         lower = self.radius_separation(ia, ja, dims)
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((*lower.shape, 2))
-        ks, ps = np.nonzero(lower <= threshold)
-        if ks.size:
+        weak = lower <= threshold
+        if weak.any():
+            ks, ps = np.nonzero(weak)
             d = _dims_index(tuple(dims))
             dc = self.centers[ks, ia[ps]][:, d] - self.centers[ks, ja[ps]][:, d]
             nrm = np.hypot.reduce(dc, axis=1)
@@ -830,14 +879,17 @@ class BlockReachSequence:
         """
         pd = self.pair_differences(ia, ja)
         nrm = np.hypot(pd[:, dims[0]], pd[:, dims[1]])  # (K+1, P)
+        if self.plan.gens_cat is not None:  # shared generator shape: R_i = R_j
+            err = self.err
+            e = np.hypot(err[:, dims[0]], err[:, dims[1]])
+            out: FloatArray = nrm - (2.0 * (self.plan.radius(dims)[:, 0] + e) + self.margin)[:, None]
+            return out
         R = self._radius(dims)
-        if self.shared_generators:
-            return nrm - (2.0 * R[:, 0] + self.margin)[:, None]
         return nrm - R[:, ia] - R[:, ja] - self.margin[:, None]
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
-        e = self.err[:, _dims_index(tuple(dims))]
-        return self.plan.radius(dims) + np.hypot(e[:, 0], e[:, 1])[:, None]
+        err = self.err
+        return self.plan.radius(dims) + np.hypot(err[:, dims[0]], err[:, dims[1]])[:, None]
 
     def exact_pair_distance(
         self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
@@ -868,17 +920,18 @@ class BlockReachSequence:
         ndarray, shape (K+1, N)
             Soundness: each entry >= the exact maximum norm over the reach set.
         """
-        d = _dims_index(tuple(dims))
         cx, cy = self.centers_t[:, dims[0]], self.centers_t[:, dims[1]]  # (K+1, N)
-        e = self.err[:, d]
         margin = self.margin[:, None]
         out = np.hypot(cx, cy) + self._radius(dims) + margin
-        if not (out <= threshold).all():
-            # Second sound bound, the smaller wins: the farthest corner of the interval
-            # hull (exact for axis-aligned generators, e.g. a box disturbance).
-            r = self.plan.abs_rowsum[:, :, d] + e[:, None, :]
-            corner = np.hypot(np.abs(cx) + r[..., 0], np.abs(cy) + r[..., 1]) + margin
-            out = np.minimum(out, corner)
+        if (out <= threshold).all():
+            return out
+        d = _dims_index(tuple(dims))
+        e = self.err[:, d]
+        # Second sound bound, the smaller wins: the farthest corner of the interval
+        # hull (exact for axis-aligned generators, e.g. a box disturbance).
+        r = self.plan.abs_rowsum[:, :, d] + e[:, None, :]
+        corner = np.hypot(np.abs(cx) + r[..., 0], np.abs(cy) + r[..., 1]) + margin
+        out = np.minimum(out, corner)
         ks, iis = np.nonzero(out > threshold)
         if ks.size:
             eye = np.eye(2)
@@ -909,8 +962,11 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     positive, else 0 (the bound says nothing). Shapes broadcast: ``w`` is ``(..., d)``.
     """
     w = np.asarray(w, dtype=np.float64)
-    # hypot.reduce is accurate to an ulp or so per step even for tiny or huge w.
-    nrm = np.hypot.reduce(w, axis=-1) * (1.0 + 4.0 * w.shape[-1] * tol.UNIT_ROUNDOFF)
+    # hypot (and hypot.reduce) is accurate to an ulp or so per step even for tiny or huge w.
+    if w.shape[-1] == 2:
+        nrm = np.hypot(w[..., 0], w[..., 1]) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF)
+    else:
+        nrm = np.hypot.reduce(w, axis=-1) * (1.0 + 4.0 * w.shape[-1] * tol.UNIT_ROUNDOFF)
     val = np.asarray(min_projection, dtype=np.float64) / nrm * (1.0 - 4.0 * tol.UNIT_ROUNDOFF)
     out: FloatArray = np.where(val > 0.0, val, 0.0)
     return out

@@ -201,10 +201,17 @@ def acceleration_margins(spec: ReachSpec, commands: FloatArray) -> FloatArray:
     ``hypot`` is correctly rounded to within one ulp, so subtracting one ulp-scale
     margin of ``|a|`` makes each entry a sound lower bound of the exact margin.
     """
-    N = spec.system.n_agents
-    U = np.asarray(commands, dtype=np.float64).reshape(commands.shape[0], N, 2)
-    norm = np.hypot(U[..., 0], U[..., 1])
-    return spec.a_max - norm - tol.margin(norm, 2)
+    U = np.asarray(commands, dtype=np.float64)
+    if U.ndim != 2 or U.shape[1] != 2 * spec.system.n_agents:
+        raise InvalidArgument(
+            f"commands: expected shape (K, {2 * spec.system.n_agents}) (ax, ay per agent), got {U.shape}"
+        )
+    norm = np.hypot(U[:, 0::2], U[:, 1::2])  # agent i's command is U[:, 2i : 2i + 2]
+    # tol.margin(norm, 2) = 2 gamma_6 norm + TINY, folded into one product.
+    return spec.a_max - norm * _ACC_UP - tol.TINY
+
+
+_ACC_UP = 1.0 + 2.0 * tol.gamma(6)
 
 
 def is_constant_velocity(spec: ReachSpec) -> bool:
@@ -330,7 +337,7 @@ def terminal_unsupported(spec: ReachSpec, commands: FloatArray) -> str:
             "the velocity uncertainty grows without bound (set persistent_disturbance=False "
             "only if the disturbance stops acting after the horizon)"
         )
-    if not np.all(commands[-1] == 0.0):
+    if commands[-1].any():  # NaN counts as non-zero
         return "the terminal divergence certificate needs the last command (repeated forever) to be zero"
     if not spec.constant_velocity:
         return "the terminal divergence certificate needs constant-velocity dynamics under zero command"

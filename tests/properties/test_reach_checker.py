@@ -223,9 +223,11 @@ def test_kernel_rejects_downgraded_or_rotated_separation_claims(seed):
     """A close pass needs tier 1/2; claiming tier 0 there, or rotating the direction, fails."""
     rng = np.random.default_rng(seed)
     checker = _checker(2, 0.1, 0.05, 0.0)
-    # |dc| between the exact clearance (2 x 0.108 around d_min = 1) and the radius
-    # bound's (2 x 0.166): tier 0 cannot prove the first step, tiers 1/2 can.
-    gap, angle = rng.uniform(1.24, 1.31), rng.uniform(0.0, np.pi / 8)
+    # The outer octagon of the 0.1 disc has apothem 0.1 (face normal at pi/8) and
+    # circumradius 0.108. Along (nearly) a face normal, |dc| between the exact
+    # clearance (d_min + 2 x 0.1009) and the radius bound's (d_min + 2 x 0.1082):
+    # tier 0 cannot prove the first step, tiers 1/2 can.
+    gap, angle = rng.uniform(1.205, 1.214), np.pi / 8 + rng.uniform(-0.02, 0.02)
     x = np.array([0.0, 0.0, 0.0, 0.0, gap * np.cos(angle), gap * np.sin(angle), 0.0, 0.0])
     x[6:8] = 0.8 * x[4:6] / gap  # agent 1 moves away
     U = np.zeros((3, 4))
@@ -264,14 +266,13 @@ def test_malformed_certificate_raises():
 
 
 def test_close_call_is_decided_sharply():
-    """Radius 3.35: SAFE (the direction tier is needed); 3.3: UNSAFE, and the replayed
-    counterexample is a real trajectory from the uncertainty set."""
-    checker, x, proposal = robot_scene("A", radius=3.35)
+    """Radius 3.338: SAFE; 3.337: UNSAFE, and the replayed counterexample is a real
+    trajectory from the uncertainty set: the verdict is sharp to a millimetre."""
+    checker, x, proposal = robot_scene("A", radius=3.338)
     safe = checker.check(x, proposal)
     assert safe.verdict is Verdict.SAFE
-    assert np.any(safe.certificate.separation_method == 1)
     assert check_proposal(safe.certificate, checker.problem, x, proposal.commands).is_safe
-    checker, x, proposal = robot_scene("A", radius=3.3)
+    checker, x, proposal = robot_scene("A", radius=3.337)
     bad = checker.check(x, proposal)
     assert bad.verdict is Verdict.UNSAFE
     assert bad.counterexample.margin < 0.0

@@ -141,3 +141,24 @@ def test_pair_min_projections_bound_sampled_differences(problem, seed):
         assert np.all(vals >= m[r][None])
         steps = np.full(ia.size, k, dtype=np.intp)
         assert np.all(vals >= seq.pair_min_projection(steps, ia, ja, Wd, dims)[None])
+
+
+@settings(max_examples=60)
+@given(block_problems())
+def test_plan_radius_covers_the_generator_set_and_never_exceeds_the_length_sum(problem):
+    """plan.radius(dims) >= max |z| over the centred projected set (sampled support
+    values in 4096 directions are lower bounds of that maximum), and it is never looser
+    than the sum of the generators' lengths."""
+    system, G0, W, _x0, U = problem
+    plan = BlockReachPlan(system, U.shape[0], G0, W)
+    theta = np.linspace(0.0, 2.0 * np.pi, 4096, endpoint=False)
+    dirs = np.stack([np.cos(theta), np.sin(theta)])  # (2, 4096)
+    for dims in ((0, 1), (2, 3)):
+        R = plan.radius(dims)
+        for k in range(plan.horizon + 1):
+            for a in range(plan.gens0.shape[1]):
+                G = np.hstack([plan.gens0[k, a][list(dims)], plan.gens_w[k][list(dims)]])
+                sampled = np.abs(dirs.T @ G).sum(axis=1).max()
+                lengths = np.hypot(G[0], G[1]).sum()
+                assert R[k, a] >= sampled
+                assert R[k, a] <= lengths * (1 + 1e-12) + 1e-300
