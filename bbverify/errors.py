@@ -11,7 +11,9 @@ __all__ = [
     "ControllerFault",
     "DimensionMismatch",
     "InvalidArgument",
+    "InfeasibleSynthesis",
     "MalformedCertificate",
+    "SynthesisError",
     "UnsupportedOperation",
 ]
 
@@ -46,3 +48,26 @@ class ControllerFault(BBVerifyError):
     Raised only inside the isolation layer; ``BlackBoxSimplex.step`` turns it into a
     logged rejection and never lets it escape.
     """
+
+
+class SynthesisError(BBVerifyError):
+    """An untrusted synthesis (an SDP, an LMI) could not produce a certificate.
+
+    Raised when the solver fails, reports an inaccurate or unknown status, or returns
+    a result that the kernel does not re-check as SAFE even after backing off. A
+    synthesis never returns an unchecked result: it raises this instead.
+
+    Attributes
+    ----------
+    status
+        The solver's status string ("" when the solver was not reached).
+    """
+
+    def __init__(self, message: str, status: str = "") -> None:
+        super().__init__(message)
+        self.status = status
+
+
+class InfeasibleSynthesis(SynthesisError):
+    """The synthesis problem has no solution (e.g. an unstabilisable pair (A, B), or
+    constraints that exclude the origin, the centre of every candidate ellipsoid)."""

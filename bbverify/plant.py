@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from bbverify._validation import as_finite_array
 from bbverify.errors import DimensionMismatch, InvalidArgument
 
-__all__ = ["FunctionPlant", "LinearPlant", "Plant", "SafetySpec"]
+__all__ = ["FeedbackModePlant", "FunctionPlant", "LinearPlant", "Plant", "SafetySpec"]
 
 FloatArray = NDArray[np.float64]
 
@@ -156,6 +156,118 @@ class LinearPlant:
             raise InvalidArgument(
                 "LinearPlant.step: the next state overflowed to inf or NaN; the command or "
                 "state is outside the range the model can represent"
+            )
+        return out
+
+
+class FeedbackModePlant:
+    """The linear plant ``x' = A x + B v`` with a trusted feedback mode ``v = K x``.
+
+    A command has ``m + 1`` entries ``[u_1 .. u_m, mode]``:
+
+    * ``mode == 0``: open loop, the input is ``v = u``;
+    * ``mode == 1``: "engage the trusted feedback", the input is ``v = K x`` and the
+      ``u`` entries must be zero (so that the engage command is one fixed vector,
+      :attr:`engage`).
+
+    This is how a command *sequence* (whose last command repeats forever) can end in
+    a state feedback: a sequence ending in :attr:`engage` hands the plant to ``K`` for
+    good, which is what a Lyapunov terminal certificate
+    (:class:`~bbverify.kernel.lyapunov.LyapunovRolloutCertificate`) certifies. The
+    feedback is part of the trusted actuation layer, like the baseline controller of
+    classical Simplex.
+
+    Parameters
+    ----------
+    A
+        (n, n) state matrix.
+    B
+        (n, m) input matrix.
+    K
+        (m, n) trusted feedback gain.
+
+    Raises
+    ------
+    DimensionMismatch
+        If the matrices' shapes do not chain.
+    InvalidArgument
+        From ``step``: a mode other than exactly 0 or 1, an engage command with
+        non-zero ``u`` entries, or a state that overflows.
+
+    Examples
+    --------
+    >>> plant = FeedbackModePlant([[1.0]], [[1.0]], [[-0.5]])
+    >>> plant.step(np.array([2.0]), plant.open_loop([0.5]))
+    array([2.5])
+    >>> plant.step(np.array([2.0]), plant.engage)
+    array([1.])
+    """
+
+    def __init__(self, A: Any, B: Any, K: Any) -> None:
+        base = LinearPlant(A, B)
+        self.A = base.A
+        self.B = base.B
+        n, m = base.state_dim, base.command_dim
+        self.K = as_finite_array(K, "K", ndim=2)
+        if self.K.shape != (m, n):
+            raise DimensionMismatch(f"K: expected shape ({m}, {n}) to match B and A, got {self.K.shape}")
+        self.state_dim = n
+        self.input_dim = m
+        self.command_dim = m + 1
+        self.disturbance_dim = 0
+        engage = np.zeros(m + 1)
+        engage[m] = 1.0
+        engage.flags.writeable = False
+        self._engage: FloatArray = engage
+
+    @property
+    def engage(self) -> FloatArray:
+        """The command ``[0 .. 0, 1]``: apply ``K x`` (read-only, shape ``(m + 1,)``)."""
+        return self._engage
+
+    def open_loop(self, u: Any) -> FloatArray:
+        """The command ``[u, 0]`` that applies the input ``u`` (shape ``(m,)``) as is."""
+        v = as_finite_array(u, "u", shape=(self.input_dim,))
+        return np.append(v, 0.0)
+
+    def is_engage(self, command: FloatArray) -> bool:
+        """True iff ``command`` is exactly :attr:`engage`."""
+        return bool(np.array_equal(command, self._engage))
+
+    def applied_input(self, x: FloatArray, command: FloatArray) -> FloatArray:
+        """The input ``v`` (shape ``(m,)``) that ``command`` applies at state ``x``."""
+        x = as_finite_array(x, "x", shape=(self.state_dim,))
+        c = as_finite_array(command, "command", shape=(self.command_dim,))
+        m = self.input_dim
+        mode = c[m]
+        if mode == 0.0:
+            return c[:m].copy()
+        if mode == 1.0:
+            if np.any(c[:m] != 0.0):
+                raise InvalidArgument(
+                    "command: an engage command (mode 1) must have zero input entries, got "
+                    f"{c[:m].tolist()}"
+                )
+            with np.errstate(over="ignore", invalid="ignore"):
+                out: FloatArray = self.K @ x
+            return out
+        raise InvalidArgument(
+            f"command: the mode entry (index {m}) must be exactly 0 (open loop) or 1 "
+            f"(engage K), got {mode!r}"
+        )
+
+    def step(self, x: FloatArray, u: FloatArray, w: FloatArray | None = None) -> FloatArray:
+        """Return ``A x + B v`` with ``v`` the input the command ``u`` applies."""
+        if w is not None:
+            raise InvalidArgument("w: a FeedbackModePlant has no disturbance input")
+        x = as_finite_array(x, "x", shape=(self.state_dim,))
+        v = self.applied_input(x, u)
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = self.A @ x + self.B @ v
+        if not np.all(np.isfinite(out)):
+            raise InvalidArgument(
+                "FeedbackModePlant.step: the next state overflowed to inf or NaN; the command "
+                "or state is outside the range the model can represent"
             )
         return out
 

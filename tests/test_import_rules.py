@@ -11,6 +11,8 @@ import pytest
 TRUSTED = [
     "bbverify.kernel",
     "bbverify.kernel.divergence",
+    "bbverify.kernel.lyapunov",
+    "bbverify.simplex",
     "bbverify.kernel.reach_certificate",
     "bbverify.reachability_checker",
     "bbverify.decision",

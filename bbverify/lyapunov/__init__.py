@@ -1,0 +1,2 @@
+"""Classical Simplex's Lyapunov machinery: invariant ellipsoids synthesised by SDP.
+"""
