@@ -24,6 +24,9 @@ _COMMANDS: dict[tuple[str, ...], tuple[str, str, str, str]] = {
     ("reach", "check"): ("bbverify.reachability_checker", "add_arguments", "run",
                          "check the uncertain 7-robot scene with zonotope reachability and "
                          "re-check the certificate in the kernel"),
+    ("compare", "simplex"): ("bbverify.lyapunov.cli", "add_arguments", "run",
+                             "classical Simplex (LMI-synthesised K and invariant ellipsoid) versus "
+                             "Black-Box Simplex on a constrained double integrator: table and PNG"),
     ("fuzz",): ("bbverify.fuzz.cli", "add_arguments", "run",
                 "fuzz a target's decision module with adversarial controllers and faults"),
     ("campaign",): ("bbverify.fuzz.cli", "add_campaign_arguments", "run_campaign",

@@ -1,0 +1,54 @@
+"""``bbverify compare simplex``: classical Simplex versus Black-Box Simplex, table and PNG."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``bbverify compare simplex``."""
+    parser.add_argument("--seeds", type=int, default=10, help="number of seeds 0 .. N-1 (default 10)")
+    parser.add_argument("--steps", type=int, default=200, help="steps per run (default 200, dt = 0.1 s)")
+    parser.add_argument("--out", type=Path, default=Path("out"),
+                        help="directory of the PNG (phase plane of seed 0) and table (default out/)")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Synthesise the ellipsoid, run the comparison, print the table, write the PNG."""
+    from bbverify.lyapunov.scene import ComparisonRow, Scene, compare, format_table, plot_comparison
+    from bbverify.lyapunov.synthesis import ellipsoid_volume
+
+    if args.seeds < 1 or args.steps < 1:
+        print("bbverify compare simplex: --seeds and --steps must be >= 1", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    scene = Scene.build()
+    cert = scene.certificate
+    if not args.quiet:
+        print(f"synthesised K = {cert.K.round(4).tolist()}, ellipsoid level {cert.level:.6g}, "
+              f"area {3.14159265 * ellipsoid_volume(cert):.4g} (box: 4), re-checked by the kernel "
+              f"({time.perf_counter() - start:.1f} s)", file=sys.stderr)
+
+    def progress(k: int, total: int, row: ComparisonRow) -> None:
+        if not args.quiet:
+            print(f"  seed {row.seed} done ({k + 1}/{total}, {time.perf_counter() - start:.1f} s)",
+                  file=sys.stderr, flush=True)
+
+    rows, runs = compare(range(args.seeds), args.steps, scene, progress)
+    table = format_table(rows)
+    print(table)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "compare_simplex.md").write_text(table + "\n")
+    png = plot_comparison(scene, runs[rows[0].seed], args.out / "compare_simplex.png", rows[0].seed)
+    print(f"wrote {png} and {args.out / 'compare_simplex.md'}")
+    bad = [r.seed for r in rows if r.classical_violations or r.bsa_violations]
+    if bad:
+        print(f"VIOLATIONS under runtime assurance for seeds {bad}", file=sys.stderr)
+        return 1
+    return 0
