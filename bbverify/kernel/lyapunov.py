@@ -333,9 +333,9 @@ class LyapunovBounds:
 
 def _eig_lower(S: FloatArray) -> float:
     """A lower bound of the smallest eigenvalue of the exact symmetric part of ``S``."""
-    n = S.shape[0]
+    n = int(S.shape[0])
     sym = 0.5 * (S + S.T)
-    allowance = EIG_FACTOR * (n + 1) ** 2 * _U * float(np.linalg.norm(sym)) + _U * float(np.abs(S).max())
+    allowance = EIG_FACTOR * (n + 1) * (n + 1) * _U * float(np.linalg.norm(sym)) + _U * float(np.abs(S).max())
     return float(np.linalg.eigvalsh(sym)[0]) - 1.01 * allowance
 
 

@@ -21,7 +21,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Synthesise the ellipsoid, run the comparison, print the table, write the PNG."""
-    from bbverify.lyapunov.scene import ComparisonRow, Scene, compare, format_table, plot_comparison
+    from bbverify.lyapunov.scene import (
+        ComparisonRow,
+        Scene,
+        compare,
+        format_table,
+        plot_comparison,
+    )
     from bbverify.lyapunov.synthesis import ellipsoid_volume
 
     if args.seeds < 1 or args.steps < 1:

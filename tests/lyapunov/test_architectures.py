@@ -104,7 +104,8 @@ def test_classical_simplex_switches_and_switches_back(scene):
     plant = scene.plant
     trace = scene.classical(TrackingAC(plant, 0)).run(scene.x0, 120)
     src = trace.sources
-    assert "advanced" in src and SOURCE_BASELINE in src
+    assert "advanced" in src
+    assert SOURCE_BASELINE in src
     # reverse switching: the AC gets control back after the baseline acted
     first = src.index(SOURCE_BASELINE)
     assert "advanced" in src[first:]
@@ -181,7 +182,8 @@ def test_bsa_is_at_least_as_transparent_as_classical_simplex(scene):
         ct = scene.classical(TrackingAC(scene.plant, seed)).run(scene.x0, 100)
         bt = scene.bsa(TrackingAC(scene.plant, seed)).run(scene.x0, 100)
         assert bt.transparency >= ct.transparency
-        assert np.all(bt.margins >= 0) and np.all(ct.margins >= 0)
+        assert np.all(bt.margins >= 0)
+        assert np.all(ct.margins >= 0)
 
 
 def test_lbc_validates_its_arguments(scene):

@@ -8,9 +8,11 @@ from bbverify.cli import main
 def test_compare_simplex_prints_table_and_writes_png(tmp_path, capsys):
     assert main(["compare", "simplex", "--seeds", "2", "--steps", "40", "--out", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "| mean |" in out and "BSA" in out
+    assert "| mean |" in out
+    assert "BSA" in out
     png = tmp_path / "compare_simplex.png"
-    assert png.exists() and png.stat().st_size > 10_000
+    assert png.exists()
+    assert png.stat().st_size > 10_000
     assert (tmp_path / "compare_simplex.md").read_text().count("\n") >= 4
 
 

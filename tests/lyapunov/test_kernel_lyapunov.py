@@ -12,7 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bbverify import MalformedCertificate, kernel
-from bbverify.kernel.lyapunov import LyapunovCertificate, ellipsoid_margin, linear_problem
+from bbverify.kernel.lyapunov import (
+    LyapunovCertificate,
+    ellipsoid_margin,
+    linear_problem,
+)
 
 
 def _F(a):
@@ -132,7 +136,8 @@ def test_forged_margins_are_rejected(di_system, di_cert):
 
 def test_a_larger_level_is_rejected(di_system, di_cert):
     result = kernel.check(replace(di_cert, level=di_cert.level * 1.01), linear_problem(di_system))
-    assert not result.is_safe and "constraint" in result.reason
+    assert not result.is_safe
+    assert "constraint" in result.reason
 
 
 def test_a_gain_for_another_plant_is_rejected(di_system, di_cert):
@@ -172,7 +177,8 @@ def test_malformed_certificates_raise(di_system, di_cert, change, match):
 def test_negative_definite_P_is_rejected(di_system, di_cert):
     cert = replace(di_cert, P=-np.asarray(di_cert.P), invariance_margin=0.0, state_margin=0.0, input_margin=0.0)
     result = kernel.check(cert, linear_problem(di_system))
-    assert result.verdict.name == "UNKNOWN" and "positive definite" in result.reason
+    assert result.verdict.name == "UNKNOWN"
+    assert "positive definite" in result.reason
 
 
 @settings(max_examples=80, deadline=None)

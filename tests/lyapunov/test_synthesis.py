@@ -43,7 +43,9 @@ def test_double_integrator_certificate_rechecks_in_kernel(di_system, di_cert):
 def test_synthesis_results_recheck_in_kernel(system):
     cert = synthesize_lyapunov(system)
     assert kernel.check(cert, linear_problem(system)).is_safe
-    assert cert.invariance_margin > 0 and cert.state_margin >= 0 and cert.input_margin >= 0
+    assert cert.invariance_margin > 0
+    assert cert.state_margin >= 0
+    assert cert.input_margin >= 0
 
 
 def test_certificate_survives_json_and_rechecks(di_system, di_cert):
