@@ -31,13 +31,22 @@ from bbverify.errors import (
     BBVerifyError,
     ControllerFault,
     DimensionMismatch,
+    InfeasibleSynthesis,
     InvalidArgument,
     MalformedCertificate,
+    SynthesisError,
     UnsupportedOperation,
 )
 from bbverify.kernel import Invariant, Problem
-from bbverify.plant import FunctionPlant, LinearPlant, Plant, SafetySpec
+from bbverify.plant import (
+    FeedbackModePlant,
+    FunctionPlant,
+    LinearPlant,
+    Plant,
+    SafetySpec,
+)
 from bbverify.sequence import CommandSequence
+from bbverify.simplex import ClassicalSimplex
 from bbverify.trace import Trace
 from bbverify.verdict import CheckResult, Counterexample, Verdict
 
@@ -49,6 +58,7 @@ __all__ = [
     "Certificate",
     "CheckResult",
     "Checker",
+    "ClassicalSimplex",
     "CommandSequence",
     "Config",
     "ControllerFault",
@@ -56,8 +66,10 @@ __all__ = [
     "Decision",
     "DecisionModule",
     "DimensionMismatch",
+    "FeedbackModePlant",
     "FunctionPlant",
     "InsideInvariant",
+    "InfeasibleSynthesis",
     "InvalidArgument",
     "Invariant",
     "InvariantCertificate",
@@ -69,6 +81,7 @@ __all__ = [
     "SafetySpec",
     "SimulationChecker",
     "StepRecord",
+    "SynthesisError",
     "TerminalCertificate",
     "TerminalCondition",
     "Trace",
