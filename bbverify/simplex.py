@@ -93,10 +93,11 @@ class ClassicalSimplex:
     ...                               h=[1.0, 1.0], umax=[0.5])
     >>> cert = synthesize_lyapunov(sys)
     >>> plant = FeedbackModePlant(sys.A, sys.B, cert.K)
-    >>> simplex = ClassicalSimplex(plant, lambda x: np.array([0.5, 0.0]), cert, sys)
+    >>> push = lambda x: np.array([0.5, 0.0])   # an AC that always pushes right
+    >>> simplex = ClassicalSimplex(plant, push, cert, sys)
     >>> trace = simplex.run(np.zeros(1), steps=20)
     >>> bool(np.all(np.abs(trace.states) <= 1.0)), trace.sources[:2]
-    (True, ('advanced', 'advanced'))
+    (True, ('advanced', 'baseline'))
     """
 
     def __init__(
