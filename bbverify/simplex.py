@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify import kernel
-from bbverify._validation import as_finite_array, as_index
+from bbverify._validation import as_finite_array, as_index, as_positive_float
 from bbverify.architecture import StepRecord, _validate_command
 from bbverify.decision import Decision
 from bbverify.errors import InvalidArgument
@@ -123,7 +123,7 @@ class ClassicalSimplex:
         result = kernel.check(certificate, linear_problem(system, feedback=plant.K))
         if not result.is_safe:
             raise InvalidArgument(f"certificate: does not re-check in the kernel: {result.reason}")
-        self.ac_deadline = None if ac_deadline is None else float(ac_deadline)
+        self.ac_deadline = None if ac_deadline is None else as_positive_float(ac_deadline, "ac_deadline")
         if isolation is None:
             self._runner: InProcessRunner | ProcessRunner = InProcessRunner({"ac": ac})
         elif isolation == "process":

@@ -267,7 +267,7 @@ def plot_comparison(scene: Scene, run: dict[str, Any], path: str | Path, seed: i
     sysm = scene.system
     ct: Trace = run["classical"]
     bt: Trace = run["bsa"]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.8), constrained_layout=True)
     ell = _ellipse(scene.certificate)
     p_lim, v_lim = float(sysm.h[0]), float(sysm.h[2])
     for ax, trace, title, colour in (
@@ -286,7 +286,7 @@ def plot_comparison(scene: Scene, run: dict[str, Any], path: str | Path, seed: i
         ax.scatter(s[1:][adv, 0], s[1:][adv, 1], s=9, color=colour, label="AC actuated", zorder=3)
         ax.scatter(s[1:][~adv, 0], s[1:][~adv, 1], s=14, marker="x", color="black",
                    label="baseline / stored sequence", zorder=3)
-        ax.set_title(f"{title}: AC actuated {100 * trace.transparency:.0f}% of {trace.steps} steps, "
+        ax.set_title(f"{title}\nAC actuated {100 * trace.transparency:.0f}% of {trace.steps} steps, "
                      f"min margin {trace.min_margin:.3f}")
         ax.set_xlabel("position p")
         ax.set_ylabel("velocity v")
@@ -295,7 +295,8 @@ def plot_comparison(scene: Scene, run: dict[str, Any], path: str | Path, seed: i
         ax.set_ylim(-1.6 * v_lim, 1.6 * v_lim)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize=9)
     fig.suptitle(f"Double integrator, |p|, |v|, |a| <= 1, same tracking AC (seed {seed})")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
