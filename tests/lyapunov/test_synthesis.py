@@ -108,3 +108,14 @@ def test_synthesis_needs_a_system():
 def test_bad_systems_are_refused(kwargs, match):
     with pytest.raises(InvalidArgument, match=match):
         ConstrainedLinearSystem(**kwargs)
+
+
+def test_importing_the_lyapunov_package_does_not_import_cvxpy():
+    import json
+    import subprocess
+    import sys
+
+    code = "import sys, json, bbverify.lyapunov, bbverify.simplex; print(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = json.loads(out.stdout)
+    assert not [m for m in loaded if m.split(".")[0] in {"cvxpy", "clarabel", "matplotlib"}]
