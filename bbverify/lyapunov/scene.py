@@ -287,7 +287,7 @@ def plot_comparison(scene: Scene, run: dict[str, Any], path: str | Path, seed: i
         ax.scatter(s[1:][~adv, 0], s[1:][~adv, 1], s=14, marker="x", color="black",
                    label="baseline / stored sequence", zorder=3)
         ax.set_title(f"{title}\nAC actuated {100 * trace.transparency:.0f}% of {trace.steps} steps, "
-                     f"min margin {trace.min_margin:.3f}")
+                     f"min margin {trace.min_margin:.3g}")
         ax.set_xlabel("position p")
         ax.set_ylabel("velocity v")
         # Zoom on the box: the AC alone leaves it (its dashed path runs off the axes).
