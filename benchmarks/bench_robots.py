@@ -120,11 +120,13 @@ def bench_dm(repeats: int) -> dict[str, float]:
         )
     except ImportError:
         return out
-    # The uncertain scenes' own proposal at k = 10 (controllers planning below the
-    # limits, see bbverify.robots.uncertain.BOUND_MARGINS), from the measured state.
-    urun = run_uncertain_scenario(uncertain_scenario("sensor", steps=10), "sensor")
-    ux, uprop = urun.observed[9], CommandSequence(urun.proposals[9])
+    # Each uncertain scene's own proposal at k = 10 (controllers planning below the
+    # limits, see bbverify.robots.uncertain.BOUND_MARGINS), from the state the DM sees
+    # (the measured state under sensor error, the true state under disturbance).
     for kind in ("sensor", "disturbance"):
+        urun = run_uncertain_scenario(uncertain_scenario(kind, steps=10), kind)
+        ux = urun.observed[9] if urun.observed is not None else urun.trace.states[9]
+        uprop = CommandSequence(urun.proposals[9])
         checker = uncertain_checker(params, kind)
         result = checker.check(ux, uprop)
         out[f"uncertain {kind}: check ({result.verdict.name})"] = _timeit(

@@ -482,9 +482,10 @@ class BlockReachPlan:
         # and mu): at least twice the magnitude of any such sum with |w|_1 <= 2.
         # Both come from one product with the plan's coefficient matrix.
         absZ = np.abs(Z)
-        bounds = np.array([absZ[:, :s].max(), absZ[:, s:].max() if K else 0.0, 1.0]) @ self._bound_coef
+        bounds = frozen(np.array([absZ[:, :s].max(), absZ[:, s:].max() if K else 0.0, 1.0]) @ self._bound_coef)
+        # err and margin are read-only views of ``bounds``.
         err = bounds[: (K + 1) * s].reshape(K + 1, s)
-        return BlockReachSequence(centers_t=frozen(centers_t), err=frozen(err), margin=frozen(bounds[(K + 1) * s :]), plan=self)
+        return BlockReachSequence(centers_t=frozen(centers_t), err=err, margin=bounds[(K + 1) * s :], plan=self)
 
     def grouped_generators(self, k: int, dims_list: tuple[tuple[int, ...], ...]) -> FloatArray:
         """Shared generators of step k for coordinate groups side by side, (dd, R ng); cached."""

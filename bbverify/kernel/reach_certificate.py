@@ -254,7 +254,7 @@ def _array(value: Any, name: str, shape: tuple[int, ...], dtype: type = np.float
         arr = arr.astype(dtype, copy=False)
     except (TypeError, ValueError):
         raise MalformedCertificate(f"certificate: {name} must be numeric") from None
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
     return arr
 
@@ -278,11 +278,11 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
     method = _array(cert.separation_method, "separation_method", (K + 1, P), np.int64)
     dirs = _array(cert.separation_directions, "separation_directions", (K + 1, P, 2))
     tdirs = _array(cert.terminal_directions, "terminal_directions", (P, 2))
-    if not np.all(np.isin(method, (RADIUS, DIRECTION, EXACT))):
+    if not ((method >= RADIUS) & (method <= EXACT)).all():  # the tier codes are 0, 1, 2
         raise MalformedCertificate("certificate: separation_method entries must be 0, 1 or 2")
 
     acc = acceleration_margins(spec, U)
-    if not np.all(acc >= 0.0):
+    if not (acc >= 0.0).all():
         k, i = np.argwhere(~(acc >= 0.0))[0]
         return CheckResult.unsafe(
             Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), x0.copy()),
@@ -292,15 +292,16 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
     seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
     pos, vel = spec.position_dims, spec.velocity_dims
     lower = seq.radius_separation(ia, ja, pos)
-    ks, ps = np.nonzero(method == DIRECTION)
-    if ks.size:
+    tier1, tier2 = method == DIRECTION, method == EXACT
+    if tier1.any():
+        ks, ps = np.nonzero(tier1)
         w = dirs[ks, ps]
         lower[ks, ps] = direction_distance_bound(seq.pair_min_projection(ks, ia[ps], ja[ps], w, pos), w)
-    ks, ps = np.nonzero(method == EXACT)
-    if ks.size:
+    if tier2.any():
+        ks, ps = np.nonzero(tier2)
         lower[ks, ps] = seq.exact_pair_distance(ks, ia[ps], ja[ps], pos)
     sep_margin = lower - spec.d_min
-    if not np.all(sep_margin > 0.0):
+    if not (sep_margin > 0.0).all():
         k, p = np.argwhere(~(sep_margin > 0.0))[0]
         return CheckResult.unknown(
             f"kernel: separation claim fails at step {int(k)} for agents ({int(ia[p])}, {int(ja[p])}): "
@@ -308,7 +309,7 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
         )
 
     vmax = seq.max_norm_upper(vel, spec.v_max)
-    if not np.all(vmax <= spec.v_max):
+    if not (vmax <= spec.v_max).all():
         k, i = np.argwhere(~(vmax <= spec.v_max))[0]
         return CheckResult.unknown(
             f"kernel: speed claim fails at step {int(k)} for agent {int(i)}: upper bound {vmax[k, i]:.6g} > v_max"
