@@ -334,11 +334,13 @@ class BlockReachPlan:
         # products precomputed here are rounded up; the runtime 3-term sums of
         # non-negative terms are covered by the inflation ``up`` (err) and the 8 ulps
         # of ``gam`` (margin) already in the coefficients.
-        self._bound_coef = frozen(np.vstack([
-            np.concatenate([self._PE_row.ravel(), self._mA]),
-            np.concatenate([tol.round_up(self._HE_row * self._b_row, 2).ravel(), self._mB]),
-            np.concatenate([tol.round_up(self._HE_row * self._cw_max + self._err_fixed, 2).ravel(), self._mC]),
-        ]))
+        # The last K+1 columns bound max_a err_{k,a} (each coefficient row's maximum).
+        rows = [
+            (self._PE_row, self._mA),
+            (tol.round_up(self._HE_row * self._b_row, 2), self._mB),
+            (tol.round_up(self._HE_row * self._cw_max + self._err_fixed, 2), self._mC),
+        ]
+        self._bound_coef = frozen(np.vstack([np.concatenate([e.ravel(), mg, e.max(axis=1)]) for e, mg in rows]))
         self._has_offset = bool(np.any(offset))
         self._has_cw = bool(np.any(self._Hcw))
         # Shared generator shape: initial and disturbance columns side by side.
@@ -483,9 +485,12 @@ class BlockReachPlan:
         # Both come from one product with the plan's coefficient matrix.
         absZ = np.abs(Z)
         bounds = frozen(np.array([absZ[:, :s].max(), absZ[:, s:].max() if K else 0.0, 1.0]) @ self._bound_coef)
-        # err and margin are read-only views of ``bounds``.
-        err = bounds[: (K + 1) * s].reshape(K + 1, s)
-        return BlockReachSequence(centers_t=frozen(centers_t), err=err, margin=bounds[(K + 1) * s :], plan=self)
+        # err, margin and err_max are read-only views of ``bounds``.
+        n_err = (K + 1) * s
+        return BlockReachSequence(
+            centers_t=frozen(centers_t), err=bounds[:n_err].reshape(K + 1, s),
+            margin=bounds[n_err : n_err + K + 1], plan=self, err_max=bounds[n_err + K + 1 :],
+        )
 
     def grouped_generators(self, k: int, dims_list: tuple[tuple[int, ...], ...]) -> FloatArray:
         """Shared generators of step k for coordinate groups side by side, (dd, R ng); cached."""
@@ -538,6 +543,8 @@ class BlockReachSequence:
         difference of centres), the generators and ``err`` with weights ``|w|_1 <= 2``
         (unit directions): ``4 gamma_(2p+20) (max(s, 2) |c|_max + 2 sum |g| + 2 sum
         err)``, see :mod:`reach._tolerance`.
+    err_max : ndarray, shape (K+1,)
+        An upper bound of ``max(err[k])`` per step.
     plan : BlockReachPlan
         The plan holding the generators: ``gens0`` of shape (K+1, N0, s, p0), the
         images ``A^k G0`` of the initial generators (``N0 = 1`` when every agent has
@@ -556,6 +563,7 @@ class BlockReachSequence:
     centers_t: FloatArray = field(repr=False)
     err: FloatArray = field(repr=False)
     margin: FloatArray = field(repr=False)
+    err_max: FloatArray = field(repr=False)
     plan: BlockReachPlan = field(repr=False)
     _cache: dict[str, tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]] = field(
         default_factory=dict, repr=False, compare=False
@@ -749,9 +757,9 @@ class BlockReachSequence:
         # one product against the coordinate groups side by side, (dd, R ng).
         proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list))).reshape(P, R, -1).sum(axis=2)
         w1 = np.abs(W).sum(axis=1)  # |w|_1 bounds |w . e| for |e|_inf <= max err
-        # seq.margin[k] covers these sums for |w|_1 <= 2; scale for longer directions.
-        margin = float(self.margin[k]) * max(1.0, 0.5 * float(w1.max()))
-        out: FloatArray = val - 2.0 * (proj.T + w1 * float(self.err[k].max())) - margin
+        # seq.margin[k] covers these sums for |w|_1 <= 2; scaled up for longer directions.
+        margin = np.maximum(0.5 * w1, 1.0) * self.margin[k]
+        out: FloatArray = val - 2.0 * (proj.T + w1 * self.err_max[k]) - margin
         return out
 
     def pair_difference(
@@ -963,13 +971,15 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     positive, else 0 (the bound says nothing). Shapes broadcast: ``w`` is ``(..., d)``.
     """
     w = np.asarray(w, dtype=np.float64)
-    # hypot (and hypot.reduce) is accurate to an ulp or so per step even for tiny or huge w.
-    if w.shape[-1] == 2:
-        nrm = np.hypot(w[..., 0], w[..., 1]) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF)
-    else:
-        nrm = np.hypot.reduce(w, axis=-1) * (1.0 + 4.0 * w.shape[-1] * tol.UNIT_ROUNDOFF)
-    val = np.asarray(min_projection, dtype=np.float64) / nrm * (1.0 - 4.0 * tol.UNIT_ROUNDOFF)
-    out: FloatArray = np.where(val > 0.0, val, 0.0)
+    d = w.shape[-1]
+    # The computed norm h (hypot, or hypot.reduce for d > 2) has |w| <= h (1 + 4 d u).
+    # With the quotient's and the product's roundings, fl(fl(m / h) c) <= m / |w| for
+    # m > 0 when c = 1 - (4 d + 4) u (exact in binary64):
+    # (1 + u)^2 (1 - (4 d + 4) u) <= 1 / (1 + 4 d u).
+    h = np.hypot(w[..., 0], w[..., 1]) if d == 2 else np.hypot.reduce(w, axis=-1)
+    val = np.asarray(min_projection, dtype=np.float64) / h * (1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF)
+    # m <= 0 (or w = 0) says nothing: 0. fmax also maps a NaN (0 / 0) to 0.
+    out: FloatArray = np.fmax(val, 0.0)
     return out
 
 
