@@ -131,8 +131,10 @@ def decide(
             )
         cert = result.certificate
         assert cert is not None  # guaranteed by CheckResult's own validation
+        # The deadline covers the check and its re-check together.
+        remaining = None if config.deadline is None else config.deadline - (time.perf_counter() - start)
         rechecked = run_with_deadline(
-            lambda: kernel.check_proposal(cert, problem, x, proposal.commands), config.deadline
+            lambda: kernel.check_proposal(cert, problem, x, proposal.commands), remaining, "bbverify-kernel"
         )
         if rechecked[0] != "ok" or not isinstance(rechecked[1], CheckResult):
             why = "timed out" if rechecked[0] == "timeout" else f"failed: {rechecked[1]!r}"

@@ -10,6 +10,8 @@ restarted when it hangs or dies, and only plain data crosses back.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import queue
 import threading
 import traceback
 from collections.abc import Callable
@@ -19,11 +21,70 @@ from typing import Any
 __all__ = ["CallOutcome", "InProcessRunner", "ProcessRunner", "run_with_deadline"]
 
 
+class _Worker:
+    """A daemon thread that runs submitted calls one at a time (reused across calls).
+
+    Starting a thread costs about 80-120 us here, handing a call to a waiting one
+    about 25 us; a decision step makes three deadline-capped calls. A worker whose
+    call overran its deadline is abandoned: it finishes (or hangs in) that call and
+    then exits, and the next call gets a fresh worker.
+    """
+
+    def __init__(self, name: str) -> None:
+        self._tasks: queue.SimpleQueue[tuple[Callable[[], Any], dict[str, Any], threading.Event] | None] = (
+            queue.SimpleQueue()
+        )
+        self.abandoned = False
+        threading.Thread(target=self._serve, daemon=True, name=name).start()
+
+    def _serve(self) -> None:
+        while True:
+            task = self._tasks.get()
+            if task is None:  # abandoned while idle between its late call and the next
+                return
+            fn, box, done = task
+            try:
+                box["ok"] = fn()
+            except BaseException as exc:  # reported to the caller, never raised here
+                box["error"] = exc
+            done.set()
+            if self.abandoned:
+                return
+
+    def run(self, fn: Callable[[], Any], deadline: float) -> tuple[str, Any]:
+        box: dict[str, Any] = {}
+        done = threading.Event()
+        self._tasks.put((fn, box, done))
+        if not done.wait(deadline):
+            self.abandoned = True
+            self._tasks.put(None)  # in case the late call ends before the flag is read
+            return "timeout", None
+        if "error" in box:
+            return "error", box["error"]
+        return "ok", box.get("ok")
+
+
+#: Workers by (calling thread, name): a call never queues behind another caller's.
+_WORKERS: dict[tuple[int, str], _Worker] = {}
+_WORKERS_LOCK = threading.Lock()
+
+
+def _forget_workers_after_fork() -> None:
+    """A forked child has none of its parent's threads: start afresh."""
+    global _WORKERS_LOCK
+    _WORKERS.clear()
+    _WORKERS_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_workers_after_fork)
+
+
 def run_with_deadline(fn: Callable[[], Any], deadline: float | None, name: str = "bbverify-call") -> tuple[str, Any]:
     """Run ``fn()``; return ``("ok", value)``, ``("error", exc)`` or ``("timeout", None)``.
 
-    Without a deadline ``fn`` runs here. With one it runs in a daemon thread that is
-    abandoned, not awaited, when the deadline passes (it cannot be killed: use the
+    Without a deadline ``fn`` runs here. With one it runs in a daemon worker thread
+    (one per calling thread and ``name``, reused while its calls finish in time) that
+    is abandoned, not awaited, when the deadline passes (it cannot be killed: use the
     worker process of :class:`ProcessRunner` for code that must be stopped).
     """
     if deadline is None:
@@ -31,22 +92,12 @@ def run_with_deadline(fn: Callable[[], Any], deadline: float | None, name: str =
             return "ok", fn()
         except Exception as exc:  # a failure is data for the caller
             return "error", exc
-    box: dict[str, Any] = {}
-
-    def target() -> None:
-        try:
-            box["ok"] = fn()
-        except BaseException as exc:
-            box["error"] = exc
-
-    worker = threading.Thread(target=target, daemon=True, name=name)
-    worker.start()
-    worker.join(deadline)
-    if worker.is_alive():
-        return "timeout", None
-    if "error" in box:
-        return "error", box["error"]
-    return "ok", box.get("ok")
+    key = (threading.get_ident(), name)
+    with _WORKERS_LOCK:
+        worker = _WORKERS.get(key)
+        if worker is None or worker.abandoned:
+            worker = _WORKERS[key] = _Worker(name)
+    return worker.run(fn, deadline)
 
 
 class CallOutcome:
