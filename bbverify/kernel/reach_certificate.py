@@ -251,7 +251,8 @@ def _array(value: Any, name: str, shape: tuple[int, ...], dtype: type = np.float
     if arr.shape != shape:
         raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
     try:
-        arr = arr.astype(dtype, copy=False)
+        if arr.dtype != dtype:
+            arr = arr.astype(dtype)
     except (TypeError, ValueError):
         raise MalformedCertificate(f"certificate: {name} must be numeric") from None
     if not np.isfinite(arr).all():
