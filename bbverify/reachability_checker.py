@@ -212,10 +212,10 @@ class ReachabilityChecker:
         (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
         # Q[0] holds the x components of dp and dv, Q[1] the y components: (2, 2, P).
         Q = pd[[p0, v0, p1, v1]].reshape(2, 2, -1)
-        # Unit vectors (zero stays zero), their sum, normalised. A zero sum gives a zero
-        # direction, whose bounds fail, and the pair goes to the refined search.
-        b = (Q / np.maximum(np.hypot(Q[0], Q[1]), 1e-300)).sum(axis=1)  # (2, P): the sum's x, y
-        out: FloatArray = (b / np.maximum(np.hypot(b[0], b[1]), 1e-300)).T
+        # The sum of the two unit vectors (a zero vector stays zero), not normalised: the
+        # bounds divide by |w| themselves. A zero sum gives a zero direction, whose
+        # bounds fail, and the pair goes to the refined search.
+        out: FloatArray = (Q / np.maximum(np.hypot(Q[0], Q[1]), 1e-300)).sum(axis=1).T  # (P, 2)
         return out
 
     def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
