@@ -29,6 +29,7 @@ the disturbance, inflated by 3 (second-order terms) and rounded up.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -889,16 +890,19 @@ class BlockReachSequence:
         pd = self.pair_differences(ia, ja)
         nrm = np.hypot(pd[:, dims[0]], pd[:, dims[1]])  # (K+1, P)
         if self.plan.gens_cat is not None:  # shared generator shape: R_i = R_j
-            err = self.err
-            e = np.hypot(err[:, dims[0]], err[:, dims[1]])
-            out: FloatArray = nrm - (2.0 * (self.plan.radius(dims)[:, 0] + e) + self.margin)[:, None]
+            out: FloatArray = nrm - (2.0 * (self.plan.radius(dims)[:, 0] + self._err_norm2()) + self.margin)[:, None]
             return out
         R = self._radius(dims)
         return nrm - R[:, ia] - R[:, ja] - self.margin[:, None]
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
-        err = self.err
-        return self.plan.radius(dims) + np.hypot(err[:, dims[0]], err[:, dims[1]])[:, None]
+        """How far any point of an agent's projected (2-D) set lies from its centre, (K+1, N0)."""
+        return self.plan.radius(dims) + self._err_norm2()[:, None]
+
+    def _err_norm2(self) -> FloatArray:
+        """Upper bound of the rounding radius' 2-D length per step: ``sqrt(2) err_max``
+        (rounded up), for any two coordinates."""
+        return self.err_max * _SQRT2_UP
 
     def exact_pair_distance(
         self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
@@ -952,6 +956,10 @@ class BlockReachSequence:
             exact = np.hypot(V[..., 0], V[..., 1]).max(axis=1)
             out[ks, iis] = exact + np.broadcast_to(margin, out.shape)[ks, iis]
         return out
+
+
+#: sqrt(2) rounded up, times one ulp for the product's rounding.
+_SQRT2_UP = math.nextafter(math.nextafter(math.sqrt(2.0), math.inf), math.inf)
 
 
 @functools.lru_cache(maxsize=64)
