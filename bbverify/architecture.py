@@ -265,22 +265,38 @@ class BlackBoxSimplex:
         return self.spec.min_margin(x)[1]
 
     def _trace(self, x0: FloatArray, records: list[StepRecord]) -> Trace:
-        n, m = self.plant.state_dim, self.plant.command_dim
-        states = np.empty((len(records) + 1, n))
-        states[0] = x0
-        for i, r in enumerate(records):
-            states[i + 1] = r.x_next
-        nan_cmd = np.full(m, np.nan)
-        return Trace(
-            states=states,
-            commands=np.array([r.u for r in records]).reshape(-1, m),
-            ac_commands=np.array([nan_cmd if r.z is None else r.z for r in records]).reshape(-1, m),
-            sources=tuple(r.source for r in records),
-            accepted=np.array([r.decision is not None and r.decision.accepted for r in records], dtype=bool),
-            reasons=tuple(r.fault if r.decision is None else r.decision.reason for r in records),
-            faults=tuple(r.fault for r in records),
-            ac_time=np.array([r.ac_time for r in records]),
-            lbc_time=np.array([r.lbc_time for r in records]),
-            check_time=np.array([0.0 if r.decision is None else r.decision.check_time for r in records]),
-            margins=np.array([self._margin(s) for s in states]),
-        )
+        return records_to_trace(x0, records, self.plant.state_dim, self.plant.command_dim, self._margin)
+
+
+def records_to_trace(
+    x0: FloatArray,
+    records: list[StepRecord],
+    state_dim: int,
+    command_dim: int,
+    margin: Callable[[FloatArray], float],
+    meta: dict[str, Any] | None = None,
+) -> Trace:
+    """Assemble the :class:`~bbverify.trace.Trace` of a run from its step records.
+
+    Shared by the runners (Black-Box Simplex, classical Simplex) so that their traces
+    compare alike; ``margin(x)`` gives each state's safety margin.
+    """
+    states = np.empty((len(records) + 1, state_dim))
+    states[0] = x0
+    for i, r in enumerate(records):
+        states[i + 1] = r.x_next
+    nan_cmd = np.full(command_dim, np.nan)
+    return Trace(
+        states=states,
+        commands=np.array([r.u for r in records]).reshape(-1, command_dim),
+        ac_commands=np.array([nan_cmd if r.z is None else r.z for r in records]).reshape(-1, command_dim),
+        sources=tuple(r.source for r in records),
+        accepted=np.array([r.decision is not None and r.decision.accepted for r in records], dtype=bool),
+        reasons=tuple(r.fault if r.decision is None else r.decision.reason for r in records),
+        faults=tuple(r.fault for r in records),
+        ac_time=np.array([r.ac_time for r in records]),
+        lbc_time=np.array([r.lbc_time for r in records]),
+        check_time=np.array([0.0 if r.decision is None else r.decision.check_time for r in records]),
+        margins=np.array([margin(s) for s in states]),
+        meta={} if meta is None else meta,
+    )

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from bbverify import kernel
 from bbverify._validation import as_finite_array, as_index, as_positive_float
-from bbverify.architecture import StepRecord, _validate_command
+from bbverify.architecture import StepRecord, _validate_command, records_to_trace
 from bbverify.decision import Decision
 from bbverify.errors import InvalidArgument
 from bbverify.isolation import InProcessRunner, ProcessRunner
@@ -221,23 +221,7 @@ class ClassicalSimplex:
             if progress is not None:
                 progress(i, record)
             x = record.x_next
-        n, mc = self.plant.state_dim, self.plant.command_dim
-        states = np.empty((len(records) + 1, n))
-        states[0] = x0
-        for i, r in enumerate(records):
-            states[i + 1] = r.x_next
-        nan_cmd = np.full(mc, np.nan)
-        return Trace(
-            states=states,
-            commands=np.array([r.u for r in records]).reshape(-1, mc),
-            ac_commands=np.array([nan_cmd if r.z is None else r.z for r in records]).reshape(-1, mc),
-            sources=tuple(r.source for r in records),
-            accepted=np.array([r.decision is not None and r.decision.accepted for r in records], dtype=bool),
-            reasons=tuple(r.fault if r.decision is None else r.decision.reason for r in records),
-            faults=tuple(r.fault for r in records),
-            ac_time=np.array([r.ac_time for r in records]),
-            lbc_time=np.zeros(len(records)),
-            check_time=np.array([0.0 if r.decision is None else r.decision.check_time for r in records]),
-            margins=np.array([self.spec.min_margin(s)[1] for s in states]),
-            meta={"architecture": "classical_simplex"},
+        return records_to_trace(
+            x0, records, self.plant.state_dim, self.plant.command_dim,
+            lambda s: self.spec.min_margin(s)[1], meta={"architecture": "classical_simplex"},
         )
