@@ -28,6 +28,14 @@ SCRIPT = textwrap.dedent(
     import bbverify.aircraft.f16 as f16
     from bbverify.aircraft.f16 import _model
     assert not hasattr(_model.closed_loop_row, "signatures"), "kernel is still compiled"
+    from bbverify.aircraft.f16 import _kernels
+    # the threaded fleet kernel's source, run directly (prange is range here)
+    x2 = np.load(sys.argv[5]); m2 = np.load(sys.argv[3])[:2].reshape(1, 2)
+    p2 = np.load(sys.argv[4])[:2].reshape(1, 2, 4)
+    st = np.empty((7, 2, 16)); pos = np.empty((7, 2, 2)); adm = np.empty((7, 2), dtype=bool)
+    lim = f16.DEFAULT_LIMITS.as_array()
+    done = _kernels.rk4_segments_parallel(x2, m2, p2, 6, 1.0 / 30.0, 0, 0, 1, lim, st, pos, adm)
+    assert done == 6
     x, u, modes, params, x0, out = sys.argv[1:7]
     x = np.load(x); u = np.load(u); modes = np.load(modes); params = np.load(params); x0 = np.load(x0)
     res = {
@@ -35,7 +43,9 @@ SCRIPT = textwrap.dedent(
         "xd_s": f16.derivative(x, u, model="stevens"),
         "u": f16.autopilot(x, modes, params),
         "traj": f16.rollout(x0, modes[:2], params[:2], 0.2),
+        "traj_threaded": f16.rollout(x0, modes[:2], params[:2], 0.2, parallel=True),
         "margins": f16.limit_margins(x),
+        "traj_kernel": st,
     }
     np.savez(out, **res)
     """
@@ -118,3 +128,6 @@ def test_same_results_without_jit(tmp_path: Path) -> None:
         np.testing.assert_allclose(
             py["margins"], f16.limit_margins(x), rtol=1e-12, atol=1e-12
         )
+        np.testing.assert_array_equal(py["traj_threaded"], py["traj"])
+        compiled = f16.rollout(x0, modes[:2], params[:2], 0.2, parallel=True)
+        np.testing.assert_allclose(py["traj_kernel"], compiled, rtol=1e-11, atol=1e-9)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bbverify.aircraft.f16._model import adc, closed_loop_row
 
@@ -189,13 +189,22 @@ def autopilot_batch(
 
 
 @njit(cache=True)
+def field_row(
+    x: np.ndarray, mode: int, prm: np.ndarray, model: int, flags: int,
+    out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray, damp: np.ndarray,
+) -> None:  # fmt: skip
+    """out = f(x, autopilot(x)) for one aircraft; u, u_deg, coef, damp are scratch."""
+    autopilot_row(x, mode, prm, u)
+    closed_loop_row(x, u, model, flags, out, u_deg, coef, damp)
+
+
+@njit(cache=True)
 def _closed_loop_field(
     x: np.ndarray, modes: np.ndarray, params: np.ndarray, model: int, flags: int,
     out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray, damp: np.ndarray,
 ) -> None:  # fmt: skip
     for i in range(x.shape[0]):
-        autopilot_row(x[i], modes[i], params[i], u)
-        closed_loop_row(x[i], u, model, flags, out[i], u_deg, coef, damp)
+        field_row(x[i], modes[i], params[i], model, flags, out[i], u, u_deg, coef, damp)
 
 
 @njit(cache=True)
@@ -280,6 +289,108 @@ def _admissible_row(x: np.ndarray, bounds: np.ndarray, scratch: np.ndarray) -> b
 
 # --------------------------------------------------------------- RK4 kernel
 @njit(cache=True)
+def _rk4_aircraft(
+    i: int, x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
+    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
+    max_steps: int, states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """RK4 of aircraft i alone for at most ``max_steps`` steps; its columns of the outputs.
+
+    The aircraft of a fleet are independent inside the integrator (each has its
+    own autopilot mode and parameters; the pairwise ACAS Xu logic acts only at
+    segment boundaries, outside), so the fleet kernels below run this once per
+    aircraft, with the time loop inside: the arithmetic per aircraft is the same
+    as in a fleet-wide loop, bit for bit. Returns the number of steps completed
+    (fewer than ``max_steps`` when the state left the hard domain); the rows after
+    it repeat the last good state and are marked inadmissible.
+    """
+    nseg = modes.shape[0]
+    total = nseg * steps_per_segment
+    limit = min(total, max_steps)
+    nv = x0.shape[1]
+    x = x0[i].copy()
+    xs = np.empty(nv)
+    k1 = np.empty(nv)
+    k2 = np.empty(nv)
+    k3 = np.empty(nv)
+    k4 = np.empty(nv)
+    u = np.empty(4)
+    u_deg = np.empty(4)
+    coef = np.empty(6)
+    damp = np.empty(9)
+    scratch = np.empty(9)
+    half = 0.5 * dt
+    sixth = dt / 6.0
+
+    for j in range(nv):
+        states[0, i, j] = x[j]
+    positions[0, i, 0] = x[9]
+    positions[0, i, 1] = x[10]
+    admissible[0, i] = _admissible_row(x, bounds, scratch)
+    step = 0
+    if in_hard_domain(x):
+        while step < limit:
+            s = step // steps_per_segment
+            md = modes[s, i]
+            pr = params[s, i]
+            field_row(x, md, pr, model, flags, k1, u, u_deg, coef, damp)
+            for j in range(nv):
+                xs[j] = x[j] + half * k1[j]
+            field_row(xs, md, pr, model, flags, k2, u, u_deg, coef, damp)
+            for j in range(nv):
+                xs[j] = x[j] + half * k2[j]
+            field_row(xs, md, pr, model, flags, k3, u, u_deg, coef, damp)
+            for j in range(nv):
+                xs[j] = x[j] + dt * k3[j]
+            field_row(xs, md, pr, model, flags, k4, u, u_deg, coef, damp)
+            for j in range(nv):
+                xs[j] = x[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            if not in_hard_domain(xs):
+                break
+            for j in range(nv):
+                x[j] = xs[j]
+            step += 1
+            positions[step, i, 0] = x[9]
+            positions[step, i, 1] = x[10]
+            admissible[step, i] = _admissible_row(x, bounds, scratch)
+            if step % record_every == 0:
+                r = step // record_every
+                for j in range(nv):
+                    states[r, i, j] = x[j]
+    # keep the last good state; flag every remaining step
+    for kk in range(step + 1, total + 1):
+        positions[kk, i, 0] = x[9]
+        positions[kk, i, 1] = x[10]
+        admissible[kk, i] = False
+    for r in range(step // record_every + 1, states.shape[0]):
+        for j in range(nv):
+            states[r, i, j] = x[j]
+    return step
+
+
+@njit(cache=True)
+def _stop_fleet_at_first_failure(
+    done: np.ndarray, x0: np.ndarray, modes: np.ndarray, params: np.ndarray,
+    steps_per_segment: int, dt: float, model: int, flags: int, record_every: int,
+    bounds: np.ndarray, states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """The fleet stops when its first aircraft does: rerun the others up to that step.
+
+    Only reached when some aircraft left the hard domain (rare); the rerun repeats
+    the same arithmetic, so the rows up to the stop are unchanged and the rows
+    after it hold every aircraft's state at the stop, flagged inadmissible.
+    """
+    stop = done.min()
+    for i in range(done.shape[0]):
+        if done[i] > stop:
+            _rk4_aircraft(
+                i, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
+                bounds, stop, states, positions, admissible,
+            )  # fmt: skip
+    return int(stop)
+
+
+@njit(cache=True)
 def rk4_segments(
     x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
     dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
@@ -292,90 +403,45 @@ def rk4_segments(
     admissible[k] at every step k. Returns the number of steps completed: less
     than the total when a state left the reference's hard domain (or stopped
     being finite); the remaining rows then repeat the last good state and are
-    marked inadmissible.
+    marked inadmissible. One thread; :func:`rk4_segments_parallel` computes the
+    same numbers with the aircraft spread over numba's threads.
     """
     n = x0.shape[0]
-    nseg = modes.shape[0]
-    total = nseg * steps_per_segment
-    x = x0.copy()
-    xs = np.empty_like(x)
-    k1 = np.empty_like(x)
-    k2 = np.empty_like(x)
-    k3 = np.empty_like(x)
-    k4 = np.empty_like(x)
-    u = np.empty(4)
-    u_deg = np.empty(4)
-    coef = np.empty(6)
-    damp = np.empty(9)
-    scratch = np.empty(9)
-    nv = x.shape[1]
-    half = 0.5 * dt
-    sixth = dt / 6.0
-
-    states[0] = x
-    ok = True
+    total = modes.shape[0] * steps_per_segment
+    done = np.empty(n, dtype=np.int64)
     for i in range(n):
-        positions[0, i, 0] = x[i, 9]
-        positions[0, i, 1] = x[i, 10]
-        admissible[0, i] = _admissible_row(x[i], bounds, scratch)
-        if not in_hard_domain(x[i]):
-            ok = False
-    if not ok:
-        for kk in range(1, total + 1):
-            for i in range(n):
-                positions[kk, i, 0] = x[i, 9]
-                positions[kk, i, 1] = x[i, 10]
-                admissible[kk, i] = False
-        for j in range(1, states.shape[0]):
-            states[j] = x
-        return 0
+        done[i] = _rk4_aircraft(
+            i, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
+            bounds, total, states, positions, admissible,
+        )  # fmt: skip
+    return _stop_fleet_at_first_failure(
+        done, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
+        bounds, states, positions, admissible,
+    )  # fmt: skip
 
-    step = 0
-    for s in range(nseg):
-        md = modes[s]
-        pr = params[s]
-        for _ in range(steps_per_segment):
-            _closed_loop_field(x, md, pr, model, flags, k1, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + half * k1[i, j]
-            _closed_loop_field(xs, md, pr, model, flags, k2, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + half * k2[i, j]
-            _closed_loop_field(xs, md, pr, model, flags, k3, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + dt * k3[i, j]
-            _closed_loop_field(xs, md, pr, model, flags, k4, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + sixth * (
-                        k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j]
-                    )
-            good = True
-            for i in range(n):
-                if not in_hard_domain(xs[i]):
-                    good = False
-            if not good:
-                # keep the last good state; flag every remaining step
-                for kk in range(step + 1, total + 1):
-                    for i in range(n):
-                        positions[kk, i, 0] = x[i, 9]
-                        positions[kk, i, 1] = x[i, 10]
-                        admissible[kk, i] = False
-                first = step // record_every + 1
-                for j in range(first, states.shape[0]):
-                    states[j] = x
-                return step
-            for i in range(n):
-                for j in range(nv):
-                    x[i, j] = xs[i, j]
-            step += 1
-            for i in range(n):
-                positions[step, i, 0] = x[i, 9]
-                positions[step, i, 1] = x[i, 10]
-                admissible[step, i] = _admissible_row(x[i], bounds, scratch)
-            if step % record_every == 0:
-                states[step // record_every] = x
-    return step
+
+@njit(cache=True, parallel=True)
+def rk4_segments_parallel(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
+    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
+    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """:func:`rk4_segments` with the aircraft spread over numba's threads.
+
+    One fork/join per call: each thread runs whole aircraft through the whole
+    time loop (``_rk4_aircraft``), which is possible because the aircraft are
+    independent between segment boundaries. Bit-identical to the serial kernel.
+    Under NUMBA_DISABLE_JIT=1 ``prange`` is ``range`` and this is the serial loop.
+    """
+    n = x0.shape[0]
+    total = modes.shape[0] * steps_per_segment
+    done = np.empty(n, dtype=np.int64)
+    for i in prange(n):
+        done[i] = _rk4_aircraft(
+            i, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
+            bounds, total, states, positions, admissible,
+        )  # fmt: skip
+    return _stop_fleet_at_first_failure(
+        done, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
+        bounds, states, positions, admissible,
+    )  # fmt: skip

@@ -62,6 +62,8 @@ inadmissible, so that no NaN and no fabricated motion reaches a safety check.
 from __future__ import annotations
 
 import math
+import os
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -100,6 +102,39 @@ __all__ = [
 DT = 1.0 / 30.0
 
 _STEP_TOL = 1e-9
+
+PARALLEL_MIN_AIRCRAFT = 2
+"""Fleets of at least this many aircraft use numba's threads by default (``parallel=None``)."""
+
+# Guards of the threaded kernel (it gives the same bits as the serial one, so falling
+# back is always allowed). GNU OpenMP (numba's "omp" layer, the one found here)
+# terminates a fork()ed child that launches a parallel region, and the project forks
+# (isolation.ProcessRunner); numba's "workqueue" layer aborts the whole process on
+# concurrent launches from two Python threads, and the DM's deadline threads can
+# overlap. So: threads only in the process that imported this module, and only one
+# threaded call at a time (the others run serially).
+_IMPORT_PID = os.getpid()
+_THREADS_LOCK = threading.Lock()
+
+
+def _numba_threads() -> int:
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        return 1
+    return int(numba.get_num_threads())
+
+
+def _run_rk4(parallel: bool | None, n: int, *args: object) -> int:
+    """The serial or the threaded RK4 kernel (same results); see ``simulate_segments``."""
+    want = n >= PARALLEL_MIN_AIRCRAFT if parallel is None else bool(parallel)
+    if want and n > 1 and os.getpid() == _IMPORT_PID and _numba_threads() > 1:
+        if _THREADS_LOCK.acquire(blocking=False):
+            try:
+                return int(_kernels.rk4_segments_parallel(*args))
+            finally:
+                _THREADS_LOCK.release()
+    return int(_kernels.rk4_segments(*args))
 
 
 class ModelDomainError(BBVerifyError):
@@ -207,6 +242,7 @@ def simulate_segments(
     atol: float = 1e-6,
     fix_double_damping: bool = False,
     fix_ps_alpha: bool = False,
+    parallel: bool | None = None,
 ) -> Rollout:
     """Simulate a fleet whose autopilot modes change at segment boundaries.
 
@@ -233,6 +269,13 @@ def simulate_segments(
         RK45 tolerances (the reference's scipy defaults).
     fix_double_damping, fix_ps_alpha : bool
         The documented corrections of ``derivative`` (off = the reference).
+    parallel : bool or None
+        RK4 only: spread the aircraft over numba's threads (True), or not (False);
+        None (default) uses threads for fleets of ``PARALLEL_MIN_AIRCRAFT`` = 2 or
+        more. The results are bit-identical either way: only the speed changes.
+        Threads are skipped, whatever this says, under NUMBA_DISABLE_JIT, with one
+        numba thread (``NUMBA_NUM_THREADS=1``), in a fork()ed child process, and
+        while another thread runs a threaded rollout (see Notes).
 
     Returns
     -------
@@ -243,6 +286,18 @@ def simulate_segments(
     DimensionMismatch, InvalidArgument
         Bad shapes, non-finite input, unknown modes or model, a duration that is
         not a whole number of steps, or an x0 outside the model's hard domain.
+
+    Notes
+    -----
+    The aircraft are independent inside the integrator (the pairwise ACAS Xu
+    logic acts at segment boundaries, outside it), so the threaded kernel runs
+    whole aircraft through the whole time loop per thread: one fork/join per
+    call. On this project's 2-core machine it is 1.2-1.7x faster than one thread
+    for 2 to 30 aircraft when the second core is free, and about even when it is
+    busy (``benchmarks/bench_f16.py``); one aircraft always runs serially. The
+    guards exist because GNU OpenMP (numba's ``omp`` layer) terminates a fork()ed
+    child that starts a parallel region, and numba's ``workqueue`` layer aborts
+    the process on concurrent parallel calls from two Python threads.
 
     Examples
     --------
@@ -280,20 +335,10 @@ def simulate_segments(
     adm = np.empty((total + 1, n), dtype=np.bool_)
     bounds = limits.as_array()
     if integrator == "rk4":
-        done = _kernels.rk4_segments(
-            xs,
-            mm,
-            pp,
-            sps,
-            dt,
-            code,
-            flags,
-            int(record_every),
-            bounds,
-            states,
-            positions,
-            adm,
-        )
+        done = _run_rk4(
+            parallel, n, xs, mm, pp, sps, dt, code, flags, int(record_every), bounds,
+            states, positions, adm,
+        )  # fmt: skip
     elif integrator == "rk45":
         done = _rk45_segments(
             xs, mm, pp, sps, dt, code, flags, int(record_every), bounds, states, positions, adm,
