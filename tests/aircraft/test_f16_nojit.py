@@ -34,7 +34,7 @@ SCRIPT = textwrap.dedent(
     p2 = np.load(sys.argv[4])[:2].reshape(1, 2, 4)
     st = np.empty((7, 2, 16)); pos = np.empty((7, 2, 2)); adm = np.empty((7, 2), dtype=bool)
     lim = f16.DEFAULT_LIMITS.as_array()
-    done = _kernels.rk4_segments_parallel(x2, m2, p2, 6, 1.0 / 30.0, 0, 0, 1, lim, st, pos, adm)
+    done = _kernels.rk4_segments_parallel(x2, m2, p2, 6, 1.0 / 30.0, 0, 0, 1, lim, st, pos, adm, 2)
     assert done == 6
     x, u, modes, params, x0, out = sys.argv[1:7]
     x = np.load(x); u = np.load(u); modes = np.load(modes); params = np.load(params); x0 = np.load(x0)

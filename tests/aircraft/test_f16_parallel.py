@@ -54,6 +54,7 @@ def _kernel_run(
     modes: np.ndarray,
     params: np.ndarray,
     record_every: int,
+    threads: int = 0,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     sps = 30
     n = x0.shape[0]
@@ -61,9 +62,10 @@ def _kernel_run(
     states = np.empty((total // record_every + 1, n, 16))
     pos = np.empty((total + 1, n, 2))
     adm = np.empty((total + 1, n), dtype=np.bool_)
+    extra = (threads,) if threads else ()
     done = kernel(  # type: ignore[operator]
         x0, modes, params, sps, f16.DT, 0, 0, record_every,
-        f16.DEFAULT_LIMITS.as_array(), states, pos, adm,
+        f16.DEFAULT_LIMITS.as_array(), states, pos, adm, *extra,
     )  # fmt: skip
     return int(done), states, pos, adm
 
@@ -81,13 +83,15 @@ def test_parallel_kernel_is_bit_identical(
         modes[:, -1] = f16.CONSTANT
         params[:, -1] = [-1.0, 0.0, 0.0, 0.0]
     serial = _kernel_run(_kernels.rk4_segments, x0, modes, params, record_every)
-    threaded = _kernel_run(
-        _kernels.rk4_segments_parallel, x0, modes, params, record_every
-    )
-    assert serial[0] == threaded[0]
     assert (serial[0] < 180) == failing
-    for a, b in zip(serial[1:], threaded[1:], strict=True):
-        np.testing.assert_array_equal(a, b)
+    for threads in (1, 2, 3, 8):
+        # more sub-fleets than numba threads is allowed (prange shares them out)
+        threaded = _kernel_run(
+            _kernels.rk4_segments_parallel, x0, modes, params, record_every, threads
+        )
+        assert serial[0] == threaded[0]
+        for a, b in zip(serial[1:], threaded[1:], strict=True):
+            np.testing.assert_array_equal(a, b)
     if failing:
         done, states, pos, adm = serial
         # every aircraft stops at the fleet's stop, flagged from there on

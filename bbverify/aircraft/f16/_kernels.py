@@ -189,22 +189,13 @@ def autopilot_batch(
 
 
 @njit(cache=True)
-def field_row(
-    x: np.ndarray, mode: int, prm: np.ndarray, model: int, flags: int,
-    out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray, damp: np.ndarray,
-) -> None:  # fmt: skip
-    """out = f(x, autopilot(x)) for one aircraft; u, u_deg, coef, damp are scratch."""
-    autopilot_row(x, mode, prm, u)
-    closed_loop_row(x, u, model, flags, out, u_deg, coef, damp)
-
-
-@njit(cache=True)
 def _closed_loop_field(
     x: np.ndarray, modes: np.ndarray, params: np.ndarray, model: int, flags: int,
     out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray, damp: np.ndarray,
 ) -> None:  # fmt: skip
     for i in range(x.shape[0]):
-        field_row(x[i], modes[i], params[i], model, flags, out[i], u, u_deg, coef, damp)
+        autopilot_row(x[i], modes[i], params[i], u)
+        closed_loop_row(x[i], u, model, flags, out[i], u_deg, coef, damp)
 
 
 @njit(cache=True)
@@ -289,103 +280,140 @@ def _admissible_row(x: np.ndarray, bounds: np.ndarray, scratch: np.ndarray) -> b
 
 # --------------------------------------------------------------- RK4 kernel
 @njit(cache=True)
-def _rk4_aircraft(
-    i: int, x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
-    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
-    max_steps: int, states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+def _sub_fleet_field(
+    x: np.ndarray, modes: np.ndarray, params: np.ndarray, s: int, lo: int, model: int,
+    flags: int, out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray,
+    damp: np.ndarray,
+) -> None:  # fmt: skip
+    """out[i] = f(x[i]) for aircraft lo + i of the fleet, in segment s."""
+    for i in range(x.shape[0]):
+        autopilot_row(x[i], modes[s, lo + i], params[s, lo + i], u)
+        closed_loop_row(x[i], u, model, flags, out[i], u_deg, coef, damp)
+
+
+@njit(cache=True)
+def _rk4_chunk(
+    lo: int, hi: int, x0: np.ndarray, modes: np.ndarray, params: np.ndarray,
+    steps_per_segment: int, dt: float, model: int, flags: int, record_every: int,
+    bounds: np.ndarray, max_steps: int, states: np.ndarray, positions: np.ndarray,
+    admissible: np.ndarray,
 ) -> int:  # fmt: skip
-    """RK4 of aircraft i alone for at most ``max_steps`` steps; its columns of the outputs.
+    """RK4 of the sub-fleet lo..hi-1 for at most ``max_steps`` steps; its columns of the outputs.
 
     The aircraft of a fleet are independent inside the integrator (each has its
     own autopilot mode and parameters; the pairwise ACAS Xu logic acts only at
-    segment boundaries, outside), so the fleet kernels below run this once per
-    aircraft, with the time loop inside: the arithmetic per aircraft is the same
-    as in a fleet-wide loop, bit for bit. Returns the number of steps completed
-    (fewer than ``max_steps`` when the state left the hard domain); the rows after
-    it repeat the last good state and are marked inadmissible.
+    segment boundaries, outside), so any sub-fleet can be integrated on its own
+    with exactly the arithmetic of the whole fleet. Every stage loops over the
+    sub-fleet's aircraft inside the time step: consecutive derivative
+    evaluations are then independent, which the CPU overlaps (running one
+    aircraft through the whole run instead chains every evaluation on the
+    previous one and was ~10-15 % slower at 15 aircraft). Returns the steps
+    completed: fewer than ``max_steps`` when an aircraft of the sub-fleet left
+    the hard domain; its rows after that repeat the last good state and are
+    marked inadmissible.
     """
+    n = hi - lo
     nseg = modes.shape[0]
     total = nseg * steps_per_segment
     limit = min(total, max_steps)
-    nv = x0.shape[1]
-    x = x0[i].copy()
-    xs = np.empty(nv)
-    k1 = np.empty(nv)
-    k2 = np.empty(nv)
-    k3 = np.empty(nv)
-    k4 = np.empty(nv)
+    x = x0[lo:hi].copy()
+    xs = np.empty_like(x)
+    k1 = np.empty_like(x)
+    k2 = np.empty_like(x)
+    k3 = np.empty_like(x)
+    k4 = np.empty_like(x)
     u = np.empty(4)
     u_deg = np.empty(4)
     coef = np.empty(6)
     damp = np.empty(9)
     scratch = np.empty(9)
+    nv = x.shape[1]
     half = 0.5 * dt
     sixth = dt / 6.0
 
-    for j in range(nv):
-        states[0, i, j] = x[j]
-    positions[0, i, 0] = x[9]
-    positions[0, i, 1] = x[10]
-    admissible[0, i] = _admissible_row(x, bounds, scratch)
+    states[0, lo:hi] = x
+    ok = True
+    for i in range(n):
+        positions[0, lo + i, 0] = x[i, 9]
+        positions[0, lo + i, 1] = x[i, 10]
+        admissible[0, lo + i] = _admissible_row(x[i], bounds, scratch)
+        if not in_hard_domain(x[i]):
+            ok = False
     step = 0
-    if in_hard_domain(x):
-        while step < limit:
-            s = step // steps_per_segment
-            md = modes[s, i]
-            pr = params[s, i]
-            field_row(x, md, pr, model, flags, k1, u, u_deg, coef, damp)
+    while ok and step < limit:
+        s = step // steps_per_segment
+        _sub_fleet_field(
+            x, modes, params, s, lo, model, flags, k1, u, u_deg, coef, damp
+        )
+        for i in range(n):
             for j in range(nv):
-                xs[j] = x[j] + half * k1[j]
-            field_row(xs, md, pr, model, flags, k2, u, u_deg, coef, damp)
+                xs[i, j] = x[i, j] + half * k1[i, j]
+        _sub_fleet_field(
+            xs, modes, params, s, lo, model, flags, k2, u, u_deg, coef, damp
+        )
+        for i in range(n):
             for j in range(nv):
-                xs[j] = x[j] + half * k2[j]
-            field_row(xs, md, pr, model, flags, k3, u, u_deg, coef, damp)
+                xs[i, j] = x[i, j] + half * k2[i, j]
+        _sub_fleet_field(
+            xs, modes, params, s, lo, model, flags, k3, u, u_deg, coef, damp
+        )
+        for i in range(n):
             for j in range(nv):
-                xs[j] = x[j] + dt * k3[j]
-            field_row(xs, md, pr, model, flags, k4, u, u_deg, coef, damp)
+                xs[i, j] = x[i, j] + dt * k3[i, j]
+        _sub_fleet_field(
+            xs, modes, params, s, lo, model, flags, k4, u, u_deg, coef, damp
+        )
+        for i in range(n):
             for j in range(nv):
-                xs[j] = x[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            if not in_hard_domain(xs):
-                break
+                xs[i, j] = x[i, j] + sixth * (
+                    k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j]
+                )
+        for i in range(n):
+            if not in_hard_domain(xs[i]):
+                ok = False
+        if not ok:
+            break
+        for i in range(n):
             for j in range(nv):
-                x[j] = xs[j]
-            step += 1
-            positions[step, i, 0] = x[9]
-            positions[step, i, 1] = x[10]
-            admissible[step, i] = _admissible_row(x, bounds, scratch)
-            if step % record_every == 0:
-                r = step // record_every
-                for j in range(nv):
-                    states[r, i, j] = x[j]
+                x[i, j] = xs[i, j]
+        step += 1
+        for i in range(n):
+            positions[step, lo + i, 0] = x[i, 9]
+            positions[step, lo + i, 1] = x[i, 10]
+            admissible[step, lo + i] = _admissible_row(x[i], bounds, scratch)
+        if step % record_every == 0:
+            states[step // record_every, lo:hi] = x
     # keep the last good state; flag every remaining step
     for kk in range(step + 1, total + 1):
-        positions[kk, i, 0] = x[9]
-        positions[kk, i, 1] = x[10]
-        admissible[kk, i] = False
+        for i in range(n):
+            positions[kk, lo + i, 0] = x[i, 9]
+            positions[kk, lo + i, 1] = x[i, 10]
+            admissible[kk, lo + i] = False
     for r in range(step // record_every + 1, states.shape[0]):
-        for j in range(nv):
-            states[r, i, j] = x[j]
+        states[r, lo:hi] = x
     return step
 
 
 @njit(cache=True)
 def _stop_fleet_at_first_failure(
-    done: np.ndarray, x0: np.ndarray, modes: np.ndarray, params: np.ndarray,
-    steps_per_segment: int, dt: float, model: int, flags: int, record_every: int,
-    bounds: np.ndarray, states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+    lo: np.ndarray, done: np.ndarray, x0: np.ndarray, modes: np.ndarray,
+    params: np.ndarray, steps_per_segment: int, dt: float, model: int, flags: int,
+    record_every: int, bounds: np.ndarray, states: np.ndarray, positions: np.ndarray,
+    admissible: np.ndarray,
 ) -> int:  # fmt: skip
-    """The fleet stops when its first aircraft does: rerun the others up to that step.
+    """The fleet stops when its first sub-fleet does: rerun the others up to that step.
 
-    Only reached when some aircraft left the hard domain (rare); the rerun repeats
+    Sub-fleet c is aircraft lo[c]..lo[c+1]-1 and completed done[c] steps. Only
+    reached when some aircraft left the hard domain (rare); the rerun repeats
     the same arithmetic, so the rows up to the stop are unchanged and the rows
     after it hold every aircraft's state at the stop, flagged inadmissible.
     """
     stop = done.min()
-    for i in range(done.shape[0]):
-        if done[i] > stop:
-            _rk4_aircraft(
-                i, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
-                bounds, stop, states, positions, admissible,
+    for c in range(done.shape[0]):
+        if done[c] > stop:
+            _rk4_chunk(
+                lo[c], lo[c + 1], x0, modes, params, steps_per_segment, dt, model, flags,
+                record_every, bounds, stop, states, positions, admissible,
             )  # fmt: skip
     return int(stop)
 
@@ -406,17 +434,10 @@ def rk4_segments(
     marked inadmissible. One thread; :func:`rk4_segments_parallel` computes the
     same numbers with the aircraft spread over numba's threads.
     """
-    n = x0.shape[0]
     total = modes.shape[0] * steps_per_segment
-    done = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        done[i] = _rk4_aircraft(
-            i, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
-            bounds, total, states, positions, admissible,
-        )  # fmt: skip
-    return _stop_fleet_at_first_failure(
-        done, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
-        bounds, states, positions, admissible,
+    return _rk4_chunk(
+        0, x0.shape[0], x0, modes, params, steps_per_segment, dt, model, flags,
+        record_every, bounds, total, states, positions, admissible,
     )  # fmt: skip
 
 
@@ -424,24 +445,29 @@ def rk4_segments(
 def rk4_segments_parallel(
     x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
     dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
-    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray, threads: int,
 ) -> int:  # fmt: skip
-    """:func:`rk4_segments` with the aircraft spread over numba's threads.
+    """:func:`rk4_segments` with the aircraft spread over ``threads`` of numba's threads.
 
-    One fork/join per call: each thread runs whole aircraft through the whole
-    time loop (``_rk4_aircraft``), which is possible because the aircraft are
-    independent between segment boundaries. Bit-identical to the serial kernel.
-    Under NUMBA_DISABLE_JIT=1 ``prange`` is ``range`` and this is the serial loop.
+    One fork/join per call: the fleet is cut into one contiguous sub-fleet per
+    thread, and each thread runs its sub-fleet through the whole time loop
+    (``_rk4_chunk``), which is possible because the aircraft are independent
+    between segment boundaries. Bit-identical to the serial kernel. Under
+    NUMBA_DISABLE_JIT=1 ``prange`` is ``range`` and this is the serial loop.
     """
     n = x0.shape[0]
     total = modes.shape[0] * steps_per_segment
-    done = np.empty(n, dtype=np.int64)
-    for i in prange(n):
-        done[i] = _rk4_aircraft(
-            i, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
-            bounds, total, states, positions, admissible,
+    nch = max(1, min(n, threads))
+    lo = np.empty(nch + 1, dtype=np.int64)
+    for c in range(nch + 1):
+        lo[c] = c * n // nch
+    done = np.empty(nch, dtype=np.int64)
+    for c in prange(nch):
+        done[c] = _rk4_chunk(
+            lo[c], lo[c + 1], x0, modes, params, steps_per_segment, dt, model, flags,
+            record_every, bounds, total, states, positions, admissible,
         )  # fmt: skip
     return _stop_fleet_at_first_failure(
-        done, x0, modes, params, steps_per_segment, dt, model, flags, record_every,
-        bounds, states, positions, admissible,
+        lo, done, x0, modes, params, steps_per_segment, dt, model, flags,
+        record_every, bounds, states, positions, admissible,
     )  # fmt: skip

@@ -128,10 +128,11 @@ def _numba_threads() -> int:
 def _run_rk4(parallel: bool | None, n: int, *args: object) -> int:
     """The serial or the threaded RK4 kernel (same results); see ``simulate_segments``."""
     want = n >= PARALLEL_MIN_AIRCRAFT if parallel is None else bool(parallel)
-    if want and n > 1 and os.getpid() == _IMPORT_PID and _numba_threads() > 1:
+    threads = _numba_threads() if want and n > 1 and os.getpid() == _IMPORT_PID else 1
+    if threads > 1:
         if _THREADS_LOCK.acquire(blocking=False):
             try:
-                return int(_kernels.rk4_segments_parallel(*args))
+                return int(_kernels.rk4_segments_parallel(*args, threads))
             finally:
                 _THREADS_LOCK.release()
     return int(_kernels.rk4_segments(*args))
