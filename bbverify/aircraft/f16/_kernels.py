@@ -49,7 +49,8 @@ def wrap_to_pi(a: float) -> float:
 
 
 @njit(cache=True)
-def _path_angle(x: np.ndarray) -> float:
+def _sin_path_angle(x: np.ndarray) -> float:
+    """sin(gamma), gamma the flight-path angle (the reference forms asin of this)."""
     alpha = x[1]
     beta = x[2]
     phi = x[3]
@@ -58,19 +59,20 @@ def _path_angle(x: np.ndarray) -> float:
         math.cos(alpha) * math.sin(theta)
         - math.sin(alpha) * math.cos(theta) * math.cos(phi)
     ) * math.cos(beta) - (math.cos(theta) * math.sin(phi)) * math.sin(beta)
-    # The argument is a direction cosine; rounding can push it a hair past 1,
-    # where asin would return NaN. Clamping only changes such rounding cases.
+    # The value is a direction cosine; rounding can push it a hair past 1, where
+    # the reference's asin would return NaN. Clamping only changes such cases.
     if s > 1.0:
         s = 1.0
     elif s < -1.0:
         s = -1.0
-    return math.asin(s)
+    return s
 
 
 @njit(cache=True)
 def _nz_wings_level(x: np.ndarray, h_cmd: float) -> float:
-    gamma = _path_angle(x)
-    h_dot = x[0] * math.sin(gamma)
+    # The reference takes h_dot = vt sin(asin(s)); vt s is the same up to rounding
+    # (<= 1 ulp) and saves the asin and the sin (~5 % of a closed-loop evaluation).
+    h_dot = x[0] * _sin_path_angle(x)
     return float(0.005 * (h_cmd - x[11]) - 0.02 * h_dot)
 
 
