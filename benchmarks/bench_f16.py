@@ -7,7 +7,10 @@ Run on demand (never part of the test suite):
 Contenders, all on the same closed loop (autopilot in the loop, Morelli model):
 
 * ``rk4-numba``: ``bbverify.aircraft.f16.simulate`` (fixed-step RK4, dt = 1/30 s,
-  the whole loop compiled);
+  the whole loop compiled), with its default ``parallel=None``: the aircraft
+  spread over numba's threads for fleets of 2 or more (2 threads here);
+* ``rk4-numba-1t``: the same with ``parallel=False`` (one thread; the numbers are
+  bit-identical, only the speed differs);
 * ``rk45-scipy``: scipy ``RK45`` (rtol 1e-3, atol 1e-6, the reference's setting)
   on our compiled closed-loop field (``integrator="rk45"``);
 * ``rk45-pyloop``: scipy ``RK45`` (rtol 1e-3) whose right-hand side loops over
@@ -21,7 +24,15 @@ Contenders, all on the same closed loop (autopilot in the loop, Morelli model):
   that the scalar numba kernels replaced.
 
 Medians over ``--repeats`` runs, and ratios against the RK45 baseline measured in
-the same run. The machine has 2 shared, noisy cores: read ratios, not absolutes.
+the same run. The machine has 2 shared, noisy cores: read ratios, not absolutes
+(the threaded figures in particular depend on whether the second core is free).
+
+The issue's target is >= 30x the RK45 figure per aircraft-second at 15
+aircraft. The last section prints why that is out of reach for RK4 at 1/30 s on
+the same compiled field: RK45 at rtol 1e-3 needs fewer field evaluations for
+60 s than RK4's 4 per step, so even an RK4 with zero overhead beyond its field
+evaluations is bounded by their cost; the section measures that cost in a
+compiled loop and prints the resulting ceiling.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 
 import bbverify.aircraft.f16 as f16
 from bbverify.aircraft.f16 import _constants as k
@@ -380,6 +392,42 @@ def py_loop_rk4(
     return x
 
 
+@njit(cache=True)
+def field_evaluations(
+    x: np.ndarray, modes: np.ndarray, params: np.ndarray, count: int
+) -> float:
+    """``count`` compiled evaluations of the fleet field at x (no integrator around them)."""
+    out = np.empty_like(x)
+    u = np.empty(4)
+    u_deg = np.empty(4)
+    coef = np.empty(6)
+    damp = np.empty(9)
+    acc = 0.0
+    for _ in range(count):
+        _kernels._closed_loop_field(x, modes, params, 0, 0, out, u, u_deg, coef, damp)
+        acc += out[0, 0]
+    return acc
+
+
+def rk45_field_evaluations(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, duration: float
+) -> int:
+    """Number of fleet-field evaluations that ``integrator="rk45"`` makes."""
+    calls = [0]
+    original = _kernels.closed_loop_batch
+
+    def counting(*args: object) -> None:
+        calls[0] += 1
+        original(*args)
+
+    _kernels.closed_loop_batch = counting  # type: ignore[assignment]
+    try:
+        f16.simulate(x0, modes, params, duration, integrator="rk45")
+    finally:
+        _kernels.closed_loop_batch = original
+    return calls[0]
+
+
 # ----------------------------------------------------------------- harness
 def median_time(fn: Callable[[], object], repeats: int) -> float:
     times = []
@@ -418,16 +466,20 @@ def main() -> None:
     print(f"\nsimulated aircraft-seconds per wall second (median of {args.repeats}); "
           f"rk4/rk45 over {dur:g} s, pyloop/numpy over {slow:g} s")  # fmt: skip
     header = (
-        f"{'N':>3} {'contender':>12} {'wall [ms]':>10} {'ac-s/s':>10} {'x RK45':>8}"
+        f"{'N':>3} {'contender':>13} {'wall [ms]':>10} {'ac-s/s':>10} {'x RK45':>8}"
     )
     print(header)
     print("-" * len(header))
     summary: dict[int, dict[str, float]] = {}
+    walls15_rk45 = walls15_1t = math.nan
     for n in (1, 3, 15):
         x0, modes, params = fleet(n)
 
         def run_numba(x0=x0, modes=modes, params=params) -> object:
             return f16.simulate(x0, modes, params, dur)
+
+        def run_numba_1t(x0=x0, modes=modes, params=params) -> object:
+            return f16.simulate(x0, modes, params, dur, parallel=False)
 
         def run_rk45(x0=x0, modes=modes, params=params) -> object:
             return f16.simulate(x0, modes, params, dur, integrator="rk45")
@@ -443,6 +495,7 @@ def main() -> None:
 
         runs = {
             "rk4-numba": (run_numba, dur),
+            "rk4-numba-1t": (run_numba_1t, dur),
             "rk45-scipy": (run_rk45, dur),
             "rk45-pyloop": (run_rk45_pyloop, slow),
             "rk4-pyloop": (run_pyloop, slow),
@@ -453,26 +506,60 @@ def main() -> None:
         for name, (fn, d) in runs.items():
             reps = (
                 args.repeats
-                if name in ("rk4-numba", "rk45-scipy")
+                if name in ("rk4-numba", "rk4-numba-1t", "rk45-scipy")
                 else max(1, args.repeats // 2)
             )
             w = median_time(fn, reps)
             walls[name] = w
             rates[name] = n * d / w
         for name in runs:
-            print(f"{n:>3} {name:>12} {walls[name] * 1e3:>10.1f} {rates[name]:>10.0f} "
+            print(f"{n:>3} {name:>13} {walls[name] * 1e3:>10.1f} {rates[name]:>10.0f} "
                   f"{rates[name] / rates['rk45-scipy']:>8.1f}")  # fmt: skip
 
         summary[n] = rates
+        if n == 15:
+            walls15_rk45 = walls["rk45-scipy"]
+            walls15_1t = walls["rk4-numba-1t"]
 
     r15 = summary[15]
-    print(
-        f"\nat 15 aircraft, rk4-numba is {r15['rk4-numba'] / r15['rk45-scipy']:.1f}x scipy RK45 on the"
-        f" compiled field, {r15['rk4-numba'] / r15['rk45-pyloop']:.0f}x RK45 over a per-aircraft Python"
-        f" loop, and {r15['rk4-numba'] / r15['rk4-numpy']:.0f}x the numpy-batched RK4;"
-        f" {r15['rk4-numba'] / 117.0:.0f}x the reference's quoted 15-aircraft figure"
-        " (7.8x real time = 117 aircraft-s/s, not re-measured here)"
+    base = r15["rk45-scipy"]
+    print("\nat 15 aircraft, aircraft-seconds per second relative to each baseline:")
+    for name in ("rk4-numba", "rk4-numba-1t"):
+        print(
+            f"  {name:>13}: {r15[name] / base:6.1f}x rk45-scipy (compiled field),"
+            f" {r15[name] / r15['rk45-pyloop']:5.0f}x rk45-pyloop,"
+            f" {r15[name] / r15['rk4-pyloop']:4.1f}x rk4-pyloop,"
+            f" {r15[name] / r15['rk4-numpy']:4.0f}x rk4-numpy,"
+            f" {r15[name] / 117.0:4.0f}x the reference's quoted 117 aircraft-s/s"
+        )
+    best = max(r15["rk4-numba"], r15["rk4-numba-1t"]) / base
+    print(f"  target >= 30x rk45-scipy: {'MET' if best >= 30 else 'NOT MET'} "
+          f"(best {best:.1f}x; >= 30x on the compiled-field reading needs {dur:g} s of 15 aircraft "
+          f"in {walls15_rk45 * 1e3 / 30:.1f} ms)")  # fmt: skip
+
+    # why: field evaluations. RK4 at dt makes 4 per step; RK45 (rtol 1e-3) fewer.
+    x0, modes, params = fleet(15)
+    n_rk45 = rk45_field_evaluations(x0, modes, params, dur)
+    n_rk4 = 4 * round(dur / f16.DT)
+    field_evaluations(x0, modes, params, 10)
+    w_field = median_time(
+        lambda: field_evaluations(x0, modes, params, n_rk4), args.repeats
     )
+    per_eval = {
+        "rk45-scipy (all costs)": walls15_rk45 / (15 * n_rk45),
+        "rk4-numba-1t (all costs)": walls15_1t / (15 * n_rk4),
+        "the field alone": w_field / (15 * n_rk4),
+        "needed for 30x": walls15_rk45 / 30 / (15 * n_rk4),
+    }
+    print(f"  field evaluations for {dur:g} s of 15 aircraft: RK45 {n_rk45}, RK4 {n_rk4}"
+          " (4 per step); wall time per aircraft and evaluation:")  # fmt: skip
+    for label, v in per_eval.items():
+        print(f"    {label:>25}: {v * 1e9:6.0f} ns")
+    print(f"  so even with zero integrator overhead one-thread RK4 at dt = 1/30 s is at most "
+          f"{walls15_rk45 / w_field:.1f}x rk45-scipy (times the thread count with ideal threads); "
+          f"30x needs a derivative ~{w_field / (walls15_rk45 / 30):.0f}x cheaper than ours, "
+          "or fewer evaluations (a larger step: see the accuracy and stability table in "
+          "bbverify/aircraft/f16/simulate.py)")  # fmt: skip
 
     # the headline: a 60 s, 15-aircraft rollout with modes changing every 2 s
     x0, modes, params = fleet(15)
@@ -481,11 +568,15 @@ def main() -> None:
     seg_params[1::2, :, 0] = np.where(
         modes == f16.BANK_HOLD, math.radians(34.0), seg_params[1::2, :, 0]
     )
-    w = median_time(
-        lambda: f16.simulate_segments(x0, seg_modes, seg_params, 2.0), args.repeats
-    )
-    print(f"\nheadline: 60 s of 15 aircraft, 30 segments of 2 s, RK4 dt = 1/30 s: "
-          f"{w * 1e3:.1f} ms ({15 * 60 / w:.0f} aircraft-s/s, {60 / w:.0f}x real time for the fleet)")  # fmt: skip
+    for label, par in (("default (threads)", None), ("one thread", False)):
+        w = median_time(
+            lambda par=par: f16.simulate_segments(
+                x0, seg_modes, seg_params, 2.0, parallel=par
+            ),
+            args.repeats,
+        )
+        print(f"\nheadline, {label}: 60 s of 15 aircraft, 30 segments of 2 s, RK4 dt = 1/30 s: "
+              f"{w * 1e3:.1f} ms ({15 * 60 / w:.0f} aircraft-s/s, {60 / w:.0f}x real time for the fleet)")  # fmt: skip
 
 
 if __name__ == "__main__":
