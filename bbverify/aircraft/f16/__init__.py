@@ -27,7 +27,8 @@ at every step), :func:`admissible`, :func:`limit_margins`, :func:`initial_state`
 Design: the model is written once, as scalar per-aircraft functions compiled with
 numba (``_model``, ``_kernels``); fleets are loops over aircraft inside compiled
 code, and the whole fixed-step RK4 loop (autopilot at every stage, derivative,
-admissibility) runs in one compiled kernel. The same source runs as plain Python
+admissibility) runs in one compiled kernel, with the aircraft spread over
+numba's threads for fleets of two or more (bit-identical to one thread). The same source runs as plain Python
 under ``NUMBA_DISABLE_JIT=1``. The default step ``DT`` = 1/30 s is justified by
 accuracy against the reference's tight integrator (``simulate``) and by
 numerical stability, which the admissibility limit ``qbar_max`` guards

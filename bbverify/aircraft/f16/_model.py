@@ -10,12 +10,13 @@ Why scalar numba rather than numpy over (N, 16)
 A numpy-batched derivative pays roughly a microsecond of dispatch per array
 operation and the closed loop needs several hundred of them per evaluation, so a
 fleet of 15 costs about as much as a fleet of 1 and both are slow (~1.5 ms per
-evaluation here). Compiled scalar code costs about 0.7 us per aircraft per
+evaluation here). Compiled scalar code costs about 0.3 us per aircraft per
 evaluation. ``benchmarks/bench_f16.py`` times both on the same closed loop (its
 numpy version is checked against this one to 1e-13): RK4 over the numpy-batched
-model reaches ~6 / 13 / 70 simulated aircraft-seconds per second for 1 / 3 / 15
-aircraft, the compiled kernel ~9500 / 6600 / 11900, i.e. 170x to 1500x faster
-at every fleet size we care about, so the scalar design is kept.
+model reaches ~21 / 60 / 300 simulated aircraft-seconds per second for 1 / 3 /
+15 aircraft, the compiled kernel on one thread ~19000 / 17000-23000 / 23000-26000,
+i.e. 80x to 900x faster at every fleet size we care about, so the scalar design
+is kept.
 
 Reference behaviour reproduced on purpose (quirks)
 --------------------------------------------------

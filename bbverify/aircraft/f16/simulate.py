@@ -14,24 +14,31 @@ the reference's tight integrator (DOP853 at rtol = atol = 1e-10, the
 ``*_tight_`` runs of ``trajectories.npz``), the worst horizontal position error
 over the 60 s runs is
 
-============  ============  ============  ============
-run           dt = 1/15 s   dt = 1/30 s   dt = 1/60 s
-============  ============  ============  ============
-trim          1.4e-5 ft     1.0e-6 ft     6.5e-8 ft
-sl            4.1e-6 ft     2.5e-7 ft     1.6e-8 ft
-wp            4.5 ft        4.9 ft        0.34 ft
-enc1          0.062 ft      0.017 ft      0.043 ft
-enc2          0.47 ft       0.022 ft      0.065 ft
-============  ============  ============  ============
+============  ===========  ===========  ===========  ===========
+run           dt = 1/15 s  dt = 1/20 s  dt = 1/30 s  dt = 1/60 s
+============  ===========  ===========  ===========  ===========
+trim          1.4e-5 ft    4.8e-6 ft    1.0e-6 ft    6.5e-8 ft
+sl            4.1e-6 ft    1.3e-6 ft    2.5e-7 ft    1.6e-8 ft
+wp            4.5 ft       (a)          4.9 ft       0.34 ft
+enc1          0.062 ft     0.031 ft     0.017 ft     0.043 ft
+enc2          0.47 ft      0.027 ft     0.022 ft     0.065 ft
+n15 (b)       7.8 ft       0.83 ft      0.60 ft      0.34 ft
+============  ===========  ===========  ===========  ===========
 
-against up to 3.2 ft (wp) for the reference's own default RK45. The ``wp`` run
+against up to 3.2 ft (wp) for the reference's own default RK45. (a) The
+waypoint switch is checked every sample, 1/30 s in the reference; a 1/20 s step
+cannot sample there, and checking at 20 Hz shifts the switches (61 ft), which
+is logic, not integration error. (b) The 15-aircraft circle of
+``scenarios.npz``, 100 s of its recorded advisories, against our RK45 at
+rtol = atol = 1e-10 on the same replay. The ``wp`` run
 flies long turns at the 65 deg bank limit, where the RK4 truncation error is
 largest (it falls 15x from 1/30 to 1/60 s, fourth order); the ACAS Xu style runs
 (banks <= 54 deg) stay at a few hundredths of a foot, where the remaining
 differences come from the kinks of the saturations and clips in the closed loop,
 not from the step. 1/30 s meets the < 5 ft target on every run at half the cost
-of 1/60 s (15 aircraft for 60 s: ~50-75 ms against ~90-140 ms); pass
-``dt=1/60`` where aggressive 65 deg turns need the extra accuracy.
+of 1/60 s (15 aircraft for 60 s on this 2-core machine: ~36 ms on one thread,
+~20 ms on both, against twice that at 1/60 s); pass ``dt=1/60`` where aggressive
+65 deg turns need the extra accuracy.
 
 Stability: RK4 at 1/30 s is stable for the closed loop's fastest pole only up to
 a dynamic pressure of about 1400 lbf/ft^2 (Mach 0.95 at sea level); the default
@@ -39,13 +46,26 @@ admissibility limit ``qbar_max`` = 1200 lbf/ft^2 (see ``limits``) flags every
 state beyond the verified-stable region, so a rollout that gets there is never
 reported admissible.
 
+Why not a larger step (measured with ``test_f16_stability``'s pole estimate):
+the fastest pole is 30 rad/s at 807 ft/s and 1000 ft (qbar 750 lbf/ft^2), 51 at
+900 ft/s near sea level (957), 60 at 950 (1066), 69 at 1000 (1181). RK4 is
+stable for |lambda| <= 2.785 / dt: 84 rad/s at 1/30 s, 56 at 1/20 s, 42 at
+1/15 s. With the same 15 % margin ``qbar_max`` would have to fall from 1200 to
+about 920 lbf/ft^2 at 1/20 s and about 800 at 1/15 s, barely above the
+scenarios' own 750; 1/15 s also misses the accuracy target (n15, and wp with no
+margin). 1/20 s would be accurate enough and 1.5x cheaper, but it shrinks the
+verified envelope by a quarter in dynamic pressure and leaves the reference's
+1/30 s sample grid, so the default stays 1/30 s.
+
 Admissibility is checked at every step (and, under RK45, at every sample), not
 between steps.
 
 Integrators
 -----------
 ``integrator="rk4"`` (default) runs the whole loop (autopilot + derivative + RK4 +
-admissibility) in one compiled kernel. ``integrator="rk45"`` reproduces the
+admissibility) in one compiled kernel; fleets of two or more aircraft are cut
+into one sub-fleet per numba thread (``parallel``, bit-identical results; see
+``simulate_segments``). ``integrator="rk45"`` reproduces the
 reference: scipy ``RK45`` (rtol 1e-3, atol 1e-6 by default) on the same compiled
 closed-loop field, restarted whenever the segment's modes or parameters change,
 and sampled on the same ``dt`` grid through its dense output.
