@@ -8,7 +8,8 @@ Contenders, all on the same closed loop (autopilot in the loop, Morelli model):
 
 * ``rk4-numba``: ``bbverify.aircraft.f16.simulate`` (fixed-step RK4, dt = 1/30 s,
   the whole loop compiled), with its default ``parallel=None``: the aircraft
-  spread over numba's threads for fleets of 2 or more (2 threads here);
+  spread over numba's threads (2 here) for 2 or more aircraft and at least 3000
+  aircraft-steps, i.e. at 3 and 15 aircraft here;
 * ``rk4-numba-1t``: the same with ``parallel=False`` (one thread; the numbers are
   bit-identical, only the speed differs);
 * ``rk45-scipy``: scipy ``RK45`` (rtol 1e-3, atol 1e-6, the reference's setting)

@@ -4,7 +4,8 @@ Claims:
 * ``rk4_segments_parallel`` (aircraft spread over numba's threads) equals
   ``rk4_segments`` exactly, also when one aircraft leaves the hard domain and
   the whole fleet stops there, and with ``record_every`` > 1;
-* ``simulate_segments(parallel=...)`` gives the same Rollout for True, False, None;
+* ``simulate_segments(parallel=...)`` gives the same Rollout for True, False, None,
+  and the default picks threads only for enough work;
 * a fork()ed child can simulate after the parent used the threads (GNU OpenMP
   would terminate it: the wrapper runs serially there), and Python threads may
   call it concurrently (numba's workqueue layer would abort: one threaded call at
@@ -13,6 +14,7 @@ Claims:
 
 from __future__ import annotations
 
+import importlib
 import math
 import multiprocessing as mp
 import threading
@@ -123,9 +125,36 @@ def test_parallel_option_changes_nothing_but_speed() -> None:
         assert r.completed_steps == runs[0].completed_steps
 
 
+def test_default_uses_threads_only_for_enough_work(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    sim = importlib.import_module("bbverify.aircraft.f16.simulate")
+    calls: list[str] = []
+    serial, threaded = _kernels.rk4_segments, _kernels.rk4_segments_parallel
+
+    def spy_serial(*args: object) -> int:
+        calls.append("serial")
+        return int(serial(*args))
+
+    def spy_threaded(*args: object) -> int:
+        calls.append("threaded")
+        return int(threaded(*args))
+
+    monkeypatch.setattr(_kernels, "rk4_segments", spy_serial)
+    monkeypatch.setattr(_kernels, "rk4_segments_parallel", spy_threaded)
+    monkeypatch.setattr(sim, "_numba_threads", lambda: 2)
+    x0, modes, params = _fleet(4)
+    f16.simulate_segments(x0[:1], modes[:, :1], params[:, :1], 10.0)  # 1 aircraft
+    f16.simulate_segments(x0, modes, params, 1.0)  # 4 x 180 steps: too little work
+    f16.simulate_segments(x0, modes, params, 5.0)  # 4 x 900 steps
+    f16.simulate_segments(x0, modes, params, 5.0, parallel=False)
+    f16.simulate_segments(x0, modes, params, 1.0, parallel=True)
+    assert calls == ["serial", "serial", "threaded", "serial", "threaded"]
+
+
 def _child(queue: mp.Queue) -> None:  # type: ignore[type-arg]
     x0, modes, params = _fleet(3)
-    r = f16.simulate_segments(x0, modes, params, 1.0)
+    r = f16.simulate_segments(x0, modes, params, 1.0, parallel=True)
     queue.put(np.asarray(r.positions[-1]).tolist())
 
 
@@ -151,7 +180,7 @@ def test_concurrent_threads_get_the_same_results() -> None:
     lock = threading.Lock()
 
     def work() -> None:
-        r = f16.simulate_segments(x0, modes, params, 1.0)
+        r = f16.simulate_segments(x0, modes, params, 1.0, parallel=True)
         with lock:
             results.append(np.asarray(r.positions))
 

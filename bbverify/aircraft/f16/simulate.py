@@ -124,7 +124,9 @@ DT = 1.0 / 30.0
 _STEP_TOL = 1e-9
 
 PARALLEL_MIN_AIRCRAFT = 2
-"""Fleets of at least this many aircraft use numba's threads by default (``parallel=None``)."""
+"""By default (``parallel=None``) threads need at least this many aircraft ..."""
+PARALLEL_MIN_WORK = 3000
+"""... and at least this many aircraft-steps (N x steps; ~4 ms of one-thread work)."""
 
 # Guards of the threaded kernel (it gives the same bits as the serial one, so falling
 # back is always allowed). GNU OpenMP (numba's "omp" layer, the one found here)
@@ -145,9 +147,12 @@ def _numba_threads() -> int:
     return int(numba.get_num_threads())
 
 
-def _run_rk4(parallel: bool | None, n: int, *args: object) -> int:
+def _run_rk4(parallel: bool | None, n: int, steps: int, *args: object) -> int:
     """The serial or the threaded RK4 kernel (same results); see ``simulate_segments``."""
-    want = n >= PARALLEL_MIN_AIRCRAFT if parallel is None else bool(parallel)
+    if parallel is None:
+        want = n >= PARALLEL_MIN_AIRCRAFT and n * steps >= PARALLEL_MIN_WORK
+    else:
+        want = bool(parallel)
     threads = _numba_threads() if want and n > 1 and os.getpid() == _IMPORT_PID else 1
     if threads > 1:
         if _THREADS_LOCK.acquire(blocking=False):
@@ -293,7 +298,9 @@ def simulate_segments(
     parallel : bool or None
         RK4 only: spread the aircraft over numba's threads (True), or not (False);
         None (default) uses threads for fleets of ``PARALLEL_MIN_AIRCRAFT`` = 2 or
-        more. The results are bit-identical either way: only the speed changes.
+        more aircraft with at least ``PARALLEL_MIN_WORK`` = 3000 aircraft-steps
+        (e.g. 15 aircraft for 7 s, 2 for 50 s). The results are bit-identical
+        either way: only the speed changes.
         Threads are skipped, whatever this says, under NUMBA_DISABLE_JIT, with one
         numba thread (``NUMBA_NUM_THREADS=1``), in a fork()ed child process, and
         while another thread runs a threaded rollout (see Notes).
@@ -312,10 +319,14 @@ def simulate_segments(
     -----
     The aircraft are independent inside the integrator (the pairwise ACAS Xu
     logic acts at segment boundaries, outside it), so the threaded kernel runs
-    whole aircraft through the whole time loop per thread: one fork/join per
-    call. On this project's 2-core machine it is 1.2-1.7x faster than one thread
-    for 2 to 30 aircraft when the second core is free, and about even when it is
-    busy (``benchmarks/bench_f16.py``); one aircraft always runs serially. The
+    one contiguous sub-fleet per thread through the whole time loop: one
+    fork/join per call. On this project's 2-core machine, shared with other work, 441 interleaved
+    pairs per case gave these one-thread / two-thread ratios (10th percentile,
+    median, 90th): 2 aircraft for 60 s 0.90 / 1.53 / 1.78, 3 for 60 s 0.86 / 1.26
+    / 1.63, 15 for 60 s 0.95 / 1.19 / 1.91, 15 for 10 s 1.02 / 1.45 / 1.93, but 3
+    aircraft for 10 s (900 aircraft-steps, ~1.4 ms) 0.20 / 0.84 / 1.55: when the
+    second core is busy a short call waits for the other thread's time slice, hence
+    the work threshold of the default. One aircraft always runs serially. The
     guards exist because GNU OpenMP (numba's ``omp`` layer) terminates a fork()ed
     child that starts a parallel region, and numba's ``workqueue`` layer aborts
     the process on concurrent parallel calls from two Python threads.
@@ -357,8 +368,8 @@ def simulate_segments(
     bounds = limits.as_array()
     if integrator == "rk4":
         done = _run_rk4(
-            parallel, n, xs, mm, pp, sps, dt, code, flags, int(record_every), bounds,
-            states, positions, adm,
+            parallel, n, total, xs, mm, pp, sps, dt, code, flags, int(record_every),
+            bounds, states, positions, adm,
         )  # fmt: skip
     elif integrator == "rk45":
         done = _rk45_segments(
