@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bbverify.aircraft.f16._model import adc, closed_loop_row
 
@@ -49,7 +49,8 @@ def wrap_to_pi(a: float) -> float:
 
 
 @njit(cache=True)
-def _path_angle(x: np.ndarray) -> float:
+def _sin_path_angle(x: np.ndarray) -> float:
+    """sin(gamma), gamma the flight-path angle (the reference forms asin of this)."""
     alpha = x[1]
     beta = x[2]
     phi = x[3]
@@ -58,19 +59,20 @@ def _path_angle(x: np.ndarray) -> float:
         math.cos(alpha) * math.sin(theta)
         - math.sin(alpha) * math.cos(theta) * math.cos(phi)
     ) * math.cos(beta) - (math.cos(theta) * math.sin(phi)) * math.sin(beta)
-    # The argument is a direction cosine; rounding can push it a hair past 1,
-    # where asin would return NaN. Clamping only changes such rounding cases.
+    # The value is a direction cosine; rounding can push it a hair past 1, where
+    # the reference's asin would return NaN. Clamping only changes such cases.
     if s > 1.0:
         s = 1.0
     elif s < -1.0:
         s = -1.0
-    return math.asin(s)
+    return s
 
 
 @njit(cache=True)
 def _nz_wings_level(x: np.ndarray, h_cmd: float) -> float:
-    gamma = _path_angle(x)
-    h_dot = x[0] * math.sin(gamma)
+    # The reference takes h_dot = vt sin(asin(s)); vt s is the same up to rounding
+    # (<= 1 ulp) and saves the asin and the sin (~5 % of a closed-loop evaluation).
+    h_dot = x[0] * _sin_path_angle(x)
     return float(0.005 * (h_cmd - x[11]) - 0.02 * h_dot)
 
 
@@ -280,24 +282,43 @@ def _admissible_row(x: np.ndarray, bounds: np.ndarray, scratch: np.ndarray) -> b
 
 # --------------------------------------------------------------- RK4 kernel
 @njit(cache=True)
-def rk4_segments(
-    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
-    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
-    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
-) -> int:  # fmt: skip
-    """Fixed-step RK4 of the closed loop, autopilot evaluated at every stage.
+def _sub_fleet_field(
+    x: np.ndarray, modes: np.ndarray, params: np.ndarray, s: int, lo: int, model: int,
+    flags: int, out: np.ndarray, u: np.ndarray, u_deg: np.ndarray, coef: np.ndarray,
+    damp: np.ndarray,
+) -> None:  # fmt: skip
+    """out[i] = f(x[i]) for aircraft lo + i of the fleet, in segment s."""
+    for i in range(x.shape[0]):
+        autopilot_row(x[i], modes[s, lo + i], params[s, lo + i], u)
+        closed_loop_row(x[i], u, model, flags, out[i], u_deg, coef, damp)
 
-    Segment s (steps_per_segment steps) uses modes[s] and params[s]. Writes
-    states[j] = x at step j*record_every, positions[k] = (pn, pe) and
-    admissible[k] at every step k. Returns the number of steps completed: less
-    than the total when a state left the reference's hard domain (or stopped
-    being finite); the remaining rows then repeat the last good state and are
+
+@njit(cache=True)
+def _rk4_chunk(
+    lo: int, hi: int, x0: np.ndarray, modes: np.ndarray, params: np.ndarray,
+    steps_per_segment: int, dt: float, model: int, flags: int, record_every: int,
+    bounds: np.ndarray, max_steps: int, states: np.ndarray, positions: np.ndarray,
+    admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """RK4 of the sub-fleet lo..hi-1 for at most ``max_steps`` steps; its columns of the outputs.
+
+    The aircraft of a fleet are independent inside the integrator (each has its
+    own autopilot mode and parameters; the pairwise ACAS Xu logic acts only at
+    segment boundaries, outside), so any sub-fleet can be integrated on its own
+    with exactly the arithmetic of the whole fleet. Every stage loops over the
+    sub-fleet's aircraft inside the time step: consecutive derivative
+    evaluations are then independent, which the CPU overlaps (running one
+    aircraft through the whole run instead chains every evaluation on the
+    previous one and was ~10-15 % slower at 15 aircraft). Returns the steps
+    completed: fewer than ``max_steps`` when an aircraft of the sub-fleet left
+    the hard domain; its rows after that repeat the last good state and are
     marked inadmissible.
     """
-    n = x0.shape[0]
+    n = hi - lo
     nseg = modes.shape[0]
     total = nseg * steps_per_segment
-    x = x0.copy()
+    limit = min(total, max_steps)
+    x = x0[lo:hi].copy()
     xs = np.empty_like(x)
     k1 = np.empty_like(x)
     k2 = np.empty_like(x)
@@ -312,70 +333,143 @@ def rk4_segments(
     half = 0.5 * dt
     sixth = dt / 6.0
 
-    states[0] = x
+    states[0, lo:hi] = x
     ok = True
     for i in range(n):
-        positions[0, i, 0] = x[i, 9]
-        positions[0, i, 1] = x[i, 10]
-        admissible[0, i] = _admissible_row(x[i], bounds, scratch)
+        positions[0, lo + i, 0] = x[i, 9]
+        positions[0, lo + i, 1] = x[i, 10]
+        admissible[0, lo + i] = _admissible_row(x[i], bounds, scratch)
         if not in_hard_domain(x[i]):
             ok = False
-    if not ok:
-        for kk in range(1, total + 1):
-            for i in range(n):
-                positions[kk, i, 0] = x[i, 9]
-                positions[kk, i, 1] = x[i, 10]
-                admissible[kk, i] = False
-        for j in range(1, states.shape[0]):
-            states[j] = x
-        return 0
-
     step = 0
-    for s in range(nseg):
-        md = modes[s]
-        pr = params[s]
-        for _ in range(steps_per_segment):
-            _closed_loop_field(x, md, pr, model, flags, k1, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + half * k1[i, j]
-            _closed_loop_field(xs, md, pr, model, flags, k2, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + half * k2[i, j]
-            _closed_loop_field(xs, md, pr, model, flags, k3, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + dt * k3[i, j]
-            _closed_loop_field(xs, md, pr, model, flags, k4, u, u_deg, coef, damp)
-            for i in range(n):
-                for j in range(nv):
-                    xs[i, j] = x[i, j] + sixth * (
-                        k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j]
-                    )
-            good = True
-            for i in range(n):
-                if not in_hard_domain(xs[i]):
-                    good = False
-            if not good:
-                # keep the last good state; flag every remaining step
-                for kk in range(step + 1, total + 1):
-                    for i in range(n):
-                        positions[kk, i, 0] = x[i, 9]
-                        positions[kk, i, 1] = x[i, 10]
-                        admissible[kk, i] = False
-                first = step // record_every + 1
-                for j in range(first, states.shape[0]):
-                    states[j] = x
-                return step
-            for i in range(n):
-                for j in range(nv):
-                    x[i, j] = xs[i, j]
-            step += 1
-            for i in range(n):
-                positions[step, i, 0] = x[i, 9]
-                positions[step, i, 1] = x[i, 10]
-                admissible[step, i] = _admissible_row(x[i], bounds, scratch)
-            if step % record_every == 0:
-                states[step // record_every] = x
+    while ok and step < limit:
+        s = step // steps_per_segment
+        _sub_fleet_field(
+            x, modes, params, s, lo, model, flags, k1, u, u_deg, coef, damp
+        )
+        for i in range(n):
+            for j in range(nv):
+                xs[i, j] = x[i, j] + half * k1[i, j]
+        _sub_fleet_field(
+            xs, modes, params, s, lo, model, flags, k2, u, u_deg, coef, damp
+        )
+        for i in range(n):
+            for j in range(nv):
+                xs[i, j] = x[i, j] + half * k2[i, j]
+        _sub_fleet_field(
+            xs, modes, params, s, lo, model, flags, k3, u, u_deg, coef, damp
+        )
+        for i in range(n):
+            for j in range(nv):
+                xs[i, j] = x[i, j] + dt * k3[i, j]
+        _sub_fleet_field(
+            xs, modes, params, s, lo, model, flags, k4, u, u_deg, coef, damp
+        )
+        for i in range(n):
+            for j in range(nv):
+                xs[i, j] = x[i, j] + sixth * (
+                    k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j]
+                )
+        for i in range(n):
+            if not in_hard_domain(xs[i]):
+                ok = False
+        if not ok:
+            break
+        for i in range(n):
+            for j in range(nv):
+                x[i, j] = xs[i, j]
+        step += 1
+        for i in range(n):
+            positions[step, lo + i, 0] = x[i, 9]
+            positions[step, lo + i, 1] = x[i, 10]
+            admissible[step, lo + i] = _admissible_row(x[i], bounds, scratch)
+        if step % record_every == 0:
+            states[step // record_every, lo:hi] = x
+    # keep the last good state; flag every remaining step
+    for kk in range(step + 1, total + 1):
+        for i in range(n):
+            positions[kk, lo + i, 0] = x[i, 9]
+            positions[kk, lo + i, 1] = x[i, 10]
+            admissible[kk, lo + i] = False
+    for r in range(step // record_every + 1, states.shape[0]):
+        states[r, lo:hi] = x
     return step
+
+
+@njit(cache=True)
+def _stop_fleet_at_first_failure(
+    lo: np.ndarray, done: np.ndarray, x0: np.ndarray, modes: np.ndarray,
+    params: np.ndarray, steps_per_segment: int, dt: float, model: int, flags: int,
+    record_every: int, bounds: np.ndarray, states: np.ndarray, positions: np.ndarray,
+    admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """The fleet stops when its first sub-fleet does: rerun the others up to that step.
+
+    Sub-fleet c is aircraft lo[c]..lo[c+1]-1 and completed done[c] steps. Only
+    reached when some aircraft left the hard domain (rare); the rerun repeats
+    the same arithmetic, so the rows up to the stop are unchanged and the rows
+    after it hold every aircraft's state at the stop, flagged inadmissible.
+    """
+    stop = done.min()
+    for c in range(done.shape[0]):
+        if done[c] > stop:
+            _rk4_chunk(
+                lo[c], lo[c + 1], x0, modes, params, steps_per_segment, dt, model, flags,
+                record_every, bounds, stop, states, positions, admissible,
+            )  # fmt: skip
+    return int(stop)
+
+
+@njit(cache=True)
+def rk4_segments(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
+    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
+    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray,
+) -> int:  # fmt: skip
+    """Fixed-step RK4 of the closed loop, autopilot evaluated at every stage.
+
+    Segment s (steps_per_segment steps) uses modes[s] and params[s]. Writes
+    states[j] = x at step j*record_every, positions[k] = (pn, pe) and
+    admissible[k] at every step k. Returns the number of steps completed: less
+    than the total when a state left the reference's hard domain (or stopped
+    being finite); the remaining rows then repeat the last good state and are
+    marked inadmissible. One thread; :func:`rk4_segments_parallel` computes the
+    same numbers with the aircraft spread over numba's threads.
+    """
+    total = modes.shape[0] * steps_per_segment
+    return _rk4_chunk(
+        0, x0.shape[0], x0, modes, params, steps_per_segment, dt, model, flags,
+        record_every, bounds, total, states, positions, admissible,
+    )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def rk4_segments_parallel(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, steps_per_segment: int,
+    dt: float, model: int, flags: int, record_every: int, bounds: np.ndarray,
+    states: np.ndarray, positions: np.ndarray, admissible: np.ndarray, threads: int,
+) -> int:  # fmt: skip
+    """:func:`rk4_segments` with the aircraft spread over ``threads`` of numba's threads.
+
+    One fork/join per call: the fleet is cut into one contiguous sub-fleet per
+    thread, and each thread runs its sub-fleet through the whole time loop
+    (``_rk4_chunk``), which is possible because the aircraft are independent
+    between segment boundaries. Bit-identical to the serial kernel. Under
+    NUMBA_DISABLE_JIT=1 ``prange`` is ``range`` and this is the serial loop.
+    """
+    n = x0.shape[0]
+    total = modes.shape[0] * steps_per_segment
+    nch = max(1, min(n, threads))
+    lo = np.empty(nch + 1, dtype=np.int64)
+    for c in range(nch + 1):
+        lo[c] = c * n // nch
+    done = np.empty(nch, dtype=np.int64)
+    for c in prange(nch):
+        done[c] = _rk4_chunk(
+            lo[c], lo[c + 1], x0, modes, params, steps_per_segment, dt, model, flags,
+            record_every, bounds, total, states, positions, admissible,
+        )  # fmt: skip
+    return _stop_fleet_at_first_failure(
+        lo, done, x0, modes, params, steps_per_segment, dt, model, flags,
+        record_every, bounds, states, positions, admissible,
+    )  # fmt: skip

@@ -14,24 +14,31 @@ the reference's tight integrator (DOP853 at rtol = atol = 1e-10, the
 ``*_tight_`` runs of ``trajectories.npz``), the worst horizontal position error
 over the 60 s runs is
 
-============  ============  ============  ============
-run           dt = 1/15 s   dt = 1/30 s   dt = 1/60 s
-============  ============  ============  ============
-trim          1.4e-5 ft     1.0e-6 ft     6.5e-8 ft
-sl            4.1e-6 ft     2.5e-7 ft     1.6e-8 ft
-wp            4.5 ft        4.9 ft        0.34 ft
-enc1          0.062 ft      0.017 ft      0.043 ft
-enc2          0.47 ft       0.022 ft      0.065 ft
-============  ============  ============  ============
+============  ===========  ===========  ===========  ===========
+run           dt = 1/15 s  dt = 1/20 s  dt = 1/30 s  dt = 1/60 s
+============  ===========  ===========  ===========  ===========
+trim          1.4e-5 ft    4.8e-6 ft    1.0e-6 ft    6.5e-8 ft
+sl            4.1e-6 ft    1.3e-6 ft    2.5e-7 ft    1.6e-8 ft
+wp            4.5 ft       (a)          4.9 ft       0.34 ft
+enc1          0.062 ft     0.031 ft     0.017 ft     0.043 ft
+enc2          0.47 ft      0.027 ft     0.022 ft     0.065 ft
+n15 (b)       7.8 ft       0.83 ft      0.60 ft      0.34 ft
+============  ===========  ===========  ===========  ===========
 
-against up to 3.2 ft (wp) for the reference's own default RK45. The ``wp`` run
+against up to 3.2 ft (wp) for the reference's own default RK45. (a) The
+waypoint switch is checked every sample, 1/30 s in the reference; a 1/20 s step
+cannot sample there, and checking at 20 Hz shifts the switches (61 ft), which
+is logic, not integration error. (b) The 15-aircraft circle of
+``scenarios.npz``, 100 s of its recorded advisories, against our RK45 at
+rtol = atol = 1e-10 on the same replay. The ``wp`` run
 flies long turns at the 65 deg bank limit, where the RK4 truncation error is
 largest (it falls 15x from 1/30 to 1/60 s, fourth order); the ACAS Xu style runs
 (banks <= 54 deg) stay at a few hundredths of a foot, where the remaining
 differences come from the kinks of the saturations and clips in the closed loop,
 not from the step. 1/30 s meets the < 5 ft target on every run at half the cost
-of 1/60 s (15 aircraft for 60 s: ~50-75 ms against ~90-140 ms); pass
-``dt=1/60`` where aggressive 65 deg turns need the extra accuracy.
+of 1/60 s (15 aircraft for 60 s on this 2-core machine: ~36 ms on one thread,
+~20 ms on both, against twice that at 1/60 s); pass ``dt=1/60`` where aggressive
+65 deg turns need the extra accuracy.
 
 Stability: RK4 at 1/30 s is stable for the closed loop's fastest pole only up to
 a dynamic pressure of about 1400 lbf/ft^2 (Mach 0.95 at sea level); the default
@@ -39,13 +46,26 @@ admissibility limit ``qbar_max`` = 1200 lbf/ft^2 (see ``limits``) flags every
 state beyond the verified-stable region, so a rollout that gets there is never
 reported admissible.
 
+Why not a larger step (measured with ``test_f16_stability``'s pole estimate):
+the fastest pole is 30 rad/s at 807 ft/s and 1000 ft (qbar 750 lbf/ft^2), 51 at
+900 ft/s near sea level (957), 60 at 950 (1066), 69 at 1000 (1181). RK4 is
+stable for |lambda| <= 2.785 / dt: 84 rad/s at 1/30 s, 56 at 1/20 s, 42 at
+1/15 s. With the same 15 % margin ``qbar_max`` would have to fall from 1200 to
+about 920 lbf/ft^2 at 1/20 s and about 800 at 1/15 s, barely above the
+scenarios' own 750; 1/15 s also misses the accuracy target (n15, and wp with no
+margin). 1/20 s would be accurate enough and 1.5x cheaper, but it shrinks the
+verified envelope by a quarter in dynamic pressure and leaves the reference's
+1/30 s sample grid, so the default stays 1/30 s.
+
 Admissibility is checked at every step (and, under RK45, at every sample), not
 between steps.
 
 Integrators
 -----------
 ``integrator="rk4"`` (default) runs the whole loop (autopilot + derivative + RK4 +
-admissibility) in one compiled kernel. ``integrator="rk45"`` reproduces the
+admissibility) in one compiled kernel; fleets of two or more aircraft are cut
+into one sub-fleet per numba thread (``parallel``, bit-identical results; see
+``simulate_segments``). ``integrator="rk45"`` reproduces the
 reference: scipy ``RK45`` (rtol 1e-3, atol 1e-6 by default) on the same compiled
 closed-loop field, restarted whenever the segment's modes or parameters change,
 and sampled on the same ``dt`` grid through its dense output.
@@ -62,6 +82,8 @@ inadmissible, so that no NaN and no fabricated motion reaches a safety check.
 from __future__ import annotations
 
 import math
+import os
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -100,6 +122,45 @@ __all__ = [
 DT = 1.0 / 30.0
 
 _STEP_TOL = 1e-9
+
+PARALLEL_MIN_AIRCRAFT = 2
+"""By default (``parallel=None``) threads need at least this many aircraft ..."""
+PARALLEL_MIN_WORK = 3000
+"""... and at least this many aircraft-steps (N x steps; ~4 ms of one-thread work)."""
+
+# Guards of the threaded kernel (it gives the same bits as the serial one, so falling
+# back is always allowed). GNU OpenMP (numba's "omp" layer, the one found here)
+# terminates a fork()ed child that launches a parallel region, and the project forks
+# (isolation.ProcessRunner); numba's "workqueue" layer aborts the whole process on
+# concurrent launches from two Python threads, and the DM's deadline threads can
+# overlap. So: threads only in the process that imported this module, and only one
+# threaded call at a time (the others run serially).
+_IMPORT_PID = os.getpid()
+_THREADS_LOCK = threading.Lock()
+
+
+def _numba_threads() -> int:
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        return 1
+    return int(numba.get_num_threads())
+
+
+def _run_rk4(parallel: bool | None, n: int, steps: int, *args: object) -> int:
+    """The serial or the threaded RK4 kernel (same results); see ``simulate_segments``."""
+    if parallel is None:
+        want = n >= PARALLEL_MIN_AIRCRAFT and n * steps >= PARALLEL_MIN_WORK
+    else:
+        want = bool(parallel)
+    threads = _numba_threads() if want and n > 1 and os.getpid() == _IMPORT_PID else 1
+    if threads > 1:
+        if _THREADS_LOCK.acquire(blocking=False):
+            try:
+                return int(_kernels.rk4_segments_parallel(*args, threads))
+            finally:
+                _THREADS_LOCK.release()
+    return int(_kernels.rk4_segments(*args))
 
 
 class ModelDomainError(BBVerifyError):
@@ -207,6 +268,7 @@ def simulate_segments(
     atol: float = 1e-6,
     fix_double_damping: bool = False,
     fix_ps_alpha: bool = False,
+    parallel: bool | None = None,
 ) -> Rollout:
     """Simulate a fleet whose autopilot modes change at segment boundaries.
 
@@ -233,6 +295,15 @@ def simulate_segments(
         RK45 tolerances (the reference's scipy defaults).
     fix_double_damping, fix_ps_alpha : bool
         The documented corrections of ``derivative`` (off = the reference).
+    parallel : bool or None
+        RK4 only: spread the aircraft over numba's threads (True), or not (False);
+        None (default) uses threads for fleets of ``PARALLEL_MIN_AIRCRAFT`` = 2 or
+        more aircraft with at least ``PARALLEL_MIN_WORK`` = 3000 aircraft-steps
+        (e.g. 15 aircraft for 7 s, 2 for 50 s). The results are bit-identical
+        either way: only the speed changes.
+        Threads are skipped, whatever this says, under NUMBA_DISABLE_JIT, with one
+        numba thread (``NUMBA_NUM_THREADS=1``), in a fork()ed child process, and
+        while another thread runs a threaded rollout (see Notes).
 
     Returns
     -------
@@ -243,6 +314,22 @@ def simulate_segments(
     DimensionMismatch, InvalidArgument
         Bad shapes, non-finite input, unknown modes or model, a duration that is
         not a whole number of steps, or an x0 outside the model's hard domain.
+
+    Notes
+    -----
+    The aircraft are independent inside the integrator (the pairwise ACAS Xu
+    logic acts at segment boundaries, outside it), so the threaded kernel runs
+    one contiguous sub-fleet per thread through the whole time loop: one
+    fork/join per call. On this project's 2-core machine, shared with other work, 441 interleaved
+    pairs per case gave these one-thread / two-thread ratios (10th percentile,
+    median, 90th): 2 aircraft for 60 s 0.90 / 1.53 / 1.78, 3 for 60 s 0.86 / 1.26
+    / 1.63, 15 for 60 s 0.95 / 1.19 / 1.91, 15 for 10 s 1.02 / 1.45 / 1.93, but 3
+    aircraft for 10 s (900 aircraft-steps, ~1.4 ms) 0.20 / 0.84 / 1.55: when the
+    second core is busy a short call waits for the other thread's time slice, hence
+    the work threshold of the default. One aircraft always runs serially. The
+    guards exist because GNU OpenMP (numba's ``omp`` layer) terminates a fork()ed
+    child that starts a parallel region, and numba's ``workqueue`` layer aborts
+    the process on concurrent parallel calls from two Python threads.
 
     Examples
     --------
@@ -280,20 +367,10 @@ def simulate_segments(
     adm = np.empty((total + 1, n), dtype=np.bool_)
     bounds = limits.as_array()
     if integrator == "rk4":
-        done = _kernels.rk4_segments(
-            xs,
-            mm,
-            pp,
-            sps,
-            dt,
-            code,
-            flags,
-            int(record_every),
-            bounds,
-            states,
-            positions,
-            adm,
-        )
+        done = _run_rk4(
+            parallel, n, total, xs, mm, pp, sps, dt, code, flags, int(record_every),
+            bounds, states, positions, adm,
+        )  # fmt: skip
     elif integrator == "rk45":
         done = _rk45_segments(
             xs, mm, pp, sps, dt, code, flags, int(record_every), bounds, states, positions, adm,
