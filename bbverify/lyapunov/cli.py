@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     cert = scene.certificate
     if not args.quiet:
         print(f"synthesised K = {cert.K.round(4).tolist()}, ellipsoid level {cert.level:.6g}, "
-              f"area {3.14159265 * ellipsoid_volume(cert):.4g} (box: 4), re-checked by the kernel "
+              f"area {math.pi * ellipsoid_volume(cert):.4g} (box: 4), re-checked by the kernel "
               f"({time.perf_counter() - start:.1f} s)", file=sys.stderr)
 
     def progress(k: int, total: int, row: ComparisonRow) -> None:
