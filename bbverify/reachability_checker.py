@@ -111,6 +111,8 @@ class ReachabilityChecker:
         pos, vel = list(spec.position_dims), list(spec.velocity_dims)
         N, s = system.n_agents, system.agent_states
         self._agents_states = (N, s)
+        (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        self._xy_rows = np.array([p0, v0, p1, v1], dtype=np.intp)
 
         def min_separation(x: FloatArray) -> float:
             X = np.asarray(x).reshape(N, s)
@@ -207,11 +209,9 @@ class ReachabilityChecker:
     def _terminal_guess(self, seq: BlockReachSequence) -> FloatArray:
         """First guess per pair (untrusted): the bisector of the relative position and
         velocity directions at step K, which works for clearly diverging pairs."""
-        spec = self.spec
         pd = seq.pair_differences(self._I, self._J)[seq.horizon]  # (s, P)
-        (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
         # Q[0] holds the x components of dp and dv, Q[1] the y components: (2, 2, P).
-        Q = pd[[p0, v0, p1, v1]].reshape(2, 2, -1)
+        Q = pd[self._xy_rows].reshape(2, 2, -1)
         # The sum of the two unit vectors (a zero vector stays zero), not normalised: the
         # bounds divide by |w| themselves. A zero sum gives a zero direction, whose
         # bounds fail, and the pair goes to the refined search.

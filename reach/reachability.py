@@ -341,7 +341,13 @@ class BlockReachPlan:
             (tol.round_up(self._HE_row * self._b_row, 2), self._mB),
             (tol.round_up(self._HE_row * self._cw_max + self._err_fixed, 2), self._mC),
         ]
-        self._bound_coef = frozen(np.vstack([np.concatenate([e.ravel(), mg, e.max(axis=1)]) for e, mg in rows]))
+        coef = np.vstack([np.concatenate([e.ravel(), mg, e.max(axis=1)]) for e, mg in rows])
+        # Split for the runtime evaluation (max|c0|, max|u|) @ coef[:2] + coef[2].
+        self._bound_coef = frozen(coef[:2].copy())
+        self._bound_const = frozen(coef[2].copy())
+        # Column groups of Z = [c0 | u] whose maxima are max|c0| and max|u|.
+        self._group_starts = frozen(np.array([0, s] if K else [0], dtype=np.intp))
+        self._shape = (N, s, m, K)
         self._has_offset = bool(np.any(offset))
         self._has_cw = bool(np.any(self._Hcw))
         # Shared generator shape: initial and disturbance columns side by side.
@@ -466,8 +472,7 @@ class BlockReachPlan:
         return self._propagate(c0, U)
 
     def _propagate(self, c0: FloatArray, U: FloatArray) -> BlockReachSequence:
-        sysm = self.system
-        N, s, m, K = sysm.n_agents, sysm.agent_states, sysm.agent_inputs, self.horizon
+        N, s, m, K = self._shape
         if self._has_offset:
             c0 = c0 + self.initial_offset
         # c_k = P_k c0 + sum_j H_kj (B u_j + c_W): commands folded into the centre,
@@ -484,8 +489,8 @@ class BlockReachPlan:
         # 4 gamma mag with mag = max(s, 2) |c_k| + 2 sum|g| + 2 sum err (linear in mc
         # and mu): at least twice the magnitude of any such sum with |w|_1 <= 2.
         # Both come from one product with the plan's coefficient matrix.
-        absZ = np.abs(Z)
-        bounds = frozen(np.array([absZ[:, :s].max(), absZ[:, s:].max() if K else 0.0, 1.0]) @ self._bound_coef)
+        mags = np.maximum.reduceat(np.abs(Z).max(axis=0), self._group_starts)  # [max|c0|, max|u|]
+        bounds = frozen(mags @ self._bound_coef[: mags.shape[0]] + self._bound_const)
         # err, margin and err_max are read-only views of ``bounds``.
         n_err = (K + 1) * s
         return BlockReachSequence(
@@ -857,9 +862,8 @@ class BlockReachSequence:
         lower = self.radius_separation(ia, ja, dims)
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((*lower.shape, 2))
-        weak = lower <= threshold
-        if weak.any():
-            ks, ps = np.nonzero(weak)
+        if lower.min() <= threshold:
+            ks, ps = np.nonzero(lower <= threshold)
             d = _dims_index(tuple(dims))
             dc = self.centers[ks, ia[ps]][:, d] - self.centers[ks, ja[ps]][:, d]
             nrm = np.hypot.reduce(dc, axis=1)
@@ -936,7 +940,7 @@ class BlockReachSequence:
         cx, cy = self.centers_t[:, dims[0]], self.centers_t[:, dims[1]]  # (K+1, N)
         margin = self.margin[:, None]
         out = np.hypot(cx, cy) + self._radius(dims) + margin
-        if (out <= threshold).all():
+        if out.max() <= threshold:
             return out
         d = _dims_index(tuple(dims))
         e = self.err[:, d]
