@@ -346,7 +346,8 @@ class BlockReachPlan:
         self._bound_coef = frozen(coef[:2].copy())
         self._bound_const = frozen(coef[2].copy())
         # Column groups of Z = [c0 | u] whose maxima are max|c0| and max|u|.
-        self._group_starts = frozen(np.array([0, s] if K else [0], dtype=np.intp))
+        self._group_starts: NDArray[np.intp] = np.array([0, s] if K else [0], dtype=np.intp)
+        self._group_starts.flags.writeable = False
         self._shape = (N, s, m, K)
         self._has_offset = bool(np.any(offset))
         self._has_cw = bool(np.any(self._Hcw))
