@@ -207,6 +207,18 @@ class RobotSystem:
     gate: _Gate
     timings: dict[str, list[float]]
 
+    def targets_reached(self, x: FloatArray) -> bool:
+        """Whether every agent of state ``x`` is within the scenario's tolerance of its target."""
+        P, _ = agent_view(x, self.params.n_agents)
+        return bool(np.all(np.hypot(*(P - self.goals).T) <= self.scenario.target_tol))
+
+    def after_step(self, i: int, record: StepRecord) -> None:
+        """Per-step bookkeeping shared by the runs: withhold the controllers after the
+        first rejection when the scenario asks for it (as in the paper's figure)."""
+        if (self.scenario.withhold_ac_after_rejection and self.gate.closed_at is None
+                and record.decision is not None and not record.decision.accepted):
+            self.gate.closed_at = i
+
 
 def make_system(scenario: RobotScenario) -> RobotSystem:
     """Build the BSA loop of ``scenario`` (controllers, LBC, checker, DM)."""
@@ -328,33 +340,27 @@ def run_scenario(
         Called after each step with ``(i, record)``.
     """
     system = make_system(scenario)
-    proposals: list[FloatArray | None] = []
-    params = system.params
-
-    def on_step(i: int, record: StepRecord) -> None:
-        proposals.append(None if record.proposal is None else np.array(record.proposal.commands))
-        if (scenario.withhold_ac_after_rejection and system.gate.closed_at is None
-                and record.decision is not None and not record.decision.accepted):
-            system.gate.closed_at = i
-        if progress is not None:
-            progress(i, record)
-
     x = system.x0
     records: list[StepRecord] = []
     for i in range(scenario.steps):
         record = system.bsa.step(x)
         records.append(record)
-        on_step(i, record)
+        system.after_step(i, record)
+        if progress is not None:
+            progress(i, record)
         x = record.x_next
-        if scenario.stop_when_reached:
-            P, _ = agent_view(x, params.n_agents)
-            if np.all(np.hypot(*(P - system.goals).T) <= scenario.target_tol):
-                break
+        if scenario.stop_when_reached and system.targets_reached(x):
+            break
     trace = system.bsa._trace(system.x0, records)
     return RobotRun(
-        scenario, params, trace, system.goals, tuple(proposals),
+        scenario, system.params, trace, system.goals, proposals_of(records),
         np.array(system.timings["ac"]), np.array(system.timings["bc"]),
     )
+
+
+def proposals_of(records: list[StepRecord]) -> tuple[FloatArray | None, ...]:
+    """Each step's proposed commands (None where the LBC gave no proposal)."""
+    return tuple(None if r.proposal is None else np.array(r.proposal.commands) for r in records)
 
 
 def paper_recovery_scenario(**overrides: Any) -> RobotScenario:

@@ -44,6 +44,7 @@ from bbverify.robots.system import (
     RobotRun,
     RobotScenario,
     make_system,
+    proposals_of,
     step_printer,
     zero_sequence,
 )
@@ -142,12 +143,10 @@ def run_uncertain_scenario(
     real = robot_plant(params, disturbance=uncertainty == "disturbance")
     rng = np.random.default_rng(scenario.seed + 1000)
     n = params.n_agents
-    proposals: list[FloatArray | None] = []
     records: list[StepRecord] = []
     x_true = system.x0
     for i in range(scenario.steps):
-        P = x_true.reshape(n, 4)[:, :2]
-        if scenario.stop_when_reached and i > 0 and np.all(np.hypot(*(P - system.goals).T) <= scenario.target_tol):
+        if scenario.stop_when_reached and i > 0 and system.targets_reached(x_true):
             break
         if uncertainty == "sensor":
             noise = np.concatenate([_in_disc(rng, n, SENSOR_ERROR), _in_disc(rng, n, SENSOR_ERROR)], axis=1)
@@ -160,16 +159,13 @@ def run_uncertain_scenario(
             x_next = real.step(x_true, record.u, w)
         record = dataclasses.replace(record, x_next=x_next)
         records.append(record)
-        proposals.append(None if record.proposal is None else np.array(record.proposal.commands))
-        if (scenario.withhold_ac_after_rejection and system.gate.closed_at is None
-                and record.decision is not None and not record.decision.accepted):
-            system.gate.closed_at = i
+        system.after_step(i, record)
         if progress is not None:
             progress(i, record)
         x_true = x_next
     trace = system.bsa._trace(system.x0, records)
     observed = np.array([r.x for r in records]).reshape(-1, 4 * n) if uncertainty == "sensor" else None
-    return RobotRun(scenario, params, trace, system.goals, tuple(proposals),
+    return RobotRun(scenario, params, trace, system.goals, proposals_of(records),
                     np.array(system.timings["ac"]), np.array(system.timings["bc"]), observed)
 
 
