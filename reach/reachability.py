@@ -279,7 +279,6 @@ class BlockReachPlan:
         # Error coefficients are inflated once here, so that the per-call error radius
         # (a sum of three non-negative products) needs no further rounding up.
         up = 1.0 + 2.0 * tol.gamma(n_terms + 8)
-        self._P = frozen(P)
         # Commands enter through H B, stored with column index (j, c) so that the
         # centres cost one matmul; the disturbance centre through H 1 c_W.
         HB = H @ system.B
@@ -287,13 +286,13 @@ class BlockReachPlan:
         # All centres in one product: c_{k,i} = [P_k | HB_k] [c0_i; u_i] + H_k 1 c_W.
         self._M = frozen(np.ascontiguousarray(np.concatenate([P, HBflat], axis=2).reshape((K + 1) * s, s + K * m)))
         # Row sums bounding |c_k| from max|c0| and max|u| (for the rounding margin).
-        self._P_row = frozen(np.abs(P).sum(axis=2).max(axis=1))
-        self._HB_row = frozen(np.abs(HBflat).sum(axis=2).max(axis=1))
+        P_row = np.abs(P).sum(axis=2).max(axis=1)
+        HB_row = np.abs(HBflat).sum(axis=2).max(axis=1)
         PE = g * (np.abs(P) + Perr) + Perr
         HE = g * (np.abs(H) + Herr) + Herr
-        self._PE_row = frozen(up * PE.sum(axis=2))
-        self._HE_row = frozen(up * HE.sum(axis=(1, 3)))
-        self._b_row = float(np.abs(system.B).sum(axis=1).max())
+        PE_row = up * PE.sum(axis=2)
+        HE_row = up * HE.sum(axis=(1, 3))
+        b_row = float(np.abs(system.B).sum(axis=1).max())
         # Initial generators: A^k G0, exact up to (gamma |P| + Perr) |G0|.
         N0, p0 = G0.shape[0], G0.shape[2]
         gens = (P @ G0.transpose(1, 0, 2).reshape(s, N0 * p0)).reshape(K + 1, s, N0, p0)
@@ -302,18 +301,17 @@ class BlockReachPlan:
         if Wz is None:
             self.n_w = 0
             self._Hcw = frozen(np.zeros((K + 1, s, 1)))
-            self._Hcw_max = frozen(np.zeros(K + 1))
-            self._cw_max = 0.0
+            Hcw_max = np.zeros(K + 1)
+            cw_max = 0.0
             self.gens_w = frozen(np.zeros((K + 1, s, 0)))
         else:
             q = Wz.n_generators
             self.n_w = q
             self._Hcw = frozen(H.sum(axis=1) @ Wz.center[:, None])
-            self._Hcw_max = frozen(tol.round_up(np.abs(self._Hcw).max(axis=(1, 2)), K * s))
-            self._cw_max = float(np.abs(Wz.center).max())
+            Hcw_max = tol.round_up(np.abs(self._Hcw).max(axis=(1, 2)), K * s)
+            cw_max = float(np.abs(Wz.center).max())
             self.gens_w = frozen(np.einsum("kjab,bq->kajq", H, Wz.generators).reshape(K + 1, s, K * q))
             err_fixed = err_fixed + up * np.einsum("kjab,b->ka", HE, np.abs(Wz.generators).sum(axis=1))
-        self._err_fixed = frozen(err_fixed)
         # Per-step generator data shared by every propagation.
         self.abs_rowsum = frozen(np.abs(self.gens0).sum(axis=3) + np.abs(self.gens_w).sum(axis=2)[:, None, :])
         self.gen_magnitude = frozen(self.abs_rowsum.sum(axis=2).max(axis=1))  # (K+1,)
@@ -323,23 +321,24 @@ class BlockReachPlan:
         # for the three roundings of that evaluation.
         gam = 4.0 * tol.gamma(2 * self.n_generators + 20) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF)
         sc = max(s, 2)
-        self._mA = frozen(gam * (sc * self._P_row + 2.0 * self._PE_row.sum(axis=1)))
-        self._mB = frozen(gam * (sc * self._HB_row + 2.0 * self._HE_row.sum(axis=1) * self._b_row))
-        self._mC = frozen(
-            gam * (sc * self._Hcw_max + 2.0 * self.gen_magnitude
-                   + 2.0 * (self._HE_row.sum(axis=1) * self._cw_max + self._err_fixed.sum(axis=1)))
+        mA = gam * (sc * P_row + 2.0 * PE_row.sum(axis=1))
+        mB = gam * (sc * HB_row + 2.0 * HE_row.sum(axis=1) * b_row)
+        mC = (
+            gam * (sc * Hcw_max + 2.0 * self.gen_magnitude
+                   + 2.0 * (HE_row.sum(axis=1) * cw_max + err_fixed.sum(axis=1)))
             + tol.TINY
         )
-        # err and margin of a propagation are linear in (max|c0|, max|u|, 1): one
-        # (3, (K+1)(s+1)) coefficient matrix evaluates both with a single product. The
-        # products precomputed here are rounded up; the runtime 3-term sums of
-        # non-negative terms are covered by the inflation ``up`` (err) and the 8 ulps
-        # of ``gam`` (margin) already in the coefficients.
+        # err, margin and the per-step err maximum of a propagation are linear in
+        # (max|c0|, max|u|, 1): a (3, (K+1)(s+2)) coefficient matrix evaluates all three
+        # with one product (rows 0-1) and one sum (row 2). The products precomputed
+        # here are rounded up; the runtime 3-term sums of non-negative terms are covered
+        # by the inflation ``up`` (err) and the 8 ulps of ``gam`` (margin) already in the
+        # coefficients.
         # The last K+1 columns bound max_a err_{k,a} (each coefficient row's maximum).
         rows = [
-            (self._PE_row, self._mA),
-            (tol.round_up(self._HE_row * self._b_row, 2), self._mB),
-            (tol.round_up(self._HE_row * self._cw_max + self._err_fixed, 2), self._mC),
+            (PE_row, mA),
+            (tol.round_up(HE_row * b_row, 2), mB),
+            (tol.round_up(HE_row * cw_max + err_fixed, 2), mC),
         ]
         coef = np.vstack([np.concatenate([e.ravel(), mg, e.max(axis=1)]) for e, mg in rows])
         # Split for the runtime evaluation (max|c0|, max|u|) @ coef[:2] + coef[2].
@@ -894,10 +893,10 @@ class BlockReachSequence:
         """
         pd = self.pair_differences(ia, ja)
         nrm = np.hypot(pd[:, dims[0]], pd[:, dims[1]])  # (K+1, P)
-        if self.plan.gens_cat is not None:  # shared generator shape: R_i = R_j
-            out: FloatArray = nrm - (2.0 * (self.plan.radius(dims)[:, 0] + self._err_norm2()) + self.margin)[:, None]
-            return out
         R = self._radius(dims)
+        if self.shared_generators:
+            out: FloatArray = nrm - (2.0 * R[:, 0] + self.margin)[:, None]
+            return out
         return nrm - R[:, ia] - R[:, ja] - self.margin[:, None]
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
