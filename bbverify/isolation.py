@@ -40,7 +40,7 @@ class _Worker:
     def _serve(self) -> None:
         while True:
             task = self._tasks.get()
-            if task is None:  # abandoned while idle between its late call and the next
+            if task is None:  # abandoned: its caller stopped waiting
                 return
             fn, box, done = task
             try:
@@ -48,16 +48,14 @@ class _Worker:
             except BaseException as exc:  # reported to the caller, never raised here
                 box["error"] = exc
             done.set()
-            if self.abandoned:
-                return
 
     def run(self, fn: Callable[[], Any], deadline: float) -> tuple[str, Any]:
         box: dict[str, Any] = {}
         done = threading.Event()
         self._tasks.put((fn, box, done))
         if not done.wait(deadline):
-            self.abandoned = True
-            self._tasks.put(None)  # in case the late call ends before the flag is read
+            self.abandoned = True  # the next call gets a fresh worker
+            self._tasks.put(None)  # this one exits once its late call ends
             return "timeout", None
         if "error" in box:
             return "error", box["error"]

@@ -207,11 +207,7 @@ def acceleration_margins(spec: ReachSpec, commands: FloatArray) -> FloatArray:
             f"commands: expected shape (K, {2 * spec.system.n_agents}) (ax, ay per agent), got {U.shape}"
         )
     norm = np.hypot(U[:, 0::2], U[:, 1::2])  # agent i's command is U[:, 2i : 2i + 2]
-    # tol.margin(norm, 2) = 2 gamma_6 norm + TINY, folded into one product.
-    return spec.a_max - norm * _ACC_UP - tol.TINY
-
-
-_ACC_UP = 1.0 + 2.0 * tol.gamma(6)
+    return spec.a_max - norm - tol.margin(norm, 2)
 
 
 def is_constant_velocity(spec: ReachSpec) -> bool:
