@@ -81,6 +81,7 @@ __all__ = [
     "ellipsoid_margin",
     "linear_problem",
     "lyapunov_bounds",
+    "rollout_margins",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -575,6 +576,53 @@ def check_lyapunov(cert: LyapunovCertificate, problem: Problem) -> CheckResult:
     )
 
 
+def rollout_margins(
+    plant: FeedbackModePlant,
+    system: ConstrainedLinearSystem,
+    spec: SafetySpec,
+    x: FloatArray,
+    commands: FloatArray,
+    tolerance: float,
+    prefix: str = "",
+) -> tuple[FloatArray, FloatArray] | CheckResult:
+    """Roll ``commands`` out from ``x`` on ``plant``: per-step margins and the final state.
+
+    Every state ``x_0 .. x_k`` must have margin ``>= tolerance`` in ``spec`` and in the
+    polytope of ``system``, and every input the plant applies (``u``, or ``K x_i`` for
+    the engage command) must be within ``tolerance`` of its bound. Returns
+    ``(margins, x_k)`` with ``margins[i]`` the smallest state and input margin of step
+    ``i`` (``k + 1`` entries), or the first violation as an UNSAFE result (UNKNOWN for
+    a command the plant rejects). ``prefix`` starts every message (e.g. "kernel: ").
+    Shared by the kernel's re-check and the producing checker, so that both roll out
+    the same way.
+    """
+    k = commands.shape[0]
+    margins = np.empty(k + 1)
+    for i in range(k + 1):
+        name, margin = spec.min_margin(x)
+        rows = system.state_margins(x)
+        if not (margin >= tolerance and np.all(rows >= tolerance)):
+            worst = name if margin < rows.min() else system.names[int(np.argmin(rows))]
+            return CheckResult.unsafe(Counterexample(i, worst, float(min(margin, rows.min())), x.copy()))
+        if i == k:
+            margins[i] = float(min(margin, rows.min()))
+            break
+        try:
+            v = plant.applied_input(x, commands[i])
+        except InvalidArgument as exc:
+            return CheckResult.unknown(f"{prefix}command {i}: {exc}")
+        slack = system.umax - np.abs(v)
+        if not np.all(slack >= tolerance):
+            j = int(np.argmin(slack))
+            return CheckResult.unsafe(
+                Counterexample(i, f"input[{j}]", float(slack[j]), x.copy()),
+                f"{prefix}the input applied at step {i} exceeds bound {j} (margin {slack[j]:.6g})",
+            )
+        margins[i] = float(min(margin, rows.min(), slack.min()))
+        x = plant.step(x, commands[i])
+    return margins, x
+
+
 @register(LyapunovRolloutCertificate)
 def check_lyapunov_rollout(cert: LyapunovRolloutCertificate, problem: Problem) -> CheckResult:
     """Re-simulate the sequence, check every state and input, and the terminal ellipsoid.
@@ -633,26 +681,10 @@ def check_lyapunov_rollout(cert: LyapunovRolloutCertificate, problem: Problem) -
     terminal = check_lyapunov(lyap, problem)
     if terminal.verdict is not Verdict.SAFE:
         return terminal
-    margins = np.empty(commands.shape[0] + 1)
-    for i in range(commands.shape[0] + 1):
-        name, margin = problem.spec.min_margin(x)
-        rows = system.state_margins(x)
-        if not (margin >= tolerance and np.all(rows >= tolerance)):
-            worst = name if margin < rows.min() else system.names[int(np.argmin(rows))]
-            return CheckResult.unsafe(Counterexample(i, worst, float(min(margin, rows.min())), x.copy()))
-        if i == commands.shape[0]:
-            margins[i] = float(min(margin, rows.min()))
-            break
-        v = plant.applied_input(x, commands[i])
-        slack = system.umax - np.abs(v)
-        if not np.all(slack >= tolerance):
-            j = int(np.argmin(slack))
-            return CheckResult.unsafe(
-                Counterexample(i, f"input[{j}]", float(slack[j]), x.copy()),
-                f"kernel: the input applied at step {i} exceeds bound {j} (margin {slack[j]:.6g})",
-            )
-        margins[i] = float(min(margin, rows.min(), slack.min()))
-        x = plant.step(x, commands[i])
+    rolled = rollout_margins(plant, system, problem.spec, x, commands, tolerance, "kernel: ")
+    if isinstance(rolled, CheckResult):
+        return rolled
+    margins, x = rolled
     inside = ellipsoid_margin(P, level, x)
     if not inside >= 0.0:
         return CheckResult.unknown(

@@ -23,10 +23,11 @@ from bbverify.kernel.lyapunov import (
     LyapunovRolloutCertificate,
     ellipsoid_margin,
     linear_problem,
+    rollout_margins,
 )
 from bbverify.plant import FeedbackModePlant, SafetySpec
 from bbverify.sequence import CommandSequence
-from bbverify.verdict import CheckResult, Counterexample
+from bbverify.verdict import CheckResult
 
 __all__ = ["EllipsoidLBC", "LyapunovChecker"]
 
@@ -93,7 +94,7 @@ class LyapunovChecker:
 
     def check(self, x: FloatArray, proposal: CommandSequence) -> CheckResult:
         """Roll ``proposal`` out from ``x`` and certify it, or return the first violation."""
-        plant, system, tol = self.plant, self.system, self.tolerance
+        plant, tol = self.plant, self.tolerance
         x = as_finite_array(x, "x", shape=(plant.state_dim,))
         if not isinstance(proposal, CommandSequence):
             raise InvalidArgument(f"proposal: expected a CommandSequence, got {type(proposal).__name__}")
@@ -104,29 +105,10 @@ class LyapunovChecker:
         commands = proposal.commands
         if not plant.is_engage(commands[-1]):
             return CheckResult.unknown("the last command does not engage the trusted feedback K")
-        margins = np.empty(len(proposal) + 1)
-        state = x
-        for i in range(len(proposal) + 1):
-            rows = system.state_margins(state)
-            if not np.all(rows >= tol):
-                j = int(np.argmin(rows))
-                return CheckResult.unsafe(Counterexample(i, system.names[j], float(rows[j]), state.copy()))
-            if i == len(proposal):
-                margins[i] = float(rows.min())
-                break
-            try:
-                v = plant.applied_input(state, commands[i])
-            except InvalidArgument as exc:
-                return CheckResult.unknown(f"command {i}: {exc}")
-            slack = system.umax - np.abs(v)
-            if not np.all(slack >= tol):
-                j = int(np.argmin(slack))
-                return CheckResult.unsafe(
-                    Counterexample(i, f"input[{j}]", float(slack[j]), state.copy()),
-                    f"the input applied at step {i} exceeds bound {j} (margin {slack[j]:.6g})",
-                )
-            margins[i] = float(min(rows.min(), slack.min()))
-            state = plant.step(state, commands[i])
+        rolled = rollout_margins(plant, self.system, self.problem.spec, x, commands, self.tolerance)
+        if isinstance(rolled, CheckResult):
+            return rolled
+        margins, state = rolled
         if not self.contains(state):
             return CheckResult.unknown(f"the final state (step {len(proposal)}) is outside the ellipsoid")
         cert = LyapunovRolloutCertificate(
