@@ -76,7 +76,10 @@ def _witnesses(dp: FloatArray, dv: FloatArray) -> FloatArray:
     return w / np.hypot(w[:, 0], w[:, 1])[:, None]
 
 
-def _agents(problem: Problem, x: FloatArray) -> tuple[int, FloatArray, FloatArray] | str:
+def _coasting_agents(problem: Problem, x: FloatArray, u: FloatArray) -> tuple[int, FloatArray, FloatArray] | str:
+    """``(n, positions, velocities)`` of agents that coast (zero command) from ``x``, or why not."""
+    if np.any(np.asarray(u) != 0.0):
+        return "the last command is not zero acceleration"
     decl = problem.extra.get(EXTRA_KEY)
     if not isinstance(decl, dict):
         return f"the problem does not declare {EXTRA_KEY!r}"
@@ -97,9 +100,7 @@ class DivergenceTerminal:
 
     def certify(self, problem: Problem, x: FloatArray, u: FloatArray) -> TerminalCertificate | str:
         """Return a :class:`DivergenceCertificate` or the reason none exists."""
-        if np.any(np.asarray(u) != 0.0):
-            return "the last command is not zero acceleration"
-        got = _agents(problem, x)
+        got = _coasting_agents(problem, x, u)
         if isinstance(got, str):
             return got
         n, P, V = got
@@ -150,9 +151,7 @@ class PaperRayTerminal:
 
     def certify(self, problem: Problem, x: FloatArray, u: FloatArray) -> TerminalCertificate | str:
         """Return a :class:`PaperRayCertificate` or the first pair whose rays meet."""
-        if np.any(np.asarray(u) != 0.0):
-            return "the last command is not zero acceleration"
-        got = _agents(problem, x)
+        got = _coasting_agents(problem, x, u)
         if isinstance(got, str):
             return got
         n, P, V = got
