@@ -326,15 +326,9 @@ def np_autopilot(x: np.ndarray, modes: np.ndarray, params: np.ndarray) -> np.nda
     return u
 
 
-def np_rk4(
-    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, duration: float
-) -> np.ndarray:
+def _rk4(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, duration: float) -> np.ndarray:
+    """Classic RK4 at the model's step ``f16.DT`` for ``duration`` seconds."""
     dt = f16.DT
-    x = x0.copy()
-
-    def f(y: np.ndarray) -> np.ndarray:
-        return np_closed_loop(y, np_autopilot(y, modes, params))
-
     for _ in range(round(duration / dt)):
         k1 = f(x)
         k2 = f(x + 0.5 * dt * k1)
@@ -342,6 +336,15 @@ def np_rk4(
         k4 = f(x + dt * k3)
         x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
+
+
+def np_rk4(
+    x0: np.ndarray, modes: np.ndarray, params: np.ndarray, duration: float
+) -> np.ndarray:
+    def f(y: np.ndarray) -> np.ndarray:
+        return np_closed_loop(y, np_autopilot(y, modes, params))
+
+    return _rk4(f, x0, duration)
 
 
 def py_loop_rk45(
@@ -370,9 +373,7 @@ def py_loop_rk4(
     x0: np.ndarray, modes: np.ndarray, params: np.ndarray, duration: float
 ) -> np.ndarray:
     """RK4 in Python, compiled derivative and autopilot called aircraft by aircraft."""
-    dt = f16.DT
-    x = x0.copy()
-    n = x.shape[0]
+    n = x0.shape[0]
     u = np.empty((1, 4))
     ext = np.empty((1, 10))
 
@@ -384,13 +385,7 @@ def py_loop_rk4(
             _kernels.derivative_batch(row, u, 0, 0, out[i : i + 1], ext)
         return out
 
-    for _ in range(round(duration / dt)):
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt * k1)
-        k3 = f(x + 0.5 * dt * k2)
-        k4 = f(x + dt * k3)
-        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+    return _rk4(f, x0, duration)
 
 
 @njit(cache=True)
