@@ -48,14 +48,13 @@ from bbverify.kernel.lyapunov import (
 from bbverify.plant import FeedbackModePlant
 from bbverify.trace import SOURCE_ADVANCED, Trace
 from bbverify.verdict import Verdict
+from reach import _tolerance as tol
 
 __all__ = ["SOURCE_BASELINE", "ClassicalSimplex"]
 
 FloatArray = NDArray[np.float64]
 
 SOURCE_BASELINE = "baseline"
-
-_U = float(np.finfo(np.float64).eps) / 2.0
 
 
 class ClassicalSimplex:
@@ -138,7 +137,7 @@ class ClassicalSimplex:
         self._absA = np.abs(plant.A)
         self._absB = np.abs(plant.B)
         n, m = plant.state_dim, plant.input_dim
-        self._gamma = (n + m) * _U / (1.0 - (n + m) * _U)
+        self._gamma = tol.gamma(n + m)
 
     def close(self) -> None:
         """Stop the controller worker process, if any."""

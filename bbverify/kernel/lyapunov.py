@@ -68,6 +68,7 @@ from bbverify.errors import DimensionMismatch, InvalidArgument, MalformedCertifi
 from bbverify.kernel import Problem, register
 from bbverify.plant import FeedbackModePlant, LinearPlant, SafetySpec
 from bbverify.verdict import CheckResult, Counterexample, Verdict
+from reach import _tolerance as tol
 
 __all__ = [
     "EIG_FACTOR",
@@ -94,12 +95,7 @@ EXTRA_KEY = "linear_system"
 #: polynomial; 16 (n + 1)^2 dominates it by a wide margin for every size we meet.
 EIG_FACTOR = 16.0
 
-_U = float(np.finfo(np.float64).eps) / 2.0
-
-
-def _gamma(k: int) -> float:
-    """``gamma(k) = k u / (1 - k u)``: the relative error bound of a k-term sum/product."""
-    return k * _U / (1.0 - k * _U)
+_U = tol.UNIT_ROUNDOFF
 
 
 def _matrix(value: Any, name: str, shape: tuple[int, int], error: type[InvalidArgument]) -> FloatArray:
@@ -358,11 +354,11 @@ def _inverse_form_upper(P: FloatArray, p_low: float, a: FloatArray) -> float:
     absP = np.abs(P)
     Py = P @ y
     r = Py - a
-    e_r = _gamma(n + 1) * (absP @ np.abs(y) + np.abs(a))
-    quad = float(y @ Py) + _gamma(2 * n + 2) * float(np.abs(y) @ (absP @ np.abs(y)))
+    e_r = tol.gamma(n + 1) * (absP @ np.abs(y) + np.abs(a))
+    quad = float(y @ Py) + tol.gamma(2 * n + 2) * float(np.abs(y) @ (absP @ np.abs(y)))
     cross = 2.0 * float(np.abs(y) @ (np.abs(r) + e_r))
     rest = (float(np.linalg.norm(r)) + float(np.linalg.norm(e_r))) ** 2 / p_low
-    total = (quad + cross + rest) * (1.0 + _gamma(4 * n + 8))
+    total = (quad + cross + rest) * (1.0 + tol.gamma(4 * n + 8))
     return total if math.isfinite(total) else math.inf
 
 
@@ -397,7 +393,7 @@ def lyapunov_bounds(system: ConstrainedLinearSystem, P: FloatArray, K: FloatArra
         abs_acl = np.abs(A) + np.abs(B) @ np.abs(K)
         absP = np.abs(P)
         M = P - Acl.T @ (P @ Acl)
-        form_err = 2.0 * _gamma(2 * n + m + 4) * (absP + abs_acl.T @ (absP @ abs_acl))
+        form_err = 2.0 * tol.gamma(2 * n + m + 4) * (absP + abs_acl.T @ (absP @ abs_acl))
         invariance = _eig_lower(M) - 1.01 * float(np.linalg.norm(form_err))
         if not math.isfinite(invariance):
             invariance = -math.inf
@@ -442,7 +438,7 @@ def ellipsoid_margin(P: FloatArray, level: float, x: FloatArray, error: FloatArr
     """
     n = x.shape[0]
     with np.errstate(over="ignore", invalid="ignore"):
-        quad = float(x @ (P @ x)) + _gamma(2 * n + 2) * float(np.abs(x) @ (np.abs(P) @ np.abs(x)))
+        quad = float(x @ (P @ x)) + tol.gamma(2 * n + 2) * float(np.abs(x) @ (np.abs(P) @ np.abs(x)))
         quad = max(quad, 0.0) * (1.0 + 4.0 * _U)
         e = float(np.linalg.norm(np.broadcast_to(np.asarray(error, dtype=np.float64), (n,))))
         if e > 0.0:
