@@ -71,21 +71,90 @@ def test_constants() -> None:
 # --------------------------------------------------------------- NetworkSet
 
 
+def _gamma(n: int, unit_roundoff: float) -> float:
+    """Higham's gamma_n = n u / (1 - n u): the relative error bound of an n-term sum."""
+    return n * unit_roundoff / (1.0 - n * unit_roundoff)
+
+
+def forward_error_bound(net: Network, x: np.ndarray, unit_roundoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """A reference forward pass and an elementwise bound on any rounded evaluation's error.
+
+    Each layer ``y = W h + b`` evaluated in a precision with unit roundoff ``u`` and in
+    any summation order (BLAS blocking, FMA, threads: whatever the CPU and library
+    choose) is within ``gamma_{n+1} (|W| |h| + |b|)`` of the exact value for its
+    inputs (Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., 3.1 and
+    3.5; n = fan-in, +1 for the bias). Errors already in ``h`` pass through ``|W|``,
+    and ReLU is 1-Lipschitz. The reference runs in float64 on the same (float32)
+    weights; its own error is bounded the same way with u = 2^-53 and is added. The
+    bound is evaluated in float64 and then inflated by a relative 1e-9, far above
+    that evaluation's own rounding (a few 2^-53 per layer).
+    """
+    weights = [np.asarray(w, dtype=np.float64) for w in net.weights]
+    biases = [np.asarray(b, dtype=np.float64) for b in net.biases]
+    if unit_roundoff > 2.0**-53:  # the float32 path rounds its weights first
+        weights = [w.astype(np.float32).astype(np.float64) for w in weights]
+        biases = [b.astype(np.float32).astype(np.float64) for b in biases]
+    h = np.asarray(x, dtype=np.float64)
+    err = np.zeros_like(h)
+    last = len(weights) - 1
+    for k, (w, b) in enumerate(zip(weights, biases)):
+        n = w.shape[1]
+        magnitude = (np.abs(h) + err) @ np.abs(w).T + np.abs(b)
+        err = err @ np.abs(w).T + (_gamma(n + 1, unit_roundoff) + _gamma(n + 1, 2.0**-53)) * magnitude
+        h = h @ w.T + b
+        if k < last:
+            h = np.maximum(h, 0.0)
+    return h, err * (1.0 + 1e-9)
+
+
 @settings(max_examples=20)
 @given(seed=st.integers(0, 2**32 - 1), m=st.integers(1, 40))
 def test_scores_batched_equal_row_by_row(seed: int, m: int) -> None:
+    # Batched and row-by-row passes may sum in different orders (BLAS picks kernels
+    # by batch size and CPU), so they agree only up to the rounding bound of the
+    # arithmetic, not bit for bit: each must lie within that bound of the reference.
     ns = random_set(seed % 1000)
     rng = np.random.default_rng(seed)
     raw = raw_queries(rng, m)
     prev = rng.integers(0, 5, m)
+    u32 = 2.0**-24
     for precision in ("float32", "float64"):
         batched = ns.scores(raw, prev, precision=precision)
         for i in range(m):
             single = ns.networks[prev[i]]
             scaled = single.normalize(raw[i : i + 1])
-            expect = single.evaluate(scaled) if precision == "float64" else single.evaluate_float32(scaled.astype(np.float32))
-            np.testing.assert_allclose(batched[i], expect[0], rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(ns.scores(raw, prev, backend="torch"), ns.scores(raw, prev), rtol=1e-5, atol=1e-5)
+            if precision == "float64":
+                expect = single.evaluate(scaled)
+                ref, bound = forward_error_bound(single, scaled, 2.0**-53)
+                bound = 2.0 * bound  # both computed values may sit on either side of the exact one
+            else:
+                x32 = scaled.astype(np.float32)
+                expect = single.evaluate_float32(x32)
+                ref, bound = forward_error_bound(single, x32, u32)
+            assert np.all(np.abs(batched[i] - ref[0]) <= bound[0]), (precision, i)
+            assert np.all(np.abs(expect[0] - ref[0]) <= bound[0]), (precision, i)
+    torch_scores = ns.scores(raw, prev, backend="torch")
+    for i in range(m):
+        single = ns.networks[prev[i]]
+        x32 = single.normalize(raw[i : i + 1]).astype(np.float32)
+        ref, bound = forward_error_bound(single, x32, u32)
+        assert np.all(np.abs(torch_scores[i] - ref[0]) <= bound[0]), ("torch", i)
+
+
+def test_forward_error_bound_is_not_vacuous() -> None:
+    # The bound must be tight enough to catch a real difference: moving one output
+    # bias by 1e-3 of the output scale (far above float32 rounding) breaks it.
+    ns = random_set(7)
+    rng = np.random.default_rng(7)
+    net = ns.networks[0]
+    x32 = net.normalize(raw_queries(rng, 30)).astype(np.float32)
+    ref, bound = forward_error_bound(net, x32, 2.0**-24)
+    assert np.all(np.abs(net.evaluate_float32(x32) - ref) <= bound)
+    assert float(np.max(bound / (np.abs(ref) + 1.0))) < 1e-4
+    b = [np.array(a) for a in net.biases]
+    b[-1][0] += 1e-3 * max(1.0, float(np.max(np.abs(ref))))
+    bent = Network(net.weights, tuple(b), ACASXU_INPUT_MEAN, ACASXU_INPUT_RANGE, ACASXU_INPUT_MIN, ACASXU_INPUT_MAX)
+    assert np.any(np.abs(bent.evaluate_float32(x32) - ref) > bound)
 
 
 def test_float32_semantics_normalise_in_float64_then_cast() -> None:
