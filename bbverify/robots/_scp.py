@@ -11,22 +11,48 @@ per controller with cvxpy parameters (DPP), so each iteration only re-solves.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from bbverify.robots.mpc import MPCController
+from bbverify.robots.model import RobotParams
 
 FloatArray = NDArray[np.float64]
+
+
+class _Weights(Protocol):
+    lam: float
+    w_t: float
+
+
+class MPCProblem(Protocol):
+    """What the SCP solver reads of a controller (``bbverify.robots.mpc.MPCController``).
+
+    Stated as a protocol so that this module depends on the data it reads, not on
+    the controller module that calls it (which would be an import circle).
+    """
+
+    params: RobotParams
+    role: str
+    weights: _Weights
+    a_bound: float
+    v_bound: float
+    goals: FloatArray | None
+    max_iter: int
+    _Mp: FloatArray
+    _Mv: FloatArray
+    _k: FloatArray
+    _scp: Any
+
+    def cost(self, x: FloatArray, a: FloatArray) -> tuple[float, FloatArray]: ...
 
 
 class _Convex:
     """The parametrised convex subproblem of one controller."""
 
-    def __init__(self, ctrl: MPCController) -> None:
+    def __init__(self, ctrl: MPCProblem) -> None:
         import cvxpy as cp
 
         n, T = ctrl.params.n_agents, ctrl.params.horizon
@@ -66,7 +92,7 @@ class _Convex:
         return np.asarray(self.ak.value + self.d.value, dtype=np.float64)
 
 
-def solve_scp(ctrl: MPCController, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
+def solve_scp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
     """Run at most ``ctrl.max_iter`` SCP iterations from ``guess``."""
     if ctrl._scp is None:
         ctrl._scp = _Convex(ctrl)
