@@ -6,7 +6,14 @@ one generator per column. Every approximation is named for its direction and say
 in a "Soundness" line; the float rounding margins all come from :mod:`reach._tolerance`.
 """
 
-from reach.ops import distance, is_disjoint, is_subset, minkowski_sum, overapproximate
+from reach.ops import (
+    distance,
+    is_disjoint,
+    is_equivalent,
+    is_subset,
+    minkowski_sum,
+    overapproximate,
+)
 from reach.reachability import (
     BlockLinearSystem,
     BlockReachPlan,
@@ -27,6 +34,7 @@ __all__ = [
     "block_reach",
     "distance",
     "is_disjoint",
+    "is_equivalent",
     "is_subset",
     "minkowski_sum",
     "overapproximate",

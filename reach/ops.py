@@ -14,6 +14,7 @@ from reach.sets.zonotope import Zonotope
 __all__ = [
     "distance",
     "is_disjoint",
+    "is_equivalent",
     "is_subset",
     "minkowski_sum",
     "overapproximate",
@@ -148,3 +149,35 @@ def is_disjoint(
     a = D.closest_point_coefficients(np.zeros(2))
     px = Zx.center + Zx.generators @ a[: Zx.n_generators]
     return False, px
+
+
+def is_equivalent(X: ConvexSet, Y: object) -> bool:
+    """Return whether ``Y`` is the same point set as ``X`` (not necessarily the same form).
+
+    Decided up to rounding by mutual containment: of the end points in 1-D, of the
+    vertices in 2-D (both sets' ``contains`` err towards True by the rounding
+    margin), of the corners for two boxes. ``__eq__`` on sets means the same
+    representation; this means the same points.
+
+    Raises
+    ------
+    UnsupportedOperation
+        In dimension > 2 unless both sets are boxes.
+    """
+    if not isinstance(Y, ConvexSet) or Y.dim != X.dim:
+        return False
+    if X.dim == 1:
+        e = np.ones(1)
+        pts_a = [np.array([-X._support_impl(-e)]), np.array([X._support_impl(e)])]
+        pts_b = [np.array([-Y._support_impl(-e)]), np.array([Y._support_impl(e)])]
+    elif X.dim == 2:
+        pts_a = list(Polygon._from_set(X).vertices)
+        pts_b = list(Polygon._from_set(Y).vertices)
+    elif isinstance(X, Box) and isinstance(Y, Box):
+        return X == Y
+    else:
+        raise UnsupportedOperation(
+            f"is_equivalent: not decidable for {type(X).__name__} and "
+            f"{type(Y).__name__} in dimension {X.dim}"
+        )
+    return all(Y._contains_1d_2d(p) for p in pts_a) and all(X._contains_1d_2d(p) for p in pts_b)

@@ -8,7 +8,7 @@ implementation can skip a dimension or finiteness check (STYLE.md 1.8).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -37,7 +37,23 @@ class ConvexSet(ABC):
 
     Every set is immutable: constructors copy their arrays and mark them read-only,
     and operations return new sets.
+
+    The interval-hull type that :meth:`box` returns registers itself when its class is
+    defined (``class Box(ConvexSet, interval_hull=True)``), so this module never
+    imports the concrete sets that import it.
     """
+
+    _interval_hull_type: ClassVar[Any] = None
+
+    def __init_subclass__(cls, *, interval_hull: bool = False, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if interval_hull:
+            if ConvexSet._interval_hull_type is not None:
+                raise TypeError(
+                    f"{cls.__name__}: the interval-hull type is already "
+                    f"{ConvexSet._interval_hull_type.__name__}"
+                )
+            ConvexSet._interval_hull_type = cls
 
     __slots__ = ()
 
@@ -132,10 +148,9 @@ class ConvexSet(ABC):
         outward rounding margin. Subclasses override :meth:`_box_impl` for speed.
         Soundness: result ⊇ exact set.
         """
-        from reach.sets.box import Box
-
         lo, hi = self._box_impl()
-        return Box(lo, hi)
+        hull: Box = ConvexSet._interval_hull_type(lo, hi)
+        return hull
 
     def _box_impl(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         eye = np.eye(self.dim)
@@ -188,35 +203,6 @@ class ConvexSet(ABC):
         return False
 
     # ------------------------------------------------------------------ helpers
-    def is_equivalent(self, other: Any) -> bool:
-        """Return whether ``other`` is the same point set (not necessarily the same form).
-
-        Decided up to rounding by mutual containment: of the end points in 1-D, of
-        the vertices in 2-D (both sets' ``contains`` err towards True by the rounding
-        margin), of the corners for two boxes. Otherwise raises
-        :class:`UnsupportedOperation`.
-        """
-        from reach.sets.box import Box
-        from reach.sets.polygon import Polygon
-
-        if not isinstance(other, ConvexSet) or other.dim != self.dim:
-            return False
-        if self.dim == 1:
-            e = np.ones(1)
-            pts_a = [np.array([-self._support_impl(-e)]), np.array([self._support_impl(e)])]
-            pts_b = [np.array([-other._support_impl(-e)]), np.array([other._support_impl(e)])]
-        elif self.dim == 2:
-            pts_a = list(Polygon._from_set(self).vertices)
-            pts_b = list(Polygon._from_set(other).vertices)
-        elif isinstance(self, Box) and isinstance(other, Box):
-            return self == other
-        else:
-            raise UnsupportedOperation(
-                f"is_equivalent: not decidable for {type(self).__name__} and "
-                f"{type(other).__name__} in dimension {self.dim}"
-            )
-        return all(other._contains_1d_2d(p) for p in pts_a) and all(self._contains_1d_2d(p) for p in pts_b)
-
     def _contains_1d_2d(self, x: NDArray[np.float64]) -> bool:
         if self.dim == 1:
             e = np.ones(1)

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 __all__ = ["Box"]
 
 
-class Box(ConvexSet):
+class Box(ConvexSet, interval_hull=True):
     """The box ``{x : lo <= x <= hi}`` in R^n.
 
     Parameters

@@ -15,7 +15,7 @@ from hypothesis.extra import numpy as hnp
 
 import reach
 from bbverify.errors import UnsupportedOperation
-from reach import Box, ConvexSet, Polygon, Zonotope
+from reach import Box, ConvexSet, Polygon, Zonotope, is_equivalent
 from tests.strategies import boxes, directions, polygons, zonotopes
 
 
@@ -127,7 +127,7 @@ def test_sets_are_immutable_and_non_empty(cls):
                 with pytest.raises(ValueError):
                     arr[...] = 0.0
         assert X == X
-        assert X.is_equivalent(X) if X.dim <= 2 or isinstance(X, Box) else True
+        assert is_equivalent(X, X) if X.dim <= 2 or isinstance(X, Box) else True
 
     prop()
 
@@ -135,6 +135,6 @@ def test_sets_are_immutable_and_non_empty(cls):
 def test_reach_all_is_the_documented_api():
     assert reach.__all__ == [
         "BlockLinearSystem", "BlockReachPlan", "BlockReachSequence", "Box", "ConvexSet",
-        "Polygon", "Zonotope", "block_reach", "distance", "is_disjoint", "is_subset",
+        "Polygon", "Zonotope", "block_reach", "distance", "is_disjoint", "is_equivalent", "is_subset",
         "minkowski_sum", "overapproximate", "reach_sequence",
     ]

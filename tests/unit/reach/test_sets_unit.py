@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from reach import Box, Polygon, Zonotope, is_disjoint, is_subset, overapproximate
+from reach import (
+    Box,
+    Polygon,
+    Zonotope,
+    is_disjoint,
+    is_equivalent,
+    is_subset,
+    overapproximate,
+)
 from reach import _tolerance as tol
 from reach.geometry2d import zonotope_vertices
 
@@ -125,7 +133,7 @@ def test_zero_generators_and_symmetry_helpers():
     Z = Zonotope([1.0, 0.0], [[1.0, 0.0, 0.0], [0.0, 0.0, 2.0]])
     R = Z.remove_zero_generators()
     assert R.n_generators == 2
-    assert R.is_equivalent(Z)
+    assert is_equivalent(R, Z)
     assert Zonotope([0.0, 0.0], np.zeros((2, 2))).remove_zero_generators().n_generators == 1
     assert Z.to_polygon().is_centrally_symmetric()
     assert not Polygon([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]).is_centrally_symmetric()
