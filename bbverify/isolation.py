@@ -4,19 +4,28 @@ In-process calls run in a daemon thread and are abandoned past their deadline (a
 controller that never returns leaks its thread, and can still hurt the process: use
 ``isolation="process"`` for code you do not trust to that degree). In the worker
 process, the decision module never runs untrusted code: the worker is killed and
-restarted when it hangs or dies, and only plain data crosses back.
+restarted when it hangs, stalls mid-reply, garbles its reply or dies, and only a
+data-only frame of float64 bytes crosses back (:mod:`bbverify._wire`).
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import contextlib
+import ctypes
 import os
+import pickle
 import queue
+import signal
+import struct
+import sys
 import threading
-import traceback
+import time
+import weakref
 from collections.abc import Callable
-from multiprocessing.connection import Connection
 from typing import Any
+
+from bbverify import _wire
+from bbverify.errors import InvalidArgument, UnsupportedOperation
 
 __all__ = ["CallOutcome", "InProcessRunner", "ProcessRunner", "run_with_deadline"]
 
@@ -129,30 +138,209 @@ class InProcessRunner:
         """Nothing to release in-process."""
 
 
-def _worker_main(conn: Connection, controllers: dict[str, Callable[..., Any]]) -> None:
-    while True:
-        try:
-            message = conn.recv()
-        except (EOFError, OSError):
-            return
-        if message is None:
-            return
-        name, args = message
-        try:
-            value = controllers[name](*args)
-            conn.send(("ok", value))
-        except BaseException as exc:
+# --------------------------------------------------------------------- process isolation
+
+_LEN = struct.Struct("<Q")
+#: Bytes of one request (parent -> worker); requests are the DM's own data.
+_MAX_REQUEST = 1 << 30
+#: The reply pipe's descriptor inside a worker process (None elsewhere). Exposed for
+#: the hostile-controller library (bbverify.testing.hostile), which writes partial
+#: frames to it; hostile code could find the descriptor in /proc/self/fd anyway.
+_WORKER_REPLY_FD: int | None = None
+
+
+def _load_prctl() -> Callable[[], None] | None:
+    """``prctl(PR_SET_PDEATHSIG, SIGKILL)`` for a forked child (Linux only), resolved
+    in the parent so that the child does no dynamic loading."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        prctl = libc.prctl
+    except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+        return None
+    pr_set_pdeathsig = 1
+
+    def set_pdeathsig() -> None:
+        prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+
+    return set_pdeathsig
+
+
+_SET_PDEATHSIG = _load_prctl()
+
+
+def _read_request(fd: int) -> Any:
+    """One length-prefixed request (blocking; the worker has nothing else to do)."""
+    head = b""
+    while len(head) < _LEN.size:
+        chunk = os.read(fd, _LEN.size - len(head))
+        if not chunk:
+            return None
+        head += chunk
+    (n,) = _LEN.unpack(head)
+    if n > _MAX_REQUEST:
+        return None
+    parts: list[bytes] = []
+    got = 0
+    while got < n:
+        chunk = os.read(fd, min(n - got, 1 << 20))
+        if not chunk:
+            return None
+        parts.append(chunk)
+        got += len(chunk)
+    return pickle.loads(b"".join(parts))  # the parent's own data: trusted
+
+
+def _watch_parent(fd: int) -> None:
+    """Exit the worker when the parent's end of the watchdog pipe closes (it died)."""
+    try:
+        while os.read(fd, 1):
+            pass
+    finally:
+        os._exit(0)
+
+
+def _worker_main(
+    req_fd: int, rep_fd: int, watchdog_fd: int, parent_pid: int, controllers: dict[str, Callable[..., Any]]
+) -> None:
+    """The body of a forked worker process; never returns (``os._exit``).
+
+    Detaches from everything of the parent's but its three pipe ends: every other
+    descriptor is closed and fds 0, 1, 2 point to /dev/null (so a supervisor that
+    waits for the parent's stdout to close is not held up by the worker). The
+    worker dies with its parent: ``PR_SET_PDEATHSIG`` on Linux, and everywhere a
+    watchdog thread that exits when the parent's end of the watchdog pipe closes.
+    Each request ``(seq, name, args)`` is answered by one frame of :mod:`bbverify._wire`.
+    """
+    global _WORKER_REPLY_FD
+    code = 0
+    try:
+        if _SET_PDEATHSIG is not None:
+            _SET_PDEATHSIG()
+        if os.getppid() != parent_pid:  # the parent died before prctl took effect
+            os._exit(0)
+        # The user's Ctrl-C is the parent's to handle (it then closes the runner).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        devnull = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):
+            if devnull != fd:
+                os.dup2(devnull, fd)
+        keep = sorted({0, 1, 2, req_fd, rep_fd, watchdog_fd})
+        for lo, hi in zip(keep, [*keep[1:], _max_fd()]):
+            if hi > lo + 1:
+                os.closerange(lo + 1, hi)
+        _WORKER_REPLY_FD = rep_fd
+        threading.Thread(target=_watch_parent, args=(watchdog_fd,), daemon=True, name="bbverify-watchdog").start()
+        while True:
+            message = _read_request(req_fd)
+            if message is None:
+                break
+            seq, name, args = message
             try:
-                conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=3)))
-            except Exception:
-                conn.send(("error", f"{type(exc).__name__}", ""))
+                value = controllers[name](*args)
+                frame = _wire.encode_value(value, seq)
+            except BaseException as exc:  # the controller's fault, reported as data
+                frame = _wire.encode_error(_wire.describe_exception(exc), seq)
+            try:
+                _wire.write_all(rep_fd, frame, None)
+            except _wire.WireError:
+                break
+    except BaseException:
+        code = 1
+    finally:
+        os._exit(code)
+
+
+def _max_fd() -> int:
+    try:
+        return max(int(os.sysconf("SC_OPEN_MAX")), 256)
+    except (ValueError, OSError):  # pragma: no cover
+        return 65536
+
+
+class _WorkerProcess:
+    """One forked worker: its pid and the parent's ends of its three pipes."""
+
+    __slots__ = ("pid", "rep_r", "req_w", "wd_w")
+
+    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
+        req_r, req_w = os.pipe()
+        rep_r, rep_w = os.pipe()
+        wd_r, wd_w = os.pipe()
+        parent_pid = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the child
+            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers)
+        for fd in (req_r, rep_w, wd_r):
+            os.close(fd)
+        os.set_blocking(req_w, False)  # writes are bounded by the call's deadline
+        self.pid: int | None = pid
+        self.rep_r, self.req_w, self.wd_w = rep_r, req_w, wd_w
+
+    def alive(self) -> bool:
+        if self.pid is None:
+            return False
+        try:
+            done, _ = os.waitpid(self.pid, os.WNOHANG)
+        except ChildProcessError:
+            done = self.pid
+        if done:
+            self.pid = None
+        return self.pid is not None
+
+    def kill(self) -> None:
+        """SIGKILL, reap, close the pipes (idempotent)."""
+        for name in ("req_w", "rep_r", "wd_w"):
+            fd = getattr(self, name)
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+                setattr(self, name, -1)
+        pid, self.pid = self.pid, None
+        if pid is None:
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+        # A SIGKILLed process is reaped at once unless it is stuck in the kernel;
+        # do not let such a one hang the decision module: give up after 5 s.
+        give_up = time.monotonic() + 5.0
+        while True:
+            try:
+                done, _ = os.waitpid(pid, os.WNOHANG)
+            except ChildProcessError:
+                return
+            if done or time.monotonic() > give_up:
+                return
+            time.sleep(0.001)
+
+
+def _kill_all(box: list[_WorkerProcess | None]) -> None:
+    worker, box[0] = box[0], None
+    if worker is not None:
+        worker.kill()
 
 
 class ProcessRunner:
     """Call controllers in a worker process that is killed and restarted on faults.
 
-    The worker is started with the ``fork`` method where available, so controllers
-    need not be picklable; their return values must be.
+    The worker is forked (POSIX only), so controllers need not be picklable; their
+    arguments must be. A reply crosses back as a data-only frame
+    (:mod:`bbverify._wire`): the worker converts the return value to a float64
+    array (a ``CommandSequence`` by its commands), and the parent builds a fresh
+    read-only array from the bytes; it never unpickles worker data and runs none of
+    the returned object's code.
+
+    A call (request and whole reply) is bounded by its deadline: a worker that hangs,
+    sends part of a frame and stalls, sends a malformed frame, or dies is killed
+    and restarted (``restarts`` counts them), and the call is a fault. Without a
+    deadline a call waits until the worker answers or dies.
+
+    The worker holds only its own pipe ends (no other descriptor of the parent, and
+    /dev/null as stdin, stdout and stderr) and dies with the parent: by
+    ``PR_SET_PDEATHSIG`` on Linux (note: Linux delivers it when the *thread* that
+    started the worker exits; the next call then restarts it), and everywhere when
+    the parent's end of a watchdog pipe closes.
 
     Parameters
     ----------
@@ -161,65 +349,67 @@ class ProcessRunner:
     """
 
     def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
-        self._controllers = controllers
-        methods = mp.get_all_start_methods()
-        self._ctx: Any = mp.get_context("fork" if "fork" in methods else "spawn")
-        self._proc: Any = None
-        self._conn: Connection | None = None
+        if not hasattr(os, "fork"):
+            raise UnsupportedOperation("isolation='process' needs os.fork (POSIX)")
+        self._controllers = dict(controllers)
+        self._box: list[_WorkerProcess | None] = [None]
+        self._finalizer = weakref.finalize(self, _kill_all, self._box)
+        self._lock = threading.Lock()
+        self._seq = 0
+        self._closed = False
         self.restarts = 0
-        self._start()
+        self._box[0] = _WorkerProcess(self._controllers)
 
-    def _start(self) -> None:
-        parent, child = self._ctx.Pipe(duplex=True)
-        proc = self._ctx.Process(
-            target=_worker_main, args=(child, self._controllers), daemon=True,
-            name="bbverify-controllers",
-        )
-        proc.start()
-        child.close()
-        self._proc, self._conn = proc, parent
+    @property
+    def pid(self) -> int | None:
+        """The current worker's process id (None when there is none)."""
+        worker = self._box[0]
+        return None if worker is None else worker.pid
 
     def _restart(self) -> None:
-        self._kill()
+        _kill_all(self._box)
         self.restarts += 1
-        self._start()
-
-    def _kill(self) -> None:
-        if self._proc is not None and self._proc.is_alive():
-            self._proc.kill()
-        if self._proc is not None:
-            self._proc.join(5)
-        if self._conn is not None:
-            self._conn.close()
-        self._proc, self._conn = None, None
+        self._box[0] = _WorkerProcess(self._controllers)
 
     def call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
-        """Call controller ``name`` in the worker; hangs and crashes restart it."""
-        if self._conn is None or self._proc is None or not self._proc.is_alive():
+        """Call controller ``name`` in the worker; hangs, bad frames and crashes restart it."""
+        with self._lock:
+            return self._call(name, args, deadline)
+
+    def _call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
+        if self._closed:
+            raise InvalidArgument("ProcessRunner.call: the runner is closed")
+        deadline_at = None if deadline is None else time.monotonic() + deadline
+        worker = self._box[0]
+        if worker is None or not worker.alive():
             self._restart()
-        conn = self._conn
-        assert conn is not None
+            worker = self._box[0]
+        assert worker is not None
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        seq = self._seq
+        data = pickle.dumps((seq, name, args), protocol=pickle.HIGHEST_PROTOCOL)
         try:
-            conn.send((name, args))
-            if not conn.poll(deadline):
-                self._restart()
-                return CallOutcome(False, reason=f"{name} exceeded its deadline of {deadline} s (worker restarted)")
-            reply = conn.recv()
-        except (EOFError, OSError, BrokenPipeError) as exc:
+            _wire.write_all(worker.req_w, _LEN.pack(len(data)) + data, deadline_at)
+            frame = _wire.read_frame(worker.rep_r, deadline_at)
+            if frame.seq != seq:
+                raise _wire.MalformedFrame(f"reply to call {frame.seq}, expected {seq}")
+        except _wire.FrameTimeout:
             self._restart()
-            return CallOutcome(False, reason=f"{name}: worker process died ({type(exc).__name__}); restarted")
-        except Exception as exc:
+            return CallOutcome(False, reason=f"{name} exceeded its deadline of {deadline} s (worker restarted)")
+        except _wire.FrameClosed as exc:
             self._restart()
-            return CallOutcome(False, reason=f"{name}: could not transfer the result ({exc})")
-        if reply[0] == "ok":
-            return CallOutcome(True, reply[1])
-        return CallOutcome(False, reason=f"{name} raised {reply[1]}")
+            return CallOutcome(False, reason=f"{name}: worker process died ({exc}); restarted")
+        except _wire.MalformedFrame as exc:
+            self._restart()
+            return CallOutcome(False, reason=f"{name}: worker sent a malformed reply ({exc}); worker restarted")
+        if frame.status == _wire.STATUS_OK:
+            return CallOutcome(True, frame.array)
+        if frame.status == _wire.STATUS_UNREADABLE:
+            return CallOutcome(False, reason=f"{name} returned an unreadable value ({frame.message})")
+        return CallOutcome(False, reason=f"{name} raised {frame.message}")
 
     def close(self) -> None:
-        """Stop the worker process."""
-        if self._conn is not None:
-            try:
-                self._conn.send(None)
-            except (OSError, BrokenPipeError):
-                pass
-        self._kill()
+        """Kill the worker process and close its pipes (idempotent)."""
+        with self._lock:
+            self._closed = True
+            self._finalizer()
