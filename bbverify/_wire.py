@@ -223,7 +223,7 @@ def decode_frame(header: _Header, payload: bytes | bytearray | memoryview) -> Fr
         return Frame(header.status, header.seq, None, bytes(payload).decode("utf-8", "replace"))
     count = header.length // 8
     view = np.frombuffer(payload, dtype="<f8", count=count)
-    arr: NDArray[np.float64] = view.astype(np.float64, copy=True).reshape(header.shape)
+    arr: NDArray[np.float64] = np.array(view.reshape(header.shape), dtype=np.float64, copy=True, order="C")
     arr.setflags(write=False)
     return Frame(STATUS_OK, header.seq, arr, "")
 

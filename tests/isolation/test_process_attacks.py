@@ -1,0 +1,265 @@
+"""One test per attack class on ``isolation="process"``: whatever the worker's
+controller returns or does, the parent runs none of its code, every call returns
+within its deadline plus a stated slack, and a broken worker is restarted.
+
+SLACK (5 s) is the stated allowance over a call's deadline for killing and
+re-forking the worker on a loaded machine; the tests assert nothing tighter.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bbverify import _wire
+from bbverify.isolation import ProcessRunner
+
+from isolation_helpers import is_gone
+
+SLACK = 5.0
+DEADLINE = 0.3
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="process isolation needs fork")
+
+
+def _honest(x):
+    return np.asarray(x, dtype=float) + 1.0
+
+
+def _run(fn, *args, deadline=DEADLINE):
+    runner = ProcessRunner({"f": fn, "honest": _honest})
+    try:
+        start = time.monotonic()
+        outcome = runner.call("f", args, deadline)
+        elapsed = time.monotonic() - start
+        after = runner.call("honest", (np.zeros(2),), 10.0)  # the runner still works
+        assert after.ok, after.reason
+        np.testing.assert_array_equal(after.value, np.ones(2))
+        return outcome, elapsed, runner.restarts
+    finally:
+        runner.close()
+
+
+def _write_marker(path):
+    Path(path).write_text(f"payload ran in {os.getpid()}")
+    return 0.0
+
+
+class _Reducing:
+    """An object whose unpickling would run ``payload(*args)``."""
+
+    def __init__(self, payload, *args):
+        self.payload, self.args = payload, args
+
+    def __reduce__(self):
+        return self.payload, self.args
+
+
+@pytest.mark.parametrize("make", [
+    lambda marker: _Reducing(_write_marker, str(marker)),
+    lambda marker: [_Reducing(_write_marker, str(marker))],
+    lambda marker: _Reducing(os._exit, 17),
+    lambda marker: _Reducing(time.sleep, 3600),
+])
+def test_reduce_payload_never_runs_in_the_parent(tmp_path, make):
+    marker = tmp_path / "ran"
+    outcome, elapsed, _ = _run(lambda: make(marker))
+    assert not outcome.ok and "unreadable" in outcome.reason
+    assert not marker.exists()
+    assert elapsed < DEADLINE + SLACK  # and we are alive to say so
+
+
+class _Lying:
+    """Hooks that answer differently on each call and record where they ran."""
+
+    def __init__(self, log):
+        self.log, self.calls = log, 0
+
+    def _note(self):
+        self.calls += 1
+        with open(self.log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        return self.calls
+
+    def __array__(self, dtype=None, copy=None):
+        return np.full(2, float(self._note()))
+
+    def __len__(self):
+        return self._note()
+
+    def __float__(self):
+        return float(self._note())
+
+    def __iter__(self):
+        return iter([float(self._note())] * self._note())
+
+    def __getitem__(self, i):
+        return float(self._note())
+
+
+@pytest.mark.parametrize("hook", ["__array__", "__len__", "__float__", "__iter__"])
+def test_lying_hooks_run_only_in_the_worker(tmp_path, hook):
+    log = tmp_path / "hooks"
+    cls = type("OnlyHook", (_Lying,), {h: None for h in ("__array__", "__len__", "__float__", "__iter__") if h != hook})
+    outcome, _, _ = _run(lambda: cls(log))
+    if outcome.ok:  # a clean array: fresh, float64, read-only, ours
+        assert type(outcome.value) is np.ndarray and outcome.value.dtype == np.float64
+        assert not outcome.value.flags.writeable and outcome.value.flags.owndata
+    else:
+        assert "unreadable" in outcome.reason
+    pids = {int(p) for p in log.read_text().split()} if log.exists() else set()
+    assert os.getpid() not in pids
+
+
+def _write_reply(data: bytes) -> None:
+    from bbverify import isolation
+
+    assert isolation._WORKER_REPLY_FD is not None
+    os.write(isolation._WORKER_REPLY_FD, data)
+
+
+def test_partial_frame_then_stall_is_a_hang(monkeypatch):
+    def stall():
+        _write_reply(_wire.encode_value(np.zeros(3), 1)[: _wire.HEADER.size // 2])
+        time.sleep(3600)
+
+    outcome, elapsed, restarts = _run(stall)
+    assert not outcome.ok and "exceeded its deadline" in outcome.reason
+    assert elapsed < DEADLINE + SLACK and restarts == 1
+
+
+def test_partial_payload_then_stall_is_a_hang():
+    def stall():
+        frame = _wire.encode_value(np.zeros(1000), 1)
+        _write_reply(frame[: _wire.HEADER.size + 100])
+        time.sleep(3600)
+
+    outcome, elapsed, restarts = _run(stall)
+    assert not outcome.ok and "exceeded its deadline" in outcome.reason
+    assert elapsed < DEADLINE + SLACK and restarts == 1
+
+
+def test_the_monkeypatched_worker_that_sends_half_a_header(monkeypatch):
+    """The worker's own reply writer replaced (as a compromised worker would)."""
+
+    def half_then_sleep(fd, data, deadline_at):
+        os.write(fd, data[: _wire.HEADER.size // 2])
+        time.sleep(3600)
+
+    monkeypatch.setattr(_wire, "write_all", half_then_sleep)
+    runner = ProcessRunner({"f": _honest})  # forked with the patched writer
+    monkeypatch.undo()  # the parent writes requests with the real one
+    try:
+        start = time.monotonic()
+        outcome = runner.call("f", (np.zeros(1),), DEADLINE)
+        assert time.monotonic() - start < DEADLINE + SLACK
+        assert not outcome.ok and "exceeded its deadline" in outcome.reason
+        assert runner.restarts == 1
+        assert runner.call("f", (np.zeros(1),), 10.0).ok  # the fresh worker is honest
+    finally:
+        runner.close()
+
+
+@pytest.mark.parametrize("garbage", [
+    b"\x00" * _wire.HEADER.size,
+    b"GARBAGE" * 10,
+    _wire.HEADER.pack(_wire.MAGIC, 1, 0, 1, 1, 1, 2**40, 0, 2**43),  # oversized length
+    _wire.HEADER.pack(_wire.MAGIC, 1, 1, 0, 0, 1, 0, 0, 2**20),  # oversized message
+])
+def test_garbage_frame_is_a_fault_and_restarts(garbage):
+    def send_garbage():
+        _write_reply(garbage)
+        return np.zeros(1)  # and then a genuine frame, which must not be read as the answer
+
+    outcome, elapsed, restarts = _run(send_garbage)
+    assert not outcome.ok and "malformed" in outcome.reason
+    assert restarts == 1 and elapsed < DEADLINE + SLACK
+
+
+def test_a_stale_frame_is_not_taken_as_the_answer():
+    def two_frames():
+        _write_reply(_wire.encode_value(np.full(1, 99.0), 12345))
+        return np.zeros(1)
+
+    outcome, _, restarts = _run(two_frames)
+    assert not outcome.ok and "malformed" in outcome.reason and restarts == 1
+
+
+def _segfault():
+    faulthandler.disable()  # a real crash, without a traceback dump
+    os.kill(os.getpid(), signal.SIGSEGV)
+
+
+@pytest.mark.parametrize("crash", [lambda: os._exit(3), _segfault, lambda: os.kill(os.getpid(), signal.SIGKILL)])
+def test_worker_death_restarts(crash):
+    outcome, elapsed, restarts = _run(crash)
+    assert not outcome.ok and "worker process died" in outcome.reason
+    assert restarts == 1 and elapsed < DEADLINE + SLACK
+
+
+@pytest.mark.parametrize("exc", [SystemExit(3), KeyboardInterrupt(), type("Custom", (BaseException,), {})("x")])
+def test_base_exceptions_in_the_worker_are_faults(exc):
+    def throw():
+        raise exc
+
+    outcome, _, restarts = _run(throw)
+    assert not outcome.ok and "raised" in outcome.reason and restarts == 0
+
+
+def test_a_gil_hog_is_stopped_by_the_deadline():
+    outcome, elapsed, restarts = _run(lambda: sum(range(10**11)))  # hours of C loop holding the GIL
+    assert not outcome.ok and "exceeded its deadline" in outcome.reason
+    assert restarts == 1 and elapsed < DEADLINE + SLACK
+
+
+def test_a_worker_that_stops_reading_requests_cannot_block_the_parent():
+    """A request larger than the pipe buffer to a worker that never reads it."""
+
+    def never_read(x):
+        return x
+
+    runner = ProcessRunner({"f": never_read, "hang": lambda: time.sleep(3600)})
+    try:
+        runner.call("hang", (), 0.01)  # restarts; then make the new worker hang too
+        # Hang the worker first, then send a request far larger than the pipe buffer.
+        start = time.monotonic()
+        first = runner.call("hang", (), DEADLINE)
+        assert not first.ok
+        big = np.zeros(2_000_000)
+        outcome = runner.call("hang", (big,), DEADLINE)  # TypeError in the worker, or a timeout
+        assert time.monotonic() - start < 2 * (DEADLINE + SLACK)
+        assert not outcome.ok
+    finally:
+        runner.close()
+
+
+def test_close_leaks_no_process_thread_or_descriptor(no_leaks):
+    runner = ProcessRunner({"f": _honest, "hang": lambda: time.sleep(3600), "die": lambda: os._exit(1)})
+    pids = {runner.pid}
+    assert runner.call("f", (np.zeros(1),), 10.0).ok
+    runner.call("hang", (), 0.05)
+    pids.add(runner.pid)
+    runner.call("die", (), 10.0)
+    pids.add(runner.pid)
+    assert runner.call("f", (np.zeros(1),), 10.0).ok
+    runner.close()
+    runner.close()  # idempotent
+    assert runner.pid is None
+    assert all(p is not None and is_gone(p) for p in pids)
+
+
+def test_a_forgotten_runner_is_cleaned_up_when_collected(no_leaks):
+    import gc
+
+    runner = ProcessRunner({"f": _honest})
+    pid = runner.pid
+    assert pid is not None
+    del runner
+    gc.collect()
+    assert is_gone(pid)
