@@ -38,9 +38,11 @@ from bbverify.fuzz.episode import (
 )
 from bbverify.fuzz.strategies import (
     FAULT_KINDS,
+    HOSTILE,
     adversaries,
     check_fault_plans,
     disturbance_plans,
+    hostile_adversaries,
     parse_faults,
 )
 from bbverify.fuzz.targets import load_target
@@ -51,6 +53,7 @@ __all__ = [
     "REJECTION_COLUMNS",
     "CampaignTask",
     "TaskOutcome",
+    "hostile_tasks",
     "run_task",
     "split_task",
     "sweep",
@@ -66,8 +69,9 @@ FAULT_COLUMNS = (
     *FAULT_KINDS,
 )
 COLUMNS = (
-    "target", "dm", "seed", "params", "faults", "examples", "episodes", "steps",
-    "accepted", "violations", "violating_episodes", "stored_losses",
+    "target", "dm", "seed", "params", "faults", "hostile", "isolation", "examples",
+    "episodes", "steps", "accepted", "violations", "violating_episodes", "stored_losses",
+    "escaped_exceptions", "hung_steps", "tampered",
     *(f"rejected:{c}" for c in REJECTION_COLUMNS),
     *(f"fault:{c}" for c in FAULT_COLUMNS),
     "median_step_ms", "p99_step_ms", "wall_s", "counterexample", "first_loss",
@@ -107,6 +111,12 @@ class CampaignTask:
         ``None`` (the strategies of :mod:`bbverify.testing`) or ``"module:attribute"``
         naming a factory ``(target, system, deadline) -> SearchStrategy[(ac, lbc)]``
         of your own (a string, so that the task still travels to worker processes).
+    hostile
+        With ``"hostile"`` in ``faults``: the attack class of
+        :mod:`bbverify.testing.hostile` this task draws from (None: every class;
+        :func:`hostile_tasks` makes one task per class).
+    isolation
+        ``None`` or ``"process"``: where the controllers run.
     """
 
     target: str
@@ -123,6 +133,8 @@ class CampaignTask:
     shrink: bool = True
     out_dir: str | None = None
     adversaries: str | None = None
+    hostile: str | None = None
+    isolation: str | None = None
 
     def __post_init__(self) -> None:
         if int(self.examples) != self.examples or self.examples < 1:
@@ -130,6 +142,15 @@ class CampaignTask:
         if int(self.seed) != self.seed or self.seed < 0:
             raise InvalidArgument(f"seed: expected an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "faults", parse_faults(self.faults))
+        if self.hostile is not None:
+            from bbverify.testing.hostile import HOSTILE_CLASSES
+
+            if self.hostile not in HOSTILE_CLASSES:
+                raise InvalidArgument(f"hostile: expected one of {list(HOSTILE_CLASSES)}, got {self.hostile!r}")
+            if HOSTILE not in self.faults:
+                object.__setattr__(self, "faults", (*self.faults, HOSTILE))
+        if self.isolation not in (None, "process"):
+            raise InvalidArgument(f"isolation: expected None or 'process', got {self.isolation!r}")
         params = self.params.items() if isinstance(self.params, Mapping) else self.params
         object.__setattr__(self, "params", tuple(sorted((str(k), v) for k, v in params)))
 
@@ -184,27 +205,40 @@ def run_task(task: CampaignTask) -> TaskOutcome:
     steps = int(task.steps or target.steps)
     config = EpisodeConfig(
         steps=steps, ac_deadline=task.ac_deadline, lbc_deadline=task.lbc_deadline,
-        check_deadline=task.check_deadline, oracle=task.oracle,
+        check_deadline=task.check_deadline, oracle=task.oracle, isolation=task.isolation,
     )
     totals: dict[str, Any] = {
         "episodes": 0, "steps": 0, "accepted": 0, "violating": 0, "losses": 0,
         "rejections": Counter(), "faults": Counter(), "first_loss": "",
+        "escaped": 0, "hung": 0, "tampered": 0,
     }
+    hostile = HOSTILE in task.faults
     times: list[float] = []
     last_failure: dict[str, Any] = {}
 
-    factory = adversaries if task.adversaries is None else _resolve(task.adversaries)
+    if hostile:
+        from bbverify.testing.hostile import HOSTILE_CLASSES
+
+        classes = HOSTILE_CLASSES if task.hostile is None else (task.hostile,)
+        controllers: Any = st.one_of(*(hostile_adversaries(target, system, c, task.ac_deadline) for c in classes))
+    else:
+        factory = adversaries if task.adversaries is None else _resolve(task.adversaries)
+        controllers = factory(target, system, task.ac_deadline)
     strategy = st.tuples(
-        factory(target, system, task.ac_deadline),
+        controllers,
         check_fault_plans(task.faults, steps, system, task.check_deadline),
         disturbance_plans(target, task.faults, steps),
     )
 
     def body(drawn: tuple[Any, list[str], list[Any]]) -> None:
-        (ac, lbc), plan, ws = drawn
+        pair, plan, ws = drawn
+        attack = pair if hostile else None
+        ac, lbc = (pair.ac, pair.lbc) if hostile else pair
         result = run_episode(
             target, system, ac, lbc, dm=task.dm, config=config,
-            check_faults=plan, disturbances=ws,
+            check_faults=plan, disturbances=ws, attack=attack,
+            # Recording reads the controllers' answers, which a hostile answer notices.
+            record=not hostile,
         )
         totals["episodes"] += 1
         totals["steps"] += result.steps
@@ -214,12 +248,17 @@ def run_task(task: CampaignTask) -> TaskOutcome:
             totals["first_loss"] = result.losses[0]
         totals["rejections"].update(result.rejections)
         totals["faults"].update(result.faults)
+        totals["escaped"] += result.escaped
+        totals["hung"] += result.hung
+        totals["tampered"] += result.tampered
+        if result.escapes and not totals["first_loss"]:
+            totals["first_loss"] = f"escaped: {result.escapes[0]}"
         times.extend(result.step_times)
         if result.violation is not None:
             totals["violating"] += 1
             last_failure["result"] = result
             last_failure["recipe"] = {"ac": repr(ac)[:2000], "lbc": repr(lbc)[:2000],
-                                      "check_faults": repr(plan)[:2000]}
+                                      "check_faults": repr(plan)[:2000], "attack": repr(attack)}
             raise _Violation(json.dumps(result.violation))
 
     phases = [Phase.explicit, Phase.generate] + ([Phase.shrink] if task.shrink else [])
@@ -239,7 +278,10 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         # Hypothesis re-runs the shrunk example last, so this is the minimal one.
         failure = last_failure["result"]
         recipe = last_failure["recipe"]
-        if task.out_dir is not None:
+        if hostile:
+            # Hostile episodes are not recorded (see body): report the attack instead.
+            counterexample = f"{recipe['attack']}: {failure.violation}"[:500]
+        elif task.out_dir is not None:
             digest = hashlib.sha1(row_params.encode()).hexdigest()[:8]
             name = f"{target.name}-{task.dm}-seed{task.seed}-{digest}.json"
             path = save_counterexample(
@@ -251,9 +293,12 @@ def run_task(task: CampaignTask) -> TaskOutcome:
     row: dict[str, Any] = {
         "target": target.name, "dm": task.dm, "seed": task.seed,
         "params": row_params, "faults": ",".join(task.faults),
+        "hostile": task.hostile or ("all" if hostile else ""), "isolation": task.isolation or "",
         "examples": task.examples, "episodes": totals["episodes"], "steps": totals["steps"],
         "accepted": totals["accepted"], "violations": violations,
         "violating_episodes": totals["violating"], "stored_losses": totals["losses"],
+        "escaped_exceptions": totals["escaped"], "hung_steps": totals["hung"],
+        "tampered": totals["tampered"],
     }
     for c in REJECTION_COLUMNS:
         row[f"rejected:{c}"] = int(totals["rejections"].get(c, 0))
@@ -265,6 +310,26 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         "first_loss": totals["first_loss"],
     })
     return TaskOutcome(row={c: row[c] for c in COLUMNS}, step_times=arr)
+
+
+def hostile_tasks(task: CampaignTask) -> list[CampaignTask]:
+    """One task per attack class of :mod:`bbverify.testing.hostile` when ``task``
+    injects ``hostile`` without naming a class (a campaign row per class), else ``[task]``.
+
+    The examples are shared out over the classes (at least one each), seeds are
+    consecutive.
+    """
+    if HOSTILE not in task.faults or task.hostile is not None:
+        return [task]
+    from bbverify.testing.hostile import HOSTILE_CLASSES
+
+    n = len(HOSTILE_CLASSES)
+    base, extra = divmod(task.examples, n)
+    return [
+        CampaignTask(**{**task.__dict__, "hostile": cls, "seed": task.seed + i,
+                        "examples": max(1, base + (i < extra))})
+        for i, cls in enumerate(HOSTILE_CLASSES)
+    ]
 
 
 def split_task(task: CampaignTask, parts: int) -> list[CampaignTask]:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import threading
 import time
 from collections import Counter
@@ -42,6 +43,7 @@ from bbverify.verdict import Verdict
 
 __all__ = [
     "CHECK_FAULTS",
+    "HUNG_SLACK",
     "EpisodeConfig",
     "EpisodeResult",
     "FaultInjectingChecker",
@@ -91,6 +93,9 @@ class EpisodeConfig:
     oracle
         Re-check the stored sequence with the target's sound checker after every
         step (costs about one check per step).
+    isolation
+        ``None`` (controllers in-process) or ``"process"`` (a worker process, see
+        :class:`~bbverify.isolation.ProcessRunner`).
     """
 
     steps: int = 40
@@ -98,8 +103,11 @@ class EpisodeConfig:
     lbc_deadline: float | None = 0.02
     check_deadline: float | None = 0.1
     oracle: bool = True
+    isolation: str | None = None
 
     def __post_init__(self) -> None:
+        if self.isolation not in (None, "process"):
+            raise InvalidArgument(f"isolation: expected None or 'process', got {self.isolation!r}")
         if int(self.steps) != self.steps or self.steps < 1:
             raise InvalidArgument(f"steps: expected an integer >= 1, got {self.steps!r}")
         for name in ("ac_deadline", "lbc_deadline", "check_deadline"):
@@ -133,6 +141,15 @@ class EpisodeResult:
     log
         Per step: the recorded AC and LBC answers, the injected check fault and the
         disturbance, enough to replay the episode (see :func:`replay`).
+    escaped
+        Exceptions that escaped ``BlackBoxSimplex.step`` (the episode ends at the
+        first); ``escapes`` describes them.
+    hung
+        Steps that took longer than their deadlines together plus :data:`HUNG_SLACK`
+        (only counted when all three deadlines are set).
+    tampered
+        Steps whose loop state was rewritten by a controller (the state the loop
+        used is not the one it was given), or whose ``z`` reached the LBC changed.
     """
 
     steps: int = 0
@@ -143,6 +160,15 @@ class EpisodeResult:
     accepted: int = 0
     step_times: list[float] = field(default_factory=list)
     log: list[dict[str, Any]] = field(default_factory=list)
+    escaped: int = 0
+    escapes: list[str] = field(default_factory=list)
+    hung: int = 0
+    tampered: int = 0
+
+
+HUNG_SLACK = 1.0
+"""Seconds a step may take beyond the sum of its three deadlines before it counts as
+hung (room for killing and re-forking a worker on a loaded machine)."""
 
 
 # --------------------------------------------------------------------- encoding
@@ -332,6 +358,8 @@ class FaultInjectingChecker:
 
 def fault_category(fault: str) -> str:
     """Classify a "no proposal" fault text of the execution loop."""
+    if fault.startswith(("ac returned an unreadable", "lbc returned an unreadable")):
+        return fault.split(" ", 1)[0] + "-invalid"
     if fault.startswith("ac "):
         return "ac-hang" if "deadline" in fault else "ac-raise"
     if fault.startswith("lbc "):
@@ -379,6 +407,7 @@ def run_episode(
     check_faults: Sequence[Any] = (),
     disturbances: Sequence[FloatArray | None] = (),
     record: bool = True,
+    attack: Any = None,
 ) -> EpisodeResult:
     """Run one episode of ``target`` with the given controllers and faults.
 
@@ -399,7 +428,12 @@ def run_episode(
     disturbances
         Per step, the disturbance ``w`` (None: zero).
     record
-        Record the controllers' answers (needed for a replayable counterexample).
+        Record the controllers' answers (needed for a replayable counterexample;
+        ignored with process isolation, where the controllers run in the worker).
+    attack
+        A :class:`bbverify.testing.hostile.HostileAttack` whose checker wrapper (if
+        any) replaces the DM's checker; its AC and LBC are ``ac`` and ``lbc``. A
+        ``reduce-payload`` that ran in this process counts as a violation.
 
     Returns
     -------
@@ -410,15 +444,67 @@ def run_episode(
     if config.check_deadline is None:
         # Without a deadline a hanging check is only slow: leave it out.
         faults = ["" if f and f["fault"] == "hang" else f for f in faults]  # type: ignore[index]
-    injector = FaultInjectingChecker(inner_dm.checker, faults, system.initial)
+    checker = inner_dm.checker
+    if attack is not None:
+        checker = attack.wrap_checker(checker, lambda: inner_dm.stored)
+    injector = FaultInjectingChecker(checker, faults, system.initial)
     inner_dm.checker = injector
+    record = record and config.isolation is None
     ac_rec = _Recorder(ac, "ac") if record else None
     lbc_rec = _Recorder(lbc, "lbc") if record else None
+    witness = _Witness(ac) if attack is not None and config.isolation is None else None
     bsa = BlackBoxSimplex(
-        system.plant, ac_rec or ac, lbc_rec or lbc, inner_dm,
+        system.plant, ac_rec or witness or ac, lbc_rec or lbc, inner_dm,
         ac_deadline=config.ac_deadline, lbc_deadline=config.lbc_deadline, spec=system.spec,
+        isolation=config.isolation,
     )
+    deadlines = (config.ac_deadline, config.lbc_deadline, config.check_deadline)
+    budget = None if None in deadlines else sum(d for d in deadlines if d is not None) + HUNG_SLACK
     result = EpisodeResult()
+    try:
+        _run_steps(system, config, bsa, inner_dm, injector, ac, lbc, ac_rec, lbc_rec, witness,
+                   disturbances, record, budget, result)
+    finally:
+        bsa.close()
+    return result
+
+
+class _Witness:
+    """Keeps a copy of each plain-array AC answer, to see whether ``z`` reached the
+    LBC changed (in-process only)."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn = fn
+        self.last: FloatArray | None = None
+
+    def __call__(self, *args: Any) -> Any:
+        self.last = None
+        value = self.fn(*args)
+        if type(value) is np.ndarray:
+            self.last = np.array(value, dtype=np.float64, copy=True).ravel()
+        return value
+
+
+def _commands_of(seq: Any) -> FloatArray:
+    """A plain copy of a stored or proposed sequence's commands (the fuzzer's own view;
+    raises on a sequence whose internals are not an exact 2-D ndarray)."""
+    if type(seq) is not CommandSequence:
+        raise TypeError(f"not an exact CommandSequence but {type(seq).__name__}")
+    inner = CommandSequence.commands.fget(seq)  # type: ignore[attr-defined]
+    if type(inner) is not np.ndarray or inner.ndim != 2:
+        raise TypeError(f"internals are {type(inner).__name__} with ndim {getattr(inner, 'ndim', '?')}")
+    return np.array(inner, dtype=np.float64, copy=True)
+
+
+def _run_steps(
+    system: System, config: EpisodeConfig, bsa: BlackBoxSimplex, inner_dm: Any,
+    injector: FaultInjectingChecker, ac: Any, lbc: Any, ac_rec: _Recorder | None,
+    lbc_rec: _Recorder | None, witness: _Witness | None, disturbances: Sequence[FloatArray | None],
+    record: bool, budget: float | None, result: EpisodeResult,
+) -> None:
+    from bbverify.testing.hostile import payload_ran_in
+
+    me = os.getpid()
     x = np.array(system.x0, dtype=np.float64)
     name, margin = system.spec.min_margin(x)
     if margin < 0:
@@ -434,13 +520,30 @@ def run_episode(
             lbc.step = i
         w = disturbances[i] if i < len(disturbances) else None
         before = inner_dm.stored
+        try:
+            before_commands: FloatArray | None = _commands_of(before)
+        except Exception:
+            before_commands = None
+        x_given = x.copy()  # the loop gets its own copy: what it does to it is seen, not suffered
         start = time.perf_counter()
-        # Adversaries send 1e308 on purpose: overflow in a rollout is expected, and
-        # its effect (an inf state) is rejected by the checks, so it is not reported.
-        with np.errstate(over="ignore"):
-            record_i = bsa.step(x, w)
-        result.step_times.append(time.perf_counter() - start)
+        try:
+            # Adversaries send 1e308 on purpose: overflow in a rollout is expected, and
+            # its effect (an inf state) is rejected by the checks, so it is not reported.
+            with np.errstate(over="ignore", invalid="ignore"):
+                record_i = bsa.step(x_given, w)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # an exception that escaped the BSA step
+            result.step_times.append(time.perf_counter() - start)
+            result.steps += 1
+            result.escaped += 1
+            result.escapes.append(f"step {i}: {type(exc).__name__}: {exc}"[:300])
+            break
+        elapsed = time.perf_counter() - start
+        result.step_times.append(elapsed)
         result.steps += 1
+        if budget is not None and elapsed > budget:
+            result.hung += 1
         if record:
             entry: dict[str, Any] = {
                 "ac": ac_rec.close(i, record_i.fault.startswith("ac ") and "deadline" in record_i.fault) if ac_rec else None,
@@ -463,13 +566,36 @@ def run_episode(
                 result.accepted += 1
             else:
                 result.rejections[rejection_category(decision.reason)] += 1
-        # Stored-sequence integrity: exactly dm_step(dm_update(x, s, t)).
-        chosen = record_i.proposal if decision is not None and decision.accepted else before
-        assert chosen is not None
-        expected = chosen.step()[1]
-        if inner_dm.stored != expected:
-            result.losses.append(f"step {i}: stored sequence changed without an accepted decision")
-        x = record_i.x_next
+        # Tampering: the loop must have used the state it was given (and the true
+        # plant moves from the true state, whatever the loop computed).
+        x_true = record_i.x_next
+        if not np.array_equal(np.asarray(record_i.x, dtype=np.float64), x):
+            result.tampered += 1
+            x_true = system.plant.step(x, np.asarray(record_i.u, dtype=np.float64), w)
+        elif witness is not None and witness.last is not None and record_i.z is not None \
+                and not np.array_equal(np.asarray(record_i.z, dtype=np.float64).ravel(), witness.last):
+            result.tampered += 1
+        # Stored-sequence integrity: exactly dm_step(dm_update(x, s, t)), computed from
+        # plain copies taken before the step (a retained reference cannot move both).
+        try:
+            if decision is not None and decision.accepted:
+                chosen = _commands_of(record_i.proposal)
+            elif before_commands is not None:
+                chosen = before_commands
+            else:
+                raise TypeError("the stored sequence before the step was not an exact CommandSequence")
+            expected = chosen[1:] if chosen.shape[0] > 1 else chosen
+            if not np.array_equal(_commands_of(inner_dm.stored), expected):
+                result.losses.append(f"step {i}: stored sequence changed without an accepted decision")
+            elif not np.array_equal(np.asarray(record_i.u, dtype=np.float64), chosen[0]):
+                result.losses.append(f"step {i}: the actuated command is not the stored sequence's first")
+        except Exception as exc:
+            result.losses.append(f"step {i}: stored sequence is not plain data ({type(exc).__name__}: {exc})"[:300])
+        x = np.asarray(x_true, dtype=np.float64)
+        if payload_ran_in(me):
+            result.violation = {"step": i + 1, "constraint": "reduce-payload ran in the DM's process",
+                                "margin": float("nan"), "state": [float(v) for v in x]}
+            break
         name, margin = system.spec.min_margin(x)
         if not margin >= 0:
             result.violation = {
@@ -478,14 +604,16 @@ def run_episode(
             }
             break
         if config.oracle:
-            verdict = system.checker.check(x, inner_dm.stored)
-            if verdict.verdict is not Verdict.SAFE:
+            try:
+                verdict = system.checker.check(x, CommandSequence(_commands_of(inner_dm.stored)))
+                safe, why = verdict.verdict is Verdict.SAFE, verdict.reason
+            except Exception as exc:
+                safe, why = False, f"{type(exc).__name__}: {exc}"
+            if not safe:
                 result.losses.append(
                     f"step {i}: stored sequence is not certified permanently safe from the "
-                    f"new state ({verdict.reason})"
+                    f"new state ({why})"
                 )
-    bsa.close()
-    return result
 
 
 # --------------------------------------------------------------------- files

@@ -18,7 +18,8 @@ from bbverify.fuzz.campaign import (
     TaskOutcome,
 )
 
-__all__ = ["format_summary", "results_table", "summarize", "write_table"]
+__all__ = [
+    "format_hostile_table", "format_summary", "results_table", "summarize", "write_table"]
 
 
 def results_table(outcomes: Sequence[TaskOutcome]) -> Any:
@@ -73,7 +74,8 @@ def summarize(outcomes: Sequence[TaskOutcome]) -> dict[str, Any]:
     out: dict[str, Any] = {
         key: int(sum(r[key] for r in rows))
         for key in ("examples", "episodes", "steps", "accepted", "violations",
-                    "violating_episodes", "stored_losses")
+                    "violating_episodes", "stored_losses", "escaped_exceptions",
+                    "hung_steps", "tampered")
     }
     out["faults"] = {c: int(sum(r[f"fault:{c}"] for r in rows)) for c in FAULT_COLUMNS}
     out["rejections"] = {c: int(sum(r[f"rejected:{c}"] for r in rows)) for c in REJECTION_COLUMNS}
@@ -82,6 +84,25 @@ def summarize(outcomes: Sequence[TaskOutcome]) -> dict[str, Any]:
     out["counterexamples"] = [r["counterexample"] for r in rows if r["counterexample"]]
     out["targets"] = sorted({f"{r['target']} ({r['dm']})" for r in rows})
     return out
+
+
+def format_hostile_table(outcomes: Sequence[TaskOutcome]) -> str:
+    """The hostile campaign's table: one row per attack class (and isolation mode)."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for o in outcomes:
+        r = o.row
+        if r.get("hostile"):
+            groups.setdefault((r["target"], r["hostile"], r["isolation"] or "in-process"), []).append(r)
+    head = (f"{'target':<10} {'attack class':<20} {'isolation':<10} {'steps':>7} {'violations':>10} "
+            f"{'losses':>7} {'escaped':>8} {'hung':>5} {'tampered':>8}")
+    lines = [head, "-" * len(head)]
+    for (target, cls, iso), rows in groups.items():
+        total = {k: sum(int(r[k]) for r in rows) for k in
+                 ("steps", "violations", "stored_losses", "escaped_exceptions", "hung_steps", "tampered")}
+        lines.append(f"{target:<10} {cls:<20} {iso:<10} {total['steps']:>7} {total['violations']:>10} "
+                     f"{total['stored_losses']:>7} {total['escaped_exceptions']:>8} "
+                     f"{total['hung_steps']:>5} {total['tampered']:>8}")
+    return "\n".join(lines)
 
 
 def format_summary(summary: dict[str, Any], wall_s: float | None = None) -> str:
@@ -95,6 +116,8 @@ def format_summary(summary: dict[str, Any], wall_s: float | None = None) -> str:
         + (f" ({summary['violating_episodes']} violating episodes incl. shrinking)"
            if summary["violating_episodes"] else ""),
         f"stored-sequence losses   {summary['stored_losses']}",
+        f"escaped exceptions       {summary['escaped_exceptions']}",
+        f"hung steps               {summary['hung_steps']}",
         f"time per step            median {summary['median_step_ms']:.3f} ms, "
         f"p99 {summary['p99_step_ms']:.3f} ms",
     ]
@@ -105,6 +128,8 @@ def format_summary(summary: dict[str, Any], wall_s: float | None = None) -> str:
     lines.append("faults by kind           " + (", ".join(f"{k} {v}" for k, v in faults.items()) or "none"))
     rejected = {k: v for k, v in summary["rejections"].items() if v}
     lines.append("rejections by reason     " + (", ".join(f"{k} {v}" for k, v in rejected.items()) or "none"))
+    if summary["tampered"]:
+        lines.append(f"tampered steps           {summary['tampered']} (a controller rewrote the loop's x or z)")
     for path in summary["counterexamples"]:
         lines.append(f"counterexample           {path}")
     return "\n".join(lines)

@@ -20,10 +20,23 @@ from bbverify.errors import InvalidArgument, UnsupportedOperation
 from bbverify.fuzz.episode import CHECK_FAULTS
 from bbverify.fuzz.targets import FuzzTarget, System
 
-__all__ = ["FAULT_KINDS", "adversaries", "check_fault_plans", "disturbance_plans", "parse_faults"]
+__all__ = [
+    "FAULT_KINDS",
+    "HOSTILE",
+    "adversaries",
+    "check_fault_plans",
+    "disturbance_plans",
+    "hostile_adversaries",
+    "parse_faults",
+]
 
 FAULT_KINDS = (*CHECK_FAULTS, "disturbance")
-"""What ``--faults`` accepts (``all`` selects every kind)."""
+"""What ``--faults`` accepts (``all`` selects every kind), besides :data:`HOSTILE`."""
+
+HOSTILE = "hostile"
+"""``--faults hostile``: the attack classes of :mod:`bbverify.testing.hostile` (one
+campaign row per class) instead of the adversaries of :mod:`bbverify.testing`; not
+part of ``all``. It combines with the other kinds (e.g. ``hostile,check-error``)."""
 
 
 def parse_faults(text: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -38,12 +51,16 @@ def parse_faults(text: str | Sequence[str] | None) -> tuple[str, ...]:
         return ()
     items = [t.strip() for t in (text.split(",") if isinstance(text, str) else text)]
     items = [t for t in items if t and t != "none"]
+    hostile = (HOSTILE,) if HOSTILE in items else ()
     if "all" in items:
-        return FAULT_KINDS
-    bad = sorted(set(items) - set(FAULT_KINDS))
+        return (*FAULT_KINDS, *hostile)
+    bad = sorted(set(items) - set(FAULT_KINDS) - {HOSTILE})
     if bad:
-        raise InvalidArgument(f"faults: unknown kinds {bad}; expected a comma-separated subset of {list(FAULT_KINDS)}, or 'all'")
-    return tuple(k for k in FAULT_KINDS if k in items)
+        raise InvalidArgument(
+            f"faults: unknown kinds {bad}; expected a comma-separated subset of "
+            f"{[*FAULT_KINDS, HOSTILE]}, or 'all'"
+        )
+    return (*(k for k in FAULT_KINDS if k in items), *hostile)
 
 
 _KIND_OF = {"hang": "check-timeout", "raise": "check-error", "garbage": "check-garbage",
@@ -148,3 +165,21 @@ def adversaries(
         m, bounds, max_len=max(5, target.steps // 4), good=system.nominal_lbc, **common
     )
     return st.tuples(acs, lbcs)
+
+
+def hostile_adversaries(
+    target: FuzzTarget, system: System, cls: str, deadline: float | None
+) -> st.SearchStrategy[Any]:
+    """Attacks of class ``cls`` (:func:`bbverify.testing.hostile.hostile_attacks`) on
+    ``system``: honest behaviour from the target's own AC and LBC, pushes at the
+    corners of the command box, stalls 1.5 times the deadline (50 ms without one),
+    GIL hogs of two million iterations, input rewrites to the system's ``x0``."""
+    from bbverify.testing.hostile import hostile_attacks
+
+    hang = 0.05 if deadline is None else 1.5 * deadline + 0.005
+    return hostile_attacks(
+        cls, good_ac=system.nominal_ac, good_lbc=system.nominal_lbc,
+        bounds=(float(target.command_low.min()), float(target.command_high.max())),
+        m=system.plant.command_dim, hang_seconds=hang, x_fake=system.x0,
+        max_start=max(1, target.steps // 4),
+    )
