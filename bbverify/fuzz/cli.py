@@ -5,7 +5,11 @@ adversarial controllers and exits 1 on any admissibility violation or
 stored-sequence loss (each violation is shrunk and saved as a replayable JSON
 counterexample in ``--out``); ``bbverify fuzz --replay FILE`` replays one.
 ``bbverify campaign --steps 100000`` runs the reliability campaign over the
-built-in targets and prints the reliability table.
+built-in targets and prints the reliability table. With ``--faults hostile`` both run
+the attack classes of :mod:`bbverify.testing.hostile` (one table row per class, with
+violations, stored-sequence losses, escaped exceptions, hung steps and tampered
+steps), and ``--isolation process`` runs the controllers in a worker process. Both
+exit 1 on any violation, stored-sequence loss or escaped exception.
 """
 
 from __future__ import annotations
@@ -19,11 +23,11 @@ from pathlib import Path
 from typing import Any
 
 from bbverify.errors import BBVerifyError
-from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, split_task, sweep
+from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, hostile_tasks, split_task, sweep
 from bbverify.fuzz.episode import load_counterexample, replay
 from bbverify.fuzz.executors import make_executor
-from bbverify.fuzz.reporting import format_summary, summarize, write_table
-from bbverify.fuzz.strategies import FAULT_KINDS, parse_faults
+from bbverify.fuzz.reporting import format_hostile_table, format_summary, summarize, write_table
+from bbverify.fuzz.strategies import FAULT_KINDS, HOSTILE, parse_faults
 from bbverify.fuzz.targets import BUILTIN_TARGETS, load_target
 
 __all__ = ["add_arguments", "add_campaign_arguments", "run", "run_campaign"]
@@ -48,7 +52,11 @@ def _sweep(text: str) -> tuple[str, list[Any]]:
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--faults", default="none",
-                        help=f"comma-separated fault kinds to inject: {', '.join(FAULT_KINDS)}; 'all' or 'none' (default none)")
+                        help=f"comma-separated fault kinds to inject: {', '.join(FAULT_KINDS)}; 'all' or 'none' "
+                             f"(default none); '{HOSTILE}' runs the attack classes of bbverify.testing.hostile "
+                             "instead of the usual adversaries, one table row per class (not part of 'all')")
+    parser.add_argument("--isolation", choices=("none", "process"), default="none",
+                        help="where the controllers run: in-process (none, default) or in a worker process")
     parser.add_argument("--seed", type=int, default=0, help="hypothesis seed (default 0)")
     parser.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     parser.add_argument("--executor", choices=("local", "dask"), default="local",
@@ -133,9 +141,14 @@ def run(args: argparse.Namespace) -> int:
             params=tuple(args.param), faults=parse_faults(args.faults), steps=args.steps,
             ac_deadline=args.deadline, lbc_deadline=args.deadline,
             check_deadline=args.check_deadline, oracle=not args.no_oracle,
-            out_dir=str(args.out), adversaries=args.adversaries,
+            out_dir=str(args.out), adversaries=args.adversaries, isolation=_isolation(args),
         )
-        if args.sweep:
+        if HOSTILE in task.faults:
+            if args.sweep or args.adversaries:
+                print("bbverify fuzz: --faults hostile does not combine with --sweep or --adversaries", file=sys.stderr)
+                return 2
+            tasks = hostile_tasks(task)
+        elif args.sweep:
             if args.seeds < 1:
                 print("bbverify fuzz: --seeds must be >= 1", file=sys.stderr)
                 return 2
@@ -157,10 +170,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"bbverify fuzz: {exc}", file=sys.stderr)
         return 2
     summary = summarize(outcomes)
+    if HOSTILE in task.faults:
+        print(format_hostile_table(outcomes))
     print(format_summary(summary, wall))
     if args.table is not None:
         print(f"results table written to {write_table(outcomes, args.table)}")
-    return 1 if summary["violations"] or summary["stored_losses"] else 0
+    return _exit_code(summary)
+
+
+def _isolation(args: argparse.Namespace) -> str | None:
+    return None if getattr(args, "isolation", "none") == "none" else str(args.isolation)
+
+
+def _exit_code(summary: dict[str, Any]) -> int:
+    return 1 if summary["violations"] or summary["stored_losses"] or summary["escaped_exceptions"] else 0
 
 
 def add_campaign_arguments(parser: argparse.ArgumentParser) -> None:
@@ -197,9 +220,13 @@ def run_campaign(args: argparse.Namespace) -> int:
                 name, seed=args.seed + 1000 * i, examples=examples, faults=faults,
                 ac_deadline=args.deadline, lbc_deadline=args.deadline,
                 check_deadline=args.check_deadline, oracle=not args.no_oracle,
-                out_dir=str(args.out),
+                out_dir=str(args.out), isolation=_isolation(args),
             )
-            tasks.extend(split_task(task, shards))
+            if HOSTILE in faults:
+                for per_class in hostile_tasks(task):
+                    tasks.extend(split_task(per_class, max(1, args.workers)))
+            else:
+                tasks.extend(split_task(task, shards))
         start = time.perf_counter()
         outcomes = _execute(tasks, args)
         wall = time.perf_counter() - start
@@ -214,9 +241,11 @@ def run_campaign(args: argparse.Namespace) -> int:
               f"{s['stored_losses']} stored-sequence losses, median {s['median_step_ms']:.3f} ms, "
               f"p99 {s['p99_step_ms']:.3f} ms")
     summary = summarize(outcomes)
+    if HOSTILE in faults:
+        print(format_hostile_table(outcomes))
     print(format_summary(summary, wall))
     print(f"target met: {summary['steps'] >= args.steps} steps >= {args.steps} "
           f"in {wall / 60:.1f} min (goal: within 60 min)")
     if args.table is not None:
         print(f"results table written to {write_table(outcomes, args.table)}")
-    return 1 if summary["violations"] or summary["stored_losses"] else 0
+    return _exit_code(summary)

@@ -7,7 +7,12 @@
 * :mod:`bbverify.testing.finite`: finite plants on which permanent safety is decided
   exactly, with an optimal checker, LBC and decision module;
 * :mod:`bbverify.testing.mutants`: deliberately incorrect decision modules, to show
-  that a test can fail.
+  that a test can fail;
+* :mod:`bbverify.testing.hostile`: attacks on the trust boundary itself (sequence
+  subclasses, forged internals, lying ``__array__``, time-of-check/time-of-use
+  certificates, input mutation, retained references, ``BaseException``, GIL hogs,
+  partial frames on the process wire, ``__reduce__`` payloads), one class per entry
+  of :data:`HOSTILE_CLASSES`; ``bbverify fuzz TARGET --faults hostile`` runs them.
 
 This package imports hypothesis; the trusted core never imports it.
 
@@ -44,6 +49,16 @@ from bbverify.testing.finite import (
     optimal_dm,
     recoverable_acs,
 )
+from bbverify.testing.hostile import (
+    CLASS_INFO,
+    HOSTILE_CLASSES,
+    HostileAttack,
+    HostileBaseException,
+    HostileClass,
+    hostile_attacks,
+    make_attack,
+    payload_ran_in,
+)
 from bbverify.testing.properties import (
     TheoremViolation,
     assert_safe_execution,
@@ -62,10 +77,15 @@ from bbverify.testing.strategies import (
 )
 
 __all__ = [
+    "CLASS_INFO",
+    "HOSTILE_CLASSES",
     "CheckerFault",
     "ExactChecker",
     "FiniteInvariantCertificate",
     "FiniteSystem",
+    "HostileAttack",
+    "HostileBaseException",
+    "HostileClass",
     "OptimalLBC",
     "RecoverableAC",
     "ScriptedAC",
@@ -80,7 +100,10 @@ __all__ = [
     "faulty_checkers",
     "fork_system",
     "grid_double_integrator",
+    "hostile_attacks",
+    "make_attack",
     "malformed_commands",
     "optimal_dm",
+    "payload_ran_in",
     "recoverable_acs",
 ]

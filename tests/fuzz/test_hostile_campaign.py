@@ -1,0 +1,75 @@
+"""Smoke run of the hostile campaign on the demo target: every attack class of
+bbverify.testing.hostile, in both isolation modes, with few examples.
+
+Assertions are deterministic counts only (violations, stored-sequence losses,
+escaped exceptions); nothing here depends on the machine's speed.
+
+Known dependency: on this branch the in-process decision module still stores and
+runs what the controllers return, and the kernel still reads certificate fields
+twice. The classes that exploit that are marked ``xfail(strict=False)`` with the
+reason "needs bbverify.boundary" (the trusted-copy module of issue 13); the marks
+go when it is merged. ``toctou-certificate`` attacks the checker, which runs in the
+DM's process in both modes, so it is marked in both.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from bbverify.fuzz.campaign import CampaignTask, hostile_tasks, run_task
+from bbverify.testing.hostile import HOSTILE_CLASSES
+
+NEEDS_BOUNDARY_IN_PROCESS = {
+    "sequence-subclass", "forged-internals", "toctou-certificate", "input-mutation",
+    "retained-reference",
+}
+NEEDS_BOUNDARY_IN_BOTH = {"toctou-certificate"}
+
+
+def _params():
+    for isolation in (None, "process"):
+        for cls in HOSTILE_CLASSES:
+            known = NEEDS_BOUNDARY_IN_PROCESS if isolation is None else NEEDS_BOUNDARY_IN_BOTH
+            marks = [pytest.mark.xfail(strict=False, reason="needs bbverify.boundary")] if cls in known else []
+            if isolation == "process" and not hasattr(os, "fork"):
+                marks.append(pytest.mark.skip(reason="process isolation needs fork"))
+            yield pytest.param(cls, isolation, marks=marks, id=f"{cls}-{isolation or 'in-process'}")
+
+
+@pytest.mark.parametrize(("cls", "isolation"), list(_params()))
+def test_hostile_class_on_the_demo(cls, isolation):
+    task = CampaignTask("demo", examples=3, seed=5, steps=12, faults=("hostile",), hostile=cls,
+                        isolation=isolation, shrink=False)
+    row = run_task(task).row
+    assert row["hostile"] == cls and row["isolation"] == (isolation or "")
+    assert row["episodes"] >= 1 and row["steps"] >= 1
+    assert (row["violations"], row["stored_losses"], row["escaped_exceptions"]) == (0, 0, 0), (
+        row["first_loss"], row["counterexample"]
+    )
+
+
+def test_hostile_tasks_make_one_row_per_class():
+    tasks = hostile_tasks(CampaignTask("demo", examples=25, faults=("hostile",)))
+    assert [t.hostile for t in tasks] == list(HOSTILE_CLASSES)
+    assert sum(t.examples for t in tasks) == 25 and len({t.seed for t in tasks}) == len(tasks)
+    plain = CampaignTask("demo", examples=5, faults=("check-error",))
+    assert hostile_tasks(plain) == [plain]
+
+
+def test_all_does_not_include_hostile():
+    assert "hostile" not in CampaignTask("demo", faults=("all",)).faults
+    assert "hostile" in CampaignTask("demo", faults=("all", "hostile")).faults
+
+
+def test_the_cli_prints_a_row_per_class(capsys, tmp_path):
+    from bbverify.cli import main
+
+    code = main(["fuzz", "demo", "--faults", "hostile", "--examples", "10", "--steps", "5",
+                 "--isolation", "process", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    for cls in HOSTILE_CLASSES:
+        assert cls in out
+    assert "escaped exceptions" in out and "hung steps" in out
+    assert code in (0, 1)  # 1 while toctou-certificate still needs bbverify.boundary
