@@ -23,10 +23,21 @@ from pathlib import Path
 from typing import Any
 
 from bbverify.errors import BBVerifyError
-from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, hostile_tasks, split_task, sweep
+from bbverify.fuzz.campaign import (
+    CampaignTask,
+    TaskOutcome,
+    hostile_tasks,
+    split_task,
+    sweep,
+)
 from bbverify.fuzz.episode import load_counterexample, replay
 from bbverify.fuzz.executors import make_executor
-from bbverify.fuzz.reporting import format_hostile_table, format_summary, summarize, write_table
+from bbverify.fuzz.reporting import (
+    format_hostile_table,
+    format_summary,
+    summarize,
+    write_table,
+)
 from bbverify.fuzz.strategies import FAULT_KINDS, HOSTILE, parse_faults
 from bbverify.fuzz.targets import BUILTIN_TARGETS, load_target
 

@@ -43,8 +43,10 @@ def test_hostile_class_on_the_demo(cls, isolation):
     task = CampaignTask("demo", examples=3, seed=5, steps=12, faults=("hostile",), hostile=cls,
                         isolation=isolation, shrink=False)
     row = run_task(task).row
-    assert row["hostile"] == cls and row["isolation"] == (isolation or "")
-    assert row["episodes"] >= 1 and row["steps"] >= 1
+    assert row["hostile"] == cls
+    assert row["isolation"] == (isolation or "")
+    assert row["episodes"] >= 1
+    assert row["steps"] >= 1
     assert (row["violations"], row["stored_losses"], row["escaped_exceptions"]) == (0, 0, 0), (
         row["first_loss"], row["counterexample"]
     )
@@ -53,7 +55,8 @@ def test_hostile_class_on_the_demo(cls, isolation):
 def test_hostile_tasks_make_one_row_per_class():
     tasks = hostile_tasks(CampaignTask("demo", examples=25, faults=("hostile",)))
     assert [t.hostile for t in tasks] == list(HOSTILE_CLASSES)
-    assert sum(t.examples for t in tasks) == 25 and len({t.seed for t in tasks}) == len(tasks)
+    assert sum(t.examples for t in tasks) == 25
+    assert len({t.seed for t in tasks}) == len(tasks)
     plain = CampaignTask("demo", examples=5, faults=("check-error",))
     assert hostile_tasks(plain) == [plain]
 
@@ -71,5 +74,6 @@ def test_the_cli_prints_a_row_per_class(capsys, tmp_path):
     out = capsys.readouterr().out
     for cls in HOSTILE_CLASSES:
         assert cls in out
-    assert "escaped exceptions" in out and "hung steps" in out
+    assert "escaped exceptions" in out
+    assert "hung steps" in out
     assert code in (0, 1)  # 1 while toctou-certificate still needs bbverify.boundary

@@ -41,7 +41,8 @@ def test_every_variant_builds_bounded_controllers(cls, variant):
             attack.lbc(x, np.zeros(1))
         except Exception:
             pytest.fail("an attack must be honest before it starts")
-    assert attack.cls == cls and attack.variant == variant
+    assert attack.cls == cls
+    assert attack.variant == variant
 
 
 @pytest.mark.parametrize("kwargs", [
@@ -83,4 +84,5 @@ def test_a_reduce_payload_records_where_it_ran():
 
 def test_a_toctou_certificate_reads_differently_the_second_time():
     flip = hostile._Flip([1.0], [2.0])
-    assert np.asarray(flip)[0] == 1.0 and np.asarray(flip)[0] == 2.0
+    assert np.asarray(flip)[0] == 1.0
+    assert np.asarray(flip)[0] == 2.0

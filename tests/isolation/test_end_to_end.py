@@ -28,7 +28,8 @@ def test_the_demo_in_process_isolation_stays_admissible_and_matches_in_process(n
         expected = reference.run(x0, 60)
     np.testing.assert_array_equal(trace.states, expected.states)
     assert trace.sources == expected.sources
-    assert "advanced" in trace.sources and "stored" in trace.sources  # the DM did intervene
+    assert "advanced" in trace.sources
+    assert "stored" in trace.sources
 
 
 def test_a_sequence_subclass_loses_its_code_on_the_wire():

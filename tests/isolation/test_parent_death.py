@@ -70,7 +70,8 @@ def test_the_worker_keeps_only_its_own_pipes(tmp_path):
         assert outcome.ok
         held = [int(f) for f in outcome.value]
         # 0, 1, 2, its three pipe ends, and the descriptor listdir itself opened.
-        assert extra.fileno() not in held and len(held) <= 7
+        assert extra.fileno() not in held
+        assert len(held) <= 7
         assert runner.call("stdio", (), 30.0).value.item() == 1.0
     finally:
         runner.close()

@@ -16,11 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from isolation_helpers import is_gone
 
 from bbverify import _wire
 from bbverify.isolation import ProcessRunner
-
-from isolation_helpers import is_gone
 
 SLACK = 5.0
 DEADLINE = 0.3
@@ -70,7 +69,8 @@ class _Reducing:
 def test_reduce_payload_never_runs_in_the_parent(tmp_path, make):
     marker = tmp_path / "ran"
     outcome, elapsed, _ = _run(lambda: make(marker))
-    assert not outcome.ok and "unreadable" in outcome.reason
+    assert not outcome.ok
+    assert "unreadable" in outcome.reason
     assert not marker.exists()
     assert elapsed < DEADLINE + SLACK  # and we are alive to say so
 
@@ -109,8 +109,10 @@ def test_lying_hooks_run_only_in_the_worker(tmp_path, hook):
     cls = type("OnlyHook", (_Lying,), {h: None for h in ("__array__", "__len__", "__float__", "__iter__") if h != hook})
     outcome, _, _ = _run(lambda: cls(log))
     if outcome.ok:  # a clean array: fresh, float64, read-only, ours
-        assert type(outcome.value) is np.ndarray and outcome.value.dtype == np.float64
-        assert not outcome.value.flags.writeable and outcome.value.flags.owndata
+        assert type(outcome.value) is np.ndarray
+        assert outcome.value.dtype == np.float64
+        assert not outcome.value.flags.writeable
+        assert outcome.value.flags.owndata
     else:
         assert "unreadable" in outcome.reason
     pids = {int(p) for p in log.read_text().split()} if log.exists() else set()
@@ -130,8 +132,10 @@ def test_partial_frame_then_stall_is_a_hang(monkeypatch):
         time.sleep(3600)
 
     outcome, elapsed, restarts = _run(stall)
-    assert not outcome.ok and "exceeded its deadline" in outcome.reason
-    assert elapsed < DEADLINE + SLACK and restarts == 1
+    assert not outcome.ok
+    assert "exceeded its deadline" in outcome.reason
+    assert elapsed < DEADLINE + SLACK
+    assert restarts == 1
 
 
 def test_partial_payload_then_stall_is_a_hang():
@@ -141,8 +145,10 @@ def test_partial_payload_then_stall_is_a_hang():
         time.sleep(3600)
 
     outcome, elapsed, restarts = _run(stall)
-    assert not outcome.ok and "exceeded its deadline" in outcome.reason
-    assert elapsed < DEADLINE + SLACK and restarts == 1
+    assert not outcome.ok
+    assert "exceeded its deadline" in outcome.reason
+    assert elapsed < DEADLINE + SLACK
+    assert restarts == 1
 
 
 def test_the_monkeypatched_worker_that_sends_half_a_header(monkeypatch):
@@ -159,7 +165,8 @@ def test_the_monkeypatched_worker_that_sends_half_a_header(monkeypatch):
         start = time.monotonic()
         outcome = runner.call("f", (np.zeros(1),), DEADLINE)
         assert time.monotonic() - start < DEADLINE + SLACK
-        assert not outcome.ok and "exceeded its deadline" in outcome.reason
+        assert not outcome.ok
+        assert "exceeded its deadline" in outcome.reason
         assert runner.restarts == 1
         assert runner.call("f", (np.zeros(1),), 10.0).ok  # the fresh worker is honest
     finally:
@@ -178,8 +185,10 @@ def test_garbage_frame_is_a_fault_and_restarts(garbage):
         return np.zeros(1)  # and then a genuine frame, which must not be read as the answer
 
     outcome, elapsed, restarts = _run(send_garbage)
-    assert not outcome.ok and "malformed" in outcome.reason
-    assert restarts == 1 and elapsed < DEADLINE + SLACK
+    assert not outcome.ok
+    assert "malformed" in outcome.reason
+    assert restarts == 1
+    assert elapsed < DEADLINE + SLACK
 
 
 def test_a_stale_frame_is_not_taken_as_the_answer():
@@ -188,7 +197,9 @@ def test_a_stale_frame_is_not_taken_as_the_answer():
         return np.zeros(1)
 
     outcome, _, restarts = _run(two_frames)
-    assert not outcome.ok and "malformed" in outcome.reason and restarts == 1
+    assert not outcome.ok
+    assert "malformed" in outcome.reason
+    assert restarts == 1
 
 
 def _segfault():
@@ -199,8 +210,10 @@ def _segfault():
 @pytest.mark.parametrize("crash", [lambda: os._exit(3), _segfault, lambda: os.kill(os.getpid(), signal.SIGKILL)])
 def test_worker_death_restarts(crash):
     outcome, elapsed, restarts = _run(crash)
-    assert not outcome.ok and "worker process died" in outcome.reason
-    assert restarts == 1 and elapsed < DEADLINE + SLACK
+    assert not outcome.ok
+    assert "worker process died" in outcome.reason
+    assert restarts == 1
+    assert elapsed < DEADLINE + SLACK
 
 
 @pytest.mark.parametrize("exc", [SystemExit(3), KeyboardInterrupt(), type("Custom", (BaseException,), {})("x")])
@@ -209,13 +222,17 @@ def test_base_exceptions_in_the_worker_are_faults(exc):
         raise exc
 
     outcome, _, restarts = _run(throw)
-    assert not outcome.ok and "raised" in outcome.reason and restarts == 0
+    assert not outcome.ok
+    assert "raised" in outcome.reason
+    assert restarts == 0
 
 
 def test_a_gil_hog_is_stopped_by_the_deadline():
     outcome, elapsed, restarts = _run(lambda: sum(range(10**11)))  # hours of C loop holding the GIL
-    assert not outcome.ok and "exceeded its deadline" in outcome.reason
-    assert restarts == 1 and elapsed < DEADLINE + SLACK
+    assert not outcome.ok
+    assert "exceeded its deadline" in outcome.reason
+    assert restarts == 1
+    assert elapsed < DEADLINE + SLACK
 
 
 def test_a_worker_that_stops_reading_requests_cannot_block_the_parent():

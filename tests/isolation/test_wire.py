@@ -24,10 +24,13 @@ def _decode(data: bytes) -> _wire.Frame:
        st.integers(0, 2**32 - 1))
 def test_arrays_round_trip_as_fresh_read_only_float64(arr, seq):
     frame = _decode(_wire.encode_value(arr, seq))
-    assert frame.status == _wire.STATUS_OK and frame.seq == seq
+    assert frame.status == _wire.STATUS_OK
+    assert frame.seq == seq
     assert frame.array is not None
-    assert frame.array.dtype == np.float64 and frame.array.shape == arr.shape
-    assert frame.array.flags.owndata and not frame.array.flags.writeable
+    assert frame.array.dtype == np.float64
+    assert frame.array.shape == arr.shape
+    assert frame.array.flags.owndata
+    assert not frame.array.flags.writeable
     np.testing.assert_array_equal(frame.array, arr)
 
 
@@ -42,12 +45,15 @@ def test_a_command_sequence_crosses_as_its_commands():
 @pytest.mark.parametrize("value", [object(), np.zeros((2, 2, 2)), "abc", [[1.0], [1.0, 2.0]]])
 def test_unconvertible_values_become_unreadable_frames(value):
     frame = _decode(_wire.encode_value(value, 1))
-    assert frame.status == _wire.STATUS_UNREADABLE and frame.array is None and frame.message
+    assert frame.status == _wire.STATUS_UNREADABLE
+    assert frame.array is None
+    assert frame.message
 
 
 def test_error_messages_are_bounded():
     frame = _decode(_wire.encode_error("x" * 100_000, 3))
-    assert frame.status == _wire.STATUS_RAISED and len(frame.message) == _wire.MAX_MESSAGE
+    assert frame.status == _wire.STATUS_RAISED
+    assert len(frame.message) == _wire.MAX_MESSAGE
 
 
 def _header(**kw):
