@@ -236,22 +236,24 @@ def test_a_gil_hog_is_stopped_by_the_deadline():
 
 
 def test_a_worker_that_stops_reading_requests_cannot_block_the_parent():
-    """A request larger than the pipe buffer to a worker that never reads it."""
+    """The controller forges the reply to its own call, then never lets the worker
+    read again: the next request (larger than the pipe buffer) cannot be written,
+    and that too is bounded by the call's deadline."""
 
-    def never_read(x):
-        return x
+    def forge_then_sleep():
+        _write_reply(_wire.encode_value(np.zeros(1), 1))  # the first call is number 1
+        time.sleep(3600)
 
-    runner = ProcessRunner({"f": never_read, "hang": lambda: time.sleep(3600)})
+    runner = ProcessRunner({"f": forge_then_sleep, "g": lambda x: x})
     try:
-        runner.call("hang", (), 0.01)  # restarts; then make the new worker hang too
-        # Hang the worker first, then send a request far larger than the pipe buffer.
+        first = runner.call("f", (), DEADLINE)
+        assert first.ok  # the forged frame is plain data: accepted as the answer
         start = time.monotonic()
-        first = runner.call("hang", (), DEADLINE)
-        assert not first.ok
-        big = np.zeros(2_000_000)
-        outcome = runner.call("hang", (big,), DEADLINE)  # TypeError in the worker, or a timeout
-        assert time.monotonic() - start < 2 * (DEADLINE + SLACK)
+        outcome = runner.call("g", (np.zeros(2_000_000),), DEADLINE)
+        assert time.monotonic() - start < DEADLINE + SLACK
         assert not outcome.ok
+        assert "exceeded its deadline" in outcome.reason
+        assert runner.restarts == 1
     finally:
         runner.close()
 
