@@ -202,7 +202,8 @@ def _watch_parent(fd: int) -> None:
 
 
 def _worker_main(
-    req_fd: int, rep_fd: int, watchdog_fd: int, parent_pid: int, controllers: dict[str, Callable[..., Any]]
+    req_fd: int, rep_fd: int, watchdog_fd: int, parent_pid: int, controllers: dict[str, Callable[..., Any]],
+    pdeathsig: bool = True,
 ) -> None:
     """The body of a forked worker process; never returns (``os._exit``).
 
@@ -211,12 +212,14 @@ def _worker_main(
     waits for the parent's stdout to close is not held up by the worker). The
     worker dies with its parent: ``PR_SET_PDEATHSIG`` on Linux, and everywhere a
     watchdog thread that exits when the parent's end of the watchdog pipe closes.
+    (Linux sends the parent-death signal when the *thread* that forked exits, so it
+    is only armed, ``pdeathsig``, for workers forked by the main thread.)
     Each request ``(seq, name, args)`` is answered by one frame of :mod:`bbverify._wire`.
     """
     global _WORKER_REPLY_FD
     code = 0
     try:
-        if _SET_PDEATHSIG is not None:
+        if pdeathsig and _SET_PDEATHSIG is not None:
             _SET_PDEATHSIG()
         if os.getppid() != parent_pid:  # the parent died before prctl took effect
             os._exit(0)
@@ -269,9 +272,10 @@ class _WorkerProcess:
         rep_r, rep_w = os.pipe()
         wd_r, wd_w = os.pipe()
         parent_pid = os.getpid()
+        pdeathsig = threading.current_thread() is threading.main_thread()
         pid = os.fork()
         if pid == 0:  # the child
-            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers)
+            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers, pdeathsig)
         for fd in (req_r, rep_w, wd_r):
             os.close(fd)
         os.set_blocking(req_w, False)  # writes are bounded by the call's deadline
@@ -338,9 +342,10 @@ class ProcessRunner:
 
     The worker holds only its own pipe ends (no other descriptor of the parent, and
     /dev/null as stdin, stdout and stderr) and dies with the parent: by
-    ``PR_SET_PDEATHSIG`` on Linux (note: Linux delivers it when the *thread* that
-    started the worker exits; the next call then restarts it), and everywhere when
-    the parent's end of a watchdog pipe closes.
+    ``PR_SET_PDEATHSIG`` on Linux for workers started from the main thread (Linux
+    delivers that signal when the *thread* that forked exits, so a worker started
+    from another thread relies on the watchdog alone), and everywhere when the
+    parent's end of a watchdog pipe closes.
 
     Parameters
     ----------

@@ -282,3 +282,22 @@ def test_a_forgotten_runner_is_cleaned_up_when_collected(no_leaks):
     del runner
     gc.collect()
     assert is_gone(pid)
+
+
+def test_a_worker_started_from_a_thread_outlives_that_thread():
+    """Linux's parent-death signal follows the forking *thread*: it is not armed
+    there, so the worker must not die when that thread ends."""
+    import threading
+
+    box = {}
+    t = threading.Thread(target=lambda: box.setdefault("runner", ProcessRunner({"f": _honest})))
+    t.start()
+    t.join()
+    runner = box["runner"]
+    try:
+        time.sleep(0.2)  # a parent-death signal, if armed, would have been sent by now
+        outcome = runner.call("f", (np.zeros(1),), 10.0)
+        assert outcome.ok
+        assert runner.restarts == 0
+    finally:
+        runner.close()
