@@ -657,10 +657,15 @@ def hostile_attacks(
     Examples
     --------
     >>> import numpy as np
-    >>> s = hostile_attacks("gil-hog", good_ac=lambda x: np.zeros(1),
-    ...                     good_lbc=lambda x, z: [z], bounds=(-1.0, 1.0), m=1)
-    >>> s.example().cls
-    'gil-hog'
+    >>> from hypothesis import given, settings
+    >>> @settings(max_examples=5, database=None)
+    ... @given(hostile_attacks("gil-hog", good_ac=lambda x: np.zeros(1),
+    ...                        good_lbc=lambda x, z: [z], bounds=(-1.0, 1.0), m=1,
+    ...                        gil_iterations=1000))
+    ... def test_attack(attack):
+    ...     assert attack.cls == "gil-hog"
+    ...     assert float(attack.ac(np.zeros(2))[0]) == 0.0  # hogs (bounded), then honest
+    >>> test_attack()
     """
     names = (classes,) if isinstance(classes, str) else tuple(classes)
     bad = [c for c in names if c not in CLASS_INFO]
