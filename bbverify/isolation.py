@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import fcntl
 import os
 import pickle
 import queue
@@ -225,6 +226,11 @@ def _worker_main(
             os._exit(0)
         # The user's Ctrl-C is the parent's to handle (it then closes the runner).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # A parent started with a closed stdio descriptor may have handed us a pipe
+        # end as 0, 1 or 2: move it clear of the /dev/null redirection first.
+        req_fd, rep_fd, watchdog_fd = (
+            fcntl.fcntl(fd, fcntl.F_DUPFD, 3) if fd <= 2 else fd for fd in (req_fd, rep_fd, watchdog_fd)
+        )
         devnull = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             if devnull != fd:

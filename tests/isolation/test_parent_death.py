@@ -76,3 +76,23 @@ def test_the_worker_keeps_only_its_own_pipes(tmp_path):
     finally:
         runner.close()
         extra.close()
+
+
+def test_a_parent_without_stdin_still_gets_a_working_worker(tmp_path):
+    """With fd 0 closed, os.pipe() hands out 0 for a pipe end; the worker must keep it."""
+    script = tmp_path / "nostdin.py"
+    script.write_text(textwrap.dedent(
+        """
+        import os
+        os.close(0)
+        import numpy as np
+        from bbverify.isolation import ProcessRunner
+        runner = ProcessRunner({"f": lambda: np.ones(2)})
+        outcome = runner.call("f", (), 30.0)
+        runner.close()
+        print("ok" if outcome.ok else outcome.reason)
+        """
+    ))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.getcwd(), *sys.path])}
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, timeout=60, env=env)
+    assert proc.stdout.decode().strip() == "ok", proc.stderr.decode()[-2000:]
