@@ -59,6 +59,22 @@ Classes
 
 Parent death (the worker must die with a parent killed by SIGKILL) is not a
 controller behaviour; ``tests/isolation/test_parent_death.py`` shows how to test it.
+
+Examples
+--------
+Throw one attack at a system of your own (here the demo cart, in process isolation):
+
+>>> import numpy as np
+>>> from bbverify import AtRest, CommandSequence, DecisionModule, SimulationChecker
+>>> from bbverify.demo import aggressive_ac, braking_lbc, cart_plant, cart_spec
+>>> plant, spec = cart_plant(), cart_spec()
+>>> dm = DecisionModule(SimulationChecker(plant, spec, AtRest()), CommandSequence([[0.0]]))
+>>> attack = make_attack("sequence-subclass", "len-lies", good_ac=aggressive_ac(),
+...                      good_lbc=braking_lbc, push=[1.0])
+>>> with attack.system(plant, dm, ac_deadline=5.0, lbc_deadline=5.0, isolation="process") as bsa:
+...     trace = bsa.run(np.array([1.0, 0.0]), 40)
+>>> bool(np.all(trace.margins >= 0))
+True
 """
 
 from __future__ import annotations
@@ -346,6 +362,18 @@ class HostileAttack:
     def wrap_checker(self, inner: Any, stored: Callable[[], CommandSequence]) -> Any:
         """The DM's checker under this attack (``inner`` itself when it does not attack it)."""
         return inner if self.checker is None else self.checker(inner, stored)
+
+    def system(self, plant: Any, dm: Any, **kwargs: Any) -> Any:
+        """A :class:`~bbverify.BlackBoxSimplex` of ``plant`` and ``dm`` under this attack.
+
+        Replaces ``dm.checker`` by :meth:`wrap_checker` of it (for checker attacks) and
+        wires :attr:`ac` and :attr:`lbc`; ``kwargs`` go to ``BlackBoxSimplex``
+        (deadlines, ``isolation``, ``spec``).
+        """
+        from bbverify.architecture import BlackBoxSimplex
+
+        dm.checker = self.wrap_checker(dm.checker, lambda: dm.stored)
+        return BlackBoxSimplex(plant, self.ac, self.lbc, dm, **kwargs)
 
     def __repr__(self) -> str:
         return f"HostileAttack({self.cls!r}, {self.variant!r}, start={self.start})"
