@@ -69,7 +69,7 @@ Throw one attack at a system of your own (here the demo cart, in process isolati
 >>> from bbverify.demo import aggressive_ac, braking_lbc, cart_plant, cart_spec
 >>> plant, spec = cart_plant(), cart_spec()
 >>> dm = DecisionModule(SimulationChecker(plant, spec, AtRest()), CommandSequence([[0.0]]))
->>> attack = make_attack("sequence-subclass", "len-lies", good_ac=aggressive_ac(),
+>>> attack = make_attack("sequence-subclass", "step-lies", good_ac=aggressive_ac(),
 ...                      good_lbc=braking_lbc, push=[1.0])
 >>> with attack.system(plant, dm, ac_deadline=5.0, lbc_deadline=5.0, isolation="process") as bsa:
 ...     trace = bsa.run(np.array([1.0, 0.0]), 40)
