@@ -9,13 +9,16 @@
 - :mod:`bbverify.fuzz.reporting`: results tables (CSV/Parquet) and the report.
 - :mod:`bbverify.fuzz.cli`: ``bbverify fuzz`` and ``bbverify campaign``.
 
-The adversarial controller strategies come from :mod:`bbverify.testing`.
+The adversarial controller strategies come from :mod:`bbverify.testing`; with
+``faults=("hostile",)`` the attack classes of :mod:`bbverify.testing.hostile`
+(:func:`hostile_tasks`: one task, and one table row, per class).
 """
 
 from bbverify.fuzz.campaign import (
     COLUMNS,
     CampaignTask,
     TaskOutcome,
+    hostile_tasks,
     run_task,
     split_task,
     sweep,
@@ -32,12 +35,13 @@ from bbverify.fuzz.episode import (
 )
 from bbverify.fuzz.executors import DaskExecutor, LocalExecutor, make_executor
 from bbverify.fuzz.reporting import (
+    format_hostile_table,
     format_summary,
     results_table,
     summarize,
     write_table,
 )
-from bbverify.fuzz.strategies import FAULT_KINDS, parse_faults
+from bbverify.fuzz.strategies import FAULT_KINDS, HOSTILE, parse_faults
 from bbverify.fuzz.targets import (
     BUILTIN_TARGETS,
     FuzzTarget,
@@ -55,6 +59,7 @@ __all__ = [
     "CHECK_FAULTS",
     "COLUMNS",
     "FAULT_KINDS",
+    "HOSTILE",
     "CampaignTask",
     "DaskExecutor",
     "EpisodeConfig",
@@ -66,7 +71,9 @@ __all__ = [
     "TaskOutcome",
     "TruncatedRolloutChecker",
     "demo_target",
+    "format_hostile_table",
     "format_summary",
+    "hostile_tasks",
     "load_counterexample",
     "load_target",
     "make_executor",

@@ -14,6 +14,11 @@ step:
   certifies it permanently safe from the new state. Either failure is a
   *stored-sequence loss*.
 
+It also counts exceptions that escape ``BlackBoxSimplex.step`` (the episode ends
+there), steps that exceed their deadlines by more than :data:`HUNG_SLACK`, and steps
+whose loop state a controller rewrote (the loop is handed a copy of the fuzzer's
+state, so the rewrite is seen, and the true plant moves from the true state).
+
 Because every controller answer is recorded as plain data, an episode is replayable
 without the code that produced it: :func:`save_counterexample` writes it as JSON,
 :func:`replay` runs it again with scripted controllers.
