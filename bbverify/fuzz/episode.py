@@ -534,7 +534,7 @@ def _run_steps(
         try:
             # Adversaries send 1e308 on purpose: overflow in a rollout is expected, and
             # its effect (an inf state) is rejected by the checks, so it is not reported.
-            with np.errstate(over="ignore", invalid="ignore"):
+            with np.errstate(over="ignore"):
                 record_i = bsa.step(x_given, w)
         except KeyboardInterrupt:
             raise
