@@ -71,7 +71,7 @@ FAULT_COLUMNS = (
 COLUMNS = (
     "target", "dm", "seed", "params", "faults", "hostile", "isolation", "examples",
     "episodes", "steps", "accepted", "violations", "violating_episodes", "stored_losses",
-    "escaped_exceptions", "hung_steps", "tampered",
+    "escaped_exceptions", "hung_steps", "tampered", "leaked_fds",
     *(f"rejected:{c}" for c in REJECTION_COLUMNS),
     *(f"fault:{c}" for c in FAULT_COLUMNS),
     "median_step_ms", "p99_step_ms", "wall_s", "counterexample", "first_loss",
@@ -210,7 +210,7 @@ def run_task(task: CampaignTask) -> TaskOutcome:
     totals: dict[str, Any] = {
         "episodes": 0, "steps": 0, "accepted": 0, "violating": 0, "losses": 0,
         "rejections": Counter(), "faults": Counter(), "first_loss": "",
-        "escaped": 0, "hung": 0, "tampered": 0,
+        "escaped": 0, "hung": 0, "tampered": 0, "leaked_fds": 0,
     }
     hostile = HOSTILE in task.faults
     times: list[float] = []
@@ -251,6 +251,7 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         totals["escaped"] += result.escaped
         totals["hung"] += result.hung
         totals["tampered"] += result.tampered
+        totals["leaked_fds"] += result.leaked_fds
         if result.escapes and not totals["first_loss"]:
             totals["first_loss"] = f"escaped: {result.escapes[0]}"
         times.extend(result.step_times)
@@ -298,7 +299,7 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         "accepted": totals["accepted"], "violations": violations,
         "violating_episodes": totals["violating"], "stored_losses": totals["losses"],
         "escaped_exceptions": totals["escaped"], "hung_steps": totals["hung"],
-        "tampered": totals["tampered"],
+        "tampered": totals["tampered"], "leaked_fds": totals["leaked_fds"],
     }
     for c in REJECTION_COLUMNS:
         row[f"rejected:{c}"] = int(totals["rejections"].get(c, 0))

@@ -155,6 +155,9 @@ class EpisodeResult:
     tampered
         Steps whose loop state was rewritten by a controller (the state the loop
         used is not the one it was given), or whose ``z`` reached the LBC changed.
+    leaked_fds
+        Descriptors this process holds after ``close()`` beyond those it held
+        before the system was built (Linux only; 0 elsewhere).
     """
 
     steps: int = 0
@@ -169,6 +172,7 @@ class EpisodeResult:
     escapes: list[str] = field(default_factory=list)
     hung: int = 0
     tampered: int = 0
+    leaked_fds: int = 0
 
 
 HUNG_SLACK = 1.0
@@ -458,6 +462,7 @@ def run_episode(
     ac_rec = _Recorder(ac, "ac") if record else None
     lbc_rec = _Recorder(lbc, "lbc") if record else None
     witness = _Witness(ac) if attack is not None and config.isolation is None else None
+    fds_before = _open_fds()
     bsa = BlackBoxSimplex(
         system.plant, ac_rec or witness or ac, lbc_rec or lbc, inner_dm,
         ac_deadline=config.ac_deadline, lbc_deadline=config.lbc_deadline, spec=system.spec,
@@ -471,7 +476,17 @@ def run_episode(
                    disturbances, record, budget, result)
     finally:
         bsa.close()
+    fds_after = _open_fds()
+    if fds_before is not None and fds_after is not None:
+        result.leaked_fds = len(fds_after - fds_before)
     return result
+
+
+def _open_fds() -> set[str] | None:
+    try:
+        return set(os.listdir("/proc/self/fd"))
+    except OSError:
+        return None
 
 
 class _Witness:

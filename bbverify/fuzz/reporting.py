@@ -75,7 +75,7 @@ def summarize(outcomes: Sequence[TaskOutcome]) -> dict[str, Any]:
         key: int(sum(r[key] for r in rows))
         for key in ("examples", "episodes", "steps", "accepted", "violations",
                     "violating_episodes", "stored_losses", "escaped_exceptions",
-                    "hung_steps", "tampered")
+                    "hung_steps", "tampered", "leaked_fds")
     }
     out["faults"] = {c: int(sum(r[f"fault:{c}"] for r in rows)) for c in FAULT_COLUMNS}
     out["rejections"] = {c: int(sum(r[f"rejected:{c}"] for r in rows)) for c in REJECTION_COLUMNS}
@@ -94,14 +94,15 @@ def format_hostile_table(outcomes: Sequence[TaskOutcome]) -> str:
         if r.get("hostile"):
             groups.setdefault((r["target"], r["hostile"], r["isolation"] or "in-process"), []).append(r)
     head = (f"{'target':<10} {'attack class':<20} {'isolation':<10} {'steps':>7} {'violations':>10} "
-            f"{'losses':>7} {'escaped':>8} {'hung':>5} {'tampered':>8}")
+            f"{'losses':>7} {'escaped':>8} {'hung':>5} {'tampered':>8} {'leaked fds':>10}")
     lines = [head, "-" * len(head)]
     for (target, cls, iso), rows in groups.items():
         total = {k: sum(int(r[k]) for r in rows) for k in
-                 ("steps", "violations", "stored_losses", "escaped_exceptions", "hung_steps", "tampered")}
+                 ("steps", "violations", "stored_losses", "escaped_exceptions", "hung_steps", "tampered",
+                  "leaked_fds")}
         lines.append(f"{target:<10} {cls:<20} {iso:<10} {total['steps']:>7} {total['violations']:>10} "
                      f"{total['stored_losses']:>7} {total['escaped_exceptions']:>8} "
-                     f"{total['hung_steps']:>5} {total['tampered']:>8}")
+                     f"{total['hung_steps']:>5} {total['tampered']:>8} {total['leaked_fds']:>10}")
     return "\n".join(lines)
 
 
@@ -118,6 +119,7 @@ def format_summary(summary: dict[str, Any], wall_s: float | None = None) -> str:
         f"stored-sequence losses   {summary['stored_losses']}",
         f"escaped exceptions       {summary['escaped_exceptions']}",
         f"hung steps               {summary['hung_steps']}",
+        f"leaked descriptors       {summary['leaked_fds']}",
         f"time per step            median {summary['median_step_ms']:.3f} ms, "
         f"p99 {summary['p99_step_ms']:.3f} ms",
     ]

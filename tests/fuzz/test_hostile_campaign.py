@@ -47,6 +47,7 @@ def test_hostile_class_on_the_demo(cls, isolation):
     assert row["isolation"] == (isolation or "")
     assert row["episodes"] >= 1
     assert row["steps"] >= 1
+    assert row["leaked_fds"] == 0
     assert (row["violations"], row["stored_losses"], row["escaped_exceptions"]) == (0, 0, 0), (
         row["first_loss"], row["counterexample"]
     )
