@@ -56,6 +56,7 @@ from bbverify.testing.hostile import (
     HostileBaseException,
     HostileClass,
     hostile_attacks,
+    hostile_controllers,
     make_attack,
     payload_ran_in,
 )
@@ -101,6 +102,7 @@ __all__ = [
     "fork_system",
     "grid_double_integrator",
     "hostile_attacks",
+    "hostile_controllers",
     "make_attack",
     "malformed_commands",
     "optimal_dm",

@@ -102,6 +102,7 @@ __all__ = [
     "HostileBaseException",
     "HostileClass",
     "hostile_attacks",
+    "hostile_controllers",
     "make_attack",
     "payload_ran_in",
 ]
@@ -713,3 +714,16 @@ def hostile_attacks(
                            hang_seconds=hang_seconds, gil_iterations=gil_iterations, x_fake=x_fake)
 
     return draw()
+
+
+def hostile_controllers(
+    classes: Sequence[str] | str = HOSTILE_CLASSES, **kwargs: Any
+) -> st.SearchStrategy[tuple[Callable[..., Any], Callable[..., Any]]]:
+    """``(ac, lbc)`` pairs of :func:`hostile_attacks` (same arguments), for code that
+    takes controller pairs (e.g. ``bbverify fuzz --adversaries``).
+
+    A checker attack's wrapper is dropped here: its controllers alone only propose
+    what the checker then lies about; use :func:`hostile_attacks` and
+    :meth:`HostileAttack.system` to throw the whole attack.
+    """
+    return hostile_attacks(classes, **kwargs).map(lambda a: (a.ac, a.lbc))

@@ -86,3 +86,12 @@ def test_a_toctou_certificate_reads_differently_the_second_time():
     flip = hostile._Flip([1.0], [2.0])
     assert np.asarray(flip)[0] == 1.0
     assert np.asarray(flip)[0] == 2.0
+
+
+@settings(max_examples=10, database=None)
+@given(hostile.hostile_controllers("base-exception", good_ac=_good_ac, good_lbc=_good_lbc,
+                                   bounds=(-1.0, 1.0), m=1))
+def test_controller_pairs_for_adversary_factories(pair):
+    ac, lbc = pair
+    assert callable(ac)
+    assert callable(lbc)
