@@ -420,7 +420,7 @@ class ProcessRunner:
         return CallOutcome(False, reason=f"{name} raised {frame.message}")
 
     def close(self) -> None:
-        """Kill the worker process and close its pipes (idempotent)."""
+        """Kill the worker process and close its pipes (idempotent; later calls raise)."""
         with self._lock:
             self._closed = True
             self._finalizer()

@@ -301,3 +301,20 @@ def test_a_worker_started_from_a_thread_outlives_that_thread():
         assert runner.restarts == 0
     finally:
         runner.close()
+
+
+def test_without_a_deadline_a_dead_worker_is_still_a_fault():
+    """No deadline: the call waits for the reply, but a worker that dies ends the wait."""
+    outcome, _, restarts = _run(lambda: os._exit(5), deadline=None)
+    assert not outcome.ok
+    assert "worker process died" in outcome.reason
+    assert restarts == 1
+
+
+def test_a_closed_runner_refuses_calls():
+    from bbverify.errors import InvalidArgument
+
+    runner = ProcessRunner({"f": _honest})
+    runner.close()
+    with pytest.raises(InvalidArgument, match="closed"):
+        runner.call("f", (np.zeros(1),), 1.0)
