@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import fcntl
 import os
 import pickle
 import queue
@@ -228,6 +227,8 @@ def _worker_main(
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         # A parent started with a closed stdio descriptor may have handed us a pipe
         # end as 0, 1 or 2: move it clear of the /dev/null redirection first.
+        import fcntl  # POSIX only, like fork: imported here so that Windows imports bbverify
+
         req_fd, rep_fd, watchdog_fd = (
             fcntl.fcntl(fd, fcntl.F_DUPFD, 3) if fd <= 2 else fd for fd in (req_fd, rep_fd, watchdog_fd)
         )
