@@ -358,6 +358,27 @@ class ProcessRunner:
     ----------
     controllers
         Name -> callable.
+
+    Notes
+    -----
+    What process isolation guarantees, each tested in ``tests/isolation``:
+
+    - nothing the worker sends executes in the parent (no unpickling, no hooks of
+      returned objects; ``__reduce__`` payloads, lying ``__array__``/``__len__``/
+      ``__float__``/``__iter__`` run, if at all, in the worker);
+    - with a deadline, every call returns within it plus the time to kill and
+      re-fork the worker, whether the worker hangs, holds the GIL, sends part of a
+      frame and stalls, stops reading requests, or sends garbage or stale frames;
+    - exits, signals and segfaults in the worker are faults, followed by a restart;
+    - the worker never outlives the parent and holds none of its descriptors;
+    - ``close()`` leaves no process, thread or descriptor behind.
+
+    What it does not: the DM's checker still runs in the parent (its results and
+    certificates are canonicalised by the trusted boundary, not by this runner);
+    without a deadline a hung worker blocks the call; arguments are pickled (they
+    are the DM's own data); and, as with any fork of a multi-threaded process, a
+    lock held by another parent thread at fork time stays held in the worker (a
+    controller that waits for it hangs, which the deadline then handles).
     """
 
     def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
