@@ -21,6 +21,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from bbverify.boundary import trusted_certificate, trusted_sequence, trusted_state
 from bbverify.certificates import Certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
 from bbverify.plant import Plant, SafetySpec
@@ -125,12 +126,16 @@ def register(cert_type: type[C]) -> Callable[[Callable[[C, Problem], CheckResult
 def check(cert: Certificate, problem: Problem) -> CheckResult:
     """Re-check ``cert`` against ``problem``.
 
+    ``cert`` is first canonicalised by :func:`bbverify.boundary.trusted_certificate`
+    (exact registered type, every field read once into plain data); the registered
+    check then reads only that canonical copy.
+
     Returns
     -------
     CheckResult
-        SAFE (with ``cert``) when every claim re-derives, UNSAFE with the first
-        violation found on replay, UNKNOWN when the kernel cannot decide (e.g.
-        numerical trouble).
+        SAFE (with the canonical copy of ``cert``) when every claim re-derives, UNSAFE
+        with the first violation found on replay, UNKNOWN when the kernel cannot decide
+        (e.g. numerical trouble).
 
     Raises
     ------
@@ -139,6 +144,11 @@ def check(cert: Certificate, problem: Problem) -> CheckResult:
     """
     if not isinstance(problem, Problem):
         raise InvalidArgument(f"problem: expected a kernel Problem, got {type(problem).__name__}")
+    return _check_canonical(trusted_certificate(cert), problem)
+
+
+def _check_canonical(cert: Certificate, problem: Problem) -> CheckResult:
+    """Run the registered check on a certificate that came through the boundary."""
     fn = _CHECKS.get(type(cert))
     if fn is None:
         raise MalformedCertificate(
@@ -163,18 +173,29 @@ def check_proposal(
     must equal the decision's own state and proposal bit for bit; otherwise the
     certificate proves something about another sequence and the result is UNKNOWN.
     Then :func:`check` re-derives the certificate's claims.
+
+    The certificate is canonicalised once, first
+    (:func:`bbverify.boundary.trusted_certificate`); the subject comparison and the
+    re-derivation both read that one canonical copy, never ``cert`` again, so a field
+    that answers differently on each read cannot pass the comparison with one value and
+    the re-check with another.
     """
-    subject_x = getattr(cert, "x0", None)
-    subject_u = getattr(cert, "commands", None)
+    if not isinstance(problem, Problem):
+        raise InvalidArgument(f"problem: expected a kernel Problem, got {type(problem).__name__}")
+    canonical = trusted_certificate(cert)
+    x = trusted_state(x, name="x")
+    commands = trusted_sequence(commands, name="commands").commands
+    subject_x = getattr(canonical, "x0", None)
+    subject_u = getattr(canonical, "commands", None)
     if subject_x is None or subject_u is None:
         raise MalformedCertificate(
-            f"cert: {type(cert).__name__} does not name its subject (fields x0, commands)"
+            f"cert: {type(canonical).__name__} does not name its subject (fields x0, commands)"
         )
-    if not np.array_equal(np.asarray(subject_x), np.asarray(x)):
+    if not np.array_equal(subject_x, x):
         return CheckResult.unknown("kernel: the certificate is about a different state")
-    if not np.array_equal(np.asarray(subject_u), np.asarray(commands)):
+    if not np.array_equal(subject_u, commands):
         return CheckResult.unknown("kernel: the certificate is about a different sequence")
-    return check(cert, problem)
+    return _check_canonical(canonical, problem)
 
 
 # The built-in checks register themselves on import.
