@@ -11,7 +11,16 @@ One step i from state x_i, with the decision module holding s_i:
 A controller that raises, hangs past its deadline, or returns NaN, a wrong shape, or
 a sequence not starting with z_i produces *no proposal*: step 3 is skipped, the fault
 is logged, and the stored sequence continues. No controller failure escapes
-:meth:`BlackBoxSimplex.step` as an exception.
+:meth:`BlackBoxSimplex.step` as an exception (``KeyboardInterrupt`` alone is
+re-raised: that is the user interrupting the run).
+
+Trust boundary (:mod:`bbverify.boundary`): the AC gets a fresh copy of x_i, the LBC
+fresh copies of x_i and z_i; what they return is converted into trusted data (a
+fresh command array, an exact ``CommandSequence`` owning a fresh array) inside their
+deadline-capped call; ``t_i[0] = z_i`` is checked against the loop's own z_i. A
+controller that writes to its arguments, keeps a reference to what it returned, or
+returns a ``CommandSequence`` subclass or a hand-built instance changes nothing the
+loop or the decision module uses.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify._validation import as_finite_array, as_index, as_positive_float
+from bbverify.boundary import read_command, read_proposal, trusted_state, untrusted_copy
 from bbverify.decision import Decision, DecisionModule
 from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
 from bbverify.isolation import InProcessRunner, ProcessRunner
@@ -74,27 +84,55 @@ class StepRecord:
 
 
 def _validate_command(value: Any, m: int) -> tuple[FloatArray | None, str]:
-    try:
-        z = as_finite_array(value, "AC command", shape=(m,))
-    except BBVerifyError as exc:
-        return None, str(exc)
-    except Exception as exc:
-        return None, f"AC command: unreadable ({type(exc).__name__}: {exc})"
-    return z, ""
+    """The AC's command through the boundary: ``(z, "")`` or ``(None, fault)``."""
+    return read_command(value, m, "AC command")
 
 
 def _validate_proposal(value: Any, z: FloatArray) -> tuple[CommandSequence | None, str]:
-    try:
-        t = value if isinstance(value, CommandSequence) else CommandSequence(value)
-    except BBVerifyError as exc:
-        return None, f"LBC proposal: {exc}"
-    except Exception as exc:
-        return None, f"LBC proposal: unreadable ({type(exc).__name__}: {exc})"
-    if t.command_dim != z.shape[0]:
-        return None, f"LBC proposal: commands have {t.command_dim} entries, expected {z.shape[0]}"
+    """The LBC's proposal through the boundary, checked to start with the trusted ``z``."""
+    t, fault = read_proposal(value, int(z.shape[0]), "LBC proposal")
+    if t is None:
+        return None, fault
+    return _starts_with(t, z)
+
+
+def _starts_with(t: CommandSequence, z: FloatArray) -> tuple[CommandSequence | None, str]:
+    # t is a trusted copy and z the loop's own: nothing the LBC holds is compared.
     if not np.array_equal(t.first, z):
         return None, "LBC proposal: does not start with the AC's command z"
     return t, ""
+
+
+def call_converted(
+    runner: InProcessRunner | ProcessRunner,
+    name: str,
+    args: tuple[Any, ...],
+    deadline: float | None,
+    convert: Callable[[Any], tuple[Any, str]],
+) -> tuple[Any, str]:
+    """Call controller ``name`` and turn its value into trusted data, ``(value, fault)``.
+
+    In-process, ``convert`` (a :mod:`bbverify.boundary` reader) runs inside the
+    controller's deadline-capped call, so the hooks of the returned object are
+    bounded by the same deadline. From a worker process the value arrives as data
+    and is converted here. Nothing but ``KeyboardInterrupt`` escapes.
+    """
+    if type(runner) is InProcessRunner:
+        outcome = runner.call(name, args, deadline, convert=convert)
+        if not outcome.ok:
+            return None, outcome.reason
+        value, fault = outcome.value
+        return value, fault
+    outcome = runner.call(name, args, deadline)
+    if not outcome.ok:
+        return None, outcome.reason
+    try:
+        value, fault = convert(outcome.value)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        return None, f"{name}: unreadable result ({type(exc).__name__}: {exc})"
+    return value, fault
 
 
 class BlackBoxSimplex:
@@ -187,29 +225,28 @@ class BlackBoxSimplex:
 
     def step(self, x: FloatArray, w: FloatArray | None = None) -> StepRecord:
         """Run one step of the execution semantics from ``x`` with disturbance ``w``."""
-        x = as_finite_array(x, "x", shape=(self.plant.state_dim,))
+        x = trusted_state(x, self.plant.state_dim)  # the loop's own copy
         m = self.plant.command_dim
         z: FloatArray | None = None
         proposal: CommandSequence | None = None
         decision: Decision | None = None
-        fault = ""
         lbc_time = 0.0
 
         start = time.perf_counter()
-        outcome = self._runner.call("ac", (x,), self.ac_deadline)
+        z, fault = call_converted(
+            self._runner, "ac", (untrusted_copy(x),), self.ac_deadline,
+            lambda value: read_command(value, m, "AC command"),
+        )
         ac_time = time.perf_counter() - start
-        if outcome.ok:
-            z, fault = _validate_command(outcome.value, m)
-        else:
-            fault = outcome.reason
         if z is not None:
             start = time.perf_counter()
-            outcome = self._runner.call("lbc", (x, z), self.lbc_deadline)
+            proposal, fault = call_converted(
+                self._runner, "lbc", (untrusted_copy(x), untrusted_copy(z)), self.lbc_deadline,
+                lambda value: read_proposal(value, m, "LBC proposal"),
+            )
             lbc_time = time.perf_counter() - start
-            if outcome.ok:
-                proposal, fault = _validate_proposal(outcome.value, z)
-            else:
-                fault = outcome.reason
+            if proposal is not None:
+                proposal, fault = _starts_with(proposal, z)
         if proposal is not None:
             decision = self.dm.update(x, proposal)
         u = self.dm.step()

@@ -151,9 +151,10 @@ def trusted_state(value: Any, n: int | None = None, name: str = "x") -> FloatArr
         If it is not a vector (of length ``n`` when given).
     """
     arr = _finite_float64(value, name)
-    if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
-        want = "(n,)" if n is None else f"({n},)"
-        raise DimensionMismatch(f"{name}: expected shape {want}, got {arr.shape}")
+    if arr.ndim != 1:
+        raise DimensionMismatch(f"{name}: expected a 1-D array, got shape {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise DimensionMismatch(f"{name}: expected shape ({n},), got {arr.shape}")
     return arr
 
 
@@ -327,8 +328,8 @@ def _certificate(cert: Any, where: str, depth: int) -> Certificate:
     if cls is None:
         known = sorted(c.__name__ for c in _certificates._REGISTRY.values())
         raise MalformedCertificate(
-            f"{where}: expected a certificate of a registered type (exactly), got "
-            f"{type(cert).__name__}; known: {known}"
+            f"{where}: {type(cert).__name__} is not exactly a registered certificate type "
+            f"(no kernel check is registered for it); known: {known}"
         )
     values: dict[str, Any] = {}
     for name in _field_names(cls):

@@ -9,10 +9,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify import kernel
-from bbverify._validation import as_finite_array, as_positive_float
+from bbverify._validation import as_index, as_positive_float
+from bbverify.boundary import trusted_result, trusted_sequence, trusted_state, untrusted_copy
 from bbverify.checkers import Checker
 from bbverify.errors import DimensionMismatch, InvalidArgument
-from bbverify.isolation import run_with_deadline
+from bbverify.isolation import MAX_ABANDONED, AbandonedCalls, run_with_deadline
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Verdict
 
@@ -32,14 +33,20 @@ class Config:
     recheck
         Re-check every SAFE certificate in the kernel before accepting (default).
         Turn off only when the checker *is* the kernel's own check.
+    max_abandoned
+        Checks abandoned at their deadline that may still be running (they cannot be
+        stopped in-process); while that many are, no new check starts and every
+        proposal is rejected.
     """
 
     deadline: float | None = None
     recheck: bool = True
+    max_abandoned: int = MAX_ABANDONED
 
     def __post_init__(self) -> None:
         if self.deadline is not None:
             object.__setattr__(self, "deadline", as_positive_float(self.deadline, "deadline"))
+        object.__setattr__(self, "max_abandoned", as_index(self.max_abandoned, "max_abandoned", minimum=1))
 
 
 @dataclass(frozen=True)
@@ -76,13 +83,15 @@ def decide(
     proposal: CommandSequence,
     config: Config = Config(),
     problem: kernel.Problem | None = None,
+    *,
+    abandoned: AbandonedCalls | None = None,
 ) -> Decision:
     """Decide whether to accept ``proposal`` at state ``x`` (a pure function).
 
     Parameters
     ----------
     checker
-        Produces the verdict and certificate.
+        Produces the verdict and certificate (untrusted unless it is the kernel).
     x
         The current state, shape ``(n,)``.
     proposal
@@ -92,6 +101,9 @@ def decide(
     problem
         The kernel problem used to re-check SAFE certificates; defaults to
         ``checker.problem`` when the checker has one.
+    abandoned
+        Counts the checks abandoned at their deadline that are still running; while
+        ``config.max_abandoned`` of them are, the check is not started (a rejection).
 
     Returns
     -------
@@ -100,23 +112,50 @@ def decide(
         ``config.recheck``) the kernel re-derived SAFE from the certificate. Any
         exception, garbage result, timeout, UNSAFE or UNKNOWN is a rejection whose
         reason says which.
+
+    Notes
+    -----
+    Trust boundary (:mod:`bbverify.boundary`): the decision keeps its own copies of
+    ``x`` and of the proposal; the checker gets other copies (what it does to them
+    changes nothing here). Its result is canonicalised inside the deadline-capped call
+    (exact types, fields read once). The kernel compares the certificate's subject
+    with the decision's own copies and re-derives the canonical certificate.
     """
     start = time.perf_counter()
     if problem is None:
         problem = getattr(checker, "problem", None)
+    x = trusted_state(x)
+    proposal = trusted_sequence(proposal, name="proposal")
+    x_checker = untrusted_copy(x)
+    proposal_checker = trusted_sequence(proposal, name="proposal")
 
     def reject(reason: str, verdict: Verdict = Verdict.UNKNOWN, result: CheckResult | None = None,
                kernel_verdict: Verdict | None = None) -> Decision:
         return Decision(False, verdict, reason, time.perf_counter() - start, result, kernel_verdict)
 
-    status, value = run_with_deadline(lambda: checker.check(x, proposal), config.deadline, "bbverify-check")
+    def run_check() -> tuple[CheckResult | None, str]:
+        value = checker.check(x_checker, proposal_checker)
+        try:
+            return trusted_result(value), ""
+        except Exception as exc:
+            return None, str(exc)
+
+    status, value = run_with_deadline(
+        run_check, config.deadline, "bbverify-check",
+        abandoned=abandoned, max_abandoned=config.max_abandoned,
+    )
     if status == "timeout":
         return reject(f"check exceeded its deadline of {config.deadline} s")
+    if status == "absent":
+        return reject(
+            f"check not run: {value} abandoned checks still running past their deadline "
+            f"(cap {config.max_abandoned})"
+        )
     if status == "error":
         return reject(f"check raised {type(value).__name__}: {value}")
-    if not isinstance(value, CheckResult):
-        return reject(f"check returned {type(value).__name__}, not a CheckResult")
-    result = value
+    result, why = value
+    if result is None:
+        return reject(f"check returned a malformed result, not a CheckResult: {why}")
     if result.verdict is not Verdict.SAFE:
         return reject(f"{result.verdict.value}: {result.reason}", result.verdict, result)
     if config.deadline is not None and time.perf_counter() - start > config.deadline:
@@ -130,11 +169,14 @@ def decide(
                 result.verdict, result,
             )
         cert = result.certificate
-        assert cert is not None  # guaranteed by CheckResult's own validation
+        if cert is None:  # pragma: no cover - CheckResult's own validation forbids it
+            return reject("a SAFE result without a certificate", result.verdict, result)
+        kernel_problem = problem
         # The deadline covers the check and its re-check together.
         remaining = None if config.deadline is None else config.deadline - (time.perf_counter() - start)
         rechecked = run_with_deadline(
-            lambda: kernel.check_proposal(cert, problem, x, proposal.commands), remaining, "bbverify-kernel"
+            lambda: kernel.check_proposal(cert, kernel_problem, x, proposal.commands), remaining,
+            "bbverify-kernel", abandoned=abandoned, max_abandoned=config.max_abandoned,
         )
         if rechecked[0] != "ok" or not isinstance(rechecked[1], CheckResult):
             why = "timed out" if rechecked[0] == "timeout" else f"failed: {rechecked[1]!r}"
@@ -174,6 +216,11 @@ class DecisionModule:
     ``step()`` is ``dm_step``: it returns ``s[0]`` and keeps ``s[1:]`` (a length-1
     sequence repeats). Reverse switching is automatic: each proposal is judged on
     its own, whatever happened before.
+
+    The stored sequence is only ever a trusted copy (:mod:`bbverify.boundary`): an
+    exact ``CommandSequence`` owning an array that no caller or controller holds, so
+    :meth:`step` runs library code only, and keeping a reference to a proposal (or
+    to ``initial``) and changing it afterwards changes nothing here.
     """
 
     def __init__(
@@ -189,55 +236,66 @@ class DecisionModule:
             raise InvalidArgument(
                 f"checker: expected an object with check(x, proposal), got {type(checker).__name__}"
             )
-        if not isinstance(initial, CommandSequence):
+        if not issubclass(type(initial), CommandSequence):
             raise InvalidArgument(
                 f"initial: expected a CommandSequence, got {type(initial).__name__}"
             )
         self.checker = checker
         self.config = Config(deadline=deadline, recheck=recheck)
         self.problem = problem if problem is not None else getattr(checker, "problem", None)
-        self._stored = initial
-        self._command_dim = initial.command_dim
+        self._stored = trusted_sequence(initial, name="initial")
+        self._command_dim = self._stored.command_dim
+        self._abandoned = AbandonedCalls()
 
     @property
     def stored(self) -> CommandSequence:
-        """The stored (last accepted) sequence."""
+        """The stored (last accepted) sequence, a trusted exact ``CommandSequence``."""
         return self._stored
+
+    @property
+    def abandoned_checks(self) -> int:
+        """Checks abandoned at their deadline that are still running."""
+        return self._abandoned.running
 
     def verify_initial(self, x0: FloatArray) -> Decision:
         """Check the stored sequence itself from ``x0`` (without changing anything)."""
-        return decide(self.checker, x0, self._stored, self.config, self.problem)
+        return decide(self.checker, x0, self._stored, self.config, self.problem, abandoned=self._abandoned)
 
     def update(self, x: FloatArray, proposal: CommandSequence) -> Decision:
         """``dm_update``: accept ``proposal`` iff it is certified permanently safe from ``x``.
 
+        Only a trusted copy of ``proposal`` is checked and stored
+        (:func:`bbverify.boundary.trusted_sequence`, which reads its commands through
+        ``CommandSequence``'s own slot and runs none of the object's methods).
+
         Raises
         ------
         InvalidArgument, DimensionMismatch
-            If ``x`` is not a finite vector or ``proposal`` is not a CommandSequence
-            of the stored sequence's command size. (The architecture validates
-            untrusted proposals before they get here.)
+            If ``x`` is not a finite vector or ``proposal`` is not a well-formed
+            CommandSequence of the stored sequence's command size. (The architecture
+            converts untrusted proposals in the boundary before they get here.)
         """
-        x = as_finite_array(x, "x", ndim=1)
+        x = trusted_state(x)
         if self.problem is not None and x.shape != (self.problem.plant.state_dim,):
             raise DimensionMismatch(
                 f"x: expected shape ({self.problem.plant.state_dim},), got {x.shape}"
             )
-        if not isinstance(proposal, CommandSequence):
+        if not issubclass(type(proposal), CommandSequence):
             raise InvalidArgument(
                 f"proposal: expected a CommandSequence, got {type(proposal).__name__}"
             )
-        if proposal.command_dim != self._command_dim:
+        trusted = trusted_sequence(proposal, name="proposal")
+        if trusted.command_dim != self._command_dim:
             raise DimensionMismatch(
-                f"proposal: commands have {proposal.command_dim} entries, expected "
+                f"proposal: commands have {trusted.command_dim} entries, expected "
                 f"{self._command_dim}"
             )
-        decision = decide(self.checker, x, proposal, self.config, self.problem)
+        decision = decide(self.checker, x, trusted, self.config, self.problem, abandoned=self._abandoned)
         if decision.accepted:
-            self._stored = proposal
+            self._stored = trusted
         return decision
 
     def step(self) -> FloatArray:
-        """``dm_step``: return the next command and advance the stored sequence."""
+        """``dm_step``: return the next command (a fresh copy) and advance the stored sequence."""
         u, self._stored = self._stored.step()
-        return u
+        return untrusted_copy(u)

@@ -8,7 +8,10 @@ agent and a Gymnasium environment. Each ``step(action)``:
    ``t = lbc(x, z)`` starting with ``z``;
 3. lets the DM accept or reject ``t`` (a rejected, missing or malformed proposal
    leaves the stored sequence in charge);
-4. applies ``u = dm_step()`` to the environment and returns its 5-tuple, with the
+   The action and the proposal cross into trusted data in :mod:`bbverify.boundary`
+   (a sequence subclass or a hand-built instance is never stored or stepped; a
+   malformed one is a logged "no proposal", never an exception out of ``step``);
+4. applies ``u = dm_step()`` (a fresh copy) to the environment and returns its 5-tuple, with the
    decision under ``info["bbverify"]``: ``proposed`` (z, or None when the action
    was malformed), ``applied`` (u), ``accepted``, ``source`` (``"advanced"`` or
    ``"stored"``), ``reason`` and ``margin`` (the new state's minimum safety margin).
@@ -31,7 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify._validation import as_finite_array
-from bbverify.architecture import _validate_command, _validate_proposal
+from bbverify.architecture import _starts_with, call_converted
+from bbverify.boundary import read_command, read_proposal, trusted_sequence, untrusted_copy
 from bbverify.checkers import AtRest, Checker, SimulationChecker
 from bbverify.decision import DecisionModule
 from bbverify.errors import InvalidArgument
@@ -122,8 +126,9 @@ class BlackBoxSimplexWrapper(gym.Wrapper):  # type: ignore[type-arg]
             raise InvalidArgument(f"checker: expected a Checker, got {type(checker).__name__}")
         if not callable(lbc):
             raise InvalidArgument(f"lbc: expected a callable lbc(x, z), got {type(lbc).__name__}")
-        if not isinstance(initial, CommandSequence):
+        if not issubclass(type(initial), CommandSequence):
             raise InvalidArgument(f"initial: expected a CommandSequence, got {type(initial).__name__}")
+        initial = trusted_sequence(initial, name="initial")
         if initial.command_dim != plant_model.command_dim:
             raise InvalidArgument(
                 f"initial: commands have {initial.command_dim} entries, the plant takes "
@@ -165,18 +170,22 @@ class BlackBoxSimplexWrapper(gym.Wrapper):  # type: ignore[type-arg]
         if self._x is None:
             raise InvalidArgument("step: call reset() before step()")
         x = self._x
-        z, fault = _validate_command(action, self.plant_model.command_dim)
+        m = self.plant_model.command_dim
+        # The agent's action and the LBC's proposal cross into trusted data in the
+        # boundary; the LBC gets copies of x and z.
+        z, fault = read_command(action, m, "AC command")
         proposal: CommandSequence | None = None
         if z is not None:
-            outcome = self._runner.call("lbc", (x, z), self.lbc_deadline)
-            if outcome.ok:
-                proposal, fault = _validate_proposal(outcome.value, z)
-            else:
-                fault = outcome.reason
+            proposal, fault = call_converted(
+                self._runner, "lbc", (untrusted_copy(x), untrusted_copy(z)), self.lbc_deadline,
+                lambda value: read_proposal(value, m, "LBC proposal"),
+            )
+            if proposal is not None:
+                proposal, fault = _starts_with(proposal, z)
         decision = self.dm.update(x, proposal) if proposal is not None else None
         u = self.dm.step()
         accepted = decision is not None and decision.accepted
-        obs, reward, terminated, truncated, info = self.env.step(np.array(u))
+        obs, reward, terminated, truncated, info = self.env.step(untrusted_copy(u))
         self._x = self._state(obs)
         margin = float("nan") if self.safety_spec is None else float(self.safety_spec.min_margin(self._x)[1])
         info = dict(info)

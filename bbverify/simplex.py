@@ -16,7 +16,8 @@ Switching back is immediate: every step judges the AC's command on its own. Sinc
 ``E`` is invariant under ``K`` and inside the admissible set, every state stays in
 ``E`` and is admissible, whatever the AC does (for a deterministic plant equal to
 the model). A faulty AC (raises, hangs past its deadline, NaN, wrong shape) gets the
-baseline.
+baseline. The AC gets a fresh copy of ``x``, and its command crosses into trusted
+data in :mod:`bbverify.boundary` inside its deadline-capped call.
 
 The runner has Black-Box Simplex's interfaces: the same ``ac(x) -> command`` (here
 commands are ``[u, mode]`` of the feedback-mode plant), :class:`StepRecord` s and a
@@ -35,7 +36,8 @@ from numpy.typing import NDArray
 
 from bbverify import kernel
 from bbverify._validation import as_finite_array, as_index, as_positive_float
-from bbverify.architecture import StepRecord, _validate_command, records_to_trace
+from bbverify.architecture import StepRecord, call_converted, records_to_trace
+from bbverify.boundary import read_command, untrusted_copy
 from bbverify.decision import Decision
 from bbverify.errors import InvalidArgument
 from bbverify.isolation import InProcessRunner, ProcessRunner
@@ -177,14 +179,13 @@ class ClassicalSimplex:
         plant = self.plant
         x = as_finite_array(x, "x", shape=(plant.state_dim,))
         start = time.perf_counter()
-        outcome = self._runner.call("ac", (x,), self.ac_deadline)
+        m = plant.command_dim
+        z: FloatArray | None
+        z, fault = call_converted(
+            self._runner, "ac", (untrusted_copy(x),), self.ac_deadline,
+            lambda value: read_command(value, m, "AC command"),
+        )
         ac_time = time.perf_counter() - start
-        z: FloatArray | None = None
-        fault = ""
-        if outcome.ok:
-            z, fault = _validate_command(outcome.value, plant.command_dim)
-        else:
-            fault = outcome.reason
         decision: Decision | None = None
         start = time.perf_counter()
         if z is not None:

@@ -177,7 +177,8 @@ def test_failed_checks_are_rejections_that_keep_the_stored_sequence(make, fragme
     decision = dm.update(np.zeros(1), CommandSequence([[0.9], [0.9], [0.0]]))
     assert not decision.accepted
     assert fragment in decision.reason
-    assert dm.stored is initial
+    # The DM stores its own trusted copy of initial (bbverify.boundary), never the object.
+    assert dm.stored == initial
 
 
 def test_liar_certificate_for_other_sequence_is_not_accepted():
