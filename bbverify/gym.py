@@ -190,8 +190,8 @@ class BlackBoxSimplexWrapper(gym.Wrapper):  # type: ignore[type-arg]
         margin = float("nan") if self.safety_spec is None else float(self.safety_spec.min_margin(self._x)[1])
         info = dict(info)
         info["bbverify"] = {
-            "proposed": None if z is None else np.array(z),
-            "applied": np.array(u),
+            "proposed": None if z is None else z.copy(),
+            "applied": u.copy(),
             "accepted": accepted,
             "source": "advanced" if accepted else "stored",
             "reason": fault if decision is None else decision.reason,

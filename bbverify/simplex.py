@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from bbverify import kernel
 from bbverify._validation import as_finite_array, as_index, as_positive_float
 from bbverify.architecture import StepRecord, call_converted, records_to_trace
-from bbverify.boundary import read_command, untrusted_copy
+from bbverify.boundary import read_command, trusted_state, untrusted_copy
 from bbverify.decision import Decision
 from bbverify.errors import InvalidArgument
 from bbverify.isolation import InProcessRunner, ProcessRunner
@@ -177,7 +177,7 @@ class ClassicalSimplex:
     def step(self, x: FloatArray, w: FloatArray | None = None) -> StepRecord:
         """Run one step from ``x`` (``w`` must be None: the plant is deterministic)."""
         plant = self.plant
-        x = as_finite_array(x, "x", shape=(plant.state_dim,))
+        x = trusted_state(x, plant.state_dim)
         start = time.perf_counter()
         m = plant.command_dim
         z: FloatArray | None
@@ -194,7 +194,7 @@ class ClassicalSimplex:
         u = z if (z is not None and decision is not None and decision.accepted) else plant.engage
         source = SOURCE_ADVANCED if u is z else SOURCE_BASELINE
         x_next = plant.step(x, u, w)
-        return StepRecord(x, z, None, fault, decision, np.array(u), source, x_next, ac_time, 0.0)
+        return StepRecord(x, z, None, fault, decision, untrusted_copy(u), source, x_next, ac_time, 0.0)
 
     def run(
         self,
