@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from bbverify._validation import as_finite_array, as_index, as_positive_float
 from bbverify.boundary import read_command, read_proposal, trusted_state, untrusted_copy
 from bbverify.decision import Decision, DecisionModule
-from bbverify.errors import BBVerifyError, DimensionMismatch, InvalidArgument
+from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.isolation import InProcessRunner, ProcessRunner
 from bbverify.plant import Plant, SafetySpec
 from bbverify.sequence import CommandSequence

@@ -263,21 +263,16 @@ def read_proposal(value: Any, m: int, name: str = "LBC proposal") -> tuple[Comma
 # ------------------------------------------------------------------ certificates
 
 _FIELDS: dict[int, tuple[type[Certificate], tuple[str, ...]]] = {}
-_REGISTERED: dict[int, type[Certificate]] = {}
-_REGISTERED_SIZE = -1
 
 
 def _registered(tp: type) -> type[Certificate] | None:
     """The registered certificate class that *is* ``tp`` (identity, no hooks), or None."""
-    global _REGISTERED_SIZE
-    registry = _certificates._REGISTRY
-    if len(registry) != _REGISTERED_SIZE:  # a type registered since: rebuild the map
-        _REGISTERED.clear()
-        for cls in list(registry.values()):
-            _REGISTERED[id(cls)] = cls
-        _REGISTERED_SIZE = len(registry)
-    cls = _REGISTERED.get(id(tp))
-    return cls if cls is tp else None
+    # Identity, not ``in`` or a dict lookup by type: those would run a metaclass's
+    # __eq__ / __hash__.
+    for cls in tuple(_certificates._REGISTRY.values()):
+        if cls is tp:
+            return cls
+    return None
 
 
 def _field_names(cls: type[Certificate]) -> tuple[str, ...]:

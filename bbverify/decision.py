@@ -10,7 +10,12 @@ from numpy.typing import NDArray
 
 from bbverify import kernel
 from bbverify._validation import as_index, as_positive_float
-from bbverify.boundary import trusted_result, trusted_sequence, trusted_state, untrusted_copy
+from bbverify.boundary import (
+    trusted_result,
+    trusted_sequence,
+    trusted_state,
+    untrusted_copy,
+)
 from bbverify.checkers import Checker
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.isolation import MAX_ABANDONED, AbandonedCalls, run_with_deadline

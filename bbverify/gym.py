@@ -35,7 +35,12 @@ from numpy.typing import NDArray
 
 from bbverify._validation import as_finite_array
 from bbverify.architecture import _starts_with, call_converted
-from bbverify.boundary import read_command, read_proposal, trusted_sequence, untrusted_copy
+from bbverify.boundary import (
+    read_command,
+    read_proposal,
+    trusted_sequence,
+    untrusted_copy,
+)
 from bbverify.checkers import AtRest, Checker, SimulationChecker
 from bbverify.decision import DecisionModule
 from bbverify.errors import InvalidArgument

@@ -76,7 +76,8 @@ def test_stored_sequence_is_exact_and_shares_memory_with_nothing_a_controller_sa
         stored = bsa.dm._stored
         assert type(stored) is CommandSequence
         arr = SLOT.__get__(stored)
-        assert type(arr) is np.ndarray and arr.dtype == np.float64
+        assert type(arr) is np.ndarray
+        assert arr.dtype == np.float64
         for other in seen:
             assert not np.shares_memory(arr, other)
         assert not np.shares_memory(record.x, seen[-1])

@@ -210,7 +210,8 @@ def test_z_given_to_the_lbc_is_a_copy():
 
     bsa = system(ac=lambda x: np.array([0.3]), lbc=lbc)
     record = bsa.step(np.zeros(1))
-    assert record.z is not None and record.z[0] == 0.3
+    assert record.z is not None
+    assert record.z[0] == 0.3
     assert record.proposal is None
     assert "does not start with" in record.fault
 
