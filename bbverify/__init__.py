@@ -4,10 +4,19 @@ The trusted part (decision module, checkers' certificates, the kernel, ``reach``
 is small and imports no controller, solver or case study. Controllers are black
 boxes: the decision module accepts a proposed command sequence only when a
 certificate of permanent safety re-checks in the kernel, and otherwise keeps
-stepping through the last accepted sequence.
+stepping through the last accepted sequence. Everything untrusted crosses into
+trusted data in one module, :mod:`bbverify.boundary` (its ``trusted_*`` functions are
+re-exported here).
 """
 
 from bbverify.architecture import BlackBoxSimplex, StepRecord
+from bbverify.boundary import (
+    trusted_certificate,
+    trusted_command,
+    trusted_result,
+    trusted_sequence,
+    trusted_state,
+)
 from bbverify.certificates import (
     AtRestCertificate,
     Certificate,
@@ -92,5 +101,10 @@ __all__ = [
     "load_certificate",
     "save_certificate",
     "to_dict",
+    "trusted_certificate",
+    "trusted_command",
+    "trusted_result",
+    "trusted_sequence",
+    "trusted_state",
 ]
 __version__ = "0.1.0"

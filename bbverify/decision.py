@@ -129,8 +129,22 @@ def decide(
     start = time.perf_counter()
     if problem is None:
         problem = getattr(checker, "problem", None)
-    x = trusted_state(x)
-    proposal = trusted_sequence(proposal, name="proposal")
+    return _decide_trusted(
+        checker, trusted_state(x), trusted_sequence(proposal, name="proposal"), config, problem,
+        abandoned, start,
+    )
+
+
+def _decide_trusted(
+    checker: Checker,
+    x: FloatArray,
+    proposal: CommandSequence,
+    config: Config,
+    problem: kernel.Problem | None,
+    abandoned: AbandonedCalls | None,
+    start: float,
+) -> Decision:
+    """:func:`decide` on the DM's own trusted copies (from :mod:`bbverify.boundary`)."""
     x_checker = untrusted_copy(x)
     proposal_checker = trusted_sequence(proposal, name="proposal")
 
@@ -280,6 +294,7 @@ class DecisionModule:
             CommandSequence of the stored sequence's command size. (The architecture
             converts untrusted proposals in the boundary before they get here.)
         """
+        start = time.perf_counter()
         x = trusted_state(x)
         if self.problem is not None and x.shape != (self.problem.plant.state_dim,):
             raise DimensionMismatch(
@@ -295,7 +310,7 @@ class DecisionModule:
                 f"proposal: commands have {trusted.command_dim} entries, expected "
                 f"{self._command_dim}"
             )
-        decision = decide(self.checker, x, trusted, self.config, self.problem, abandoned=self._abandoned)
+        decision = _decide_trusted(self.checker, x, trusted, self.config, self.problem, self._abandoned, start)
         if decision.accepted:
             self._stored = trusted
         return decision

@@ -19,6 +19,7 @@ TRUSTED = [
     "bbverify.checkers",
     "bbverify.certificates",
     "bbverify.sequence",
+    "bbverify.boundary",
     "bbverify.verdict",
     "bbverify.architecture",
     "reach",

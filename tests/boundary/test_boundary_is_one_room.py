@@ -96,7 +96,8 @@ def test_stored_sequence_is_exact_and_shares_memory_with_nothing_a_controller_sa
 
 #: (module, qualified function) -> boundary functions it must call.
 ENTRY_POINTS = {
-    ("decision.py", "decide"): {"trusted_state", "trusted_sequence", "trusted_result", "untrusted_copy"},
+    ("decision.py", "decide"): {"trusted_state", "trusted_sequence"},
+    ("decision.py", "_decide_trusted"): {"trusted_sequence", "trusted_result", "untrusted_copy"},
     ("decision.py", "DecisionModule.__init__"): {"trusted_sequence"},
     ("decision.py", "DecisionModule.update"): {"trusted_state", "trusted_sequence"},
     ("decision.py", "DecisionModule.step"): {"untrusted_copy"},
