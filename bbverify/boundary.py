@@ -377,15 +377,25 @@ def _float(value: Any, where: str) -> float:
     raise MalformedCertificate(f"{where}: expected a float, got {tp.__name__}")
 
 
+def _read_fields(value: Any, names: tuple[str, ...], where: str) -> list[Any]:
+    """Each field of an exact-typed dataclass instance, read once (no hooks run)."""
+    out = []
+    for name in names:
+        try:
+            out.append(object.__getattribute__(value, name))
+        except AttributeError:
+            raise MalformedCertificate(f"{where}: has no field {name!r} (built by hand?)") from None
+    return out
+
+
 def _counterexample(value: Any) -> Counterexample:
     if type(value) is not Counterexample:
         raise MalformedCertificate(
             f"result.counterexample: expected a Counterexample (exactly), got {type(value).__name__}"
         )
-    step = object.__getattribute__(value, "step")
-    constraint = object.__getattribute__(value, "constraint")
-    margin = object.__getattribute__(value, "margin")
-    state = object.__getattribute__(value, "state")
+    step, constraint, margin, state = _read_fields(
+        value, ("step", "constraint", "margin", "state"), "result.counterexample"
+    )
     if type(step) not in (int, *_NUMPY_INTS):
         raise MalformedCertificate(f"result.counterexample.step: expected an int, got {type(step).__name__}")
     if type(constraint) is not str:
@@ -417,11 +427,9 @@ def trusted_result(value: Any) -> CheckResult:
     """
     if type(value) is not CheckResult:
         raise MalformedCertificate(f"result: expected a CheckResult (exactly), got {type(value).__name__}")
-    verdict = object.__getattribute__(value, "verdict")
-    reason = object.__getattribute__(value, "reason")
-    cert = object.__getattribute__(value, "certificate")
-    cex = object.__getattribute__(value, "counterexample")
-    min_margin = object.__getattribute__(value, "min_margin")
+    verdict, reason, cert, cex, min_margin = _read_fields(
+        value, ("verdict", "reason", "certificate", "counterexample", "min_margin"), "result"
+    )
     canonical_verdict = next((v for v in _VERDICTS if verdict is v), None)
     if canonical_verdict is None:
         raise MalformedCertificate(f"result.verdict: expected a Verdict member, got {type(verdict).__name__}")
