@@ -153,7 +153,12 @@ class BlackBoxSimplex:
         Seconds each controller call may take (None: no cap).
     isolation
         ``None`` (call in-process) or ``"process"`` (a worker process that is killed
-        and restarted when a controller hangs or crashes).
+        and restarted when a controller hangs or crashes). In-process, a call past its
+        deadline is abandoned (at most 2 per controller are left running; then the
+        controller counts as absent until they return), a deadline cannot preempt
+        code that holds the GIL (a long C loop), and a controller can rewrite the
+        library in memory; the worker process stops all three. See
+        :mod:`bbverify.isolation` and the README's "Trust boundary" table.
     spec
         Safety specification used to log each state's margin in the trace; defaults
         to the DM checker's ``spec`` when it has one.
