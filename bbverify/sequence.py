@@ -36,6 +36,12 @@ class CommandSequence:
     command forever. Consequently applying ``s`` means: its commands in order, then its
     last command forever.
 
+    Trusted code never relies on an instance it did not build: a sequence from a
+    controller (a subclass, one built with ``__new__``, ...) is copied into an exact
+    ``CommandSequence`` by :func:`bbverify.boundary.trusted_sequence`, which reads the
+    ``_commands`` slot through this class's own descriptor and runs none of the
+    instance's methods.
+
     Examples
     --------
     >>> s = CommandSequence([[1.0], [2.0]])
@@ -64,6 +70,9 @@ class CommandSequence:
             raise InvalidArgument("commands: expected k >= 1 commands, got an empty sequence")
         if arr.shape[1] == 0:
             raise DimensionMismatch("commands: expected m >= 1 entries per command, got 0")
+        if not arr.flags.c_contiguous:
+            arr = np.ascontiguousarray(arr)
+            arr.flags.writeable = False
         self._commands: NDArray[np.float64] = arr
 
     @classmethod
@@ -112,12 +121,17 @@ class CommandSequence:
         return out
 
     def __eq__(self, other: object) -> bool:
-        if not isinstance(other, CommandSequence):
+        if not issubclass(type(other), CommandSequence):
             return NotImplemented
-        return bool(np.array_equal(self._commands, other._commands))
+        # The slot itself, whatever a subclass defines under the name.
+        theirs = _COMMANDS_SLOT.__get__(other)
+        return bool(np.array_equal(self._commands, theirs))
 
     def __hash__(self) -> int:
         return hash((self._commands.shape, self._commands.tobytes()))
 
     def __repr__(self) -> str:
         return f"CommandSequence(k={len(self)}, m={self.command_dim})"
+
+
+_COMMANDS_SLOT: Any = CommandSequence.__dict__["_commands"]

@@ -99,7 +99,7 @@ def test_abandoned_calls_are_capped_per_controller_and_reported():
         # Two calls were abandoned (the cap); the rest were not started at all.
         assert len(entered) == runner.max_abandoned == 2
         assert runner.abandoned("ac") == 2
-        assert runner.abandoned_calls == {"ac": 2, "lbc": 0}
+        assert runner.abandoned_calls == bsa.abandoned_calls == {"ac": 2, "lbc": 0}
         assert "exceeded its deadline" in records[0].fault
         assert "abandoned" in records[1].fault
         for r in records[2:]:
