@@ -37,7 +37,7 @@ from bbverify._validation import as_finite_array, as_index, as_positive_float
 from bbverify.boundary import read_command, read_proposal, trusted_state, untrusted_copy
 from bbverify.decision import Decision, DecisionModule
 from bbverify.errors import DimensionMismatch, InvalidArgument
-from bbverify.isolation import InProcessRunner, ProcessRunner, run_with_deadline
+from bbverify.isolation import InProcessRunner, ProcessRunner
 from bbverify.plant import Plant, SafetySpec
 from bbverify.sequence import CommandSequence
 from bbverify.trace import SOURCE_ADVANCED, SOURCE_STORED, Trace
@@ -115,8 +115,7 @@ def call_converted(
     In-process, ``convert`` (a :mod:`bbverify.boundary` reader) runs inside the
     controller's deadline-capped call, so the hooks of the returned object are
     bounded by the same deadline. From a worker process the value arrives as data
-    and is converted here, under the same deadline. Nothing but
-    ``KeyboardInterrupt`` escapes.
+    and is converted here. Nothing but ``KeyboardInterrupt`` escapes.
     """
     if type(runner) is InProcessRunner:
         outcome = runner.call(name, args, deadline, convert=convert)
@@ -127,15 +126,14 @@ def call_converted(
     outcome = runner.call(name, args, deadline)
     if not outcome.ok:
         return None, outcome.reason
-    received = outcome.value
-    # Whatever decoding left to run (hooks of a decoded object) is bounded by the
-    # controller's deadline too.
-    status, converted = run_with_deadline(lambda: convert(received), deadline, f"bbverify-{name}-convert")
-    if status == "timeout":
-        return None, f"{name}: reading its result exceeded the deadline of {deadline} s"
-    if status != "ok":
-        return None, f"{name}: unreadable result ({type(converted).__name__}: {converted})"
-    value, fault = converted
+    # The worker's reply is data (the wire decodes plain arrays, see ProcessRunner),
+    # so reading it here runs no controller code and needs no thread of its own.
+    try:
+        value, fault = convert(outcome.value)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        return None, f"{name}: unreadable result ({type(exc).__name__}: {exc})"
     return value, fault
 
 
