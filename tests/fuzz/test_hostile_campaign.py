@@ -4,12 +4,9 @@ bbverify.testing.hostile, in both isolation modes, with few examples.
 Assertions are deterministic counts only (violations, stored-sequence losses,
 escaped exceptions); nothing here depends on the machine's speed.
 
-Known dependency: on this branch the in-process decision module still stores and
-runs what the controllers return, and the kernel still reads certificate fields
-twice. The classes that exploit that are marked ``xfail(strict=False)`` with the
-reason "needs bbverify.boundary" (the trusted-copy module of issue 13); the marks
-go when it is merged. ``toctou-certificate`` attacks the checker, which runs in the
-DM's process in both modes, so it is marked in both.
+Every class must hold in both modes: what crosses from the controllers and the
+checker is converted once by :mod:`bbverify.boundary` (in-process) or arrives as a
+data-only frame (process isolation).
 """
 
 from __future__ import annotations
@@ -21,18 +18,11 @@ import pytest
 from bbverify.fuzz.campaign import CampaignTask, hostile_tasks, run_task
 from bbverify.testing.hostile import HOSTILE_CLASSES
 
-NEEDS_BOUNDARY_IN_PROCESS = {
-    "sequence-subclass", "forged-internals", "toctou-certificate", "input-mutation",
-    "retained-reference",
-}
-NEEDS_BOUNDARY_IN_BOTH = {"toctou-certificate"}
-
 
 def _params():
     for isolation in (None, "process"):
         for cls in HOSTILE_CLASSES:
-            known = NEEDS_BOUNDARY_IN_PROCESS if isolation is None else NEEDS_BOUNDARY_IN_BOTH
-            marks = [pytest.mark.xfail(strict=False, reason="needs bbverify.boundary")] if cls in known else []
+            marks = []
             if isolation == "process" and not hasattr(os, "fork"):
                 marks.append(pytest.mark.skip(reason="process isolation needs fork"))
             yield pytest.param(cls, isolation, marks=marks, id=f"{cls}-{isolation or 'in-process'}")
@@ -77,4 +67,4 @@ def test_the_cli_prints_a_row_per_class(capsys, tmp_path):
         assert cls in out
     assert "escaped exceptions" in out
     assert "hung steps" in out
-    assert code in (0, 1)  # 1 while toctou-certificate still needs bbverify.boundary
+    assert code == 0
