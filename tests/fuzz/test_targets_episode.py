@@ -242,6 +242,9 @@ def test_unsound_variant_violates_with_an_extreme_controller_and_replays(demo, t
 
 
 def test_replay_reproduces_faults_hangs_and_garbage(demo, tmp_path):
+    # The deadlines are generous (honest calls take microseconds; a loaded machine may
+    # stall one for tens of milliseconds) and the hang is far past them, so which
+    # steps time out does not depend on the machine's speed.
     target, system = demo
     seq = iter(["raise", "hang", "garbage", "ok", "nan"] * 10)
 
@@ -251,14 +254,14 @@ def test_replay_reproduces_faults_hangs_and_garbage(demo, tmp_path):
             raise ValueError("x")
         if kind == "hang":
             import time
-            time.sleep(0.03)
+            time.sleep(0.6)
         if kind == "garbage":
             return object()
         if kind == "nan":
             return [float("nan")]
         return np.array([1.0])
 
-    cfg = EpisodeConfig(steps=10, ac_deadline=0.01, lbc_deadline=0.01, check_deadline=0.05)
+    cfg = EpisodeConfig(steps=10, ac_deadline=0.25, lbc_deadline=0.25, check_deadline=1.0)
     result = run_episode(target, system, ac, lambda x, z: [z], dm="truncated", config=cfg,
                          check_faults=[CheckerFault(system.checker, "raise"), ""] * 5)
     path = save_counterexample(tmp_path / "f.json", target="demo", params={}, dm="truncated",

@@ -17,8 +17,9 @@ def test_results_errors_and_timeouts_are_reported():
     assert status == "error"
     assert isinstance(exc, ZeroDivisionError)
     t0 = time.perf_counter()
-    assert run_with_deadline(lambda: time.sleep(5.0), 0.05) == ("timeout", None)
-    assert time.perf_counter() - t0 < 2.0  # the hung call is abandoned, not awaited
+    assert run_with_deadline(lambda: time.sleep(60.0), 0.05) == ("timeout", None)
+    # Abandoned, not awaited: far less than the call's 60 s, whatever the load.
+    assert time.perf_counter() - t0 < 30.0
 
 
 def test_a_hung_call_does_not_block_the_next_one_of_the_same_name():
