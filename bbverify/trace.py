@@ -12,10 +12,14 @@ from numpy.typing import NDArray
 
 from bbverify.errors import InvalidArgument
 
-__all__ = ["SOURCE_ADVANCED", "SOURCE_STORED", "Trace"]
+__all__ = ["SOURCE_ADVANCED", "SOURCE_STORED", "WITHHELD", "Trace"]
 
 SOURCE_ADVANCED = "advanced"
 SOURCE_STORED = "stored"
+#: Prefix of the "no proposal" text of a step on which the run withheld the
+#: controllers on purpose (a scenario option, not a fault): such steps are neither
+#: rejections nor controller faults.
+WITHHELD = "withheld:"
 
 FloatArray = NDArray[np.float64]
 
@@ -80,8 +84,14 @@ class Trace:
 
     @property
     def fault_steps(self) -> tuple[int, ...]:
-        """Steps where the controllers produced no proposal."""
-        return tuple(i for i in range(self.steps) if self.faults[i])
+        """Steps where the controllers produced no proposal (withheld steps excluded)."""
+        return tuple(i for i in range(self.steps)
+                     if self.faults[i] and not self.faults[i].startswith(WITHHELD))
+
+    @property
+    def withheld_steps(self) -> tuple[int, ...]:
+        """Steps where the run withheld the controllers on purpose (not faults)."""
+        return tuple(i for i in range(self.steps) if self.faults[i].startswith(WITHHELD))
 
     @property
     def min_margin(self) -> float:
@@ -100,6 +110,8 @@ class Trace:
             f"stored sequence used  {self.steps - adv}",
             f"rejections            {len(rej)}" + (f" at steps {_ranges(rej)}" if rej else ""),
             f"controller faults     {len(faults)}" + (f" at steps {_ranges(faults)}" if faults else ""),
+            *([f"controllers withheld  {len(withheld)} at steps {_ranges(withheld)} (by design)"]
+              if (withheld := self.withheld_steps) else []),
             f"minimum margin        {self.min_margin:.6g}",
             f"median check time     {1e3 * _median(self.check_time):.3f} ms",
             f"median AC / LBC time  {1e3 * _median(self.ac_time):.3f} / {1e3 * _median(self.lbc_time):.3f} ms",

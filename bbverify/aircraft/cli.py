@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,47 +30,89 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no per-step progress")
 
 
+#: Fleet sizes the batched pairwise check is sized for (pairs grow as aircraft^2).
+MAX_AIRCRAFT = 100
+MAX_STEPS = 10_000
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Refuse bad options before any work (one line, exit status 2)."""
+    from bbverify._cli_checks import (
+        check_dir_exists,
+        check_float,
+        check_int,
+        check_out_dir,
+        require,
+    )
+
+    prog = "bbverify run aircraft"
+    check_int(prog, "--aircraft", args.aircraft, 1, MAX_AIRCRAFT)
+    check_int(prog, "--steps", args.steps, 1, MAX_STEPS)
+    check_float(prog, "--diameter", args.diameter)
+    check_float(prog, "--safety", args.safety)
+    check_dir_exists(prog, "--networks", args.networks)
+    check_out_dir(prog, args.out)
+    if args.out is not None:
+        require(prog, "matplotlib", "PIL", extra="plot", what="for the figure and GIF in --out")
+
+
+def output_stem(args: argparse.Namespace) -> str:
+    """File-name stem: fleet, architecture and every non-default variant."""
+    if args.original:
+        parts = [f"aircraft{args.aircraft}", "original"]
+        if args.coc != "waypoint":
+            parts.append(f"coc-{args.coc}")
+    else:
+        parts = [f"aircraft{args.aircraft}", "bsa"]
+        if args.safety != 1500.0:
+            parts.append(f"safety{args.safety:g}")
+        if args.certificate != "default":
+            parts.append(f"{args.certificate}-certificate")
+    if args.diameter != 90000.0:
+        parts.append(f"d{args.diameter:g}")
+    if args.networks is not None:
+        parts.append(args.networks.name or "networks")
+    return "_".join(parts)
+
+
 def _pct(a: np.ndarray, q: float) -> float:
     return float(np.percentile(a, q)) if a.size else float("nan")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the scenario, print the summary table, write figures."""
+    from bbverify._cli_checks import progress_bar
     from bbverify.aircraft.acasxu.advisory import load_networks
     from bbverify.aircraft.scenarios import PAPER_RESULTS, CircleScenario
     from bbverify.aircraft.system import run_bsa, run_original
     from bbverify.errors import BBVerifyError
 
-    if args.aircraft < 1 or args.steps < 1:
-        print("bbverify run aircraft: --aircraft and --steps must be >= 1", file=sys.stderr)
-        return 2
+    validate(args)
     try:
         networks = load_networks(args.networks)
         scenario = CircleScenario(args.aircraft, args.diameter)
     except BBVerifyError as exc:
         print(f"bbverify run aircraft: {exc}", file=sys.stderr)
         return 2
-    start = time.perf_counter()
-
-    def progress(i: int, record: object) -> None:
-        if args.quiet:
-            return
-        d = record.decision  # type: ignore[attr-defined]
-        what = "no proposal" if d is None else ("accepted" if d.accepted else "rejected")
-        print(f"\r  step {i + 1:3d}/{args.steps}  t = {2 * (i + 1):4d} s  {what:<11s}"
-              f"  ({time.perf_counter() - start:6.1f} s elapsed)", end="", file=sys.stderr, flush=True)
-
     try:
         if args.original:
             result = run_original(scenario, args.steps, networks, coc=args.coc)
         else:
             terminal = "paper" if args.certificate == "paper" else "diverging"
-            result = run_bsa(scenario, args.steps, args.safety, networks, terminal, progress=progress)
+            with progress_bar(args.steps, f"aircraft {args.aircraft}", quiet=args.quiet,
+                              unit="decision") as bar:
+
+                def progress(i: int, record: object) -> None:
+                    d = record.decision  # type: ignore[attr-defined]
+                    what = "no proposal" if d is None else ("accepted" if d.accepted else "rejected")
+                    bar.update(1)
+                    bar.set_postfix_str(f"t = {2 * (i + 1)} s, {what}", refresh=False)
+
+                result = run_bsa(scenario, args.steps, args.safety, networks, terminal,
+                                 progress=progress)
     except BBVerifyError as exc:
-        print(f"\nbbverify run aircraft: {exc}", file=sys.stderr)
+        print(f"bbverify run aircraft: {exc}", file=sys.stderr)
         return 2
-    if not args.quiet:
-        print(file=sys.stderr)
     dmin, tmin, i, j = result.min_separation
     paper = PAPER_RESULTS.get((args.aircraft, int(args.diameter)), {})
     key = "original" if args.original else f"bsa_{int(args.safety)}"
@@ -99,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         from bbverify.aircraft.figures import animate_run, plot_closest_approach
 
         args.out.mkdir(parents=True, exist_ok=True)
-        stem = f"aircraft{args.aircraft}_{'original' if args.original else 'bsa'}"
+        stem = output_stem(args)
         png = plot_closest_approach(result, args.out / f"{stem}.png")
         print(f"  figure: {png}")
         if not args.no_gif:

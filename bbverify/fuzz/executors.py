@@ -75,20 +75,25 @@ class DaskExecutor:
     ----------
     address
         The scheduler's address (``"tcp://host:8786"``); ignored when ``client`` is
-        given.
+        given. Without either, a ``distributed.LocalCluster`` of ``workers``
+        single-threaded worker processes is started on this machine and shut down
+        by :meth:`close`.
     client
         An existing ``distributed.Client`` (e.g. on a ``LocalCluster``); it is not
         closed by :meth:`close`.
+    workers
+        Worker processes of the local cluster (>= 1; only without ``address`` and
+        ``client``).
 
     Raises
     ------
     UnsupportedOperation
         If dask.distributed is not installed.
     InvalidArgument
-        If neither ``address`` nor ``client`` is given.
+        If ``workers`` is not an integer >= 1.
     """
 
-    def __init__(self, address: str | None = None, *, client: Any = None) -> None:
+    def __init__(self, address: str | None = None, *, client: Any = None, workers: int = 1) -> None:
         try:
             import distributed
         except ImportError as exc:
@@ -96,11 +101,18 @@ class DaskExecutor:
                 f"executor 'dask': dask.distributed is not installed ({exc}); "
                 "pip install 'bbverify[dask]'"
             ) from None
-        if client is None and not address:
-            raise InvalidArgument(
-                "address: the dask executor needs a scheduler address (--scheduler) or a client"
-            )
+        if int(workers) != workers or workers < 1:
+            raise InvalidArgument(f"workers: expected an integer >= 1, got {workers!r}")
         self._own = client is None
+        self._cluster: Any = None
+        if client is None and not address:
+            # One thread per worker: a task's controllers and checks run under their
+            # own deadlines, and two tasks sharing a process would share its GIL.
+            self._cluster = distributed.LocalCluster(
+                n_workers=int(workers), threads_per_worker=1, processes=True,
+                dashboard_address=None,
+            )
+            client = distributed.Client(self._cluster)
         self.client = client if client is not None else distributed.Client(address)
 
     def run(self, tasks: Sequence[CampaignTask], progress: Progress | None = None) -> list[TaskOutcome]:
@@ -114,15 +126,19 @@ class DaskExecutor:
         return list(self.client.gather(futures))
 
     def close(self) -> None:
-        """Close the client if this executor opened it."""
+        """Close the client (and the local cluster) if this executor opened it."""
         if self._own:
             self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
 
 
 def make_executor(kind: str, *, workers: int = 1, scheduler: str | None = None) -> LocalExecutor | DaskExecutor:
-    """``"local"`` -> :class:`LocalExecutor`, ``"dask"`` -> :class:`DaskExecutor`."""
+    """``"local"`` -> :class:`LocalExecutor`, ``"dask"`` -> :class:`DaskExecutor`
+    (on ``scheduler``, or a ``LocalCluster`` of ``workers`` processes without one)."""
     if kind == "local":
         return LocalExecutor(workers)
     if kind == "dask":
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, workers=workers)
     raise InvalidArgument(f"executor: expected 'local' or 'dask', got {kind!r}")

@@ -40,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
+#: Fleet sizes the dense MPC handles: its cost has agents^2 pair terms per step.
+MAX_AGENTS = 50
+MAX_STEPS = 10_000
+
+
 def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from bbverify.robots.system import paper_recovery_scenario, paper_stress_scenario
 
@@ -52,42 +57,89 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return paper_stress_scenario(**overrides)
 
 
+def output_stem(args: argparse.Namespace) -> str:
+    """File-name stem of a run's outputs: the fleet size and every non-default variant,
+    so runs with different options can share one ``--out`` without overwriting."""
+    parts = [f"robots_{args.agents}"]
+    if args.uncertainty is not None:
+        parts.append(args.uncertainty)
+    elif args.certificate != "exact":
+        parts.append(f"{args.certificate}-certificate")
+    if args.between_samples:
+        parts.append("between-samples")
+    if args.solver != "slsqp":
+        parts.append(args.solver)
+    if args.seed != 0:
+        parts.append(f"seed{args.seed}")
+    return "_".join(parts)
+
+
+def validate(args: argparse.Namespace) -> None:
+    """Refuse bad options before any work (:class:`~bbverify._cli_checks.UsageError`)."""
+    from bbverify._cli_checks import check_int, check_out_dir, require
+
+    prog = "bbverify run robots"
+    check_int(prog, "--agents", args.agents, 2, MAX_AGENTS,
+              " (the dense MPC grows as agents^2 per step)")
+    check_int(prog, "--steps", args.steps, 0, MAX_STEPS)
+    check_out_dir(prog, args.out)
+    if args.out is not None:
+        require(prog, "matplotlib", "PIL", extra="plot", what="for the figures and GIF in --out")
+    if args.solver == "scp":
+        require(prog, "cvxpy", "clarabel", extra="mpc", what="for --solver scp")
+
+
+def step_progress(bar, steps: int, *, quiet: bool = False):  # type: ignore[no-untyped-def]
+    """A ``progress(i, record)`` callback that advances ``bar`` and writes notable steps
+    (rejections, the first withheld step) above it, also when no bar is drawn."""
+    from bbverify.robots.system import describe_step
+
+    last = {"withheld": False}
+
+    def progress(i: int, record) -> None:  # type: ignore[no-untyped-def]
+        what = describe_step(record)
+        bar.update(1)
+        bar.set_postfix_str(f"{record.source}: {what[:40]}", refresh=False)
+        withheld = what.startswith("controllers withheld")
+        notable = what.startswith("REJECTED") or (withheld and not last["withheld"])
+        last["withheld"] = withheld
+        if notable and not bar.disable:
+            bar.write(f"  k = {i + 1:3d}/{steps}  {what[:110]}", file=sys.stderr)
+        elif notable and not quiet:
+            print(f"  k = {i + 1:3d}/{steps}  {what[:110]}", file=sys.stderr, flush=True)
+
+    return progress
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; print progress (stderr), the summary table; write files."""
-    prog = "bbverify run robots"
-    if args.agents < 2:
-        print(f"{prog}: --agents must be >= 2, got {args.agents}", file=sys.stderr)
-        return 2
-    if args.steps is not None and args.steps < 0:
-        print(f"{prog}: --steps must be >= 0, got {args.steps}", file=sys.stderr)
-        return 2
+    validate(args)
     if args.uncertainty is not None:
         try:
             import bbverify.reachability_checker  # noqa: F401
             from bbverify.robots.uncertain import run_uncertain
         except ImportError as exc:
-            print(f"{prog}: --uncertainty needs the reach library's ReachabilityChecker, "
-                  f"which is not available here ({exc})", file=sys.stderr)
+            print(f"bbverify run robots: --uncertainty needs the reach library's "
+                  f"ReachabilityChecker, which is not available here ({exc})", file=sys.stderr)
             return 2
         return int(run_uncertain(args))
-    from bbverify.robots.system import run_scenario, step_printer
+    from bbverify._cli_checks import progress_bar
+    from bbverify.robots.system import format_rows, run_scenario
 
     scenario = _scenario(args)
     start = time.perf_counter()
-    progress = step_printer(scenario.steps, quiet=args.quiet)
-
-    result = run_scenario(scenario, progress=progress)
+    with progress_bar(scenario.steps, f"robots {scenario.n_agents}", quiet=args.quiet) as bar:
+        result = run_scenario(scenario, progress=step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")
-    width = max(len(k) for k, _ in result.table())
-    for key, value in result.table():
-        print(f"  {key:<{width}}  {value}")
-    print(f"  {'wall time':<{width}}  {time.perf_counter() - start:.1f} s")
+    rows = [*result.rows(), ("wall time", f"{time.perf_counter() - start:.1f} s")]
+    print(format_rows(rows))
     if args.out is not None:
         from bbverify.robots.plots import save_figures
 
         args.out.mkdir(parents=True, exist_ok=True)
-        trace_path = args.out / f"robots_{scenario.n_agents}_trace.npz"
+        stem = output_stem(args)
+        trace_path = args.out / f"{stem}_trace.npz"
         result.trace.save(trace_path)
-        for path in [trace_path, *save_figures(result, args.out, gif=not args.no_gif)]:
+        for path in [trace_path, *save_figures(result, args.out, gif=not args.no_gif, stem=stem)]:
             print(f"  wrote {path}")
     return 0

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -43,13 +43,14 @@ from bbverify.robots.model import (
 from bbverify.robots.mpc import MPCController, MPCWeights
 from bbverify.robots.terminal import DivergenceTerminal, PaperRayTerminal
 from bbverify.sequence import CommandSequence
-from bbverify.trace import Trace
+from bbverify.trace import SOURCE_STORED, WITHHELD, Trace
 
 __all__ = [
     "CERTIFICATES",
     "RobotRun",
     "RobotScenario",
     "RobotSystem",
+    "format_rows",
     "make_checker",
     "make_lbc",
     "make_system",
@@ -188,9 +189,16 @@ class _Gate:
     def __init__(self) -> None:
         self.closed_at: int | None = None
 
+    @property
+    def text(self) -> str:
+        return (f"{WITHHELD} controllers withheld by the scenario since the rejection "
+                f"at k = {(self.closed_at or 0) + 1}; the stored sequence runs")
+
     def check(self) -> None:
+        # Only reached when the loop is driven by BlackBoxSimplex.run directly;
+        # run_scenario does not call the controllers once they are withheld.
         if self.closed_at is not None:
-            raise RuntimeError(f"controllers withheld since the rejection at k = {self.closed_at + 1}")
+            raise RuntimeError(self.text)
 
 
 @dataclass
@@ -211,6 +219,17 @@ class RobotSystem:
         """Whether every agent of state ``x`` is within the scenario's tolerance of its target."""
         P, _ = agent_view(x, self.params.n_agents)
         return bool(np.all(np.hypot(*(P - self.goals).T) <= self.scenario.target_tol))
+
+    def withheld_step(self, x: FloatArray) -> StepRecord:
+        """One step with the controllers withheld: the DM steps its stored sequence.
+
+        No controller is called, so nothing can fault; the record carries the
+        :data:`WITHHELD` text (the trace's "no proposal" channel), so the step
+        counts neither as a rejection nor as a controller fault in :meth:`RobotRun.rows`.
+        """
+        u = self.bsa.dm.step()
+        x_next = self.bsa.plant.step(x, u, None)
+        return StepRecord(x, None, None, self.gate.text, None, u, SOURCE_STORED, x_next, 0.0, 0.0)
 
     def after_step(self, i: int, record: StepRecord) -> None:
         """Per-step bookkeeping shared by the runs: withhold the controllers after the
@@ -304,23 +323,52 @@ class RobotRun:
         """Number of agents within ``target_tol`` of their targets at the end."""
         return int(np.sum(self.distances_to_targets <= self.scenario.target_tol))
 
-    def table(self) -> list[tuple[str, str]]:
-        """Rows ``(quantity, value)`` of the summary table."""
+    @property
+    def withheld_from(self) -> int | None:
+        """First step (0-based) on which the controllers were withheld, or None."""
+        return next((i for i, f in enumerate(self.trace.faults) if f.startswith(WITHHELD)), None)
+
+    def rows(self) -> list[tuple[str, str]]:
+        """Rows ``(quantity, value)`` of the summary table (see :meth:`table`)."""
         tr = self.trace
         rej = tr.rejections
+        withheld = self.withheld_from
+        n = self.params.n_agents
+        reached = f"{self.targets_reached} / {n} (within {self.scenario.target_tol})"
+        if withheld is not None and self.targets_reached < n:
+            # By design: the paper's recovery figure stops the controllers after the
+            # rejection, and the stored sequence only brings the fleet out safely.
+            reached += " - not the goal here: controllers withheld, the stored sequence brakes"
         return [
-            ("agents", str(self.params.n_agents)),
+            ("agents", str(n)),
             ("steps", str(tr.steps)),
             ("certificate", self.scenario.certificate),
             ("rejections", f"{len(rej)}" + (f" at k = {', '.join(str(k + 1) for k in rej)}" if rej else "")),
             ("steps on the stored sequence", str(sum(s == "stored" for s in tr.sources))),
-            ("controllers withheld", "yes" if self.scenario.withhold_ac_after_rejection and rej else "no"),
+            ("controllers withheld", "no" if withheld is None
+             else f"from k = {withheld + 1} (after the rejection; {tr.steps - withheld} steps)"),
+            ("controller faults", str(len(tr.fault_steps))),
             ("minimum separation", f"{self.min_separation:.4f} (d_min {self.params.d_min})"),
-            ("targets reached", f"{self.targets_reached} / {self.params.n_agents} (within {self.scenario.target_tol})"),
+            ("targets reached", reached),
             ("AC time per call (median)", _ms(self.ac_time)),
             ("BC time per call (median)", _ms(self.bc_time)),
             ("DM check time (median)", _ms(tr.check_time[tr.check_time > 0])),
         ]
+
+    def table(self) -> str:
+        """The summary table as aligned text, one ``quantity  value`` row per line.
+
+        Examples
+        --------
+        ``print(run_scenario(paper_recovery_scenario()).table())``
+        """
+        return format_rows(self.rows())
+
+
+def format_rows(rows: Sequence[tuple[str, str]], indent: str = "  ") -> str:
+    """Aligned two-column text of ``(quantity, value)`` rows."""
+    width = max((len(k) for k, _ in rows), default=0)
+    return "\n".join(f"{indent}{key:<{width}}  {value}" for key, value in rows)
 
 
 def _ms(a: FloatArray) -> str:
@@ -343,7 +391,7 @@ def run_scenario(
     x = system.x0
     records: list[StepRecord] = []
     for i in range(scenario.steps):
-        record = system.bsa.step(x)
+        record = system.withheld_step(x) if system.gate.closed_at is not None else system.bsa.step(x)
         records.append(record)
         system.after_step(i, record)
         if progress is not None:
@@ -387,6 +435,16 @@ def paper_stress_scenario(**overrides: Any) -> RobotScenario:
     return RobotScenario(**base)
 
 
+def describe_step(record: StepRecord) -> str:
+    """One phrase for a step: accepted, REJECTED (why), withheld, or no proposal (fault)."""
+    d = record.decision
+    if d is not None:
+        return "accepted" if d.accepted else f"REJECTED: {d.reason}"
+    if record.fault.startswith(WITHHELD):
+        return "controllers withheld (stored sequence)"
+    return f"no proposal ({record.fault})"
+
+
 def step_printer(steps: int, *, quiet: bool = False) -> Callable[[int, StepRecord], None]:
     """A progress callback for :func:`run_scenario`: one line per step on stderr."""
     start = time.perf_counter()
@@ -394,8 +452,7 @@ def step_printer(steps: int, *, quiet: bool = False) -> Callable[[int, StepRecor
     def progress(i: int, record: StepRecord) -> None:
         if quiet:
             return
-        d = record.decision
-        what = ("accepted" if d.accepted else f"REJECTED: {d.reason}") if d is not None else f"no proposal ({record.fault})"
+        what = describe_step(record)
         print(f"[{time.perf_counter() - start:7.1f} s] k = {i + 1:3d}/{steps}  "
               f"{record.source:8s}  {what[:100]}", file=sys.stderr, flush=True)
 

@@ -45,7 +45,6 @@ from bbverify.robots.system import (
     RobotScenario,
     make_system,
     proposals_of,
-    step_printer,
     zero_sequence,
 )
 
@@ -194,26 +193,28 @@ def run_uncertain(args: argparse.Namespace) -> int:
     if args.certificate != "exact":
         print("bbverify run robots: --uncertainty always uses the set-based divergence "
               "certificate; --certificate paper is ignored", file=sys.stderr)
-    start = time.perf_counter()
-    progress = step_printer(scenario.steps, quiet=args.quiet)
+    from bbverify._cli_checks import progress_bar
+    from bbverify.robots.cli import output_stem, step_progress
+    from bbverify.robots.system import format_rows
 
-    result = run_uncertain_scenario(scenario, args.uncertainty, progress)
+    start = time.perf_counter()
+    with progress_bar(scenario.steps, f"robots {scenario.n_agents} ({args.uncertainty})",
+                      quiet=args.quiet) as bar:
+        result = run_uncertain_scenario(scenario, args.uncertainty, step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex with {args.uncertainty} uncertainty: "
           f"{scenario.n_agents} agents, seed {scenario.seed}")
-    rows = [(k, v) for k, v in result.table() if k != "certificate"]
+    rows = [(k, v) for k, v in result.rows() if k != "certificate"]
     rows.insert(2, ("DM check", f"zonotope reachability ({args.uncertainty})"))
-    width = max(len(k) for k, _ in rows)
-    for key, value in rows:
-        print(f"  {key:<{width}}  {value}")
-    print(f"  {'wall time':<{width}}  {time.perf_counter() - start:.1f} s")
+    rows.append(("wall time", f"{time.perf_counter() - start:.1f} s"))
+    print(format_rows(rows))
     if args.out is not None:
         from bbverify.robots.plots import plot_reach_sets, save_figures
 
         args.out.mkdir(parents=True, exist_ok=True)
-        trace_path = args.out / f"robots_{scenario.n_agents}_{args.uncertainty}_trace.npz"
+        stem = output_stem(args)
+        trace_path = args.out / f"{stem}_trace.npz"
         result.trace.save(trace_path)
-        paths = [trace_path, *save_figures(result, args.out, gif=not args.no_gif,
-                                           stem=f"robots_{scenario.n_agents}_{args.uncertainty}")]
+        paths = [trace_path, *save_figures(result, args.out, gif=not args.no_gif, stem=stem)]
         checker = uncertain_checker(result.params, args.uncertainty)
         k = next((j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]), None)
         if k is not None:
@@ -221,7 +222,7 @@ def run_uncertain(args: argparse.Namespace) -> int:
             acc = [j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]]
             rej = result.trace.rejections
             k = max([j for j in acc if not rej or j < rej[0]] or acc)
-            path = args.out / f"robots_{scenario.n_agents}_{args.uncertainty}_reach.png"
+            path = args.out / f"{stem}_reach.png"
             import matplotlib.pyplot as plt
 
             fig = plot_reach_sets(result, checker, k, path)

@@ -150,12 +150,12 @@ def test_dask_local_cluster_gives_the_same_table_as_a_local_run():
         {k: o.row[k] for k in STEP_COUNTS} for o in local]
 
 
-def test_dask_executor_needs_an_address():
+def test_unknown_executor_and_bad_dask_workers_are_refused():
     pytest.importorskip("distributed")
     from bbverify.fuzz import DaskExecutor, make_executor
 
-    with pytest.raises(InvalidArgument, match="scheduler address"):
-        DaskExecutor()
+    with pytest.raises(InvalidArgument, match="workers"):
+        DaskExecutor(workers=0)
     with pytest.raises(InvalidArgument, match="'local' or 'dask'"):
         make_executor("cloud")
 

@@ -56,7 +56,6 @@ def test_fuzz_with_two_workers_splits_the_examples(capsys, tmp_path):
         (["nope"], "unknown built-in target"),
         (["demo", "--dm", "paper-ray"], "no decision-module variant 'paper-ray'"),
         (["demo", "--faults", "melt"], "unknown kinds"),
-        (["demo", "--executor", "dask"], "scheduler address"),
         ([], "give a TARGET"),
         (["demo", "--examples", "0"], "must be >= 1"),
     ],

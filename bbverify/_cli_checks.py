@@ -1,0 +1,147 @@
+"""Checks every command runs before its work starts, and its progress bars (private).
+
+A command validates its arguments, its output locations and its optional
+dependencies first, and reports the first problem as one line on stderr with exit
+status 2 (:class:`UsageError`, caught by :func:`bbverify.cli.main`), so a user never
+waits minutes for a simulation that then dies on a typo.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import sys
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "UsageError",
+    "check_float",
+    "check_int",
+    "check_dir_exists",
+    "check_out_dir",
+    "check_out_file",
+    "progress_bar",
+    "iterate",
+    "require",
+]
+
+
+class UsageError(Exception):
+    """Bad command-line input: ``bbverify.cli.main`` prints ``"<prog>: <message>"``
+    as one line on stderr and exits with status 2."""
+
+    def __init__(self, prog: str, message: str) -> None:
+        super().__init__(f"{prog}: {message}")
+
+
+def check_int(prog: str, flag: str, value: int | None, lo: int, hi: int | None = None,
+              why: str = "") -> None:
+    """Refuse ``value`` outside ``lo..hi`` (``None`` passes: the option's default)."""
+    if value is None:
+        return
+    if value < lo or (hi is not None and value > hi):
+        allowed = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+        raise UsageError(prog, f"{flag} must be {allowed}{why}, got {value}")
+
+
+def check_float(prog: str, flag: str, value: float | None, *, positive: bool = True,
+                hi: float | None = None) -> None:
+    """Refuse NaN, inf, values <= 0 (``positive``) or above ``hi``."""
+    if value is None:
+        return
+    if not math.isfinite(value) or (positive and value <= 0) or (hi is not None and value > hi):
+        want = "a finite number" + (" > 0" if positive else "") + (f" <= {hi:g}" if hi is not None else "")
+        raise UsageError(prog, f"{flag} must be {want}, got {value:g}")
+
+
+def _writable_parent(path: Path) -> Path:
+    """The nearest existing ancestor of ``path`` (where it would be created)."""
+    parent = path.absolute()
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    return parent
+
+
+def check_out_dir(prog: str, path: Path | None, flag: str = "--out") -> None:
+    """Refuse an output folder that is a file, or that cannot be created or written."""
+    if path is None:
+        return
+    if path.exists():
+        if not path.is_dir():
+            raise UsageError(prog, f"{flag} {path} exists and is not a directory")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise UsageError(prog, f"{flag} {path} is not writable")
+        return
+    parent = _writable_parent(path)
+    if not parent.is_dir():
+        raise UsageError(prog, f"{flag} {path} cannot be created: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(prog, f"{flag} {path} cannot be created: {parent} is not writable")
+
+
+def check_out_file(prog: str, path: Path | None, flag: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse an output file that is a directory, has a wrong suffix or an unwritable folder."""
+    if path is None:
+        return
+    if suffixes and path.suffix not in suffixes:
+        raise UsageError(prog, f"{flag} must end in {' or '.join(suffixes)}, got {path}")
+    if path.is_dir():
+        raise UsageError(prog, f"{flag} {path} is a directory")
+    check_out_dir(prog, path.parent, flag=f"{flag}'s folder")
+
+
+def require(prog: str, *modules: str, extra: str, what: str = "") -> None:
+    """Refuse to start when an optional dependency is missing: one install line."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        need = f" ({what})" if what else ""
+        raise UsageError(
+            prog, f"needs {', '.join(missing)}{need}; install with pip install 'bbverify[{extra}]'"
+        )
+
+
+def check_dir_exists(prog: str, flag: str, path: Path | None) -> None:
+    """Refuse an input folder that does not exist."""
+    if path is not None and not path.is_dir():
+        raise UsageError(prog, f"{flag} {path} is not a directory")
+
+
+@contextmanager
+def progress_bar(total: int | None, desc: str, *, quiet: bool = False, unit: str = "step",
+                 **kwargs: Any) -> Iterator[Any]:
+    """A tqdm bar on stderr: hidden with ``--quiet`` and when stderr is not a terminal.
+
+    One library draws every bar of the command line (robots and aircraft runs,
+    ``acasxu build`` and ``report``, fuzzing and the campaign). Non-interactive
+    stderr (a log file, CI) gets no bar, so logs stay free of carriage returns.
+    """
+    from tqdm import tqdm
+
+    disable = quiet or not _isatty(sys.stderr)
+    bar = tqdm(total=total, desc=desc, unit=unit, disable=disable, file=sys.stderr,
+               dynamic_ncols=True, leave=False, **kwargs)
+    try:
+        yield bar
+    finally:
+        bar.close()
+
+
+def _isatty(stream: Any) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+def iterate(items: Iterable[Any], total: int, desc: str, *, quiet: bool = False) -> Iterator[Any]:
+    """Yield ``items`` while a :func:`progress_bar` counts them."""
+    with progress_bar(total, desc, quiet=quiet) as bar:
+        for item in items:
+            yield item
+            bar.update(1)
