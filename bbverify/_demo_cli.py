@@ -16,9 +16,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo, print its summary, optionally save the trace."""
-    if args.steps < 0:
-        print("bbverify demo: --steps must be >= 0", flush=True)
-        return 2
+    from bbverify._cli_checks import check_int, check_out_file
+
+    check_int("bbverify demo", "--steps", args.steps, 0, 1_000_000)
+    check_out_file("bbverify demo", args.out, "--out", (".npz", ".json"))
     trace = run_demo(args.steps)
     print("Cart between walls at 0 and 10 under Black-Box Simplex (aggressive AC)")
     print(trace.summary())

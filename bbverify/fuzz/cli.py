@@ -87,19 +87,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _common(parser)
 
 
+def _validate(args: argparse.Namespace, prog: str) -> None:
+    """Options shared by ``fuzz`` and ``campaign``, checked before any work."""
+    from bbverify._cli_checks import (
+        check_float,
+        check_int,
+        check_out_dir,
+        check_out_file,
+        require,
+    )
+
+    check_int(prog, "--workers", args.workers, 1, 256)
+    check_float(prog, "--deadline", args.deadline)
+    check_float(prog, "--check-deadline", args.check_deadline)
+    check_out_dir(prog, args.out)
+    check_out_file(prog, args.table, "--table", (".csv", ".parquet"))
+    if args.table is not None and args.table.suffix == ".parquet":
+        require(prog, "pandas", "pyarrow", extra="dask", what="for a .parquet --table")
+    if args.executor == "dask":
+        require(prog, "distributed", extra="dask", what="for --executor dask")
+
+
 def _execute(tasks: list[CampaignTask], args: argparse.Namespace) -> list[TaskOutcome]:
+    from bbverify._cli_checks import progress_bar
+
     executor = make_executor(args.executor, workers=args.workers, scheduler=args.scheduler)
-    start = time.perf_counter()
     steps = 0
-
-    def progress(done: int, total: int, outcome: TaskOutcome) -> None:
-        nonlocal steps
-        steps += int(outcome.row.get("steps", 0))
-        print(f"\r  {done}/{total} tasks, {steps} steps, {time.perf_counter() - start:.0f} s",
-              end="" if done < total else "\n", file=sys.stderr, flush=True)
-
     try:
-        return executor.run(tasks, progress=progress)
+        with progress_bar(len(tasks), "fuzz tasks", unit="task") as bar:
+
+            def progress(done: int, total: int, outcome: TaskOutcome) -> None:
+                nonlocal steps
+                steps += int(outcome.row.get("steps", 0))
+                bar.update(1)
+                bar.set_postfix_str(f"{steps} steps", refresh=False)
+
+            return executor.run(tasks, progress=progress)
     finally:
         executor.close()
 
@@ -127,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         if args.examples < 1 or args.workers < 1:
             print("bbverify fuzz: --examples and --workers must be >= 1", file=sys.stderr)
             return 2
+        _validate(args, "bbverify fuzz")
         load_target(args.target)  # fail early, in this process, on a bad name
         task = CampaignTask(
             args.target, dm=args.dm, seed=args.seed, examples=args.examples,
@@ -174,6 +198,7 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_campaign(args: argparse.Namespace) -> int:
     """Run the reliability campaign and print its table; 1 on any violation or loss."""
+    _validate(args, "bbverify campaign")
     try:
         names = [t for t in (args.targets or "").split(",") if t] or sorted(BUILTIN_TARGETS)
         targets = []

@@ -22,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Synthesise the ellipsoid, run the comparison, print the table, write the PNG."""
+    from bbverify._cli_checks import check_int, check_out_dir, require
     from bbverify.lyapunov.scene import (
         ComparisonRow,
         Scene,
@@ -31,9 +32,12 @@ def run(args: argparse.Namespace) -> int:
     )
     from bbverify.lyapunov.synthesis import ellipsoid_volume
 
-    if args.seeds < 1 or args.steps < 1:
-        print("bbverify compare simplex: --seeds and --steps must be >= 1", file=sys.stderr)
-        return 2
+    prog = "bbverify compare simplex"
+    check_int(prog, "--seeds", args.seeds, 1, 10_000)
+    check_int(prog, "--steps", args.steps, 1, 1_000_000)
+    check_out_dir(prog, args.out)
+    require(prog, "cvxpy", "clarabel", extra="mpc", what="to synthesise K and the ellipsoid")
+    require(prog, "matplotlib", extra="plot", what="for the phase-plane PNG")
     start = time.perf_counter()
     scene = Scene.build()
     cert = scene.certificate

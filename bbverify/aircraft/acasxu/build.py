@@ -11,8 +11,10 @@ import json
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 from bbverify.aircraft.acasxu.advisory import OWN_NETWORK_NAMES, NetworkSet
@@ -49,6 +51,7 @@ def build_networks(
     mdp_config: MDPConfig | None = None,
     train_config: TrainConfig | None = None,
     workers: int | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> BuildResult:
     """Solve the MDP, train the five networks and write them as ``.nnet`` files.
 
@@ -63,6 +66,9 @@ def build_networks(
     workers : int, optional
         Worker processes (default: min(2, CPU count)); 1 runs everything in-process.
         The output does not depend on it.
+    progress : callable, optional
+        ``progress(stage, done, total)``, stage ``"mdp"`` (per speed pair solved) or
+        ``"train"`` (per network trained).
 
     Returns
     -------
@@ -83,9 +89,11 @@ def build_networks(
     executor = ProcessPoolExecutor(w, mp_context=mp.get_context("spawn")) if w > 1 else None
     try:
         t0 = time.perf_counter()
-        table = solve_mdp(mcfg, executor=executor)
+        table = solve_mdp(mcfg, executor=executor,
+                          progress=None if progress is None else partial(progress, "mdp"))
         t1 = time.perf_counter()
-        results = train_networks(table, tcfg, executor=executor)
+        results = train_networks(table, tcfg, executor=executor,
+                                 progress=None if progress is None else partial(progress, "train"))
         t2 = time.perf_counter()
     finally:
         if executor is not None:

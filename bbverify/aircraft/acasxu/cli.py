@@ -19,6 +19,14 @@ import sys
 import time
 from pathlib import Path
 
+from bbverify._cli_checks import (
+    UsageError,
+    check_dir_exists,
+    check_int,
+    check_out_dir,
+    progress_bar,
+    require,
+)
 from bbverify.errors import BBVerifyError
 
 __all__ = ["add_build_arguments", "add_report_arguments", "main", "run_build", "run_report"]
@@ -33,6 +41,7 @@ def add_build_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: min(2, CPUs))")
     parser.add_argument("--epochs", type=int, default=None, help="training epochs (default: TrainConfig().epochs)")
     parser.add_argument("--seed", type=int, default=None, help="base training seed (default: TrainConfig().seed)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
 def run_build(args: argparse.Namespace) -> int:
@@ -43,6 +52,11 @@ def run_build(args: argparse.Namespace) -> int:
     from bbverify.aircraft.acasxu.build import build_networks
     from bbverify.aircraft.acasxu.train import TrainConfig
 
+    prog = "bbverify acasxu build"
+    check_int(prog, "--workers", args.workers, 1, 64)
+    check_int(prog, "--epochs", args.epochs, 1, 100_000)
+    check_out_dir(prog, args.out)
+    require(prog, "torch", extra="nn", what="to train the networks")
     tcfg = TrainConfig()
     if args.epochs is not None:
         tcfg = replace(tcfg, epochs=args.epochs)
@@ -51,7 +65,16 @@ def run_build(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else shipped_network_dir()
     t0 = time.perf_counter()
     try:
-        res = build_networks(out, train_config=tcfg, workers=args.workers)
+        with progress_bar(None, "acasxu build", quiet=args.quiet, unit="task") as bar:
+
+            def progress(stage: str, done: int, total: int) -> None:
+                if bar.total != total or bar.desc != f"acasxu build: {stage}":
+                    bar.reset(total=total)
+                    bar.set_description_str(f"acasxu build: {stage}")
+                bar.n = done
+                bar.refresh()
+
+            res = build_networks(out, train_config=tcfg, workers=args.workers, progress=progress)
     except BBVerifyError as exc:
         print(f"bbverify acasxu build: {exc}", file=sys.stderr)
         return 2
@@ -79,6 +102,7 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--queries", type=int, default=20000, help="queries per query set")
     parser.add_argument("--seed", type=int, default=0, help="query sampling seed")
     parser.add_argument("--workers", type=int, default=None, help="worker processes for the table solve")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
 def run_report(args: argparse.Namespace) -> int:
@@ -92,16 +116,31 @@ def run_report(args: argparse.Namespace) -> int:
     from bbverify.aircraft.acasxu.report import run_report as _run
     from bbverify.aircraft.acasxu.train import default_workers
 
+    prog = "bbverify acasxu report"
+    check_int(prog, "--queries", args.queries, 1, 10_000_000)
+    check_int(prog, "--workers", args.workers, 1, 64)
+    check_dir_exists(prog, "--networks", args.networks)
+    check_dir_exists(prog, "--ours", args.ours)
+    check_out_dir(prog, args.out)
+    require(prog, "matplotlib", extra="plot", what="for the policy plots")
     try:
         ours = load_networks(args.ours)
         real = load_networks(args.networks) if args.networks is not None else None
         workers = default_workers() if args.workers is None else args.workers
         t0 = time.perf_counter()
-        if workers > 1:
-            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
-                table = solve_mdp(executor=ex)
-        else:
-            table = solve_mdp()
+        with progress_bar(None, "acasxu report: solving the score table", quiet=args.quiet,
+                          unit="speed pair") as bar:
+
+            def progress(done: int, total: int) -> None:
+                bar.total = total
+                bar.n = done
+                bar.refresh()
+
+            if workers > 1:
+                with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+                    table = solve_mdp(executor=ex, progress=progress)
+            else:
+                table = solve_mdp(progress=progress)
         print(f"score table re-solved in {time.perf_counter() - t0:.1f} s (converged: {table.converged})")
         rows, pngs = _run(ours, table, real, args.out, queries=args.queries, seed=args.seed)
     except BBVerifyError as exc:
@@ -120,7 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     add_build_arguments(sub.add_parser("build"))
     add_report_arguments(sub.add_parser("report"))
     args = parser.parse_args(argv)
-    return run_build(args) if args.command == "build" else run_report(args)
+    try:
+        return run_build(args) if args.command == "build" else run_report(args)
+    except UsageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

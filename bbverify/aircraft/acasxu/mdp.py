@@ -38,6 +38,7 @@ infinite-horizon co-altitude version, the arc kinematics and the discount are ou
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
@@ -439,7 +440,10 @@ def _solve_task(args: tuple[MDPConfig, float, float]) -> _SpeedSolution:
     return solve_speed_pair(*args)
 
 
-def solve_mdp(cfg: MDPConfig | None = None, *, executor: Executor | None = None) -> ScoreTable:
+def solve_mdp(
+    cfg: MDPConfig | None = None, *, executor: Executor | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ScoreTable:
     """Solve the MDP for every speed pair of ``cfg`` by value iteration.
 
     Parameters
@@ -449,6 +453,8 @@ def solve_mdp(cfg: MDPConfig | None = None, *, executor: Executor | None = None)
     executor : concurrent.futures.Executor, optional
         Runs the speed pairs in parallel (each solve is deterministic and independent,
         so the table does not depend on the executor).
+    progress : callable, optional
+        ``progress(done, total)`` after each speed pair is solved.
 
     Returns
     -------
@@ -458,7 +464,12 @@ def solve_mdp(cfg: MDPConfig | None = None, *, executor: Executor | None = None)
     if not isinstance(cfg, MDPConfig):
         raise InvalidArgument(f"solve_mdp: cfg must be an MDPConfig, got {type(cfg).__name__}")
     tasks = [(cfg, vo, vi) for vo in cfg.own_speeds for vi in cfg.intruder_speeds]
-    sols = list(executor.map(_solve_task, tasks)) if executor is not None else [_solve_task(t) for t in tasks]
+    results = executor.map(_solve_task, tasks) if executor is not None else map(_solve_task, tasks)
+    sols = []
+    for sol in results:
+        sols.append(sol)
+        if progress is not None:
+            progress(len(sols), len(tasks))
     no, ni = len(cfg.own_speeds), len(cfg.intruder_speeds)
     q = np.stack([s.q for s in sols]).reshape(no, ni, 5, cfg.n_states, 5)
     its = np.array([s.iterations for s in sols]).reshape(no, ni)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
@@ -234,7 +235,8 @@ def _train_one(args: tuple[NDArray[np.float64], NDArray[np.float64], TrainConfig
 
 
 def train_networks(
-    table: ScoreTable, cfg: TrainConfig | None = None, *, executor: Executor | None = None
+    table: ScoreTable, cfg: TrainConfig | None = None, *, executor: Executor | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[TrainResult, ...]:
     """Train one network per previous advisory on the table (see :func:`training_set`).
 
@@ -244,6 +246,8 @@ def train_networks(
     cfg : TrainConfig, optional
     executor : concurrent.futures.Executor, optional
         Trains the five networks in parallel (results do not depend on it).
+    progress : callable, optional
+        ``progress(done, 5)`` after each network is trained.
 
     Returns
     -------
@@ -257,9 +261,13 @@ def train_networks(
         (*training_set(table, k, cfg.max_range, cfg.extra_samples, cfg.seed + 2000 + k), cfg, k)
         for k in range(5)
     ]
-    if executor is None:
-        return tuple(_train_one(t) for t in tasks)
-    return tuple(executor.map(_train_one, tasks))
+    results = map(_train_one, tasks) if executor is None else executor.map(_train_one, tasks)
+    out = []
+    for res in results:
+        out.append(res)
+        if progress is not None:
+            progress(len(out), len(tasks))
+    return tuple(out)
 
 
 def default_workers() -> int:

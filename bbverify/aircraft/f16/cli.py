@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -53,12 +54,19 @@ def run(args: argparse.Namespace) -> int:
     int
         0 all within target, 1 some figure outside, 2 reference folder missing.
     """
+    from bbverify._cli_checks import UsageError
+
+    every = (1.0 / 30.0) / args.dt if args.dt > 0 else float("nan")
+    if not (0 < args.dt <= 1.0 / 30.0) or abs(every - round(every)) > 1e-9:
+        raise UsageError("bbverify f16-check",
+                         f"--dt must divide the 1/30 s reference sample, got {args.dt:g}")
     shared = args.shared or Path(
         os.environ.get("BBVERIFY_SHARED", Path.cwd().parent / "shared")
     )
     ref = Path(shared) / "reference" / "f16"
     if not (ref / "dynamics.npz").is_file() or not (ref / "trajectories.npz").is_file():
-        print(f"f16-check: no reference vectors under {ref}")
+        print(f"bbverify f16-check: no reference vectors under {ref} "
+              "(give --shared or set BBVERIFY_SHARED)", file=sys.stderr)
         return 2
     ok = True
     with np.load(ref / "dynamics.npz") as d:
