@@ -30,4 +30,4 @@ def test_check_reports_missing_reference(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert cli.run(_parse(["--shared", str(tmp_path)])) == 2
-    assert "no reference vectors" in capsys.readouterr().out
+    assert "no reference vectors" in capsys.readouterr().err
