@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import importlib.util
 import math
-import os
 import sys
+import tempfile
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -58,31 +58,24 @@ def check_float(prog: str, flag: str, value: float | None, *, positive: bool = T
         raise UsageError(prog, f"{flag} must be {want}, got {value:g}")
 
 
-def _writable_parent(path: Path) -> Path:
-    """The nearest existing ancestor of ``path`` (where it would be created)."""
-    parent = path.absolute()
-    while not parent.exists():
-        if parent.parent == parent:
-            break
-        parent = parent.parent
-    return parent
-
-
 def check_out_dir(prog: str, path: Path | None, flag: str = "--out") -> None:
-    """Refuse an output folder that is a file, or that cannot be created or written."""
+    """Refuse an output folder that is a file, or that cannot be created or written.
+
+    The folder is created here (an empty folder is the only trace a refused run
+    leaves) and probed with a temporary file, which also catches read-only file
+    systems and root-owned paths that permission bits alone do not show.
+    """
     if path is None:
         return
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(prog, f"{flag} {path} exists and is not a directory")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UsageError(prog, f"{flag} {path} is not writable")
-        return
-    parent = _writable_parent(path)
-    if not parent.is_dir():
-        raise UsageError(prog, f"{flag} {path} cannot be created: {parent} is not a directory")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(prog, f"{flag} {path} cannot be created: {parent} is not writable")
+    if path.exists() and not path.is_dir():
+        raise UsageError(prog, f"{flag} {path} exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise UsageError(prog, f"{flag} {path} is not a writable directory ({reason})") from None
 
 
 def check_out_file(prog: str, path: Path | None, flag: str, suffixes: tuple[str, ...] = ()) -> None:

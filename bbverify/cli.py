@@ -89,7 +89,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     module, run = args._run
     try:
-        return int(_load(module, run)(args) or 0)  # type: ignore[call-overload]
+        status = int(_load(module, run)(args) or 0)  # type: ignore[call-overload]
+        # Flush inside the try: a reader that went away shows up here, not as an
+        # "Exception ignored" message at interpreter exit.
+        sys.stdout.flush()
+        return status
     except UsageError as exc:
         print(exc, file=sys.stderr)
         return 2
