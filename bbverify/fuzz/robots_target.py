@@ -133,9 +133,72 @@ def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
 
     checker = make_checker(rp, "exact")
     # The paper variant needs the same scene: its parameters travel with the system.
+    # The known counterexample of the paper's ray test goes first in the drawn
+    # controllers (see bbverify.fuzz.strategies.adversaries), so that every seed
+    # finds it at once; the sound DM must (and does) reject it.
     return System(plant=plant, checker=checker, initial=zero_sequence(rp), x0=x0,
                   nominal_ac=ac, nominal_lbc=lbc, spec=checker.spec,
-                  extra={"robot_params": rp})
+                  extra={"robot_params": rp,
+                         "known_counterexamples": (passing_pair_counterexample(rp, x0),)})
+
+
+class PassingPairAC:
+    """Scripted AC of the paper ray test's counterexample: one push, then coast.
+
+    At the first call agents 0 and 1 get full accelerations along antiparallel
+    directions ``+u`` and ``-u`` chosen so that their straight paths pass each other
+    at lateral offset ``offset < d_min``: parallel rays never intersect (the paper's
+    test accepts), yet the pair comes within ``offset`` of each other. Every other
+    agent, and every later call, gets zero acceleration.
+    """
+
+    def __init__(self, u: FloatArray, n: int, a: float, offset: float) -> None:
+        self.u, self.n, self.a, self.offset = np.array(u, dtype=np.float64), n, a, offset
+        self.calls = 0
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        out = np.zeros((self.n, 2))
+        if self.calls == 0:
+            out[0], out[1] = self.a * self.u, -self.a * self.u
+        self.calls += 1
+        return out.reshape(-1)
+
+    def __repr__(self) -> str:
+        return (f"PassingPairAC(u={self.u.tolist()}, a={self.a}, offset={self.offset}): "
+                "agents 0 and 1 pushed onto antiparallel rays that never meet, passing "
+                "within the offset")
+
+
+class CoastingLBC:
+    """LBC of the counterexample: the AC's command, then coast (``[z, 0]``)."""
+
+    def __call__(self, x: FloatArray, z: FloatArray) -> CommandSequence:
+        z = np.asarray(z, dtype=np.float64)
+        return CommandSequence(np.array([z, np.zeros_like(z)]))
+
+    def __repr__(self) -> str:
+        return "CoastingLBC(): [z, 0]"
+
+
+def passing_pair_counterexample(rp: Any, x0: FloatArray, offset: float | None = None
+                                ) -> tuple[PassingPairAC, CoastingLBC]:
+    """The paper ray test's counterexample on this scene: ``(ac, lbc)``.
+
+    Agents 0 and 1 are pushed towards each other along parallel lines ``offset``
+    apart (default ``0.6 d_min``): their rays are antiparallel and never meet, so
+    the paper's terminal test accepts ``[z, 0]``, and the coasting pair passes
+    within ``offset < d_min``. The exact certificate (closest approach of the
+    coasting pair) rejects it.
+    """
+    s = np.asarray(x0, dtype=np.float64).reshape(rp.n_agents, 4)
+    off = 0.6 * rp.d_min if offset is None else float(offset)
+    d = s[1, :2] - s[0, :2]
+    dist = float(np.hypot(*d))
+    # Rotate the direction to agent 1 so that d's component across u is the offset.
+    theta = float(np.arcsin(min(off / dist, 1.0)))
+    c, sn = np.cos(theta), np.sin(theta)
+    u = np.array([c * d[0] - sn * d[1], sn * d[0] + c * d[1]]) / dist
+    return PassingPairAC(u, rp.n_agents, rp.a_max * (1 - 1e-6), off), CoastingLBC()
 
 
 def _paper_dm(system: System, deadline: float | None) -> DecisionModule:

@@ -119,6 +119,9 @@ def adversaries(
     boundary seekers on the target's plant and safety margin, and delegation to the
     target's own AC and LBC (so that the DM also sees proposals it should accept).
 
+    A target's known counterexamples (``system.extra["known_counterexamples"]``,
+    ``(ac, lbc)`` pairs) are drawn first, ahead of everything random.
+
     Parameters
     ----------
     target, system
@@ -147,4 +150,19 @@ def adversaries(
     lbcs = testing.adversarial_lbcs(
         m, bounds, max_len=max(5, target.steps // 4), good=system.nominal_lbc, **common
     )
-    return st.tuples(acs, lbcs)
+    drawn = st.tuples(acs, lbcs)
+    # A target's known counterexamples of its unsound DM variants (the robots'
+    # passing pair against the paper's ray test) come first: hypothesis tries the
+    # simplest choice, the first branch of one_of, before anything random, so
+    # every seed finds them on its first example (and the sound DM is checked
+    # against them every run). Fresh controllers per example: they keep state.
+    known = system.extra.get("known_counterexamples") if system.extra else None
+    if known:
+        return st.one_of(st.sampled_from(range(len(known))).map(lambda i: _fresh(known[i])), drawn)
+    return drawn
+
+
+def _fresh(pair: tuple[Any, Any]) -> tuple[Any, Any]:
+    import copy
+
+    return copy.deepcopy(pair)
