@@ -1,4 +1,5 @@
-"""Execute every notebook in notebooks/ in fast mode (FAST=1): thin narratives must run."""
+"""Execute every notebook in notebooks/ in fast mode (FAST=1): thin narratives must run,
+and each must carry its figures as image outputs when executed headless."""
 
 from __future__ import annotations
 
@@ -11,6 +12,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+
+# Figures each notebook shows in fast mode (image/png outputs). The reachability
+# notebook reproduces the paper's two reach figures (sensor error, disturbance).
+FIGURES = {
+    "aircraft": 3,       # three aircraft: original and BSA; seven aircraft (FAST skips 15)
+    "reachability": 2,   # paper fig. "reach" (a) sensor error, (b) disturbances
+    "robots": 2,         # recovery snapshots, stress-test trajectories
+    "simplex": 1,        # phase plane, classical Simplex versus BSA
+}
+
+
+def test_every_notebook_has_a_figure_count():
+    assert sorted(FIGURES) == [p.stem for p in NOTEBOOKS]
 
 
 @pytest.fixture(scope="module")
@@ -45,3 +59,8 @@ def test_notebook_runs_in_fast_mode(path, kernel_env, tmp_path):
     client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})
     client.execute()
+    images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if "image/png" in o.get("data", {})]
+    assert len(images) == FIGURES[path.stem], (
+        f"{path.name} shows {len(images)} figures executed headless, expected {FIGURES[path.stem]}"
+    )

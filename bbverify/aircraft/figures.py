@@ -1,4 +1,9 @@
-"""Figures of aircraft runs: top view at the closest approach, and an animated GIF."""
+"""Figures of aircraft runs: top view at the closest approach, and an animated GIF.
+
+Colours: the closest pair red, the other aircraft blue; flown paths solid, the
+rest of the run dotted; the dashed circle has the DM's safety distance as its
+diameter (the closest pair sits on it when exactly at the safety distance).
+"""
 
 from __future__ import annotations
 
@@ -18,6 +23,41 @@ def _axes_limits(run: AircraftRun) -> tuple[tuple[float, float], tuple[float, fl
     east, north = run.positions[..., 1], run.positions[..., 0]
     pad = 0.05 * max(np.ptp(east), np.ptp(north), 1.0)
     return (east.min() - pad, east.max() + pad), (north.min() - pad, north.max() + pad)
+
+
+def _mpl():  # type: ignore[no-untyped-def]
+    import sys
+
+    import matplotlib
+
+    # A notebook keeps its inline backend; a script or CLI draws off-screen.
+    if "matplotlib.pyplot" not in sys.modules and "ipykernel" not in sys.modules:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _legend(ax, run: AircraftRun, *, future: bool = True) -> None:  # type: ignore[no-untyped-def]
+    from matplotlib.lines import Line2D
+
+    h = [Line2D([], [], color="tab:red", marker="^", lw=1.2, label="closest pair"),
+         Line2D([], [], color="tab:blue", marker="^", lw=0.8, label="other aircraft"),
+         Line2D([], [], color="0.3", lw=1, label="flown")]
+    if future:
+        h.append(Line2D([], [], color="0.3", lw=0.8, ls=":", label="rest of the run"))
+    if math.isfinite(run.safety_distance):
+        h.append(Line2D([], [], color="gray", lw=0.8, ls="--",
+                        label=f"safety distance {run.safety_distance:.0f} ft (circle diameter)"))
+    ax.legend(handles=h, loc="upper left", fontsize=7, framealpha=0.85)
+
+
+def _few_ticks(ax) -> None:  # type: ignore[no-untyped-def]
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(MaxNLocator(nbins=4))
+    ax.ticklabel_format(style="plain", useOffset=False)
 
 
 def _draw(ax, run: AircraftRun, k: int, *, future: bool = True) -> None:
@@ -50,11 +90,12 @@ def _draw(ax, run: AircraftRun, k: int, *, future: bool = True) -> None:
 
 
 def plot_closest_approach(run: AircraftRun, path: str | Path) -> Path:
-    """Top view at the time of closest approach (closest pair red; past solid, future dotted)."""
-    import matplotlib
+    """Top view at the time of closest approach (closest pair red; past solid, future dotted).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    The right panel zooms on the closest pair: a window a few safety distances (or
+    minimum separations) wide, never wider than the left panel's view.
+    """
+    plt = _mpl()
 
     dmin, tmin, _, _ = run.min_separation
     k = int(np.argmin(np.abs(run.times - tmin)))
@@ -63,18 +104,22 @@ def plot_closest_approach(run: AircraftRun, path: str | Path) -> Path:
     (xl, yl) = _axes_limits(run)
     axes[0].set_xlim(*xl)
     axes[0].set_ylim(*yl)
-    axes[0].set_title(f"{run.label}: t = {tmin:.1f} s")
+    axes[0].set_title(f"{run.label}: t = {tmin:.1f} s", fontsize=10)
+    _few_ticks(axes[0])
+    _legend(axes[0], run)
     _draw(axes[1], run, k)
-    c = run.positions[k].mean(axis=0)
-    half = max(3 * (dmin if math.isfinite(dmin) else 1000.0), 8000.0)
     near = run.positions[k]
-    d_c = np.hypot(near[:, 0] - c[0], near[:, 1] - c[1])
-    center = near[int(np.argmin(d_c))] if near.shape[0] else c
-    pair_mid = near[[run.min_separation[2], run.min_separation[3]]].mean(axis=0)
-    center = pair_mid if near.shape[0] > 1 else center
-    axes[1].set_xlim(center[1] - half, center[1] + half)
-    axes[1].set_ylim(center[0] - half, center[0] + half)
-    axes[1].set_title("zoomed on the closest pair")
+    pair_mid = (near[[run.min_separation[2], run.min_separation[3]]].mean(axis=0)
+                if near.shape[0] > 1 else near.mean(axis=0))
+    scale = max(dmin if math.isfinite(dmin) else 0.0,
+                run.safety_distance if math.isfinite(run.safety_distance) else 0.0, 500.0)
+    full_half = 0.5 * max(xl[1] - xl[0], yl[1] - yl[0])
+    # A zoom never zooms out: at most a quarter of the full view's width.
+    half = min(2.5 * scale, 0.25 * full_half)
+    axes[1].set_xlim(pair_mid[1] - half, pair_mid[1] + half)
+    axes[1].set_ylim(pair_mid[0] - half, pair_mid[0] + half)
+    axes[1].set_title(f"zoom on the closest pair ({2 * half:,.0f} ft wide)", fontsize=10)
+    _few_ticks(axes[1])
     if math.isfinite(run.safety_distance):
         circ = plt.Circle((pair_mid[1], pair_mid[0]), run.safety_distance / 2, fill=False, ls="--",
                           color="gray", lw=0.8)
@@ -87,11 +132,8 @@ def plot_closest_approach(run: AircraftRun, path: str | Path) -> Path:
 
 
 def animate_run(run: AircraftRun, path: str | Path, *, frames: int = 80, fps: int = 12) -> Path:
-    """An animated GIF of the whole run (past solid, no future)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """An animated GIF of the whole run (past solid, no future), colours as in the PNG."""
+    plt = _mpl()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
@@ -103,7 +145,9 @@ def animate_run(run: AircraftRun, path: str | Path, *, frames: int = 80, fps: in
         _draw(ax, run, int(ks[f]), future=False)
         ax.set_xlim(*xl)
         ax.set_ylim(*yl)
-        ax.set_title(f"{run.label}\nt = {run.times[ks[f]]:.0f} s")
+        ax.set_title(f"{run.label}\nt = {run.times[ks[f]]:.0f} s", fontsize=10)
+        _few_ticks(ax)
+        _legend(ax, run, future=False)
         fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.9)
 
     anim = FuncAnimation(fig, update, frames=len(ks))
