@@ -8,11 +8,12 @@ waits minutes for a simulation that then dies on a typo.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import math
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,21 @@ class UsageError(Exception):
 
     def __init__(self, prog: str, message: str) -> None:
         super().__init__(f"{prog}: {message}")
+
+
+def reports_usage_errors(run: Callable[..., int]) -> Callable[..., int]:
+    """Decorate a command's ``run(args)``: a :class:`UsageError` becomes its one-line
+    message on stderr and exit status 2 (also when ``run`` is called directly)."""
+
+    @functools.wraps(run)
+    def wrapper(*args: Any, **kwargs: Any) -> int:
+        try:
+            return run(*args, **kwargs)
+        except UsageError as exc:
+            print(exc, file=sys.stderr)
+            return 2
+
+    return wrapper
 
 
 def check_int(prog: str, flag: str, value: int | None, lo: int, hi: int | None = None,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bbverify._cli_checks import reports_usage_errors
 from bbverify.demo import run_demo
 
 
@@ -14,6 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="save the trace here (.npz or .json)")
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run the demo, print its summary, optionally save the trace."""
     from bbverify._cli_checks import check_int, check_out_file

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bbverify._cli_checks import reports_usage_errors
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -79,6 +81,7 @@ def _pct(a: np.ndarray, q: float) -> float:
     return float(np.percentile(a, q)) if a.size else float("nan")
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run the scenario, print the summary table, write figures."""
     from bbverify._cli_checks import progress_bar

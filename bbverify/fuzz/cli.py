@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bbverify._cli_checks import reports_usage_errors
 from bbverify.errors import BBVerifyError
 from bbverify.fuzz.campaign import CampaignTask, TaskOutcome, split_task, sweep
 from bbverify.fuzz.episode import load_counterexample, replay
@@ -139,6 +140,7 @@ def _replay(path: Path) -> int:
     return 0
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run ``bbverify fuzz``; 0 clean, 1 violation or stored-sequence loss, 2 bad usage."""
     try:
@@ -196,6 +198,7 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(faults="all")
 
 
+@reports_usage_errors
 def run_campaign(args: argparse.Namespace) -> int:
     """Run the reliability campaign and print its table; 1 on any violation or loss."""
     _validate(args, "bbverify campaign")

@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from bbverify._cli_checks import reports_usage_errors
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -20,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Synthesise the ellipsoid, run the comparison, print the table, write the PNG."""
     from bbverify._cli_checks import check_int, check_out_dir, require

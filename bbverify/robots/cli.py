@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+from bbverify._cli_checks import reports_usage_errors
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -111,6 +113,7 @@ def step_progress(bar, steps: int, *, quiet: bool = False):  # type: ignore[no-u
     return progress
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; print progress (stderr), the summary table; write files."""
     validate(args)

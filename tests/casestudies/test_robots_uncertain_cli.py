@@ -69,7 +69,7 @@ def test_cli_runs_prints_the_table_and_writes_figures(tmp_path, capsys):
     out, err = capsys.readouterr()
     for row in ("minimum separation", "rejections", "targets reached", "DM check time"):
         assert row in out
-    assert "k =   3/3" in err
+    assert "\r" not in err  # no progress bar drawn into a non-terminal stderr
     for name in ("robots_3_trajectories.png", "robots_3_snapshots.png", "robots_3_trace.npz"):
         assert (tmp_path / name).stat().st_size > 0
 
@@ -85,4 +85,4 @@ def test_cli_uncertain_run_writes_the_reach_figure(tmp_path, capsys):
 
 def test_cli_rejects_bad_arguments(capsys):
     assert _cli(["--agents", "1"]) == 2
-    assert "--agents must be >= 2" in capsys.readouterr().err
+    assert "--agents must be in 2..50" in capsys.readouterr().err

@@ -25,6 +25,7 @@ from bbverify._cli_checks import (
     check_int,
     check_out_dir,
     progress_bar,
+    reports_usage_errors,
     require,
 )
 from bbverify.errors import BBVerifyError
@@ -44,6 +45,7 @@ def add_build_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
+@reports_usage_errors
 def run_build(args: argparse.Namespace) -> int:
     """Run the build; prints convergence, training agreement and timings."""
     from dataclasses import replace
@@ -105,6 +107,7 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
+@reports_usage_errors
 def run_report(args: argparse.Namespace) -> int:
     """Print the agreement tables and write the policy plots."""
     import multiprocessing as mp

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import bbverify.aircraft.f16 as f16
+from bbverify._cli_checks import reports_usage_errors
 
 __all__ = ["add_arguments", "run"]
 
@@ -41,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run the check and print a table; return the exit status.
 
