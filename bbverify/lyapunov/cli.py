@@ -25,7 +25,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 @reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Synthesise the ellipsoid, run the comparison, print the table, write the PNG."""
-    from bbverify._cli_checks import check_int, check_out_dir, require
+    from bbverify._cli_checks import check_int, check_out_dir, progress_bar, require
+
+    prog = "bbverify compare simplex"
+    check_int(prog, "--seeds", args.seeds, 1, 10_000)
+    check_int(prog, "--steps", args.steps, 1, 1_000_000)
+    check_out_dir(prog, args.out)
+    require(prog, "cvxpy", "clarabel", extra="mpc", what="to synthesise K and the ellipsoid")
+    require(prog, "matplotlib", extra="plot", what="for the phase-plane PNG")
+
     from bbverify.lyapunov.scene import (
         ComparisonRow,
         Scene,
@@ -35,12 +43,6 @@ def run(args: argparse.Namespace) -> int:
     )
     from bbverify.lyapunov.synthesis import ellipsoid_volume
 
-    prog = "bbverify compare simplex"
-    check_int(prog, "--seeds", args.seeds, 1, 10_000)
-    check_int(prog, "--steps", args.steps, 1, 1_000_000)
-    check_out_dir(prog, args.out)
-    require(prog, "cvxpy", "clarabel", extra="mpc", what="to synthesise K and the ellipsoid")
-    require(prog, "matplotlib", extra="plot", what="for the phase-plane PNG")
     start = time.perf_counter()
     scene = Scene.build()
     cert = scene.certificate
@@ -49,12 +51,12 @@ def run(args: argparse.Namespace) -> int:
               f"area {math.pi * ellipsoid_volume(cert):.4g} (box: 4), re-checked by the kernel "
               f"({time.perf_counter() - start:.1f} s)", file=sys.stderr)
 
-    def progress(k: int, total: int, row: ComparisonRow) -> None:
-        if not args.quiet:
-            print(f"  seed {row.seed} done ({k + 1}/{total}, {time.perf_counter() - start:.1f} s)",
-                  file=sys.stderr, flush=True)
+    with progress_bar(args.seeds, "compare simplex", quiet=args.quiet, unit="seed") as bar:
 
-    rows, runs = compare(range(args.seeds), args.steps, scene, progress)
+        def progress(k: int, total: int, row: ComparisonRow) -> None:
+            bar.update(1)
+
+        rows, runs = compare(range(args.seeds), args.steps, scene, progress)
     table = format_table(rows)
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
