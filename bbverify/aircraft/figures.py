@@ -38,7 +38,7 @@ def _mpl():  # type: ignore[no-untyped-def]
     return plt
 
 
-def _legend(ax, run: AircraftRun, *, future: bool = True) -> None:  # type: ignore[no-untyped-def]
+def _legend(ax, run: AircraftRun, *, future: bool = True, safety: bool = True) -> None:  # type: ignore[no-untyped-def]
     from matplotlib.lines import Line2D
 
     h = [Line2D([], [], color="tab:red", marker="^", lw=1.2, label="closest pair"),
@@ -46,7 +46,7 @@ def _legend(ax, run: AircraftRun, *, future: bool = True) -> None:  # type: igno
          Line2D([], [], color="0.3", lw=1, label="flown")]
     if future:
         h.append(Line2D([], [], color="0.3", lw=0.8, ls=":", label="rest of the run"))
-    if math.isfinite(run.safety_distance):
+    if safety and math.isfinite(run.safety_distance):
         h.append(Line2D([], [], color="gray", lw=0.8, ls="--",
                         label=f"safety distance {run.safety_distance:.0f} ft (circle diameter)"))
     ax.legend(handles=h, loc="upper left", fontsize=7, framealpha=0.85)
@@ -131,6 +131,19 @@ def plot_closest_approach(run: AircraftRun, path: str | Path) -> Path:
     return path
 
 
+def _in_control(run: AircraftRun, t: float) -> str:
+    """``": AC in control"`` or ``": stored sequence in control"`` at time ``t`` (BSA runs),
+    in the words of the robots' figures; "" for the original system."""
+    tr = run.trace
+    if tr is None or tr.steps == 0:
+        return ""
+    period = float(run.times[-1]) / tr.steps if tr.steps else 2.0
+    k = min(int(t // period), tr.steps - 1)
+    src = "AC" if tr.sources[k] == "advanced" else "stored sequence"
+    rejected = " (proposal rejected)" if k in tr.rejections else ""
+    return f": {src} in control{rejected}"
+
+
 def animate_run(run: AircraftRun, path: str | Path, *, frames: int = 80, fps: int = 12) -> Path:
     """An animated GIF of the whole run (past solid, no future), colours as in the PNG."""
     plt = _mpl()
@@ -145,9 +158,10 @@ def animate_run(run: AircraftRun, path: str | Path, *, frames: int = 80, fps: in
         _draw(ax, run, int(ks[f]), future=False)
         ax.set_xlim(*xl)
         ax.set_ylim(*yl)
-        ax.set_title(f"{run.label}\nt = {run.times[ks[f]]:.0f} s", fontsize=10)
+        t = float(run.times[ks[f]])
+        ax.set_title(f"{run.label}\nt = {t:.0f} s{_in_control(run, t)}", fontsize=10)
         _few_ticks(ax)
-        _legend(ax, run, future=False)
+        _legend(ax, run, future=False, safety=False)
         fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.9)
 
     anim = FuncAnimation(fig, update, frames=len(ks))
