@@ -49,7 +49,7 @@ def _legend(ax, run: AircraftRun, *, future: bool = True, safety: bool = True) -
     if safety and math.isfinite(run.safety_distance):
         h.append(Line2D([], [], color="gray", lw=0.8, ls="--",
                         label=f"safety distance {run.safety_distance:.0f} ft (circle diameter)"))
-    ax.legend(handles=h, loc="upper left", fontsize=7, framealpha=0.85)
+    ax.legend(handles=h, loc="best", fontsize=7, framealpha=0.85)
 
 
 def _few_ticks(ax) -> None:  # type: ignore[no-untyped-def]
@@ -111,11 +111,12 @@ def plot_closest_approach(run: AircraftRun, path: str | Path) -> Path:
     near = run.positions[k]
     pair_mid = (near[[run.min_separation[2], run.min_separation[3]]].mean(axis=0)
                 if near.shape[0] > 1 else near.mean(axis=0))
-    scale = max(dmin if math.isfinite(dmin) else 0.0,
-                run.safety_distance if math.isfinite(run.safety_distance) else 0.0, 500.0)
+    safety = run.safety_distance if math.isfinite(run.safety_distance) else 0.0
     full_half = 0.5 * max(xl[1] - xl[0], yl[1] - yl[0])
-    # A zoom never zooms out: at most a quarter of the full view's width.
-    half = min(2.5 * scale, 0.25 * full_half)
+    # A few safety distances around the pair, wide enough to hold the pair, and
+    # never wider than the full view (a zoom never zooms out).
+    half = min(max(2.5 * max(safety, 500.0), 0.75 * (dmin if math.isfinite(dmin) else 0.0)),
+               full_half)
     axes[1].set_xlim(pair_mid[1] - half, pair_mid[1] + half)
     axes[1].set_ylim(pair_mid[0] - half, pair_mid[0] + half)
     axes[1].set_title(f"zoom on the closest pair ({2 * half:,.0f} ft wide)", fontsize=10)
