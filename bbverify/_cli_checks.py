@@ -107,12 +107,19 @@ def check_out_file(prog: str, path: Path | None, flag: str, suffixes: tuple[str,
 
 def require(prog: str, *modules: str, extra: str, what: str = "") -> None:
     """Refuse to start when an optional dependency is missing: one install line."""
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    missing = [m for m in modules if not _importable(m)]
     if missing:
         need = f" ({what})" if what else ""
         raise UsageError(
             prog, f"needs {', '.join(missing)}{need}; install with pip install 'bbverify[{extra}]'"
         )
+
+
+def _importable(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a broken install counts as missing
+        return False
 
 
 def check_dir_exists(prog: str, flag: str, path: Path | None) -> None:
