@@ -338,7 +338,8 @@ class RobotRun:
         if withheld is not None and self.targets_reached < n:
             # By design: the paper's recovery figure stops the controllers after the
             # rejection, and the stored sequence only brings the fleet out safely.
-            reached += " - not the goal here: controllers withheld, the stored sequence brakes"
+            reached += ("; not the goal here: the controllers are withheld after the rejection "
+                        "and the stored sequence steers the fleet clear")
         return [
             ("agents", str(n)),
             ("steps", str(tr.steps)),
