@@ -131,6 +131,9 @@ def run_report(args: argparse.Namespace) -> int:
         real = load_networks(args.networks) if args.networks is not None else None
         workers = default_workers() if args.workers is None else args.workers
         t0 = time.perf_counter()
+        if not args.quiet:
+            print("bbverify acasxu report: re-solving the score table by value iteration "
+                  "(about 2-4 min on 2 cores)", file=sys.stderr, flush=True)
         with progress_bar(None, "acasxu report: solving the score table", quiet=args.quiet,
                           unit="speed pair") as bar:
 
