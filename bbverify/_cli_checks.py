@@ -13,7 +13,7 @@ import importlib.util
 import math
 import sys
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -26,7 +26,6 @@ __all__ = [
     "check_out_dir",
     "check_out_file",
     "progress_bar",
-    "iterate",
     "require",
 ]
 
@@ -153,11 +152,3 @@ def _isatty(stream: Any) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
         return False
-
-
-def iterate(items: Iterable[Any], total: int, desc: str, *, quiet: bool = False) -> Iterator[Any]:
-    """Yield ``items`` while a :func:`progress_bar` counts them."""
-    with progress_bar(total, desc, quiet=quiet) as bar:
-        for item in items:
-            yield item
-            bar.update(1)
