@@ -64,6 +64,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="DM check deadline in seconds (default 0.1)")
     parser.add_argument("--no-oracle", action="store_true",
                         help="skip re-checking the stored sequence after every step")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -115,7 +116,8 @@ def _execute(tasks: list[CampaignTask], args: argparse.Namespace) -> list[TaskOu
     executor = make_executor(args.executor, workers=args.workers, scheduler=args.scheduler)
     steps = 0
     try:
-        with progress_bar(len(tasks), "fuzz tasks", unit="task") as bar:
+        with progress_bar(len(tasks), "fuzz tasks", unit="task",
+                          quiet=getattr(args, "quiet", False)) as bar:
 
             def progress(done: int, total: int, outcome: TaskOutcome) -> None:
                 nonlocal steps
