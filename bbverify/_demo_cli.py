@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bbverify._cli_checks import reports_usage_errors
 from bbverify.demo import run_demo
 
 
@@ -14,11 +15,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="save the trace here (.npz or .json)")
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run the demo, print its summary, optionally save the trace."""
-    if args.steps < 0:
-        print("bbverify demo: --steps must be >= 0", flush=True)
-        return 2
+    from bbverify._cli_checks import check_int, check_out_file
+
+    check_int("bbverify demo", "--steps", args.steps, 0, 1_000_000)
+    check_out_file("bbverify demo", args.out, "--out", (".npz", ".json"))
     trace = run_demo(args.steps)
     print("Cart between walls at 0 and 10 under Black-Box Simplex (aggressive AC)")
     print(trace.summary())

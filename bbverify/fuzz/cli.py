@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bbverify._cli_checks import reports_usage_errors
 from bbverify.errors import BBVerifyError
 from bbverify.fuzz.campaign import (
     CampaignTask,
@@ -82,6 +83,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="DM check deadline in seconds (default 0.1)")
     parser.add_argument("--no-oracle", action="store_true",
                         help="skip re-checking the stored sequence after every step")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -106,19 +108,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _common(parser)
 
 
+def _validate(args: argparse.Namespace, prog: str) -> None:
+    """Options shared by ``fuzz`` and ``campaign``, checked before any work."""
+    from bbverify._cli_checks import (
+        check_float,
+        check_int,
+        check_out_dir,
+        check_out_file,
+        require,
+    )
+
+    check_int(prog, "--workers", args.workers, 1, 256)
+    check_float(prog, "--deadline", args.deadline)
+    check_float(prog, "--check-deadline", args.check_deadline)
+    check_out_dir(prog, args.out)
+    check_out_file(prog, args.table, "--table", (".csv", ".parquet"))
+    if args.table is not None and args.table.suffix == ".parquet":
+        require(prog, "pandas", "pyarrow", extra="dask", what="for a .parquet --table")
+    if args.executor == "dask":
+        require(prog, "distributed", extra="dask", what="for --executor dask")
+
+
 def _execute(tasks: list[CampaignTask], args: argparse.Namespace) -> list[TaskOutcome]:
+    from bbverify._cli_checks import progress_bar
+
     executor = make_executor(args.executor, workers=args.workers, scheduler=args.scheduler)
-    start = time.perf_counter()
     steps = 0
-
-    def progress(done: int, total: int, outcome: TaskOutcome) -> None:
-        nonlocal steps
-        steps += int(outcome.row.get("steps", 0))
-        print(f"\r  {done}/{total} tasks, {steps} steps, {time.perf_counter() - start:.0f} s",
-              end="" if done < total else "\n", file=sys.stderr, flush=True)
-
     try:
-        return executor.run(tasks, progress=progress)
+        with progress_bar(len(tasks), "fuzz tasks", unit="task",
+                          quiet=getattr(args, "quiet", False)) as bar:
+
+            def progress(done: int, total: int, outcome: TaskOutcome) -> None:
+                nonlocal steps
+                steps += int(outcome.row.get("steps", 0))
+                bar.update(1)
+                bar.set_postfix_str(f"{steps} steps", refresh=False)
+
+            return executor.run(tasks, progress=progress)
     finally:
         executor.close()
 
@@ -135,6 +161,7 @@ def _replay(path: Path) -> int:
     return 0
 
 
+@reports_usage_errors
 def run(args: argparse.Namespace) -> int:
     """Run ``bbverify fuzz``; 0 clean, 1 violation or stored-sequence loss, 2 bad usage."""
     try:
@@ -146,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         if args.examples < 1 or args.workers < 1:
             print("bbverify fuzz: --examples and --workers must be >= 1", file=sys.stderr)
             return 2
+        _validate(args, "bbverify fuzz")
         load_target(args.target)  # fail early, in this process, on a bad name
         task = CampaignTask(
             args.target, dm=args.dm, seed=args.seed, examples=args.examples,
@@ -206,8 +234,10 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(faults="all")
 
 
+@reports_usage_errors
 def run_campaign(args: argparse.Namespace) -> int:
     """Run the reliability campaign and print its table; 1 on any violation or loss."""
+    _validate(args, "bbverify campaign")
     try:
         names = [t for t in (args.targets or "").split(",") if t] or sorted(BUILTIN_TARGETS)
         targets = []
