@@ -182,3 +182,4 @@ from bbverify.kernel import _rollout as _rollout  # noqa: E402
 from bbverify.kernel import divergence as _divergence  # noqa: E402, F401
 from bbverify.kernel import lyapunov as _lyapunov  # noqa: E402, F401
 from bbverify.kernel import reach_certificate as _reach_certificate  # noqa: E402, F401
+from bbverify.kernel import rpi as _rpi  # noqa: E402, F401  # RPI hold terminal (issue 15)

@@ -257,8 +257,12 @@ def _array(value: Any, name: str, shape: tuple[int, ...], dtype: type = np.float
 
 
 @register(ReachCertificate)
-def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckResult:
-    """Re-derive every claim of a reachability certificate (see the module docstring)."""
+def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_only: bool = False) -> CheckResult:
+    """Re-derive every claim of a reachability certificate (see the module docstring).
+
+    ``prefix_only=True`` (RPI hold terminal, issue 15): re-derive the claims of steps
+    ``0..K`` only; the caller (:mod:`bbverify.kernel.rpi`) checks the terminal itself.
+    """
     spec = problem.extra.get("reach")
     if not isinstance(spec, ReachSpec):
         return CheckResult.unknown("kernel: the problem has no ReachSpec under extra['reach']")
@@ -312,6 +316,11 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
             f"kernel: speed claim fails at step {int(k)} for agent {int(i)}: upper bound {vmax[k, i]:.6g} > v_max"
         )
 
+    # RPI hold terminal (issue 15): the hold certificate's check re-derives the terminal.
+    if prefix_only:
+        prefix_margin = float(min(sep_margin.min(), (spec.v_max - vmax).min(), acc.min()))
+        return CheckResult.safe(cert, prefix_margin, "kernel: reach sets recomputed, separation and limits re-derived")
+    # end RPI hold terminal (issue 15)
     why = terminal_unsupported(spec, U)
     if why:
         return CheckResult.unknown(f"kernel: {why}")

@@ -1,0 +1,547 @@
+"""Kernel check of the robots' terminal *hold* mode: a robust positively invariant set (THM-RPI).
+
+A command sequence for N agents in hold mode has ``2 N + 1`` entries per command:
+
+* ``[a_1x, a_1y, ..., a_Nx, a_Ny, 0]``: open loop, the accelerations are applied;
+* ``[h_1x, h_1y, ..., h_Nx, h_Ny, 1]``: *hold*, every agent i applies the fixed linear
+  feedback ``a_i = -K (x_i - xh_i)`` with ``xh_i = (h_i, 0)`` (its hold point at rest).
+
+A sequence ending in a hold command hands every agent to its feedback for good (the
+last command repeats forever), as :class:`bbverify.plant.FeedbackModePlant` does for
+the Lyapunov case.
+
+Trusted setup (once per problem, :func:`verify_hold_set`, exact rational arithmetic):
+with ``A_K = A - B K`` (exact, from the float matrices) and the disturbance box
+``W = [-w, w]``, the set
+
+    Omega = (1 - alpha)^-1 (W ⊕ A_K W ⊕ ... ⊕ A_K^(N-1) W)
+
+is robust positively invariant, ``A_K Omega ⊕ W ⊆ Omega``, as soon as
+``A_K^N W ⊆ alpha W`` (Rakovic, Kerrigan, Kouramas, Mayne, "Invariant approximations
+of the minimal robust positively invariant set", IEEE TAC 50(3), 2005, Theorem 1;
+proof in ``proofs/THM-RPI.md``). The containment of a zonotope in a box is exact
+(row sums of absolute values); the kernel evaluates it in ``fractions.Fraction``, so
+no solver and no rounding enters the invariance claim. The interval hulls of
+``Omega`` and of ``K Omega`` are computed exactly and rounded up once.
+
+Per certificate (:func:`hold_terminal_margins`, outward-rounded floats): with the
+final reach set ``X`` of each agent (a sound zonotope from the reach library) and
+``E = X - xh``, every later state satisfies ``x_{K+t} - xh ∈ A_K^t E ⊕ Omega`` for
+``t < T``, and ``x_{K+t} - xh ∈ (1 + beta) Omega`` for ``t >= T`` when
+``A_K^T E ⊆ beta W``. The kernel checks the speed, input and pairwise-separation
+bounds over the interval hulls of these sets (``T`` transient steps, then the
+enlarged invariant set forever).
+
+Not covered (as for the reach certificate): the distance between samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bbverify.certificates import Certificate, register_certificate
+from bbverify.errors import InvalidArgument, MalformedCertificate
+from bbverify.kernel import Problem, register
+from bbverify.kernel.reach_certificate import ReachCertificate, ReachSpec, check_reach_certificate
+from bbverify.verdict import CheckResult
+from reach import _tolerance as tol
+from reach.reachability import BlockReachSequence, direction_distance_bound
+
+__all__ = [
+    "HOLD",
+    "OPEN_LOOP",
+    "HoldReachCertificate",
+    "HoldSet",
+    "HoldSpec",
+    "check_hold_reach_certificate",
+    "disturbance_covered",
+    "hold_terminal_margins",
+    "split_hold_commands",
+    "verify_hold_set",
+]
+
+FloatArray = NDArray[np.float64]
+Matrix = list[list[Fraction]]
+
+#: Mode codes (the last entry of a command).
+OPEN_LOOP, HOLD = 0.0, 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class HoldSpec:
+    """The trusted hold mode of a problem (goes in ``Problem.extra["hold"]``).
+
+    Attributes
+    ----------
+    gain
+        ``K``, shape ``(m, s)``: agent i applies ``a_i = -K (x_i - xh_i)`` in hold.
+    w
+        Half-widths ``(s,)`` of the per-step disturbance box ``W = [-w, w]`` (it must
+        contain the reach problem's disturbance set).
+    terms
+        ``N >= 1``, the number of Minkowski terms of ``Omega``.
+    alpha
+        In ``[0, 1)``: the claim ``A_K^N W ⊆ alpha W``.
+    transient
+        ``T >= 0``: steps of the converging phase tracked explicitly.
+    """
+
+    gain: FloatArray
+    w: FloatArray
+    terms: int
+    alpha: float
+    transient: int = 60
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        K = np.array(self.gain, dtype=np.float64)
+        w = np.array(self.w, dtype=np.float64)
+        if K.ndim != 2 or not np.isfinite(K).all():
+            raise InvalidArgument(f"gain: expected a finite (m, s) matrix, got shape {K.shape}")
+        if w.shape != (K.shape[1],) or not np.isfinite(w).all() or not (w > 0.0).all():
+            raise InvalidArgument(f"w: expected {K.shape[1]} finite half-widths > 0, got {self.w!r}")
+        for name, lo in (("terms", 1), ("transient", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < lo:
+                raise InvalidArgument(f"{name}: expected an integer >= {lo}, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        a = float(self.alpha)
+        if not 0.0 <= a < 1.0:
+            raise InvalidArgument(f"alpha: expected a number in [0, 1), got {self.alpha!r}")
+        K.flags.writeable = False
+        w.flags.writeable = False
+        object.__setattr__(self, "gain", K)
+        object.__setattr__(self, "w", w)
+        object.__setattr__(self, "alpha", a)
+
+
+@dataclass(frozen=True)
+class HoldSet:
+    """The verified invariant set of a :class:`HoldSpec` (derived by the kernel).
+
+    Attributes
+    ----------
+    omega
+        ``(s,)`` upper bounds of the half-widths of the interval hull of ``Omega``.
+    omega_input
+        ``(m,)`` upper bounds of the half-widths of the interval hull of ``K Omega``.
+    powers
+        ``(T + 1, s, s)`` the entries of ``A_K^t`` rounded to nearest.
+    input_powers
+        ``(T + 1, m, s)`` the entries of ``K A_K^t`` rounded to nearest.
+    directions
+        ``(M, 2)`` the template directions ``(cos, sin)(2 pi k / M)``.
+    support_position, support_velocity, support_input
+        ``(M,)`` upper bounds of the support functions of the position and velocity
+        projections of ``Omega`` and of ``K Omega`` in the template directions.
+    partial_position, partial_velocity, partial_input
+        ``(T + 1, M)``: the same for ``F_t = W ⊕ A_K W ⊕ ... ⊕ A_K^(t-1) W`` (the
+        disturbances collected during the first t hold steps; ``F_0 = {0}``), and the
+        supports of ``Omega`` where ``t > N`` (``F_t ⊆ Omega`` for every t).
+    sec
+        An upper bound of ``1 / (cos(pi / M) - 1e-9)``: for a set S symmetric about
+        its centre, ``max |y| over S <= sec * max_k h_S(d_k)``.
+    """
+
+    omega: FloatArray
+    omega_input: FloatArray
+    powers: FloatArray
+    input_powers: FloatArray
+    directions: FloatArray
+    support_position: FloatArray
+    support_velocity: FloatArray
+    support_input: FloatArray
+    partial_position: FloatArray
+    partial_velocity: FloatArray
+    partial_input: FloatArray
+    sec: float
+
+
+def _frac_matrix(a: FloatArray) -> Matrix:
+    return [[Fraction(float(v)) for v in row] for row in np.asarray(a, dtype=np.float64)]
+
+
+def _matmul(a: Matrix, b: Matrix) -> Matrix:
+    return [[sum((a[i][k] * b[k][j] for k in range(len(b))), Fraction(0)) for j in range(len(b[0]))]
+            for i in range(len(a))]
+
+
+def _up(q: Fraction) -> float:
+    """The smallest float >= q (q finite)."""
+    f = float(q)
+    return f if Fraction(f) >= q else math.nextafter(f, math.inf)
+
+
+def _abs_rowsums(m: Matrix, w: list[Fraction]) -> list[Fraction]:
+    return [sum((abs(v) * wj for v, wj in zip(row, w)), Fraction(0)) for row in m]
+
+
+#: Number of template directions for the 2-D norms and distances (ours: the
+#: polygon bound overestimates a norm by at most 1 / cos(pi / 32) - 1 = 0.5%).
+TEMPLATE_DIRECTIONS = 32
+
+
+def verify_hold_set(
+    hold: HoldSpec, A: FloatArray, B: FloatArray,
+    position_dims: tuple[int, int] = (0, 1), velocity_dims: tuple[int, int] = (2, 3),
+) -> HoldSet | str:
+    """Verify ``A_K^N W ⊆ alpha W`` exactly and derive :class:`HoldSet` (or say why not).
+
+    Parameters
+    ----------
+    hold
+        The hold mode.
+    A, B
+        One agent's dynamics ``x+ = A x + B a + w`` (floats, taken as exact).
+
+    Returns
+    -------
+    HoldSet or str
+        The set's bounds, or the reason the invariance claim fails. Cached on
+        ``hold`` per ``(A, B)``.
+
+    Notes
+    -----
+    Exact rational arithmetic (``fractions.Fraction``) for the invariance claim and
+    the hulls of ``Omega`` and ``K Omega``, each rounded up once at the end.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    B = np.asarray(B, dtype=np.float64)
+    s, m = B.shape
+    if A.shape != (s, s) or hold.gain.shape != (m, s) or m != 2:
+        return f"hold: gain has shape {hold.gain.shape}, the agent has {m} inputs (need 2) and {s} states"
+    key = A.tobytes() + B.tobytes() + repr((position_dims, velocity_dims)).encode()
+    cached = hold._cache.get("set")
+    if cached is not None and cached[0] == key:
+        out: HoldSet | str = cached[1]
+        return out
+    Kf = _frac_matrix(hold.gain)
+    BK = _matmul(_frac_matrix(B), Kf)
+    Af = _frac_matrix(A)
+    AK = [[Af[i][j] - BK[i][j] for j in range(s)] for i in range(s)]
+    w = [Fraction(float(v)) for v in hold.w]
+    alpha = Fraction(hold.alpha)
+    scale = 1 / (1 - alpha)
+    N, T = hold.terms, hold.transient
+    power: Matrix = [[Fraction(int(i == j)) for j in range(s)] for i in range(s)]
+    omega = [Fraction(0)] * s
+    omega_u = [Fraction(0)] * m
+    M = TEMPLATE_DIRECTIONS
+    theta = 2.0 * np.pi * np.arange(M) / M
+    dirs = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    dq = [(Fraction(float(a)), Fraction(float(b))) for a, b in dirs]
+    pos, vel = position_dims, velocity_dims
+    h_p = [Fraction(0)] * M
+    h_v = [Fraction(0)] * M
+    h_u = [Fraction(0)] * M
+    powers = np.empty((T + 1, s, s))
+    input_powers = np.empty((T + 1, m, s))
+    partial = np.empty((3, T + 1, M))
+    result: HoldSet | str
+    for t in range(max(N, T) + 1):
+        if t <= T and t <= N:
+            for q, h in enumerate((h_p, h_v, h_u)):
+                partial[q, t] = [_up(v) for v in h]
+        KP = _matmul(Kf, power)
+        if t <= T:
+            powers[t] = [[float(v) for v in row] for row in power]
+            input_powers[t] = [[float(v) for v in row] for row in KP]
+        if t < N:
+            omega = [o + r for o, r in zip(omega, _abs_rowsums(power, w))]
+            omega_u = [o + r for o, r in zip(omega_u, _abs_rowsums(KP, w))]
+            for k, (a, b) in enumerate(dq):
+                for j in range(s):
+                    h_p[k] += abs(a * power[pos[0]][j] + b * power[pos[1]][j]) * w[j]
+                    h_v[k] += abs(a * power[vel[0]][j] + b * power[vel[1]][j]) * w[j]
+                    h_u[k] += abs(a * KP[0][j] + b * KP[1][j]) * w[j]
+        if t == N:
+            rows = _abs_rowsums(power, w)
+            bad = [r for r in range(s) if not rows[r] <= alpha * w[r]]
+            if bad:
+                result = (f"hold: A_K^{N} W is not inside {hold.alpha:g} W (row {bad[0]}: "
+                          f"{float(rows[bad[0]]):.6g} > {float(alpha * w[bad[0]]):.6g})")
+                hold._cache["set"] = (key, result)
+                return result
+        power = _matmul(AK, power)
+    for arr in (powers, input_powers):
+        arr.flags.writeable = False
+    om = np.array([_up(scale * o) for o in omega])
+    ou = np.array([_up(scale * o) for o in omega_u])
+    om.flags.writeable = False
+    ou.flags.writeable = False
+    sup = [np.array([_up(scale * q) for q in h]) for h in (h_p, h_v, h_u)]
+    for q in range(3):
+        partial[q, N + 1 :] = sup[q]
+    for arr in (*sup, dirs, *partial):
+        arr.flags.writeable = False
+    sec = math.nextafter(1.0 / (math.cos(math.pi / M) - 1e-9), math.inf) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    result = HoldSet(om, ou, powers, input_powers, dirs, sup[0], sup[1], sup[2],
+                     partial[0], partial[1], partial[2], sec)
+    hold._cache["set"] = (key, result)
+    return result
+
+
+def split_hold_commands(commands: FloatArray, n_agents: int) -> tuple[FloatArray, FloatArray] | str:
+    """Split a hold-mode sequence into its open-loop prefix and hold points.
+
+    Returns
+    -------
+    (prefix, holds) or str
+        ``prefix`` ``(K - 1, 2 N)`` accelerations and ``holds`` ``(N, 2)``; or the
+        reason the sequence is not "open loop, ..., open loop, hold" (modes must be
+        exactly 0 then exactly 1).
+    """
+    U = np.asarray(commands, dtype=np.float64)
+    if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != 2 * n_agents + 1:
+        return f"hold: commands must have shape (K >= 1, {2 * n_agents + 1}), got {U.shape}"
+    if not np.isfinite(U).all():
+        return "hold: commands hold NaN or inf"
+    modes = U[:, -1]
+    if not (np.all(modes[:-1] == OPEN_LOOP) and modes[-1] == HOLD):
+        return "hold: the modes must be 0 (open loop) on every command but the last, and 1 (hold) on the last"
+    return U[:-1, :-1], U[-1, :-1].reshape(n_agents, 2)
+
+
+def _supports(rows: FloatArray, D: FloatArray, G: FloatArray, magD: FloatArray, absG1: FloatArray,
+              dirs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Centres, radius supports and centre error bounds of the 2-D images ``rows (Z_i - xh_i)``.
+
+    Returns ``yc`` (N, 2) the computed centres, ``r`` (N, M) upper bounds of
+    ``sum_p |d_k . (R g_p)|`` (R the exact matrix that ``rows`` rounds, within
+    ``u |rows|`` per entry), and ``ec`` (N, M) bounds of ``|d_k . (yc - R d)|``.
+    """
+    n_terms = G.shape[2] + D.shape[1] + 8
+    yc = D @ rows.T  # (N, 2)
+    Y = np.einsum("rs,nsp->nrp", rows, G)  # (N, 2, p)
+    r = np.abs(np.einsum("kr,nrp->nkp", dirs, Y)).sum(axis=2)  # (N, M)
+    ad = np.abs(dirs)
+    mag_g = (absG1 @ np.abs(rows).T) @ ad.T  # (N, M)
+    mag_c = (magD @ np.abs(rows).T) @ ad.T
+    return yc, r + tol.margin(mag_g + r, n_terms), tol.margin(mag_c, n_terms)
+
+
+def _max_norm_up(center_support: FloatArray, radius: FloatArray, sec: float) -> FloatArray:
+    """``sec * max_k (d_k . c + r_k)`` rounded up, per row: a bound of the largest norm."""
+    h = center_support + radius
+    h = h + tol.margin(np.abs(center_support) + radius, 2)
+    top = h.max(axis=-1)
+    out: FloatArray = top * sec + tol.margin(top * sec, 2)
+    return out
+
+
+def _pair_lower(cd: FloatArray, err: FloatArray, ri: FloatArray, rj: FloatArray, dirs: FloatArray) -> FloatArray:
+    """Lower bounds of ``|y|`` over pair difference sets ``cd ± (r_i + r_j)`` (per pair).
+
+    The direction is the template direction nearest to the centre difference; any
+    direction gives a sound bound (``|y| >= d . y / |d|``).
+    """
+    M = dirs.shape[0]
+    k = np.mod(np.rint(np.arctan2(cd[:, 1], cd[:, 0]) / (2.0 * np.pi / M)), M).astype(np.intp)
+    P = np.arange(cd.shape[0])
+    d = dirs[k]
+    proj = (d * cd).sum(axis=1)
+    rad = ri[P, k] + rj[P, k]
+    m = proj - rad - err[P, k] - tol.margin(np.abs(proj) + rad + err[P, k], 4)
+    return direction_distance_bound(m, d)
+
+
+def hold_terminal_margins(
+    seq: BlockReachSequence, spec: Any, hold: HoldSpec, hset: HoldSet, holds: FloatArray
+) -> tuple[float, str]:
+    """Check the hold terminal over the final reach set; return ``(margin, reason)``.
+
+    Parameters
+    ----------
+    seq
+        The reach sequence of the open-loop prefix (its last step is where the hold
+        starts).
+    spec
+        The :class:`~bbverify.kernel.reach_certificate.ReachSpec` (limits, dims).
+    hold, hset
+        The hold mode and its verified set.
+    holds
+        ``(N, 2)`` hold points.
+
+    Returns
+    -------
+    (float, str)
+        The smallest margin and ``''`` when every bound holds; otherwise the failing
+        margin and the reason.
+
+    Notes
+    -----
+    For agent i with final set ``Z(c, G) ⊇ X`` and ``xh = (h, 0)``: for ``t < T``
+    every state lies in ``xh + A_K^t (Z - xh) ⊕ F_t`` (``F_t ⊆ Omega``), whose
+    projections have the support ``d . R (c - xh) + sum_p |d . R g_p| + h_F_t(d)`` (``R`` the rows of
+    ``A_K^t`` or ``K A_K^t``); for ``t >= T``, ``beta_i`` bounds ``A_K^T (Z - xh)``
+    in units of ``w`` and every later state lies in ``xh + (1 + beta_i) Omega``.
+    Norms are bounded by the template polygon (``sec * max_k h(d_k)``), distances by
+    the template direction nearest to the centre difference, all rounded outward
+    (``F_t`` differs from ``A_K^t`` by at most ``u |F_t|`` per entry, inside the
+    margins' magnitudes).
+    """
+    N, s = seq.n_agents, seq.agent_states
+    K = seq.horizon
+    pos, vel = list(spec.position_dims), list(spec.velocity_dims)
+    holds = np.asarray(holds, dtype=np.float64)
+    C = np.empty((N, s))
+    Gs = []
+    for i in range(N):
+        Z = seq.agent(K, i)
+        C[i] = Z.center
+        Gs.append(np.asarray(Z.generators))
+    G = np.stack(Gs)  # (N, s, p)
+    XH = np.zeros((N, s))
+    XH[:, pos] = holds
+    D = C - XH  # rounding: |D - (C - XH)| <= u |D|, inside the magnitude |C| + |XH|
+    magD = np.abs(C) + np.abs(XH)
+    absG1 = np.abs(G).sum(axis=2)  # (N, s)
+    T = hold.transient
+    dirs, sec = hset.directions, hset.sec
+    ia, ja = spec.pairs
+    worst = math.inf
+    for t in range(T):
+        F, FK = hset.powers[t], hset.input_powers[t]
+        vc, vr, ve = _supports(F[vel], D, G, magD, absG1, dirs)
+        speed = _max_norm_up(vc @ dirs.T + ve, vr + hset.partial_velocity[t], sec)
+        if not (speed <= spec.v_max).all():
+            i = int(np.argmax(speed))
+            return spec.v_max - float(speed[i]), f"hold: speed bound {speed[i]:.6g} > v_max for agent {i} at hold step {t}"
+        uc, ur, ue = _supports(FK, D, G, magD, absG1, dirs)
+        acc = _max_norm_up(uc @ dirs.T + ue, ur + hset.partial_input[t], sec)
+        if not (acc <= spec.a_max).all():
+            i = int(np.argmax(acc))
+            return spec.a_max - float(acc[i]), f"hold: input bound {acc[i]:.6g} > a_max for agent {i} at hold step {t}"
+        pc, pr, pe = _supports(F[pos], D, G, magD, absG1, dirs)
+        absolute = pc + holds
+        err = pe + tol.margin(np.abs(pc) + np.abs(holds), 2) @ np.abs(dirs).T
+        r_all = pr + hset.partial_position[t]
+        sep = _pair_lower(absolute[ia] - absolute[ja], err[ia] + err[ja] + tol.margin(
+            (np.abs(absolute[ia]) + np.abs(absolute[ja])) @ np.abs(dirs).T, 2), r_all[ia], r_all[ja], dirs)
+        if not (sep > spec.d_min).all():
+            q = int(np.argmin(sep))
+            return float(sep[q]) - spec.d_min, (
+                f"hold: agents ({int(ia[q])}, {int(ja[q])}) not separated at hold step {t} "
+                f"(lower bound {sep[q]:.6g} <= d_min)")
+        worst = min(worst, float((spec.v_max - speed).min()), float((spec.a_max - acc).min()),
+                    float(sep.min()) - spec.d_min)
+    # beta_i: A_K^T (Z_i - xh_i) inside beta_i W (interval hull, rounded up).
+    F = hset.powers[T]
+    ce = D @ F.T
+    rad = np.abs(np.einsum("rs,nsp->nrp", F, G)).sum(axis=2)
+    mag = magD @ np.abs(F).T + absG1 @ np.abs(F).T + rad
+    ext = np.abs(ce) + rad + tol.margin(mag, G.shape[2] + s + 8)
+    beta = (ext / hold.w).max(axis=1) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    f = (1.0 + beta) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)  # (N,)
+    zero = np.zeros((N, dirs.shape[0]))
+    speed_f = _max_norm_up(zero, f[:, None] * hset.support_velocity, sec)
+    acc_f = _max_norm_up(zero, f[:, None] * hset.support_input, sec)
+    if not (speed_f <= spec.v_max).all():
+        i = int(np.argmax(speed_f))
+        return spec.v_max - float(speed_f[i]), f"hold: speed bound {speed_f[i]:.6g} > v_max over (1 + beta) Omega"
+    if not (acc_f <= spec.a_max).all():
+        i = int(np.argmax(acc_f))
+        return spec.a_max - float(acc_f[i]), f"hold: input bound {acc_f[i]:.6g} > a_max over (1 + beta) Omega"
+    r_f = f[:, None] * hset.support_position
+    r_f = r_f + tol.margin(r_f, 2)
+    sep_f = _pair_lower(holds[ia] - holds[ja], tol.margin((np.abs(holds[ia]) + np.abs(holds[ja])) @ np.abs(dirs).T, 2),
+                        r_f[ia], r_f[ja], dirs)
+    if not (sep_f > spec.d_min).all():
+        q = int(np.argmin(sep_f))
+        return float(sep_f[q]) - spec.d_min, (
+            f"hold: hold points of agents ({int(ia[q])}, {int(ja[q])}) too close: lower bound {sep_f[q]:.6g} "
+            f"<= d_min (hold points farther apart than d_min plus both sets' radii)")
+    worst = min(worst, float((spec.v_max - speed_f).min()), float((spec.a_max - acc_f).min()),
+                float(sep_f.min()) - spec.d_min)
+    return worst, ""
+
+
+@register_certificate
+@dataclass(frozen=True)
+class HoldReachCertificate(Certificate):
+    """Evidence that an "open loop ..., hold" sequence is permanently safe (THM-RPI).
+
+    Attributes
+    ----------
+    x0
+        The measured state, ``(N s,)``.
+    commands
+        ``(K, 2 N + 1)``: ``K - 1`` open-loop commands (mode 0), then the hold command.
+    separation_method, separation_directions, margins
+        The open-loop prefix's separation evidence, as in
+        :class:`~bbverify.kernel.reach_certificate.ReachCertificate` (steps ``0 .. K-1``;
+        empty for ``K = 1``).
+    """
+
+    kind: ClassVar[str] = "reach_hold"
+    x0: FloatArray = field(repr=False)
+    commands: FloatArray = field(repr=False)
+    separation_method: NDArray[np.int8] = field(repr=False)
+    separation_directions: FloatArray = field(repr=False)
+    margins: FloatArray = field(repr=False)
+
+
+@register(HoldReachCertificate)
+def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -> CheckResult:
+    """Re-derive every claim of a hold certificate: the prefix, then the hold terminal."""
+    spec = problem.extra.get("reach")
+    hold = problem.extra.get("hold")
+    if not isinstance(spec, ReachSpec) or not isinstance(hold, HoldSpec):
+        return CheckResult.unknown("kernel: the problem has no ReachSpec/HoldSpec under extra['reach'/'hold']")
+    N, s = spec.system.n_agents, spec.system.agent_states
+    x0 = np.asarray(cert.x0)
+    if x0.shape != (N * s,) or not np.isfinite(x0.astype(np.float64)).all():
+        raise MalformedCertificate(f"certificate: x0 must be a finite array of shape ({N * s},), got {x0.shape}")
+    x0 = x0.astype(np.float64)
+    split = split_hold_commands(cert.commands, N)
+    if isinstance(split, str):
+        raise MalformedCertificate(f"certificate: {split}")
+    prefix, holds = split
+    why = disturbance_covered(spec, hold)
+    if why:
+        return CheckResult.unknown(f"kernel: {why}")
+    hset = verify_hold_set(hold, spec.system.A, spec.system.B, spec.position_dims, spec.velocity_dims)
+    if isinstance(hset, str):
+        return CheckResult.unknown(f"kernel: {hset}")
+    Kp = prefix.shape[0]
+    margin = math.inf
+    if Kp >= 1:
+        P = spec.pairs[0].shape[0]
+        inner = ReachCertificate(
+            x0=x0, commands=prefix, separation_method=cert.separation_method,
+            separation_directions=cert.separation_directions, terminal_directions=np.zeros((P, 2)),
+            margins=cert.margins,
+        )
+        pre = check_reach_certificate(inner, problem, prefix_only=True)
+        if not pre.is_safe:
+            return pre if pre.verdict.name == "UNSAFE" else CheckResult.unknown(pre.reason)
+        margin = pre.min_margin
+    seq = spec.plan(Kp).propagate(x0, prefix)
+    term, why = hold_terminal_margins(seq, spec, hold, hset, holds)
+    if why:
+        return CheckResult.unknown(f"kernel: {why}")
+    return CheckResult.safe(cert, min(margin, term), "kernel: prefix reach sets and the RPI hold terminal re-derived")
+
+
+def disturbance_covered(spec: Any, hold: HoldSpec) -> str:
+    """'' when the reach problem's per-step disturbance lies in the hold box ``[-w, w]``.
+
+    Exact: ``|c_r| + sum_j |G_rj| <= w_r`` per row, in ``fractions.Fraction``.
+    """
+    W = spec.disturbance
+    if W is None:
+        return ""
+    c, G = np.asarray(W.center, dtype=np.float64), np.asarray(W.generators, dtype=np.float64)
+    if c.shape != hold.w.shape:
+        return "hold: the reach problem's disturbance has another dimension than the hold box W"
+    for r in range(c.shape[0]):
+        ext = abs(Fraction(float(c[r]))) + sum((abs(Fraction(float(g))) for g in G[r]), Fraction(0))
+        if not ext <= Fraction(float(hold.w[r])):
+            return f"hold: the reach problem's disturbance is not inside the hold mode's box W (row {r})"
+    return ""
