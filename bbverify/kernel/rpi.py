@@ -183,8 +183,8 @@ def _abs_rowsums(m: Matrix, w: list[Fraction]) -> list[Fraction]:
 
 
 #: Number of template directions for the 2-D norms and distances (ours: the
-#: polygon bound overestimates a norm by at most 1 / cos(pi / 32) - 1 = 0.5%).
-TEMPLATE_DIRECTIONS = 32
+#: polygon bound overestimates a norm by at most 1 / cos(pi / 24) - 1 = 0.9%).
+TEMPLATE_DIRECTIONS = 24
 
 
 def verify_hold_set(
@@ -235,31 +235,26 @@ def verify_hold_set(
     M = TEMPLATE_DIRECTIONS
     theta = 2.0 * np.pi * np.arange(M) / M
     dirs = np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    dq = [(Fraction(float(a)), Fraction(float(b))) for a, b in dirs]
-    pos, vel = position_dims, velocity_dims
-    h_p = [Fraction(0)] * M
-    h_v = [Fraction(0)] * M
-    h_u = [Fraction(0)] * M
+    pos, vel = list(position_dims), list(velocity_dims)
     powers = np.empty((T + 1, s, s))
     input_powers = np.empty((T + 1, m, s))
     partial = np.empty((3, T + 1, M))
     result: HoldSet | str
+    # Rounded-to-nearest powers (|F_t - A_K^t| <= u |F_t| entrywise) for the
+    # template supports, which are float sums made sound by tol.round_up.
+    Fw = np.empty((N, 3, 2, s))
     for t in range(max(N, T) + 1):
-        if t <= T and t <= N:
-            for q, h in enumerate((h_p, h_v, h_u)):
-                partial[q, t] = [_up(v) for v in h]
         KP = _matmul(Kf, power)
+        F = np.array([[float(v) for v in row] for row in power])
+        FK = np.array([[float(v) for v in row] for row in KP])
         if t <= T:
-            powers[t] = [[float(v) for v in row] for row in power]
-            input_powers[t] = [[float(v) for v in row] for row in KP]
+            powers[t] = F
+            input_powers[t] = FK
+        if t < N:
+            Fw[t] = np.stack([F[pos], F[vel], FK]) * hold.w
         if t < N:
             omega = [o + r for o, r in zip(omega, _abs_rowsums(power, w))]
             omega_u = [o + r for o, r in zip(omega_u, _abs_rowsums(KP, w))]
-            for k, (a, b) in enumerate(dq):
-                for j in range(s):
-                    h_p[k] += abs(a * power[pos[0]][j] + b * power[pos[1]][j]) * w[j]
-                    h_v[k] += abs(a * power[vel[0]][j] + b * power[vel[1]][j]) * w[j]
-                    h_u[k] += abs(a * KP[0][j] + b * KP[1][j]) * w[j]
         if t == N:
             rows = _abs_rowsums(power, w)
             bad = [r for r in range(s) if not rows[r] <= alpha * w[r]]
@@ -275,8 +270,16 @@ def verify_hold_set(
     ou = np.array([_up(scale * o) for o in omega_u])
     om.flags.writeable = False
     ou.flags.writeable = False
-    sup = [np.array([_up(scale * q) for q in h]) for h in (h_p, h_v, h_u)]
+    # h_{F_t}(d) = sum_{j<t} sum_c |d . F_j[:, c]| w_c, cumulative over j: every
+    # entry is a float sum of at most 2 N s + 2 non-negative terms (with the
+    # u |F| error of the powers and of the products by w inside the round-up).
+    terms = np.abs(np.einsum("kr,jqrc->jqkc", dirs, Fw)).sum(axis=3)  # (N, 3, M)
+    cum = np.concatenate([np.zeros((1, 3, M)), np.cumsum(terms, axis=0)])  # (N + 1, 3, M)
+    cum = tol.round_up(cum, 2 * N * s + 8) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    scale_up = _up(scale)
+    sup = [tol.round_up(cum[N, q] * scale_up, 2) for q in range(3)]
     for q in range(3):
+        partial[q, : min(T, N) + 1] = cum[: min(T, N) + 1, q]
         partial[q, N + 1 :] = sup[q]
     for arr in (*sup, dirs, *partial):
         arr.flags.writeable = False
@@ -310,24 +313,29 @@ def split_hold_commands(commands: FloatArray, n_agents: int) -> tuple[FloatArray
 
 def _supports(rows: FloatArray, D: FloatArray, G: FloatArray, magD: FloatArray, absG1: FloatArray,
               dirs: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Centres, radius supports and centre error bounds of the 2-D images ``rows (Z_i - xh_i)``.
+    """Centres, radius supports and centre error bounds of the images ``R_t (Z_i - xh_i)``.
 
-    Returns ``yc`` (N, 2) the computed centres, ``r`` (N, M) upper bounds of
-    ``sum_p |d_k . (R g_p)|`` (R the exact matrix that ``rows`` rounds, within
-    ``u |rows|`` per entry), and ``ec`` (N, M) bounds of ``|d_k . (yc - R d)|``.
+    ``rows`` is ``(T, 2, s)`` (rows of ``F_t`` or ``K F_t``). Returns ``yc``
+    ``(T, N, 2)`` the computed centres, ``r`` ``(T, N, M)`` upper bounds of
+    ``sum_p |d_k . (R_t g_p)|`` (``R_t`` the exact matrix that ``rows`` rounds,
+    within ``u |rows|`` per entry), and ``ec`` ``(T, N, M)`` bounds of
+    ``|d_k . (yc - R_t (c - xh))|``.
     """
     n_terms = G.shape[2] + D.shape[1] + 8
-    yc = D @ rows.T  # (N, 2)
-    Y = np.einsum("rs,nsp->nrp", rows, G)  # (N, 2, p)
-    r = np.abs(np.einsum("kr,nrp->nkp", dirs, Y)).sum(axis=2)  # (N, M)
-    ad = np.abs(dirs)
-    mag_g = (absG1 @ np.abs(rows).T) @ ad.T  # (N, M)
-    mag_c = (magD @ np.abs(rows).T) @ ad.T
+    T, M, s = rows.shape[0], dirs.shape[0], rows.shape[2]
+    yc = (rows.reshape(T * 2, s) @ D.T).reshape(T, 2, -1).transpose(0, 2, 1)
+    DR = (dirs @ rows).reshape(T * M, s)  # d_k . R_t, (T M, s)
+    N, p = G.shape[0], G.shape[2]
+    G2 = G.transpose(1, 0, 2).reshape(s, N * p)
+    r = np.abs(DR @ G2).reshape(T, M, N, p).sum(axis=3).transpose(0, 2, 1)  # (T, N, M)
+    ADR = (np.abs(dirs) @ np.abs(rows)).reshape(T * M, s)
+    mag_g = (absG1 @ ADR.T).reshape(-1, T, M).transpose(1, 0, 2)
+    mag_c = (magD @ ADR.T).reshape(-1, T, M).transpose(1, 0, 2)
     return yc, r + tol.margin(mag_g + r, n_terms), tol.margin(mag_c, n_terms)
 
 
 def _max_norm_up(center_support: FloatArray, radius: FloatArray, sec: float) -> FloatArray:
-    """``sec * max_k (d_k . c + r_k)`` rounded up, per row: a bound of the largest norm."""
+    """``sec * max_k (d_k . c + r_k)`` rounded up, over the last axis: a bound of the largest norm."""
     h = center_support + radius
     h = h + tol.margin(np.abs(center_support) + radius, 2)
     top = h.max(axis=-1)
@@ -338,17 +346,41 @@ def _max_norm_up(center_support: FloatArray, radius: FloatArray, sec: float) -> 
 def _pair_lower(cd: FloatArray, err: FloatArray, ri: FloatArray, rj: FloatArray, dirs: FloatArray) -> FloatArray:
     """Lower bounds of ``|y|`` over pair difference sets ``cd ± (r_i + r_j)`` (per pair).
 
-    The direction is the template direction nearest to the centre difference; any
-    direction gives a sound bound (``|y| >= d . y / |d|``).
+    ``cd`` is ``(..., 2)``, ``err, ri, rj`` are ``(..., M)``. The direction is the
+    template direction nearest to the centre difference; any direction gives a sound
+    bound (``|y| >= d . y / |d|``).
     """
     M = dirs.shape[0]
-    k = np.mod(np.rint(np.arctan2(cd[:, 1], cd[:, 0]) / (2.0 * np.pi / M)), M).astype(np.intp)
-    P = np.arange(cd.shape[0])
+    k = np.mod(np.rint(np.arctan2(cd[..., 1], cd[..., 0]) / (2.0 * np.pi / M)), M).astype(np.intp)
     d = dirs[k]
-    proj = (d * cd).sum(axis=1)
-    rad = ri[P, k] + rj[P, k]
-    m = proj - rad - err[P, k] - tol.margin(np.abs(proj) + rad + err[P, k], 4)
+    pick = k[..., None]
+    proj = (d * cd).sum(axis=-1)
+    rad = np.take_along_axis(ri, pick, -1)[..., 0] + np.take_along_axis(rj, pick, -1)[..., 0]
+    e = np.take_along_axis(err, pick, -1)[..., 0]
+    m = proj - rad - e - tol.margin(np.abs(proj) + rad + e, 4)
     return direction_distance_bound(m, d)
+
+
+#: Generators kept per agent before the hold terminal's transient (ours): the rest
+#: go into their interval hull (Girard's reduction), a sound outer approximation.
+KEPT_GENERATORS = 8
+
+
+def _reduce(G: FloatArray) -> FloatArray:
+    """Outer approximation ``Z(c, [G_keep, diag(sum |G_rest|)]) ⊇ Z(c, G)`` per agent.
+
+    Soundness: result ⊇ exact set (``sum_j |g_j|`` rounded up by ``tol.round_up``).
+    """
+    N, s, p = G.shape
+    if p <= KEPT_GENERATORS + s:
+        return G
+    norms = np.abs(G).sum(axis=1)  # (N, p)
+    order = np.argsort(-norms, axis=1, kind="stable")
+    keep = np.take_along_axis(G, order[:, None, :KEPT_GENERATORS], axis=2)
+    rest = np.take_along_axis(G, order[:, None, KEPT_GENERATORS:], axis=2)
+    box = tol.round_up(np.abs(rest).sum(axis=2), p)  # (N, s)
+    out: FloatArray = np.concatenate([keep, box[:, :, None] * np.eye(s)[None]], axis=2)
+    return out
 
 
 def hold_terminal_margins(
@@ -396,7 +428,7 @@ def hold_terminal_margins(
         Z = seq.agent(K, i)
         C[i] = Z.center
         Gs.append(np.asarray(Z.generators))
-    G = np.stack(Gs)  # (N, s, p)
+    G = _reduce(np.stack(Gs))  # (N, s, p)
     XH = np.zeros((N, s))
     XH[:, pos] = holds
     D = C - XH  # rounding: |D - (C - XH)| <= u |D|, inside the magnitude |C| + |XH|
@@ -406,29 +438,33 @@ def hold_terminal_margins(
     dirs, sec = hset.directions, hset.sec
     ia, ja = spec.pairs
     worst = math.inf
-    for t in range(T):
-        F, FK = hset.powers[t], hset.input_powers[t]
-        vc, vr, ve = _supports(F[vel], D, G, magD, absG1, dirs)
-        speed = _max_norm_up(vc @ dirs.T + ve, vr + hset.partial_velocity[t], sec)
+    if T:
+        F, FK = hset.powers[:T], hset.input_powers[:T]
+        vc, vr, ve = _supports(F[:, vel], D, G, magD, absG1, dirs)
+        speed = _max_norm_up(vc @ dirs.T + ve, vr + hset.partial_velocity[:T, None], sec)  # (T, N)
         if not (speed <= spec.v_max).all():
-            i = int(np.argmax(speed))
-            return spec.v_max - float(speed[i]), f"hold: speed bound {speed[i]:.6g} > v_max for agent {i} at hold step {t}"
+            t, i = (int(v) for v in np.argwhere(~(speed <= spec.v_max))[0])
+            return spec.v_max - float(speed[t, i]), (
+                f"hold: speed bound {speed[t, i]:.6g} > v_max for agent {i} at hold step {t}")
         uc, ur, ue = _supports(FK, D, G, magD, absG1, dirs)
-        acc = _max_norm_up(uc @ dirs.T + ue, ur + hset.partial_input[t], sec)
+        acc = _max_norm_up(uc @ dirs.T + ue, ur + hset.partial_input[:T, None], sec)
         if not (acc <= spec.a_max).all():
-            i = int(np.argmax(acc))
-            return spec.a_max - float(acc[i]), f"hold: input bound {acc[i]:.6g} > a_max for agent {i} at hold step {t}"
-        pc, pr, pe = _supports(F[pos], D, G, magD, absG1, dirs)
-        absolute = pc + holds
-        err = pe + tol.margin(np.abs(pc) + np.abs(holds), 2) @ np.abs(dirs).T
-        r_all = pr + hset.partial_position[t]
-        sep = _pair_lower(absolute[ia] - absolute[ja], err[ia] + err[ja] + tol.margin(
-            (np.abs(absolute[ia]) + np.abs(absolute[ja])) @ np.abs(dirs).T, 2), r_all[ia], r_all[ja], dirs)
+            t, i = (int(v) for v in np.argwhere(~(acc <= spec.a_max))[0])
+            return spec.a_max - float(acc[t, i]), (
+                f"hold: input bound {acc[t, i]:.6g} > a_max for agent {i} at hold step {t}")
+        pc, pr, pe = _supports(F[:, pos], D, G, magD, absG1, dirs)
+        absolute = pc + holds  # (T, N, 2)
+        ad = np.abs(dirs).T
+        err = pe + tol.margin(np.abs(pc) + np.abs(holds), 2) @ ad
+        r_all = pr + hset.partial_position[:T, None]
+        cd = absolute[:, ia] - absolute[:, ja]
+        err_p = err[:, ia] + err[:, ja] + tol.margin(np.abs(absolute[:, ia]) + np.abs(absolute[:, ja]), 2) @ ad
+        sep = _pair_lower(cd, err_p, r_all[:, ia], r_all[:, ja], dirs)  # (T, P)
         if not (sep > spec.d_min).all():
-            q = int(np.argmin(sep))
-            return float(sep[q]) - spec.d_min, (
+            t, q = (int(v) for v in np.argwhere(~(sep > spec.d_min))[0])
+            return float(sep[t, q]) - spec.d_min, (
                 f"hold: agents ({int(ia[q])}, {int(ja[q])}) not separated at hold step {t} "
-                f"(lower bound {sep[q]:.6g} <= d_min)")
+                f"(lower bound {sep[t, q]:.6g} <= d_min)")
         worst = min(worst, float((spec.v_max - speed).min()), float((spec.a_max - acc).min()),
                     float(sep.min()) - spec.d_min)
     # beta_i: A_K^T (Z_i - xh_i) inside beta_i W (interval hull, rounded up).

@@ -29,6 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "ray check (unsound, for reproduction)")
     parser.add_argument("--between-samples", action="store_true",
                         help="also require separation between samples")
+    # RPI hold terminal (issue 15): the old zero-tail assumption, only on request.
+    parser.add_argument("--transient-disturbance", action="store_true",
+                        help="with --uncertainty disturbance: assume the disturbance stops after "
+                             "each proposal's horizon (zero tail, divergence certificate) instead "
+                             "of the default sound hold terminal under a persistent disturbance")
     parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
     parser.add_argument("--steps", type=int, default=None,
                         help="maximum number of steps (default: the scenario's)")

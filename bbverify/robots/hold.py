@@ -54,14 +54,16 @@ __all__ = [
     "hold_spec",
     "make_hold_ac",
     "make_hold_lbc",
+    "hold_simplex",
     "open_loop_view",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: Closed-loop poles of each axis under hold (ours): slow enough that an agent at
-#: 1.5 m/s stops with a peak command well below a_max, fast enough that Omega is small
-#: (see hold_spec for its size).
+#: Closed-loop poles of each axis under hold (ours): slow enough that the feedback
+#: on the final reach set's spread (about +-0.6 m and +-0.22 m/s after 11 disturbed
+#: steps) stays below a_max, fast enough that Omega stays small (for w = 0.02,
+#: dt = 0.3: position half-width about 0.5 m, speed about 0.15 m/s).
 HOLD_POLES = (0.8, 0.9)
 #: Peak nominal hold command the LBC aims for when it picks a hold point (ours).
 HOLD_ACCEL = 0.8
@@ -87,7 +89,7 @@ def disturbance_box(spec: Any) -> FloatArray:
     return out
 
 
-def hold_spec(dt: float, w: float | FloatArray, *, alpha: float = 0.05, transient: int = 80,
+def hold_spec(dt: float, w: float | FloatArray, *, alpha: float = 0.05, transient: int = 60,
               poles: tuple[float, float] = HOLD_POLES) -> HoldSpec:
     """The hold mode for the double integrator with disturbance box ``[-w, w]`` (per component).
 
@@ -170,9 +172,10 @@ def _unit_peak(gain: FloatArray, dt: float, taus: FloatArray, steps: int = 120) 
 
 
 def hold_points(x: FloatArray, n_agents: int, gain: FloatArray, dt: float,
-                accel: float = HOLD_ACCEL) -> FloatArray:
+                accel: float | None = None) -> FloatArray:
     """Hold points ``(N, 2)``: each agent's point ``tau v`` ahead (the nearest with a
     nominal peak command <= ``accel``; the mildest one when none is)."""
+    accel = HOLD_ACCEL if accel is None else float(accel)
     X = np.asarray(x, dtype=np.float64).reshape(n_agents, 4)
     P, V = X[:, :2], X[:, 2:]
     taus = np.linspace(0.0, 8.0, 161)
@@ -329,3 +332,40 @@ class HoldReachabilityChecker:
             separation_directions=dirs, margins=margins,
         )
         return CheckResult.safe(cert, min(margin, term), "reach sets separated and within limits; RPI hold forever")
+
+
+def hold_simplex(system: Any, checker: HoldReachabilityChecker) -> Any:
+    """The BSA loop of a robot ``system`` in hold mode: ``[ac, bc, ..., hold]`` proposals.
+
+    The controllers are the system's MPCs (timed into ``system.timings``, withheld by
+    its gate as in :func:`~bbverify.robots.system.make_system`); the AC's command
+    gets the open-loop mode entry, the LBC's zero tail becomes the hold command, and
+    the initial stored sequence holds every agent at its start (at rest).
+    """
+    import time
+
+    from bbverify.architecture import BlackBoxSimplex
+    from bbverify.decision import DecisionModule
+    from bbverify.robots.system import make_lbc
+
+    params = system.params
+    n, dt = params.n_agents, params.dt
+    timings = system.timings
+
+    def timed_ac(x: FloatArray) -> FloatArray:
+        system.gate.check()
+        start = time.perf_counter()
+        out = system.ac(x)
+        timings["ac"].append(time.perf_counter() - start)
+        return np.append(np.asarray(out, dtype=np.float64).reshape(-1), 0.0)
+
+    def timed_bc(x: FloatArray) -> FloatArray:
+        start = time.perf_counter()
+        out = system.bc(x)
+        timings["bc"].append(time.perf_counter() - start)
+        return np.asarray(out, dtype=np.float64)
+
+    lbc = make_hold_lbc(make_lbc(params, timed_bc), n, checker.hold.gain, dt)
+    start_hold = hold_command(np.asarray(system.x0).reshape(n, 4)[:, :2])
+    dm = DecisionModule(checker, CommandSequence(start_hold[None]))
+    return BlackBoxSimplex(checker.plant, timed_ac, lbc, dm, spec=checker.problem.spec)

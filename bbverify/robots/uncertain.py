@@ -17,10 +17,17 @@ bounds, and the divergence certificate over the final set):
     agents after 13 steps); the initial error is a tiny box (1e-6). The simulated
     plant draws the disturbances (seeded) from that box.
 
-Assumption (stated, as in the reach library): for the disturbance scene the
-terminal certificate assumes the disturbance stops after the proposal's horizon
-(``persistent_disturbance=False``); a disturbance acting forever on a double
-integrator admits no terminal divergence certificate.
+Disturbance acting forever (default, issue 15, ``proofs/THM-RPI.md``): a
+disturbance acting forever on a double integrator admits no terminal divergence
+certificate, so the disturbance scene ends every sequence in the terminal *hold*
+mode (:mod:`bbverify.robots.hold`): the LBC proposes ``[ac, bc, ..., hold]`` with a
+hold point per agent, the plant applies the trusted feedback ``a = -K (x - (h, 0))``
+from then on, and the DM's check (:class:`~bbverify.robots.hold.HoldReachabilityChecker`)
+proves that every agent stays in a robust positively invariant set around its hold
+point, separated and within the limits, for every disturbance at every step.
+``persistent_disturbance=False`` keeps the earlier, weaker option: the zero tail
+and the divergence certificate under the explicit assumption that the disturbance
+stops after the proposal's horizon.
 """
 
 from __future__ import annotations
@@ -68,8 +75,14 @@ SENSOR_ERROR = 0.1
 DISTURBANCE = 0.02
 
 
-def uncertain_checker(params: RobotParams, uncertainty: str) -> Any:
-    """The DM's set-based checker for ``uncertainty`` ("sensor" or "disturbance")."""
+def uncertain_checker(params: RobotParams, uncertainty: str, *, persistent_disturbance: bool = True) -> Any:
+    """The DM's set-based checker for ``uncertainty`` ("sensor" or "disturbance").
+
+    For "disturbance", ``persistent_disturbance=True`` (default) gives the hold-mode
+    checker (sound for a disturbance acting forever, commands of ``2 n + 1``
+    entries); False the zero-tail checker that assumes the disturbance stops after
+    the horizon (commands of ``2 n`` entries).
+    """
     from bbverify.reachability_checker import ReachabilityChecker
     from reach.reachability import BlockLinearSystem
     from reach.sets import Box, Polygon
@@ -84,10 +97,17 @@ def uncertain_checker(params: RobotParams, uncertainty: str) -> Any:
     else:
         initial = Box(-1e-6 * np.ones(4), 1e-6 * np.ones(4)).to_zonotope()
         disturbance = Box(-DISTURBANCE * np.ones(4), DISTURBANCE * np.ones(4))
-    return ReachabilityChecker(
+    # RPI hold terminal (issue 15): sound under a persistent disturbance by default.
+    hold = disturbance is not None and persistent_disturbance
+    checker = ReachabilityChecker(
         system, initial, disturbance, d_min=params.d_min, v_max=params.v_max,
-        a_max=params.a_max, persistent_disturbance=False,
+        a_max=params.a_max, persistent_disturbance=hold,
     )
+    if hold:
+        from bbverify.robots.hold import HoldReachabilityChecker, disturbance_box, hold_spec
+
+        return HoldReachabilityChecker(checker, hold_spec(params.dt, disturbance_box(checker.spec)))
+    return checker
 
 
 #: Relative shrink of the MPCs' bounds in the uncertain scenes (ours): the
@@ -130,17 +150,30 @@ def _in_disc(rng: np.random.Generator, n: int, radius: float) -> FloatArray:
 def run_uncertain_scenario(
     scenario: RobotScenario, uncertainty: str,
     progress: Callable[[int, StepRecord], None] | None = None,
+    *, persistent_disturbance: bool = True,
 ) -> RobotRun:
     """Run ``scenario`` with the set-based DM check and simulated uncertainty.
 
     The trace holds the *true* states; each record's ``x`` is what the controllers
-    and the DM saw (the measurement, in the sensor scene).
+    and the DM saw (the measurement, in the sensor scene). In the disturbance scene
+    the disturbance acts at every step; by default the sequences end in the hold
+    mode (commands and proposals of ``2 n + 1`` entries, see
+    :mod:`bbverify.robots.hold`); ``persistent_disturbance=False`` runs the
+    zero-tail check that assumes it stops after each horizon.
     """
     system = make_system(scenario)
     params = system.params
-    checker = uncertain_checker(params, uncertainty)
-    system.bsa.dm = DecisionModule(checker, zero_sequence(params))
-    real = robot_plant(params, disturbance=uncertainty == "disturbance")
+    checker = uncertain_checker(params, uncertainty, persistent_disturbance=persistent_disturbance)
+    real: Any
+    # RPI hold terminal (issue 15): the hold-mode loop and plant.
+    if uncertainty == "disturbance" and persistent_disturbance:
+        from bbverify.robots.hold import HoldModePlant, hold_simplex
+
+        system.bsa = hold_simplex(system, checker)
+        real = HoldModePlant(params.dt, params.n_agents, checker.hold.gain, disturbance=True)
+    else:
+        system.bsa.dm = DecisionModule(checker, zero_sequence(params))
+        real = robot_plant(params, disturbance=uncertainty == "disturbance")
     rng = np.random.default_rng(scenario.seed + 1000)
     n = params.n_agents
     records: list[StepRecord] = []
@@ -197,11 +230,15 @@ def run_uncertain(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     progress = step_printer(scenario.steps, quiet=args.quiet)
 
-    result = run_uncertain_scenario(scenario, args.uncertainty, progress)
+    result = run_uncertain_scenario(scenario, args.uncertainty, progress,
+                                    persistent_disturbance=not getattr(args, "transient_disturbance", False))
     print(f"Robots under Black-Box Simplex with {args.uncertainty} uncertainty: "
           f"{scenario.n_agents} agents, seed {scenario.seed}")
     rows = [(k, v) for k, v in result.table() if k != "certificate"]
-    rows.insert(2, ("DM check", f"zonotope reachability ({args.uncertainty})"))
+    # RPI hold terminal (issue 15): name the terminal the check used.
+    hold = args.uncertainty == "disturbance" and not getattr(args, "transient_disturbance", False)
+    terminal = "RPI hold, persistent disturbance" if hold else "divergence"
+    rows.insert(2, ("DM check", f"zonotope reachability ({args.uncertainty}), terminal: {terminal}"))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"  {key:<{width}}  {value}")
@@ -212,9 +249,11 @@ def run_uncertain(args: argparse.Namespace) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         trace_path = args.out / f"robots_{scenario.n_agents}_{args.uncertainty}_trace.npz"
         result.trace.save(trace_path)
-        paths = [trace_path, *save_figures(result, args.out, gif=not args.no_gif,
+        checker = uncertain_checker(result.params, args.uncertainty, persistent_disturbance=hold)
+        # RPI hold terminal (issue 15): the figures draw plain accelerations.
+        figures = _acceleration_view(result, checker) if hold else result
+        paths = [trace_path, *save_figures(figures, args.out, gif=not args.no_gif,
                                            stem=f"robots_{scenario.n_agents}_{args.uncertainty}")]
-        checker = uncertain_checker(result.params, args.uncertainty)
         k = next((j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]), None)
         if k is not None:
             # The last accepted proposal before the first rejection (or the last one).
@@ -224,9 +263,36 @@ def run_uncertain(args: argparse.Namespace) -> int:
             path = args.out / f"robots_{scenario.n_agents}_{args.uncertainty}_reach.png"
             import matplotlib.pyplot as plt
 
-            fig = plot_reach_sets(result, checker, k, path)
+            fig = plot_reach_sets(figures, _ProposalVerdict(checker, result.proposals[k]) if hold else checker,
+                                  k, path)
             plt.close(fig)
             paths.append(path)
         for path in paths:
             print(f"  wrote {path}")
     return 0
+
+
+# RPI hold terminal (issue 15): plotting views of a hold-mode run.
+class _ProposalVerdict:
+    """A checker stand-in for the reach figure: the reach spec, and the verdict of
+    the hold checker on the actual (hold-mode) proposal."""
+
+    def __init__(self, checker: Any, proposal: FloatArray) -> None:
+        self.spec = checker.spec
+        self._checker = checker
+        self._proposal = proposal
+
+    def check(self, x: FloatArray, _: Any) -> Any:
+        from bbverify.sequence import CommandSequence
+
+        return self._checker.check(x, CommandSequence(self._proposal))
+
+
+def _acceleration_view(result: RobotRun, checker: Any) -> RobotRun:
+    """``result`` with each hold-mode proposal replaced by its nominal accelerations
+    (the open-loop part, then the hold feedback's nominal accelerations)."""
+    from bbverify.robots.hold import open_loop_view
+
+    views = tuple(None if p is None else open_loop_view(p, result.trace.states[k], checker.plant)
+                  for k, p in enumerate(result.proposals))
+    return dataclasses.replace(result, proposals=views)
