@@ -48,7 +48,11 @@ from numpy.typing import NDArray
 from bbverify.certificates import Certificate, register_certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
 from bbverify.kernel import Problem, register
-from bbverify.kernel.reach_certificate import ReachCertificate, ReachSpec, check_reach_certificate
+from bbverify.kernel.reach_certificate import (
+    ReachCertificate,
+    ReachSpec,
+    check_reach_certificate,
+)
 from bbverify.verdict import CheckResult
 from reach import _tolerance as tol
 from reach.reachability import BlockReachSequence, direction_distance_bound
@@ -357,7 +361,7 @@ def _pair_lower(cd: FloatArray, err: FloatArray, ri: FloatArray, rj: FloatArray,
     proj = (d * cd).sum(axis=-1)
     rad = np.take_along_axis(ri, pick, -1)[..., 0] + np.take_along_axis(rj, pick, -1)[..., 0]
     e = np.take_along_axis(err, pick, -1)[..., 0]
-    m = proj - rad - e - tol.margin(np.abs(proj) + rad + e, 4)
+    m = proj - rad - e - tol.margin((np.abs(d) * np.abs(cd)).sum(axis=-1) + rad + e, 4)
     return direction_distance_bound(m, d)
 
 
@@ -371,7 +375,7 @@ def _reduce(G: FloatArray) -> FloatArray:
 
     Soundness: result ⊇ exact set (``sum_j |g_j|`` rounded up by ``tol.round_up``).
     """
-    N, s, p = G.shape
+    _, s, p = G.shape
     if p <= KEPT_GENERATORS + s:
         return G
     norms = np.abs(G).sum(axis=1)  # (N, p)
@@ -554,7 +558,7 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
             separation_directions=cert.separation_directions, terminal_directions=np.zeros((P, 2)),
             margins=cert.margins,
         )
-        pre = check_reach_certificate(inner, problem, prefix_only=True)
+        pre = check_reach_certificate(inner, problem, prefix_only=True)  # type: ignore[call-arg]
         if not pre.is_safe:
             return pre if pre.verdict.name == "UNSAFE" else CheckResult.unknown(pre.reason)
         margin = pre.min_margin

@@ -104,7 +104,11 @@ def uncertain_checker(params: RobotParams, uncertainty: str, *, persistent_distu
         a_max=params.a_max, persistent_disturbance=hold,
     )
     if hold:
-        from bbverify.robots.hold import HoldReachabilityChecker, disturbance_box, hold_spec
+        from bbverify.robots.hold import (
+            HoldReachabilityChecker,
+            disturbance_box,
+            hold_spec,
+        )
 
         return HoldReachabilityChecker(checker, hold_spec(params.dt, disturbance_box(checker.spec)))
     return checker
