@@ -535,11 +535,16 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
     if not isinstance(spec, ReachSpec) or not isinstance(hold, HoldSpec):
         return CheckResult.unknown("kernel: the problem has no ReachSpec/HoldSpec under extra['reach'/'hold']")
     N, s = spec.system.n_agents, spec.system.agent_states
-    x0 = np.asarray(cert.x0)
-    if x0.shape != (N * s,) or not np.isfinite(x0.astype(np.float64)).all():
+    try:
+        x0 = np.asarray(cert.x0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MalformedCertificate("certificate: x0 must be numeric") from None
+    if x0.shape != (N * s,) or not np.isfinite(x0).all():
         raise MalformedCertificate(f"certificate: x0 must be a finite array of shape ({N * s},), got {x0.shape}")
-    x0 = x0.astype(np.float64)
-    split = split_hold_commands(cert.commands, N)
+    try:
+        split = split_hold_commands(np.asarray(cert.commands, dtype=np.float64), N)
+    except (TypeError, ValueError):
+        raise MalformedCertificate("certificate: commands must be numeric") from None
     if isinstance(split, str):
         raise MalformedCertificate(f"certificate: {split}")
     prefix, holds = split

@@ -143,6 +143,29 @@ def test_thm_rpi_kernel_refuses_a_forged_prefix(checker):
     assert kernel.check(forged, checker.problem).verdict is not Verdict.SAFE
 
 
+def test_thm_rpi_certificate_round_trips_and_rechecks(checker, tmp_path):
+    from bbverify.certificates import load_certificate, save_certificate
+
+    x, U = _scene()
+    prop = _proposal(checker, x, U)
+    cert = checker.check(x, prop).certificate
+    path = tmp_path / "hold.json"
+    save_certificate(cert, path)
+    again = load_certificate(path)
+    assert isinstance(again, HoldReachCertificate)
+    assert kernel.check_proposal(again, checker.problem, x, prop.commands).verdict is Verdict.SAFE
+
+
+def test_thm_rpi_zero_tail_escapes_under_persistent_disturbance(checker):
+    """Why the hold mode exists: with zero command the velocity error is a random walk
+    and leaves any bounded set; under hold the same disturbances stay in Omega."""
+    rng = np.random.default_rng(7)
+    w = checker.hold.w
+    D = rng.choice([-1.0, 1.0], size=(20_000, 4)) * w
+    v_drift = np.abs(np.cumsum(D[:, 2:], axis=0)).max()
+    assert v_drift > 10 * checker.hold_set().omega[2]
+
+
 # ---------------------------------------------------------------- 10^5 steps of attack
 def _hold_loop(K, e0, w, disturbances):
     """Vectorised hold: e+ = A_K e + w_t for a batch (B, 4); yields every state."""
