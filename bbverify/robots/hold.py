@@ -151,7 +151,7 @@ class HoldModePlant:
         """Return the next state (``w`` an additive disturbance ``(4 N,)`` if enabled)."""
         a = self.accelerations(x, u)
         X = np.asarray(x, dtype=np.float64).reshape(self.n_agents, 4)
-        out = (X @ self.A.T + a @ self.B.T).reshape(-1)
+        out: FloatArray = (X @ self.A.T + a @ self.B.T).reshape(-1)
         if w is not None:
             if self.disturbance_dim == 0:
                 raise InvalidArgument("w: this HoldModePlant has no disturbance input")
@@ -262,7 +262,7 @@ class HoldReachabilityChecker:
         N = system.n_agents
         dt = float(system.A[0, 2])
         self.plant = HoldModePlant(dt, N, hold.gain)
-        a_max = self.spec.a_max
+        a_max = float(self.spec.a_max)
 
         def accel(u: FloatArray) -> float:
             if u[-1] != 0.0:

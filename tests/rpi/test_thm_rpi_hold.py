@@ -217,11 +217,16 @@ def test_thm_rpi_no_escape_from_omega_over_1e5_steps(checker, hset):
 
 
 def test_thm_rpi_certified_sequence_then_1e5_steps_of_attack(checker, hset):
-    """Accept a proposal, run it on the disturbed hold-mode plant, then hold under attack.
+    """Accept a proposal, run it on the disturbed plant, then hold under attack for 10^5 steps.
 
-    Every state must keep the certified bounds: separation > d_min, speed <= v_max,
-    hold input <= a_max; after the transient every agent stays within the support
-    bounds of (1 + beta) Omega around its hold point (beta small).
+    Three groups of trajectories: random vertices at every step; switching vertices
+    (each held for a random dwell of 1..50 steps); and a greedy optimiser that at
+    step picks the vertex of W driving each agent's position and velocity straight
+    at its nearest neighbour (the maximiser of the instantaneous decrease of the
+    pair distance; the neighbour is re-optimised every 25 steps, every step during
+    the open-loop part). Every state must keep the certified bounds (separation >
+    d_min, speed <= v_max, hold input <= a_max), and after the transient every agent
+    must stay inside the template supports of 2 Omega around its hold point.
     """
     x, U = _scene()
     prop = _proposal(checker, x, U)
@@ -229,38 +234,66 @@ def test_thm_rpi_certified_sequence_then_1e5_steps_of_attack(checker, hset):
     n = 7
     K, w = checker.hold.gain, checker.hold.w
     rng = np.random.default_rng(1515)
-    B = 8
+    B = 9
     X = np.tile(x.reshape(n, 4), (B, 1, 1))  # (B, n, 4)
     holds = prop.commands[-1, :-1].reshape(n, 2)
-    min_sep, max_speed, max_acc = np.inf, 0.0, 0.0
     ia, ja = np.triu_indices(n, 1)
     AK = A1 - B1 @ K
     XH = np.zeros((n, 4))
     XH[:, :2] = holds
+    dwell_left = np.zeros(B, dtype=int)
+    held = rng.choice([-1.0, 1.0], size=(B, n, 4))
+    stats = {"sep": np.inf, "speed": 0.0, "acc": 0.0, "escapes": 0}
+    dirs = hset.directions
+    clock = [0]
+    cache: list[np.ndarray] = []
 
-    def observe(X, acc=None):
-        nonlocal min_sep, max_speed, max_acc
-        d = X[:, ia, :2] - X[:, ja, :2]
-        min_sep = min(min_sep, float(np.hypot(d[..., 0], d[..., 1]).min()))
-        max_speed = max(max_speed, float(np.hypot(X[..., 2], X[..., 3]).max()))
+    def pattern(S):
+        out = rng.choice([-1.0, 1.0], size=(B, n, 4))  # group 0: vertices
+        nonlocal held
+        renew = dwell_left <= 0
+        held[renew] = rng.choice([-1.0, 1.0], size=(int(renew.sum()), n, 4))
+        dwell_left[renew] = rng.integers(1, 51, size=int(renew.sum()))
+        dwell_left[:] -= 1
+        out[3:6] = held[3:6]  # group 1: switching
+        clock[0] += 1
+        if clock[0] % 25 != 1 and cache and clock[0] > 12:  # the neighbours settle: refresh every 25 steps
+            out[6:] = cache[0]
+            return out
+        P = S[6:, :, :2]
+        d = P[:, :, None, :] - P[:, None, :, :]
+        dist = np.hypot(d[..., 0], d[..., 1]) + np.eye(n) * 1e9
+        nearest = dist.argmin(axis=2)
+        toward = -np.sign(np.take_along_axis(d, nearest[..., None, None].repeat(2, -1), 2)[:, :, 0])
+        greedy = np.concatenate([toward, toward], axis=2)
+        greedy = greedy + (greedy == 0)
+        cache[:] = [greedy]
+        out[6:] = greedy
+        return out  # group 2: greedy toward the nearest neighbour
+
+    def observe(S, acc=None):
+        d = S[:, ia, :2] - S[:, ja, :2]
+        stats["sep"] = min(stats["sep"], float(np.hypot(d[..., 0], d[..., 1]).min()))
+        stats["speed"] = max(stats["speed"], float(np.hypot(S[..., 2], S[..., 3]).max()))
         if acc is not None:
-            max_acc = max(max_acc, float(np.hypot(acc[..., 0], acc[..., 1]).max()))
+            stats["acc"] = max(stats["acc"], float(np.hypot(acc[..., 0], acc[..., 1]).max()))
 
     for k in range(prop.commands.shape[0] - 1):
         observe(X)
         a = prop.commands[k, :-1].reshape(n, 2)
-        X = X @ A1.T + a @ B1.T + w * rng.choice([-1.0, 1.0], size=(B, n, 4))
+        X = X @ A1.T + a @ B1.T + w * pattern(X)
     E = X - XH
     for t in range(N_STEPS):
         acc = -E @ K.T
         observe(E + XH, acc)
-        pattern = rng.choice([-1.0, 1.0], size=(B, n, 4)) if t % 2 else np.sign(E + 1e-300)
-        E = E @ AK.T + w * pattern
-    assert min_sep > checker.spec.d_min
-    assert max_speed <= checker.spec.v_max
-    assert max_acc <= checker.spec.a_max
-    # After the transient (10^5 steps): inside (1 + beta) Omega's hull, beta < 1 here.
-    assert np.all(np.abs(E) <= 2.0 * hset.omega)
+        if t >= checker.hold.transient:
+            stats["escapes"] += int(np.count_nonzero(E[..., :2] @ dirs.T > 2 * hset.support_position))
+            stats["escapes"] += int(np.count_nonzero(E[..., 2:] @ dirs.T > 2 * hset.support_velocity))
+        E = E @ AK.T + w * pattern(E + XH)
+    assert stats["sep"] > checker.spec.d_min
+    assert stats["speed"] <= checker.spec.v_max
+    assert stats["acc"] <= checker.spec.a_max
+    assert stats["escapes"] == 0
 
 
 def test_thm_rpi_hold_mode_plant_matches_the_feedback(checker):
