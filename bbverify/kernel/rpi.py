@@ -274,12 +274,16 @@ def verify_hold_set(
     ou = np.array([_up(scale * o) for o in omega_u])
     om.flags.writeable = False
     ou.flags.writeable = False
-    # h_{F_t}(d) = sum_{j<t} sum_c |d . F_j[:, c]| w_c, cumulative over j: every
-    # entry is a float sum of at most 2 N s + 2 non-negative terms (with the
-    # u |F| error of the powers and of the products by w inside the round-up).
+    # h_{F_t}(d) = sum_{j<t} sum_c |d . F_j[:, c]| w_c, cumulative over j. The inner
+    # 2-term dot products may cancel, so the margin is taken on the magnitude
+    # sum_{j<t} sum_c sum_r |d_r| |F_j[r, c]| w_c (Higham's bound for a chain of at most
+    # 2 + s + N terms), which also covers the u |F| error of the rounded powers and
+    # the rounding of the products by w (each at most u of the same magnitude).
     terms = np.abs(np.einsum("kr,jqrc->jqkc", dirs, Fw)).sum(axis=3)  # (N, 3, M)
+    mags = np.einsum("kr,jqrc->jqk", np.abs(dirs), np.abs(Fw))
     cum = np.concatenate([np.zeros((1, 3, M)), np.cumsum(terms, axis=0)])  # (N + 1, 3, M)
-    cum = tol.round_up(cum, 2 * N * s + 8) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    cum_mag = np.concatenate([np.zeros((1, 3, M)), np.cumsum(mags, axis=0)])
+    cum = cum + tol.margin(cum_mag, 2 * N * s + 8) + tol.margin(cum, 1)
     scale_up = _up(scale)
     sup = [tol.round_up(cum[N, q] * scale_up, 2) for q in range(3)]
     for q in range(3):
