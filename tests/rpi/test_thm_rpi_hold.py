@@ -80,6 +80,42 @@ def test_thm_rpi_invariance_claim_is_exact(checker):
         assert sum(abs(P[r][j]) * w[j] for j in range(4)) <= Fraction(hold.alpha) * w[r]
 
 
+def _exact_powers(gain, n):
+    A = [[Fraction(float(v)) for v in row] for row in A1]
+    BK = [[sum(Fraction(float(B1[i, k])) * Fraction(float(gain[k, j])) for k in range(2)) for j in range(4)]
+          for i in range(4)]
+    AK = [[A[i][j] - BK[i][j] for j in range(4)] for i in range(4)]
+    P = [[Fraction(int(i == j)) for j in range(4)] for i in range(4)]
+    out = []
+    for _ in range(n):
+        out.append(P)
+        P = [[sum(AK[i][k] * P[k][j] for k in range(4)) for j in range(4)] for i in range(4)]
+    return out
+
+
+def test_thm_rpi_template_supports_bound_the_exact_ones(checker, hset):
+    """h_{F_t}(d_k) recomputed in Fractions: the kernel's floats are >= and within 1e-12."""
+    hold = checker.hold
+    powers = _exact_powers(hold.gain, hold.terms)
+    w = [Fraction(float(v)) for v in hold.w]
+    for k in (0, 3, 7, 13, 22):
+        d = [Fraction(float(v)) for v in hset.directions[k]]
+        for rows, table in (((0, 1), hset.partial_position), ((2, 3), hset.partial_velocity)):
+            exact = Fraction(0)
+            for t, P in enumerate(powers + [None]):
+                if t in (1, 5, 20, hold.terms):
+                    assert Fraction(float(table[t, k])) >= exact
+                    assert float(table[t, k]) - float(exact) <= 1e-12 * (1 + float(exact))
+                if P is None:
+                    break
+                exact += sum(abs(d[0] * P[rows[0]][c] + d[1] * P[rows[1]][c]) * w[c] for c in range(4))
+
+
+def test_thm_rpi_polygon_norm_factor_bounds_every_norm(hset):
+    y = np.random.default_rng(3).normal(size=(100_000, 2))
+    assert np.all(np.hypot(y[:, 0], y[:, 1]) <= hset.sec * (y @ hset.directions.T).max(axis=1))
+
+
 def test_thm_rpi_false_alpha_claim_is_refused(checker):
     bad = HoldSpec(checker.hold.gain, checker.hold.w, terms=2, alpha=0.05)
     assert "not inside" in verify_hold_set(bad, A1, B1)
