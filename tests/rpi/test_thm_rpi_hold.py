@@ -179,6 +179,19 @@ def test_thm_rpi_kernel_refuses_a_forged_prefix(checker):
     assert kernel.check(forged, checker.problem).verdict is not Verdict.SAFE
 
 
+def test_thm_rpi_initial_hold_sequence_is_permanently_safe(checker):
+    """THM-1's s0: the scene's stored start sequence (hold every agent where it stands)."""
+    from bbverify.robots.hold import hold_simplex
+    from bbverify.robots.system import make_system
+
+    system = make_system(uncertain.uncertain_scenario("disturbance", steps=1))
+    bsa = hold_simplex(system, checker)
+    s0 = bsa.dm.stored
+    result = checker.check(system.x0, s0)
+    assert result.verdict is Verdict.SAFE, result.reason
+    assert kernel.check_proposal(result.certificate, checker.problem, system.x0, s0.commands).is_safe
+
+
 def test_thm_rpi_certificate_round_trips_and_rechecks(checker, tmp_path):
     from bbverify.certificates import load_certificate, save_certificate
 
