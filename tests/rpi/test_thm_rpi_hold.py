@@ -102,7 +102,7 @@ def test_thm_rpi_template_supports_bound_the_exact_ones(checker, hset):
         d = [Fraction(float(v)) for v in hset.directions[k]]
         for rows, table in (((0, 1), hset.partial_position), ((2, 3), hset.partial_velocity)):
             exact = Fraction(0)
-            for t, P in enumerate(powers + [None]):
+            for t, P in enumerate([*powers, None]):
                 if t in (1, 5, 20, hold.terms):
                     assert Fraction(float(table[t, k])) >= exact
                     assert float(table[t, k]) - float(exact) <= 1e-12 * (1 + float(exact))
