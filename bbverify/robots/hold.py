@@ -287,6 +287,12 @@ class HoldReachabilityChecker:
         x = as_finite_array(x, "x", shape=(N * s,))
         if not isinstance(proposal, CommandSequence):
             raise InvalidArgument(f"proposal: expected a CommandSequence, got {type(proposal).__name__}")
+        if proposal.commands.shape[1] == 2 * N:
+            return CheckResult.unknown(
+                "a sequence of plain accelerations (its last command repeated forever) is not "
+                "permanently safe under a persistent disturbance; end it in the hold mode "
+                f"({2 * N + 1} entries per command)"
+            )
         if proposal.commands.shape[1] != 2 * N + 1:
             raise DimensionMismatch(f"proposal: commands have {proposal.commands.shape[1]} entries, expected {2 * N + 1}")
         split = split_hold_commands(proposal.commands, N)
