@@ -63,7 +63,7 @@ FloatArray = NDArray[np.float64]
 #: Closed-loop poles of each axis under hold (ours): slow enough that the feedback
 #: on the final reach set's spread (about +-0.6 m and +-0.22 m/s after 11 disturbed
 #: steps) stays below a_max, fast enough that Omega stays small (for w = 0.02,
-#: dt = 0.3: position half-width about 0.5 m, speed about 0.15 m/s).
+#: dt = 0.3: hull half-widths 0.62 m in position, 0.18 m/s in velocity).
 HOLD_POLES = (0.8, 0.9)
 #: Peak nominal hold command the LBC aims for when it picks a hold point (ours).
 HOLD_ACCEL = 0.8
