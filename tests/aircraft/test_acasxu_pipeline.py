@@ -270,12 +270,12 @@ def test_cli_parsers_and_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixt
     cli.add_report_arguments(p)
     args = p.parse_args(["--networks", str(tmp_path / "absent"), "--out", str(tmp_path / "o")])
     assert cli.run_report(args) == 2
-    assert "directory does not exist" in capsys.readouterr().err
+    assert "is not a directory" in capsys.readouterr().err
     b = argparse.ArgumentParser()
     cli.add_build_arguments(b)
     args = b.parse_args(["--out", str(tmp_path / "b"), "--workers", "0"])
     assert cli.run_build(args) == 2
-    assert "workers must be a positive int" in capsys.readouterr().err
+    assert "--workers must be in 1..64, got 0" in capsys.readouterr().err
 
 
 @pytest.mark.slow
