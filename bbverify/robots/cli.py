@@ -28,7 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="terminal certificate: exact (sound, default) or the paper's "
                              "ray check (unsound, for reproduction)")
     parser.add_argument("--between-samples", action="store_true",
-                        help="also require separation between samples")
+                        help="same as --separation continuous (kept for older scripts)")
+    parser.add_argument("--separation", choices=["continuous", "samples"], default=None,
+                        help="continuous: every pair >= d_min at all times, between samples "
+                             "too (default); samples: at the sampling instants only (the "
+                             "paper's check; the default with --certificate paper)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
     parser.add_argument("--steps", type=int, default=None,
                         help="maximum number of steps (default: the scenario's)")
@@ -44,7 +48,8 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from bbverify.robots.system import paper_recovery_scenario, paper_stress_scenario
 
     overrides = {"n_agents": args.agents, "certificate": args.certificate, "seed": args.seed,
-                 "solver": args.solver, "between_samples": args.between_samples}
+                 "solver": args.solver, "separation": args.separation,
+                 "between_samples": True if args.between_samples else None}
     if args.steps is not None:
         overrides["steps"] = args.steps
     if args.agents == 7:

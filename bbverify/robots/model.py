@@ -20,17 +20,24 @@ from bbverify._validation import as_finite_array
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.kernel.divergence import pair_indices, planar_agents_extra
 from bbverify.plant import LinearPlant, SafetySpec
+from reach import _tolerance as tol
 
 __all__ = [
+    "SEPARATIONS",
     "RobotParams",
     "agent_view",
     "command_spec",
     "initial_state",
     "min_pair_distance",
     "min_segment_distance",
+    "min_trajectory_distance",
     "robot_extra",
     "robot_plant",
+    "resolve_separation",
     "robot_spec",
+    "sample_distance_lower",
+    "segment_distance_lower",
+    "segment_origin_distance",
     "targets",
 ]
 
@@ -133,58 +140,217 @@ def min_pair_distance(x: FloatArray, n_agents: int) -> float:
     return float(np.min(np.hypot(d[:, 0], d[:, 1])))
 
 
+def segment_distance_lower(
+    P: FloatArray, V: FloatArray, dt: float, I: NDArray[np.intp], J: NDArray[np.intp]
+) -> FloatArray:
+    """Sound lower bounds of every pair's closest approach while positions move for ``dt``.
+
+    Vectorised over pairs and over any leading (step) axes.
+
+    Parameters
+    ----------
+    P, V
+        Positions and velocities, shape ``(..., n, 2)``.
+    dt
+        The sampling period.
+    I, J
+        The pairs (:func:`~bbverify.kernel.divergence.pair_indices`).
+
+    Returns
+    -------
+    ndarray, shape ``(..., P)``
+        For every pair, a value ``<= min_{t in [0, dt]} |dp + t dv|`` with
+        ``dp = p_i - p_j`` and ``dv = v_i - v_j``: the distance from the origin to the
+        segment ``[a, a + e]``, ``a = dp``, ``e = dt dv``, rounded down.
+
+    Notes
+    -----
+    The motion between samples is the plant's: ``p+ = p + dt v`` holds the velocity
+    over the step, so between ``t_k`` and ``t_k + dt`` every position moves on the
+    straight segment from ``p_k`` to ``p_k + dt v_k`` (quadratic arcs would belong to a
+    zero-order-hold double integrator ``p+ = p + dt v + dt^2 a / 2``, which is not
+    this model). Closest point: with ``s* = -a.e / |e|^2``, the distance is ``|a|``
+    when ``a.e >= 0`` (``s* <= 0``), ``|a + e|`` when ``(a + e).e <= 0``
+    (``s* >= 1``), and otherwise the distance to the line, ``|a x e| / |e|``.
+
+    Soundness
+    ---------
+    Result <= the exact minimum, for the real segment from ``p_k`` to
+    ``p_k + dt v_k`` and for the segment to the plant's floating-point next sample
+    (they differ by the plant's rounding). The computed value is off by at most a
+    few units of roundoff times ``|a| + |e|`` (the differences, ``hypot``, the cross
+    product and the quotient; a wrong branch near ``s* = 0`` or ``1`` costs only a
+    second-order ``O(u^2)`` term, because the branches agree to first order there),
+    and the endpoints move by the plant step's rounding, at most
+    ``gamma_(6 n) (|p_i| + |p_j| + dt (|v_i| + |v_j|))`` per coordinate; the
+    distance is 1-Lipschitz in the endpoints. :func:`reach._tolerance.margin` of
+    the sum of all those magnitudes, with ``6 n + 8`` terms, dominates every one of
+    these errors and is subtracted.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    V = np.asarray(V, dtype=np.float64)
+    n = P.shape[-2]
+    a = P[..., I, :] - P[..., J, :]
+    e = dt * (V[..., I, :] - V[..., J, :])
+    with np.errstate(invalid="ignore", over="ignore"):
+        dist = segment_origin_distance(a, e)
+        aP, aV = np.abs(P), np.abs(V)
+        scale = (aP[..., I, :] + aP[..., J, :] + dt * (aV[..., I, :] + aV[..., J, :])).sum(axis=-1)
+        mag = np.hypot(a[..., 0], a[..., 1]) + np.hypot(e[..., 0], e[..., 1]) + np.sqrt(2.0) * scale
+        out: FloatArray = dist - tol.margin(mag, 6 * n + 8)
+    # A non-finite intermediate (overflow) must never look like a large distance.
+    return np.where(np.isfinite(out), out, -np.inf)
+
+
+def segment_origin_distance(a: FloatArray, e: FloatArray) -> FloatArray:
+    """Distance from the origin to the segment ``[a, a + e]``, computed in floats, ``(...)``.
+
+    ``a`` and ``e`` have shape ``(..., 2)``. The closest point is ``a`` when
+    ``a.e >= 0``, ``a + e`` when ``(a + e).e <= 0``, else the foot of the
+    perpendicular (distance ``|a x e| / |e|``). Not rounded outward: see
+    :func:`segment_distance_lower` for the sound bound.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    e = np.asarray(e, dtype=np.float64)
+    b = a + e
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        ae = a[..., 0] * e[..., 0] + a[..., 1] * e[..., 1]
+        be = b[..., 0] * e[..., 0] + b[..., 1] * e[..., 1]
+        na = np.hypot(a[..., 0], a[..., 1])
+        nb = np.hypot(b[..., 0], b[..., 1])
+        ne = np.hypot(e[..., 0], e[..., 1])
+        line = np.abs(a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]) / np.where(ne > 0, ne, 1.0)
+    # e == 0 gives a.e == 0: the first branch (|a|), never the line.
+    out: FloatArray = np.where(ae >= 0, na, np.where(be <= 0, nb, line))
+    return out
+
+
+def min_trajectory_distance(states: FloatArray, n_agents: int) -> float:
+    """Smallest pairwise distance along a trajectory whose positions move linearly
+    between consecutive states (the continuous-time separation of an executed trace).
+
+    ``states`` has shape ``(T, 4 n)``; with one state, its sampled minimum.
+    """
+    X = np.asarray(states, dtype=np.float64).reshape(-1, n_agents, 4)
+    I, J = pair_indices(n_agents)
+    P = X[:, :, :2]
+    if P.shape[0] < 2:
+        d = P[:, I] - P[:, J]
+        return float(np.min(np.hypot(d[..., 0], d[..., 1])))
+    a = P[:-1, I] - P[:-1, J]
+    e = (P[1:, I] - P[1:, J]) - a
+    return float(np.min(segment_origin_distance(a, e)))
+
+
+def sample_distance_lower(P: FloatArray, I: NDArray[np.intp], J: NDArray[np.intp]) -> FloatArray:
+    """Sound lower bounds of every pair's distance ``|p_i - p_j|`` at the sample, ``(..., P)``.
+
+    Soundness: result <= the exact distance (``hypot`` of a correctly rounded
+    difference is off by at most 3 units of roundoff; the margin of
+    :func:`reach._tolerance.margin` dominates that).
+    """
+    P = np.asarray(P, dtype=np.float64)
+    a = P[..., I, :] - P[..., J, :]
+    with np.errstate(over="ignore", invalid="ignore"):
+        na = np.hypot(a[..., 0], a[..., 1])
+        out: FloatArray = na - tol.margin(na, 4)
+    return np.where(np.isfinite(out), out, -np.inf)
+
+
 def min_segment_distance(x: FloatArray, n_agents: int, dt: float) -> float:
     """Smallest pairwise distance while positions move linearly from ``x`` for ``dt``.
+
+    A sound lower bound (rounded down), see :func:`segment_distance_lower`.
 
     Notes
     -----
     Between samples the positions are ``p_i + s dt v_i``, ``s`` in ``[0, 1]`` (the
-    double integrator's next positions depend on the current velocities only). The
-    relative motion ``dp + s e`` with ``e = dt dv`` is closest to 0 at
-    ``s* = clip(-dp.e / |e|^2, 0, 1)``.
+    double integrator's next positions depend on the current velocities only).
+
+    Examples
+    --------
+    >>> x = np.array([-0.5, 1.6, 4.0, 0.0, 0.5, 0.0, -3.0, 0.0])  # they pass mid-step
+    >>> round(min_segment_distance(x, 2, 0.3), 9)
+    1.6
     """
     P, V = agent_view(x, n_agents)
     I, J = pair_indices(n_agents)
-    dp = P[I] - P[J]
-    e = dt * (V[I] - V[J])
-    ee = np.einsum("ij,ij->i", e, e)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(ee > 0, -np.einsum("ij,ij->i", dp, e) / np.where(ee > 0, ee, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    q = dp + s[:, None] * e
-    return float(np.min(np.hypot(q[:, 0], q[:, 1])))
+    return float(np.min(segment_distance_lower(P, V, dt, I, J)))
 
 
-def robot_spec(params: RobotParams, *, between_samples: bool = False) -> SafetySpec:
+#: Separation semantics of the robots' safety specification: ``"continuous"``
+#: (default; every pair ``>= d_min`` at every real time, samples and segments) or
+#: ``"samples"`` (the paper's check, at the sampling instants only).
+SEPARATIONS = ("continuous", "samples")
+
+
+def resolve_separation(separation: str | None = None, between_samples: bool | None = None) -> str:
+    """The separation mode of ``separation`` / ``between_samples`` (default ``"continuous"``)."""
+    if between_samples is not None:
+        if separation is not None and separation != ("continuous" if between_samples else "samples"):
+            raise InvalidArgument(
+                f"separation: {separation!r} contradicts between_samples={between_samples!r}"
+            )
+        separation = "continuous" if between_samples else "samples"
+    if separation is None:
+        separation = "continuous"
+    if separation not in SEPARATIONS:
+        raise InvalidArgument(f"separation: expected one of {SEPARATIONS}, got {separation!r}")
+    return separation
+
+
+def robot_spec(
+    params: RobotParams, *, separation: str | None = None, between_samples: bool | None = None
+) -> SafetySpec:
     """The admissible states: separation ``>= d_min`` and speed ``<= v_max``.
 
     Parameters
     ----------
     params
         Scene parameters.
+    separation
+        ``"continuous"`` (default): the separation holds at the samples and on the
+        segment to the next sample (constraint ``"separation_between_samples"``);
+        ``"samples"``: at the samples only (the paper's check).
     between_samples
-        Also require the separation between samples (positions moving linearly),
-        constraint ``"separation_between_samples"``.
+        Older spelling: True for ``"continuous"``, False for ``"samples"``.
 
     Returns
     -------
     SafetySpec
-        Constraints ``"separation"`` (min pair distance minus ``d_min``), ``"speed"``
-        (``v_max`` minus the largest speed) and optionally
-        ``"separation_between_samples"``.
+        Constraints ``"separation"`` (min pair distance minus ``d_min``, rounded
+        down), ``"speed"`` (``v_max`` minus the largest speed) and, for continuous
+        separation, ``"separation_between_samples"`` (the smallest distance on the
+        segment from ``x`` to its successor minus ``d_min``, rounded down; see
+        :func:`segment_distance_lower`).
+
+    Notes
+    -----
+    The segment margin is a function of the state alone (``p+ = p + dt v``: the
+    next positions do not depend on the command), so the rollout check and the
+    kernel's re-check evaluate it at every state of the rollout; the last state's
+    segment, and every later one, lies on the coasting rays that the terminal
+    divergence certificate covers for all real ``t >= 0``.
     """
     n, d_min, v_max, dt = params.n_agents, params.d_min, params.v_max, params.dt
+    I, J = pair_indices(n)
+    mode = resolve_separation(separation, between_samples)
 
-    def separation(x: FloatArray) -> float:
-        return min_pair_distance(x, n) - d_min
+    def separation_margin(x: FloatArray) -> float:
+        P, _ = agent_view(x, n)
+        return float(np.min(sample_distance_lower(P, I, J))) - d_min
 
     def speed(x: FloatArray) -> float:
         _, V = agent_view(x, n)
         return v_max - float(np.max(np.hypot(V[:, 0], V[:, 1])))
 
-    constraints = {"separation": separation, "speed": speed}
-    if between_samples:
-        constraints["separation_between_samples"] = lambda x: min_segment_distance(x, n, dt) - d_min
+    def segment(x: FloatArray) -> float:
+        P, V = agent_view(x, n)
+        return float(np.min(segment_distance_lower(P, V, dt, I, J))) - d_min
+
+    constraints = {"separation": separation_margin, "speed": speed}
+    if mode == "continuous":
+        constraints["separation_between_samples"] = segment
     return SafetySpec(constraints)
 
 
@@ -199,10 +365,15 @@ def command_spec(params: RobotParams) -> SafetySpec:
     return SafetySpec({"accel": accel})
 
 
-def robot_extra(params: RobotParams, *, between_samples: bool = False) -> dict[str, object]:
-    """The trusted ``Problem.extra`` that declares the agent layout to the kernel."""
+def robot_extra(
+    params: RobotParams, *, separation: str | None = None, between_samples: bool | None = None
+) -> dict[str, object]:
+    """The trusted ``Problem.extra`` that declares the agent layout to the kernel.
+
+    ``separation`` / ``between_samples`` as in :func:`robot_spec` (default continuous).
+    """
     kinds = {"separation": "pairwise_separation", "speed": "velocity_only"}
-    if between_samples:
+    if resolve_separation(separation, between_samples) == "continuous":
         kinds["separation_between_samples"] = "pairwise_segment"
     return planar_agents_extra(params.n_agents, params.dt, params.d_min, kinds)
 

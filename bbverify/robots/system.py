@@ -10,8 +10,15 @@ terminal certificate for the zero acceleration repeated forever:
 * ``certificate="paper"``: :class:`~bbverify.robots.terminal.PaperRayTerminal`, the
   paper's ray non-intersection check, UNSOUND (reproduction only).
 
-With ``between_samples=True`` the separation is also required between samples
-(positions moving linearly, exact segment distance).
+Separation (``separation=``):
+
+* ``"continuous"`` (default with the exact certificate): every pair is at least
+  ``d_min`` apart at every real time, at the samples and on the straight segments
+  between them (the plant holds the velocity over a step), checked with a sound
+  lower bound of each segment's closest approach
+  (:func:`~bbverify.robots.model.segment_distance_lower`);
+* ``"samples"``: at the sampling instants only, the paper's check (default with
+  ``certificate="paper"``, so that it reproduces the paper).
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ from bbverify.robots.model import (
     command_spec,
     initial_state,
     min_pair_distance,
+    min_trajectory_distance,
+    resolve_separation,
     robot_extra,
     robot_plant,
     robot_spec,
@@ -50,6 +59,7 @@ __all__ = [
     "RobotRun",
     "RobotScenario",
     "RobotSystem",
+    "default_separation",
     "make_checker",
     "make_lbc",
     "make_system",
@@ -64,7 +74,11 @@ CERTIFICATES = ("exact", "paper")
 
 
 def make_checker(
-    params: RobotParams, certificate: str = "exact", *, between_samples: bool = False
+    params: RobotParams,
+    certificate: str = "exact",
+    *,
+    separation: str | None = None,
+    between_samples: bool | None = None,
 ) -> SimulationChecker:
     """The DM's deterministic checker for the robot plant.
 
@@ -75,24 +89,38 @@ def make_checker(
     certificate
         ``"exact"`` (sound divergence certificate, default) or ``"paper"`` (the
         paper's unsound ray check).
+    separation
+        ``"continuous"`` (samples and the segments between them) or ``"samples"``
+        (sampling instants only); default: continuous with the exact certificate,
+        samples with the paper's (the paper's check).
     between_samples
-        Also check the separation between samples.
+        Older spelling: True for ``"continuous"``, False for ``"samples"``.
 
     Raises
     ------
     InvalidArgument
-        On an unknown ``certificate``.
+        On an unknown ``certificate`` or ``separation``.
     """
     if certificate not in CERTIFICATES:
         raise InvalidArgument(f"certificate: expected one of {CERTIFICATES}, got {certificate!r}")
+    mode = default_separation(certificate, separation, between_samples)
     terminal = DivergenceTerminal() if certificate == "exact" else PaperRayTerminal()
     return SimulationChecker(
         robot_plant(params),
-        robot_spec(params, between_samples=between_samples),
+        robot_spec(params, separation=mode),
         terminal,
         command_spec=command_spec(params),
-        extra=robot_extra(params, between_samples=between_samples),
+        extra=robot_extra(params, separation=mode),
     )
+
+
+def default_separation(
+    certificate: str, separation: str | None = None, between_samples: bool | None = None
+) -> str:
+    """The separation mode: explicit if given, else continuous (samples for ``"paper"``)."""
+    if separation is None and between_samples is None and certificate == "paper":
+        return "samples"
+    return resolve_separation(separation, between_samples)
 
 
 def zero_sequence(params: RobotParams) -> CommandSequence:
@@ -133,8 +161,11 @@ class RobotScenario:
         Fleet size and the maximum number of steps.
     certificate
         ``"exact"`` or ``"paper"``.
+    separation
+        ``"continuous"``, ``"samples"`` or None (continuous, samples for the paper's
+        certificate); see :func:`make_checker`.
     between_samples
-        Require separation between samples too.
+        Older spelling of ``separation`` (True: continuous, False: samples).
     ac_max_iter, bc_max_iter
         Iteration caps of the AC's and BC's optimisers (small: unsafe variants).
     withhold_ac_after_rejection
@@ -163,7 +194,8 @@ class RobotScenario:
     n_agents: int = 7
     steps: int = 40
     certificate: str = "exact"
-    between_samples: bool = False
+    separation: str | None = None
+    between_samples: bool | None = None
     ac_max_iter: int = 100
     bc_max_iter: int = 100
     withhold_ac_after_rejection: bool = False
@@ -175,6 +207,11 @@ class RobotScenario:
     stop_when_reached: bool = False
     params: RobotParams = field(default_factory=RobotParams)
     bound_margin: float = 0.01
+
+    @property
+    def separation_mode(self) -> str:
+        """The resolved separation mode, ``"continuous"`` or ``"samples"``."""
+        return default_separation(self.certificate, self.separation, self.between_samples)
 
     @property
     def robot_params(self) -> RobotParams:
@@ -251,7 +288,7 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
         timings["bc"].append(time.perf_counter() - start)
         return out
 
-    checker = make_checker(params, scenario.certificate, between_samples=scenario.between_samples)
+    checker = make_checker(params, scenario.certificate, separation=scenario.separation_mode)
     dm = DecisionModule(checker, zero_sequence(params))
     bsa = BlackBoxSimplex(robot_plant(params), timed_ac, make_lbc(params, timed_bc), dm)
     return RobotSystem(scenario, params, bsa, ac, bc, x0, goals, gate, timings)
@@ -294,6 +331,12 @@ class RobotRun:
         return float(min(min_pair_distance(x, n) for x in self.trace.states))
 
     @property
+    def min_continuous_separation(self) -> float:
+        """Smallest pairwise distance over the executed motion, between samples too
+        (positions moving linearly from each state to the next)."""
+        return min_trajectory_distance(np.asarray(self.trace.states), self.params.n_agents)
+
+    @property
     def distances_to_targets(self) -> FloatArray:
         """Final distance of every agent to its target, ``(n,)``."""
         P, _ = agent_view(self.trace.states[-1], self.params.n_agents)
@@ -312,10 +355,12 @@ class RobotRun:
             ("agents", str(self.params.n_agents)),
             ("steps", str(tr.steps)),
             ("certificate", self.scenario.certificate),
+            ("separation checked", self.scenario.separation_mode),
             ("rejections", f"{len(rej)}" + (f" at k = {', '.join(str(k + 1) for k in rej)}" if rej else "")),
             ("steps on the stored sequence", str(sum(s == "stored" for s in tr.sources))),
             ("controllers withheld", "yes" if self.scenario.withhold_ac_after_rejection and rej else "no"),
-            ("minimum separation", f"{self.min_separation:.4f} (d_min {self.params.d_min})"),
+            ("minimum separation", f"{self.min_separation:.4f} at samples, "
+             f"{self.min_continuous_separation:.4f} between samples (d_min {self.params.d_min})"),
             ("targets reached", f"{self.targets_reached} / {self.params.n_agents} (within {self.scenario.target_tol})"),
             ("AC time per call (median)", _ms(self.ac_time)),
             ("BC time per call (median)", _ms(self.bc_time)),
