@@ -190,9 +190,9 @@ def segment_distance_lower(
     P = np.asarray(P, dtype=np.float64)
     V = np.asarray(V, dtype=np.float64)
     n = P.shape[-2]
-    a = P[..., I, :] - P[..., J, :]
-    e = dt * (V[..., I, :] - V[..., J, :])
     with np.errstate(invalid="ignore", over="ignore"):
+        a = P[..., I, :] - P[..., J, :]
+        e = dt * (V[..., I, :] - V[..., J, :])
         dist = segment_origin_distance(a, e)
         aP, aV = np.abs(P), np.abs(V)
         scale = (aP[..., I, :] + aP[..., J, :] + dt * (aV[..., I, :] + aV[..., J, :])).sum(axis=-1)
@@ -250,8 +250,8 @@ def sample_distance_lower(P: FloatArray, I: NDArray[np.intp], J: NDArray[np.intp
     :func:`reach._tolerance.margin` dominates that).
     """
     P = np.asarray(P, dtype=np.float64)
-    a = P[..., I, :] - P[..., J, :]
     with np.errstate(over="ignore", invalid="ignore"):
+        a = P[..., I, :] - P[..., J, :]
         na = np.hypot(a[..., 0], a[..., 1])
         out: FloatArray = na - tol.margin(na, 4)
     return np.where(np.isfinite(out), out, -np.inf)
