@@ -13,10 +13,17 @@ that the kernel re-checks from scratch. A suspected violation is turned into a
 concrete initial state and disturbance sequence (the generator coefficients of the
 closest point) and replayed on the plant; only a replayed violation is UNSAFE.
 
-Not covered: collisions between sampling instants during the horizon (the
-separation is checked at the steps; after the horizon the straight-line motion is
-covered for all real t >= 0), and a disturbance that persists after the horizon
-(then no terminal certificate exists and the verdict is UNKNOWN).
+Between samples (``separation="continuous"``, the default): every execution's
+positions move on the segment from step k to step k+1, so the pair's relative
+position lies in ``conv(D_k ∪ D_{k+1})``; its distance from the origin is bounded
+below by a radius bound about the centre segment or by a direction found by an
+angular search over the vertices of both difference zonotopes (untrusted; the
+kernel evaluates the direction's support bound). ``separation="samples"`` is the
+paper's check at the sampling instants only. After the horizon the straight-line
+motion is covered for all real t >= 0 by the terminal certificate.
+
+Not covered: a disturbance that persists after the horizon (then no terminal
+certificate exists and the verdict is UNKNOWN).
 """
 
 from __future__ import annotations
@@ -70,6 +77,9 @@ class ReachabilityChecker:
         Whether the disturbance keeps acting after the horizon (default True: then
         no terminal certificate exists and every proposal is UNKNOWN; see
         :class:`~bbverify.kernel.reach_certificate.ReachSpec`).
+    separation : {"continuous", "samples"}
+        Check the separation between samples too (default) or at the samples only
+        (the paper's check).
 
     Notes
     -----
@@ -97,10 +107,11 @@ class ReachabilityChecker:
         position_dims: tuple[int, int] = (0, 1),
         velocity_dims: tuple[int, int] = (2, 3),
         persistent_disturbance: bool = True,
+        separation: str = "continuous",
     ) -> None:
         spec = ReachSpec(
             system, initial, disturbance, d_min, v_max, a_max,  # type: ignore[arg-type]
-            position_dims, velocity_dims, bool(persistent_disturbance),
+            position_dims, velocity_dims, bool(persistent_disturbance), separation,
         )
         self.spec = spec
         A, B = system.dense()
@@ -174,6 +185,13 @@ class ReachabilityChecker:
         sep_margin = float(margins.min())
         if not sep_margin > 0.0:
             return self._separation_failure(seq, x, U, lower - spec.d_min)
+        seg_dirs = None
+        if spec.separation == "continuous":
+            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+            seg_margin = seg_lower - spec.d_min
+            if not (seg_margin > 0.0).all():
+                return self._segment_failure(seq, x, U, seg_margin)
+            sep_margin = min(sep_margin, float(seg_margin.min()))
         vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
         speed_margin = spec.v_max - float(vmax.max())
         if not speed_margin >= 0.0:
@@ -200,7 +218,7 @@ class ReachabilityChecker:
             )
         cert = ReachCertificate(
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
-            terminal_directions=W, margins=margins,
+            terminal_directions=W, margins=margins, segment_directions=seg_dirs,
         )
         margin = min(sep_margin, term_margin, speed_margin, acc_min)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
@@ -287,6 +305,40 @@ class ReachabilityChecker:
         return CheckResult.unknown(
             f"separation of agents {i} and {j} at step {k} not proved (lower bound "
             f"{sep[k, p] + spec.d_min:.6g}); the replayed closest point is at {dist:.6g} (rounding)"
+        )
+
+    def _segment_failure(
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, seg: FloatArray
+    ) -> CheckResult:
+        """A segment bound failed: replay the closest points of the two step sets
+        (UNSAFE only when a replayed execution comes within d_min between samples)."""
+        spec = self.spec
+        k, p = (int(v) for v in np.argwhere(~(seg > 0.0))[0])
+        i, j = int(self._I[p]), int(self._J[p])
+        best = np.inf
+        best_trace: list[FloatArray] | None = None
+        for step in (k, k + 1):
+            c, G = seq.pair_difference(np.array([step]), np.array([i]), np.array([j]), spec.position_dims)
+            alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+            a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
+            x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
+            trace = self._replay(x_true, U, w_seq, k + 1)
+            N = spec.system.n_agents
+            pk = trace[k].reshape(N, -1)[:, list(spec.position_dims)]
+            pk1 = trace[k + 1].reshape(N, -1)[:, list(spec.position_dims)]
+            a = (pk[i] - pk[j])[None]
+            dist = float(geometry2d.segment_origin_distance(a, (pk1[i] - pk1[j])[None] - a)[0])
+            if dist < best:
+                best, best_trace = dist, trace
+        if best <= spec.d_min and best_trace is not None:
+            return CheckResult.unsafe(
+                Counterexample(k, f"separation_between_samples({i},{j})", best - spec.d_min, best_trace[k]),
+                f"agents {i} and {j} can come within {best:.6g} <= d_min between steps {k} and {k + 1} "
+                "(replayed from an initial state and disturbances in the sets)",
+            )
+        return CheckResult.unknown(
+            f"separation of agents {i} and {j} between steps {k} and {k + 1} not proved (lower bound "
+            f"{seg[k, p] + spec.d_min:.6g}); the replayed closest points pass at {best:.6g}"
         )
 
     def _speed_failure(self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, vmax: FloatArray) -> CheckResult:

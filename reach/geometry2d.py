@@ -19,6 +19,8 @@ from reach import _tolerance as tol
 __all__ = [
     "closest_point_coefficients",
     "point_polygon_distance",
+    "segment_distance_lower",
+    "segment_origin_distance",
     "zonotope_vertices",
 ]
 
@@ -260,3 +262,61 @@ def _edge_coefficients(t: int, s: float, m: int) -> NDArray[np.float64]:
         a[u:] = 1.0
         a[u] = 1.0 - 2.0 * s
     return a
+
+
+def segment_origin_distance(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the computed distance from the origin to each segment ``[a, a + e]``.
+
+    Parameters
+    ----------
+    a, e : numpy.ndarray, shape (..., 2)
+        Start points and displacements (any leading batch axes).
+
+    Returns
+    -------
+    numpy.ndarray, shape (...)
+        ``|a|`` when ``a.e >= 0``, ``|a + e|`` when ``(a + e).e <= 0``, else the
+        distance to the line, ``|a x e| / |e|``; computed in floats *without* a
+        rounding margin (see :func:`segment_distance_lower`).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    e = np.asarray(e, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        b = a + e
+        ae = a[..., 0] * e[..., 0] + a[..., 1] * e[..., 1]
+        be = b[..., 0] * e[..., 0] + b[..., 1] * e[..., 1]
+        na = np.hypot(a[..., 0], a[..., 1])
+        nb = np.hypot(b[..., 0], b[..., 1])
+        ne = np.hypot(e[..., 0], e[..., 1])
+        line = np.abs(a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]) / np.where(ne > 0, ne, 1.0)
+    # e == 0 gives a.e == 0: the first branch (|a|), never the line.
+    out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, nb, line))
+    return out
+
+
+def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return a sound lower bound of the distance from the origin to ``[a, a + e]``.
+
+    Soundness: result <= the exact distance for the exact (float-valued) ``a``, ``e``.
+    The computed value of :func:`segment_origin_distance` is off by at most a few
+    units of roundoff times ``|a| + |e|`` (``hypot``, one addition, the 2-term cross
+    and dot products, the quotient); a branch chosen wrongly by a rounded sign of
+    ``a.e`` or ``(a + e).e`` costs only a second-order ``O(u^2 (|a| + |e|))``
+    term, because the branches agree to first order where the sign changes (the
+    line distance is ``|a| sqrt(1 - cos^2)`` with ``cos ~ 0``). The margin
+    ``margin(|a| + |e|, 8) = 24 u (|a| + |e|) + TINY`` dominates both. A
+    non-finite result (overflow) becomes ``-inf``.
+
+    Examples
+    --------
+    >>> a, e = np.array([[-1.0, 1.5]]), np.array([[2.0, 0.0]])
+    >>> float(segment_distance_lower(a, e)[0]) <= 1.5
+    True
+    """
+    a = np.asarray(a, dtype=np.float64)
+    e = np.asarray(e, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        mag = np.hypot(a[..., 0], a[..., 1]) + np.hypot(e[..., 0], e[..., 1])
+        out = segment_origin_distance(a, e) - tol.margin(mag, 8)
+    res: NDArray[np.float64] = np.where(np.isfinite(out), out, -np.inf)
+    return res

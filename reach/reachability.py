@@ -899,6 +899,148 @@ class BlockReachSequence:
             return out
         return nrm - R[:, ia] - R[:, ja] - self.margin[:, None]
 
+    def pair_radius(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
+        """Return ``rho`` with ``X_i - X_j`` (projected on ``dims``) inside the disc of
+        radius ``rho`` about ``c_i - c_j``, shape (K+1, P), rounded up (it includes the
+        step's query margin)."""
+        R = self._radius(dims)
+        if self.shared_generators:
+            out: FloatArray = np.broadcast_to((2.0 * R[:, 0] + self.margin)[:, None], (R.shape[0], len(ia)))
+            return out
+        return R[:, ia] + R[:, ja] + self.margin[:, None]
+
+    # ---------------------------------------------------------- between samples
+    def segment_radius_separation(
+        self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
+    ) -> FloatArray:
+        """Tier-0 lower bound of the distance over the segment between steps k and k+1, (K, P).
+
+        The positions of one execution move on the segment from their step-k to their
+        step-(k+1) values, so every relative position between the two samples lies in
+        ``conv(D_k ∪ D_{k+1})``, ``D_k = X_i - X_j`` at step k. With ``D_k`` inside the
+        disc ``(d_k, rho_k)`` (:meth:`pair_radius`), that hull lies within
+        ``max(rho_k, rho_{k+1})`` of the centre segment ``[d_k, d_{k+1}]``; the bound
+        is ``dist(0, [d_k, d_{k+1}]) - max(rho_k, rho_{k+1})``.
+
+        Soundness: result <= the exact distance from the origin to
+        ``conv(D_k ∪ D_{k+1})``. The segment distance is rounded down by
+        :func:`reach.geometry2d.segment_distance_lower`, whose margin
+        (``24 u (|a| + |e|)``) also covers the rounding of ``e = d_{k+1} - d_k``
+        (``u |e|``; the distance is 1-Lipschitz in the endpoint); the last subtraction
+        is rounded down by one more margin.
+        """
+        pd = self.pair_differences(ia, ja)  # (K+1, s, P)
+        a = np.stack([pd[:-1, dims[0]], pd[:-1, dims[1]]], axis=-1)  # (K, P, 2)
+        e = np.stack([pd[1:, dims[0]], pd[1:, dims[1]]], axis=-1) - a
+        seg = geometry2d.segment_distance_lower(a, e)
+        rho = self.pair_radius(ia, ja, dims)
+        r = np.maximum(rho[:-1], rho[1:])
+        out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
+        return out
+
+    def segment_direction_bound(
+        self,
+        ks: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
+        W: FloatArray,
+        dims: tuple[int, int],
+    ) -> FloatArray:
+        """Tier-1 lower bound over the segment between steps ``ks`` and ``ks + 1``, (B,).
+
+        ``min over conv(D_k ∪ D_{k+1}) of w . z = min(min_{D_k} w . z, min_{D_{k+1}} w . z)``
+        (a linear function on a hull is smallest at a point of one of the two sets);
+        both minima are :meth:`pair_min_projection` (rounded down) and
+        :func:`direction_distance_bound` turns the smaller into a distance (0 when
+        not positive, also for NaN).
+
+        Soundness: result <= the exact distance from the origin to
+        ``conv(D_k ∪ D_{k+1})``, for any direction ``w`` (unit length not required).
+        """
+        ks = np.asarray(ks, dtype=np.intp)
+        W = np.asarray(W, dtype=np.float64)
+        m0 = self.pair_min_projection(ks, ia, ja, W, dims)
+        m1 = self.pair_min_projection(ks + 1, ia, ja, W, dims)
+        return direction_distance_bound(np.minimum(m0, m1), W)
+
+    def segment_separation_lower_bounds(
+        self,
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
+        dims: tuple[int, int],
+        threshold: float,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Return lower bounds of the distance between two agents' position sets on
+        the segments between consecutive steps, and the directions that prove them.
+
+        Tier 0 (:meth:`segment_radius_separation`) everywhere; where it does not
+        exceed ``threshold``, tier 1 (:meth:`segment_direction_bound`) with the
+        direction to the closest point of the centre segment, and where that still
+        fails, with a direction refined by an angular search over the vertices of
+        both difference zonotopes (it maximises ``min_v w . v``, which tends to the
+        distance to ``conv(D_k ∪ D_{k+1})``). The search is not trusted: only the
+        bound of the chosen direction counts.
+
+        Returns
+        -------
+        lower : ndarray, shape (K, P)
+            Soundness: ``lower <=`` the exact distance over segment k.
+        directions : ndarray, shape (K, P, 2)
+            The tier-1 directions (zero where tier 0 sufficed).
+        """
+        lower = self.segment_radius_separation(ia, ja, dims)
+        directions = np.zeros((*lower.shape, 2))
+        if lower.size == 0 or lower.min() > threshold:
+            return lower, directions
+        ks, ps = np.nonzero(lower <= threshold)
+        pd = self.pair_differences(ia, ja)
+        a = np.stack([pd[ks, dims[0], ps], pd[ks, dims[1], ps]], axis=-1)
+        e = np.stack([pd[ks + 1, dims[0], ps], pd[ks + 1, dims[1], ps]], axis=-1) - a
+        ee = (e * e).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.clip(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
+        q = a + t[:, None] * e
+        nq = np.hypot(q[:, 0], q[:, 1])
+        w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
+        lb = self.segment_direction_bound(ks, ia[ps], ja[ps], w, dims)
+        rest = lb <= threshold
+        if rest.any():
+            w2 = self._segment_search(ks[rest], ia[ps[rest]], ja[ps[rest]], dims, w[rest])
+            lb2 = self.segment_direction_bound(ks[rest], ia[ps[rest]], ja[ps[rest]], w2, dims)
+            better = lb2 > lb[rest]
+            idx = np.nonzero(rest)[0][better]
+            lb[idx], w[idx] = lb2[better], w2[better]
+        better = lb > lower[ks, ps]
+        lower[ks[better], ps[better]] = lb[better]
+        directions[ks[better], ps[better]] = w[better]
+        return lower, directions
+
+    def _segment_search(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int],
+        w0: FloatArray,
+    ) -> FloatArray:
+        """Directions maximising ``min_v w . v`` over the vertices of ``D_k`` and
+        ``D_{k+1}`` (untrusted search: a coarse angular grid, then four refinements)."""
+        c0, G0 = self.pair_difference(ks, ia, ja, dims)
+        c1, G1 = self.pair_difference(ks + 1, ia, ja, dims)
+        V = np.concatenate([geometry2d.zonotope_vertices(c0, G0), geometry2d.zonotope_vertices(c1, G1)], axis=1)
+
+        def score(theta: FloatArray) -> FloatArray:  # theta (B, A) -> (B, A)
+            out: FloatArray = np.min(
+                np.cos(theta)[:, :, None] * V[:, None, :, 0] + np.sin(theta)[:, :, None] * V[:, None, :, 1], axis=2
+            )
+            return out
+
+        base = np.arctan2(w0[:, 1], w0[:, 0])
+        theta = base[:, None] + np.linspace(-np.pi, np.pi, 64, endpoint=False)[None]
+        best = theta[np.arange(len(ks)), np.argmax(score(theta), axis=1)]
+        span = 2.0 * np.pi / 64
+        for _ in range(4):
+            theta = best[:, None] + np.linspace(-span, span, 33)[None]
+            best = theta[np.arange(len(ks)), np.argmax(score(theta), axis=1)]
+            span /= 16.0
+        return np.stack([np.cos(best), np.sin(best)], axis=1)
+
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
         """How far any point of an agent's projected (2-D) set lies from its centre, (K+1, N0)."""
         return self.plan.radius(dims) + self._err_norm2()[:, None]

@@ -29,8 +29,22 @@ for all real ``t >= 0`` after step K (zero command repeated, constant velocity),
 ``|dp + t dv| > d_min`` because ``min w . dp > d_min`` and ``min w . dv >= 0`` over
 the difference set (minima are support-function values).
 
-This covers the sampled states (and the straight-line motion after the horizon); it
-does not bound the distance between samples during the horizon.
+With ``separation="continuous"`` (the default) the separation also holds between
+samples: one execution's positions move on the segment from their step-k to their
+step-(k+1) values (the model holds the velocity over a step; the step's disturbance
+is part of the step-(k+1) value), so every relative position on that segment lies in
+``conv(D_k ∪ D_{k+1})`` (``D_k`` the pair's difference set at step k), and the kernel
+proves ``dist(0, conv(D_k ∪ D_{k+1})) > d_min`` by the radius bound about the centre
+segment or by a direction ``w`` with ``min(min_{D_k} w.z, min_{D_{k+1}} w.z) > d_min |w|``.
+After the horizon the terminal rays cover every real time. ``separation="samples"``
+is the paper's check: the sampled states (and the straight-line motion after the
+horizon) only.
+
+Parameters versus claims: every parameter (the sets, ``d_min``, ``v_max``,
+``a_max``, the separation semantics, ``persistent_disturbance``, ``max_horizon``)
+comes from the problem's :class:`ReachSpec`; the certificate's fields are the
+subject (``x0``, ``commands``) and claims to re-derive (tier choices and
+directions; ``margins`` is informative and only validated).
 """
 
 from __future__ import annotations
@@ -55,6 +69,7 @@ from reach.reachability import (
 from reach.sets import Box, Zonotope
 
 __all__ = [
+    "SEPARATIONS",
     "ReachCertificate",
     "ReachSpec",
     "acceleration_margins",
@@ -67,6 +82,8 @@ FloatArray = NDArray[np.float64]
 
 #: Tier codes of ``ReachCertificate.separation_method``.
 RADIUS, DIRECTION, EXACT = 0, 1, 2
+#: Separation semantics of a :class:`ReachSpec`.
+SEPARATIONS = ("continuous", "samples")
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +109,14 @@ class ReachSpec:
         then grows without bound) and proposals get UNKNOWN. False: an explicit
         modelling assumption that the disturbance acts only during the checked
         horizon.
+    separation
+        ``"continuous"`` (default): the separation must also hold between samples,
+        on the segment each execution's positions travel from step k to step k+1
+        (the double integrator holds the velocity over a step); ``"samples"``: at
+        the sampling instants only (the paper's check).
+    max_horizon
+        The longest sequence the kernel re-checks (default 256); longer ones get
+        UNKNOWN (the reach plan's memory grows with the square of the horizon).
     """
 
     system: BlockLinearSystem
@@ -103,6 +128,8 @@ class ReachSpec:
     position_dims: tuple[int, int] = (0, 1)
     velocity_dims: tuple[int, int] = (2, 3)
     persistent_disturbance: bool = True
+    separation: str = "continuous"
+    max_horizon: int = 256
     _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
     constant_velocity: bool = field(default=False, init=False)
     _pairs: tuple[NDArray[np.intp], NDArray[np.intp]] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
@@ -120,10 +147,24 @@ class ReachSpec:
             raise InvalidArgument(f"disturbance: expected None or a Zonotope/Box of dim {s}, got {self.disturbance!r}")
         object.__setattr__(self, "disturbance", dist)
         for name in ("d_min", "v_max", "a_max"):
-            value = float(getattr(self, name))
+            raw = getattr(self, name)
+            if isinstance(raw, bool) or not isinstance(raw, (int, float, np.integer, np.floating)):
+                raise InvalidArgument(f"{name}: expected a finite number > 0, got {raw!r}")
+            value = float(raw)
             if not np.isfinite(value) or value <= 0.0:
-                raise InvalidArgument(f"{name}: expected a finite number > 0, got {getattr(self, name)!r}")
+                raise InvalidArgument(f"{name}: expected a finite number > 0, got {raw!r}")
             object.__setattr__(self, name, value)
+        if self.separation not in SEPARATIONS:
+            raise InvalidArgument(f"separation: expected one of {SEPARATIONS}, got {self.separation!r}")
+        if not isinstance(self.persistent_disturbance, (bool, np.bool_)):
+            raise InvalidArgument(
+                f"persistent_disturbance: expected a bool, got {self.persistent_disturbance!r}"
+            )
+        object.__setattr__(self, "persistent_disturbance", bool(self.persistent_disturbance))
+        mh = self.max_horizon
+        if isinstance(mh, bool) or not isinstance(mh, (int, np.integer)) or mh < 1:
+            raise InvalidArgument(f"max_horizon: expected an int >= 1, got {mh!r}")
+        object.__setattr__(self, "max_horizon", int(mh))
         for name in ("position_dims", "velocity_dims"):
             dims = tuple(int(d) for d in getattr(self, name))
             if len(dims) != 2 or not all(0 <= d < s for d in dims) or dims[0] == dims[1]:
@@ -178,7 +219,12 @@ class ReachCertificate(Certificate):
         ``min w . dv >= 0`` over the final difference set.
     margins
         ``(K+1,)`` the producer's smallest separation margin per step (informative
-        only: the kernel recomputes it).
+        only: the kernel recomputes it; must still be finite).
+    segment_directions
+        ``(K, P, 2)`` per segment (step k to k+1) and pair, a direction ``w`` with
+        ``min w . z / |w| > d_min`` over ``conv(D_k ∪ D_{k+1})``, or zero where the
+        radius bound suffices; required when the problem checks continuous
+        separation, None (or absent) for the sampled check.
     """
 
     kind: ClassVar[str] = "reach"
@@ -188,6 +234,7 @@ class ReachCertificate(Certificate):
     separation_directions: FloatArray = field(repr=False)
     terminal_directions: FloatArray = field(repr=False)
     margins: FloatArray = field(repr=False)
+    segment_directions: FloatArray | None = field(default=None, repr=False)
 
     @property
     def horizon(self) -> int:
@@ -242,41 +289,79 @@ def terminal_lower_bounds(
     return direction_distance_bound(m[0], W), m[1]
 
 
-def _array(value: Any, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> NDArray[Any]:
-    arr = np.asarray(value)
+def _numeric(value: Any, name: str) -> FloatArray:
+    """A fresh finite float64 array from a certificate field, or MalformedCertificate.
+
+    Only real numeric data is accepted: integers and floats (no bools, strings,
+    complex numbers or objects, which numpy would otherwise coerce or truncate).
+    """
+    try:
+        arr = np.array(value)
+    except (TypeError, ValueError, OverflowError):
+        raise MalformedCertificate(f"certificate: {name} must be a numeric array") from None
+    if arr.dtype.kind not in "iuf":
+        raise MalformedCertificate(
+            f"certificate: {name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})"
+        )
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = arr.astype(np.float64)
+    if not np.isfinite(out).all():
+        raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
+    return out
+
+
+def _array(value: Any, name: str, shape: tuple[int, ...], *, integral: bool = False) -> NDArray[Any]:
+    arr = _numeric(value, name)
     if arr.shape != shape:
         raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
-    try:
-        if arr.dtype != dtype:
-            arr = arr.astype(dtype)
-    except (TypeError, ValueError):
-        raise MalformedCertificate(f"certificate: {name} must be numeric") from None
-    if not np.isfinite(arr).all():
-        raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
+    if integral:
+        if not (arr == np.floor(arr)).all() or not (np.abs(arr) < 2.0**31).all():
+            raise MalformedCertificate(f"certificate: {name} must hold integers")
+        return arr.astype(np.int64)
     return arr
 
 
 @register(ReachCertificate)
 def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckResult:
-    """Re-derive every claim of a reachability certificate (see the module docstring)."""
+    """Re-derive every claim of a reachability certificate (see the module docstring).
+
+    Parameters come from the problem's :class:`ReachSpec` only (``d_min``,
+    ``v_max``, ``a_max``, the sets, the separation semantics, the horizon cap); the
+    certificate supplies the subject (``x0``, ``commands``) and the tier choices and
+    directions to evaluate. Every field is validated (real, finite, exact shape;
+    anything else is :class:`~bbverify.errors.MalformedCertificate`) and every
+    acceptance test is written so that NaN fails it.
+    """
     spec = problem.extra.get("reach")
     if not isinstance(spec, ReachSpec):
         return CheckResult.unknown("kernel: the problem has no ReachSpec under extra['reach']")
     sysm = spec.system
     N, s = sysm.n_agents, sysm.agent_states
-    U0 = np.asarray(cert.commands)
-    if U0.ndim != 2 or U0.shape[0] < 1:
-        raise MalformedCertificate(f"certificate: commands must have shape (K >= 1, {sysm.command_dim}), got {U0.shape}")
-    K = U0.shape[0]
+    U = _numeric(cert.commands, "commands")
+    if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != sysm.command_dim:
+        raise MalformedCertificate(f"certificate: commands must have shape (K >= 1, {sysm.command_dim}), got {U.shape}")
+    K = U.shape[0]
+    if not K <= spec.max_horizon:
+        return CheckResult.unknown(f"kernel: horizon {K} exceeds the problem's max_horizon {spec.max_horizon}")
     ia, ja = spec.pairs
     P = ia.shape[0]
     x0 = _array(cert.x0, "x0", (N * s,))
-    U = _array(cert.commands, "commands", (K, sysm.command_dim))
-    method = _array(cert.separation_method, "separation_method", (K + 1, P), np.int64)
+    method = _array(cert.separation_method, "separation_method", (K + 1, P), integral=True)
     dirs = _array(cert.separation_directions, "separation_directions", (K + 1, P, 2))
     tdirs = _array(cert.terminal_directions, "terminal_directions", (P, 2))
+    _array(cert.margins, "margins", (K + 1,))  # informative only, but well-formed
     if not ((method >= RADIUS) & (method <= EXACT)).all():  # the tier codes are 0, 1, 2
         raise MalformedCertificate("certificate: separation_method entries must be 0, 1 or 2")
+    seg_dirs: FloatArray | None = None
+    if spec.separation == "continuous":
+        if cert.segment_directions is None:
+            raise MalformedCertificate(
+                "certificate: segment_directions (K, P, 2) is required: the problem checks "
+                "separation between samples"
+            )
+        seg_dirs = _array(cert.segment_directions, "segment_directions", (K, P, 2))
+    elif cert.segment_directions is not None:
+        _array(cert.segment_directions, "segment_directions", (K, P, 2))
 
     acc = acceleration_margins(spec, U)
     if not (acc >= 0.0).all():
@@ -290,13 +375,16 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
     pos, vel = spec.position_dims, spec.velocity_dims
     lower = seq.radius_separation(ia, ja, pos)
     tier1, tier2 = method == DIRECTION, method == EXACT
+    # A tier claim can only add a bound: every tier is sound, the largest counts
+    # (fmax: a NaN bound never replaces a number).
     if tier1.any():
         ks, ps = np.nonzero(tier1)
         w = dirs[ks, ps]
-        lower[ks, ps] = direction_distance_bound(seq.pair_min_projection(ks, ia[ps], ja[ps], w, pos), w)
+        b1 = direction_distance_bound(seq.pair_min_projection(ks, ia[ps], ja[ps], w, pos), w)
+        lower[ks, ps] = np.fmax(lower[ks, ps], b1)
     if tier2.any():
         ks, ps = np.nonzero(tier2)
-        lower[ks, ps] = seq.exact_pair_distance(ks, ia[ps], ja[ps], pos)
+        lower[ks, ps] = np.fmax(lower[ks, ps], seq.exact_pair_distance(ks, ia[ps], ja[ps], pos))
     sep_margin = lower - spec.d_min
     if not (sep_margin > 0.0).all():
         k, p = np.argwhere(~(sep_margin > 0.0))[0]
@@ -304,6 +392,23 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
             f"kernel: separation claim fails at step {int(k)} for agents ({int(ia[p])}, {int(ja[p])}): "
             f"re-derived lower bound {lower[k, p]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
         )
+    margin_all = float(sep_margin.min())
+
+    if seg_dirs is not None:
+        seg = seq.segment_radius_separation(ia, ja, pos)
+        claimed = np.any(seg_dirs != 0.0, axis=2)
+        if claimed.any():
+            ks, ps = np.nonzero(claimed)
+            b = seq.segment_direction_bound(ks, ia[ps], ja[ps], seg_dirs[ks, ps], pos)
+            seg[ks, ps] = np.fmax(seg[ks, ps], b)
+        seg_margin = seg - spec.d_min
+        if not (seg_margin > 0.0).all():
+            k, p = np.argwhere(~(seg_margin > 0.0))[0]
+            return CheckResult.unknown(
+                f"kernel: separation between steps {int(k)} and {int(k) + 1} fails for agents "
+                f"({int(ia[p])}, {int(ja[p])}): re-derived lower bound {seg[k, p]:.6g} <= d_min {spec.d_min:.6g}"
+            )
+        margin_all = min(margin_all, float(seg_margin.min()))
 
     vmax = seq.max_norm_upper(vel, spec.v_max)
     if not (vmax <= spec.v_max).all():
@@ -323,8 +428,11 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem) -> CheckRe
             f"kernel: terminal claim fails for agents ({int(ia[p])}, {int(ja[p])}): min w.dp = {dp_min[p]:.6g} "
             f"(needs > {spec.d_min:.6g}), min w.dv = {dv_min[p]:.6g} (needs >= 0)"
         )
-    margin = float(min(sep_margin.min(), (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))
-    return CheckResult.safe(cert, margin, "kernel: reach sets recomputed, separation, limits and terminal re-derived")
+    margin = float(min(margin_all, (dp_min - spec.d_min).min(), (spec.v_max - vmax).min(), acc.min()))
+    what = "at and between samples" if seg_dirs is not None else "at the samples"
+    return CheckResult.safe(
+        cert, margin, f"kernel: reach sets recomputed, separation ({what}), limits and terminal re-derived"
+    )
 
 
 def terminal_unsupported(spec: ReachSpec, commands: FloatArray) -> str:

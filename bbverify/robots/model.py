@@ -21,6 +21,7 @@ from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.kernel.divergence import pair_indices, planar_agents_extra
 from bbverify.plant import LinearPlant, SafetySpec
 from reach import _tolerance as tol
+from reach.geometry2d import segment_origin_distance
 
 __all__ = [
     "SEPARATIONS",
@@ -37,7 +38,6 @@ __all__ = [
     "robot_spec",
     "sample_distance_lower",
     "segment_distance_lower",
-    "segment_origin_distance",
     "targets",
 ]
 
@@ -200,29 +200,6 @@ def segment_distance_lower(
         out: FloatArray = dist - tol.margin(mag, 6 * n + 8)
     # A non-finite intermediate (overflow) must never look like a large distance.
     return np.where(np.isfinite(out), out, -np.inf)
-
-
-def segment_origin_distance(a: FloatArray, e: FloatArray) -> FloatArray:
-    """Distance from the origin to the segment ``[a, a + e]``, computed in floats, ``(...)``.
-
-    ``a`` and ``e`` have shape ``(..., 2)``. The closest point is ``a`` when
-    ``a.e >= 0``, ``a + e`` when ``(a + e).e <= 0``, else the foot of the
-    perpendicular (distance ``|a x e| / |e|``). Not rounded outward: see
-    :func:`segment_distance_lower` for the sound bound.
-    """
-    a = np.asarray(a, dtype=np.float64)
-    e = np.asarray(e, dtype=np.float64)
-    b = a + e
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        ae = a[..., 0] * e[..., 0] + a[..., 1] * e[..., 1]
-        be = b[..., 0] * e[..., 0] + b[..., 1] * e[..., 1]
-        na = np.hypot(a[..., 0], a[..., 1])
-        nb = np.hypot(b[..., 0], b[..., 1])
-        ne = np.hypot(e[..., 0], e[..., 1])
-        line = np.abs(a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]) / np.where(ne > 0, ne, 1.0)
-    # e == 0 gives a.e == 0: the first branch (|a|), never the line.
-    out: FloatArray = np.where(ae >= 0, na, np.where(be <= 0, nb, line))
-    return out
 
 
 def min_trajectory_distance(states: FloatArray, n_agents: int) -> float:

@@ -68,8 +68,11 @@ SENSOR_ERROR = 0.1
 DISTURBANCE = 0.02
 
 
-def uncertain_checker(params: RobotParams, uncertainty: str) -> Any:
-    """The DM's set-based checker for ``uncertainty`` ("sensor" or "disturbance")."""
+def uncertain_checker(params: RobotParams, uncertainty: str, separation: str = "continuous") -> Any:
+    """The DM's set-based checker for ``uncertainty`` ("sensor" or "disturbance").
+
+    ``separation``: ``"continuous"`` (default, between samples too) or ``"samples"``.
+    """
     from bbverify.reachability_checker import ReachabilityChecker
     from reach.reachability import BlockLinearSystem
     from reach.sets import Box, Polygon
@@ -86,7 +89,7 @@ def uncertain_checker(params: RobotParams, uncertainty: str) -> Any:
         disturbance = Box(-DISTURBANCE * np.ones(4), DISTURBANCE * np.ones(4))
     return ReachabilityChecker(
         system, initial, disturbance, d_min=params.d_min, v_max=params.v_max,
-        a_max=params.a_max, persistent_disturbance=False,
+        a_max=params.a_max, persistent_disturbance=False, separation=separation,
     )
 
 
@@ -138,7 +141,7 @@ def run_uncertain_scenario(
     """
     system = make_system(scenario)
     params = system.params
-    checker = uncertain_checker(params, uncertainty)
+    checker = uncertain_checker(params, uncertainty, scenario.separation_mode)
     system.bsa.dm = DecisionModule(checker, zero_sequence(params))
     real = robot_plant(params, disturbance=uncertainty == "disturbance")
     rng = np.random.default_rng(scenario.seed + 1000)
@@ -187,7 +190,8 @@ def reach_sets(checker: Any, x: FloatArray, commands: FloatArray) -> list[list[F
 
 def run_uncertain(args: argparse.Namespace) -> int:
     """The CLI path of ``bbverify run robots --uncertainty ...``."""
-    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver}
+    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver,
+                                 "separation": getattr(args, "separation", None)}
     if args.steps is not None:
         overrides["steps"] = args.steps
     scenario = uncertain_scenario(args.uncertainty, **overrides)
@@ -214,7 +218,7 @@ def run_uncertain(args: argparse.Namespace) -> int:
         result.trace.save(trace_path)
         paths = [trace_path, *save_figures(result, args.out, gif=not args.no_gif,
                                            stem=f"robots_{scenario.n_agents}_{args.uncertainty}")]
-        checker = uncertain_checker(result.params, args.uncertainty)
+        checker = uncertain_checker(result.params, args.uncertainty, scenario.separation_mode)
         k = next((j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]), None)
         if k is not None:
             # The last accepted proposal before the first rejection (or the last one).
