@@ -94,11 +94,11 @@ def test_between_samples_option_catches_a_pass_through_between_samples():
     x = np.array([-1.0, 0.0, v, 0.0, 1.0, 0.0, -v, 0.0])
     seq = CommandSequence(np.zeros((1, 4)))
     # Both samples are admissible and the agents diverge afterwards, so the sampled
-    # check certifies the sequence ...
+    # check (the paper's, separation="samples") certifies the sequence ...
     assert min_pair_distance(robot_plant(params).step(x, np.zeros(4)), 2) >= params.d_min
-    assert make_checker(params).check(x, seq).verdict is Verdict.SAFE
-    # ... while the between-samples option finds the pass-through at step 0.
-    between = make_checker(params, between_samples=True).check(x, seq)
+    assert make_checker(params, separation="samples").check(x, seq).verdict is Verdict.SAFE
+    # ... while the default continuous check finds the pass-through at step 0.
+    between = make_checker(params).check(x, seq)
     assert between.verdict is Verdict.UNSAFE
     assert between.counterexample.constraint == "separation_between_samples"
     assert between.counterexample.step == 0
