@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from bbverify import Verdict, kernel
 from bbverify.certificates import from_dict, to_dict
 from bbverify.errors import InvalidArgument, MalformedCertificate
-from bbverify.kernel.reach_certificate import ReachCertificate, ReachSpec
+from bbverify.kernel.reach_certificate import ReachSpec
 from bbverify.reachability_checker import ReachabilityChecker, robot_scene
 from reach.reachability import BlockReachSequence
 
@@ -163,7 +163,8 @@ def test_certificate_claims_cannot_loosen_the_problem(unsafe, honest):
                                  v_max=spec.v_max, a_max=spec.a_max, persistent_disturbance=False)
     object.__setattr__(capped.spec, "max_horizon", 5)
     result = kernel.check(h_cert, capped.problem)
-    assert result.verdict is Verdict.UNKNOWN and "max_horizon" in result.reason
+    assert result.verdict is Verdict.UNKNOWN
+    assert "max_horizon" in result.reason
 
 
 @pytest.mark.parametrize("method", ["radius_separation", "segment_radius_separation", "max_norm_upper",

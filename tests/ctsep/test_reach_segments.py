@@ -75,7 +75,7 @@ def test_segment_bounds_are_sound_under_replay(seed, n, with_disturbance):
     spec = checker.spec
     I, J = spec.pairs
     seq = spec.plan(U.shape[0]).propagate(x, U)
-    lower, dirs = seq.segment_separation_lower_bounds(I, J, spec.position_dims, threshold=np.inf)
+    lower, _dirs = seq.segment_separation_lower_bounds(I, J, spec.position_dims, threshold=np.inf)
     radius = seq.segment_radius_separation(I, J, spec.position_dims)
     # Arbitrary (random, unnormalised) directions are sound too.
     K, P = lower.shape
