@@ -20,6 +20,7 @@ __all__ = [
     "closest_point_coefficients",
     "point_polygon_distance",
     "segment_distance_lower",
+    "segment_distance_lower_xy",
     "segment_origin_distance",
     "zonotope_vertices",
 ]
@@ -281,21 +282,37 @@ def segment_origin_distance(a: NDArray[np.float64], e: NDArray[np.float64]) -> N
     """
     a = np.asarray(a, dtype=np.float64)
     e = np.asarray(e, dtype=np.float64)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        b = a + e
-        ae = a[..., 0] * e[..., 0] + a[..., 1] * e[..., 1]
-        be = b[..., 0] * e[..., 0] + b[..., 1] * e[..., 1]
-        na = np.hypot(a[..., 0], a[..., 1])
-        nb = np.hypot(b[..., 0], b[..., 1])
-        ne = np.hypot(e[..., 0], e[..., 1])
-        line = np.abs(a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]) / np.where(ne > 0, ne, 1.0)
-    # e == 0 gives a.e == 0: the first branch (|a|), never the line.
-    out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, nb, line))
-    return out
+    return _segment_xy(a[..., 0], a[..., 1], e[..., 0], e[..., 1])[0]
+
+
+def _segment_xy(
+    ax: NDArray[np.float64], ay: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(computed distance, magnitude ``|a| + |e|``) from coordinate arrays.
+
+    Norms as ``sqrt(x^2 + y^2)`` (faster than ``hypot`` on small batches, same
+    relative error bound of a few ulps): an overflow gives inf and then a
+    non-finite bound, which the callers turn into ``-inf``; an underflow only
+    shrinks the computed distance toward 0, below the exact one.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        bx, by = ax + ex, ay + ey
+        ae = ax * ex + ay * ey
+        be = bx * ex + by * ey
+        na = np.sqrt(ax * ax + ay * ay)
+        ne2 = ex * ex + ey * ey
+        ne = np.sqrt(ne2)
+        line = np.abs(ax * ey - ay * ex) / ne
+        # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
+        out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.sqrt(bx * bx + by * by), line))
+        return out, na + ne
 
 
 def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return a sound lower bound of the distance from the origin to ``[a, a + e]``.
+
+    ``a``, ``e`` have shape ``(..., 2)``; :func:`segment_distance_lower_xy` takes
+    the coordinates as separate arrays.
 
     Soundness: result <= the exact distance for the exact (float-valued) ``a``, ``e``.
     The computed value of :func:`segment_origin_distance` is off by at most a few
@@ -315,8 +332,15 @@ def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> ND
     """
     a = np.asarray(a, dtype=np.float64)
     e = np.asarray(e, dtype=np.float64)
+    return segment_distance_lower_xy(a[..., 0], a[..., 1], e[..., 0], e[..., 1])
+
+
+def segment_distance_lower_xy(
+    ax: NDArray[np.float64], ay: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`segment_distance_lower` from coordinate arrays (same shapes, broadcast)."""
+    dist, mag = _segment_xy(ax, ay, ex, ey)
     with np.errstate(invalid="ignore", over="ignore"):
-        mag = np.hypot(a[..., 0], a[..., 1]) + np.hypot(e[..., 0], e[..., 1])
-        out = segment_origin_distance(a, e) - tol.margin(mag, 8)
+        out = dist - tol.margin(mag, 8)
     res: NDArray[np.float64] = np.where(np.isfinite(out), out, -np.inf)
     return res

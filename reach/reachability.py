@@ -930,11 +930,17 @@ class BlockReachSequence:
         is rounded down by one more margin.
         """
         pd = self.pair_differences(ia, ja)  # (K+1, s, P)
-        a = np.stack([pd[:-1, dims[0]], pd[:-1, dims[1]]], axis=-1)  # (K, P, 2)
-        e = np.stack([pd[1:, dims[0]], pd[1:, dims[1]]], axis=-1) - a
-        seg = geometry2d.segment_distance_lower(a, e)
-        rho = self.pair_radius(ia, ja, dims)
-        r = np.maximum(rho[:-1], rho[1:])
+        x, y = pd[:, dims[0]], pd[:, dims[1]]  # (K+1, P)
+        ax, ay = x[:-1], y[:-1]
+        seg = geometry2d.segment_distance_lower_xy(ax, ay, x[1:] - ax, y[1:] - ay)
+        R = self._radius(dims)
+        if self.shared_generators:
+            rho = 2.0 * R[:, 0] + self.margin  # (K+1,), the same for every pair
+            r = np.maximum(rho[:-1], rho[1:])[:, None]
+        else:
+            rho2 = R[:, ia] + R[:, ja] + self.margin[:, None]
+            r = np.maximum(rho2[:-1], rho2[1:])
+        # One more margin for the last subtraction (rounded down).
         out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
         return out
 

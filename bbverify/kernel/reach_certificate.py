@@ -303,8 +303,11 @@ def _numeric(value: Any, name: str) -> FloatArray:
         raise MalformedCertificate(
             f"certificate: {name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})"
         )
-    with np.errstate(over="ignore", invalid="ignore"):
-        out = arr.astype(np.float64)
+    if arr.dtype == np.float64:
+        out = arr  # np.array already made a fresh copy
+    else:
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = arr.astype(np.float64)
     if not np.isfinite(out).all():
         raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
     return out
