@@ -290,22 +290,26 @@ def _segment_xy(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(computed distance, magnitude ``|a| + |e|``) from coordinate arrays.
 
-    Norms as ``sqrt(x^2 + y^2)`` (faster than ``hypot`` on small batches, same
-    relative error bound of a few ulps): an overflow gives inf and then a
-    non-finite bound, which the callers turn into ``-inf``; an underflow only
-    shrinks the computed distance toward 0, below the exact one.
+    Each problem is first scaled by a power of two (exact) so that its largest
+    coordinate is near 1: the products below then neither overflow nor lose
+    accuracy to gradual underflow (an underflowed product is off by up to
+    ``2**-1074`` absolutely, which the relative margin would not cover for tiny
+    inputs); the results are scaled back exactly.
     """
     with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        big = np.maximum(np.maximum(np.abs(ax), np.abs(ay)), np.maximum(np.abs(ex), np.abs(ey)))
+        _, expo = np.frexp(big)
+        sc = np.ldexp(1.0, -np.clip(expo, -1020, 1020))
+        ax, ay, ex, ey = ax * sc, ay * sc, ex * sc, ey * sc
         bx, by = ax + ex, ay + ey
         ae = ax * ex + ay * ey
         be = bx * ex + by * ey
-        na = np.sqrt(ax * ax + ay * ay)
-        ne2 = ex * ex + ey * ey
-        ne = np.sqrt(ne2)
+        na = np.hypot(ax, ay)
+        ne = np.hypot(ex, ey)
         line = np.abs(ax * ey - ay * ex) / ne
         # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
-        out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.sqrt(bx * bx + by * by), line))
-        return out, na + ne
+        out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
+        return out, (na + ne) / sc
 
 
 def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -89,6 +89,19 @@ def test_vectorised_over_steps_equals_per_state():
     assert batched.shape == (5, 21)
 
 
+@pytest.mark.parametrize("scale", [1e-156, 1e-300, 5e-324, 1e150, 1e300])
+def test_tiny_and_huge_scales_stay_below_the_exact_minimum(scale):
+    """Gradual underflow (found by hypothesis at 1e-156) and near-overflow scales."""
+    rng = np.random.default_rng(11)
+    I, J = pair_indices(2)
+    for _ in range(50):
+        P = rng.normal(size=(2, 2)) * scale
+        V = rng.normal(size=(2, 2)) * scale / DT
+        lower = float(segment_distance_lower(P, V, DT, I, J)[0])
+        if lower > 0:
+            assert Fraction(lower) ** 2 <= exact_min_sq(P, V, DT)
+
+
 def test_overflow_never_looks_like_a_large_distance():
     P = np.array([[1e308, 0.0], [-1e308, 0.0]])
     V = np.array([[1e308, 0.0], [-1e308, 0.0]])
