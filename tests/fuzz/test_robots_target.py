@@ -57,7 +57,9 @@ def test_paper_ray_dm_crashes_where_the_exact_one_does_not(robots, tmp_path):
     exact = run_episode(target, system, lambda x: z, lambda x, zz: [zz, np.zeros(6)],
                         dm="sound", config=cfg)
     assert paper.violation is not None
-    assert paper.violation["constraint"] == "separation"
+    # The monitor checks continuous-time separation (the default spec): the pass
+    # within d_min shows between samples first.
+    assert paper.violation["constraint"] in ("separation", "separation_between_samples")
     assert exact.violation is None
     assert exact.losses == []
 
