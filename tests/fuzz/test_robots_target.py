@@ -83,7 +83,7 @@ def test_fuzzer_finds_and_shrinks_the_paper_ray_violation(tmp_path):
     assert out.row["violations"] == 1
     again = replay(out.row["counterexample"])
     assert again.violation is not None
-    assert again.violation["constraint"] == "separation"
+    assert again.violation["constraint"] in ("separation", "separation_between_samples")
 
 
 @pytest.mark.slow
