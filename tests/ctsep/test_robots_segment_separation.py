@@ -26,6 +26,7 @@ from bbverify.robots.model import (
     segment_distance_lower,
 )
 from bbverify.robots.system import paper_recovery_scenario
+from reach import _tolerance as tol
 
 DT = 0.3
 coord = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
@@ -54,8 +55,13 @@ def test_segment_bound_is_below_the_exact_minimum_and_tight(pc, vc):
     exact_sq = exact_min_sq(P, V, DT)
     if lower > 0:
         assert Fraction(lower) ** 2 <= exact_sq
-    # Tight: the margin is a few hundred ulps of the magnitudes (|p|, dt |v| <= 52).
-    assert float(exact_sq) ** 0.5 - lower <= 1e-11
+    # Tight: the gap is the subtracted margin (margin(M, 6 n + 8) with M <= the
+    # function's magnitude) plus the computed value's own error (a few ulps of M).
+    a = P[0] - P[1]
+    e = DT * (V[0] - V[1])
+    M = np.hypot(*a) + np.hypot(*e) + np.sqrt(2.0) * (np.abs(P).sum() + DT * np.abs(V).sum())
+    derived = float(tol.margin(M, 6 * 2 + 8)) + 16 * tol.UNIT_ROUNDOFF * M
+    assert float(exact_sq) ** 0.5 - lower <= derived
 
 
 @given(st.lists(coord, min_size=12, max_size=12), st.lists(vel, min_size=12, max_size=12))
