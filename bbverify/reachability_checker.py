@@ -170,6 +170,9 @@ class ReachabilityChecker:
         K, m = U.shape
         if m != 2 * N:
             raise DimensionMismatch(f"proposal: commands have {m} entries, the plant takes {2 * N}")
+        if K > spec.max_horizon:
+            # Never emit a certificate the kernel would not re-check.
+            return CheckResult.unknown(f"horizon {K} exceeds the problem's max_horizon {spec.max_horizon}")
         acc = acceleration_margins(spec, U)
         acc_min = float(acc.min())
         if not acc_min >= 0.0:

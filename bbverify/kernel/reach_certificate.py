@@ -82,6 +82,8 @@ FloatArray = NDArray[np.float64]
 
 #: Tier codes of ``ReachCertificate.separation_method``.
 RADIUS, DIRECTION, EXACT = 0, 1, 2
+#: How many reach plans (one per horizon) a :class:`ReachSpec` keeps.
+PLAN_CACHE = 4
 #: Separation semantics of a :class:`ReachSpec`.
 SEPARATIONS = ("continuous", "samples")
 
@@ -115,8 +117,10 @@ class ReachSpec:
         (the double integrator holds the velocity over a step); ``"samples"``: at
         the sampling instants only (the paper's check).
     max_horizon
-        The longest sequence the kernel re-checks (default 256); longer ones get
-        UNKNOWN (the reach plan's memory grows with the square of the horizon).
+        The longest sequence the kernel re-checks (default 64; the robot scenes
+        propose 12 commands); longer ones get UNKNOWN (a reach plan's memory and
+        build time grow with the square of the horizon). At most
+        :data:`PLAN_CACHE` plans are kept.
     """
 
     system: BlockLinearSystem
@@ -129,7 +133,7 @@ class ReachSpec:
     velocity_dims: tuple[int, int] = (2, 3)
     persistent_disturbance: bool = True
     separation: str = "continuous"
-    max_horizon: int = 256
+    max_horizon: int = 64
     _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
     constant_velocity: bool = field(default=False, init=False)
     _pairs: tuple[NDArray[np.intp], NDArray[np.intp]] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
@@ -189,6 +193,8 @@ class ReachSpec:
         plan = self._plans.get(horizon)
         if plan is None:
             plan = BlockReachPlan(self.system, horizon, self.initial, self.disturbance)
+            while len(self._plans) >= PLAN_CACHE:  # bounded: horizons come from proposals
+                self._plans.pop(next(iter(self._plans)))
             self._plans[horizon] = plan
         return plan
 

@@ -200,3 +200,18 @@ def test_reach_spec_rejects_bad_parameters(honest, name, value):
               "d_min": 1.7, "v_max": 2.0, "a_max": 1.5, name: value}
     with pytest.raises(InvalidArgument, match=name):
         ReachSpec(**kwargs)
+
+
+def test_producer_respects_the_horizon_cap_and_plans_are_bounded():
+    from bbverify import CommandSequence
+    from bbverify.kernel.reach_certificate import PLAN_CACHE
+
+    checker, x, _ = robot_scene("A")
+    spec = checker.spec
+    long = CommandSequence(np.zeros((spec.max_horizon + 1, 14)))
+    result = checker.check(x, long)
+    assert result.verdict is Verdict.UNKNOWN
+    assert "max_horizon" in result.reason
+    for k in range(1, 2 * PLAN_CACHE + 2):
+        spec.plan(k)
+    assert len(spec._plans) <= PLAN_CACHE
