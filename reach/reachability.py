@@ -1137,9 +1137,12 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     # m > 0 when c = 1 - (4 d + 4) u (exact in binary64):
     # (1 + u)^2 (1 - (4 d + 4) u) <= 1 / (1 + 4 d u).
     h = np.hypot(w[..., 0], w[..., 1]) if d == 2 else np.hypot.reduce(w, axis=-1)
-    val = np.asarray(min_projection, dtype=np.float64) / h * (1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF)
-    # m <= 0 (or w = 0) says nothing: 0. fmax also maps a NaN (0 / 0) to 0.
-    out: FloatArray = np.fmax(val, 0.0)
+    # A zero direction has m = -margin < 0 (pair_min_projection), so m / 0 is -inf.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        val = np.asarray(min_projection, dtype=np.float64) / h * (1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF)
+    # m <= 0 (or w = 0) says nothing: 0. fmax also maps a NaN (0 / 0) to 0, and a zero
+    # (or non-finite) norm never gives a bound, whatever m claims.
+    out: FloatArray = np.where((h > 0) & np.isfinite(h), np.fmax(val, 0.0), 0.0)
     return out
 
 
