@@ -7,6 +7,11 @@ shape ``(2n,)``. Dynamics ``p+ = p + dt v``, ``v+ = v + dt a``.
 Parameters (paper, section 3.1, "MPC Parameters"): ``dt = 0.3``, ``d_min = 1.7``,
 ``a_max = 1.5``, ``v_max = 2``, horizon 10; agents start at rest, evenly spaced on a
 circle of radius 10 centred at the origin, each heading for the opposite point.
+
+Safety (:func:`robot_spec`): every pair at least ``d_min`` apart in continuous time by
+default, at the samples and on the straight segments between them (the model holds
+each velocity over a step), with a sound rounded-down bound; ``separation="samples"``
+is the paper's check at the sampling instants only.
 """
 
 from __future__ import annotations
