@@ -19,6 +19,9 @@ from reach import _tolerance as tol
 __all__ = [
     "closest_point_coefficients",
     "point_polygon_distance",
+    "segment_distance_lower",
+    "segment_distance_lower_xy",
+    "segment_origin_distance",
     "zonotope_vertices",
 ]
 
@@ -260,3 +263,88 @@ def _edge_coefficients(t: int, s: float, m: int) -> NDArray[np.float64]:
         a[u:] = 1.0
         a[u] = 1.0 - 2.0 * s
     return a
+
+
+def segment_origin_distance(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the computed distance from the origin to each segment ``[a, a + e]``.
+
+    Parameters
+    ----------
+    a, e : numpy.ndarray, shape (..., 2)
+        Start points and displacements (any leading batch axes).
+
+    Returns
+    -------
+    numpy.ndarray, shape (...)
+        ``|a|`` when ``a.e >= 0``, ``|a + e|`` when ``(a + e).e <= 0``, else the
+        distance to the line, ``|a x e| / |e|``; computed in floats *without* a
+        rounding margin (see :func:`segment_distance_lower`).
+    """
+    a = np.asarray(a, dtype=np.float64)
+    e = np.asarray(e, dtype=np.float64)
+    return _segment_xy(a[..., 0], a[..., 1], e[..., 0], e[..., 1])[0]
+
+
+def _segment_xy(
+    ax: NDArray[np.float64], ay: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(computed distance, magnitude ``|a| + |e|``) from coordinate arrays.
+
+    Each problem is first scaled by a power of two (exact) so that its largest
+    coordinate is near 1: the products below then neither overflow nor lose
+    accuracy to gradual underflow (an underflowed product is off by up to
+    ``2**-1074`` absolutely, which the relative margin would not cover for tiny
+    inputs); the results are scaled back exactly.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        big = np.maximum(np.maximum(np.abs(ax), np.abs(ay)), np.maximum(np.abs(ex), np.abs(ey)))
+        _, expo = np.frexp(big)
+        sc = np.ldexp(1.0, -np.clip(expo, -1020, 1020))
+        ax, ay, ex, ey = ax * sc, ay * sc, ex * sc, ey * sc
+        bx, by = ax + ex, ay + ey
+        ae = ax * ex + ay * ey
+        be = bx * ex + by * ey
+        na = np.hypot(ax, ay)
+        ne = np.hypot(ex, ey)
+        line = np.abs(ax * ey - ay * ex) / ne
+        # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
+        out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
+        return out, (na + ne) / sc
+
+
+def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return a sound lower bound of the distance from the origin to ``[a, a + e]``.
+
+    ``a``, ``e`` have shape ``(..., 2)``; :func:`segment_distance_lower_xy` takes
+    the coordinates as separate arrays.
+
+    Soundness: result <= the exact distance for the exact (float-valued) ``a``, ``e``.
+    The computed value of :func:`segment_origin_distance` is off by at most a few
+    units of roundoff times ``|a| + |e|`` (``hypot``, one addition, the 2-term cross
+    and dot products, the quotient); a branch chosen wrongly by a rounded sign of
+    ``a.e`` or ``(a + e).e`` costs only a second-order ``O(u^2 (|a| + |e|))``
+    term, because the branches agree to first order where the sign changes (the
+    line distance is ``|a| sqrt(1 - cos^2)`` with ``cos ~ 0``). The margin
+    ``margin(|a| + |e|, 8) = 24 u (|a| + |e|) + TINY`` dominates both. A
+    non-finite result (overflow) becomes ``-inf``.
+
+    Examples
+    --------
+    >>> a, e = np.array([[-1.0, 1.5]]), np.array([[2.0, 0.0]])
+    >>> float(segment_distance_lower(a, e)[0]) <= 1.5
+    True
+    """
+    a = np.asarray(a, dtype=np.float64)
+    e = np.asarray(e, dtype=np.float64)
+    return segment_distance_lower_xy(a[..., 0], a[..., 1], e[..., 0], e[..., 1])
+
+
+def segment_distance_lower_xy(
+    ax: NDArray[np.float64], ay: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`segment_distance_lower` from coordinate arrays (same shapes, broadcast)."""
+    dist, mag = _segment_xy(ax, ay, ex, ey)
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = dist - tol.margin(mag, 8)
+    res: NDArray[np.float64] = np.where(np.isfinite(out), out, -np.inf)
+    return res

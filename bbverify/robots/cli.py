@@ -30,7 +30,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="terminal certificate: exact (sound, default) or the paper's "
                              "ray check (unsound, for reproduction)")
     parser.add_argument("--between-samples", action="store_true",
-                        help="also require separation between samples")
+                        help="same as --separation continuous (kept for older scripts)")
+    parser.add_argument("--separation", choices=["continuous", "samples"], default=None,
+                        help="continuous: every pair >= d_min at all times, between samples "
+                             "too (default); samples: at the sampling instants only (the "
+                             "paper's check; the default with --certificate paper)")
     # RPI hold terminal (issue 15): the old zero-tail assumption, only on request.
     parser.add_argument("--transient-disturbance", action="store_true",
                         help="with --uncertainty disturbance: assume the disturbance stops after "
@@ -56,7 +60,8 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from bbverify.robots.system import paper_recovery_scenario, paper_stress_scenario
 
     overrides = {"n_agents": args.agents, "certificate": args.certificate, "seed": args.seed,
-                 "solver": args.solver, "between_samples": args.between_samples}
+                 "solver": args.solver, "separation": args.separation,
+                 "between_samples": True if args.between_samples else None}
     if args.steps is not None:
         overrides["steps"] = args.steps
     if args.agents == 7:
@@ -74,8 +79,10 @@ def output_stem(args: argparse.Namespace) -> str:
             parts.append("transient")
     elif args.certificate != "exact":
         parts.append(f"{args.certificate}-certificate")
-    if args.between_samples:
-        parts.append("between-samples")
+    default_separation = "samples" if args.certificate == "paper" else "continuous"
+    separation = "continuous" if args.between_samples else (args.separation or default_separation)
+    if separation != default_separation:
+        parts.append(f"{separation}-separation")
     if args.solver != "slsqp":
         parts.append(args.solver)
     if args.seed != 0:
@@ -85,12 +92,14 @@ def output_stem(args: argparse.Namespace) -> str:
 
 def validate(args: argparse.Namespace) -> None:
     """Refuse bad options before any work (:class:`~bbverify._cli_checks.UsageError`)."""
-    from bbverify._cli_checks import check_int, check_out_dir, require
+    from bbverify._cli_checks import UsageError, check_int, check_out_dir, require
 
     prog = "bbverify run robots"
     check_int(prog, "--agents", args.agents, 2, MAX_AGENTS,
               " (the dense MPC grows as agents^2 per step)")
     check_int(prog, "--steps", args.steps, 0, MAX_STEPS)
+    if args.between_samples and args.separation == "samples":
+        raise UsageError(prog, "--between-samples contradicts --separation samples")
     check_out_dir(prog, args.out)
     if args.out is not None:
         require(prog, "matplotlib", "PIL", extra="plot", what="for the figures and GIF in --out")

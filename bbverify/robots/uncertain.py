@@ -74,9 +74,11 @@ SENSOR_ERROR = 0.1
 DISTURBANCE = 0.02
 
 
-def uncertain_checker(params: RobotParams, uncertainty: str, *, persistent_disturbance: bool = True) -> Any:
+def uncertain_checker(params: RobotParams, uncertainty: str, separation: str = "continuous", *,
+                      persistent_disturbance: bool = True) -> Any:
     """The DM's set-based checker for ``uncertainty`` ("sensor" or "disturbance").
 
+    ``separation``: ``"continuous"`` (default, between samples too) or ``"samples"``.
     For "disturbance", ``persistent_disturbance=True`` (default) gives the hold-mode
     checker (sound for a disturbance acting forever, commands of ``2 n + 1``
     entries); False the zero-tail checker that assumes the disturbance stops after
@@ -100,7 +102,7 @@ def uncertain_checker(params: RobotParams, uncertainty: str, *, persistent_distu
     hold = disturbance is not None and persistent_disturbance
     checker = ReachabilityChecker(
         system, initial, disturbance, d_min=params.d_min, v_max=params.v_max,
-        a_max=params.a_max, persistent_disturbance=hold,
+        a_max=params.a_max, persistent_disturbance=hold, separation=separation,
     )
     if hold:
         from bbverify.robots.hold import (
@@ -166,7 +168,8 @@ def run_uncertain_scenario(
     """
     system = make_system(scenario)
     params = system.params
-    checker = uncertain_checker(params, uncertainty, persistent_disturbance=persistent_disturbance)
+    checker = uncertain_checker(params, uncertainty, scenario.separation_mode,
+                                persistent_disturbance=persistent_disturbance)
     real: Any
     # RPI hold terminal (issue 15): the hold-mode loop and plant.
     if uncertainty == "disturbance" and persistent_disturbance:
@@ -223,7 +226,8 @@ def reach_sets(checker: Any, x: FloatArray, commands: FloatArray) -> list[list[F
 
 def run_uncertain(args: argparse.Namespace) -> int:
     """The CLI path of ``bbverify run robots --uncertainty ...``."""
-    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver}
+    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver,
+                                 "separation": getattr(args, "separation", None)}
     if args.steps is not None:
         overrides["steps"] = args.steps
     scenario = uncertain_scenario(args.uncertainty, **overrides)
@@ -257,7 +261,8 @@ def run_uncertain(args: argparse.Namespace) -> int:
         stem = output_stem(args)
         trace_path = args.out / f"{stem}_trace.npz"
         result.trace.save(trace_path)
-        checker = uncertain_checker(result.params, args.uncertainty, persistent_disturbance=hold)
+        checker = uncertain_checker(result.params, args.uncertainty, scenario.separation_mode,
+                                    persistent_disturbance=hold)
         # RPI hold terminal (issue 15): the figures draw plain accelerations.
         figures = _acceleration_view(result, checker) if hold else result
         paths = [trace_path, *save_figures(figures, args.out, gif=not args.no_gif, stem=stem)]

@@ -57,7 +57,9 @@ def test_paper_ray_dm_crashes_where_the_exact_one_does_not(robots, tmp_path):
     exact = run_episode(target, system, lambda x: z, lambda x, zz: [zz, np.zeros(6)],
                         dm="sound", config=cfg)
     assert paper.violation is not None
-    assert paper.violation["constraint"] == "separation"
+    # The monitor checks continuous-time separation (the default spec): the pass
+    # within d_min shows between samples first.
+    assert paper.violation["constraint"] in ("separation", "separation_between_samples")
     assert exact.violation is None
     assert exact.losses == []
 
@@ -81,7 +83,7 @@ def test_fuzzer_finds_and_shrinks_the_paper_ray_violation(tmp_path):
     assert out.row["violations"] == 1
     again = replay(out.row["counterexample"])
     assert again.violation is not None
-    assert again.violation["constraint"] == "separation"
+    assert again.violation["constraint"] in ("separation", "separation_between_samples")
 
 
 @pytest.mark.slow
