@@ -521,6 +521,10 @@ class HoldReachCertificate(Certificate):
         The open-loop prefix's separation evidence, as in
         :class:`~bbverify.kernel.reach_certificate.ReachCertificate` (steps ``0 .. K-1``;
         empty for ``K = 1``).
+    segment_directions
+        ``(K - 1, P, 2)`` or None: the prefix's between-sample separation directions,
+        required when the problem checks separation between samples (as for
+        :class:`~bbverify.kernel.reach_certificate.ReachCertificate`).
     """
 
     kind: ClassVar[str] = "reach_hold"
@@ -529,6 +533,7 @@ class HoldReachCertificate(Certificate):
     separation_method: NDArray[np.int8] = field(repr=False)
     separation_directions: FloatArray = field(repr=False)
     margins: FloatArray = field(repr=False)
+    segment_directions: FloatArray | None = field(default=None, repr=False)
 
 
 @register(HoldReachCertificate)
@@ -565,7 +570,7 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
         inner = ReachCertificate(
             x0=x0, commands=prefix, separation_method=cert.separation_method,
             separation_directions=cert.separation_directions, terminal_directions=np.zeros((P, 2)),
-            margins=cert.margins,
+            margins=cert.margins, segment_directions=cert.segment_directions,
         )
         pre = check_reach_certificate(inner, problem, prefix_only=True)  # type: ignore[call-arg]
         if not pre.is_safe:

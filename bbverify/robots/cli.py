@@ -80,7 +80,7 @@ def output_stem(args: argparse.Namespace) -> str:
     elif args.certificate != "exact":
         parts.append(f"{args.certificate}-certificate")
     default_separation = "samples" if args.certificate == "paper" else "continuous"
-    separation = "continuous" if args.between_samples else (args.separation or default_separation)
+    separation = "continuous" if args.between_samples else (getattr(args, "separation", None) or default_separation)
     if separation != default_separation:
         parts.append(f"{separation}-separation")
     if args.solver != "slsqp":

@@ -309,6 +309,7 @@ class HoldReachabilityChecker:
         ia, ja = spec.pairs
         P = ia.shape[0]
         margin = np.inf
+        seg_dirs = None
         if Kp:
             acc = acceleration_margins(spec, prefix)
             if not (acc >= 0.0).all():
@@ -324,6 +325,12 @@ class HoldReachabilityChecker:
             margins = lower.min(axis=1) - spec.d_min
             if not float(margins.min()) > 0.0:
                 return self.base._separation_failure(seq, x, prefix, lower - spec.d_min)  # type: ignore[no-any-return]
+            if spec.separation == "continuous":
+                seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+                seg_margin = seg_lower - spec.d_min
+                if not (seg_margin > 0.0).all():
+                    return self.base._segment_failure(seq, x, prefix, seg_margin)  # type: ignore[no-any-return]
+                margin = min(margin, float(seg_margin.min()))
             vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
             if not (vmax <= spec.v_max).all():
                 return self.base._speed_failure(seq, x, prefix, vmax)  # type: ignore[no-any-return]
@@ -335,7 +342,7 @@ class HoldReachabilityChecker:
             return CheckResult.unknown(why)
         cert = HoldReachCertificate(
             x0=x, commands=np.array(proposal.commands), separation_method=method,
-            separation_directions=dirs, margins=margins,
+            separation_directions=dirs, margins=margins, segment_directions=seg_dirs,
         )
         return CheckResult.safe(cert, min(margin, term), "reach sets separated and within limits; RPI hold forever")
 

@@ -61,7 +61,9 @@ def test_segment_bound_is_below_the_exact_minimum_and_tight(pc, vc):
     e = DT * (V[0] - V[1])
     M = np.hypot(*a) + np.hypot(*e) + np.sqrt(2.0) * (np.abs(P).sum() + DT * np.abs(V).sum())
     derived = float(tol.margin(M, 6 * 2 + 8)) + 16 * tol.UNIT_ROUNDOFF * M
-    assert float(exact_sq) ** 0.5 - lower <= derived
+    # exact distance - lower <= derived, compared in rationals (a float square root of
+    # exact_sq would itself lose digits when exact_sq is subnormal).
+    assert exact_sq <= (Fraction(max(lower, 0.0)) + Fraction(derived)) ** 2
 
 
 @given(st.lists(coord, min_size=12, max_size=12), st.lists(vel, min_size=12, max_size=12))

@@ -87,7 +87,7 @@ def test_withheld_controllers_are_not_faults_and_the_summary_says_why():
 
 def _robot_args(**kw):
     base = {"agents": 7, "uncertainty": None, "certificate": "exact", "between_samples": False,
-            "solver": "slsqp", "seed": 0}
+            "separation": None, "solver": "slsqp", "seed": 0}
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -96,10 +96,13 @@ def test_output_names_carry_the_variant():
     from bbverify.robots.cli import output_stem
 
     names = {output_stem(_robot_args()), output_stem(_robot_args(certificate="paper")),
-             output_stem(_robot_args(between_samples=True)), output_stem(_robot_args(seed=3)),
-             output_stem(_robot_args(uncertainty="sensor"))}
-    assert len(names) == 5
+             output_stem(_robot_args(separation="samples")), output_stem(_robot_args(seed=3)),
+             output_stem(_robot_args(uncertainty="sensor")),
+             output_stem(_robot_args(certificate="paper", separation="continuous"))}
+    assert len(names) == 6
     assert output_stem(_robot_args()) == "robots_7"
+    # --between-samples is the default (continuous) separation: the same files.
+    assert output_stem(_robot_args(between_samples=True)) == "robots_7"
     air = {"aircraft": 3, "diameter": 90000.0, "safety": 1500.0, "original": False,
            "coc": "waypoint", "certificate": "default", "networks": None}
     stems = {aircraft_stem(argparse.Namespace(**{**air, **kw}))

@@ -175,7 +175,8 @@ def test_thm_rpi_kernel_refuses_a_forged_prefix(checker):
     far = np.array(x)
     far[0:2] = far[4:6] + 0.5  # agents 0 and 1 start 0.7 m apart: the prefix claim fails
     forged = HoldReachCertificate(x0=far, commands=cert.commands, separation_method=cert.separation_method,
-                                  separation_directions=cert.separation_directions, margins=cert.margins)
+                                  separation_directions=cert.separation_directions, margins=cert.margins,
+                                  segment_directions=cert.segment_directions)
     assert kernel.check(forged, checker.problem).verdict is not Verdict.SAFE
 
 
