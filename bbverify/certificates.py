@@ -49,6 +49,18 @@ class Certificate:
     """Base of all certificates. Subclasses are frozen dataclasses of plain data."""
 
     kind: ClassVar[str] = "certificate"
+    #: Fields allowed to be +-inf at load (informative values such as a single
+    #: aircraft's "minimum separation"); every other float must be finite. NaN is
+    #: never allowed.
+    infinite_ok: ClassVar[frozenset[str]] = frozenset({"margins"})
+
+    def validate(self) -> None:
+        """Type-specific load-time checks (physical bounds); raise MalformedCertificate.
+
+        Called by :func:`from_dict` after the generic checks (no NaN anywhere, no inf
+        outside :attr:`infinite_ok`). The kernel re-validates what it uses: this is
+        defence in depth, not the proof.
+        """
 
 
 @dataclass(frozen=True)
@@ -144,10 +156,16 @@ def _encode(value: Any) -> Any:
     raise MalformedCertificate(f"certificate field: cannot serialise {type(value).__name__}")
 
 
+_DTYPES = frozenset({"float64", "float32", "int64", "int32", "bool"})
+
+
 def _decode(value: Any) -> Any:
     if isinstance(value, dict):
         if "__array__" in value:
-            arr = np.array(value["__array__"], dtype=value.get("dtype", "float64"))
+            dtype = value.get("dtype", "float64")
+            if dtype not in _DTYPES:
+                raise MalformedCertificate(f"certificate: array dtype {dtype!r} is not numeric")
+            arr = np.array(value["__array__"], dtype=dtype)
             arr = arr.reshape(value.get("shape", arr.shape))
             arr.flags.writeable = False
             return arr
@@ -194,9 +212,39 @@ def from_dict(data: dict[str, Any]) -> Certificate:
             f"certificate {kind!r}: expected fields {sorted(names)}, got {sorted(given)}"
         )
     try:
-        return cls(**{name: _decode(data[name]) for name in names})
-    except (TypeError, ValueError) as exc:
+        cert = cls(**{name: _decode(data[name]) for name in names})
+    except MalformedCertificate:
+        raise
+    except (TypeError, ValueError, OverflowError, KeyError, AttributeError) as exc:
         raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
+    _validate_numbers(cert)
+    try:
+        cert.validate()
+    except MalformedCertificate:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
+    return cert
+
+
+def _validate_numbers(cert: Certificate) -> None:
+    """No NaN in any numeric field; no inf outside ``cert.infinite_ok``."""
+    for f in fields(cert):
+        value = getattr(cert, f.name)
+        if isinstance(value, Certificate) or isinstance(value, str) or value is None:
+            continue
+        if isinstance(value, bool):
+            continue
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise MalformedCertificate(
+                f"certificate {cert.kind!r}: field {f.name} is not numeric"
+            ) from None
+        if np.isnan(arr).any():
+            raise MalformedCertificate(f"certificate {cert.kind!r}: field {f.name} holds NaN")
+        if f.name not in cert.infinite_ok and not np.isfinite(arr).all():
+            raise MalformedCertificate(f"certificate {cert.kind!r}: field {f.name} holds inf")
 
 
 def save_certificate(cert: Certificate, path: str | Path) -> None:

@@ -19,10 +19,24 @@ long simulations in ``tests/casestudies/test_aircraft_certificates.py``):
   inside its speed interval, its ground velocity stays in that set forever (the
   autopilot holds wings level, altitude and speed, and the residual turn after
   settling is exponentially small). Under A-SL the witness test is a proof.
-* **Circling** (assumption A-CIRCLE): under the constant circling command every
-  aircraft settles onto a periodic orbit, the same steady turn (rate omega) for
-  identical aircraft with identical set points; the deviation from the ideal circle
-  measured over one full period after the transient bounds it forever.
+* **Circling** (bounded horizon; assumption A-CIRCLE beyond it): the kernel flies the
+  constant circling command for the problem's ``circling_horizon`` seconds (after the
+  transient) and checks model limits and separation at every integration step: that
+  much is *proved* (model = plant). The circle fit (``center``, ``radius``, ``phase``,
+  ``deviation``) is a claim re-derived over that whole horizon, not a proof of
+  "forever": flown for 60 min the measured deviation grows past any one-period fit
+  (issue #14). Beyond the horizon the verdict rests on A-CIRCLE (the orbits stay the
+  periodic circles measured), and the verdict's reason says so.
+
+Assumption premises (settle time, window, roll bound, track cone, speed slack, the
+circling horizon, the paper's tail) are **parameters of the trusted problem**
+(:class:`AircraftAssumptions` in ``problem.extra[ASSUMPTIONS_KEY]``, with the
+documented defaults when absent), never of the certificate: a certificate field with
+the same name can only make the check stricter (the kernel takes the max of time
+lengths, the min of roll bounds, the min of the window track cone and the max of the
+witness track cone). Every field is validated finite and within physical bounds at
+load (:meth:`~bbverify.certificates.Certificate.validate`) and again in the kernel,
+and every acceptance test is written so that NaN fails it.
 * **The paper's condition** (roll < 15 deg and every pairwise distance increasing for
   several seconds) is *not* sound: two aircraft on crossing straight lines can have
   increasing distance now and meet later only if they turn, but an aircraft that is
@@ -31,9 +45,11 @@ long simulations in ``tests/casestudies/test_aircraft_certificates.py``):
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass, field
-from typing import ClassVar
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import ClassVar, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,19 +66,131 @@ from bbverify.aircraft.geometry import (
     swept_pairwise_distances,
 )
 from bbverify.certificates import Certificate, TerminalCertificate, register_certificate
-from bbverify.errors import MalformedCertificate
+from bbverify.errors import InvalidArgument, MalformedCertificate
 from bbverify.verdict import CheckResult, Counterexample
 
 __all__ = [
+    "ASSUMPTIONS_KEY",
+    "AircraftAssumptions",
     "CirclingCertificate",
     "DivergingFlightCertificate",
     "FleetRolloutCertificate",
     "PaperDivergenceCertificate",
+    "assumptions_of",
     "check_flight",
     "fleet_problem_parts",
 ]
 
 FloatArray = NDArray[np.float64]
+_C = TypeVar("_C")
+
+ASSUMPTIONS_KEY = "aircraft_assumptions"
+
+#: Physical bounds of certificate fields: anything outside is malformed. No F-16
+#: turns faster than ~26 deg/s even instantaneously (9 g at ~650 ft/s); no ACAS Xu
+#: scene flies faster than 3000 ft/s or farther out than 1e8 ft; no kernel check
+#: flies a terminal tail longer than an hour (a bound on the kernel's own work).
+MAX_TURN_RATE = math.radians(30.0)
+MAX_SPEED = 3000.0
+MAX_COORDINATE = 1e8
+MAX_TAIL_SECONDS = 3600.0
+
+
+@dataclass(frozen=True)
+class AircraftAssumptions:
+    """Premises of the aircraft assumptions, granted by the trusted problem.
+
+    A certificate may carry a field of the same name; the kernel uses it only where
+    it tightens the check (longer settle/window/tail, smaller roll bound).
+
+    Attributes
+    ----------
+    settle, window
+        A-SL: seconds of STRAIGHT flight before the settled window, and the window.
+    settled_roll_deg
+        A-SL: |roll| bound through the window, deg.
+    track_tol
+        A-SL: half-angle of the track cone (rad) the window velocities must lie in
+        and the future velocities are assumed to stay in.
+    speed_slack
+        A-SL: ft/s the claimed speed interval must extend beyond the window speeds
+        on each side (the future speeds are assumed to stay in the interval).
+    circle_settle
+        Circling: seconds of transient before the fitted orbit.
+    circling_horizon
+        Circling: seconds after the transient flown and checked at every step (the
+        proved part of the circling certificate).
+    paper_tail, paper_increasing, paper_roll_limit_deg
+        The paper's (unsound) condition.
+    """
+
+    settle: float = 10.0
+    window: float = 6.0
+    settled_roll_deg: float = 0.5
+    track_tol: float = math.radians(0.1)
+    speed_slack: float = 1.0
+    circle_settle: float = 30.0
+    circling_horizon: float = 600.0
+    paper_tail: float = 6.0
+    paper_increasing: float = 4.0
+    paper_roll_limit_deg: float = 15.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, float | int) or not (0.0 < v <= MAX_TAIL_SECONDS):
+                raise InvalidArgument(f"{f.name}: expected a number in (0, {MAX_TAIL_SECONDS:g}], got {v!r}")
+        if not self.track_tol < math.pi / 4 or not self.settled_roll_deg <= 5.0:
+            raise InvalidArgument("track_tol must be < pi/4 rad and settled_roll_deg <= 5 deg")
+        if not self.paper_roll_limit_deg < 90.0:
+            raise InvalidArgument("paper_roll_limit_deg must be < 90 deg")
+
+
+def assumptions_of(problem: kernel.Problem) -> AircraftAssumptions:
+    """The problem's :class:`AircraftAssumptions` (the documented defaults when absent)."""
+    a = problem.extra.get(ASSUMPTIONS_KEY, AircraftAssumptions())
+    if not isinstance(a, AircraftAssumptions):
+        raise MalformedCertificate(f"problem: extra[{ASSUMPTIONS_KEY!r}] must be AircraftAssumptions")
+    return a
+
+
+def _guarded(fn: Callable[[_C, kernel.Problem], CheckResult]) -> Callable[[_C, kernel.Problem], CheckResult]:
+    """Raw ValueError/TypeError/OverflowError/ZeroDivisionError from malformed fields
+    become :class:`MalformedCertificate`; float traps become UNKNOWN in the kernel."""
+
+    @functools.wraps(fn)
+    def wrapper(cert: _C, problem: kernel.Problem) -> CheckResult:
+        try:
+            return fn(cert, problem)
+        except MalformedCertificate:
+            raise
+        except (ValueError, TypeError, OverflowError, ZeroDivisionError, IndexError) as exc:
+            raise MalformedCertificate(f"certificate {type(cert).__name__}: {exc}") from None
+
+    return wrapper
+
+
+def _real(value: object, name: str, lo: float, hi: float) -> float:
+    """A finite real in [lo, hi], else MalformedCertificate (NaN fails)."""
+    if isinstance(value, bool) or not isinstance(value, float | int | np.floating | np.integer):
+        raise MalformedCertificate(f"certificate: {name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not (lo <= v <= hi):
+        raise MalformedCertificate(f"certificate: {name} must lie in [{lo:g}, {hi:g}], got {v!r}")
+    return v
+
+
+def _array(value: object, name: str, shape: tuple[int, ...], lo: float, hi: float) -> FloatArray:
+    """A float array of ``shape`` with every entry in [lo, hi] (so finite), else malformed."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise MalformedCertificate(f"certificate: {name} must be a numeric array") from None
+    if arr.shape != shape:
+        raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
+    if not np.all((arr >= lo) & (arr <= hi)):
+        raise MalformedCertificate(f"certificate: {name} must be finite and within [{lo:g}, {hi:g}]")
+    return arr
 
 def curvature_allowance(dt: float) -> float:
     """Feet allowed for the true relative path straying from its chord over one step.
@@ -74,10 +202,23 @@ def curvature_allowance(dt: float) -> float:
     return 2.0 * (1200.0 * dt) ** 2 / (8.0 * 2000.0)
 
 
+
+def _terminal_fields(cert: TerminalCertificate) -> None:
+    _array(cert.state, "state", np.shape(cert.state), -MAX_COORDINATE, MAX_COORDINATE)
+    if np.ndim(cert.state) != 1 or np.size(cert.state) % f16.NUM_STATES:
+        raise MalformedCertificate("certificate: state must be a flat fleet state of 16 N values")
+    _array(cert.command, "command", (np.size(cert.state) // f16.NUM_STATES,), 0.0, 7.0)
+
+
 @register_certificate
 @dataclass(frozen=True)
 class FleetRolloutCertificate(Certificate):
     """A fleet command sequence flown from ``x0``, checked at every integration step.
+
+    Claims (all re-derived): the flight of ``commands`` from ``x0`` stays in the model's
+    limits and separated at every step; ``terminal`` holds for its final state.
+    ``min_separation`` is informative only (the kernel recomputes it). Parameters: the
+    fleet model and the safety distance, from the problem.
 
     Attributes
     ----------
@@ -86,16 +227,32 @@ class FleetRolloutCertificate(Certificate):
     commands
         Command codes ``(k, N)`` (see :mod:`bbverify.aircraft.fleet`).
     min_separation
-        The producer's minimum horizontal separation over the sequence (a claim).
+        The producer's minimum horizontal separation over the sequence (informative;
+        ``inf`` for one aircraft).
     terminal
         Evidence for the repeated last command from the final state.
     """
 
     kind: ClassVar[str] = "aircraft_rollout"
+    infinite_ok: ClassVar[frozenset[str]] = frozenset({"min_separation", "margins"})
     x0: FloatArray = field(repr=False)
     commands: FloatArray = field(repr=False)
     min_separation: float
     terminal: TerminalCertificate
+
+    def validate(self) -> None:
+        """Load-time bounds: finite state, integer-range codes, a terminal certificate."""
+        x = _array(self.x0, "x0", np.shape(self.x0), -MAX_COORDINATE, MAX_COORDINATE)
+        if x.ndim != 1 or x.size == 0 or x.size % f16.NUM_STATES:
+            raise MalformedCertificate("certificate: x0 must be a flat fleet state of 16 N values")
+        _array(self.commands, "commands", np.shape(self.commands), 0.0, 7.0)
+        if np.ndim(self.commands) != 2:
+            raise MalformedCertificate("certificate: commands must be (k, N)")
+        if isinstance(self.min_separation, bool) or not isinstance(self.min_separation, float | int) \
+                or math.isnan(self.min_separation):
+            raise MalformedCertificate("certificate: min_separation must be a number (not NaN)")
+        if not isinstance(self.terminal, TerminalCertificate):
+            raise MalformedCertificate("certificate: terminal must be a TerminalCertificate")
 
 
 @register_certificate
@@ -103,15 +260,22 @@ class FleetRolloutCertificate(Certificate):
 class DivergingFlightCertificate(TerminalCertificate):
     """Every aircraft flies straight and level forever and every pair diverges.
 
-    Claim: from ``state``, the repeated STRAIGHT command is flown for ``settle``
-    seconds and then a ``window`` of seconds, all checked at every step (model
-    limits, separation); through the window every aircraft is settled (|roll| <=
-    ``settled_roll_deg``) and its ground velocity (from position differences over
-    each step) lies within ``track_tol`` rad of ``track[i]`` with speed in
-    ``[speed_lo[i], speed_hi[i]]``; at the window's end, for every pair (i, j) the
-    unit witness ``witness[p]`` has ``w . (p_i - p_j) > d`` and ``w . (v_i - v_j) >= 0``
-    for every pair of velocities in those sets. Under assumption A-SL (module
-    docstring) the pair never comes closer than d.
+    Claim: from ``state``, the repeated STRAIGHT command is flown for ``S`` seconds and
+    then a window of ``W`` seconds, all checked at every step (model limits,
+    separation); through the window every aircraft is settled (|roll| <= ``R``) and
+    its ground velocity (from position differences over each step) lies within
+    ``T_w`` rad of ``track[i]`` with speed in ``[speed_lo[i] + s, speed_hi[i] - s]``;
+    at the window's end, for every pair (i, j) the unit witness ``witness[p]`` has
+    ``w . (p_i - p_j) > d`` and ``w . (v_i - v_j) >= 0`` for every pair of velocities
+    in the cones of half-angle ``T_v`` with speeds in ``[speed_lo, speed_hi]``. Under
+    assumption A-SL (module docstring) the pair never comes closer than d.
+
+    Claims (re-derived by the kernel): ``track``, ``speed_lo``, ``speed_hi``,
+    ``witness``. Parameters (from the problem's :class:`AircraftAssumptions` ``P``;
+    the certificate's fields of the same name only tighten):
+    ``S = max(settle, P.settle)``, ``W = max(window, P.window)``,
+    ``R = min(settled_roll_deg, P.settled_roll_deg)``, ``T_w = min(track_tol,
+    P.track_tol)``, ``T_v = max(track_tol, P.track_tol)``, ``s = P.speed_slack``.
     """
 
     kind: ClassVar[str] = "aircraft_diverging"
@@ -124,21 +288,41 @@ class DivergingFlightCertificate(TerminalCertificate):
     speed_hi: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     witness: FloatArray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
 
+    def validate(self) -> None:
+        """Load-time bounds of every field (NaN, inf and unphysical values are malformed)."""
+        _terminal_fields(self)
+        n = np.size(self.state) // f16.NUM_STATES
+        _real(self.settle, "settle", 0.0, MAX_TAIL_SECONDS)
+        _real(self.window, "window", 0.0, MAX_TAIL_SECONDS)
+        _real(self.settled_roll_deg, "settled_roll_deg", 0.0, 90.0)
+        _real(self.track_tol, "track_tol", 0.0, math.pi / 4)
+        _array(self.track, "track", (n,), -4 * math.pi, 4 * math.pi)
+        _array(self.speed_lo, "speed_lo", (n,), 0.0, MAX_SPEED)
+        _array(self.speed_hi, "speed_hi", (n,), 0.0, MAX_SPEED)
+        _array(self.witness, "witness", (n * (n - 1) // 2, 2), -2.0, 2.0)
+
 
 @register_certificate
 @dataclass(frozen=True)
 class CirclingCertificate(TerminalCertificate):
-    """Every aircraft circles forever; the periodic motions keep every pair apart.
+    """Every aircraft circles; separation proved for a bounded horizon, A-CIRCLE beyond.
 
-    Claim: from ``state``, the repeated CIRCLE command is flown for ``settle``
-    seconds of transient and then a ``window`` of at least one full period
-    ``2 pi / |omega|``, all checked at every step; through the window aircraft i
-    stays within ``deviation[i]`` of the uniform circular motion
+    Claim: from ``state``, the repeated CIRCLE command is flown for ``S`` seconds of
+    transient and then ``H`` seconds, all checked at every step (model limits,
+    separation: this part is proved, model = plant); through those ``H`` seconds
+    aircraft i stays within ``deviation[i]`` of the uniform circular motion
     ``center[i] + radius[i] (cos a, sin a)``, ``a = phase[i] + omega t`` ((north,
-    east) coordinates, t from the window's start); and for every pair the exact
+    east) coordinates, t from the end of the transient); and for every pair the exact
     minimum distance of the two ideal motions minus both deviations exceeds d.
-    Under assumption A-CIRCLE (module docstring) this holds forever. Circles may
-    overlap: with a common rate the phases stay synchronised.
+
+    What is *not* proved: that the fit still holds after ``H`` (flown for 60 min the
+    deviation grows, issue #14). Beyond ``H`` the verdict rests on assumption
+    A-CIRCLE, and the verdict's reason says so.
+
+    Claims (re-derived): ``omega``, ``center``, ``radius``, ``phase``, ``deviation``.
+    Parameters (from the problem's :class:`AircraftAssumptions` ``P``; the fields
+    only tighten): ``S = max(settle, P.circle_settle)``, ``H = max(window,
+    P.circling_horizon, one period 2 pi / |omega|)``.
     """
 
     kind: ClassVar[str] = "aircraft_circling"
@@ -150,6 +334,20 @@ class CirclingCertificate(TerminalCertificate):
     phase: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     deviation: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
 
+    def validate(self) -> None:
+        """Load-time bounds of every field (NaN, inf and unphysical values are malformed)."""
+        _terminal_fields(self)
+        n = np.size(self.state) // f16.NUM_STATES
+        _real(self.settle, "settle", 0.0, MAX_TAIL_SECONDS)
+        _real(self.window, "window", 0.0, MAX_TAIL_SECONDS)
+        w = _real(self.omega, "omega", -MAX_TURN_RATE, MAX_TURN_RATE)
+        if not abs(w) >= 1e-4:
+            raise MalformedCertificate("certificate: omega must be a turn rate, |omega| >= 1e-4 rad/s")
+        _array(self.center, "center", (n, 2), -MAX_COORDINATE, MAX_COORDINATE)
+        _array(self.radius, "radius", (n,), 0.0, MAX_COORDINATE)
+        _array(self.phase, "phase", (n,), -4 * math.pi, 4 * math.pi)
+        _array(self.deviation, "deviation", (n,), 0.0, MAX_COORDINATE)
+
 
 @register_certificate
 @dataclass(frozen=True)
@@ -159,12 +357,21 @@ class PaperDivergenceCertificate(TerminalCertificate):
     Claim: flying the repeated STRAIGHT command for ``tail`` seconds (checked at
     every step), every aircraft ends with |roll| < ``roll_limit_deg`` and every
     pairwise distance increases at every step of the last ``increasing`` seconds.
+    All three are parameters (the problem's ``paper_tail``, ``paper_increasing``,
+    ``paper_roll_limit_deg``; the fields only tighten: max, max, min).
     """
 
     kind: ClassVar[str] = "aircraft_paper_divergence"
     tail: float = 6.0
     increasing: float = 4.0
     roll_limit_deg: float = 15.0
+
+    def validate(self) -> None:
+        """Load-time bounds of every field."""
+        _terminal_fields(self)
+        _real(self.tail, "tail", 0.0, MAX_TAIL_SECONDS)
+        _real(self.increasing, "increasing", 0.0, MAX_TAIL_SECONDS)
+        _real(self.roll_limit_deg, "roll_limit_deg", 0.0, 90.0)
 
 
 def fleet_problem_parts(problem: kernel.Problem) -> tuple[FleetModel, float]:
@@ -259,6 +466,7 @@ def _fly_tail(
 
 
 @kernel.register(FleetRolloutCertificate)
+@_guarded
 def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly the sequence at every integration step, then re-check the terminal evidence."""
     model, d = fleet_problem_parts(problem)
@@ -267,7 +475,8 @@ def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) 
     if commands.ndim != 2 or commands.shape[1] != model.n or commands.shape[0] < 1:
         raise MalformedCertificate(f"certificate: commands must be (k, {model.n}), got {commands.shape}")
     if not is_valid_codes(commands):
-        bad = int(np.argmax(~np.all((commands == np.round(commands)) & (commands >= 0) & (commands < 8), axis=1)))
+        ok_rows = np.all(np.isfinite(commands) & (commands == np.round(commands)) & (commands >= 0) & (commands < 8), axis=1)
+        bad = int(np.argmax(~ok_rows))
         return CheckResult.unsafe(
             Counterexample(bad, "command:code", -1.0, x.reshape(-1).copy()),
             f"command {bad} holds an invalid code",
@@ -288,7 +497,8 @@ def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) 
     if not result.is_safe:
         return result
     sep = float(pairwise_distances(rollout.positions).min()) if model.n > 1 else math.inf
-    return CheckResult.safe(cert, min(sep - d, result.min_margin), "kernel: fleet rollout and terminal re-checked")
+    return CheckResult.safe(cert, min(sep - d, result.min_margin),
+                            f"kernel: fleet rollout re-flown; terminal: {result.reason}")
 
 
 def _window_velocities(positions: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
@@ -297,105 +507,162 @@ def _window_velocities(positions: FloatArray, dt: float) -> tuple[FloatArray, Fl
     return np.hypot(dp[..., 0], dp[..., 1]), np.arctan2(dp[..., 1], dp[..., 0])
 
 
+def _seconds(value: object, name: str) -> float:
+    return _real(value, name, 0.0, MAX_TAIL_SECONDS)
+
+
 @kernel.register(DivergingFlightCertificate)
+@_guarded
 def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -> CheckResult:
-    """Re-fly settle + window, re-check the settled window and every pair's witness."""
+    """Re-fly settle + window, re-check the settled window and every pair's witness.
+
+    The premises of A-SL come from the problem (:class:`AircraftAssumptions`); the
+    certificate's ``settle``, ``window``, ``settled_roll_deg`` and ``track_tol`` can
+    only tighten them (see :class:`DivergingFlightCertificate`).
+    """
     model, d = fleet_problem_parts(problem)
+    a = assumptions_of(problem)
     n = model.n
-    rollout = _fly_tail(cert, model, d, STRAIGHT, cert.settle + cert.window)
+    settle = max(_seconds(cert.settle, "settle"), a.settle)
+    window = max(_seconds(cert.window, "window"), a.window)
+    roll_bound = min(_real(cert.settled_roll_deg, "settled_roll_deg", 0.0, 90.0), a.settled_roll_deg)
+    cert_tol = _real(cert.track_tol, "track_tol", 0.0, math.pi / 4)
+    tol_window, tol_future = min(cert_tol, a.track_tol), max(cert_tol, a.track_tol)
+    track = _array(cert.track, "track", (n,), -4 * math.pi, 4 * math.pi)
+    lo = _array(cert.speed_lo, "speed_lo", (n,), 0.0, MAX_SPEED)
+    hi = _array(cert.speed_hi, "speed_hi", (n,), 0.0, MAX_SPEED)
+    # Whole periods covering settle + window (the window only grows by rounding up).
+    periods = math.ceil((settle + window) / model.period - 1e-9)
+    rollout = _fly_tail(cert, model, d, STRAIGHT, periods * model.period)
     if isinstance(rollout, CheckResult):
         return rollout
-    settle_steps = round(cert.settle / model.dt)
-    track, lo, hi = (np.asarray(a, dtype=np.float64) for a in (cert.track, cert.speed_lo, cert.speed_hi))
-    if track.shape != (n,) or lo.shape != (n,) or hi.shape != (n,) or not (0 <= cert.track_tol < math.pi / 4):
-        raise MalformedCertificate("certificate: track, speed_lo, speed_hi must be (N,) and 0 <= track_tol < pi/4")
+    settle_steps = math.ceil(settle / model.dt - 1e-9)
     states = np.asarray(rollout.states[settle_steps:])
+    positions = np.asarray(rollout.positions[settle_steps:])
+    if positions.shape[0] < 2:
+        return CheckResult.unknown("kernel: the settled window is empty")
     roll = np.abs(states[..., f16.PHI])
-    if not np.all(roll <= math.radians(cert.settled_roll_deg)):
+    if not np.all(roll <= math.radians(roll_bound)):
         return CheckResult.unknown(
-            f"kernel: not settled: roll up to {math.degrees(float(roll.max())):.2f} deg in the window"
+            f"kernel: not settled: roll up to {math.degrees(float(np.nanmax(roll))):.2f} deg in the window "
+            f"(bound {roll_bound:g} deg)"
         )
-    speed, heading = _window_velocities(np.asarray(rollout.positions[settle_steps:]), model.dt)
+    speed, heading = _window_velocities(positions, model.dt)
     gap = np.abs(np.mod(heading - track + math.pi, 2 * math.pi) - math.pi)
-    if not (np.all(gap <= cert.track_tol) and np.all(speed >= lo) and np.all(speed <= hi)):
-        return CheckResult.unknown("kernel: a window velocity lies outside the claimed track/speed set")
+    with np.errstate(over="raise", invalid="raise"):
+        inside = (np.all(gap <= tol_window) and np.all(speed >= lo + a.speed_slack)
+                  and np.all(speed <= hi - a.speed_slack))
+    if not inside:
+        return CheckResult.unknown(
+            "kernel: a window velocity lies outside the claimed track/speed set "
+            f"(cone {tol_window:.3g} rad, speed slack {a.speed_slack:g} ft/s)"
+        )
     if n == 1:
-        return CheckResult.safe(cert, math.inf, "kernel: single aircraft")
+        return CheckResult.safe(cert, math.inf, "kernel: single aircraft (assumption A-SL)")
     i, j = pair_indices(n)
-    w = np.asarray(cert.witness, dtype=np.float64)
-    if w.shape != (i.size, 2) or not np.all(np.isfinite(w)):
-        raise MalformedCertificate(f"certificate: witness must be ({i.size}, 2)")
+    w = _array(cert.witness, "witness", (i.size, 2), -2.0, 2.0)
     norms = np.hypot(w[:, 0], w[:, 1])
     if not np.all(np.abs(norms - 1.0) <= 1e-9):
         return CheckResult.unknown("kernel: witness directions must be unit vectors")
     w = w / norms[:, None]
     end = np.asarray(rollout.positions[-1])
     dp = end[i] - end[j]
-    pos_m, vel_m = diverging_witness_margin(
-        dp, w, track[i], track[j], np.stack([lo[i], hi[i]], 1), np.stack([lo[j], hi[j]], 1), cert.track_tol
-    )
-    slack = ROUNDING * (1.0 + np.abs(end).max())
-    bad = (pos_m - slack <= d) | (vel_m < 0)
-    if bad.any():
-        p = int(np.argmax(bad))
+    with np.errstate(over="raise", invalid="raise"):
+        pos_m, vel_m = diverging_witness_margin(
+            dp, w, track[i], track[j], np.stack([lo[i], hi[i]], 1), np.stack([lo[j], hi[j]], 1), tol_future
+        )
+        slack = ROUNDING * (1.0 + np.abs(end).max())
+        good = (pos_m - slack > d) & (vel_m >= 0)
+    if not np.all(good):
+        p = int(np.argmax(~good))
         return CheckResult.unknown(
             f"kernel: witness fails for pair {i[p]}-{j[p]} (position margin {pos_m[p] - d:.1f} ft, "
             f"velocity margin {vel_m[p]:.3f} ft/s)"
         )
-    return CheckResult.safe(cert, float(pos_m.min() - d), "kernel: diverging straight flight (assumption A-SL)")
+    return CheckResult.safe(
+        cert, float(pos_m.min() - d),
+        f"kernel: diverging straight flight proved for {settle + window:g} s flown; forever under "
+        f"assumption A-SL (settle {settle:g} s, window {window:g} s, roll <= {roll_bound:g} deg, "
+        f"track cone {tol_future:.3g} rad)",
+    )
 
 
 @kernel.register(CirclingCertificate)
+@_guarded
 def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckResult:
-    """Re-fly transient + one period, re-check the circle fits and the pair minima."""
+    """Re-fly transient + horizon at every step, re-check the circle fits and pair minima.
+
+    Proved: limits and separation at every integration step of ``S + H`` seconds of
+    circling (see :class:`CirclingCertificate`). Beyond: assumption A-CIRCLE.
+    """
     model, d = fleet_problem_parts(problem)
+    a = assumptions_of(problem)
     n = model.n
-    if not (math.isfinite(cert.omega) and cert.omega != 0):
-        raise MalformedCertificate("certificate: omega must be finite and non-zero")
-    if cert.window + 1e-9 < 2 * math.pi / abs(cert.omega):
-        return CheckResult.unknown("kernel: the window is shorter than one period")
-    rollout = _fly_tail(cert, model, d, CIRCLE, cert.settle + cert.window)
+    omega = _real(cert.omega, "omega", -MAX_TURN_RATE, MAX_TURN_RATE)
+    if not abs(omega) >= 1e-4:
+        raise MalformedCertificate("certificate: omega must be a turn rate, |omega| >= 1e-4 rad/s")
+    settle = max(_seconds(cert.settle, "settle"), a.circle_settle)
+    horizon = max(_seconds(cert.window, "window"), a.circling_horizon, 2 * math.pi / abs(omega))
+    c = _array(cert.center, "center", (n, 2), -MAX_COORDINATE, MAX_COORDINATE)
+    r = _array(cert.radius, "radius", (n,), 0.0, MAX_COORDINATE)
+    ph = _array(cert.phase, "phase", (n,), -4 * math.pi, 4 * math.pi)
+    dev = _array(cert.deviation, "deviation", (n,), 0.0, MAX_COORDINATE)
+    settle_periods = math.ceil(settle / model.period - 1e-9)
+    periods = settle_periods + math.ceil(horizon / model.period - 1e-9)
+    rollout = _fly_tail(cert, model, d, CIRCLE, periods * model.period)
     if isinstance(rollout, CheckResult):
         return rollout
-    settle_steps = round(cert.settle / model.dt)
-    c, r, ph, dev = (np.asarray(a, dtype=np.float64) for a in (cert.center, cert.radius, cert.phase, cert.deviation))
-    if c.shape != (n, 2) or r.shape != (n,) or ph.shape != (n,) or dev.shape != (n,) or np.any(dev < 0):
-        raise MalformedCertificate("certificate: center (N, 2), radius, phase, deviation (N,) >= 0 required")
-    pos = np.asarray(rollout.positions[settle_steps:])
-    t = np.arange(pos.shape[0]) * model.dt
-    ang = ph[None, :] + cert.omega * t[:, None]
-    ideal = c[None] + r[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    err = np.hypot(*(pos - ideal).transpose(2, 0, 1)).max(axis=0)
-    slack = ROUNDING * (1.0 + np.abs(pos).max())
-    if np.any(err > dev + slack):
-        k = int(np.argmax(err - dev))
+    settle_steps = round(settle_periods * model.period / model.dt)
+    flown = periods * model.period
+    with np.errstate(over="raise", invalid="raise"):
+        pos = np.asarray(rollout.positions[settle_steps:])
+        t = np.arange(pos.shape[0]) * model.dt
+        ang = ph[None, :] + omega * t[:, None]
+        ideal = c[None] + r[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        err = np.hypot(*(pos - ideal).transpose(2, 0, 1)).max(axis=0)
+        slack = ROUNDING * (1.0 + np.abs(pos).max())
+        fits = err <= dev + slack
+    if not np.all(fits):
+        k = int(np.argmax(~fits))
         return CheckResult.unknown(
             f"kernel: aircraft {k} strays {err[k]:.1f} ft from its claimed circle (claimed {dev[k]:.1f})"
         )
+    sep = float(pairwise_distances(np.asarray(rollout.positions)).min()) - d if n > 1 else math.inf
+    what = (f"kernel: circling proved separated at every step for {flown:g} s "
+            f"({settle_periods * model.period:g} s transient + {flown - settle_periods * model.period:g} s); "
+            "beyond that the circle fit is assumed to persist (assumption A-CIRCLE, not proved)")
     if n == 1:
-        return CheckResult.safe(cert, math.inf, "kernel: single aircraft circling")
+        return CheckResult.safe(cert, math.inf, what)
     i, j = pair_indices(n)
-    low = circling_pair_min_distance(c[i], r[i], ph[i], c[j], r[j], ph[j]) - dev[i] - dev[j] - slack
-    if np.any(low <= d):
-        p = int(np.argmin(low))
+    with np.errstate(over="raise", invalid="raise"):
+        low = circling_pair_min_distance(c[i], r[i], ph[i], c[j], r[j], ph[j]) - dev[i] - dev[j] - slack
+        apart = low > d
+    if not np.all(apart):
+        p = int(np.argmax(~apart))
         return CheckResult.unknown(
             f"kernel: circles of aircraft {i[p]} and {j[p]} come within {low[p]:.1f} ft (< {d:g})"
         )
-    return CheckResult.safe(cert, float(low.min() - d), "kernel: synchronised circling (assumption A-CIRCLE)")
+    return CheckResult.safe(cert, float(min(sep, low.min() - d)), what)
 
 
 @kernel.register(PaperDivergenceCertificate)
+@_guarded
 def check_paper(cert: PaperDivergenceCertificate, problem: kernel.Problem) -> CheckResult:
     """The paper's check, re-evaluated (sound only for the flown tail)."""
     model, d = fleet_problem_parts(problem)
-    rollout = _fly_tail(cert, model, d, STRAIGHT, cert.tail)
+    a = assumptions_of(problem)
+    tail = max(_seconds(cert.tail, "tail"), a.paper_tail)
+    increasing = max(_seconds(cert.increasing, "increasing"), a.paper_increasing)
+    roll_limit = min(_real(cert.roll_limit_deg, "roll_limit_deg", 0.0, 90.0), a.paper_roll_limit_deg)
+    tail = max(tail, increasing + model.dt)
+    rollout = _fly_tail(cert, model, d, STRAIGHT, math.ceil(tail / model.period - 1e-9) * model.period)
     if isinstance(rollout, CheckResult):
         return rollout
     roll = np.abs(np.asarray(rollout.states[-1])[:, f16.PHI])
-    if np.any(roll >= math.radians(cert.roll_limit_deg)):
+    if not np.all(roll < math.radians(roll_limit)):
         return CheckResult.unknown("kernel: roll not below the paper's limit at the end")
     if model.n > 1:
-        k = round(cert.increasing / model.dt)
+        k = max(1, math.ceil(increasing / model.dt - 1e-9))
         dist = pairwise_distances(np.asarray(rollout.positions[-k - 1:]))
         if not np.all(np.diff(dist, axis=0) > 0):
             return CheckResult.unknown("kernel: some pairwise distance is not increasing")

@@ -19,6 +19,8 @@ from bbverify import kernel
 from bbverify._validation import as_finite_array
 from bbverify.aircraft import f16
 from bbverify.aircraft.certificates import (
+    ASSUMPTIONS_KEY,
+    AircraftAssumptions,
     CirclingCertificate,
     DivergingFlightCertificate,
     FleetRolloutCertificate,
@@ -88,6 +90,29 @@ class TerminalSettings:
         if self.kind not in ("diverging", "paper"):
             raise InvalidArgument(f"kind: expected 'diverging' or 'paper', got {self.kind!r}")
 
+    def check_granted(self, a: AircraftAssumptions) -> None:
+        """Raise unless every certificate these settings produce needs only what ``a`` grants.
+
+        A producer must never emit a certificate that needs a looser assumption
+        premise than the trusted problem grants (issue #14).
+        """
+        looser = [
+            name for name, ok in (
+                ("settle", self.settle >= a.settle),
+                ("window", self.window >= a.window),
+                ("settled_roll_deg", self.settled_roll_deg <= a.settled_roll_deg),
+                ("track_tol_deg", math.radians(self.track_tol_deg) <= a.track_tol),
+                ("speed_slack", self.speed_slack >= a.speed_slack),
+                ("circle_settle", self.circle_settle >= a.circle_settle),
+                ("paper_tail", self.paper_tail >= a.paper_tail),
+                ("paper_increasing", self.paper_increasing >= a.paper_increasing),
+            ) if not ok
+        ]
+        if looser:
+            raise InvalidArgument(
+                f"terminal: settings {looser} are looser than the problem's assumptions grant ({a})"
+            )
+
 
 def _best_witness(
     rel: FloatArray, dv: FloatArray, track_i: FloatArray, track_j: FloatArray,
@@ -114,8 +139,19 @@ def _best_witness(
     return best_w, best_p, best_v
 
 
-def fleet_problem(model: FleetModel, safety_distance: float) -> kernel.Problem:
-    """The kernel problem of a fleet with a horizontal safety distance (ft)."""
+def fleet_problem(
+    model: FleetModel, safety_distance: float, assumptions: AircraftAssumptions | None = None
+) -> kernel.Problem:
+    """The kernel problem of a fleet with a horizontal safety distance (ft).
+
+    ``assumptions`` are the premises of A-SL, the circling horizon and the paper's
+    tail the kernel grants (:class:`~bbverify.aircraft.certificates.AircraftAssumptions`;
+    its documented defaults when None), stored in ``extra[ASSUMPTIONS_KEY]``.
+    """
+    if assumptions is None:
+        assumptions = AircraftAssumptions()
+    if not isinstance(assumptions, AircraftAssumptions):
+        raise InvalidArgument(f"assumptions: expected AircraftAssumptions, got {type(assumptions).__name__}")
     if not (math.isfinite(safety_distance) and safety_distance >= 0):
         raise InvalidArgument(f"safety_distance: expected a finite number >= 0, got {safety_distance!r}")
     n = model.n
@@ -132,7 +168,8 @@ def fleet_problem(model: FleetModel, safety_distance: float) -> kernel.Problem:
     return kernel.Problem(
         plant=FleetPlant(model),
         spec=SafetySpec({"separation": separation, "model_limits": limits}),
-        extra={"fleet_model": model, "safety_distance": float(safety_distance)},
+        extra={"fleet_model": model, "safety_distance": float(safety_distance),
+               ASSUMPTIONS_KEY: assumptions},
         command_spec=SafetySpec({"code": lambda u: 0.0 if is_valid_codes(u) else -1.0}),
     )
 
@@ -156,11 +193,16 @@ class FleetChecker:
     for every aircraft (circling). Anything else is UNKNOWN.
     """
 
-    def __init__(self, model: FleetModel, safety_distance: float, terminal: TerminalSettings | None = None) -> None:
+    def __init__(
+        self, model: FleetModel, safety_distance: float, terminal: TerminalSettings | None = None,
+        assumptions: AircraftAssumptions | None = None,
+    ) -> None:
         self.model = model
         self.safety_distance = float(safety_distance)
         self.terminal = terminal or TerminalSettings()
-        self.problem = fleet_problem(model, self.safety_distance)
+        self.problem = fleet_problem(model, self.safety_distance, assumptions)
+        self.assumptions: AircraftAssumptions = self.problem.extra[ASSUMPTIONS_KEY]
+        self.terminal.check_granted(self.assumptions)
 
     @property
     def spec(self) -> SafetySpec:
@@ -193,7 +235,7 @@ class FleetChecker:
     def _diverging(self, state: FloatArray, u: FloatArray) -> DivergingFlightCertificate | str:
         ts, m, d = self.terminal, self.model, self.safety_distance
         x = np.asarray(state).reshape(m.n, f16.NUM_STATES)
-        periods = round((ts.settle + ts.window) / m.period)
+        periods = math.ceil((ts.settle + ts.window) / m.period - 1e-9)
         rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
         failure = check_flight(rollout, d)
         if failure is not None:
@@ -210,8 +252,10 @@ class FleetChecker:
         gap = np.abs(np.mod(heading - track + math.pi, 2 * math.pi) - math.pi)
         if gap.max() > tol:
             return f"track still turning in the window ({math.degrees(gap.max()):.2f} deg)"
-        lo = np.maximum(speed.min(axis=0) - ts.speed_slack, 0.0)
-        hi = speed.max(axis=0) + ts.speed_slack
+        # The kernel requires the window speeds inside [lo + slack, hi - slack] for the
+        # problem's slack (<= ours); 1e-6 ft/s more absorbs the rounding of lo + slack.
+        lo = np.maximum(speed.min(axis=0) - ts.speed_slack - 1e-6, 0.0)
+        hi = speed.max(axis=0) + ts.speed_slack + 1e-6
         if m.n == 1:
             w = np.zeros((0, 2))
         else:
@@ -257,8 +301,11 @@ class FleetChecker:
         # Ideal level-turn rate g tan(bank) / v gives the first window; a window of
         # whole decision periods covering at least 1.1 turns.
         omega = G0 * math.tan(math.radians(abs(m.circle_bank_deg))) / m.v_set
+        # The kernel flies (and checks) the problem's circling horizon: the fit must
+        # hold over all of it.
+        horizon = self.assumptions.circling_horizon
         for _ in range(2):
-            window = m.period * math.ceil(1.1 * 2 * math.pi / abs(omega) / m.period)
+            window = m.period * math.ceil(max(1.1 * 2 * math.pi / abs(omega), horizon) / m.period - 1e-9)
             periods = round((ts.circle_settle + window) / m.period)
             rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
             failure = check_flight(rollout, d)
