@@ -45,9 +45,7 @@ and every acceptance test is written so that NaN fails it.
 
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import ClassVar, TypeVar
 
@@ -67,6 +65,7 @@ from bbverify.aircraft.geometry import (
 )
 from bbverify.certificates import Certificate, TerminalCertificate, register_certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
+from bbverify.kernel._guard import guarded
 from bbverify.verdict import CheckResult, Counterexample
 
 __all__ = [
@@ -152,22 +151,6 @@ def assumptions_of(problem: kernel.Problem) -> AircraftAssumptions:
     if not isinstance(a, AircraftAssumptions):
         raise MalformedCertificate(f"problem: extra[{ASSUMPTIONS_KEY!r}] must be AircraftAssumptions")
     return a
-
-
-def _guarded(fn: Callable[[_C, kernel.Problem], CheckResult]) -> Callable[[_C, kernel.Problem], CheckResult]:
-    """Raw ValueError/TypeError/OverflowError/ZeroDivisionError from malformed fields
-    become :class:`MalformedCertificate`; float traps become UNKNOWN in the kernel."""
-
-    @functools.wraps(fn)
-    def wrapper(cert: _C, problem: kernel.Problem) -> CheckResult:
-        try:
-            return fn(cert, problem)
-        except MalformedCertificate:
-            raise
-        except (ValueError, TypeError, OverflowError, ZeroDivisionError, IndexError) as exc:
-            raise MalformedCertificate(f"certificate {type(cert).__name__}: {exc}") from None
-
-    return wrapper
 
 
 def _real(value: object, name: str, lo: float, hi: float) -> float:
@@ -466,7 +449,7 @@ def _fly_tail(
 
 
 @kernel.register(FleetRolloutCertificate)
-@_guarded
+@guarded
 def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly the sequence at every integration step, then re-check the terminal evidence."""
     model, d = fleet_problem_parts(problem)
@@ -512,7 +495,7 @@ def _seconds(value: object, name: str) -> float:
 
 
 @kernel.register(DivergingFlightCertificate)
-@_guarded
+@guarded
 def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly settle + window, re-check the settled window and every pair's witness.
 
@@ -588,7 +571,7 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
 
 
 @kernel.register(CirclingCertificate)
-@_guarded
+@guarded
 def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckResult:
     """Re-fly transient + horizon at every step, re-check the circle fits and pair minima.
 
@@ -646,7 +629,7 @@ def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckR
 
 
 @kernel.register(PaperDivergenceCertificate)
-@_guarded
+@guarded
 def check_paper(cert: PaperDivergenceCertificate, problem: kernel.Problem) -> CheckResult:
     """The paper's check, re-evaluated (sound only for the flown tail)."""
     model, d = fleet_problem_parts(problem)

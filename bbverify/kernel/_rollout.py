@@ -13,6 +13,7 @@ from bbverify.certificates import (
 )
 from bbverify.errors import MalformedCertificate
 from bbverify.kernel import Problem, check, register
+from bbverify.kernel._guard import guarded
 from bbverify.verdict import CheckResult, Counterexample, Verdict
 
 FloatArray = NDArray[np.float64]
@@ -43,6 +44,7 @@ def _admissible(problem: Problem, x: FloatArray, step: int) -> CheckResult | Non
 
 
 @register(RolloutCertificate)
+@guarded
 def check_rollout(cert: RolloutCertificate, problem: Problem) -> CheckResult:
     """Re-simulate the sequence, re-check every state and the terminal evidence."""
     n, m = problem.plant.state_dim, problem.plant.command_dim
@@ -97,6 +99,7 @@ def check_rollout(cert: RolloutCertificate, problem: Problem) -> CheckResult:
 
 
 @register(AtRestCertificate)
+@guarded
 def check_at_rest(cert: AtRestCertificate, problem: Problem) -> CheckResult:
     """The state must be admissible and an exact fixed point of the plant."""
     if problem.plant.disturbance_dim != 0:
@@ -119,6 +122,7 @@ def check_at_rest(cert: AtRestCertificate, problem: Problem) -> CheckResult:
 
 
 @register(InvariantCertificate)
+@guarded
 def check_invariant(cert: InvariantCertificate, problem: Problem) -> CheckResult:
     """The state must be admissible and inside the named user invariant."""
     inv = problem.invariants.get(cert.invariant)

@@ -35,6 +35,38 @@ prove "forever" for the kinds it knows:
     a function of the velocities alone; velocities are constant under the zero
     command, so checking it at the certified state covers every later state.
 
+"Forever" in floating point
+---------------------------
+The witness argument above is about the real-valued rays. The plant the kernel
+trusts is iterated in binary64: each step computes ``fl(A x + B u)``, whose position
+rows have the nonzero entries 1 and dt, so (with ``u = 0``) the next position
+coordinate is ``p + dt v + e`` with ``|e| <= eta = margin(|p| + dt |v|, 4n)``
+(:func:`reach._tolerance.margin`, Higham's gamma bound for a dot product of 4n
+terms; ``e = 0`` exactly when ``v = 0``), and the velocity rows (a single entry 1)
+are exact. The effective increment therefore depends on the binade of ``p``, and two
+agents with equal velocity can drift together (issue #14). The kernel makes the
+claim true for the iterated float plant with a bounded **arena** ``|p|_inf <= A``
+declared in the trusted problem (``planar_agents_extra(..., arena=A)``, default
+:data:`DEFAULT_ARENA`):
+
+* inside the arena ``eta_c <= eta(A) = margin(A + dt |v_c|, 4n)`` for every step, so
+  after k steps ``w . r_k >= w . dp + k (dt w . dv - rho)`` with ``rho = sum_c |w_c|
+  (eta_ic + eta_jc)`` (``r_k`` the computed relative position);
+* an agent with a coordinate ``dt |v_c| > eta_c`` moves monotonically in it by at
+  least ``dt |v_c| - eta_c`` per step, so it leaves the arena within ``K_a`` steps;
+  a pair's claim ends when one of its agents leaves (``K = min(K_i, K_j)``; ``inf``
+  for two agents that cannot be shown to leave);
+* the kernel requires ``w . dp - d >= K max(0, rho - dt w . dv)`` on top of the
+  witness test (``inf * 0 = 0``: a pair with ``dt w . dv >= rho`` never closes in).
+
+**What a SAFE divergence verdict claims**: for every pair and every step k such that
+both agents stayed inside the arena at steps 0..k, the computed relative position
+(and every point of the segment between consecutive computed samples) is farther
+than ``d_min`` from the origin. Outside the arena the problem makes no claim: the
+arena is an admissibility boundary of the problem (agents leaving it are out of
+scope, as the ray argument says nothing about where they go). The state must lie
+in the arena when certified (else UNKNOWN).
+
 This module imports only the standard library, numpy and bbverify's plain-data
 modules and the kernel (a test enforces it); it knows nothing of the robot case
 study, its controllers or its solvers.
@@ -53,10 +85,13 @@ from numpy.typing import NDArray
 from bbverify.certificates import TerminalCertificate, register_certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
 from bbverify.kernel import Problem, register
+from bbverify.kernel._guard import guarded
 from bbverify.verdict import CheckResult, Counterexample
+from reach import _tolerance as tol
 
 __all__ = [
     "CONSTRAINT_KINDS",
+    "DEFAULT_ARENA",
     "EXTRA_KEY",
     "STEP_RTOL",
     "WITNESS_RTOL",
@@ -66,6 +101,7 @@ __all__ = [
     "check_paper_rays",
     "pair_indices",
     "planar_agents_extra",
+    "rounding_deficit",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -79,6 +115,11 @@ CONSTRAINT_KINDS = ("pairwise_separation", "pairwise_segment", "velocity_only")
 #: dominates that by more than six orders of magnitude, also covering the rounding of
 #: ``dp = p_i - p_j`` and ``dv = v_i - v_j`` (relative 2**-53 each).
 WITNESS_RTOL = 1e-9
+
+#: Half-width (|p|_inf, in the scene's length unit) of the admissible arena when the
+#: problem declares none: 1e4 (the robot scenes live within ~20 m of the origin).
+#: Over it the per-step rounding of a position is below ~1e-11.
+DEFAULT_ARENA = 1e4
 
 #: Relative tolerance of the one-step structural check ``f(x, 0) == (p + dt v, v)``;
 #: it only guards against a plant that is not the declared double integrator (a wrong
@@ -111,7 +152,8 @@ def pair_indices(n_agents: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
 
 
 def planar_agents_extra(
-    n_agents: int, dt: float, d_min: float, constraints: Mapping[str, str]
+    n_agents: int, dt: float, d_min: float, constraints: Mapping[str, str],
+    arena: float = DEFAULT_ARENA,
 ) -> dict[str, Any]:
     """The ``problem.extra`` entry that declares a fleet of planar double integrators.
 
@@ -126,6 +168,10 @@ def planar_agents_extra(
     constraints
         For every constraint name of the safety specification, its kind, one of
         :data:`CONSTRAINT_KINDS`.
+    arena
+        Half-width ``A`` of the admissible arena ``|p|_inf <= A`` (module docstring,
+        "Forever in floating point"): the divergence claim covers the time until an
+        agent leaves it.
 
     Returns
     -------
@@ -143,6 +189,8 @@ def planar_agents_extra(
         raise InvalidArgument(f"dt: expected a finite number > 0, got {dt!r}")
     if not np.isfinite(d_min) or d_min < 0:
         raise InvalidArgument(f"d_min: expected a finite number >= 0, got {d_min!r}")
+    if not (np.isfinite(arena) and 0 < arena <= 1e15):
+        raise InvalidArgument(f"arena: expected a finite half-width in (0, 1e15], got {arena!r}")
     for name, kind in constraints.items():
         if kind not in CONSTRAINT_KINDS:
             raise InvalidArgument(
@@ -153,6 +201,7 @@ def planar_agents_extra(
             "n_agents": int(n_agents),
             "dt": float(dt),
             "d_min": float(d_min),
+            "arena": float(arena),
             "layout": "per agent: p_x, p_y, v_x, v_y; command per agent: a_x, a_y",
             "dynamics": "double_integrator",
             "constraints": dict(constraints),
@@ -218,9 +267,13 @@ def _layout(problem: Problem, name: str) -> tuple[dict[str, Any] | None, str]:
         n = int(decl["n_agents"])
         dt = float(decl["dt"])
         d_min = float(decl["d_min"])
+        arena = float(decl.get("arena", DEFAULT_ARENA))
         kinds = dict(decl["constraints"])
     except (KeyError, TypeError, ValueError) as exc:
         return None, f"kernel: malformed {EXTRA_KEY!r} declaration ({exc})"
+    if not (n >= 2 and dt > 0 and np.isfinite(dt) and d_min >= 0 and np.isfinite(d_min)
+            and 0 < arena <= 1e15):
+        return None, f"kernel: malformed {EXTRA_KEY!r} declaration (n, dt, d_min or arena out of range)"
     if decl.get("dynamics") != "double_integrator":
         return None, "kernel: the problem does not declare double-integrator dynamics"
     plant = problem.plant
@@ -237,7 +290,46 @@ def _layout(problem: Problem, name: str) -> tuple[dict[str, Any] | None, str]:
             f"kernel: {name} cannot show constraints {missing} forever (their kind is "
             f"not declared as one of {CONSTRAINT_KINDS})"
         )
-    return {"n": n, "dt": dt, "d_min": d_min, "kinds": kinds}, ""
+    return {"n": n, "dt": dt, "d_min": d_min, "arena": arena, "kinds": kinds}, ""
+
+
+def rounding_deficit(
+    P: FloatArray, V: FloatArray, W: FloatArray, dt: float, arena: float,
+) -> FloatArray:
+    """Extra position margin each pair's witness needs for the iterated float plant.
+
+    Parameters
+    ----------
+    P, V
+        ``(n, 2)`` positions and velocities (inside the arena).
+    W
+        ``(P, 2)`` unit witnesses, rows in :func:`pair_indices` order.
+    dt, arena
+        The declared period and arena half-width.
+
+    Returns
+    -------
+    ndarray
+        ``(P,)``: ``K max(0, rho - dt w . dv)`` (module docstring), ``inf`` when a
+        pair closes in by rounding and cannot be shown to leave the arena, ``0``
+        when rounding cannot close it.
+    """
+    n = P.shape[0]
+    I, J = pair_indices(n)
+    with np.errstate(over="ignore", invalid="ignore"):
+        eta = np.where(V != 0.0, tol.margin(arena + dt * np.abs(V), 4 * n), 0.0)
+        # Steps to leave the arena, per coordinate that provably moves.
+        step = dt * np.abs(V) - eta
+        room = arena - np.sign(V) * P
+        k_c = np.where(step > 0, np.floor(room / np.where(step > 0, step, 1.0)) + 1.0, np.inf)
+        k_agent = k_c.min(axis=1)
+        K = np.minimum(k_agent[I], k_agent[J])
+        rho = np.abs(W[:, 0]) * (eta[I, 0] + eta[J, 0]) + np.abs(W[:, 1]) * (eta[I, 1] + eta[J, 1])
+        rho = rho * (1.0 + 1e-6)
+        dv = V[I] - V[J]
+        closing = rho - dt * (W[:, 0] * dv[:, 0] + W[:, 1] * dv[:, 1])
+        out = np.where(closing > 0, K * np.where(closing > 0, closing, 0.0), 0.0)
+    return np.where(np.isnan(out), np.inf, out)
 
 
 def _vector(value: object, name: str, length: int) -> FloatArray:
@@ -286,6 +378,7 @@ def _common(
 
 
 @register(DivergenceCertificate)
+@guarded
 def check_divergence(cert: DivergenceCertificate, problem: Problem) -> CheckResult:
     """Re-check a :class:`DivergenceCertificate`.
 
@@ -341,13 +434,30 @@ def check_divergence(cert: DivergenceCertificate, problem: Problem) -> CheckResu
             f"kernel: divergence witness of agents {int(I[k])} and {int(J[k])} fails "
             f"({what} with the outward margin)"
         )
+    arena = layout["arena"]
+    if not np.all(np.abs(P) <= arena):
+        return CheckResult.unknown(
+            f"kernel: an agent lies outside the admissible arena |p| <= {arena:g}; the "
+            "divergence claim covers the arena only"
+        )
+    deficit = rounding_deficit(P, V, W, layout["dt"], arena)
+    with np.errstate(all="ignore"):
+        ok_r = wdp - d * wn - deficit >= WITNESS_RTOL * wn * (np.hypot(dp[:, 0], dp[:, 1]) + d)
+    if not np.all(ok_r):
+        k = int(np.flatnonzero(~ok_r)[0])
+        return CheckResult.unknown(
+            f"kernel: divergence witness of agents {int(I[k])} and {int(J[k])} fails for the "
+            f"iterated float plant (rounding may close the pair by {deficit[k]:.3g} before "
+            f"an agent leaves the arena |p| <= {arena:g})"
+        )
     sep = layout["d_min"]
-    future = float(np.min(wdp / wn)) - sep if I.size else np.inf
+    future = float(np.min((wdp - deficit) / wn)) - sep if I.size else np.inf
     now = problem.spec.min_margin(x)[1]
     return CheckResult.safe(
         cert, float(min(now, future)),
         "kernel: every pair diverges (witness directions re-checked with relative "
-        f"margin {WITNESS_RTOL:g})",
+        f"margin {WITNESS_RTOL:g}; the float plant's rounding bounded while the agents "
+        f"stay in the arena |p| <= {arena:g}, which is the claim's scope)",
     )
 
 
@@ -391,6 +501,7 @@ def _rays_intersect(pi: list[Fraction], vi: list[Fraction],
 
 
 @register(PaperRayCertificate)
+@guarded
 def check_paper_rays(cert: PaperRayCertificate, problem: Problem) -> CheckResult:
     """Re-check the paper's ray claim exactly (rational arithmetic); UNSOUND claim.
 

@@ -66,6 +66,7 @@ from numpy.typing import NDArray
 from bbverify.certificates import Certificate, register_certificate
 from bbverify.errors import DimensionMismatch, InvalidArgument, MalformedCertificate
 from bbverify.kernel import Problem, register
+from bbverify.kernel._guard import guarded
 from bbverify.plant import FeedbackModePlant, LinearPlant, SafetySpec
 from bbverify.verdict import CheckResult, Counterexample, Verdict
 from reach import _tolerance as tol
@@ -521,6 +522,7 @@ def _read_lyapunov(cert: LyapunovCertificate, n: int, m: int) -> tuple[FloatArra
 
 
 @register(LyapunovCertificate)
+@guarded
 def check_lyapunov(cert: LyapunovCertificate, problem: Problem) -> CheckResult:
     """Re-check a :class:`LyapunovCertificate` against the problem's declared system.
 
@@ -620,6 +622,7 @@ def rollout_margins(
 
 
 @register(LyapunovRolloutCertificate)
+@guarded
 def check_lyapunov_rollout(cert: LyapunovRolloutCertificate, problem: Problem) -> CheckResult:
     """Re-simulate the sequence, check every state and input, and the terminal ellipsoid.
 

@@ -12,10 +12,12 @@ from numpy.typing import NDArray
 from bbverify.certificates import TerminalCertificate
 from bbverify.kernel import Problem
 from bbverify.kernel.divergence import (
+    DEFAULT_ARENA,
     EXTRA_KEY,
     DivergenceCertificate,
     PaperRayCertificate,
     pair_indices,
+    rounding_deficit,
 )
 
 __all__ = ["DivergenceTerminal", "PaperRayTerminal", "closest_approach", "rays_intersect"]
@@ -93,7 +95,11 @@ class DivergenceTerminal:
 
     For every pair, ``min over t >= 0 of |dp + t dv|`` (closed form, continuous
     time, so it also covers the motion between samples) must exceed ``d_min``; the
-    certificate carries one witness direction per pair for the kernel.
+    certificate carries one witness direction per pair for the kernel. Like the
+    kernel, it also requires every agent inside the problem's arena and the witness
+    to cover the iterated float plant's rounding until an agent leaves the arena
+    (:func:`~bbverify.kernel.divergence.rounding_deficit`), so that it never emits a
+    certificate the problem does not grant.
     """
 
     name = "divergence"
@@ -115,7 +121,21 @@ class DivergenceTerminal:
                 f"agents {int(I[k])} and {int(J[k])} coast to distance {dist[k]:.4g} "
                 f"< d_min {d_min:g} after {t[k]:.3g} s"
             )
-        return DivergenceCertificate(state=x, command=np.asarray(u), witnesses=_witnesses(dp, dv))
+        decl = problem.extra[EXTRA_KEY]
+        arena = float(decl.get("arena", DEFAULT_ARENA))
+        if not np.all(np.abs(P) <= arena):
+            return f"an agent lies outside the admissible arena |p| <= {arena:g}"
+        W = _witnesses(dp, dv)
+        deficit = rounding_deficit(P, V, W, float(decl["dt"]), arena)
+        wdp = np.einsum("ij,ij->i", W, dp)
+        short = ~(wdp - deficit > d_min * (1 + 1e-6))
+        if short.any():
+            k = int(np.flatnonzero(short)[0])
+            return (
+                f"agents {int(I[k])} and {int(J[k])}: rounding of the float plant may close "
+                f"them by {deficit[k]:.3g} before one leaves the arena"
+            )
+        return DivergenceCertificate(state=x, command=np.asarray(u), witnesses=W)
 
 
 def rays_intersect(p_i: FloatArray, v_i: FloatArray, p_j: FloatArray, v_j: FloatArray) -> bool:
