@@ -189,8 +189,8 @@ def planar_agents_extra(
         raise InvalidArgument(f"dt: expected a finite number > 0, got {dt!r}")
     if not np.isfinite(d_min) or d_min < 0:
         raise InvalidArgument(f"d_min: expected a finite number >= 0, got {d_min!r}")
-    if not (np.isfinite(arena) and 0 < arena <= 1e15):
-        raise InvalidArgument(f"arena: expected a finite half-width in (0, 1e15], got {arena!r}")
+    if not (np.isfinite(arena) and 0 < arena <= 1e18):
+        raise InvalidArgument(f"arena: expected a finite half-width in (0, 1e18], got {arena!r}")
     for name, kind in constraints.items():
         if kind not in CONSTRAINT_KINDS:
             raise InvalidArgument(
@@ -272,7 +272,7 @@ def _layout(problem: Problem, name: str) -> tuple[dict[str, Any] | None, str]:
     except (KeyError, TypeError, ValueError) as exc:
         return None, f"kernel: malformed {EXTRA_KEY!r} declaration ({exc})"
     if not (n >= 2 and dt > 0 and np.isfinite(dt) and d_min >= 0 and np.isfinite(d_min)
-            and 0 < arena <= 1e15):
+            and 0 < arena <= 1e18):
         return None, f"kernel: malformed {EXTRA_KEY!r} declaration (n, dt, d_min or arena out of range)"
     if decl.get("dynamics") != "double_integrator":
         return None, "kernel: the problem does not declare double-integrator dynamics"
