@@ -408,16 +408,17 @@ def check_flight(
         # curvature allowance and the rounding slack.
         dist = swept_pairwise_distances(rollout.positions[:end], curvature_allowance(rollout.dt))
         slack = ROUNDING * (1.0 + np.abs(rollout.positions[:end]).max())
-        low = dist - slack < d
+        low = ~(dist - slack >= d)  # NaN fails
         if low.any():
-            k, p = np.unravel_index(int(np.argmax(low.reshape(-1))), low.shape)
+            ks, ps = np.unravel_index(int(np.argmax(low.reshape(-1))), low.shape)
+            ki, pi_ = int(ks), int(ps)
             i, j = pair_indices(n)
             return CheckResult.unsafe(
-                Counterexample(offset_steps + int(k), f"separation:{i[p]}-{j[p]}",
-                               float(dist[k, p] - d),
-                               np.asarray(rollout.positions[k]).reshape(-1).copy()),
-                f"aircraft {i[p]} and {j[p]} come within {dist[k, p]:.1f} ft (< {d:g} ft) "
-                f"at integration step {offset_steps + int(k)}",
+                Counterexample(offset_steps + ki, f"separation:{i[pi_]}-{j[pi_]}",
+                               float(dist[ki, pi_] - d),
+                               np.asarray(rollout.positions[ki]).reshape(-1).copy()),
+                f"aircraft {i[pi_]} and {j[pi_]} come within {dist[ki, pi_]:.1f} ft (< {d:g} ft) "
+                f"at integration step {offset_steps + ki}",
             )
     return None
 

@@ -200,4 +200,5 @@ def circling_pair_min_distance(
     a = np.asarray(center_i, dtype=np.float64) - np.asarray(center_j, dtype=np.float64)
     b0 = radius_i * np.cos(phase_i) - radius_j * np.cos(phase_j)
     b1 = radius_i * np.sin(phase_i) - radius_j * np.sin(phase_j)
-    return np.abs(np.hypot(a[..., 0], a[..., 1]) - np.hypot(b0, b1))
+    out: FloatArray = np.abs(np.hypot(a[..., 0], a[..., 1]) - np.hypot(b0, b1))
+    return out

@@ -29,7 +29,7 @@ def model_for(x: np.ndarray, v_set: float = 807.0) -> FleetModel:
     return FleetModel(np.zeros((n, 2)), h_set=1000.0, v_set=v_set)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def diverging():
     """(checker, x0, rollout certificate): two aircraft flying apart, STRAIGHT."""
     x = pair_state(20000.0, 0.0, math.pi)
@@ -39,7 +39,7 @@ def diverging():
     return checker, x, result.certificate
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def circling(speed: float = 807.0):
     """(checker, x0, rollout certificate): two aircraft circling, 60000 ft apart."""
     x = pair_state(60000.0, 0.0, math.pi, speed=speed)

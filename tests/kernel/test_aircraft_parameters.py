@@ -17,9 +17,7 @@ import pytest
 
 from bbverify import Verdict, kernel
 from bbverify.aircraft.certificates import (
-    CirclingCertificate,
     DivergingFlightCertificate,
-    FleetRolloutCertificate,
 )
 from bbverify.aircraft.fleet import CIRCLE, STRAIGHT
 from bbverify.aircraft.geometry import pairwise_distances
@@ -64,7 +62,8 @@ def test_certificate_parameters_only_tighten():
     loose = dataclasses.replace(term, settle=0.0, window=0.0, settled_roll_deg=80.0)
     result = kernel.check(loose, problem)
     assert result.is_safe
-    assert "settle 10 s" in result.reason and "window 6 s" in result.reason
+    assert "settle 10 s" in result.reason
+    assert "window 6 s" in result.reason
     # A stricter roll bound than the flight meets is enforced.
     strict = dataclasses.replace(term, settled_roll_deg=0.0)
     assert kernel.check(strict, problem).verdict is Verdict.UNKNOWN
@@ -116,10 +115,11 @@ def test_ill_typed_fields_raise_malformed_not_raw_errors(field, value):
 
 
 def test_circling_is_proved_for_the_problem_horizon_and_says_what_it_assumes():
-    checker, x, cert = circling(speed=700.0)  # off trim: speed converges to 807
+    checker, _x, cert = circling(speed=700.0)  # off trim: speed converges to 807
     result = kernel.check(cert, checker.problem)
     assert result.is_safe
-    assert "A-CIRCLE" in result.reason and "proved" in result.reason
+    assert "A-CIRCLE" in result.reason
+    assert "proved" in result.reason
     term = cert.terminal
     horizon = checker.assumptions.circling_horizon
     # The fit claim holds over the whole horizon the kernel flew, not one period.

@@ -86,6 +86,7 @@ import os
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -142,7 +143,7 @@ _THREADS_LOCK = threading.Lock()
 def _numba_threads() -> int:
     import numba
 
-    if numba.config.DISABLE_JIT:
+    if getattr(numba.config, "DISABLE_JIT", False):
         return 1
     return int(numba.get_num_threads())
 
@@ -154,13 +155,14 @@ def _run_rk4(parallel: bool | None, n: int, steps: int, *args: object) -> int:
     else:
         want = bool(parallel)
     threads = _numba_threads() if want and n > 1 and os.getpid() == _IMPORT_PID else 1
+    kernels: Any = _kernels  # numba dispatchers: typed by their compiled signatures
     if threads > 1:
         if _THREADS_LOCK.acquire(blocking=False):
             try:
-                return int(_kernels.rk4_segments_parallel(*args, threads))
+                return int(kernels.rk4_segments_parallel(*args, threads))
             finally:
                 _THREADS_LOCK.release()
-    return int(_kernels.rk4_segments(*args))
+    return int(kernels.rk4_segments(*args))
 
 
 class ModelDomainError(BBVerifyError):
