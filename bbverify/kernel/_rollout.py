@@ -95,7 +95,8 @@ def check_rollout(cert: RolloutCertificate, problem: Problem) -> CheckResult:
     result = check(terminal, problem)
     if result.verdict is not Verdict.SAFE:
         return result
-    return CheckResult.safe(cert, float(min(margins.min(), result.min_margin)), "kernel: rollout and terminal re-checked")
+    return CheckResult.safe(cert, float(min(margins.min(), result.min_margin)),
+                            f"kernel: rollout re-simulated; terminal: {result.reason}")
 
 
 @register(AtRestCertificate)
