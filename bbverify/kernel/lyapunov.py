@@ -41,8 +41,20 @@ inputs (``input_margin``)
     For every row ``k_j`` of ``K``: ``umax_j - sqrt(level k_j P^{-1} k_j^T) >=
     input_margin`` (the same bound with ``a = k_j``).
 
-Soundness: the claims are about the exact model ``x+ = (A + B K) x`` with the float
-matrices of the problem and the certificate read as exact numbers; rounding in the
+Forever in floating point: the plant the kernel trusts iterates
+``x+ = fl(A x + B fl(K x))``, not the exact map. The kernel also proves that the
+*float* iteration never leaves ``E`` (:func:`float_step_factor`): each computed step
+is ``Acl x + e`` with ``|e|_2 <= delta |x|_2 + tau``, ``delta = 2 gamma(n + m + 4)
+(|A|_F + 2 |B|_F |K|_F)`` and ``tau = sqrt(n) (n + m + 2) TINY`` (underflow), so
+with ``lambda_max(P) <= |P|_F = L`` and ``lambda_min(P) >= p_min``,
+``sqrt(V(x+)) <= rho sqrt(V(x)) + sqrt(L) tau`` where ``rho = sqrt(1 - mu / L) +
+delta sqrt(L / p_min)`` and ``mu`` is the re-derived invariance bound. The kernel
+requires ``rho < 1`` and ``(1 - rho) sqrt(level) >= sqrt(L) tau``: then
+``V(x) <= level`` implies ``V(x+) <= level`` for the float plant too, for every step.
+
+Soundness: the claims are about the model ``x+ = (A + B K) x`` with the float
+matrices of the problem and the certificate read as exact numbers, iterated in
+binary64 as above; rounding in the
 kernel's own arithmetic is covered by the allowances above (first-order bounds,
 inflated by a factor of at least 2, and ``EIG_FACTOR`` covering LAPACK's symmetric
 eigenvalue error ``p(n) u |M|_2`` for the modest ``p(n)`` of its algorithms). The
@@ -79,6 +91,7 @@ __all__ = [
     "LyapunovCertificate",
     "LyapunovRolloutCertificate",
     "check_lyapunov",
+    "float_step_factor",
     "check_lyapunov_rollout",
     "ellipsoid_margin",
     "linear_problem",
@@ -409,6 +422,29 @@ def lyapunov_bounds(system: ConstrainedLinearSystem, P: FloatArray, K: FloatArra
     return LyapunovBounds(float(p_min) if math.isfinite(p_min) else -math.inf, float(invariance), state, inputs)
 
 
+def float_step_factor(system: ConstrainedLinearSystem, P: FloatArray, K: FloatArray, level: float,
+                      bounds: LyapunovBounds) -> float:
+    """``rho`` of the module docstring's float-iteration argument, or ``inf``.
+
+    The ellipsoid is invariant under the iterated float plant when the result is
+    ``< 1`` and ``(1 - rho) sqrt(level) >= sqrt(|P|_F) tau`` (checked here: a
+    failure returns ``inf``).
+    """
+    n, m = system.state_dim, system.input_dim
+    mu, p_min = bounds.invariance, bounds.p_min
+    if not (mu >= 0.0 and p_min > 0.0):
+        return math.inf
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        L = float(np.linalg.norm(P)) * (1.0 + tol.gamma(n * n + 2))
+        delta = 2.0 * tol.gamma(n + m + 4) * (
+            float(np.linalg.norm(system.A)) + 2.0 * float(np.linalg.norm(system.B)) * float(np.linalg.norm(K))
+        ) * (1.0 + tol.gamma(2 * n * n + 8))
+        tau = math.sqrt(n) * (n + m + 2) * tol.TINY
+        rho = (math.sqrt(max(0.0, 1.0 - mu / L)) + delta * math.sqrt(L / p_min)) * (1.0 + 1e-12)
+        ok = rho < 1.0 and (1.0 - rho) * math.sqrt(level) >= math.sqrt(L) * tau * (1.0 + 1e-12)
+    return rho if (ok and math.isfinite(rho)) else math.inf
+
+
 def _support_margin(P: FloatArray, p_low: float, level: float, a: FloatArray, b: float) -> float:
     """Lower bound of ``b - sqrt(level a^T P^{-1} a)`` (the support of E along ``a``)."""
     q = _inverse_form_upper(P, p_low, a)
@@ -552,6 +588,12 @@ def check_lyapunov(cert: LyapunovCertificate, problem: Problem) -> CheckResult:
             f"kernel: invariance fails: lambda_min(P - Acl^T P Acl) >= {b.invariance:.6g} re-derived, "
             f"{inv_claim:.6g} claimed"
         )
+    rho = float_step_factor(system, P, K, level, b)
+    if not rho < 1.0:
+        return CheckResult.unknown(
+            "kernel: the invariance margin does not cover the rounding of the iterated float "
+            "plant (fl(A x + B fl(K x)) may leave the ellipsoid)"
+        )
     need = max(state_claim, problem.tolerance)
     if not np.all(b.state >= need):
         i = int(np.argmin(b.state))
@@ -570,7 +612,8 @@ def check_lyapunov(cert: LyapunovCertificate, problem: Problem) -> CheckResult:
     return CheckResult.safe(
         cert, margin,
         f"kernel: ellipsoid re-checked without a solver (invariance >= {b.invariance:.3g}, "
-        f"state margin >= {b.state.min():.3g}, input margin >= {b.inputs.min():.3g})",
+        f"state margin >= {b.state.min():.3g}, input margin >= {b.inputs.min():.3g}; invariant "
+        f"for the iterated float plant, contraction {rho:.12g} per step)",
     )
 
 
