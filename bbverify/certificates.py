@@ -156,14 +156,21 @@ def _encode(value: Any) -> Any:
     raise MalformedCertificate(f"certificate field: cannot serialise {type(value).__name__}")
 
 
-_DTYPES = frozenset({"float64", "float32", "int64", "int32", "bool"})
+def _numeric_dtype(name: object) -> bool:
+    """True for the names of real numeric numpy dtypes (bool, ints, floats)."""
+    if not isinstance(name, str):
+        return False
+    try:
+        return np.dtype(name).kind in "biuf"
+    except TypeError:
+        return False
 
 
 def _decode(value: Any) -> Any:
     if isinstance(value, dict):
         if "__array__" in value:
             dtype = value.get("dtype", "float64")
-            if dtype not in _DTYPES:
+            if not _numeric_dtype(dtype):
                 raise MalformedCertificate(f"certificate: array dtype {dtype!r} is not numeric")
             arr = np.array(value["__array__"], dtype=dtype)
             arr = arr.reshape(value.get("shape", arr.shape))
@@ -231,6 +238,18 @@ def _validate_numbers(cert: Certificate) -> None:
     """No NaN in any numeric field; no inf outside ``cert.infinite_ok``."""
     for f in fields(cert):
         value = getattr(cert, f.name)
+        declared = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        if declared in ("float", "int"):
+            if isinstance(value, bool) or not isinstance(value, float | int):
+                raise MalformedCertificate(
+                    f"certificate {cert.kind!r}: field {f.name} must be a number, got "
+                    f"{type(value).__name__}"
+                )
+        elif "Array" in declared and not isinstance(value, np.ndarray):
+            raise MalformedCertificate(
+                f"certificate {cert.kind!r}: field {f.name} must be an encoded array, got "
+                f"{type(value).__name__}"
+            )
         if isinstance(value, Certificate) or isinstance(value, str) or value is None:
             continue
         if isinstance(value, bool):

@@ -52,15 +52,18 @@ declared in the trusted problem (``planar_agents_extra(..., arena=A)``, default
 * inside the arena ``eta_c <= eta(A) = margin(A + dt |v_c|, 4n)`` for every step, so
   after k steps ``w . r_k >= w . dp + k (dt w . dv - rho)`` with ``rho = sum_c |w_c|
   (eta_ic + eta_jc)`` (``r_k`` the computed relative position);
+  (also ``eta_c <= dt |v_c| (1 + 8u)``: the computed position is the float nearest
+  to ``p + fl(dt v)`` and ``p`` itself is a float);
 * an agent with a coordinate ``dt |v_c| > eta_c`` moves monotonically in it by at
   least ``dt |v_c| - eta_c`` per step, so it leaves the arena within ``K_a`` steps;
-  a pair's claim ends when one of its agents leaves (``K = min(K_i, K_j)``; ``inf``
-  for two agents that cannot be shown to leave);
+  a pair's claim ends when one of its agents leaves, and after at most the
+  problem's ``horizon_steps`` (default :data:`DEFAULT_HORIZON_STEPS`, 1e12 steps):
+  ``K = min(K_i, K_j, horizon_steps)``;
 * the kernel requires ``w . dp - d >= K max(0, rho - dt w . dv)`` on top of the
   witness test (``inf * 0 = 0``: a pair with ``dt w . dv >= rho`` never closes in).
 
-**What a SAFE divergence verdict claims**: for every pair and every step k such that
-both agents stayed inside the arena at steps 0..k, the computed relative position
+**What a SAFE divergence verdict claims**: for every pair and every step
+``k <= horizon_steps`` such that both agents stayed inside the arena at steps 0..k, the computed relative position
 (and every point of the segment between consecutive computed samples) is farther
 than ``d_min`` from the origin. Outside the arena the problem makes no claim: the
 arena is an admissibility boundary of the problem (agents leaving it are out of
@@ -92,6 +95,7 @@ from reach import _tolerance as tol
 __all__ = [
     "CONSTRAINT_KINDS",
     "DEFAULT_ARENA",
+    "DEFAULT_HORIZON_STEPS",
     "EXTRA_KEY",
     "STEP_RTOL",
     "WITNESS_RTOL",
@@ -117,9 +121,13 @@ CONSTRAINT_KINDS = ("pairwise_separation", "pairwise_segment", "velocity_only")
 WITNESS_RTOL = 1e-9
 
 #: Half-width (|p|_inf, in the scene's length unit) of the admissible arena when the
-#: problem declares none: 1e4 (the robot scenes live within ~20 m of the origin).
-#: Over it the per-step rounding of a position is below ~1e-11.
-DEFAULT_ARENA = 1e4
+#: problem declares none: 1e3 (the robot scenes live within ~20 m of the origin).
+#: Over it the per-step rounding of a position is below ~3e-12.
+DEFAULT_ARENA = 1e3
+
+#: Steps the divergence claim covers at most (with dt = 0.3 s, ~9,500 years): it caps
+#: the rounding accumulated by agents too slow to be shown to leave the arena.
+DEFAULT_HORIZON_STEPS = 1e12
 
 #: Relative tolerance of the one-step structural check ``f(x, 0) == (p + dt v, v)``;
 #: it only guards against a plant that is not the declared double integrator (a wrong
@@ -153,7 +161,7 @@ def pair_indices(n_agents: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
 
 def planar_agents_extra(
     n_agents: int, dt: float, d_min: float, constraints: Mapping[str, str],
-    arena: float = DEFAULT_ARENA,
+    arena: float = DEFAULT_ARENA, horizon_steps: float = DEFAULT_HORIZON_STEPS,
 ) -> dict[str, Any]:
     """The ``problem.extra`` entry that declares a fleet of planar double integrators.
 
@@ -172,6 +180,8 @@ def planar_agents_extra(
         Half-width ``A`` of the admissible arena ``|p|_inf <= A`` (module docstring,
         "Forever in floating point"): the divergence claim covers the time until an
         agent leaves it.
+    horizon_steps
+        The most steps the divergence claim covers (>= 1).
 
     Returns
     -------
@@ -191,6 +201,8 @@ def planar_agents_extra(
         raise InvalidArgument(f"d_min: expected a finite number >= 0, got {d_min!r}")
     if not (np.isfinite(arena) and 0 < arena <= 1e18):
         raise InvalidArgument(f"arena: expected a finite half-width in (0, 1e18], got {arena!r}")
+    if not (np.isfinite(horizon_steps) and 1 <= horizon_steps <= 1e15):
+        raise InvalidArgument(f"horizon_steps: expected a number of steps in [1, 1e15], got {horizon_steps!r}")
     for name, kind in constraints.items():
         if kind not in CONSTRAINT_KINDS:
             raise InvalidArgument(
@@ -202,6 +214,7 @@ def planar_agents_extra(
             "dt": float(dt),
             "d_min": float(d_min),
             "arena": float(arena),
+            "horizon_steps": float(horizon_steps),
             "layout": "per agent: p_x, p_y, v_x, v_y; command per agent: a_x, a_y",
             "dynamics": "double_integrator",
             "constraints": dict(constraints),
@@ -268,11 +281,12 @@ def _layout(problem: Problem, name: str) -> tuple[dict[str, Any] | None, str]:
         dt = float(decl["dt"])
         d_min = float(decl["d_min"])
         arena = float(decl.get("arena", DEFAULT_ARENA))
+        horizon_steps = float(decl.get("horizon_steps", DEFAULT_HORIZON_STEPS))
         kinds = dict(decl["constraints"])
     except (KeyError, TypeError, ValueError) as exc:
         return None, f"kernel: malformed {EXTRA_KEY!r} declaration ({exc})"
     if not (n >= 2 and dt > 0 and np.isfinite(dt) and d_min >= 0 and np.isfinite(d_min)
-            and 0 < arena <= 1e18):
+            and 0 < arena <= 1e18 and 1 <= horizon_steps <= 1e15):
         return None, f"kernel: malformed {EXTRA_KEY!r} declaration (n, dt, d_min or arena out of range)"
     if decl.get("dynamics") != "double_integrator":
         return None, "kernel: the problem does not declare double-integrator dynamics"
@@ -290,11 +304,13 @@ def _layout(problem: Problem, name: str) -> tuple[dict[str, Any] | None, str]:
             f"kernel: {name} cannot show constraints {missing} forever (their kind is "
             f"not declared as one of {CONSTRAINT_KINDS})"
         )
-    return {"n": n, "dt": dt, "d_min": d_min, "arena": arena, "kinds": kinds}, ""
+    return {"n": n, "dt": dt, "d_min": d_min, "arena": arena, "horizon_steps": horizon_steps,
+            "kinds": kinds}, ""
 
 
 def rounding_deficit(
     P: FloatArray, V: FloatArray, W: FloatArray, dt: float, arena: float,
+    horizon_steps: float = 1e12,
 ) -> FloatArray:
     """Extra position margin each pair's witness needs for the iterated float plant.
 
@@ -304,8 +320,8 @@ def rounding_deficit(
         ``(n, 2)`` positions and velocities (inside the arena).
     W
         ``(P, 2)`` unit witnesses, rows in :func:`pair_indices` order.
-    dt, arena
-        The declared period and arena half-width.
+    dt, arena, horizon_steps
+        The declared period, arena half-width and step horizon.
 
     Returns
     -------
@@ -317,12 +333,17 @@ def rounding_deficit(
     n = P.shape[0]
     I, J = pair_indices(n)
     with np.errstate(over="ignore", invalid="ignore"):
-        eta = np.where(V != 0.0, tol.margin(arena + dt * np.abs(V), 4 * n), 0.0)
+        # Per-step rounding of a position coordinate: Higham's bound over the arena,
+        # and never more than the (rounded) increment itself (the result is the float
+        # nearest to p + fl(dt v), and p is a float).
+        eta = np.minimum(tol.margin(arena + dt * np.abs(V), 4 * n),
+                         dt * np.abs(V) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF) + tol.TINY)
+        eta = np.where(V != 0.0, eta, 0.0)
         # Steps to leave the arena, per coordinate that provably moves.
         step = dt * np.abs(V) - eta
         room = arena - np.sign(V) * P
         k_c = np.where(step > 0, np.floor(room / np.where(step > 0, step, 1.0)) + 1.0, np.inf)
-        k_agent = k_c.min(axis=1)
+        k_agent = np.minimum(k_c.min(axis=1), horizon_steps)
         K = np.minimum(k_agent[I], k_agent[J])
         rho = np.abs(W[:, 0]) * (eta[I, 0] + eta[J, 0]) + np.abs(W[:, 1]) * (eta[I, 1] + eta[J, 1])
         rho = rho * (1.0 + 1e-6)
@@ -440,7 +461,7 @@ def check_divergence(cert: DivergenceCertificate, problem: Problem) -> CheckResu
             f"kernel: an agent lies outside the admissible arena |p| <= {arena:g}; the "
             "divergence claim covers the arena only"
         )
-    deficit = rounding_deficit(P, V, W, layout["dt"], arena)
+    deficit = rounding_deficit(P, V, W, layout["dt"], arena, layout["horizon_steps"])
     with np.errstate(all="ignore"):
         ok_r = wdp - d * wn - deficit >= WITNESS_RTOL * wn * (np.hypot(dp[:, 0], dp[:, 1]) + d)
     if not np.all(ok_r):
@@ -457,7 +478,8 @@ def check_divergence(cert: DivergenceCertificate, problem: Problem) -> CheckResu
         cert, float(min(now, future)),
         "kernel: every pair diverges (witness directions re-checked with relative "
         f"margin {WITNESS_RTOL:g}; the float plant's rounding bounded while the agents "
-        f"stay in the arena |p| <= {arena:g}, which is the claim's scope)",
+        f"stay in the arena |p| <= {arena:g}, for at most {layout['horizon_steps']:g} steps: the "
+        "claim's scope)",
     )
 
 

@@ -13,7 +13,9 @@ from bbverify.certificates import TerminalCertificate
 from bbverify.kernel import Problem
 from bbverify.kernel.divergence import (
     DEFAULT_ARENA,
+    DEFAULT_HORIZON_STEPS,
     EXTRA_KEY,
+    WITNESS_RTOL,
     DivergenceCertificate,
     PaperRayCertificate,
     pair_indices,
@@ -126,9 +128,12 @@ class DivergenceTerminal:
         if not np.all(np.abs(P) <= arena):
             return f"an agent lies outside the admissible arena |p| <= {arena:g}"
         W = _witnesses(dp, dv)
-        deficit = rounding_deficit(P, V, W, float(decl["dt"]), arena)
+        horizon = float(decl.get("horizon_steps", DEFAULT_HORIZON_STEPS))
+        deficit = rounding_deficit(P, V, W, float(decl["dt"]), arena, horizon)
         wdp = np.einsum("ij,ij->i", W, dp)
-        short = ~(wdp - deficit > d_min * (1 + 1e-6))
+        # The kernel's test with twice its outward margin.
+        need = 2 * WITNESS_RTOL * (np.hypot(dp[:, 0], dp[:, 1]) + d_min)
+        short = ~(wdp - deficit - d_min >= need)
         if short.any():
             k = int(np.flatnonzero(short)[0])
             return (

@@ -21,6 +21,7 @@ default suite; ``BBVERIFY_MUTANTS=N`` sets the examples per type, and
 
 from __future__ import annotations
 
+import collections
 import copy
 import functools
 import math
@@ -237,7 +238,7 @@ BUILDERS: dict[str, Callable[[], Case]] = {
 }
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def case(name: str) -> Case:
     return BUILDERS[name]()
 
@@ -351,6 +352,9 @@ def _check_mutant(c: Case, data: dict[str, Any]) -> str:
     return "safe and replayed"
 
 
+TALLY: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
+
+
 def _run(name: str, examples: int) -> None:
     c = case(name)
     base = to_dict(c.cert)
@@ -361,10 +365,12 @@ def _run(name: str, examples: int) -> None:
               suppress_health_check=list(HealthCheck))
     @given(mutants(base))
     def run(data: dict[str, Any]) -> None:
-        outcome = _check_mutant(c, data)
-        event(outcome.split(":")[0])
+        outcome = _check_mutant(c, data).split(":")[0]
+        event(outcome)
+        TALLY[name][outcome] += 1
 
     run()
+    print(f"{name}: {dict(TALLY[name])}")  # the README's figures (pytest -s)
 
 
 @pytest.mark.parametrize("name", list(BUILDERS))

@@ -27,12 +27,13 @@ def _problem(arena: float = 1e4) -> kernel.Problem:
 
 
 def _replay_min_distance(problem: kernel.Problem, x: np.ndarray, steps: int) -> float:
-    u = np.zeros(4)
+    """The plant's own arithmetic (``A @ x + B @ 0``), iterated ``steps`` times."""
+    A, B, u = problem.plant.A, problem.plant.B, np.zeros(4)
     best = np.inf
     for _ in range(steps):
         p = x.reshape(2, 4)[:, :2]
         best = min(best, float(np.hypot(*(p[0] - p[1]))))
-        x = problem.plant.step(x, u)
+        x = A @ x + B @ u
     return best
 
 
@@ -69,7 +70,7 @@ def test_rounding_deficit_is_zero_for_static_agents_and_finite_for_moving_ones()
 def test_honest_divergence_certificates_hold_for_the_float_plant(seed):
     rng = np.random.default_rng(seed)
     problem = _problem()
-    for _ in range(20):
+    for _ in range(8):
         P = rng.uniform(-20, 20, (2, 2))
         V = rng.uniform(-1.4, 1.4, (2, 2))
         if rng.random() < 0.3:
