@@ -44,7 +44,7 @@ from bbverify.certificates import (
     to_dict,
 )
 from bbverify.errors import InvalidArgument, MalformedCertificate
-from bbverify.kernel.divergence import planar_agents_extra
+from bbverify.kernel.divergence import DEFAULT_ARENA, planar_agents_extra
 from bbverify.plant import LinearPlant, SafetySpec
 from bbverify.robots.model import RobotParams, robot_plant, robot_spec
 from bbverify.robots.terminal import DivergenceTerminal, PaperRayTerminal
@@ -101,7 +101,7 @@ def _robot_replay(cert: RolloutCertificate, problem: kernel.Problem) -> bool:
     n = ROBOTS.n_agents
     agents = xs.reshape(xs.shape[0], n, 4)
     P, V = agents[..., :2], agents[..., 2:]
-    inside = np.all(np.abs(P) <= 1e4, axis=(1, 2))  # the problem's (default) arena
+    inside = np.all(np.abs(P) <= DEFAULT_ARENA, axis=(1, 2))  # the problem's arena
     last = int(np.argmin(inside)) if not inside.all() else xs.shape[0]
     i, j = np.triu_indices(n, 1)
     rel = P[:last, i] - P[:last, j]
