@@ -115,7 +115,8 @@ def test_exact_certificate_is_complete_away_from_the_boundary(x):
     from bbverify.kernel.divergence import rounding_deficit
 
     W = (dp + (dv * max(0.0, -(dp @ dv.T).item() / max((dv @ dv.T).item(), 1e-300)))) if dist[0] > 0 else dp
-    W = W / np.hypot(*W[0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        W = W / np.hypot(*W[0])
     deficit = float(rounding_deficit(x.reshape(2, 4)[:, :2], x.reshape(2, 4)[:, 2:], W, PARAMS.dt, 1e3)[0])
     if cert is not None:
         assert dist[0] > D_MIN * (1 + 1e-6)
