@@ -87,7 +87,11 @@ class AtRestCertificate(TerminalCertificate):
 
     Claim: ``f(state, command, 0) == state`` exactly (bit for bit), and ``state`` is
     admissible. Then repeating the command keeps the state forever, so it stays
-    admissible. Sound for deterministic plants only.
+    admissible. Sound for deterministic plants only. The float plant is a
+    deterministic function, so the iterated float plant stays at ``state`` too: no
+    rounding allowance is needed.
+
+    Claims (re-derived): ``state``, ``command``. Parameters: none.
     """
 
     kind: ClassVar[str] = "at_rest"
@@ -102,6 +106,9 @@ class InvariantCertificate(TerminalCertificate):
     author asserts (and is responsible for) the set being forward invariant under
     the repeated command for every disturbance and contained in the admissible
     states; the kernel checks membership and admissibility of ``state``.
+
+    Claims (re-derived): ``state``, ``command``. Parameter: ``invariant`` names a set
+    the problem owns (its invariance is the problem's assumption).
     """
 
     kind: ClassVar[str] = "invariant"
@@ -127,6 +134,12 @@ class RolloutCertificate(Certificate):
     tolerance
         The margin every state had to clear (>= 0), an outward allowance for
         rounding between the producer's arithmetic and the plant's.
+
+    Notes
+    -----
+    Claims (re-derived): ``x0``, ``commands``, ``terminal``; ``margins`` is
+    informative only. ``tolerance`` is a parameter that may only tighten: the kernel
+    refuses one below ``problem.tolerance``.
     """
 
     kind: ClassVar[str] = "rollout"

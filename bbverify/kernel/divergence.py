@@ -244,7 +244,13 @@ class DivergenceCertificate(TerminalCertificate):
     ``t >= 0`` and every pair. Proof: ``|dp + t dv| |w| >= w.(dp + t dv) =
     w.dp + t w.dv >= w.dp > d_min |w|``. The witness exists whenever the claim holds
     for a point state (take ``w`` toward the closest point of the relative ray), so
-    the certificate is complete up to the float margin :data:`WITNESS_RTOL`.
+    the certificate is complete up to the float margin :data:`WITNESS_RTOL` and the
+    rounding allowance of the iterated float plant (module docstring, "Forever in
+    floating point").
+
+    Claims (re-derived): ``state``, ``command``, ``witnesses``. Parameters (from
+    ``problem.extra["planar_agents"]``): ``n_agents``, ``dt``, ``d_min``, ``arena``,
+    ``horizon_steps`` and the constraint kinds.
     """
 
     kind: ClassVar[str] = "planar_divergence"

@@ -263,7 +263,12 @@ class LyapunovCertificate(Certificate):
     Claim: ``E`` is forward invariant under ``x+ = (A + B K) x``, inside
     ``{H x <= h}``, and ``|K x| <= umax`` on ``E``; hence the feedback ``K`` applied
     forever from any state of ``E`` keeps every state admissible and every input
-    within bounds. See the module docstring for how the kernel re-derives it.
+    within bounds. See the module docstring for how the kernel re-derives it, also
+    for the iterated float plant.
+
+    Claims (re-derived): ``P``, ``K``, ``level`` and the three margins. Parameters
+    (the problem's ``extra["linear_system"]``): ``A``, ``B``, ``H``, ``h``, ``umax``,
+    and ``problem.tolerance``.
     """
 
     kind: ClassVar[str] = "lyapunov"
