@@ -1,15 +1,16 @@
 """Certificate mutation fuzzing (issue #14): mutants the kernel calls SAFE must be safe.
 
-For every certificate type with a kernel check in this worktree's ownership (rollout,
-at rest, invariant, planar divergence, the paper's rays, Lyapunov rollouts, aircraft
-rollouts with diverging, circling and paper terminals), an honest SAFE certificate
+For every certificate type with a registered kernel check (rollout, at rest,
+invariant, planar divergence, the paper's rays, Lyapunov rollouts, zonotope reach
+sets, aircraft rollouts with diverging, circling and paper terminals), an honest SAFE certificate
 from a small, fast scene is serialised (:func:`to_dict`), one or more of its fields
 are mutated (values, signs, NaN, inf, null, huge, tiny, types, lengths, shapes,
 swapped pairs, dropped and extra fields), and the mutant is rebuilt
 (:func:`from_dict`) and re-checked. A mutant may be malformed, UNKNOWN or UNSAFE;
 when the kernel still calls it SAFE, its sequence is replayed by an independent long
 simulation (robots and linear plants: 10^4 steps of the plant's own arithmetic,
-checked at and between samples; aircraft: 30 simulated minutes with the project's
+checked at and between samples; reach sets: 40 sampled initial states, vertices and
+interior, 10^4 steps each; aircraft: 30 simulated minutes with the project's
 F-16 model, checked at every integration step) and the bound must hold. The paper's
 certificates are unsound by design: a SAFE verdict on them must say so.
 
@@ -224,6 +225,40 @@ def _aircraft_paper() -> Case:
     return Case("aircraft_paper", result.certificate, paper.problem, _aircraft_replay, unsound=True)
 
 
+# --- zonotope reach sets (uncertain robots) -------------------------------------------------
+
+
+def _reach_case() -> Case:
+    from bbverify.reachability_checker import robot_scene
+
+    checker, x, proposal = robot_scene("A", n_agents=3)
+    result = checker.check(x, proposal)
+    assert result.is_safe, result.reason
+    spec = checker.spec
+
+    def replay(c: Any, p: kernel.Problem) -> bool:
+        rng = np.random.default_rng(0)
+        N = spec.system.n_agents
+        A, B, G0 = spec.system.A, spec.system.B, spec.initial.generators
+        U = np.asarray(c.commands, float).reshape(-1, N, 2)
+        if not np.all(np.hypot(U[..., 0], U[..., 1]) <= spec.a_max):
+            return False
+        a = rng.uniform(-1, 1, size=(40, N, G0.shape[1]))
+        a[::2] = np.sign(a[::2])  # vertices and interior points
+        X = np.asarray(c.x0, float).reshape(N, 4)[None] + spec.initial.center + a @ G0.T
+        i, j = np.triu_indices(N, 1)
+        for k in range(U.shape[0] + ROBOT_STEPS):
+            dp = X[:, i, :2] - X[:, j, :2]
+            if not (np.all(np.hypot(dp[..., 0], dp[..., 1]) > spec.d_min)
+                    and np.all(np.hypot(X[..., 2], X[..., 3]) <= spec.v_max)):
+                return False
+            u = U[min(k, U.shape[0] - 1)]
+            X = X @ A.T + u @ B.T
+        return True
+
+    return Case("reach", result.certificate, checker.problem, replay)
+
+
 BUILDERS: dict[str, Callable[[], Case]] = {
     "robots_divergence": lambda: _robot_rollout("divergence"),
     "robots_paper_rays": lambda: _robot_rollout("paper_rays"),
@@ -235,6 +270,7 @@ BUILDERS: dict[str, Callable[[], Case]] = {
     "aircraft_circling": lambda: Case("aircraft_circling", circling()[2], circling()[0].problem,
                                       _aircraft_replay),
     "aircraft_paper": _aircraft_paper,
+    "reach": _reach_case,
 }
 
 
