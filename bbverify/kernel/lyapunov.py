@@ -740,5 +740,5 @@ def check_lyapunov_rollout(cert: LyapunovRolloutCertificate, problem: Problem) -
     return CheckResult.safe(
         cert, float(min(margins.min(), terminal.min_margin)),
         "kernel: rollout re-simulated, states and inputs re-checked, final state inside the "
-        "re-checked invariant ellipsoid of K",
+        f"re-checked invariant ellipsoid of K ({terminal.reason})",
     )
