@@ -49,6 +49,18 @@ class Certificate:
     """Base of all certificates. Subclasses are frozen dataclasses of plain data."""
 
     kind: ClassVar[str] = "certificate"
+    #: Fields allowed to be +-inf at load (informative values such as a single
+    #: aircraft's "minimum separation"); every other float must be finite. NaN is
+    #: never allowed.
+    infinite_ok: ClassVar[frozenset[str]] = frozenset({"margins"})
+
+    def validate(self) -> None:
+        """Type-specific load-time checks (physical bounds); raise MalformedCertificate.
+
+        Called by :func:`from_dict` after the generic checks (no NaN anywhere, no inf
+        outside :attr:`infinite_ok`). The kernel re-validates what it uses: this is
+        defence in depth, not the proof.
+        """
 
 
 @dataclass(frozen=True)
@@ -75,7 +87,11 @@ class AtRestCertificate(TerminalCertificate):
 
     Claim: ``f(state, command, 0) == state`` exactly (bit for bit), and ``state`` is
     admissible. Then repeating the command keeps the state forever, so it stays
-    admissible. Sound for deterministic plants only.
+    admissible. Sound for deterministic plants only. The float plant is a
+    deterministic function, so the iterated float plant stays at ``state`` too: no
+    rounding allowance is needed.
+
+    Claims (re-derived): ``state``, ``command``. Parameters: none.
     """
 
     kind: ClassVar[str] = "at_rest"
@@ -90,6 +106,9 @@ class InvariantCertificate(TerminalCertificate):
     author asserts (and is responsible for) the set being forward invariant under
     the repeated command for every disturbance and contained in the admissible
     states; the kernel checks membership and admissibility of ``state``.
+
+    Claims (re-derived): ``state``, ``command``. Parameter: ``invariant`` names a set
+    the problem owns (its invariance is the problem's assumption).
     """
 
     kind: ClassVar[str] = "invariant"
@@ -115,6 +134,12 @@ class RolloutCertificate(Certificate):
     tolerance
         The margin every state had to clear (>= 0), an outward allowance for
         rounding between the producer's arithmetic and the plant's.
+
+    Notes
+    -----
+    Claims (re-derived): ``x0``, ``commands``, ``terminal``; ``margins`` is
+    informative only. ``tolerance`` is a parameter that may only tighten: the kernel
+    refuses one below ``problem.tolerance``.
     """
 
     kind: ClassVar[str] = "rollout"
@@ -144,10 +169,23 @@ def _encode(value: Any) -> Any:
     raise MalformedCertificate(f"certificate field: cannot serialise {type(value).__name__}")
 
 
+def _numeric_dtype(name: object) -> bool:
+    """True for the names of real numeric numpy dtypes (bool, ints, floats)."""
+    if not isinstance(name, str):
+        return False
+    try:
+        return np.dtype(name).kind in "biuf"
+    except TypeError:
+        return False
+
+
 def _decode(value: Any) -> Any:
     if isinstance(value, dict):
         if "__array__" in value:
-            arr = np.array(value["__array__"], dtype=value.get("dtype", "float64"))
+            dtype = value.get("dtype", "float64")
+            if not _numeric_dtype(dtype):
+                raise MalformedCertificate(f"certificate: array dtype {dtype!r} is not numeric")
+            arr = np.array(value["__array__"], dtype=dtype)
             arr = arr.reshape(value.get("shape", arr.shape))
             arr.flags.writeable = False
             return arr
@@ -194,9 +232,51 @@ def from_dict(data: dict[str, Any]) -> Certificate:
             f"certificate {kind!r}: expected fields {sorted(names)}, got {sorted(given)}"
         )
     try:
-        return cls(**{name: _decode(data[name]) for name in names})
-    except (TypeError, ValueError) as exc:
+        cert = cls(**{name: _decode(data[name]) for name in names})
+    except MalformedCertificate:
+        raise
+    except (TypeError, ValueError, OverflowError, KeyError, AttributeError) as exc:
         raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
+    _validate_numbers(cert)
+    try:
+        cert.validate()
+    except MalformedCertificate:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
+    return cert
+
+
+def _validate_numbers(cert: Certificate) -> None:
+    """No NaN in any numeric field; no inf outside ``cert.infinite_ok``."""
+    for f in fields(cert):
+        value = getattr(cert, f.name)
+        declared = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        if declared in ("float", "int"):
+            if isinstance(value, bool) or not isinstance(value, float | int):
+                raise MalformedCertificate(
+                    f"certificate {cert.kind!r}: field {f.name} must be a number, got "
+                    f"{type(value).__name__}"
+                )
+        elif "Array" in declared and not isinstance(value, np.ndarray):
+            raise MalformedCertificate(
+                f"certificate {cert.kind!r}: field {f.name} must be an encoded array, got "
+                f"{type(value).__name__}"
+            )
+        if isinstance(value, Certificate) or isinstance(value, str) or value is None:
+            continue
+        if isinstance(value, bool):
+            continue
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise MalformedCertificate(
+                f"certificate {cert.kind!r}: field {f.name} is not numeric"
+            ) from None
+        if np.isnan(arr).any():
+            raise MalformedCertificate(f"certificate {cert.kind!r}: field {f.name} holds NaN")
+        if f.name not in cert.infinite_ok and not np.isfinite(arr).all():
+            raise MalformedCertificate(f"certificate {cert.kind!r}: field {f.name} holds inf")
 
 
 def save_certificate(cert: Certificate, path: str | Path) -> None:

@@ -12,10 +12,14 @@ from numpy.typing import NDArray
 from bbverify.certificates import TerminalCertificate
 from bbverify.kernel import Problem
 from bbverify.kernel.divergence import (
+    DEFAULT_ARENA,
+    DEFAULT_HORIZON_STEPS,
     EXTRA_KEY,
+    WITNESS_RTOL,
     DivergenceCertificate,
     PaperRayCertificate,
     pair_indices,
+    rounding_deficit,
 )
 
 __all__ = ["DivergenceTerminal", "PaperRayTerminal", "closest_approach", "rays_intersect"]
@@ -93,7 +97,11 @@ class DivergenceTerminal:
 
     For every pair, ``min over t >= 0 of |dp + t dv|`` (closed form, continuous
     time, so it also covers the motion between samples) must exceed ``d_min``; the
-    certificate carries one witness direction per pair for the kernel.
+    certificate carries one witness direction per pair for the kernel. Like the
+    kernel, it also requires every agent inside the problem's arena and the witness
+    to cover the iterated float plant's rounding until an agent leaves the arena
+    (:func:`~bbverify.kernel.divergence.rounding_deficit`), so that it never emits a
+    certificate the problem does not grant.
     """
 
     name = "divergence"
@@ -115,7 +123,24 @@ class DivergenceTerminal:
                 f"agents {int(I[k])} and {int(J[k])} coast to distance {dist[k]:.4g} "
                 f"< d_min {d_min:g} after {t[k]:.3g} s"
             )
-        return DivergenceCertificate(state=x, command=np.asarray(u), witnesses=_witnesses(dp, dv))
+        decl = problem.extra[EXTRA_KEY]
+        arena = float(decl.get("arena", DEFAULT_ARENA))
+        if not np.all(np.abs(P) <= arena):
+            return f"an agent lies outside the admissible arena |p| <= {arena:g}"
+        W = _witnesses(dp, dv)
+        horizon = float(decl.get("horizon_steps", DEFAULT_HORIZON_STEPS))
+        deficit = rounding_deficit(P, V, W, float(decl["dt"]), arena, horizon)
+        wdp = np.einsum("ij,ij->i", W, dp)
+        # The kernel's test with twice its outward margin.
+        need = 2 * WITNESS_RTOL * (np.hypot(dp[:, 0], dp[:, 1]) + d_min)
+        short = ~(wdp - deficit - d_min >= need)
+        if short.any():
+            k = int(np.flatnonzero(short)[0])
+            return (
+                f"agents {int(I[k])} and {int(J[k])}: rounding of the float plant may close "
+                f"them by {deficit[k]:.3g} before one leaves the arena"
+            )
+        return DivergenceCertificate(state=x, command=np.asarray(u), witnesses=W)
 
 
 def rays_intersect(p_i: FloatArray, v_i: FloatArray, p_j: FloatArray, v_j: FloatArray) -> bool:
