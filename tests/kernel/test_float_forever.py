@@ -21,7 +21,8 @@ PARAMS = RobotParams(n_agents=2, dt=0.25, v_max=2.0, d_min=2.5)
 
 def _problem(arena: float = 1e4) -> kernel.Problem:
     extra = planar_agents_extra(2, PARAMS.dt, PARAMS.d_min,
-                                {"separation": "pairwise_separation", "speed": "velocity_only"})
+                                {"separation": "pairwise_separation", "speed": "velocity_only",
+                                 "separation_between_samples": "pairwise_segment"})
     extra["planar_agents"]["arena"] = float(arena)  # the trusted problem's arena
     return kernel.Problem(plant=robot_plant(PARAMS), spec=robot_spec(PARAMS), extra=extra)
 

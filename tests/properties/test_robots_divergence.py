@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, find, given, settings
+from hypothesis import HealthCheck, assume, find, given, settings
 from hypothesis import strategies as st
 
 from bbverify import Verdict, from_dict, kernel, to_dict
@@ -107,6 +107,9 @@ def test_exact_certificate_is_complete_away_from_the_boundary(x):
     """If the closed-form closest approach clears d_min by a little, it certifies."""
     dp = (x[0:2] - x[4:6])[None]
     dv = (x[2:4] - x[6:8])[None]
+    # The closed-form oracle squares dv: when that underflows (subnormal relative
+    # velocities) it sees a static pair whose real ray still closes in; skip those.
+    assume(not (np.any(dv != 0) and (dv @ dv.T).item() < np.finfo(np.float64).tiny))
     dist, _ = closest_approach(dp, dv)
     cert, problem = certify(x, "exact")
     # Complete up to the rounding allowance of the iterated float plant (issue #14:
