@@ -29,6 +29,57 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="folder for the PNG figure, GIF and trace")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--quiet", action="store_true", help="no per-step progress")
+    _add_deadline_arguments(parser)
+
+
+#: The help text's copy of aircraft.system's defaults (importing it here would load
+#: numba for every ``bbverify`` command; tests/scale checks the two agree).
+_LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 1.2, 0.6
+
+
+def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines`` (defaults: aircraft.system)."""
+    group = parser.add_argument_group("real time (one decision every 2 s)")
+    group.add_argument("--lbc-deadline", type=float, default=None, metavar="S",
+                       help=f"seconds the LBC may take; late = no proposal (default {_LBC_DEADLINE_HELP})")
+    group.add_argument("--check-deadline", type=float, default=None, metavar="S",
+                       help=f"seconds the DM's check may take; late = rejection (default {_CHECK_DEADLINE_HELP})")
+    group.add_argument("--no-deadlines", action="store_true",
+                       help="no deadlines (offline studies: results independent of the machine's speed)")
+
+
+def deadline_options(args: argparse.Namespace) -> dict[str, float | int | None]:
+    """The real-time keyword arguments of ``run_bsa`` chosen on the command line."""
+    from bbverify.aircraft.system import (
+        DEFAULT_BLAS_THREADS,
+        DEFAULT_CHECK_DEADLINE,
+        DEFAULT_LBC_DEADLINE,
+        DEFAULT_NUMBA_THREADS,
+    )
+
+    off = getattr(args, "no_deadlines", False)
+    lbc = DEFAULT_LBC_DEADLINE if getattr(args, "lbc_deadline", None) is None else args.lbc_deadline
+    check = DEFAULT_CHECK_DEADLINE if getattr(args, "check_deadline", None) is None else args.check_deadline
+    return {"lbc_deadline": None if off else lbc, "check_deadline": None if off else check,
+            "blas_threads": DEFAULT_BLAS_THREADS, "numba_threads": DEFAULT_NUMBA_THREADS}
+
+
+def _deadline_lines(result: object) -> list[str]:
+    """The summary's real-time lines: deadlines, misses per controller, worst step."""
+    lbc_d, check_d = result.deadlines  # type: ignore[attr-defined]
+    misses = result.misses  # type: ignore[attr-defined]
+    total = result.timings["total"]  # type: ignore[attr-defined]
+    worst = int(np.argmax(total)) if total.size else 0
+    if lbc_d is None and check_d is None:
+        head = "  deadlines            off (--no-deadlines)"
+    else:
+        head = f"  deadlines            LBC {lbc_d:g} s, check {check_d:g} s (period 2 s)"
+    return [
+        head,
+        f"  deadline misses      LBC {misses.get('lbc', 0)}, check {misses.get('check', 0)}"
+        f" of {total.size} steps",
+        f"  worst step           {total.max() if total.size else float('nan'):10.3f} s at step {worst + 1}",
+    ]
 
 
 def _pct(a: np.ndarray, q: float) -> float:
@@ -44,6 +95,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.aircraft < 1 or args.steps < 1:
         print("bbverify run aircraft: --aircraft and --steps must be >= 1", file=sys.stderr)
+        return 2
+    if any(d is not None and not d > 0 for d in (args.lbc_deadline, args.check_deadline)):
+        print("bbverify run aircraft: --lbc-deadline and --check-deadline must be > 0 "
+              "(use --no-deadlines to run without)", file=sys.stderr)
         return 2
     try:
         networks = load_networks(args.networks)
@@ -66,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
             result = run_original(scenario, args.steps, networks, coc=args.coc)
         else:
             terminal = "paper" if args.certificate == "paper" else "diverging"
-            result = run_bsa(scenario, args.steps, args.safety, networks, terminal, progress=progress)
+            result = run_bsa(scenario, args.steps, args.safety, networks, terminal, progress=progress,
+                             **deadline_options(args))  # type: ignore[arg-type]
     except BBVerifyError as exc:
         print(f"\nbbverify run aircraft: {exc}", file=sys.stderr)
         return 2
@@ -92,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
         for name in ("lbc", "check", "inference", "total"):
             a = result.timings[name]
             lines.append(f"    {name:<20s} {np.median(a):8.3f} {_pct(a, 95):8.3f} {a.max():8.3f}")
+        lines += _deadline_lines(result)
     else:
         lines.append(f"  wall time            {result.timings['total'][0]:10.2f} s")
     print("\n".join(lines))

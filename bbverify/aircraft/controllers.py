@@ -12,11 +12,15 @@ Nothing here is trusted: the DM checks whatever these propose.
   period until the rollout ends in a certifiable straight-and-level flight, or a
   horizon cap.
 * :func:`original_commands` - the paper's "original system" policy (no DM).
+* :func:`pinned_threads` - the thread counts the LBC's compiled rollouts and
+  batched network evaluation use, so that they never oversubscribe the cores.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -30,9 +34,52 @@ from bbverify.aircraft.fleet import COC, STRAIGHT, WAYPOINT, FleetModel
 from bbverify.aircraft.geometry import pairwise_distances
 from bbverify.sequence import CommandSequence
 
-__all__ = ["AcasXuFleet", "AcasXuLBC", "LbcStats", "WaypointAC", "original_commands"]
+__all__ = [
+    "AcasXuFleet",
+    "AcasXuLBC",
+    "LbcBudgetExceeded",
+    "LbcStats",
+    "WaypointAC",
+    "original_commands",
+    "pinned_threads",
+]
 
 FloatArray = NDArray[np.float64]
+
+
+@contextmanager
+def pinned_threads(numba_threads: int | None) -> Iterator[None]:
+    """Run the body with numba's thread count set to ``numba_threads`` (None: unchanged).
+
+    numba's count is per calling thread (each deadline worker thread starts from
+    ``NUMBA_NUM_THREADS``), so it is set here, in the thread that does the work, and
+    restored on exit. BLAS threads are process-wide and pinned once per run by the
+    runner (:func:`bbverify.aircraft.system.run_bsa`) with threadpoolctl.
+    """
+    if numba_threads is None:
+        yield
+        return
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        yield
+        return
+    previous = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(numba_threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
+
+
+class LbcBudgetExceeded(TimeoutError):
+    """The LBC ran past its time budget and gave up (no proposal).
+
+    The architecture's ``lbc_deadline`` already discards a late answer; the LBC
+    watching the same budget makes an abandoned call stop within one period's
+    rollout instead of computing on, stealing the core from the DM's check and
+    from the next step.
+    """
 
 
 class WaypointAC:
@@ -109,6 +156,7 @@ class LbcStats:
     inference_time: float = 0.0
     terminal_attempts: int = 0
     gave_up: int = 0
+    over_budget: int = 0
     lengths: list[int] = field(default_factory=list)
 
 
@@ -129,6 +177,13 @@ class AcasXuLBC:
     coc
         What an aircraft flies on clear-of-conflict inside the look-ahead:
         ``"straight"`` (default: keep the diverted heading) or ``"waypoint"``.
+    budget
+        Seconds one call may take (None: no limit). Past it the call raises
+        :class:`LbcBudgetExceeded` at the next period boundary: a late LBC is no
+        proposal. Set it to the architecture's ``lbc_deadline``.
+    numba_threads
+        numba threads for the look-ahead rollouts (None: numba's default for the
+        calling thread); see :func:`pinned_threads`.
 
     Notes
     -----
@@ -147,19 +202,33 @@ class AcasXuLBC:
         checker: FleetChecker,
         horizon: int = 40,
         coc: Literal["straight", "waypoint"] = "straight",
+        budget: float | None = None,
+        numba_threads: int | None = None,
     ) -> None:
         self.model = model
         self.networks = networks
         self.checker = checker
         self.horizon = int(horizon)
         self.coc = coc
+        self.budget = None if budget is None else float(budget)
+        self.numba_threads = numba_threads
         self.stats = LbcStats()
 
     def __repr__(self) -> str:
         return f"AcasXuLBC(n={self.model.n}, horizon={self.horizon}, coc={self.coc!r})"
 
     def __call__(self, x: FloatArray, z: FloatArray) -> CommandSequence:
-        """The candidate sequence from fleet state ``x`` starting with the AC's ``z``."""
+        """The candidate sequence from fleet state ``x`` starting with the AC's ``z``.
+
+        Raises
+        ------
+        LbcBudgetExceeded
+            When the call runs past ``budget`` seconds.
+        """
+        with pinned_threads(self.numba_threads):
+            return self._propose(x, z, time.perf_counter())
+
+    def _propose(self, x: FloatArray, z: FloatArray, began: float) -> CommandSequence:
         m, st = self.model, self.stats
         st.calls += 1
         advisor = AcasXuFleet(self.networks, m.n)
@@ -170,6 +239,11 @@ class AcasXuLBC:
         try:
             for _ in range(self.horizon + 1):
                 start = time.perf_counter()
+                if self.budget is not None and start - began > self.budget:
+                    st.over_budget += 1
+                    raise LbcBudgetExceeded(
+                        f"AcasXuLBC: past its budget of {self.budget} s after {len(commands) - 1} periods"
+                    )
                 rollout = m.simulate(fleet, commands[-1][None])
                 st.rollout_time += time.perf_counter() - start
                 if not rollout.completed:

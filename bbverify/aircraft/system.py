@@ -1,4 +1,24 @@
-"""Assemble and run the aircraft case study: Black-Box Simplex and the original system."""
+"""Assemble and run the aircraft case study: Black-Box Simplex and the original system.
+
+Real time
+---------
+A decision is due every 2 s. The library functions run without deadlines by
+default (offline studies: results depend on the decisions only, never on the
+machine's speed); ``bbverify run aircraft`` and ``benchmarks/bench_aircraft.py`` run
+with the defaults below, which leave the LBC and the DM's check budgets inside the
+period:
+
+* :data:`DEFAULT_LBC_DEADLINE` = 1.2 s for the LBC's look-ahead (a late LBC is no
+  proposal: the stored sequence continues);
+* :data:`DEFAULT_CHECK_DEADLINE` = 0.6 s for the DM's check with its kernel re-check
+  (a late check is a rejection);
+* the AC (waypoint following, microseconds) and the DM's bookkeeping use the rest.
+
+Threads: :data:`DEFAULT_BLAS_THREADS` BLAS thread (the batched ACAS Xu evaluation
+is small matrices; more threads only wait for each other on a busy machine) and
+:data:`DEFAULT_NUMBA_THREADS` numba threads for the compiled rollouts, chosen from
+``benchmarks/bench_aircraft.py --threads`` (README, "Real time at scale").
+"""
 
 from __future__ import annotations
 
@@ -10,6 +30,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from bbverify.aircraft import f16
 from bbverify.aircraft.acasxu.advisory import NetworkSet, load_networks
@@ -19,6 +40,7 @@ from bbverify.aircraft.controllers import (
     AcasXuLBC,
     WaypointAC,
     original_commands,
+    pinned_threads,
 )
 from bbverify.aircraft.fleet import CIRCLE, FleetModel, FleetPlant
 from bbverify.aircraft.geometry import pair_indices, pairwise_distances
@@ -29,9 +51,61 @@ from bbverify.errors import InvalidArgument
 from bbverify.sequence import CommandSequence
 from bbverify.trace import Trace
 
-__all__ = ["AircraftRun", "aircraft_system", "run_bsa", "run_original"]
+__all__ = [
+    "DEFAULT_BLAS_THREADS",
+    "DEFAULT_CHECK_DEADLINE",
+    "DEFAULT_LBC_DEADLINE",
+    "DEFAULT_NUMBA_THREADS",
+    "AircraftRun",
+    "aircraft_system",
+    "deadline_misses",
+    "run_bsa",
+    "run_original",
+]
 
 FloatArray = NDArray[np.float64]
+
+#: Seconds the LBC may take per 2 s decision in real-time runs (CLI, benchmark).
+DEFAULT_LBC_DEADLINE: float = 1.2
+#: Seconds the DM's check (with the kernel re-check) may take in real-time runs.
+DEFAULT_CHECK_DEADLINE: float = 0.6
+#: BLAS threads in real-time runs (process-wide, threadpoolctl).
+DEFAULT_BLAS_THREADS: int = 1
+#: numba threads of the LBC's rollouts and of the DM's check in real-time runs.
+DEFAULT_NUMBA_THREADS: int = 2
+
+
+class _PinnedChecker:
+    """The DM's checker, run with a fixed numba thread count in whichever thread calls it.
+
+    Only ``check`` is wrapped; every other attribute (``problem``, ``model``, ...) is
+    the checker's own, so the DM and the kernel re-check see the same objects.
+    """
+
+    def __init__(self, checker: FleetChecker, numba_threads: int) -> None:
+        self._checker = checker
+        self._numba_threads = numba_threads
+
+    def check(self, x: FloatArray, proposal: CommandSequence) -> object:
+        with pinned_threads(self._numba_threads):
+            return self._checker.check(x, proposal)
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._checker, name)
+
+    def __repr__(self) -> str:
+        return f"{self._checker!r} (numba threads {self._numba_threads})"
+
+
+def deadline_misses(trace: Trace) -> dict[str, int]:
+    """Steps whose LBC ran past its deadline (no proposal) and whose check did (rejection)."""
+    lbc = sum(("lbc exceeded its deadline" in f) or ("LbcBudgetExceeded" in f) for f in trace.faults)
+    check = sum(
+        ("check exceeded its deadline" in r) or ("kernel re-check timed out" in r)
+        for r, acc, f in zip(trace.reasons, trace.accepted, trace.faults, strict=True)
+        if not acc and not f
+    )
+    return {"lbc": int(lbc), "check": int(check)}
 
 
 @dataclass(frozen=True)
@@ -56,6 +130,11 @@ class AircraftRun:
         The DM's bound (NaN for the original system).
     timings
         Per-step seconds: ``lbc``, ``check``, ``inference``, ``total``.
+    deadlines
+        ``(lbc_deadline, check_deadline)`` of the run, s (None: no cap).
+    misses
+        Deadline misses per controller, ``{"lbc": ..., "check": ...}``
+        (see :func:`deadline_misses`).
     """
 
     scenario: CircleScenario
@@ -67,6 +146,8 @@ class AircraftRun:
     safety_distance: float
     timings: dict[str, FloatArray] = field(default_factory=dict)
     label: str = ""
+    deadlines: tuple[float | None, float | None] = (None, None)
+    misses: dict[str, int] = field(default_factory=dict)
 
     @property
     def min_separation(self) -> tuple[float, float, int, int]:
@@ -95,11 +176,21 @@ def aircraft_system(
     lbc_coc: Literal["straight", "waypoint"] = "straight",
     recheck: bool = True,
     isolation: str | None = None,
+    *,
+    lbc_deadline: float | None = None,
+    check_deadline: float | None = None,
+    numba_threads: int | None = None,
 ) -> tuple[BlackBoxSimplex, FloatArray, AcasXuLBC]:
     """Build the BSA system of a scenario; returns (system, x0, lbc).
 
     The initial stored sequence is "every aircraft circles clockwise forever"; it is
-    verified (circling certificate) before the system is returned.
+    verified (circling certificate, without a deadline) before the system is returned.
+
+    ``lbc_deadline`` and ``check_deadline`` (seconds, None: no cap) are the
+    architecture's LBC deadline (also the LBC's own budget, so an abandoned call
+    stops early) and the DM's check deadline; real-time runs pass
+    :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`.
+    ``numba_threads`` pins the thread count of the LBC's rollouts and of the check.
 
     Raises
     ------
@@ -110,16 +201,19 @@ def aircraft_system(
     model = scenario.model()
     checker = FleetChecker(model, safety_distance, TerminalSettings(kind=terminal))
     s0 = CommandSequence(np.full((1, scenario.n), float(CIRCLE)))
-    dm = DecisionModule(checker, s0, recheck=recheck)
     x0 = scenario.initial_state().reshape(-1)
-    first = dm.verify_initial(x0)
+    first = DecisionModule(checker, s0, recheck=recheck).verify_initial(x0)
     if not first.accepted:
         raise InvalidArgument(
             f"scenario: the initial circling sequence is not certified permanently safe at "
             f"{safety_distance} ft ({first.reason}); use a larger circle or a smaller safety distance"
         )
-    lbc = AcasXuLBC(model, nets, checker, horizon=horizon, coc=lbc_coc)
-    bsa = BlackBoxSimplex(FleetPlant(model), WaypointAC(scenario.n), lbc, dm, isolation=isolation)
+    dm_checker = checker if numba_threads is None else _PinnedChecker(checker, numba_threads)
+    dm = DecisionModule(dm_checker, s0, check_deadline, recheck=recheck)  # type: ignore[arg-type]
+    lbc = AcasXuLBC(model, nets, checker, horizon=horizon, coc=lbc_coc, budget=lbc_deadline,
+                    numba_threads=numba_threads)
+    bsa = BlackBoxSimplex(FleetPlant(model), WaypointAC(scenario.n), lbc, dm, isolation=isolation,
+                          lbc_deadline=lbc_deadline)
     return bsa, x0, lbc
 
 
@@ -132,9 +226,23 @@ def run_bsa(
     horizon: int = 40,
     recheck: bool = True,
     progress: Callable[[int, StepRecord], None] | None = None,
+    *,
+    lbc_deadline: float | None = None,
+    check_deadline: float | None = None,
+    blas_threads: int | None = None,
+    numba_threads: int | None = None,
 ) -> AircraftRun:
-    """Run Black-Box Simplex on a scenario for ``steps`` decisions of 2 s."""
-    bsa, x0, lbc = aircraft_system(scenario, safety_distance, networks, terminal, horizon, recheck=recheck)
+    """Run Black-Box Simplex on a scenario for ``steps`` decisions of 2 s.
+
+    Deadlines and thread counts as :func:`aircraft_system` (``blas_threads``: BLAS
+    threads for the whole run, via threadpoolctl; None: unchanged). Without
+    deadlines (the default) the run depends on the decisions only; with them, a late
+    LBC is no proposal and a late check a rejection, counted in ``run.misses``.
+    """
+    bsa, x0, lbc = aircraft_system(
+        scenario, safety_distance, networks, terminal, horizon, recheck=recheck,
+        lbc_deadline=lbc_deadline, check_deadline=check_deadline, numba_threads=numba_threads,
+    )
     lbc_times: list[float] = []
     check_times: list[float] = []
     inference: list[float] = []
@@ -151,7 +259,7 @@ def run_bsa(
         if progress is not None:
             progress(i, record)
 
-    with bsa:
+    with bsa, threadpool_limits(limits=blas_threads, user_api="blas"):
         trace = bsa.run(x0, steps, progress=on_step)
     model = bsa.dm.checker.model  # type: ignore[attr-defined]
     pos, times, psi = _fly(model, x0, trace.commands)
@@ -160,6 +268,8 @@ def run_bsa(
         {"lbc": np.array(lbc_times), "check": np.array(check_times),
          "inference": np.array(inference), "total": np.array(totals)},
         label=f"Black-Box Simplex ({terminal} certificate, {safety_distance:g} ft)",
+        deadlines=(lbc_deadline, check_deadline),
+        misses=deadline_misses(trace),
     )
 
 

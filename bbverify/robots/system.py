@@ -62,6 +62,16 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 CERTIFICATES = ("exact", "paper")
 
+# --- real time (issue 16): defaults of `bbverify run robots`; the library runs
+# without deadlines unless a scenario sets them. The period is dt = 0.3 s; the AC
+# (one MPC solve) is not capped, the LBC (the BC's MPC solve and the prediction)
+# and the DM's check are.
+#: Seconds the LBC may take per step in real-time runs (late: no proposal).
+DEFAULT_LBC_DEADLINE: float = 0.2
+#: Seconds the DM's check may take in real-time runs (late: rejection).
+DEFAULT_CHECK_DEADLINE: float = 0.05
+# --- end real time
+
 
 def make_checker(
     params: RobotParams, certificate: str = "exact", *, between_samples: bool = False
@@ -158,6 +168,10 @@ class RobotScenario:
     bound_margin
         Relative shrink of ``a_max`` and ``v_max`` inside both MPCs (default 1%);
         larger values leave room for uncertainty the controllers ignore.
+    lbc_deadline, check_deadline
+        Seconds the LBC and the DM's check may take per step (None, the default: no
+        cap, so the run depends on its seed only). ``bbverify run robots`` uses
+        :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`.
     """
 
     n_agents: int = 7
@@ -175,6 +189,8 @@ class RobotScenario:
     stop_when_reached: bool = False
     params: RobotParams = field(default_factory=RobotParams)
     bound_margin: float = 0.01
+    lbc_deadline: float | None = None  # real time (issue 16)
+    check_deadline: float | None = None  # real time (issue 16)
 
     @property
     def robot_params(self) -> RobotParams:
@@ -252,8 +268,9 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
         return out
 
     checker = make_checker(params, scenario.certificate, between_samples=scenario.between_samples)
-    dm = DecisionModule(checker, zero_sequence(params))
-    bsa = BlackBoxSimplex(robot_plant(params), timed_ac, make_lbc(params, timed_bc), dm)
+    dm = DecisionModule(checker, zero_sequence(params), scenario.check_deadline)
+    bsa = BlackBoxSimplex(robot_plant(params), timed_ac, make_lbc(params, timed_bc), dm,
+                          lbc_deadline=scenario.lbc_deadline)
     return RobotSystem(scenario, params, bsa, ac, bc, x0, goals, gate, timings)
 
 

@@ -1,0 +1,127 @@
+"""Real time (issue 16): the deadline flags reach the systems, and without deadlines
+the runs are today's. Deterministic assertions only: nothing here depends on how fast
+the machine is (a deadline is only ever set where no call can come near it, or where
+it is certain to be missed)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pytest
+
+from bbverify.aircraft import cli as aircraft_cli
+from bbverify.aircraft import system as aircraft_system_module
+from bbverify.aircraft.acasxu.advisory import load_networks
+from bbverify.aircraft.controllers import AcasXuLBC, LbcBudgetExceeded, WaypointAC
+from bbverify.aircraft.scenarios import CircleScenario
+from bbverify.aircraft.system import aircraft_system, deadline_misses, run_bsa
+from bbverify.cli import build_parser
+from bbverify.robots import cli as robots_cli
+from bbverify.robots import system as robots_system_module
+
+
+@pytest.fixture(scope="module")
+def networks():
+    return load_networks(None)
+
+
+def _parse(*argv: str) -> argparse.Namespace:
+    return build_parser().parse_args(list(argv))
+
+
+def test_help_defaults_are_the_systems_defaults():
+    assert aircraft_cli._LBC_DEADLINE_HELP == aircraft_system_module.DEFAULT_LBC_DEADLINE
+    assert aircraft_cli._CHECK_DEADLINE_HELP == aircraft_system_module.DEFAULT_CHECK_DEADLINE
+    assert robots_cli._LBC_DEADLINE_HELP == robots_system_module.DEFAULT_LBC_DEADLINE
+    assert robots_cli._CHECK_DEADLINE_HELP == robots_system_module.DEFAULT_CHECK_DEADLINE
+    # Both budgets fit inside the control periods (2 s and 0.3 s).
+    assert aircraft_system_module.DEFAULT_LBC_DEADLINE + aircraft_system_module.DEFAULT_CHECK_DEADLINE < 2.0
+    assert robots_system_module.DEFAULT_LBC_DEADLINE + robots_system_module.DEFAULT_CHECK_DEADLINE < 0.3
+
+
+def test_aircraft_flags_parse_to_run_options():
+    opts = aircraft_cli.deadline_options(_parse("run", "aircraft"))
+    assert opts["lbc_deadline"] == aircraft_system_module.DEFAULT_LBC_DEADLINE
+    assert opts["check_deadline"] == aircraft_system_module.DEFAULT_CHECK_DEADLINE
+    opts = aircraft_cli.deadline_options(_parse("run", "aircraft", "--lbc-deadline", "0.7",
+                                                "--check-deadline", "0.4"))
+    assert (opts["lbc_deadline"], opts["check_deadline"]) == (0.7, 0.4)
+    opts = aircraft_cli.deadline_options(_parse("run", "aircraft", "--no-deadlines"))
+    assert (opts["lbc_deadline"], opts["check_deadline"]) == (None, None)
+
+
+def test_robots_flags_parse_to_scenario_fields():
+    args = _parse("run", "robots", "--agents", "4", "--lbc-deadline", "0.2", "--check-deadline", "0.03")
+    scenario = robots_cli._scenario(args)
+    assert (scenario.lbc_deadline, scenario.check_deadline) == (0.2, 0.03)
+    system = robots_system_module.make_system(scenario)
+    assert system.bsa.lbc_deadline == 0.2
+    assert system.bsa.dm.config.deadline == 0.03
+    off = robots_cli._scenario(_parse("run", "robots", "--agents", "4", "--no-deadlines"))
+    assert (off.lbc_deadline, off.check_deadline) == (None, None)
+    default = robots_cli._scenario(_parse("run", "robots", "--agents", "4"))
+    assert default.lbc_deadline == robots_system_module.DEFAULT_LBC_DEADLINE
+
+
+@pytest.mark.parametrize("flag", ["--lbc-deadline", "--check-deadline"])
+@pytest.mark.parametrize("command", ["aircraft", "robots"])
+def test_nonpositive_deadline_is_a_usage_error(command, flag, capsys):
+    args = _parse("run", command, flag, "0")
+    run = aircraft_cli.run if command == "aircraft" else robots_cli.run
+    assert run(args) == 2
+    assert "must be > 0" in capsys.readouterr().err
+
+
+def test_aircraft_deadlines_reach_the_system(networks):
+    bsa, _, lbc = aircraft_system(CircleScenario(3, 90000.0), 1500.0, networks,
+                                  lbc_deadline=0.9, check_deadline=0.5, numba_threads=1)
+    with bsa:
+        assert bsa.lbc_deadline == 0.9
+        assert bsa.dm.config.deadline == 0.5
+        assert lbc.budget == 0.9
+        assert lbc.numba_threads == 1
+        # The pinned checker is the FleetChecker's own problem and model.
+        assert bsa.dm.checker.problem is bsa.dm.checker._checker.problem
+    bsa, _, lbc = aircraft_system(CircleScenario(3, 90000.0), 1500.0, networks)
+    with bsa:
+        assert bsa.lbc_deadline is None
+        assert bsa.dm.config.deadline is None
+        assert lbc.budget is None
+
+
+def test_no_deadlines_is_todays_run(networks):
+    """--no-deadlines passes None everywhere: the run equals the plain library run."""
+    scenario = CircleScenario(3, 90000.0)
+    opts = aircraft_cli.deadline_options(_parse("run", "aircraft", "--no-deadlines"))
+    a = run_bsa(scenario, steps=12, networks=networks)
+    b = run_bsa(scenario, steps=12, networks=networks, **opts)
+    np.testing.assert_array_equal(a.commands, b.commands)
+    np.testing.assert_array_equal(a.trace.states, b.trace.states)
+    assert a.trace.sources == b.trace.sources
+    assert b.deadlines == (None, None)
+    assert b.misses == {"lbc": 0, "check": 0}
+
+
+def test_lbc_past_its_budget_gives_no_proposal(networks):
+    """A budget no call can meet (1 ns) makes the LBC give up: no proposal, counted as a miss."""
+    scenario = CircleScenario(3, 90000.0)
+    bsa, x0, lbc = aircraft_system(scenario, 1500.0, networks)
+    lbc.budget = 1e-9
+    with pytest.raises(LbcBudgetExceeded):
+        lbc(x0, WaypointAC(3)(x0))
+    with bsa:
+        trace = bsa.run(x0, 3)
+    assert trace.sources == ("stored",) * 3
+    assert deadline_misses(trace) == {"lbc": 3, "check": 0}
+    assert lbc.stats.over_budget == 4
+
+
+def test_lbc_budget_is_keyword_and_optional(networks):
+    scenario = CircleScenario(3, 90000.0)
+    model = scenario.model()
+    from bbverify.aircraft.checker import FleetChecker
+
+    lbc = AcasXuLBC(model, networks, FleetChecker(model, 1500.0))
+    assert lbc.budget is None
+    assert lbc.numba_threads is None
