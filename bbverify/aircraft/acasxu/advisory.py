@@ -53,6 +53,7 @@ __all__ = [
     "fleet_advisories",
     "load_networks",
     "pair_advisories",
+    "pairs_in_range",
     "shipped_network_dir",
 ]
 
@@ -454,6 +455,61 @@ def pair_advisories(
     return adv, scores
 
 
+#: Fleets at least this large find their in-range pairs with a k-d tree; smaller ones
+#: enumerate all N (N - 1) ordered pairs (cheaper below ~30 aircraft, same result).
+PRUNE_MIN_AIRCRAFT = 32
+# The tree's radius is padded so that no pair the exact test ``rho <= RANGE_CUTOFF_FT``
+# keeps can be lost to the tree's own rounding; the exact test then runs on the
+# candidates as before. 1e-9 relative is ~6e-5 ft, far above the rounding of either
+# distance computation (~1e-11 ft at this range) and far below any spacing that matters.
+_PRUNE_PAD = 1e-9
+
+
+def pairs_in_range(
+    pn: Any, pe: Any, radius: float = RANGE_CUTOFF_FT, *, prune: bool | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Ordered pairs ``(i, j)``, ``i != j``, that may lie within ``radius`` ft, row-major.
+
+    Parameters
+    ----------
+    pn, pe : array_like, shape (N,)
+        North and east positions, ft (finite).
+    radius : float
+        Horizontal range, ft.
+    prune : bool, optional
+        ``True``: a ``scipy.spatial.cKDTree`` finds the candidates (work grows with
+        the pairs in range); ``False``: all ``N (N - 1)`` ordered pairs; ``None``
+        (default): prune from :data:`PRUNE_MIN_AIRCRAFT` aircraft on.
+
+    Returns
+    -------
+    ii, jj : ndarray of int64, shape (M,)
+        Sorted by ``(i, j)``. With pruning, a superset of the pairs at distance
+        ``<= radius`` (by a relative pad of 1e-9) and a subset of all pairs, in the
+        same order as the unpruned list: filtering both by the exact range test
+        gives the same rows in the same order.
+    """
+    pn_a = np.asarray(pn, dtype=np.float64).reshape(-1)
+    pe_a = np.asarray(pe, dtype=np.float64).reshape(-1)
+    n = pn_a.shape[0]
+    if prune is None:
+        prune = n >= PRUNE_MIN_AIRCRAFT
+    if not prune or n < 2:
+        ii, jj = np.nonzero(~np.eye(n, dtype=bool))
+        return ii.astype(np.int64), jj.astype(np.int64)
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(np.column_stack([pn_a, pe_a]))
+    half = tree.query_pairs(float(radius) * (1 + _PRUNE_PAD) + _PRUNE_PAD, output_type="ndarray")
+    if half.shape[0] == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty.copy()
+    ii = np.concatenate([half[:, 0], half[:, 1]]).astype(np.int64)
+    jj = np.concatenate([half[:, 1], half[:, 0]]).astype(np.int64)
+    order = np.argsort(ii * n + jj, kind="stable")
+    return ii[order], jj[order]
+
+
 @dataclass(frozen=True, eq=False)
 class FleetAdvice:
     """Advisories of a fleet at one decision (immutable).
@@ -494,6 +550,7 @@ def fleet_advisories(
     precision: Precision = "float32",
     backend: Backend = "numpy",
     check_ranges: bool = True,
+    prune: bool | None = None,
 ) -> FleetAdvice:
     """Every aircraft against every other in one batched call; the closest non-COC wins.
 
@@ -519,6 +576,10 @@ def fleet_advisories(
         Check every query against its network's valid input box (default True). False
         skips only that check (shapes, finiteness and advisory codes are always
         checked), for a caller that keeps speeds in [100, 1200] ft/s itself.
+    prune : bool, optional
+        Find the pairs within range with a k-d tree (see :func:`pairs_in_range`);
+        the advisories are the same either way (the networks see the same rows in
+        the same order). Default: from :data:`PRUNE_MIN_AIRCRAFT` aircraft on.
 
     Returns
     -------
@@ -562,7 +623,7 @@ def fleet_advisories(
     if n == 0:
         empty = np.zeros(0, dtype=np.int64)
         return FleetAdvice(command=empty, pair_advisory=np.zeros((0, 0), dtype=np.int64), closest=empty)
-    ii, jj = np.nonzero(~np.eye(n, dtype=bool))
+    ii, jj = pairs_in_range(pn_a, pe_a, RANGE_CUTOFF_FT, prune=prune)
     raw = _encounter_inputs(pn_a[ii], pe_a[ii], psi_a[ii], vt_a[ii], pn_a[jj], pe_a[jj], psi_a[jj], vt_a[jj])
     near = raw[:, 0] <= RANGE_CUTOFF_FT
     pair_adv = np.zeros((n, n), dtype=np.int64)
