@@ -12,6 +12,11 @@ Prints medians (and ratios against a baseline measured in the same run):
    sensor and disturbance), each with its kernel re-check; the baseline is the
    plain rollout of the deterministic check.
 3. A whole 12-agent stress run (wall time, per-step medians).
+4. Per step of the stress scenario at 7, 12, 16 and 20 agents: AC, BC (the LBC's
+   solve), DM check and the whole step (AC + LBC + check), median and p95, against
+   the 0.3 s period; without deadlines (the library default) and with the defaults
+   of ``bbverify run robots`` (``robots.system.DEFAULT_LBC_DEADLINE`` and
+   ``DEFAULT_CHECK_DEADLINE``): misses per controller and the AC's share of steps.
 
 The machine has 2 shared, noisy cores: medians over repeats, and the numbers move
 with the load.
@@ -147,12 +152,60 @@ def bench_dm(repeats: int) -> dict[str, float]:
     return out
 
 
+def _p(a: np.ndarray, q: float) -> float:
+    return float(np.percentile(a, q)) if a.size else float("nan")
+
+
+def bench_steps(sizes: list[int], steps: int, deadlines: bool) -> None:
+    from dataclasses import replace
+
+    from bbverify.robots.system import DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
+
+    print(f"\n4. Per-step times, stress scenario, {steps} steps per size (ms, median / p95; "
+          "period 300 ms)")
+    print("| agents | deadlines | AC | BC | DM check | whole step | steps over 0.3 s | LBC / check misses "
+          "| AC share | min sep | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        base = paper_stress_scenario(n_agents=n, steps=steps, stop_when_reached=False)
+        variants = [("off", base)]
+        if deadlines:
+            variants.append(("on", replace(base, lbc_deadline=DEFAULT_LBC_DEADLINE,
+                                            check_deadline=DEFAULT_CHECK_DEADLINE)))
+        for label, scenario in variants:
+            run = run_scenario(scenario)
+            tr = run.trace
+            step = np.asarray(tr.ac_time) + np.asarray(tr.lbc_time) + np.asarray(tr.check_time)
+            check = np.asarray(tr.check_time)[np.asarray(tr.check_time) > 0]
+            lbc_miss = sum("lbc exceeded its deadline" in f for f in tr.faults)
+            check_miss = sum("exceeded its deadline" in r for r, f in zip(tr.reasons, tr.faults, strict=True)
+                             if not f)
+
+            def ms(a: np.ndarray) -> str:
+                return f"{1e3 * np.median(a):.0f} / {1e3 * _p(a, 95):.0f}" if a.size else "n/a"
+
+            print(f"| {n} | {label} | {ms(run.ac_time)} | {ms(run.bc_time)} | {ms(check)} | {ms(step)} | "
+                  f"{int(np.sum(step > 0.3))} of {step.size} | {lbc_miss} / {check_miss} | "
+                  f"{100 * tr.transparency:.0f}% | {run.min_separation:.3f} | {os.getloadavg()[0]:.1f} |",
+                  flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer samples")
     parser.add_argument("--skip-run", action="store_true", help="skip the whole 12-agent run")
     parser.add_argument("--skip-mpc", action="store_true", help="skip the MPC comparison")
+    parser.add_argument("--skip-dm", action="store_true", help="skip the DM check timings")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[7, 12, 16, 20],
+                        help="fleet sizes of the per-step table (part 4)")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="steps per size in part 4 (default 30; --quick: 4)")
+    parser.add_argument("--no-deadline-runs", action="store_true",
+                        help="part 4 without the runs under the default deadlines")
+    parser.add_argument("--only-steps", action="store_true", help="run part 4 only")
     args = parser.parse_args()
+    if args.only_steps:
+        args.skip_mpc = args.skip_dm = args.skip_run = True
     repeats = 1 if args.quick else 3
     samples = [3, 12] if args.quick else [2, 8, 12, 16, 20]
     print(f"bench_robots  (pid {os.getpid()}, load average {os.getloadavg()[0]:.2f})")
@@ -163,11 +216,12 @@ def main() -> int:
             s, c = med[f"slsqp/{role}"], med[f"scp/{role}"]
             print(f"   {n:2d} agents {role.upper()}: SLSQP {1e3 * s:8.1f} ms   SCP {1e3 * c:8.1f} ms   "
                   f"SCP / SLSQP = {c / s:5.2f}" + ("   (target <= 300 ms)" if n == 12 else ""))
-    print("\n2. DM check time, 7 agents, a 12-command proposal at k = 10 (median)")
-    dm = bench_dm(20 if args.quick else 100)
-    base = dm["baseline: plain rollout with margins"]
-    for key, value in dm.items():
-        print(f"   {key:55s} {1e3 * value:8.3f} ms   x{value / base:6.2f} of the baseline")
+    if not args.skip_dm:
+        print("\n2. DM check time, 7 agents, a 12-command proposal at k = 10 (median)")
+        dm = bench_dm(20 if args.quick else 100)
+        base = dm["baseline: plain rollout with margins"]
+        for key, value in dm.items():
+            print(f"   {key:55s} {1e3 * value:8.3f} ms   x{value / base:6.2f} of the baseline")
     if not args.skip_run:
         print("\n3. Whole 12-agent stress run (SLSQP, exact certificate)")
         start = time.perf_counter()
@@ -179,6 +233,8 @@ def main() -> int:
         print(f"   wall {wall:.1f} s = {wall / tr.steps:.3f} s per step; medians: AC "
               f"{1e3 * np.median(run.ac_time):.1f} ms, BC {1e3 * np.median(run.bc_time):.1f} ms, "
               f"DM check {1e3 * np.median(tr.check_time):.2f} ms")
+    steps = args.steps if args.steps is not None else (4 if args.quick else 30)
+    bench_steps(args.sizes, steps, deadlines=not args.no_deadline_runs)
     return 0
 
 
