@@ -29,6 +29,9 @@ violates the acceleration bound by a rounding error.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +44,36 @@ from bbverify.robots.model import RobotParams, agent_view
 __all__ = ["MPCController", "MPCWeights", "SolveInfo"]
 
 FloatArray = NDArray[np.float64]
+
+# One BLAS thread for the SLSQP solves (issue 16): its subproblems are a few hundred
+# variables, and multi-threaded OpenBLAS makes them 10-20x slower on a loaded 2-core
+# machine (the threads spin and wait for each other). threadpoolctl's controller is
+# built once (a fresh threadpool_limits() rescans the loaded libraries: ~25 ms under
+# load, against 0.4 ms for controller.limit()); the pin is reference-counted so that
+# overlapping solves (an abandoned late LBC thread and the next AC) never restore the
+# original count under each other.
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE: dict[str, Any] = {"depth": 0, "limiter": None, "controller": None}
+
+
+@contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    from threadpoolctl import ThreadpoolController
+
+    with _BLAS_LOCK:
+        if _BLAS_STATE["controller"] is None:
+            _BLAS_STATE["controller"] = ThreadpoolController()
+        if _BLAS_STATE["depth"] == 0:
+            _BLAS_STATE["limiter"] = _BLAS_STATE["controller"].limit(limits=1, user_api="blas")
+        _BLAS_STATE["depth"] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_STATE["depth"] -= 1
+            if _BLAS_STATE["depth"] == 0 and _BLAS_STATE["limiter"] is not None:
+                _BLAS_STATE["limiter"].restore_original_limits()
+                _BLAS_STATE["limiter"] = None
 
 
 @dataclass(frozen=True)
@@ -309,9 +342,7 @@ class MPCController:
             f, g = self.cost(x, a)
             return f * scale, g * scale
 
-        from bbverify.robots._blas import single_threaded_blas
-
-        with single_threaded_blas():
+        with _one_blas_thread():
             res = minimize(
                 fun, guess, jac=True, method="SLSQP", constraints=self._constraints(x),
                 options={"maxiter": self.max_iter, "ftol": self.ftol},
