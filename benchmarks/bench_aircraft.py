@@ -65,6 +65,7 @@ from bbverify.aircraft.system import (
 #: Circle diameters (ft) of the benchmark scenarios; the paper's for 15 aircraft.
 SCENARIOS = {3: 90000.0, 7: 70000.0, 15: 90000.0, 30: 120000.0, 60: 120000.0}
 SPACING_DIAMETER_PER_AIRCRAFT = 6000.0
+TABLE_VARIANTS: tuple[bool, ...] = (True, False)
 REAL = Path(__file__).resolve().parents[2] / "shared" / "acasxu"
 
 
@@ -101,18 +102,20 @@ def _run(n: int, steps: int, networks: NetworkSet, *, deadlines: bool,
 def part_table(sizes: list[int], steps: int, networks: NetworkSet) -> None:
     print(f"## step time with and without deadlines (LBC {DEFAULT_LBC_DEADLINE} s, check "
           f"{DEFAULT_CHECK_DEADLINE} s; threads: BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS})")
-    print("| fleet | deadlines | step median / p95 / p99 / max s | LBC misses | check misses "
-          "| AC share | min sep ft | load |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| fleet | deadlines | step median / p95 / p99 / max s | LBC median / p95 s | check median / p95 s "
+          "| LBC misses | check misses | AC share | min sep ft | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         _run(n, 1, networks, deadlines=False)  # compile, warm caches
-        for on in (True, False):
+        for on in TABLE_VARIANTS:
             run = _run(n, steps, networks, deadlines=on)
             med, p95, p99, mx = _q(run.timings["total"])
             tr = run.trace
             assert tr is not None
+            lbc, chk = run.timings["lbc"], run.timings["check"]
             print(f"| {n} ({run.scenario.diameter:,.0f} ft) | {'on' if on else 'off'} | {med:.2f} / {p95:.2f} / "
-                  f"{p99:.2f} / {mx:.2f} | {run.misses['lbc']} | {run.misses['check']} | "
+                  f"{p99:.2f} / {mx:.2f} | {np.median(lbc):.2f} / {np.percentile(lbc, 95):.2f} | "
+                  f"{np.median(chk):.2f} / {np.percentile(chk, 95):.2f} | {run.misses['lbc']} | {run.misses['check']} | "
                   f"{100 * tr.transparency:.0f}% | {run.min_separation[0]:.0f} | {_load()} |", flush=True)
 
 
@@ -207,9 +210,19 @@ def main() -> None:
     parser.add_argument("--parts", nargs="+", choices=("table", "threads", "scaling"),
                         default=["table", "threads", "scaling"])
     parser.add_argument("--quick", action="store_true", help="few steps and small fleets (a smoke run)")
+    parser.add_argument("--lbc-deadline", type=float, default=None, help="override the default LBC deadline")
+    parser.add_argument("--check-deadline", type=float, default=None, help="override the default check deadline")
+    parser.add_argument("--deadlines-only", action="store_true", help="table: only the runs with deadlines")
     args = parser.parse_args()
     if args.quick:
         args.steps, args.sizes, args.scaling_sizes, args.threads_size = 4, [15], [15, 30], 15
+    global DEFAULT_LBC_DEADLINE, DEFAULT_CHECK_DEADLINE, TABLE_VARIANTS
+    if args.lbc_deadline is not None:
+        DEFAULT_LBC_DEADLINE = args.lbc_deadline
+    if args.check_deadline is not None:
+        DEFAULT_CHECK_DEADLINE = args.check_deadline
+    if args.deadlines_only:
+        TABLE_VARIANTS = (True,)
     networks, which = _networks(args.networks)
     print(f"# bench_aircraft: {which}; {args.steps} decisions of 2 s; {_load()}\n")
     if "table" in args.parts:

@@ -46,6 +46,10 @@ class MPCProblem(Protocol):
     _k: FloatArray
     _scp: Any
 
+    def check_budget(self) -> None:
+        """Raise when the solve is past the controller's time budget."""
+        ...
+
     def cost(self, x: FloatArray, a: FloatArray) -> tuple[float, FloatArray]: ...
 
 
@@ -112,6 +116,7 @@ def solve_scp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[Float
     status, message = 9, "iteration limit reached"
     it = 0
     for it in range(1, ctrl.max_iter + 1):  # noqa: B007 - returned after the loop
+        ctrl.check_budget()
         convex_grad = 2.0 * w.lam * a
         if ctrl.role == "ac":
             E = cp_aff + cvx.Mp @ a - goals

@@ -30,6 +30,7 @@ violates the acceleration bound by a rounding error.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -41,7 +42,7 @@ from numpy.typing import NDArray
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, agent_view
 
-__all__ = ["MPCController", "MPCWeights", "SolveInfo"]
+__all__ = ["MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
 
 FloatArray = NDArray[np.float64]
 
@@ -54,6 +55,16 @@ FloatArray = NDArray[np.float64]
 # original count under each other.
 _BLAS_LOCK = threading.Lock()
 _BLAS_STATE: dict[str, Any] = {"depth": 0, "limiter": None, "controller": None}
+
+
+class MPCBudgetExceeded(TimeoutError):
+    """A solve ran past the controller's ``budget`` and stopped (no plan).
+
+    The architecture's deadline already discards a late answer; the solver watching
+    the same budget makes an abandoned call stop at its next cost evaluation instead
+    of solving on in a thread nobody waits for (late solves would pile up and steal
+    the cores from the next steps).
+    """
 
 
 @contextmanager
@@ -147,6 +158,10 @@ class MPCController:
     ftol
         SLSQP's stopping tolerance on the normalised cost (cost / (T n)); 1e-5 gives
         the same costs as 1e-7 to about 1e-4 relative, 1.5-2x faster (measured).
+    budget
+        Seconds one :meth:`plan` may take (None, the default: no limit); past it the
+        solve raises :class:`MPCBudgetExceeded` at its next cost evaluation (SLSQP)
+        or iteration (SCP). Set it to the deadline of the call that uses it.
 
     Examples
     --------
@@ -171,6 +186,7 @@ class MPCController:
         bound_margin: float = 0.01,
         seed: int | None = 0,
         ftol: float = 1e-5,
+        budget: float | None = None,
     ) -> None:
         if role not in ("ac", "bc"):
             raise InvalidArgument(f"role: expected 'ac' or 'bc', got {role!r}")
@@ -194,6 +210,8 @@ class MPCController:
         self.weights = weights
         self.max_iter = int(max_iter)
         self.solver = solver
+        self.budget = None if budget is None else float(budget)
+        self._ends_at = float("inf")
         self.a_bound = params.a_max * (1 - bound_margin)
         self.v_bound = params.v_max * (1 - bound_margin)
         dt = params.dt
@@ -313,6 +331,7 @@ class MPCController:
         if x.shape != (4 * n,) or not np.all(np.isfinite(x)):
             raise InvalidArgument(f"x: expected a finite state of shape ({4 * n},), got shape {x.shape}")
         start = time.perf_counter()
+        self._ends_at = float("inf") if self.budget is None else start + self.budget
         guess = self._initial_guess()
         if self.solver == "slsqp":
             sol, iters, status, msg = self._solve_slsqp(x, guess)
@@ -339,6 +358,7 @@ class MPCController:
         scale = 1.0 / (self.params.horizon * self.params.n_agents)
 
         def fun(a: FloatArray) -> tuple[float, FloatArray]:
+            self.check_budget()
             f, g = self.cost(x, a)
             return f * scale, g * scale
 
@@ -353,6 +373,11 @@ class MPCController:
         from bbverify.robots._scp import solve_scp
 
         return solve_scp(self, x, guess)
+
+    def check_budget(self) -> None:
+        """Raise :class:`MPCBudgetExceeded` when the current solve is past its budget."""
+        if time.perf_counter() > self._ends_at:
+            raise MPCBudgetExceeded(f"MPCController({self.role}): solve past its budget of {self.budget} s")
 
     def __call__(self, x: FloatArray) -> FloatArray:
         """AC: the first command ``(2n,)``; BC: the whole sequence ``(T, 2n)``."""

@@ -250,7 +250,8 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
                        bound_margin=scenario.bound_margin)
     bc = MPCController(params, "bc", weights=scenario.weights, max_iter=scenario.bc_max_iter,
                        solver=scenario.solver, seed=scenario.seed + 1,
-                       bound_margin=scenario.bound_margin)
+                       bound_margin=scenario.bound_margin,
+                       budget=scenario.lbc_deadline)  # real time (issue 16): a late BC stops
     gate = _Gate()
     timings: dict[str, list[float]] = {"ac": [], "bc": []}
 

@@ -125,3 +125,24 @@ def test_lbc_budget_is_keyword_and_optional(networks):
     lbc = AcasXuLBC(model, networks, FleetChecker(model, 1500.0))
     assert lbc.budget is None
     assert lbc.numba_threads is None
+
+
+def test_mpc_past_its_budget_stops():
+    from bbverify.robots.model import RobotParams, initial_state
+    from bbverify.robots.mpc import MPCBudgetExceeded, MPCController
+
+    params = RobotParams(n_agents=3, horizon=4)
+    x = initial_state(params)
+    for solver in ("slsqp", "scp"):
+        bc = MPCController(params, "bc", solver=solver, budget=1e-9)
+        with pytest.raises(MPCBudgetExceeded):
+            bc(x)
+        assert MPCController(params, "bc", solver=solver)(x).shape == (4, 6)
+
+
+def test_robot_lbc_deadline_is_the_bc_budget():
+    scenario = robots_system_module.paper_stress_scenario(n_agents=4, steps=2, lbc_deadline=0.2)
+    system = robots_system_module.make_system(scenario)
+    assert system.bc.budget == 0.2
+    assert system.ac.budget is None
+    assert robots_system_module.make_system(robots_system_module.paper_stress_scenario(n_agents=4)).bc.budget is None
