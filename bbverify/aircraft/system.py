@@ -16,8 +16,14 @@ period:
 
 Threads: :data:`DEFAULT_BLAS_THREADS` BLAS thread (the batched ACAS Xu evaluation
 is small matrices; more threads only wait for each other on a busy machine) and
-:data:`DEFAULT_NUMBA_THREADS` numba threads for the compiled rollouts, chosen from
-``benchmarks/bench_aircraft.py --threads`` (README, "Real time at scale").
+:data:`DEFAULT_NUMBA_THREADS` numba thread for the compiled rollouts of the LBC and
+the check, chosen from ``benchmarks/bench_aircraft.py --parts threads`` on the shared
+2-core machine (load ~11): 30 aircraft, same decisions, step median 0.54x the
+libraries' defaults with BLAS 1 / numba 1, 0.63x with BLAS 1 / numba 2 (p95 5.3 s
+against 7.0 s); a parallel region waits for its slowest thread, and on a busy machine
+one of the two is usually descheduled. Batched ACAS Xu alone, 870 pairs: 22 ms with
+one BLAS thread against 256 ms with OpenBLAS's default two. On an idle machine
+``numba_threads=2`` may win; it is an argument of :func:`run_bsa`.
 """
 
 from __future__ import annotations
@@ -72,7 +78,7 @@ DEFAULT_CHECK_DEADLINE: float = 0.6
 #: BLAS threads in real-time runs (process-wide, threadpoolctl).
 DEFAULT_BLAS_THREADS: int = 1
 #: numba threads of the LBC's rollouts and of the DM's check in real-time runs.
-DEFAULT_NUMBA_THREADS: int = 2
+DEFAULT_NUMBA_THREADS: int = 1
 
 
 class _PinnedChecker:
