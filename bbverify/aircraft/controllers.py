@@ -40,6 +40,7 @@ __all__ = [
     "LbcBudgetExceeded",
     "LbcStats",
     "WaypointAC",
+    "closer_than",
     "original_commands",
     "pinned_threads",
 ]
@@ -138,6 +139,47 @@ class AcasXuFleet:
         self.prev_pair = np.array(advice.pair_advisory)
         self.prev_own = np.array(advice.command)
         return np.array(advice.command)
+
+
+def closer_than(positions: FloatArray, bound: float, *, prune: bool | None = None) -> bool:
+    """Whether some pair of aircraft comes closer than ``bound`` ft at some sample.
+
+    Parameters
+    ----------
+    positions
+        ``(K, N, 2)`` positions at K samples.
+    bound
+        Horizontal distance, ft.
+    prune
+        Look only at pairs that can reach ``bound``: by the triangle inequality a pair
+        farther apart than ``bound + 2 D`` at the first sample, D the largest
+        displacement of any aircraft from its first position, stays farther than
+        ``bound`` at every sample. None (default): prune from
+        :data:`~bbverify.aircraft.acasxu.advisory.PRUNE_MIN_AIRCRAFT` aircraft on.
+
+    Returns
+    -------
+    bool
+        The same answer as ``pairwise_distances(positions).min() < bound`` (the
+        distances of the candidate pairs are computed the same way).
+    """
+    from bbverify.aircraft.acasxu.advisory import PRUNE_MIN_AIRCRAFT
+
+    pos = np.asarray(positions, dtype=np.float64)
+    n = pos.shape[1]
+    if n < 2:
+        return False
+    if not (n >= PRUNE_MIN_AIRCRAFT if prune is None else prune):
+        return bool(pairwise_distances(pos).min() < bound)
+    from scipy.spatial import cKDTree
+
+    reach = float(np.hypot(*(pos - pos[0]).transpose(2, 0, 1)).max())
+    radius = (float(bound) + 2.0 * reach) * (1 + 1e-9) + 1e-6
+    pairs = cKDTree(pos[0]).query_pairs(radius, output_type="ndarray")
+    if pairs.shape[0] == 0:
+        return False
+    d = pos[:, pairs[:, 0], :] - pos[:, pairs[:, 1], :]
+    return bool(np.hypot(d[..., 0], d[..., 1]).min() < bound)
 
 
 def original_commands(advisory: NDArray[np.int64], coc: Literal["waypoint", "level"]) -> FloatArray:
@@ -249,7 +291,7 @@ class AcasXuLBC:
                 if not rollout.completed:
                     break
                 fleet = np.asarray(rollout.states[-1])
-                if m.n > 1 and pairwise_distances(np.asarray(rollout.positions)).min() < self.checker.safety_distance:
+                if closer_than(np.asarray(rollout.positions), self.checker.safety_distance):
                     break  # already unsafe: no continuation can repair the past
                 if self.checker.quick_diverging(fleet):
                     st.terminal_attempts += 1

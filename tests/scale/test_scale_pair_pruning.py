@@ -94,3 +94,19 @@ def test_default_prunes_only_large_fleets_and_agrees_on_a_circle(networks):
     np.testing.assert_array_equal(a.closest, b.closest)
     ii, _ = pairs_in_range(x[:, f16.PN], x[:, f16.PE])
     assert 0 < ii.shape[0] < 60 * 59  # neighbours only
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 40), st.integers(1, 6), st.sampled_from([500.0, 1500.0, 6000.0]),
+       st.sampled_from([2e3, 2e4, 2e5]), st.integers(0, 2**32 - 1))
+def test_lbc_closeness_pruned_equals_brute_force(n, samples, bound, span, seed):
+    from bbverify.aircraft.controllers import closer_than
+
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-span, span, (n, 2))
+    velocity = rng.normal(0.0, 900.0, (n, 2))
+    t = np.linspace(0.0, 2.0, samples)[:, None, None]
+    pos = start[None] + t * velocity[None]
+    if n > 2 and seed % 3 == 0:  # a pair exactly at the bound at the last sample
+        pos[-1, 1] = pos[-1, 0] + np.array([bound, 0.0])
+    assert closer_than(pos, bound, prune=True) == closer_than(pos, bound, prune=False)
