@@ -46,7 +46,7 @@ class MPCProblem(Protocol):
     _k: FloatArray
     _scp: Any
 
-    def check_budget(self) -> None:
+    def check_budget(self, iterate: FloatArray | None = None) -> None:
         """Raise when the solve is past the controller's time budget."""
         ...
 
@@ -116,7 +116,7 @@ def solve_scp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[Float
     status, message = 9, "iteration limit reached"
     it = 0
     for it in range(1, ctrl.max_iter + 1):  # noqa: B007 - returned after the loop
-        ctrl.check_budget()
+        ctrl.check_budget(a)
         convex_grad = 2.0 * w.lam * a
         if ctrl.role == "ac":
             E = cp_aff + cvx.Mp @ a - goals

@@ -358,7 +358,7 @@ class MPCController:
         scale = 1.0 / (self.params.horizon * self.params.n_agents)
 
         def fun(a: FloatArray) -> tuple[float, FloatArray]:
-            self.check_budget()
+            self.check_budget(a)
             f, g = self.cost(x, a)
             return f * scale, g * scale
 
@@ -374,9 +374,17 @@ class MPCController:
 
         return solve_scp(self, x, guess)
 
-    def check_budget(self) -> None:
-        """Raise :class:`MPCBudgetExceeded` when the current solve is past its budget."""
+    def check_budget(self, iterate: FloatArray | None = None) -> None:
+        """Raise :class:`MPCBudgetExceeded` when the current solve is past its budget.
+
+        The solver's current ``iterate`` (when given and finite) becomes the next
+        call's warm start, so a solve cut short still hands its progress on: without
+        it, a BC that misses its deadline once starts the next call cold, misses
+        again, and never catches up.
+        """
         if time.perf_counter() > self._ends_at:
+            if iterate is not None and np.all(np.isfinite(iterate)):
+                self._warm = np.array(iterate, dtype=np.float64)
             raise MPCBudgetExceeded(f"MPCController({self.role}): solve past its budget of {self.budget} s")
 
     def __call__(self, x: FloatArray) -> FloatArray:
