@@ -203,6 +203,9 @@ def main() -> int:
     parser.add_argument("--no-deadline-runs", action="store_true",
                         help="part 4 without the runs under the default deadlines")
     parser.add_argument("--only-steps", action="store_true", help="run part 4 only")
+    parser.add_argument("--mpc-sizes", type=int, nargs="+", default=[7, 12],
+                        help="fleet sizes of the MPC comparison (part 1)")
+    parser.add_argument("--only-mpc", action="store_true", help="run part 1 only")
     args = parser.parse_args()
     if args.only_steps:
         args.skip_mpc = args.skip_dm = args.skip_run = True
@@ -210,12 +213,14 @@ def main() -> int:
     samples = [3, 12] if args.quick else [2, 8, 12, 16, 20]
     print(f"bench_robots  (pid {os.getpid()}, load average {os.getloadavg()[0]:.2f})")
     print("\n1. MPC time per controller call (median over states along a run)")
-    for n in () if args.skip_mpc else (7, 12):
+    for n in () if args.skip_mpc else args.mpc_sizes:
         med = bench_mpc(n, samples, repeats)
         for role in ("ac", "bc"):
             s, c = med[f"slsqp/{role}"], med[f"scp/{role}"]
             print(f"   {n:2d} agents {role.upper()}: SLSQP {1e3 * s:8.1f} ms   SCP {1e3 * c:8.1f} ms   "
                   f"SCP / SLSQP = {c / s:5.2f}" + ("   (target <= 300 ms)" if n == 12 else ""))
+    if args.only_mpc:
+        args.skip_dm = args.skip_run = True
     if not args.skip_dm:
         print("\n2. DM check time, 7 agents, a 12-command proposal at k = 10 (median)")
         dm = bench_dm(20 if args.quick else 100)
@@ -233,6 +238,8 @@ def main() -> int:
         print(f"   wall {wall:.1f} s = {wall / tr.steps:.3f} s per step; medians: AC "
               f"{1e3 * np.median(run.ac_time):.1f} ms, BC {1e3 * np.median(run.bc_time):.1f} ms, "
               f"DM check {1e3 * np.median(tr.check_time):.2f} ms")
+    if args.only_mpc:
+        return 0
     steps = args.steps if args.steps is not None else (4 if args.quick else 30)
     bench_steps(args.sizes, steps, deadlines=not args.no_deadline_runs)
     return 0
