@@ -146,3 +146,17 @@ def test_robot_lbc_deadline_is_the_bc_budget():
     assert system.bc.budget == 0.2
     assert system.ac.budget is None
     assert robots_system_module.make_system(robots_system_module.paper_stress_scenario(n_agents=4)).bc.budget is None
+
+
+def test_generous_deadlines_and_pinned_threads_change_no_decision(networks):
+    """The real-time path (worker threads, LBC budget, pinned BLAS and numba threads)
+    with deadlines no call can reach (1000 s) decides exactly as the plain run."""
+    scenario = CircleScenario(3, 90000.0)
+    plain = run_bsa(scenario, steps=12, networks=networks)
+    timed = run_bsa(scenario, steps=12, networks=networks, lbc_deadline=1000.0, check_deadline=1000.0,
+                    blas_threads=1, numba_threads=1)
+    np.testing.assert_array_equal(plain.commands, timed.commands)
+    np.testing.assert_array_equal(plain.trace.states, timed.trace.states)
+    assert plain.trace.sources == timed.trace.sources
+    assert timed.deadlines == (1000.0, 1000.0)
+    assert timed.misses == {"lbc": 0, "check": 0}
