@@ -97,6 +97,8 @@ class _PinnedChecker:
             return self._checker.check(x, proposal)
 
     def __getattr__(self, name: str) -> object:
+        if name.startswith("__") or name in ("_checker", "_numba_threads"):
+            raise AttributeError(name)  # copy/pickle probe before __init__: no recursion
         return getattr(self._checker, name)
 
     def __repr__(self) -> str:
