@@ -160,3 +160,18 @@ def test_generous_deadlines_and_pinned_threads_change_no_decision(networks):
     assert plain.trace.sources == timed.trace.sources
     assert timed.deadlines == (1000.0, 1000.0)
     assert timed.misses == {"lbc": 0, "check": 0}
+
+
+def test_missed_deadlines_are_counted(networks):
+    """Deadlines no call can meet (1 ns): every LBC, then every check, is a counted miss.
+
+    This pins the coupling of :func:`deadline_misses` to the architecture's and the
+    DM's wording ("lbc exceeded its deadline", "check exceeded its deadline").
+    """
+    scenario = CircleScenario(3, 90000.0)
+    late_lbc = run_bsa(scenario, steps=3, networks=networks, lbc_deadline=1e-9)
+    assert late_lbc.misses == {"lbc": 3, "check": 0}
+    assert late_lbc.trace.sources == ("stored",) * 3
+    late_check = run_bsa(scenario, steps=3, networks=networks, check_deadline=1e-9)
+    assert late_check.misses == {"lbc": 0, "check": 3}
+    assert late_check.trace.sources == ("stored",) * 3
