@@ -11,6 +11,7 @@ sizes run the stress-test setup.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -49,6 +50,58 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _add_deadline_arguments(parser)
+
+
+#: The help text's copy of robots.system's defaults (tests/scale checks they agree).
+_LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.2, 0.05
+
+
+def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines`` (defaults: robots.system)."""
+    group = parser.add_argument_group(
+        "real time (one step every dt = 0.3 s; off by default: the SLSQP MPC does not yet "
+        "fit the period on 2 cores, and the paper's figures are reproduced without it)")
+    group.add_argument("--real-time", action="store_true",
+                       help=f"deadlines inside the period: LBC {_LBC_DEADLINE_HELP} s (late = no proposal), "
+                            f"check {_CHECK_DEADLINE_HELP} s (late = rejection)")
+    group.add_argument("--lbc-deadline", type=float, default=None, metavar="S",
+                       help="seconds the LBC may take (implies --real-time)")
+    group.add_argument("--check-deadline", type=float, default=None, metavar="S",
+                       help="seconds the DM's check may take (implies --real-time)")
+    group.add_argument("--no-deadlines", action="store_true",
+                       help="no deadlines (the default; results independent of the machine's speed)")
+
+
+def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
+    """The scenario's ``lbc_deadline`` and ``check_deadline`` chosen on the command line."""
+    from bbverify.robots.system import DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
+
+    lbc = getattr(args, "lbc_deadline", None)
+    check = getattr(args, "check_deadline", None)
+    real_time = getattr(args, "real_time", False) or lbc is not None or check is not None
+    if getattr(args, "no_deadlines", False) or not real_time:
+        return {"lbc_deadline": None, "check_deadline": None}
+    return {"lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
+            "check_deadline": DEFAULT_CHECK_DEADLINE if check is None else check}
+
+
+def _deadline_lines(trace, scenario) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
+    """Summary rows: deadlines, misses per controller, worst step."""
+    import numpy as np
+
+    lbc = sum(("lbc exceeded its deadline" in f) or ("MPCBudgetExceeded" in f) for f in trace.faults)
+    check = sum("exceeded its deadline" in r or "re-check timed out" in r
+                for r, acc, f in zip(trace.reasons, trace.accepted, trace.faults, strict=True)
+                if not acc and not f)
+    step = np.asarray(trace.ac_time) + np.asarray(trace.lbc_time) + np.asarray(trace.check_time)
+    worst = f"{step.max():.3f} s at k = {int(np.argmax(step)) + 1}" if step.size else "n/a"
+    if scenario.lbc_deadline is None and scenario.check_deadline is None:
+        what = "off (--real-time turns them on)"
+    else:
+        what = f"LBC {scenario.lbc_deadline} s, check {scenario.check_deadline} s (period 0.3 s)"
+    return [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps"),
+            ("worst step (AC + LBC + check)", worst)]
 
 
 #: Fleet sizes the dense MPC handles: its cost has agents^2 pair terms per step.
@@ -61,7 +114,8 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
     overrides = {"n_agents": args.agents, "certificate": args.certificate, "seed": args.seed,
                  "solver": args.solver, "separation": args.separation,
-                 "between_samples": True if args.between_samples else None}
+                 "between_samples": True if args.between_samples else None,
+                 **deadline_options(args)}
     if args.steps is not None:
         overrides["steps"] = args.steps
     if args.agents == 7:
@@ -98,6 +152,11 @@ def validate(args: argparse.Namespace) -> None:
     check_int(prog, "--agents", args.agents, 2, MAX_AGENTS,
               " (the dense MPC grows as agents^2 per step)")
     check_int(prog, "--steps", args.steps, 0, MAX_STEPS)
+    for flag, value in (("--lbc-deadline", args.lbc_deadline), ("--check-deadline", args.check_deadline)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UsageError(prog, f"{flag} must be a number > 0, got {value}")
+    if args.no_deadlines and (args.lbc_deadline is not None or args.check_deadline is not None or args.real_time):
+        raise UsageError(prog, "--no-deadlines contradicts --real-time, --lbc-deadline and --check-deadline")
     if args.between_samples and args.separation == "samples":
         raise UsageError(prog, "--between-samples contradicts --separation samples")
     check_out_dir(prog, args.out)
@@ -150,7 +209,8 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar(scenario.steps, f"robots {scenario.n_agents}", quiet=args.quiet) as bar:
         result = run_scenario(scenario, progress=step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")
-    rows = [*result.rows(), ("wall time", f"{time.perf_counter() - start:.1f} s")]
+    rows = [*result.rows(), *_deadline_lines(result.trace, scenario),
+            ("wall time", f"{time.perf_counter() - start:.1f} s")]
     print(format_rows(rows))
     if args.out is not None:
         from bbverify.robots.plots import save_figures

@@ -29,6 +29,10 @@ violates the acceleration bound by a rounding error.
 
 from __future__ import annotations
 
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,9 +42,49 @@ from numpy.typing import NDArray
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, agent_view
 
-__all__ = ["MPCController", "MPCWeights", "SolveInfo"]
+__all__ = ["MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
 
 FloatArray = NDArray[np.float64]
+
+# One BLAS thread for the SLSQP solves (issue 16): its subproblems are a few hundred
+# variables, and multi-threaded OpenBLAS makes them 10-20x slower on a loaded 2-core
+# machine (the threads spin and wait for each other). threadpoolctl's controller is
+# built once (a fresh threadpool_limits() rescans the loaded libraries: ~25 ms under
+# load, against 0.4 ms for controller.limit()); the pin is reference-counted so that
+# overlapping solves (an abandoned late LBC thread and the next AC) never restore the
+# original count under each other.
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE: dict[str, Any] = {"depth": 0, "limiter": None, "controller": None}
+
+
+class MPCBudgetExceeded(TimeoutError):
+    """A solve ran past the controller's ``budget`` and stopped (no plan).
+
+    The architecture's deadline already discards a late answer; the solver watching
+    the same budget makes an abandoned call stop at its next cost evaluation instead
+    of solving on in a thread nobody waits for (late solves would pile up and steal
+    the cores from the next steps).
+    """
+
+
+@contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    from threadpoolctl import ThreadpoolController
+
+    with _BLAS_LOCK:
+        if _BLAS_STATE["controller"] is None:
+            _BLAS_STATE["controller"] = ThreadpoolController()
+        if _BLAS_STATE["depth"] == 0:
+            _BLAS_STATE["limiter"] = _BLAS_STATE["controller"].limit(limits=1, user_api="blas")
+        _BLAS_STATE["depth"] += 1
+    try:
+        yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_STATE["depth"] -= 1
+            if _BLAS_STATE["depth"] == 0 and _BLAS_STATE["limiter"] is not None:
+                _BLAS_STATE["limiter"].restore_original_limits()
+                _BLAS_STATE["limiter"] = None
 
 
 @dataclass(frozen=True)
@@ -114,6 +158,10 @@ class MPCController:
     ftol
         SLSQP's stopping tolerance on the normalised cost (cost / (T n)); 1e-5 gives
         the same costs as 1e-7 to about 1e-4 relative, 1.5-2x faster (measured).
+    budget
+        Seconds one :meth:`plan` may take (None, the default: no limit); past it the
+        solve raises :class:`MPCBudgetExceeded` at its next cost evaluation (SLSQP)
+        or iteration (SCP). Set it to the deadline of the call that uses it.
 
     Examples
     --------
@@ -138,6 +186,7 @@ class MPCController:
         bound_margin: float = 0.01,
         seed: int | None = 0,
         ftol: float = 1e-5,
+        budget: float | None = None,
     ) -> None:
         if role not in ("ac", "bc"):
             raise InvalidArgument(f"role: expected 'ac' or 'bc', got {role!r}")
@@ -161,6 +210,8 @@ class MPCController:
         self.weights = weights
         self.max_iter = int(max_iter)
         self.solver = solver
+        self.budget = None if budget is None else float(budget)
+        self._ends_at = float("inf")
         self.a_bound = params.a_max * (1 - bound_margin)
         self.v_bound = params.v_max * (1 - bound_margin)
         dt = params.dt
@@ -280,6 +331,7 @@ class MPCController:
         if x.shape != (4 * n,) or not np.all(np.isfinite(x)):
             raise InvalidArgument(f"x: expected a finite state of shape ({4 * n},), got shape {x.shape}")
         start = time.perf_counter()
+        self._ends_at = float("inf") if self.budget is None else start + self.budget
         guess = self._initial_guess()
         if self.solver == "slsqp":
             sol, iters, status, msg = self._solve_slsqp(x, guess)
@@ -306,12 +358,11 @@ class MPCController:
         scale = 1.0 / (self.params.horizon * self.params.n_agents)
 
         def fun(a: FloatArray) -> tuple[float, FloatArray]:
+            self.check_budget(a)
             f, g = self.cost(x, a)
             return f * scale, g * scale
 
-        from bbverify.robots._blas import single_threaded_blas
-
-        with single_threaded_blas():
+        with _one_blas_thread():
             res = minimize(
                 fun, guess, jac=True, method="SLSQP", constraints=self._constraints(x),
                 options={"maxiter": self.max_iter, "ftol": self.ftol},
@@ -322,6 +373,19 @@ class MPCController:
         from bbverify.robots._scp import solve_scp
 
         return solve_scp(self, x, guess)
+
+    def check_budget(self, iterate: FloatArray | None = None) -> None:
+        """Raise :class:`MPCBudgetExceeded` when the current solve is past its budget.
+
+        The solver's current ``iterate`` (when given and finite) becomes the next
+        call's warm start, so a solve cut short still hands its progress on: without
+        it, a BC that misses its deadline once starts the next call cold, misses
+        again, and never catches up.
+        """
+        if time.perf_counter() > self._ends_at:
+            if iterate is not None and np.all(np.isfinite(iterate)):
+                self._warm = np.array(iterate, dtype=np.float64)
+            raise MPCBudgetExceeded(f"MPCController({self.role}): solve past its budget of {self.budget} s")
 
     def __call__(self, x: FloatArray) -> FloatArray:
         """AC: the first command ``(2n,)``; BC: the whole sequence ``(T, 2n)``."""
