@@ -1,5 +1,8 @@
 """Execute every notebook in notebooks/ in fast mode (FAST=1): thin narratives must run,
-and each must carry its figures as image outputs when executed headless."""
+and each must carry its figures as image outputs when executed headless.
+
+The committed notebooks carry the outputs of a full run (so readers see the figures);
+those are cleared before execution and never counted. Each stays under 2 MB."""
 
 from __future__ import annotations
 
@@ -49,13 +52,21 @@ def kernel_env(tmp_path_factory):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_committed_notebook_is_small(path):
+    assert path.stat().st_size < 2_000_000, f"{path.name} is {path.stat().st_size} bytes"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_in_fast_mode(path, kernel_env, tmp_path):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")
     nb = nbformat.read(path, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), (
-        f"{path.name} is committed with outputs; strip them"
-    )
+    # The notebooks are committed with the outputs of a full (not FAST) run, for
+    # readers; this test counts only the outputs of its own execution.
+    for c in nb.cells:
+        if c.cell_type == "code":
+            c.outputs = []
+            c.execution_count = None
     client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})
     client.execute()

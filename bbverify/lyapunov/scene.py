@@ -288,8 +288,9 @@ def plot_comparison(scene: Scene, run: dict[str, Any], path: str | Path, seed: i
                    label="baseline / stored sequence", zorder=3)
         ax.set_title(f"{title}\nAC actuated {100 * trace.transparency:.0f}% of {trace.steps} steps, "
                      f"min margin {trace.min_margin:.3g}")
-        ax.set_xlabel("position p")
-        ax.set_ylabel("velocity v")
+        # The rail's units: metres and seconds.
+        ax.set_xlabel("position p (m)")
+        ax.set_ylabel("velocity v (m/s)")
         # Zoom on the box: the AC alone leaves it (its dashed path runs off the axes).
         ax.set_xlim(-1.6 * p_lim, 1.6 * p_lim)
         ax.set_ylim(-1.6 * v_lim, 1.6 * v_lim)
@@ -297,7 +298,8 @@ def plot_comparison(scene: Scene, run: dict[str, Any], path: str | Path, seed: i
         ax.grid(alpha=0.3)
     handles, labels = axes[1].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize=9)
-    fig.suptitle(f"Double integrator, |p|, |v|, |a| <= 1, same tracking AC (seed {seed})")
+    fig.suptitle(f"Double integrator, |p| <= {p_lim:g} m, |v| <= {v_lim:g} m/s, "
+                 f"|a| <= {float(sysm.umax[0]):g} m/s^2, same tracking AC (seed {seed})")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
