@@ -31,7 +31,12 @@ def _honest(x):
     return np.asarray(x, dtype=float) + 1.0
 
 
-def _run(fn, *args, deadline=DEADLINE):
+#: For calls that must *not* time out (crashes, garbage, payloads): generous, so that a
+#: loaded machine that schedules the worker late cannot turn the fault into a timeout.
+GENEROUS = 20.0
+
+
+def _run(fn, *args, deadline=GENEROUS):
     runner = ProcessRunner({"f": fn, "honest": _honest})
     try:
         start = time.monotonic()
@@ -72,7 +77,7 @@ def test_reduce_payload_never_runs_in_the_parent(tmp_path, make):
     assert not outcome.ok
     assert "unreadable" in outcome.reason
     assert not marker.exists()
-    assert elapsed < DEADLINE + SLACK  # and we are alive to say so
+    assert elapsed < GENEROUS + SLACK  # and we are alive to say so
 
 
 class _Lying:
@@ -131,7 +136,7 @@ def test_partial_frame_then_stall_is_a_hang(monkeypatch):
         _write_reply(_wire.encode_value(np.zeros(3), 1)[: _wire.HEADER.size // 2])
         time.sleep(3600)
 
-    outcome, elapsed, restarts = _run(stall)
+    outcome, elapsed, restarts = _run(stall, deadline=DEADLINE)
     assert not outcome.ok
     assert "exceeded its deadline" in outcome.reason
     assert elapsed < DEADLINE + SLACK
@@ -144,7 +149,7 @@ def test_partial_payload_then_stall_is_a_hang():
         _write_reply(frame[: _wire.HEADER.size + 100])
         time.sleep(3600)
 
-    outcome, elapsed, restarts = _run(stall)
+    outcome, elapsed, restarts = _run(stall, deadline=DEADLINE)
     assert not outcome.ok
     assert "exceeded its deadline" in outcome.reason
     assert elapsed < DEADLINE + SLACK
@@ -188,7 +193,7 @@ def test_garbage_frame_is_a_fault_and_restarts(garbage):
     assert not outcome.ok
     assert "malformed" in outcome.reason
     assert restarts == 1
-    assert elapsed < DEADLINE + SLACK
+    assert elapsed < GENEROUS + SLACK
 
 
 def test_a_stale_frame_is_not_taken_as_the_answer():
@@ -213,7 +218,7 @@ def test_worker_death_restarts(crash):
     assert not outcome.ok
     assert "worker process died" in outcome.reason
     assert restarts == 1
-    assert elapsed < DEADLINE + SLACK
+    assert elapsed < GENEROUS + SLACK
 
 
 @pytest.mark.parametrize("exc", [SystemExit(3), KeyboardInterrupt(), type("Custom", (BaseException,), {})("x")])
@@ -228,7 +233,7 @@ def test_base_exceptions_in_the_worker_are_faults(exc):
 
 
 def test_a_gil_hog_is_stopped_by_the_deadline():
-    outcome, elapsed, restarts = _run(lambda: sum(range(10**11)))  # hours of C loop holding the GIL
+    outcome, elapsed, restarts = _run(lambda: sum(range(10**11)), deadline=DEADLINE)  # hours of C loop holding the GIL
     assert not outcome.ok
     assert "exceeded its deadline" in outcome.reason
     assert restarts == 1
