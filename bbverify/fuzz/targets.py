@@ -364,28 +364,33 @@ def demo_target() -> FuzzTarget:
     )
 
 
-def _robots_target() -> FuzzTarget:
-    try:
-        importlib.import_module("bbverify.robots")
-    except ImportError as exc:
-        raise UnsupportedOperation(
-            f"target 'robots': the robots case study is not available ({exc})"
-        ) from None
-    from bbverify.fuzz.robots_target import robots_target
+def _case_study_target(name: str, case_study: str, factory: str) -> Callable[[], FuzzTarget]:
+    """A built-in target of a case study, loaded by name when first asked for.
 
-    return robots_target()
+    The factory is named as ``"module:function"`` and imported only then, so this
+    module (the target types and the registry) never imports the case-study targets
+    that build on it, and a missing case study is a clear error, not an import error.
+    """
+
+    def load() -> FuzzTarget:
+        try:
+            importlib.import_module(case_study)
+        except ImportError as exc:
+            raise UnsupportedOperation(
+                f"target {name!r}: the {name} case study is not available ({exc})"
+            ) from None
+        module_name, _, attribute = factory.partition(":")
+        target: FuzzTarget = getattr(importlib.import_module(module_name), attribute)()
+        return target
+
+    load.__name__ = f"{name}_target"
+    return load
 
 
-def _aircraft_target() -> FuzzTarget:
-    try:
-        importlib.import_module("bbverify.aircraft.checker")
-    except ImportError as exc:
-        raise UnsupportedOperation(
-            f"target 'aircraft': the aircraft case study is not available ({exc})"
-        ) from None
-    from bbverify.fuzz.aircraft_target import aircraft_target
-
-    return aircraft_target()
+_robots_target = _case_study_target("robots", "bbverify.robots", "bbverify.fuzz.robots_target:robots_target")
+_aircraft_target = _case_study_target(
+    "aircraft", "bbverify.aircraft.checker", "bbverify.fuzz.aircraft_target:aircraft_target"
+)
 
 
 BUILTIN_TARGETS: dict[str, Callable[[], FuzzTarget]] = {

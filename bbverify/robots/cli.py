@@ -15,6 +15,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from bbverify._cli_checks import reports_usage_errors
 
@@ -195,12 +196,11 @@ def run(args: argparse.Namespace) -> int:
     if args.uncertainty is not None:
         try:
             import bbverify.reachability_checker  # noqa: F401
-            from bbverify.robots.uncertain import run_uncertain
         except ImportError as exc:
             print(f"bbverify run robots: --uncertainty needs the reach library's "
                   f"ReachabilityChecker, which is not available here ({exc})", file=sys.stderr)
             return 2
-        return int(run_uncertain(args))
+        return _run_uncertain(args)
     from bbverify._cli_checks import progress_bar
     from bbverify.robots.system import format_rows, run_scenario
 
@@ -220,5 +220,72 @@ def run(args: argparse.Namespace) -> int:
         trace_path = args.out / f"{stem}_trace.npz"
         result.trace.save(trace_path)
         for path in [trace_path, *save_figures(result, args.out, gif=not args.no_gif, stem=stem)]:
+            print(f"  wrote {path}")
+    return 0
+
+
+def _run_uncertain(args: argparse.Namespace) -> int:
+    """The CLI path of ``bbverify run robots --uncertainty ...``."""
+    from bbverify._cli_checks import progress_bar
+    from bbverify.robots.system import format_rows
+    from bbverify.robots.uncertain import (
+        ProposalVerdict,
+        acceleration_view,
+        run_uncertain_scenario,
+        uncertain_checker,
+        uncertain_scenario,
+    )
+
+    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver,
+                                 "separation": getattr(args, "separation", None)}
+    if args.steps is not None:
+        overrides["steps"] = args.steps
+    scenario = uncertain_scenario(args.uncertainty, **overrides)
+    if args.certificate != "exact":
+        print("bbverify run robots: --uncertainty always uses the set-based divergence "
+              "certificate; --certificate paper is ignored", file=sys.stderr)
+
+    start = time.perf_counter()
+    # RPI hold terminal (issue 15): under persistent disturbance every sequence ends in hold.
+    hold = args.uncertainty == "disturbance" and not getattr(args, "transient_disturbance", False)
+    with progress_bar(scenario.steps, f"robots {scenario.n_agents} ({args.uncertainty})",
+                      quiet=args.quiet) as bar:
+        result = run_uncertain_scenario(
+            scenario, args.uncertainty, step_progress(bar, scenario.steps, quiet=args.quiet),
+            persistent_disturbance=not getattr(args, "transient_disturbance", False),
+        )
+    print(f"Robots under Black-Box Simplex with {args.uncertainty} uncertainty: "
+          f"{scenario.n_agents} agents, seed {scenario.seed}")
+    rows = [(k, v) for k, v in result.rows() if k != "certificate"]
+    terminal = "RPI hold, persistent disturbance" if hold else "divergence"
+    rows.insert(2, ("DM check", f"zonotope reachability ({args.uncertainty}), terminal: {terminal}"))
+    rows.append(("wall time", f"{time.perf_counter() - start:.1f} s"))
+    print(format_rows(rows))
+    if args.out is not None:
+        from bbverify.robots.plots import plot_reach_sets, save_figures
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        stem = output_stem(args)
+        trace_path = args.out / f"{stem}_trace.npz"
+        result.trace.save(trace_path)
+        checker = uncertain_checker(result.params, args.uncertainty, scenario.separation_mode,
+                                    persistent_disturbance=hold)
+        # RPI hold terminal (issue 15): the figures draw plain accelerations.
+        figures = acceleration_view(result, checker) if hold else result
+        paths = [trace_path, *save_figures(figures, args.out, gif=not args.no_gif, stem=stem)]
+        k = next((j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]), None)
+        if k is not None:
+            # The last accepted proposal before the first rejection (or the last one).
+            acc = [j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]]
+            rej = result.trace.rejections
+            k = max([j for j in acc if not rej or j < rej[0]] or acc)
+            path = args.out / f"{stem}_reach.png"
+            import matplotlib.pyplot as plt
+
+            fig = plot_reach_sets(figures, ProposalVerdict(checker, result.proposals[k]) if hold else checker,
+                                  k, path)
+            plt.close(fig)
+            paths.append(path)
+        for path in paths:
             print(f"  wrote {path}")
     return 0

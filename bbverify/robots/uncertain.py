@@ -32,10 +32,7 @@ stops after the proposal's horizon.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -60,7 +57,6 @@ __all__ = [
     "SENSOR_ERROR",
     "UNCERTAINTIES",
     "reach_sets",
-    "run_uncertain",
     "run_uncertain_scenario",
     "uncertain_checker",
     "uncertain_scenario",
@@ -224,68 +220,8 @@ def reach_sets(checker: Any, x: FloatArray, commands: FloatArray) -> list[list[F
     return [[seq.agent(k, i, (0, 1)).vertices() for i in range(n)] for k in range(seq.horizon + 1)]
 
 
-def run_uncertain(args: argparse.Namespace) -> int:
-    """The CLI path of ``bbverify run robots --uncertainty ...``."""
-    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver,
-                                 "separation": getattr(args, "separation", None)}
-    if args.steps is not None:
-        overrides["steps"] = args.steps
-    scenario = uncertain_scenario(args.uncertainty, **overrides)
-    if args.certificate != "exact":
-        print("bbverify run robots: --uncertainty always uses the set-based divergence "
-              "certificate; --certificate paper is ignored", file=sys.stderr)
-    from bbverify._cli_checks import progress_bar
-    from bbverify.robots.cli import output_stem, step_progress
-    from bbverify.robots.system import format_rows
-
-    start = time.perf_counter()
-    # RPI hold terminal (issue 15): under persistent disturbance every sequence ends in hold.
-    hold = args.uncertainty == "disturbance" and not getattr(args, "transient_disturbance", False)
-    with progress_bar(scenario.steps, f"robots {scenario.n_agents} ({args.uncertainty})",
-                      quiet=args.quiet) as bar:
-        result = run_uncertain_scenario(
-            scenario, args.uncertainty, step_progress(bar, scenario.steps, quiet=args.quiet),
-            persistent_disturbance=not getattr(args, "transient_disturbance", False),
-        )
-    print(f"Robots under Black-Box Simplex with {args.uncertainty} uncertainty: "
-          f"{scenario.n_agents} agents, seed {scenario.seed}")
-    rows = [(k, v) for k, v in result.rows() if k != "certificate"]
-    terminal = "RPI hold, persistent disturbance" if hold else "divergence"
-    rows.insert(2, ("DM check", f"zonotope reachability ({args.uncertainty}), terminal: {terminal}"))
-    rows.append(("wall time", f"{time.perf_counter() - start:.1f} s"))
-    print(format_rows(rows))
-    if args.out is not None:
-        from bbverify.robots.plots import plot_reach_sets, save_figures
-
-        args.out.mkdir(parents=True, exist_ok=True)
-        stem = output_stem(args)
-        trace_path = args.out / f"{stem}_trace.npz"
-        result.trace.save(trace_path)
-        checker = uncertain_checker(result.params, args.uncertainty, scenario.separation_mode,
-                                    persistent_disturbance=hold)
-        # RPI hold terminal (issue 15): the figures draw plain accelerations.
-        figures = _acceleration_view(result, checker) if hold else result
-        paths = [trace_path, *save_figures(figures, args.out, gif=not args.no_gif, stem=stem)]
-        k = next((j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]), None)
-        if k is not None:
-            # The last accepted proposal before the first rejection (or the last one).
-            acc = [j for j, p in enumerate(result.proposals) if p is not None and result.trace.accepted[j]]
-            rej = result.trace.rejections
-            k = max([j for j in acc if not rej or j < rej[0]] or acc)
-            path = args.out / f"{stem}_reach.png"
-            import matplotlib.pyplot as plt
-
-            fig = plot_reach_sets(figures, _ProposalVerdict(checker, result.proposals[k]) if hold else checker,
-                                  k, path)
-            plt.close(fig)
-            paths.append(path)
-        for path in paths:
-            print(f"  wrote {path}")
-    return 0
-
-
 # RPI hold terminal (issue 15): plotting views of a hold-mode run.
-class _ProposalVerdict:
+class ProposalVerdict:
     """A checker stand-in for the reach figure: the reach spec, and the verdict of
     the hold checker on the actual (hold-mode) proposal."""
 
@@ -300,7 +236,7 @@ class _ProposalVerdict:
         return self._checker.check(x, CommandSequence(self._proposal))
 
 
-def _acceleration_view(result: RobotRun, checker: Any) -> RobotRun:
+def acceleration_view(result: RobotRun, checker: Any) -> RobotRun:
     """``result`` with each hold-mode proposal replaced by its nominal accelerations
     (the open-loop part, then the hold feedback's nominal accelerations)."""
     from bbverify.robots.hold import open_loop_view
