@@ -31,7 +31,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="folder for the PNG figure, GIF and trace")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--quiet", action="store_true", help="no per-step progress")
+    parser.add_argument("--isolation", choices=("none", "process"), default="none",
+                        help="where the AC and the LBC run: in-process (none, default) or in "
+                             "a worker process with a data-only wire (process)")
     _add_deadline_arguments(parser)
+
+
+def isolation_option(args: argparse.Namespace) -> str | None:
+    """``run_bsa``'s ``isolation`` chosen on the command line (None: in-process)."""
+    return "process" if getattr(args, "isolation", "none") == "process" else None
 
 
 #: The help text's copy of aircraft.system's defaults (importing it here would load
@@ -109,6 +117,9 @@ def validate(args: argparse.Namespace) -> None:
     for flag, value in (("--lbc-deadline", args.lbc_deadline), ("--check-deadline", args.check_deadline)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UsageError(prog, f"{flag} must be a number > 0, got {value} (use --no-deadlines to run without)")
+    if args.original and isolation_option(args) is not None:
+        raise UsageError(prog, "--isolation process needs the BSA system (the original system "
+                               "has no decision module to isolate the controllers from)")
     check_out_dir(prog, args.out)
     if args.out is not None:
         require(prog, "matplotlib", "PIL", extra="plot", what="for the figure and GIF in --out")
@@ -126,6 +137,8 @@ def output_stem(args: argparse.Namespace) -> str:
             parts.append(f"safety{args.safety:g}")
         if args.certificate != "default":
             parts.append(f"{args.certificate}-certificate")
+        if isolation_option(args) is not None:
+            parts.append(f"{isolation_option(args)}-isolation")
     if args.diameter != 90000.0:
         parts.append(f"d{args.diameter:g}")
     if args.networks is not None:
@@ -168,7 +181,8 @@ def run(args: argparse.Namespace) -> int:
                     bar.set_postfix_str(f"t = {2 * (i + 1)} s, {what}", refresh=False)
 
                 result = run_bsa(scenario, args.steps, args.safety, networks, terminal,
-                                 progress=progress, **deadline_options(args))  # type: ignore[arg-type]
+                                 progress=progress, isolation=isolation_option(args),
+                                 **deadline_options(args))  # type: ignore[arg-type]
     except BBVerifyError as exc:
         print(f"bbverify run aircraft: {exc}", file=sys.stderr)
         return 2
@@ -187,6 +201,8 @@ def run(args: argparse.Namespace) -> int:
             f"  AC actuated          {sum(s == 'advanced' for s in tr.sources):10d} of {tr.steps} steps"
             f" ({100 * tr.transparency:.0f}%)",
             f"  rejections           {len(tr.rejections):10d}" + (f" at steps {list(tr.rejections)[:15]}" if tr.rejections else ""),
+            "  controllers run      " + ("in-process" if isolation_option(args) is None
+                                         else "in a worker process (--isolation process)"),
             "  per-step time (s)        median      p95      max",
         ]
         for name in ("lbc", "check", "inference", "total"):

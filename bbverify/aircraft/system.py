@@ -239,6 +239,7 @@ def run_bsa(
     check_deadline: float | None = None,
     blas_threads: int | None = None,
     numba_threads: int | None = None,
+    isolation: str | None = None,
 ) -> AircraftRun:
     """Run Black-Box Simplex on a scenario for ``steps`` decisions of 2 s.
 
@@ -246,9 +247,12 @@ def run_bsa(
     threads for the whole run, via threadpoolctl; None: unchanged). Without
     deadlines (the default) the run depends on the decisions only; with them, a late
     LBC is no proposal and a late check a rejection, counted in ``run.misses``.
+    ``isolation`` (None: in-process, or ``"process"``) is :class:`BlackBoxSimplex`'s;
+    with ``"process"`` the LBC's network time is counted in the worker, so the
+    ``inference`` timings are 0 and ``lbc`` includes the round trip.
     """
     bsa, x0, lbc = aircraft_system(
-        scenario, safety_distance, networks, terminal, horizon, recheck=recheck,
+        scenario, safety_distance, networks, terminal, horizon, recheck=recheck, isolation=isolation,
         lbc_deadline=lbc_deadline, check_deadline=check_deadline, numba_threads=numba_threads,
     )
     lbc_times: list[float] = []

@@ -50,7 +50,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--isolation", choices=["none", "process"], default="none",
+                        help="where the AC and the LBC run: in-process (none, default) or in "
+                             "a worker process with a data-only wire (process)")
     _add_deadline_arguments(parser)
+
+
+def isolation_option(args: argparse.Namespace) -> str | None:
+    """The scenario's ``isolation`` chosen on the command line (None: in-process)."""
+    return "process" if getattr(args, "isolation", "none") == "process" else None
 
 
 #: The help text's copy of robots.system's defaults (tests/scale checks they agree).
@@ -115,7 +123,7 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     overrides = {"n_agents": args.agents, "certificate": args.certificate, "seed": args.seed,
                  "solver": args.solver, "separation": args.separation,
                  "between_samples": True if args.between_samples else None,
-                 **deadline_options(args)}
+                 "isolation": isolation_option(args), **deadline_options(args)}
     if args.steps is not None:
         overrides["steps"] = args.steps
     if args.agents == 7:
@@ -141,7 +149,14 @@ def output_stem(args: argparse.Namespace) -> str:
         parts.append(args.solver)
     if args.seed != 0:
         parts.append(f"seed{args.seed}")
+    if isolation_option(args) is not None:
+        parts.append(f"{isolation_option(args)}-isolation")
     return "_".join(parts)
+
+
+def isolation_text(isolation: str | None) -> str:
+    """The summary row of where the controllers ran."""
+    return "in-process" if isolation is None else "in a worker process (--isolation process)"
 
 
 def validate(args: argparse.Namespace) -> None:
@@ -209,7 +224,8 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar(scenario.steps, f"robots {scenario.n_agents}", quiet=args.quiet) as bar:
         result = run_scenario(scenario, progress=step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")
-    rows = [*result.rows(), *_deadline_lines(result.trace, scenario),
+    rows = [*result.rows(), ("controllers run", isolation_text(scenario.isolation)),
+            *_deadline_lines(result.trace, scenario),
             ("wall time", f"{time.perf_counter() - start:.1f} s")]
     print(format_rows(rows))
     if args.out is not None:

@@ -381,4 +381,5 @@ def hold_simplex(system: Any, checker: HoldReachabilityChecker) -> Any:
     lbc = make_hold_lbc(make_lbc(params, timed_bc), n, checker.hold.gain, dt)
     start_hold = hold_command(np.asarray(system.x0).reshape(n, 4)[:, :2])
     dm = DecisionModule(checker, CommandSequence(start_hold[None]))
-    return BlackBoxSimplex(checker.plant, timed_ac, lbc, dm, spec=checker.problem.spec)
+    return BlackBoxSimplex(checker.plant, timed_ac, lbc, dm, spec=checker.problem.spec,
+                           isolation=getattr(system.scenario, "isolation", None))

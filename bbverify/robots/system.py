@@ -204,6 +204,11 @@ class RobotScenario:
         Seconds the LBC and the DM's check may take per step (None, the default: no
         cap, so the run depends on its seed only). ``bbverify run robots`` uses
         :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`.
+    isolation
+        Where the AC and the LBC run: None (in-process, default) or ``"process"`` (a
+        worker process with a data-only wire); passed to :class:`BlackBoxSimplex`.
+        With ``"process"`` the AC and BC solve times are the loop's per-call times
+        (round trip included), since the controllers' own clocks run in the worker.
     """
 
     n_agents: int = 7
@@ -224,6 +229,7 @@ class RobotScenario:
     bound_margin: float = 0.01
     lbc_deadline: float | None = None  # real time (issue 16)
     check_deadline: float | None = None  # real time (issue 16)
+    isolation: str | None = None  # trust boundary (issue 13)
 
     @property
     def separation_mode(self) -> str:
@@ -327,7 +333,7 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
     checker = make_checker(params, scenario.certificate, separation=scenario.separation_mode)
     dm = DecisionModule(checker, zero_sequence(params), scenario.check_deadline)
     bsa = BlackBoxSimplex(robot_plant(params), timed_ac, make_lbc(params, timed_bc), dm,
-                          lbc_deadline=scenario.lbc_deadline)
+                          lbc_deadline=scenario.lbc_deadline, isolation=scenario.isolation)
     return RobotSystem(scenario, params, bsa, ac, bc, x0, goals, gate, timings)
 
 
@@ -454,20 +460,32 @@ def run_scenario(
     system = make_system(scenario)
     x = system.x0
     records: list[StepRecord] = []
-    for i in range(scenario.steps):
-        record = system.withheld_step(x) if system.gate.closed_at is not None else system.bsa.step(x)
-        records.append(record)
-        system.after_step(i, record)
-        if progress is not None:
-            progress(i, record)
-        x = record.x_next
-        if scenario.stop_when_reached and system.targets_reached(x):
-            break
+    try:
+        for i in range(scenario.steps):
+            record = system.withheld_step(x) if system.gate.closed_at is not None else system.bsa.step(x)
+            records.append(record)
+            system.after_step(i, record)
+            if progress is not None:
+                progress(i, record)
+            x = record.x_next
+            if scenario.stop_when_reached and system.targets_reached(x):
+                break
+    finally:
+        system.bsa.close()
     trace = system.bsa._trace(system.x0, records)
-    return RobotRun(
-        scenario, system.params, trace, system.goals, proposals_of(records),
-        np.array(system.timings["ac"]), np.array(system.timings["bc"]),
-    )
+    ac_time, bc_time = controller_times(system, records)
+    return RobotRun(scenario, system.params, trace, system.goals, proposals_of(records), ac_time, bc_time)
+
+
+def controller_times(system: RobotSystem, records: list[StepRecord]) -> tuple[FloatArray, FloatArray]:
+    """Seconds per AC and BC call: the controllers' own clocks in-process; with
+    process isolation (the clocks ran in the worker) the loop's per-call times of the
+    AC and of the LBC, round trip included."""
+    if system.scenario.isolation is None:
+        return np.array(system.timings["ac"]), np.array(system.timings["bc"])
+    called = [r for r in records if r.source != SOURCE_STORED or r.ac_time > 0]
+    return (np.array([r.ac_time for r in called if r.ac_time > 0]),
+            np.array([r.lbc_time for r in called if r.lbc_time > 0]))
 
 
 def proposals_of(records: list[StepRecord]) -> tuple[FloatArray | None, ...]:

@@ -50,6 +50,7 @@ from bbverify.robots.mpc import MPCWeights
 from bbverify.robots.system import (
     RobotRun,
     RobotScenario,
+    controller_times,
     make_system,
     proposals_of,
     zero_sequence,
@@ -175,6 +176,7 @@ def run_uncertain_scenario(
     if uncertainty == "disturbance" and persistent_disturbance:
         from bbverify.robots.hold import HoldModePlant, hold_simplex
 
+        system.bsa.close()
         system.bsa = hold_simplex(system, checker)
         real = HoldModePlant(params.dt, params.n_agents, checker.hold.gain, disturbance=True)
     else:
@@ -184,28 +186,31 @@ def run_uncertain_scenario(
     n = params.n_agents
     records: list[StepRecord] = []
     x_true = system.x0
-    for i in range(scenario.steps):
-        if scenario.stop_when_reached and i > 0 and system.targets_reached(x_true):
-            break
-        if uncertainty == "sensor":
-            noise = np.concatenate([_in_disc(rng, n, SENSOR_ERROR), _in_disc(rng, n, SENSOR_ERROR)], axis=1)
-            x_seen = x_true + noise.reshape(-1)
-            record = system.bsa.step(x_seen)
-            x_next = real.step(x_true, record.u)
-        else:
-            w = rng.uniform(-DISTURBANCE, DISTURBANCE, 4 * n)
-            record = system.bsa.step(x_true)
-            x_next = real.step(x_true, record.u, w)
-        record = dataclasses.replace(record, x_next=x_next)
-        records.append(record)
-        system.after_step(i, record)
-        if progress is not None:
-            progress(i, record)
-        x_true = x_next
+    try:
+        for i in range(scenario.steps):
+            if scenario.stop_when_reached and i > 0 and system.targets_reached(x_true):
+                break
+            if uncertainty == "sensor":
+                noise = np.concatenate([_in_disc(rng, n, SENSOR_ERROR), _in_disc(rng, n, SENSOR_ERROR)], axis=1)
+                x_seen = x_true + noise.reshape(-1)
+                record = system.bsa.step(x_seen)
+                x_next = real.step(x_true, record.u)
+            else:
+                w = rng.uniform(-DISTURBANCE, DISTURBANCE, 4 * n)
+                record = system.bsa.step(x_true)
+                x_next = real.step(x_true, record.u, w)
+            record = dataclasses.replace(record, x_next=x_next)
+            records.append(record)
+            system.after_step(i, record)
+            if progress is not None:
+                progress(i, record)
+            x_true = x_next
+    finally:
+        system.bsa.close()
     trace = system.bsa._trace(system.x0, records)
     observed = np.array([r.x for r in records]).reshape(-1, 4 * n) if uncertainty == "sensor" else None
-    return RobotRun(scenario, params, trace, system.goals, proposals_of(records),
-                    np.array(system.timings["ac"]), np.array(system.timings["bc"]), observed)
+    ac_time, bc_time = controller_times(system, records)
+    return RobotRun(scenario, params, trace, system.goals, proposals_of(records), ac_time, bc_time, observed)
 
 
 def reach_sets(checker: Any, x: FloatArray, commands: FloatArray) -> list[list[FloatArray]]:
@@ -226,8 +231,11 @@ def reach_sets(checker: Any, x: FloatArray, commands: FloatArray) -> list[list[F
 
 def run_uncertain(args: argparse.Namespace) -> int:
     """The CLI path of ``bbverify run robots --uncertainty ...``."""
+    from bbverify.robots.cli import isolation_option
+
     overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver,
-                                 "separation": getattr(args, "separation", None)}
+                                 "separation": getattr(args, "separation", None),
+                                 "isolation": isolation_option(args)}
     if args.steps is not None:
         overrides["steps"] = args.steps
     scenario = uncertain_scenario(args.uncertainty, **overrides)
@@ -235,7 +243,7 @@ def run_uncertain(args: argparse.Namespace) -> int:
         print("bbverify run robots: --uncertainty always uses the set-based divergence "
               "certificate; --certificate paper is ignored", file=sys.stderr)
     from bbverify._cli_checks import progress_bar
-    from bbverify.robots.cli import output_stem, step_progress
+    from bbverify.robots.cli import isolation_text, output_stem, step_progress
     from bbverify.robots.system import format_rows
 
     start = time.perf_counter()
@@ -252,6 +260,7 @@ def run_uncertain(args: argparse.Namespace) -> int:
     rows = [(k, v) for k, v in result.rows() if k != "certificate"]
     terminal = "RPI hold, persistent disturbance" if hold else "divergence"
     rows.insert(2, ("DM check", f"zonotope reachability ({args.uncertainty}), terminal: {terminal}"))
+    rows.append(("controllers run", isolation_text(scenario.isolation)))
     rows.append(("wall time", f"{time.perf_counter() - start:.1f} s"))
     print(format_rows(rows))
     if args.out is not None:
