@@ -1,8 +1,22 @@
-"""Round trip per controller call: process isolation against in-process (run on demand).
+"""Round trip per controller call and cost per step of process isolation (run on demand).
 
-    /work/venv/bin/python benchmarks/bench_isolation.py [--calls N]
+    /work/venv/bin/python benchmarks/bench_isolation.py [--parts calls,scenes] [--calls N] [--steps K]
 
-Measures, in one run, median and p95 of one ``runner.call`` for
+Part ``scenes``: the cost per BSA step of ``isolation="process"`` against
+``isolation=None`` on the case studies, both systems built and stepped in the same
+run, interleaved step by step (alternating which goes first), without deadlines (so
+both make the same decisions, which is checked):
+
+* ``robots-7``: the paper's recovery scene (7 agents), its first ``--steps`` steps
+  (before the rejection at k = 11);
+* ``aircraft-15``: 15 aircraft, 90000 ft circle, safety 1500 ft (as
+  ``bbverify run aircraft --aircraft 15 --diameter 90000 --safety 1500``), the
+  first ``--steps`` decisions.
+
+It prints the median step (AC + LBC + check, wall clock of ``bsa.step``) of each
+mode, the ratio process / in-process and the difference per step.
+
+Part ``calls``: median and p95 of one ``runner.call`` for
 
 1. an empty call (no arguments, an empty float64 array back), and
 2. a 12-agent-robot-sized call: the state (12 agents x 4 = 48 floats) goes in, an LBC
@@ -53,10 +67,83 @@ def _time(runner, name, args, deadline, calls):
     return float(np.median(out) * 1e6), float(np.percentile(out, 95) * 1e6)
 
 
+def _robots(isolation):
+    from bbverify.robots.system import make_system, paper_recovery_scenario
+
+    system = make_system(paper_recovery_scenario(isolation=isolation))
+    return system.bsa, system.x0
+
+
+def _aircraft(isolation):
+    from bbverify.aircraft.scenarios import CircleScenario
+    from bbverify.aircraft.system import DEFAULT_NUMBA_THREADS, aircraft_system
+
+    # The CLI's thread pins (numba here, BLAS around the steps): the thread counts
+    # change the step time more than the isolation does (see aircraft.system).
+    bsa, x0, _ = aircraft_system(CircleScenario(15, 90000.0), 1500.0, isolation=isolation,
+                                 numba_threads=DEFAULT_NUMBA_THREADS)
+    return bsa, x0
+
+
+SCENES = {"robots-7": _robots, "aircraft-15": _aircraft}
+
+
+def scenes(names: list[str], steps: int, repeats: int) -> None:
+    from threadpoolctl import threadpool_limits
+
+    print(f"cost per BSA step, in-process vs isolation='process', {repeats} x {steps} steps each, "
+          "interleaved, no deadlines, BLAS 1 thread (seconds, medians)")
+    print(f"{'scene':<12} {'in-process':>11} {'process':>9} {'ratio':>7} {'difference':>11}  decisions, faults")
+    for name in names:
+        with threadpool_limits(limits=1, user_api="blas"):
+            _scene(name, steps, repeats)
+
+
+def _scene(name: str, steps: int, repeats: int) -> None:
+    times: dict[str | None, list[float]] = {None: [], "process": []}
+    same, faults = True, 0
+    for _ in range(repeats):
+        systems = {iso: SCENES[name](iso) for iso in (None, "process")}
+        states = {iso: x0 for iso, (_, x0) in systems.items()}
+        decisions: dict[str | None, list[tuple[str, bool | None]]] = {None: [], "process": []}
+        try:
+            for k in range(steps):
+                order = (None, "process") if k % 2 == 0 else ("process", None)
+                for iso in order:
+                    bsa = systems[iso][0]
+                    t0 = time.perf_counter()
+                    record = bsa.step(states[iso])
+                    times[iso].append(time.perf_counter() - t0)
+                    states[iso] = record.x_next
+                    accepted = None if record.decision is None else record.decision.accepted
+                    decisions[iso].append((record.source, accepted))
+                    faults += bool(record.fault)
+        finally:
+            for bsa, _ in systems.values():
+                bsa.close()
+        same = same and decisions[None] == decisions["process"]
+    inp, proc = float(np.median(times[None])), float(np.median(times["process"]))
+    print(f"{name:<12} {inp:11.3f} {proc:9.3f} {proc / inp:6.2f}x {1e3 * (proc - inp):+9.1f} ms  "
+          f"{'same' if same else 'DIFFER'}, {faults}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--parts", default="calls,scenes", help="calls, scenes or both")
     parser.add_argument("--calls", type=int, default=2000)
+    parser.add_argument("--steps", type=int, default=10,
+                        help="steps per mode, scene and repeat (robots: <= 10, before the rejection)")
+    parser.add_argument("--repeats", type=int, default=3, help="fresh systems per scene")
+    parser.add_argument("--scenes", default="robots-7,aircraft-15")
     args = parser.parse_args()
+    parts = args.parts.split(",")
+    if "scenes" in parts:
+        scenes(args.scenes.split(","), args.steps, args.repeats)
+    if "calls" in parts:
+        calls(args.calls)
+
+
+def calls(n_calls: int) -> None:
     controllers = {"empty": _empty, "robot": _robot}
     runners = {
         "process (deadline 1 s)": ProcessRunner(controllers),
@@ -68,11 +155,11 @@ def main() -> None:
     try:
         for call, cargs in (("empty", ()), ("robot", (STATE,))):
             for label, runner in runners.items():
-                results[(call, label)] = _time(runner, call, cargs, deadlines[label], args.calls)
+                results[(call, label)] = _time(runner, call, cargs, deadlines[label], n_calls)
     finally:
         for runner in runners.values():
             runner.close()
-    print(f"round trip per call, {args.calls} calls each (microseconds)")
+    print(f"round trip per call, {n_calls} calls each (microseconds)")
     print(f"{'call':<8} {'runner':<28} {'median':>9} {'p95':>9}")
     for (call, label), (med, p95) in results.items():
         print(f"{call:<8} {label:<28} {med:9.1f} {p95:9.1f}")
