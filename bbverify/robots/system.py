@@ -255,7 +255,9 @@ class _Gate:
 
     def check(self) -> None:
         # Only reached when the loop is driven by BlackBoxSimplex.run directly;
-        # run_scenario does not call the controllers once they are withheld.
+        # run_scenario does not call the controllers once they are withheld. With
+        # isolation="process" this runs in the worker, whose copy of the gate never
+        # closes: drive such a system with run_scenario (or withheld_step).
         if self.closed_at is not None:
             raise RuntimeError(self.text)
 
