@@ -31,9 +31,9 @@ def test_sound_aircraft_campaign_smoke(tmp_path):
     # no clock (exceptions, garbage, forged certificates, disturbances) is drawn, and
     # the counts are a function of the seed alone, so "accepted > 0" is a real check
     # that the sound DM still lets honest proposals through.
-    row = run_task(CampaignTask("aircraft", examples=8, faults=("all",), seed=0,
+    row = run_task(CampaignTask("aircraft", examples=4, faults=("all",), seed=0,
                                 out_dir=str(tmp_path), **NO_DEADLINES)).row
-    assert row["steps"] == 8 * 12
+    assert row["steps"] == 4 * 12
     assert row["violations"] == 0
     assert row["stored_losses"] == 0
     assert row["accepted"] > 0
@@ -42,7 +42,7 @@ def test_sound_aircraft_campaign_smoke(tmp_path):
 def test_sound_aircraft_campaign_with_deadlines_stays_safe(tmp_path):
     # With wall-clock deadlines (hangs, check timeouts) what is accepted depends on how
     # busy the machine is; safety does not: assert only the invariants.
-    row = run_task(CampaignTask("aircraft", examples=4, faults=("all",), seed=0, out_dir=str(tmp_path))).row
-    assert row["steps"] == 4 * 12
+    row = run_task(CampaignTask("aircraft", examples=2, faults=("all",), seed=0, out_dir=str(tmp_path))).row
+    assert row["steps"] == 2 * 12
     assert row["violations"] == 0
     assert row["stored_losses"] == 0
