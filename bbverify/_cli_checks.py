@@ -152,3 +152,15 @@ def _isatty(stream: Any) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
         return False
+
+
+def add_isolation_argument(parser: Any) -> None:
+    """``--isolation none|process``: where the case studies' AC and LBC run."""
+    parser.add_argument("--isolation", choices=("none", "process"), default="none",
+                        help="where the AC and the LBC run: in-process (none, default) or in "
+                             "a worker process with a data-only wire (process)")
+
+
+def isolation_option(args: Any) -> str | None:
+    """``BlackBoxSimplex``'s ``isolation`` chosen on the command line (None: in-process)."""
+    return "process" if getattr(args, "isolation", "none") == "process" else None

@@ -9,7 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bbverify._cli_checks import reports_usage_errors
+from bbverify._cli_checks import (
+    add_isolation_argument,
+    isolation_option,
+    reports_usage_errors,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -31,15 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="folder for the PNG figure, GIF and trace")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--quiet", action="store_true", help="no per-step progress")
-    parser.add_argument("--isolation", choices=("none", "process"), default="none",
-                        help="where the AC and the LBC run: in-process (none, default) or in "
-                             "a worker process with a data-only wire (process)")
+    add_isolation_argument(parser)
     _add_deadline_arguments(parser)
 
-
-def isolation_option(args: argparse.Namespace) -> str | None:
-    """``run_bsa``'s ``isolation`` chosen on the command line (None: in-process)."""
-    return "process" if getattr(args, "isolation", "none") == "process" else None
 
 
 #: The help text's copy of aircraft.system's defaults (importing it here would load

@@ -17,7 +17,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bbverify._cli_checks import reports_usage_errors
+from bbverify._cli_checks import (
+    add_isolation_argument,
+    isolation_option,
+    reports_usage_errors,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -51,15 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    parser.add_argument("--isolation", choices=["none", "process"], default="none",
-                        help="where the AC and the LBC run: in-process (none, default) or in "
-                             "a worker process with a data-only wire (process)")
+    add_isolation_argument(parser)
     _add_deadline_arguments(parser)
 
-
-def isolation_option(args: argparse.Namespace) -> str | None:
-    """The scenario's ``isolation`` chosen on the command line (None: in-process)."""
-    return "process" if getattr(args, "isolation", "none") == "process" else None
 
 
 #: The help text's copy of robots.system's defaults (tests/scale checks they agree).
