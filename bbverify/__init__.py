@@ -7,6 +7,23 @@ certificate of permanent safety re-checks in the kernel, and otherwise keeps
 stepping through the last accepted sequence. Everything untrusted crosses into
 trusted data in one module, :mod:`bbverify.boundary` (its ``trusted_*`` functions are
 re-exported here).
+
+The package in three layers (imports only run downwards; ``tests/test_import_layers.py``
+and ``tests/test_import_rules.py`` hold it so):
+
+* core, trusted: :mod:`bbverify.kernel`, :mod:`bbverify.boundary`,
+  :mod:`bbverify.certificates`, :mod:`bbverify.verdict`, :mod:`bbverify.plant`,
+  :mod:`bbverify.sequence`, :mod:`bbverify.errors` and the set library ``reach``
+  (listed once in :mod:`bbverify._trusted`); above them the decision side,
+  :mod:`bbverify.decision`, :mod:`bbverify.checkers`,
+  :mod:`bbverify.reachability_checker`, :mod:`bbverify.architecture`,
+  :mod:`bbverify.simplex`, :mod:`bbverify.isolation`;
+* case studies: :mod:`bbverify.robots` (multi-robot MPC), :mod:`bbverify.aircraft`
+  (F-16 fleets with ACAS Xu), :mod:`bbverify.lyapunov` (classical Simplex's LMI),
+  :mod:`bbverify.demo` (a cart);
+* tools: :mod:`bbverify.testing` (adversarial and hostile controllers),
+  :mod:`bbverify.fuzz` (campaigns), :mod:`bbverify.gym` (a Gymnasium wrapper),
+  :mod:`bbverify.cli` (the ``bbverify`` command).
 """
 
 from bbverify.architecture import BlackBoxSimplex, StepRecord
