@@ -170,7 +170,9 @@ def test_missed_deadlines_are_counted(networks):
     """Deadlines no call can meet (1 ns): every LBC, then every check, is a counted miss.
 
     This pins the coupling of :func:`deadline_misses` to the architecture's and the
-    DM's wording ("lbc exceeded its deadline", "check exceeded its deadline").
+    DM's wording ("lbc exceeded its deadline", "check exceeded its deadline", and, when
+    earlier abandoned checks are still running on a loaded machine, "abandoned checks
+    still running past their deadline": a miss either way).
     """
     scenario = CircleScenario(3, 90000.0)
     late_lbc = run_bsa(scenario, steps=3, networks=networks, lbc_deadline=1e-9)
