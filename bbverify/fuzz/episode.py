@@ -388,6 +388,8 @@ def rejection_category(reason: str) -> str:
     """Classify the reason of a rejected decision."""
     table = (
         ("check exceeded its deadline", "check-timeout"),
+        # refused by the cap on abandoned checks still running: earlier timeouts
+        ("check not run:", "check-timeout"),
         ("check raised", "check-error"),
         ("check returned", "check-garbage"),
         ("unsafe:", "unsafe"),
