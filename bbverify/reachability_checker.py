@@ -29,6 +29,7 @@ certificate exists and the verdict is UNKNOWN).
 from __future__ import annotations
 
 import argparse
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +54,17 @@ from reach.sets import Box, Zonotope
 __all__ = ["ReachabilityChecker", "add_arguments", "robot_scene", "run"]
 
 FloatArray = NDArray[np.float64]
+
+
+class PrefixEvidence(NamedTuple):
+    """What :meth:`ReachabilityChecker.check_prefix` proved of a sequence's commands."""
+
+    seq: BlockReachSequence
+    separation_method: NDArray[np.int8]
+    separation_directions: FloatArray
+    margins: FloatArray
+    segment_directions: FloatArray | None
+    margin: float
 
 
 class ReachabilityChecker:
@@ -173,32 +185,11 @@ class ReachabilityChecker:
         if K > spec.max_horizon:
             # Never emit a certificate the kernel would not re-check.
             return CheckResult.unknown(f"horizon {K} exceeds the problem's max_horizon {spec.max_horizon}")
-        acc = acceleration_margins(spec, U)
-        acc_min = float(acc.min())
-        if not acc_min >= 0.0:
-            k, i = np.argwhere(~(acc >= 0.0))[0]
-            return CheckResult.unsafe(
-                Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
-                f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
-            )
-        seq = spec.plan(K)._propagate(x.reshape(N, s), U)
+        prefix = self.check_prefix(x, U)
+        if isinstance(prefix, CheckResult):
+            return prefix
+        seq, method, dirs, margins, seg_dirs, prefix_margin = prefix
         ia, ja = self._I, self._J
-        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-        margins = lower.min(axis=1) - spec.d_min  # per step
-        sep_margin = float(margins.min())
-        if not sep_margin > 0.0:
-            return self._separation_failure(seq, x, U, lower - spec.d_min)
-        seg_dirs = None
-        if spec.separation == "continuous":
-            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-            seg_margin = seg_lower - spec.d_min
-            if not (seg_margin > 0.0).all():
-                return self._segment_failure(seq, x, U, seg_margin)
-            sep_margin = min(sep_margin, float(seg_margin.min()))
-        vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
-        speed_margin = spec.v_max - float(vmax.max())
-        if not speed_margin >= 0.0:
-            return self._speed_failure(seq, x, U, vmax)
         why = terminal_unsupported(spec, U)
         if why:
             return CheckResult.unknown(f"terminal: {why}")
@@ -223,8 +214,46 @@ class ReachabilityChecker:
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
             terminal_directions=W, margins=margins, segment_directions=seg_dirs,
         )
-        margin = min(sep_margin, term_margin, speed_margin, acc_min)
+        margin = min(prefix_margin, term_margin)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
+
+    def check_prefix(self, x: FloatArray, U: FloatArray) -> CheckResult | PrefixEvidence:
+        """The claims of the ``K`` commands ``U`` from ``x`` (validated), before any terminal:
+        accelerations, separation at every step and (continuous) between steps, speeds.
+
+        Returns the failure as a :class:`CheckResult` (UNSAFE with a replayed
+        counterexample, or UNKNOWN), else the evidence for a certificate. Shared by
+        this checker and the hold-mode checker (:mod:`bbverify.robots.hold`).
+        """
+        spec = self.spec
+        N, s = self._agents_states
+        acc = acceleration_margins(spec, U)
+        acc_min = float(acc.min())
+        if not acc_min >= 0.0:
+            k, i = np.argwhere(~(acc >= 0.0))[0]
+            return CheckResult.unsafe(
+                Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
+                f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
+            )
+        seq = spec.plan(U.shape[0])._propagate(x.reshape(N, s), U)
+        ia, ja = self._I, self._J
+        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+        margins = lower.min(axis=1) - spec.d_min  # per step
+        sep_margin = float(margins.min())
+        if not sep_margin > 0.0:
+            return self._separation_failure(seq, x, U, lower - spec.d_min)
+        seg_dirs = None
+        if spec.separation == "continuous":
+            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+            seg_margin = seg_lower - spec.d_min
+            if not (seg_margin > 0.0).all():
+                return self._segment_failure(seq, x, U, seg_margin)
+            sep_margin = min(sep_margin, float(seg_margin.min()))
+        vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
+        speed_margin = spec.v_max - float(vmax.max())
+        if not speed_margin >= 0.0:
+            return self._speed_failure(seq, x, U, vmax)
+        return PrefixEvidence(seq, method, dirs, margins, seg_dirs, min(sep_margin, speed_margin, acc_min))
 
     # ------------------------------------------------------------------ terminal
     def _terminal_guess(self, seq: BlockReachSequence) -> FloatArray:

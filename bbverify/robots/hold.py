@@ -28,7 +28,6 @@ from numpy.typing import NDArray
 from bbverify._validation import as_finite_array
 from bbverify.errors import DimensionMismatch, InvalidArgument
 from bbverify.kernel import Problem
-from bbverify.kernel.reach_certificate import acceleration_margins
 from bbverify.kernel.rpi import (
     HOLD,
     HoldReachCertificate,
@@ -41,7 +40,7 @@ from bbverify.kernel.rpi import (
 )
 from bbverify.plant import SafetySpec
 from bbverify.sequence import CommandSequence
-from bbverify.verdict import CheckResult, Counterexample
+from bbverify.verdict import CheckResult
 
 __all__ = [
     "HOLD_POLES",
@@ -306,37 +305,16 @@ class HoldReachabilityChecker:
         if why:
             return CheckResult.unknown(why)
         Kp = prefix.shape[0]
-        ia, ja = spec.pairs
-        P = ia.shape[0]
-        margin = np.inf
-        seg_dirs = None
         if Kp:
-            acc = acceleration_margins(spec, prefix)
-            if not (acc >= 0.0).all():
-                k, i = np.argwhere(~(acc >= 0.0))[0]
-                return CheckResult.unsafe(
-                    Counterexample(int(k), f"acceleration[{int(i)}]", float(acc[k, i]), np.array(x)),
-                    f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
-                )
-            margin = float(acc.min())
-        seq = spec.plan(Kp).propagate(x, prefix)
-        if Kp:
-            lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-            margins = lower.min(axis=1) - spec.d_min
-            if not float(margins.min()) > 0.0:
-                return self.base._separation_failure(seq, x, prefix, lower - spec.d_min)  # type: ignore[no-any-return]
-            if spec.separation == "continuous":
-                seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-                seg_margin = seg_lower - spec.d_min
-                if not (seg_margin > 0.0).all():
-                    return self.base._segment_failure(seq, x, prefix, seg_margin)  # type: ignore[no-any-return]
-                margin = min(margin, float(seg_margin.min()))
-            vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
-            if not (vmax <= spec.v_max).all():
-                return self.base._speed_failure(seq, x, prefix, vmax)  # type: ignore[no-any-return]
-            margin = min(margin, float(margins.min()), spec.v_max - float(vmax.max()))
+            evidence = self.base.check_prefix(x, prefix)
+            if isinstance(evidence, CheckResult):
+                return evidence
+            seq, method, dirs, margins, seg_dirs, margin = evidence
         else:
+            P = spec.pairs[0].shape[0]
+            seq = spec.plan(0).propagate(x, prefix)
             method, dirs, margins = np.zeros((1, P), np.int8), np.zeros((1, P, 2)), np.zeros(1)
+            seg_dirs, margin = None, np.inf
         term, why = hold_terminal_margins(seq, spec, self.hold, hset, holds)
         if why:
             return CheckResult.unknown(why)
