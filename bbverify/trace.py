@@ -99,6 +99,27 @@ class Trace:
         finite = self.margins[~np.isnan(self.margins)]
         return float(finite.min()) if finite.size else float("nan")
 
+    def deadline_misses(self, budget_errors: tuple[str, ...] = ()) -> dict[str, int]:
+        """Steps whose LBC missed its deadline (no proposal) and whose check did (rejection).
+
+        Read from the loop's fault texts and the DM's rejection reasons: a call past its
+        deadline, a call refused by the cap on abandoned calls still running (a miss
+        too), and an LBC that stopped itself by raising one of ``budget_errors`` (the
+        names of a controller's own budget exceptions).
+        """
+        lbc = sum(
+            ("lbc exceeded its deadline" in f) or f.startswith("lbc treated as absent")
+            or any(name in f for name in budget_errors)
+            for f in self.faults
+        )
+        check = sum(
+            ("check exceeded its deadline" in r) or ("kernel re-check timed out" in r)
+            or ("abandoned checks still running past their deadline" in r)
+            for r, acc, f in zip(self.reasons, self.accepted, self.faults, strict=True)
+            if not acc and not f
+        )
+        return {"lbc": int(lbc), "check": int(check)}
+
     def summary(self) -> str:
         """A readable multi-line summary of the run."""
         adv = sum(s == SOURCE_ADVANCED for s in self.sources)

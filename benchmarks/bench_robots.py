@@ -177,9 +177,8 @@ def bench_steps(sizes: list[int], steps: int, deadlines: bool) -> None:
             tr = run.trace
             step = np.asarray(tr.ac_time) + np.asarray(tr.lbc_time) + np.asarray(tr.check_time)
             check = np.asarray(tr.check_time)[np.asarray(tr.check_time) > 0]
-            lbc_miss = sum(("lbc exceeded its deadline" in f) or ("MPCBudgetExceeded" in f) for f in tr.faults)
-            check_miss = sum("exceeded its deadline" in r for r, f in zip(tr.reasons, tr.faults, strict=True)
-                             if not f)
+            misses = tr.deadline_misses(("MPCBudgetExceeded",))
+            lbc_miss, check_miss = misses["lbc"], misses["check"]
 
             def ms(a: np.ndarray) -> str:
                 return f"{1e3 * np.median(a):.0f} / {1e3 * _p(a, 95):.0f}" if a.size else "n/a"

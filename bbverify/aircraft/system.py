@@ -106,20 +106,9 @@ class _PinnedChecker:
 
 
 def deadline_misses(trace: Trace) -> dict[str, int]:
-    """Steps whose LBC ran past its deadline (no proposal) and whose check did (rejection).
-
-    A call refused because earlier calls abandoned at their deadline are still running
-    (the architecture's cap on abandoned calls) counts as a miss too: it is one.
-    """
-    lbc = sum(("lbc exceeded its deadline" in f) or ("LbcBudgetExceeded" in f)
-              or f.startswith("lbc treated as absent") for f in trace.faults)
-    check = sum(
-        ("check exceeded its deadline" in r) or ("kernel re-check timed out" in r)
-        or ("abandoned checks still running past their deadline" in r)
-        for r, acc, f in zip(trace.reasons, trace.accepted, trace.faults, strict=True)
-        if not acc and not f
-    )
-    return {"lbc": int(lbc), "check": int(check)}
+    """Steps whose LBC ran past its deadline (no proposal) and whose check did (rejection);
+    :meth:`~bbverify.trace.Trace.deadline_misses` with the LBC's own budget exception."""
+    return trace.deadline_misses(("LbcBudgetExceeded",))
 
 
 @dataclass(frozen=True)

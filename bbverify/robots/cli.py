@@ -97,12 +97,8 @@ def _deadline_lines(trace, scenario) -> list[tuple[str, str]]:  # type: ignore[n
     """Summary rows: deadlines, misses per controller, worst step."""
     import numpy as np
 
-    lbc = sum(("lbc exceeded its deadline" in f) or ("MPCBudgetExceeded" in f)
-              or f.startswith("lbc treated as absent") for f in trace.faults)
-    check = sum("exceeded its deadline" in r or "re-check timed out" in r
-                or "abandoned checks still running past their deadline" in r
-                for r, acc, f in zip(trace.reasons, trace.accepted, trace.faults, strict=True)
-                if not acc and not f)
+    misses = trace.deadline_misses(("MPCBudgetExceeded",))
+    lbc, check = misses["lbc"], misses["check"]
     step = np.asarray(trace.ac_time) + np.asarray(trace.lbc_time) + np.asarray(trace.check_time)
     worst = f"{step.max():.3f} s at k = {int(np.argmax(step)) + 1}" if step.size else "n/a"
     if scenario.lbc_deadline is None and scenario.check_deadline is None:
