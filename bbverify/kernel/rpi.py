@@ -65,6 +65,7 @@ __all__ = [
     "HoldSpec",
     "check_hold_reach_certificate",
     "disturbance_covered",
+    "double_integrator_step",
     "hold_terminal_margins",
     "split_hold_commands",
     "verify_hold_set",
@@ -369,6 +370,79 @@ def _pair_lower(cd: FloatArray, err: FloatArray, ri: FloatArray, rj: FloatArray,
     return direction_distance_bound(m, d)
 
 
+def _pair_projections(cd: FloatArray, err: FloatArray, ri: FloatArray, rj: FloatArray,
+                      dirs: FloatArray) -> FloatArray:
+    """Lower bounds ``(..., M)`` of ``min d_k . y`` over pair difference sets, every template direction.
+
+    ``cd`` is ``(..., 2)`` (the computed centre differences), ``err, ri, rj`` are
+    ``(..., M)`` (centre error and the two radius supports). Each entry is
+    ``d_k . cd - r_i - r_j - err``, rounded down (the 2-term products and the three
+    subtractions, inside ``tol.margin`` of their magnitude).
+    """
+    proj = cd @ dirs.T
+    rad = ri + rj
+    out: FloatArray = proj - rad - err - tol.margin(np.abs(cd) @ np.abs(dirs).T + rad + err, 4)
+    return out
+
+
+def double_integrator_step(spec: Any) -> float | str:
+    """The step ``dt`` of the problem's agents if they are planar double integrators, else why not.
+
+    Exact structure test: ``A = [[I, dt I], [0, I]]`` and ``B = [[0], [dt I]]`` on the
+    spec's position and velocity coordinates (4 states, 2 inputs), bit for bit. The
+    between-samples bound of the hold phase (:func:`hold_terminal_margins`) rests on
+    this model of the motion within a step.
+    """
+    A = np.asarray(spec.system.A, dtype=np.float64)
+    B = np.asarray(spec.system.B, dtype=np.float64)
+    why = "hold: separation between samples needs planar double integrators (A = [[I, dt I], [0, I]], B = [[0], [dt I]])"
+    if A.shape != (4, 4) or B.shape != (4, 2):
+        return why
+    pos, vel = list(spec.position_dims), list(spec.velocity_dims)
+    dt = float(A[pos[0], vel[0]])
+    if not (math.isfinite(dt) and dt > 0.0):
+        return why
+    want_a = np.eye(4)
+    want_a[pos, vel] = dt
+    want_b = np.zeros((4, 2))
+    want_b[vel, [0, 1]] = dt
+    if not (np.array_equal(A, want_a) and np.array_equal(B, want_b)):
+        return why
+    return dt
+
+
+def _accel_offsets(h_plus: FloatArray, h_minus: FloatArray, hi: float, lo: float) -> tuple[FloatArray, FloatArray]:
+    """Upper bounds of ``max sigma d . a`` and ``max sigma (-d) . a`` over ``sigma in [-lo, hi]``, ``a in A``.
+
+    ``h_plus``, ``h_minus`` are upper bounds of ``max_A d . a`` and ``max_A -d . a``
+    (any sign), ``hi, lo >= 0`` rounded up. ``max_sigma sigma x = max(hi x, -lo x)``
+    and the maximum over ``A`` of each branch is ``hi h_plus`` or ``lo h_minus``
+    (``sigma = 0`` gives 0). Each product is rounded up by ``tol.margin``.
+    """
+    gp = np.maximum(np.maximum(hi * h_plus, lo * h_minus), 0.0)
+    gm = np.maximum(np.maximum(hi * h_minus, lo * h_plus), 0.0)
+    return gp + tol.margin(gp, 1), gm + tol.margin(gm, 1)
+
+
+def _segment_lower(m0: FloatArray, m1: FloatArray, gm_i: FloatArray, gp_j: FloatArray,
+                   dirs: FloatArray) -> FloatArray:
+    """Lower bounds of ``|p_i(s) - p_j(s)|`` over a step, best template direction, ``(...)``.
+
+    ``m0, m1`` ``(..., M)`` lower-bound ``min d_k . y`` over the pair's difference
+    sets at the step's two samples (so over their convex hull: a linear function on
+    a hull is smallest at a point of one of the sets); ``gm_i`` and ``gp_j`` bound the
+    acceleration terms ``max sigma (-d_k) . a_i`` and ``max sigma d_k . a_j``. The
+    difference ``min(m0, m1) - gm_i - gp_j`` (rounded down) bounds ``min d_k . (p_i(s) - p_j(s))``,
+    :func:`direction_distance_bound` turns it into a distance for each ``k``, and
+    the best ``k`` is kept (each one is sound).
+    """
+    lo = np.minimum(m0, m1)
+    g = gm_i + gp_j
+    m = lo - g - tol.margin(np.abs(lo) + g, 2)
+    out: FloatArray = direction_distance_bound(m, dirs).max(axis=-1)
+    return out
+
+
 #: Generators kept per agent before the hold terminal's transient (ours): the rest
 #: go into their interval hull (Girard's reduction), a sound outer approximation.
 KEPT_GENERATORS = 8
@@ -402,7 +476,9 @@ def hold_terminal_margins(
         The reach sequence of the open-loop prefix (its last step is where the hold
         starts).
     spec
-        The :class:`~bbverify.kernel.reach_certificate.ReachSpec` (limits, dims).
+        The :class:`~bbverify.kernel.reach_certificate.ReachSpec` (limits, dims, and
+        ``separation``: with ``"continuous"`` the pairs are also checked between
+        samples, over every hold step, forever).
     hold, hset
         The hold mode and its verified set.
     holds
@@ -416,20 +492,44 @@ def hold_terminal_margins(
 
     Notes
     -----
-    For agent i with final set ``Z(c, G) ⊇ X`` and ``xh = (h, 0)``: for ``t < T``
+    For agent i with final set ``Z(c, G) ⊇ X`` and ``xh = (h, 0)``: for ``t <= T``
     every state lies in ``xh + A_K^t (Z - xh) ⊕ F_t`` (``F_t ⊆ Omega``), whose
     projections have the support ``d . R (c - xh) + sum_p |d . R g_p| + h_F_t(d)`` (``R`` the rows of
     ``A_K^t`` or ``K A_K^t``); for ``t >= T``, ``beta_i`` bounds ``A_K^T (Z - xh)``
     in units of ``w`` and every later state lies in ``xh + (1 + beta_i) Omega``.
-    Norms are bounded by the template polygon (``sec * max_k h(d_k)``), distances by
-    the template direction nearest to the centre difference, all rounded outward
-    (``F_t`` differs from ``A_K^t`` by at most ``u |F_t|`` per entry, inside the
-    margins' magnitudes).
+    Norms are bounded by the template polygon (``sec * max_k h(d_k)``), distances at
+    the samples by the template direction nearest to the centre difference, all
+    rounded outward (``F_t`` differs from ``A_K^t`` by at most ``u |F_t|`` per entry,
+    inside the margins' magnitudes).
+
+    Between samples (``separation="continuous"``, THM-RPI (H6)): during hold step t
+    agent i's position at ``s in [0, 1]`` is ``(1 - s) p_t + s p_(t+1) + sigma a_t``
+    with ``sigma in [-dt^2 / 8, dt^2 / 2]`` (``sigma = 0`` is the model's own motion,
+    velocity held over the step; ``s^2 dt^2 / 2`` the zero-order-hold path
+    ``p_t + s dt v_t + s^2 dt^2 a_t / 2`` with the position disturbance accruing
+    linearly; ``-s (1 - s) dt^2 / 2`` a zero-order hold between the samples), and
+    ``a_t = -K e_t``. So ``d . (p_i - p_j)`` is at least
+    ``min(m_t(d), m_(t+1)(d)) - max sigma (-d) . a_i - max sigma d . a_j``, with
+    ``m_t(d)`` the minimum of ``d . y`` over the pair's difference set at sample t;
+    the kernel takes the best of the template directions for every step
+    ``t = 0 .. T - 1`` (steps ``T - 1 -> T`` included) and, after ``T``, for the
+    segments inside ``xh + (1 + beta_i) Omega`` (both ends in the same convex set,
+    ``a_t`` in ``(1 + beta_i) K Omega``).
     """
     N, s = seq.n_agents, seq.agent_states
     K = seq.horizon
     pos, vel = list(spec.position_dims), list(spec.velocity_dims)
     holds = np.asarray(holds, dtype=np.float64)
+    continuous = spec.separation == "continuous"
+    hi = lo = 0.0
+    if continuous:
+        dt = double_integrator_step(spec)
+        if isinstance(dt, str):
+            return -math.inf, dt
+        # sigma in [-dt^2 / 8, dt^2 / 2], both ends rounded up (one rounding in dt * dt,
+        # the scalings by powers of two are exact).
+        hi = float(tol.round_up(dt * dt * 0.5, 1))
+        lo = float(tol.round_up(dt * dt * 0.125, 1))
     C = np.empty((N, s))
     Gs = []
     for i in range(N):
@@ -444,11 +544,12 @@ def hold_terminal_margins(
     absG1 = np.abs(G).sum(axis=2)  # (N, s)
     T = hold.transient
     dirs, sec = hset.directions, hset.sec
+    ad = np.abs(dirs).T
     ia, ja = spec.pairs
     worst = math.inf
     if T:
-        F, FK = hset.powers[:T], hset.input_powers[:T]
-        vc, vr, ve = _supports(F[:, vel], D, G, magD, absG1, dirs)
+        F, FK = hset.powers[: T + 1], hset.input_powers[:T]
+        vc, vr, ve = _supports(F[:T, vel], D, G, magD, absG1, dirs)
         speed = _max_norm_up(vc @ dirs.T + ve, vr + hset.partial_velocity[:T, None], sec)  # (T, N)
         if not (speed <= spec.v_max).all():
             t, i = (int(v) for v in np.argwhere(~(speed <= spec.v_max))[0])
@@ -460,14 +561,14 @@ def hold_terminal_margins(
             t, i = (int(v) for v in np.argwhere(~(acc <= spec.a_max))[0])
             return spec.a_max - float(acc[t, i]), (
                 f"hold: input bound {acc[t, i]:.6g} > a_max for agent {i} at hold step {t}")
+        # Positions at hold steps 0 .. T (step T closes the last tracked segment).
         pc, pr, pe = _supports(F[:, pos], D, G, magD, absG1, dirs)
-        absolute = pc + holds  # (T, N, 2)
-        ad = np.abs(dirs).T
+        absolute = pc + holds  # (T + 1, N, 2)
         err = pe + tol.margin(np.abs(pc) + np.abs(holds), 2) @ ad
-        r_all = pr + hset.partial_position[:T, None]
+        r_all = pr + hset.partial_position[: T + 1, None]
         cd = absolute[:, ia] - absolute[:, ja]
         err_p = err[:, ia] + err[:, ja] + tol.margin(np.abs(absolute[:, ia]) + np.abs(absolute[:, ja]), 2) @ ad
-        sep = _pair_lower(cd, err_p, r_all[:, ia], r_all[:, ja], dirs)  # (T, P)
+        sep = _pair_lower(cd[:T], err_p[:T], r_all[:T, ia], r_all[:T, ja], dirs)  # (T, P)
         if not (sep > spec.d_min).all():
             t, q = (int(v) for v in np.argwhere(~(sep > spec.d_min))[0])
             return float(sep[t, q]) - spec.d_min, (
@@ -475,6 +576,23 @@ def hold_terminal_margins(
                 f"(lower bound {sep[t, q]:.6g} <= d_min)")
         worst = min(worst, float((spec.v_max - speed).min()), float((spec.a_max - acc).min()),
                     float(sep.min()) - spec.d_min)
+        if continuous:
+            proj = _pair_projections(cd, err_p, r_all[:, ia], r_all[:, ja], dirs)  # (T + 1, P, M)
+            # Supports of K e over the input sets (centre projection, its error, the
+            # radius, F_t's part; one more margin for the 2-term products and the sums),
+            # for d_k and -d_k (the radius parts are even in d).
+            cen = uc @ dirs.T  # (T, N, M)
+            spread = ue + ur + hset.partial_input[:T, None]
+            spread = spread + tol.margin(np.abs(uc) @ ad + spread, 4)
+            # a = -K e: max_a d . a = max_{K e} (-d) . (K e).
+            gp, gm = _accel_offsets(spread - cen, spread + cen, hi, lo)
+            seg = _segment_lower(proj[:-1], proj[1:], gm[:, ia], gp[:, ja], dirs)  # (T, P)
+            if not (seg > spec.d_min).all():
+                t, q = (int(v) for v in np.argwhere(~(seg > spec.d_min))[0])
+                return float(seg[t, q]) - spec.d_min, (
+                    f"hold: agents ({int(ia[q])}, {int(ja[q])}) not separated between hold steps {t} "
+                    f"and {t + 1} (lower bound {seg[t, q]:.6g} <= d_min)")
+            worst = min(worst, float(seg.min()) - spec.d_min)
     # beta_i: A_K^T (Z_i - xh_i) inside beta_i W (interval hull, rounded up).
     F = hset.powers[T]
     ce = D @ F.T
@@ -494,8 +612,9 @@ def hold_terminal_margins(
         return spec.a_max - float(acc_f[i]), f"hold: input bound {acc_f[i]:.6g} > a_max over (1 + beta) Omega"
     r_f = f[:, None] * hset.support_position
     r_f = r_f + tol.margin(r_f, 2)
-    sep_f = _pair_lower(holds[ia] - holds[ja], tol.margin((np.abs(holds[ia]) + np.abs(holds[ja])) @ np.abs(dirs).T, 2),
-                        r_f[ia], r_f[ja], dirs)
+    cd_f = holds[ia] - holds[ja]
+    err_f = tol.margin((np.abs(holds[ia]) + np.abs(holds[ja])) @ np.abs(dirs).T, 2)
+    sep_f = _pair_lower(cd_f, err_f, r_f[ia], r_f[ja], dirs)
     if not (sep_f > spec.d_min).all():
         q = int(np.argmin(sep_f))
         return float(sep_f[q]) - spec.d_min, (
@@ -503,6 +622,20 @@ def hold_terminal_margins(
             f"<= d_min (hold points farther apart than d_min plus both sets' radii)")
     worst = min(worst, float((spec.v_max - speed_f).min()), float((spec.a_max - acc_f).min()),
                 float(sep_f.min()) - spec.d_min)
+    if continuous:
+        # Forever: both ends of every later segment lie in xh + (1 + beta) Omega (convex),
+        # and a_t in (1 + beta) K Omega, symmetric: its support is the same for d and -d.
+        proj_f = _pair_projections(cd_f, err_f, r_f[ia], r_f[ja], dirs)  # (P, M)
+        h_u = f[:, None] * hset.support_input
+        h_u = h_u + tol.margin(h_u, 2)
+        gp_f, gm_f = _accel_offsets(h_u, h_u, hi, lo)
+        seg_f = _segment_lower(proj_f, proj_f, gm_f[ia], gp_f[ja], dirs)  # (P,)
+        if not (seg_f > spec.d_min).all():
+            q = int(np.argmin(seg_f))
+            return float(seg_f[q]) - spec.d_min, (
+                f"hold: agents ({int(ia[q])}, {int(ja[q])}) not separated between samples inside their "
+                f"(1 + beta) Omega sets (lower bound {seg_f[q]:.6g} <= d_min)")
+        worst = min(worst, float(seg_f.min()) - spec.d_min)
     return worst, ""
 
 
