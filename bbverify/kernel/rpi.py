@@ -521,11 +521,12 @@ def hold_terminal_margins(
     pos, vel = list(spec.position_dims), list(spec.velocity_dims)
     holds = np.asarray(holds, dtype=np.float64)
     continuous = spec.separation == "continuous"
-    hi = lo = 0.0
+    hi = lo = dt = 0.0
     if continuous:
-        dt = double_integrator_step(spec)
-        if isinstance(dt, str):
-            return -math.inf, dt
+        step = double_integrator_step(spec)
+        if isinstance(step, str):
+            return -math.inf, step
+        dt = step
         # sigma in [-dt^2 / 8, dt^2 / 2], both ends rounded up (one rounding in dt * dt,
         # the scalings by powers of two are exact).
         hi = float(tol.round_up(dt * dt * 0.5, 1))
@@ -568,7 +569,8 @@ def hold_terminal_margins(
         r_all = pr + hset.partial_position[: T + 1, None]
         cd = absolute[:, ia] - absolute[:, ja]
         err_p = err[:, ia] + err[:, ja] + tol.margin(np.abs(absolute[:, ia]) + np.abs(absolute[:, ja]), 2) @ ad
-        sep = _pair_lower(cd[:T], err_p[:T], r_all[:T, ia], r_all[:T, ja], dirs)  # (T, P)
+        sep_all = _pair_lower(cd, err_p, r_all[:, ia], r_all[:, ja], dirs)  # (T + 1, P)
+        sep = sep_all[:T]
         if not (sep > spec.d_min).all():
             t, q = (int(v) for v in np.argwhere(~(sep > spec.d_min))[0])
             return float(sep[t, q]) - spec.d_min, (
@@ -577,16 +579,32 @@ def hold_terminal_margins(
         worst = min(worst, float((spec.v_max - speed).min()), float((spec.a_max - acc).min()),
                     float(sep.min()) - spec.d_min)
         if continuous:
-            proj = _pair_projections(cd, err_p, r_all[:, ia], r_all[:, ja], dirs)  # (T + 1, P, M)
-            # Supports of K e over the input sets (centre projection, its error, the
-            # radius, F_t's part; one more margin for the 2-term products and the sums),
-            # for d_k and -d_k (the radius parts are even in d).
-            cen = uc @ dirs.T  # (T, N, M)
-            spread = ue + ur + hset.partial_input[:T, None]
-            spread = spread + tol.margin(np.abs(uc) @ ad + spread, 4)
-            # a = -K e: max_a d . a = max_{K e} (-d) . (K e).
-            gp, gm = _accel_offsets(spread - cen, spread + cen, hi, lo)
-            seg = _segment_lower(proj[:-1], proj[1:], gm[:, ia], gp[:, ja], dirs)  # (T, P)
+            # Tier 0 (cheap, every step and pair): |y(s)| >= min(|y_t|, |y_(t+1)|) - |y_(t+1) - y_t| / 2
+            # on the chord, |y_(t+1) - y_t| <= dt (|v_i| + |v_j|) + |w_i| + |w_j| (position parts),
+            # and the arc term moves it by at most hi (|a_i| + |a_j|) (hi >= lo).
+            w_pos = math.nextafter(math.hypot(float(hold.w[pos[0]]), float(hold.w[pos[1]])), math.inf)
+            chord = tol.round_up(dt * (speed[:, ia] + speed[:, ja]) + 2.0 * w_pos, 3)
+            arc = tol.round_up(hi * (acc[:, ia] + acc[:, ja]), 2)
+            near = np.minimum(sep_all[:-1], sep_all[1:])
+            slack = 0.5 * chord + arc
+            seg = near - slack - tol.margin(np.abs(near) + slack, 2)  # (T, P)
+            ts, qs = np.nonzero(~(seg > spec.d_min))
+            if ts.size:
+                # Tier 1 where tier 0 does not suffice: the best template direction over the
+                # hull of the two samples' difference sets, minus the arc term's support.
+                # Supports of K e over the input sets (centre projection, its error, the
+                # radius, F_t's part; one more margin for the 2-term products and the sums),
+                # for d_k and -d_k (the radius parts are even in d).
+                cen = uc @ dirs.T  # (T, N, M)
+                spread = ue + ur + hset.partial_input[:T, None]
+                spread = spread + tol.margin(np.abs(uc) @ ad + spread, 4)
+                # a = -K e: max_a d . a = max_{K e} (-d) . (K e).
+                gp, gm = _accel_offsets(spread - cen, spread + cen, hi, lo)
+                i_s, j_s = ia[qs], ja[qs]
+                m0 = _pair_projections(cd[ts, qs], err_p[ts, qs], r_all[ts, i_s], r_all[ts, j_s], dirs)
+                m1 = _pair_projections(cd[ts + 1, qs], err_p[ts + 1, qs], r_all[ts + 1, i_s],
+                                       r_all[ts + 1, j_s], dirs)
+                seg[ts, qs] = np.maximum(seg[ts, qs], _segment_lower(m0, m1, gm[ts, i_s], gp[ts, j_s], dirs))
             if not (seg > spec.d_min).all():
                 t, q = (int(v) for v in np.argwhere(~(seg > spec.d_min))[0])
                 return float(seg[t, q]) - spec.d_min, (
