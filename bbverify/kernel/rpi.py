@@ -32,7 +32,16 @@ final reach set ``X`` of each agent (a sound zonotope from the reach library) an
 bounds over the interval hulls of these sets (``T`` transient steps, then the
 enlarged invariant set forever).
 
-Not covered (as for the reach certificate): the distance between samples.
+Between samples (the problem's ``separation="continuous"``, the default; THM-RPI
+(H6)): within a hold step the position is the chord between the two samples plus
+``sigma a_t``, ``sigma in [-dt^2 / 8, dt^2 / 2]`` (the model's own straight motion, or
+a zero-order-hold arc of the double integrator such as
+``p_t + s dt v_t + s^2 dt^2 a_t / 2``), so every pair's relative position lies in the
+convex hull of the two samples' difference sets plus the acceleration term; the
+kernel bounds it for every tracked step and pair (a cheap endpoint bound, then the
+best template direction where that fails), and once for every step after ``T``
+(both samples in the same convex set). ``separation="samples"`` checks the samples
+only (the paper's check).
 """
 
 from __future__ import annotations

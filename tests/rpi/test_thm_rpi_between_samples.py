@@ -388,3 +388,124 @@ def test_thm_rpi_forever_phase_segments_carry_the_acceleration_term(pair_checker
     assert c_res.verdict is not Verdict.SAFE
     assert "between samples inside" in c_res.reason or "between hold steps" in c_res.reason
     assert verdicts(hi + 0.1)[1].verdict is Verdict.SAFE
+
+
+# ------------------------------------------------------------- mutated certificates
+def _replay_min(checker, x0, commands, extra=40, batch=8, seed=0):
+    """Smallest pair distance over sub-sampled flights of ``(x0, commands)``: the nominal
+    one, per reading and pair the exact worst case of its closest approach, and
+    ``batch`` random-vertex flights (each in every reading)."""
+    U = np.asarray(commands)
+    n = (U.shape[1] - 1) // 2
+    Kp = U.shape[0] - 1
+    steps = Kp + checker.hold.transient + extra
+    gain, w = checker.hold.gain, checker.hold.w
+
+    def zero(k, X):
+        return np.zeros((1, n, 4))
+
+    P, Acc, _ = _simulate(x0, U, gain, w, steps, zero)
+    best = min(_min_distance_between(P, Acc, Kp, r) for r in READINGS)
+    ia, ja = np.triu_indices(n, 1)
+    s = S_GRID[:, None, None, None]
+    for reading, sig in READINGS.items():
+        arc = sig[:, None, None, None] * Acc[None, :, 0]
+        arc[:, :Kp] = 0.0
+        pos = (1 - s) * P[None, :-1, 0] + s * P[None, 1:, 0] + arc
+        for i, j in zip(ia, ja):
+            rel = pos[:, :, i] - pos[:, :, j]
+            si, kk = np.unravel_index(np.argmin(np.hypot(rel[..., 0], rel[..., 1])), rel.shape[:2])
+            norm = np.hypot(*rel[si, kk])
+            if norm == 0:
+                return 0.0
+            signs, _, _ = _worst_case(x0, U, gain, w, int(kk), S_GRID[si], sig[si] if kk >= Kp else 0.0,
+                                      rel[si, kk] / norm, int(i), int(j), n, steps - int(kk) - 1)
+            Pw, Aw, _ = _simulate(x0, U, gain, w, steps,
+                                  lambda k, X, sg=signs: sg[k][None] if X is not None else np.zeros((1, n, 4)))
+            best = min(best, _min_distance_between(Pw, Aw, Kp, reading))
+    vert = np.random.default_rng(seed).choice([-1.0, 1.0], size=(steps, batch, n, 4))
+    Pv, Av, _ = _simulate(x0, U, gain, w, steps,
+                          lambda k, X: vert[k] if X is not None else np.zeros((batch, n, 4)))
+    return min(best, *(_min_distance_between(Pv, Av, Kp, r) for r in READINGS))
+
+
+def _kernel_safe(cert, problem):
+    from bbverify.errors import MalformedCertificate
+
+    try:
+        return kernel.check(cert, problem).verdict is Verdict.SAFE
+    except MalformedCertificate:
+        return False
+
+
+def test_thm_rpi_mutated_crossing_certificates_are_refused_or_safe(pair_checkers):
+    """A certified crossing's certificate, mutated 120 times (hold points, positions,
+    velocities, modes): every mutant the kernel accepts is flown (nominal, worst case
+    of each closest approach in every reading, random vertices, 20 sub-steps) and
+    stays above d_min; mutants that dip are among the refused."""
+    cont, _ = pair_checkers
+    x = _crossing(v=1.9, lateral=1.95, c0=0.45)
+    prop = _pure_hold(cont, x)
+    cert = cont.check(x, prop).certificate
+    assert isinstance(cert, HoldReachCertificate)
+    rng = np.random.default_rng(2026)
+    d_min = cont.spec.d_min
+    accepted = refused = dipping_refused = 0
+    for m in range(120):
+        x0, C = np.array(cert.x0), np.array(cert.commands)
+        kind = m % 4
+        if kind == 0:  # hold points
+            C[-1, :4] += rng.normal(0.0, 0.4, 4)
+        elif kind == 1:  # lateral positions toward each other
+            x0[1] -= rng.uniform(0.0, 0.3)
+            x0[5] += rng.uniform(0.0, 0.3)
+        elif kind == 2:  # velocities
+            x0[[2, 3, 6, 7]] += rng.normal(0.0, 0.3, 4)
+        else:  # the mode entry
+            C[-1, -1] = rng.choice([0.0, 0.5, 1.0 + 1e-12, np.nan])
+        mutant = HoldReachCertificate(x0=x0, commands=C, separation_method=cert.separation_method,
+                                      separation_directions=cert.separation_directions, margins=cert.margins,
+                                      segment_directions=cert.segment_directions)
+        if _kernel_safe(mutant, cont.problem):
+            accepted += 1
+            assert _replay_min(cont, x0, C, seed=m) > d_min, m
+        else:
+            refused += 1
+            if kind in (1, 2) and _replay_min(cont, x0, C, batch=1, seed=m) <= d_min:
+                dipping_refused += 1
+    assert accepted >= 10, (accepted, refused)
+    assert refused >= 30, (accepted, refused)
+    assert dipping_refused >= 1, (accepted, refused, dipping_refused)
+
+
+def test_thm_rpi_mutated_scene_certificates_are_refused_or_safe(checker):
+    """The 7-agent certificate, mutated (prefix commands, hold points, start state, the
+    prefix's segment directions): every accepted mutant is flown and stays > d_min."""
+    x, U = _scene()
+    prop = _scene_proposal(checker, x, U)
+    cert = checker.check(x, prop).certificate
+    assert isinstance(cert, HoldReachCertificate)
+    rng = np.random.default_rng(15)
+    accepted = refused = 0
+    for m in range(12):
+        x0, C = np.array(cert.x0), np.array(cert.commands)
+        seg = None if cert.segment_directions is None else np.array(cert.segment_directions)
+        kind = m % 4
+        if kind == 0:
+            C[:-1, :-1] *= rng.uniform(0.0, 2.0)
+        elif kind == 1:
+            C[-1, :-1] = C[-1, :-1] * rng.uniform(0.5, 1.0)  # hold points pulled inward
+        elif kind == 2:
+            x0 = x0 + rng.normal(0.0, 0.3, x0.shape)
+        elif seg is not None:
+            seg = rng.normal(size=seg.shape)
+        mutant = HoldReachCertificate(x0=x0, commands=C, separation_method=cert.separation_method,
+                                      separation_directions=cert.separation_directions, margins=cert.margins,
+                                      segment_directions=seg)
+        if _kernel_safe(mutant, checker.problem):
+            accepted += 1
+            assert _replay_min(checker, x0, C, extra=10, batch=4, seed=m) > checker.spec.d_min, m
+        else:
+            refused += 1
+    assert accepted >= 1, (accepted, refused)
+    assert refused >= 1, (accepted, refused)
