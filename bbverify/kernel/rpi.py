@@ -740,7 +740,9 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
     term, why = hold_terminal_margins(seq, spec, hold, hset, holds)
     if why:
         return CheckResult.unknown(f"kernel: {why}")
-    return CheckResult.safe(cert, min(margin, term), "kernel: prefix reach sets and the RPI hold terminal re-derived")
+    where = "at and between samples" if spec.separation == "continuous" else "at the samples"
+    return CheckResult.safe(cert, min(margin, term),
+                            f"kernel: prefix reach sets and the RPI hold terminal re-derived (separation {where})")
 
 
 def disturbance_covered(spec: Any, hold: HoldSpec) -> str:

@@ -240,7 +240,10 @@ class HoldReachabilityChecker:
 
     Wraps a :class:`~bbverify.reachability_checker.ReachabilityChecker` (its reach
     spec, the prefix's separation evidence and its replayed counterexamples) and adds
-    the hold terminal (THM-RPI). SAFE results carry a
+    the hold terminal (THM-RPI; with the spec's continuous separation the pairs are
+    also separated between samples over the hold, forever, THM-RPI (H6), through the
+    same trusted :func:`~bbverify.kernel.rpi.hold_terminal_margins` the kernel runs).
+    SAFE results carry a
     :class:`~bbverify.kernel.rpi.HoldReachCertificate`; :attr:`problem` is the kernel
     problem with ``extra = {"reach": spec, "hold": hold}``.
 
@@ -322,7 +325,9 @@ class HoldReachabilityChecker:
             x0=x, commands=np.array(proposal.commands), separation_method=method,
             separation_directions=dirs, margins=margins, segment_directions=seg_dirs,
         )
-        return CheckResult.safe(cert, min(margin, term), "reach sets separated and within limits; RPI hold forever")
+        where = "at and between samples" if spec.separation == "continuous" else "at the samples"
+        return CheckResult.safe(cert, min(margin, term),
+                                f"reach sets separated ({where}) and within limits; RPI hold forever")
 
 
 def hold_simplex(system: Any, checker: HoldReachabilityChecker) -> Any:

@@ -364,6 +364,7 @@ def test_thm_rpi_seven_agent_disturbance_run_reaches_targets_and_stays_safe():
     run = uncertain.run_uncertain_scenario(uncertain.uncertain_scenario("disturbance"), "disturbance")
     assert run.targets_reached == 7
     assert run.min_separation > run.params.d_min
+    assert run.min_continuous_separation > run.params.d_min  # between samples too (THM-RPI H6)
     speeds = np.hypot(run.trace.states.reshape(len(run.trace.states), -1, 4)[..., 2],
                       run.trace.states.reshape(len(run.trace.states), -1, 4)[..., 3])
     assert speeds.max() <= run.params.v_max
