@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from bbverify import CommandSequence, Verdict, kernel
 from bbverify.kernel.reach_certificate import ReachSpec
@@ -509,3 +511,38 @@ def test_thm_rpi_mutated_scene_certificates_are_refused_or_safe(checker):
             refused += 1
     assert accepted >= 1, (accepted, refused)
     assert refused >= 1, (accepted, refused)
+
+
+# ------------------------------------------------------------- properties (hypothesis)
+@given(
+    points=st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=1, max_size=6),
+    angle=st.floats(0, 2 * np.pi),
+    sigma=st.floats(-1, 1),
+)
+def test_thm_rpi_acceleration_offsets_bound_every_sigma_and_point(points, angle, sigma):
+    """``_accel_offsets``: for a finite set A (its exact supports) and every sigma in
+    [-lo, hi], ``sigma d . a <= g+(d)`` and ``sigma (-d) . a <= g-(d)``."""
+    from bbverify.kernel.rpi import _accel_offsets
+
+    A = np.array(points)
+    d = np.array([np.cos(angle), np.sin(angle)])
+    hi, lo = DT**2 / 2, DT**2 / 8
+    gp, gm = _accel_offsets(np.array([(A @ d).max()]), np.array([(-A @ d).max()]), hi, lo)
+    s = hi * sigma if sigma >= 0 else lo * sigma
+    assert np.all(s * (A @ d) <= gp[0])
+    assert np.all(s * (-A @ d) <= gm[0])
+
+
+@given(
+    v=st.floats(0.5, 1.95), lateral=st.floats(1.4, 2.4), c0=st.floats(-0.3, 1.3),
+    theta=st.floats(0, 2 * np.pi),
+)
+def test_thm_rpi_property_certified_crossings_hold_between_samples(pair_checkers, v, lateral, c0, theta):
+    """Any crossing the continuous check certifies survives its worst-case flights."""
+    cont, _ = pair_checkers
+    R = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    X = _crossing(v=v, lateral=lateral, c0=c0).reshape(2, 4)
+    x = np.hstack([X[:, :2] @ R.T, X[:, 2:] @ R.T]).reshape(-1)
+    prop = _pure_hold(cont, x)
+    if cont.check(x, prop).verdict is Verdict.SAFE:
+        assert _replay_min(cont, x, prop.commands, extra=10, batch=2) > cont.spec.d_min
