@@ -258,7 +258,9 @@ def _validate_numbers(cert: Certificate) -> None:
                     f"certificate {cert.kind!r}: field {f.name} must be a number, got "
                     f"{type(value).__name__}"
                 )
-        elif "Array" in declared and not isinstance(value, np.ndarray):
+        elif "Array" in declared and not isinstance(value, np.ndarray) and not (
+            value is None and "None" in declared  # an optional array left out
+        ):
             raise MalformedCertificate(
                 f"certificate {cert.kind!r}: field {f.name} must be an encoded array, got "
                 f"{type(value).__name__}"

@@ -259,6 +259,68 @@ def _reach_case() -> Case:
     return Case("reach", result.certificate, checker.problem, replay)
 
 
+def _hold_case() -> Case:
+    """The RPI hold terminal under persistent disturbance (THM-RPI): three agents, a
+    one-step prefix then the hold; replayed for 10^4 steps under random and switching
+    vertex disturbances, separation checked at and between samples (chords)."""
+    from bbverify.robots import uncertain
+    from bbverify.robots.hold import hold_command, hold_points
+    from bbverify.sequence import CommandSequence
+
+    params = RobotParams(n_agents=3)
+    checker = uncertain.uncertain_checker(params, "disturbance")
+    dt, n = params.dt, 3
+    ang = 2 * np.pi * np.arange(n) / n
+    radial = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    x = np.hstack([5.0 * radial, 0.3 * radial]).reshape(-1)
+    gain, w = checker.hold.gain, checker.hold.w
+    hold = hold_command(hold_points(x, n, gain, dt))
+    result = checker.check(x, CommandSequence(hold[None]))
+    assert result.is_safe, result.reason
+    spec = checker.spec
+    A1 = np.array([[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
+    B1 = np.array([[0, 0], [0, 0], [dt, 0], [0, dt]], dtype=float)
+
+    def replay(c: Any, p: kernel.Problem) -> bool:
+        rng = np.random.default_rng(0)
+        U = np.asarray(c.commands, float)
+        if U.ndim != 2 or U.shape[1] != 2 * n + 1:
+            return False
+        XH = np.zeros((n, 4))
+        XH[:, :2] = U[-1, :-1].reshape(n, 2)
+        batch = 40
+        G0 = spec.initial.generators
+        a0 = rng.uniform(-1, 1, size=(batch, n, G0.shape[1]))
+        a0[::2] = np.sign(a0[::2])
+        X = np.asarray(c.x0, float).reshape(n, 4)[None] + spec.initial.center + a0 @ G0.T
+        dwell = rng.choice([-1.0, 1.0], size=(batch, n, 4))
+        i, j = np.triu_indices(n, 1)
+        for k in range(U.shape[0] - 1 + ROBOT_STEPS):
+            if k < U.shape[0] - 1:
+                acc = np.broadcast_to(U[k, :-1].reshape(n, 2), (batch, n, 2))
+            else:
+                acc = -(X - XH) @ gain.T
+            if not np.all(np.hypot(acc[..., 0], acc[..., 1]) <= spec.a_max * (1 + 1e-12)):
+                return False
+            signs = rng.choice([-1.0, 1.0], size=(batch, n, 4))
+            if k % 7 == 0:
+                dwell = np.where(rng.random((batch, 1, 1)) < 0.5, -dwell, dwell)
+            signs[1::2] = dwell[1::2]  # half the flights switch between held vertices
+            nxt = X @ A1.T + acc @ B1.T + w * signs
+            a_rel, b_rel = X[:, i, :2] - X[:, j, :2], nxt[:, i, :2] - nxt[:, j, :2]
+            seg = b_rel - a_rel
+            t = np.clip(-np.einsum("bpi,bpi->bp", a_rel, seg)
+                        / np.maximum(np.einsum("bpi,bpi->bp", seg, seg), 1e-300), 0, 1)
+            closest = a_rel + t[..., None] * seg
+            if not (np.all(np.hypot(closest[..., 0], closest[..., 1]) > spec.d_min)
+                    and np.all(np.hypot(nxt[..., 2], nxt[..., 3]) <= spec.v_max)):
+                return False
+            X = nxt
+        return True
+
+    return Case("reach_hold", result.certificate, checker.problem, replay)
+
+
 BUILDERS: dict[str, Callable[[], Case]] = {
     "robots_divergence": lambda: _robot_rollout("divergence"),
     "robots_paper_rays": lambda: _robot_rollout("paper_rays"),
@@ -271,6 +333,7 @@ BUILDERS: dict[str, Callable[[], Case]] = {
                                       _aircraft_replay),
     "aircraft_paper": _aircraft_paper,
     "reach": _reach_case,
+    "reach_hold": _hold_case,
 }
 
 

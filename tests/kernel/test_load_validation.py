@@ -92,3 +92,16 @@ def test_lyapunov_kernel_requires_contraction_beyond_float_rounding():
     # Without strict contraction the float iteration is not covered.
     flat = LyapunovBounds(p_min=1.0, invariance=0.0, state=np.ones(1), inputs=np.ones(1))
     assert float_step_factor(system, P, K, cert.level, flat) == math.inf
+
+
+def test_optional_arrays_left_out_round_trip():
+    # A hold certificate whose proposal has no open-loop prefix carries no segment
+    # directions (None): serialising and loading it must give back the same
+    # certificate, not a "malformed" refusal of an honest one.
+    from .test_certificate_mutation import case
+
+    cert = case("reach_hold").cert
+    assert cert.segment_directions is None
+    again = from_dict(to_dict(cert))
+    assert again.segment_directions is None
+    assert np.array_equal(again.commands, cert.commands)
