@@ -326,12 +326,19 @@ class StraightTerms:
     nz_cmd, thr_raw, throttle, surf : the outer-loop Nz command before its clip,
         the throttle command before its clip, the throttle after ``UEQ`` before
         the low-level clip, and the three surface commands (deg) before theirs.
+    sin_gamma, mach, qbar : sine of the flight-path angle before its clip to
+        [-1, 1], Mach number, dynamic pressure (lbf/ft^2).
     """
 
-    __slots__ = ("nz_cmd", "psi_dot", "surf", "thr_raw", "throttle", "ve0", "vn0", "xd")
+    __slots__ = ("mach", "nz_cmd", "psi_dot", "qbar", "sin_gamma", "surf", "thr_raw",
+                 "throttle", "ve0", "vn0", "xd")  # fmt: skip
 
     def __init__(self, xd: list[Num], psi_dot: Num, vn0: Num, ve0: Num, nz_cmd: Num,
-                 thr_raw: Num, throttle: Num, surf: list[Num]) -> None:  # fmt: skip
+                 thr_raw: Num, throttle: Num, surf: list[Num], sin_gamma: Num, mach: Num,
+                 qbar: Num) -> None:  # fmt: skip
+        self.sin_gamma = sin_gamma
+        self.mach = mach
+        self.qbar = qbar
         self.xd = xd
         self.psi_dot = psi_dot
         self.vn0 = vn0
@@ -372,6 +379,7 @@ def straight_level_terms(z: Sequence[Num], h_cmd: float, v_cmd: float) -> Straig
     s = (_cos(x1) * _sin(theta) - _sin(x1) * _cos(theta) * _cos(phi)) * _cos(x2) - (
         _cos(theta) * _sin(phi)
     ) * _sin(x2)
+    sin_gamma = s
     s = fmax(fmin(s, 1.0), -1.0)
     h_dot = vt * s
     nz_alt = 0.005 * (h_cmd - alt) - 0.02 * h_dot
@@ -472,4 +480,6 @@ def straight_level_terms(z: Sequence[Num], h_cmd: float, v_cmd: float) -> Straig
     ny_r = ny + r_dev
     xd = [xd0, xd1, xd2, xd3, xd4, xd6, xd7, xd8, xd11, pow_dot,
           nz - nz_ref, ps - ps_ref, ny_r - 0.0]  # fmt: skip
-    return StraightTerms(xd, psi_dot, vn0, ve0, nz_cmd, thr_raw, throttle, surf)
+    return StraightTerms(
+        xd, psi_dot, vn0, ve0, nz_cmd, thr_raw, throttle, surf, sin_gamma, amach, qbar
+    )
