@@ -21,8 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bbverify.aircraft.f16._asl_field import LATERAL, LONGITUDINAL, REDUCED, straight_level_terms
-from bbverify.aircraft.f16._asl_verify import sub_boxes, verify_asl_proof
+from bbverify.aircraft.f16._asl_field import (
+    LATERAL,
+    LONGITUDINAL,
+    REDUCED,
+    straight_level_terms,
+)
+from bbverify.aircraft.f16._asl_verify import verify_asl_proof
 from bbverify.aircraft.f16._interval import iv_vars
 
 H_CMD, V_CMD = 1000.0, 807.0
@@ -81,7 +86,7 @@ def _kappa_lmi(a: np.ndarray, c: float, kappa: float, diag_w: bool):
     prob = cp.Problem(cp.Minimize(0), cons)
     try:
         prob.solve(solver=cp.CLARABEL)
-    except Exception:  # noqa: BLE001 - solver failure = infeasible for the bisection
+    except Exception:
         return None
     if prob.status != "optimal":
         return None
@@ -107,13 +112,19 @@ def _max_margin(a: np.ndarray, c: float, kappa: float) -> np.ndarray:
     n = a.shape[0]
     p = cp.Variable((n, n), symmetric=True)
     mu = cp.Variable()
-    cons = [p >> np.eye(n), p << kappa * np.eye(n), p @ a + a.T @ p + 2 * c * p << -mu * np.eye(n)]
+    cons = [
+        p >> np.eye(n),
+        p << kappa * np.eye(n),
+        p @ a + a.T @ p + 2 * c * p << -mu * np.eye(n),
+    ]
     cp.Problem(cp.Maximize(mu), cons).solve(solver=cp.CLARABEL)
     pv = np.array(p.value)
     return 0.5 * (pv + pv.T)
 
 
-def metric(a0: np.ndarray, c: float, kappa_factor: float) -> tuple[np.ndarray, np.ndarray]:
+def metric(
+    a0: np.ndarray, c: float, kappa_factor: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Scaling D (powers of two) and P (scaled coordinates) with P A + A^T P + 2 c P < 0.
 
     First a diagonal W with W <= P <= kappa W, kappa minimal (the best diagonal
@@ -131,11 +142,23 @@ def metric(a0: np.ndarray, c: float, kappa_factor: float) -> tuple[np.ndarray, n
     if best is None:
         raise RuntimeError("no contraction metric in the rounded scaling")
     pv = _max_margin(a, c, kappa_factor * kap)
-    print(f"kappa_min = {kap:.4g}, used {kappa_factor * kap:.4g}, scaling {scale.tolist()}")
+    print(
+        f"kappa_min = {kap:.4g}, used {kappa_factor * kap:.4g}, scaling {scale.tolist()}"
+    )
     return scale, pv / np.linalg.eigvalsh(pv).min()
 
 
-def build(rho: float, xhat: np.ndarray, p: np.ndarray, t: np.ndarray, eq_lo, eq_hi, splits, c, scale):
+def build(
+    rho: float,
+    xhat: np.ndarray,
+    p: np.ndarray,
+    t: np.ndarray,
+    eq_lo,
+    eq_hi,
+    splits,
+    c,
+    scale,
+):
     return {
         "theorem": "THM-ASL",
         "description": "F-16 STRAIGHT_LEVEL closed loop: contraction metric, invariant sublevel set and forever cone",
@@ -180,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     scale, p = metric(a0, c, float(args.kappa_factor))
     print("cond(P)", np.linalg.cond(p))
     t = np.diag(np.linalg.inv(p)) * 1.001 + 1e-300
+
     # largest rho on a doubling/bisection search with the solver-free check
     def closes(rho: float) -> bool:
         d = build(rho, xhat, p, t, eq_lo, eq_hi, splits, c, scale)
@@ -190,7 +214,9 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError:
             return False
         bad = [f for f in r.failures if not f.startswith("claim ")]
-        print(f"  rho={rho:.4g}: lam={r.numbers.get('contraction_lambda_min')}, {len(bad)} failures {bad[:2]}")
+        print(
+            f"  rho={rho:.4g}: lam={r.numbers.get('contraction_lambda_min')}, {len(bad)} failures {bad[:2]}"
+        )
         return not bad
 
     lo, hi = 0.0, 1e-4
@@ -210,7 +236,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             hi = mid
     if lo == 0.0:
-        print("FAILED: the contraction inequality does not close for any rho tried", file=sys.stderr)
+        print(
+            "FAILED: the contraction inequality does not close for any rho tried",
+            file=sys.stderr,
+        )
         return 1
     rho = lo * 0.999
     d = build(rho, xhat, p, t, eq_lo, eq_hi, splits, c, scale)

@@ -44,10 +44,14 @@ def test_proved_invariant_only_for_the_proved_setpoints_model_and_flags() -> Non
 def _straight(x0: np.ndarray, seconds: float, record_every: int = 30) -> np.ndarray:
     n = x0.shape[0]
     prm = np.tile([H_CMD, V_CMD, 0.0, 0.0], (n, 1))
-    return f16.rollout(x0, [f16.STRAIGHT_LEVEL] * n, prm, seconds, record_every=record_every)
+    return f16.rollout(
+        x0, [f16.STRAIGHT_LEVEL] * n, prm, seconds, record_every=record_every
+    )
 
 
-@pytest.mark.parametrize(("n", "diameter"), [(3, 90000), (4, 70000), (7, 70000), (15, 90000)])
+@pytest.mark.parametrize(
+    ("n", "diameter"), [(3, 90000), (4, 70000), (7, 70000), (15, 90000)]
+)
 def test_covers_settled_scenario_states(inv, n: int, diameter: float) -> None:
     """After settle (10 s) + window (6 s) of STRAIGHT flight every aircraft is in S."""
     xs = _straight(CircleScenario(n, diameter).initial_state(), 16.0)
@@ -58,7 +62,10 @@ def test_covers_settled_scenario_states(inv, n: int, diameter: float) -> None:
         assert 0.0 < cone.track_halfwidth < math.radians(1.0)
         assert cone.speed_lo <= V_CMD <= cone.speed_hi + 1.0
     # at the settle time alone they are not yet inside (measured V / rho ~ 13)
-    assert inv.covers(_straight(CircleScenario(n, diameter).initial_state(), 10.0)[-1][0]) is None
+    assert (
+        inv.covers(_straight(CircleScenario(n, diameter).initial_state(), 10.0)[-1][0])
+        is None
+    )
 
 
 def test_covers_rejects_states_outside_s_and_bad_input(inv) -> None:
@@ -88,7 +95,11 @@ def test_rounding_allowance_is_conservative(inv) -> None:
         x = _boundary_state(inv, rng.normal(size=13), 0.0, float(rng.uniform(-3, 3)))
         z = [(Fraction(float(a)) - Fraction(float(b))) / Fraction(float(s))
              for a, b, s in zip(x[RED], inv.xhat, inv.scale, strict=True)]  # fmt: skip
-        exact = sum(Fraction(float(inv.p_matrix[i, j])) * z[i] * z[j] for i in range(13) for j in range(13))
+        exact = sum(
+            Fraction(float(inv.p_matrix[i, j])) * z[i] * z[j]
+            for i in range(13)
+            for j in range(13)
+        )
         assert Fraction(inv.lyapunov_upper(x)) >= exact
 
 
@@ -117,7 +128,8 @@ def _fly_and_check(inv, x0: np.ndarray, seconds: float) -> None:
     assert max(v) <= inv.rho, "left S"
     # V decreases (contraction towards x* inside S), up to RK4 and rounding noise
     assert v[-1] <= v[0]
-    assert np.all(xs[:, f16.H] >= cone.alt_lo) and np.all(xs[:, f16.H] <= cone.alt_hi)
+    assert np.all(xs[:, f16.H] >= cone.alt_lo)
+    assert np.all(xs[:, f16.H] <= cone.alt_hi)
     for x in xs[:: max(1, len(xs) // 400)]:
         track, speed = _track_and_speed(x)
         assert abs(track - cone.track_center) <= cone.track_halfwidth

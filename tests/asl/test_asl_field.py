@@ -30,7 +30,9 @@ XSTAR = np.array([806.1252884318114, -0.007500010233405137, 0.0, 0.0, -0.0075000
                   0.0, 0.0, 0.0, 1000.0056249889828, 23.260072309540835, 0.15662425368376304,
                   0.0, 0.0])  # fmt: skip
 # typical excursions of each reduced state (ft/s, rad, rad/s, ft, percent, integrators)
-SPREAD = np.array([60.0, 0.08, 0.05, 0.4, 0.1, 0.5, 0.3, 0.3, 800.0, 30.0, 1.0, 0.1, 0.1])
+SPREAD = np.array(
+    [60.0, 0.08, 0.05, 0.4, 0.1, 0.5, 0.3, 0.3, 800.0, 30.0, 1.0, 0.1, 0.1]
+)
 
 
 def numba_field(x16: np.ndarray) -> np.ndarray:
@@ -88,16 +90,21 @@ def test_heading_rate_and_track_match_the_model() -> None:
         # ground velocity = (vn0, ve0) turned by psi; 1e-12 relative (one rotation)
         vn = t.vn0 * math.cos(psi) - t.ve0 * math.sin(psi)
         ve = t.vn0 * math.sin(psi) + t.ve0 * math.cos(psi)
-        assert abs(vn - f[9]) <= 1e-12 * 900 and abs(ve - f[10]) <= 1e-12 * 900
+        assert abs(vn - f[9]) <= 1e-12 * 900
+        assert abs(ve - f[10]) <= 1e-12 * 900
 
 
-@given(z=reduced_states(), w=st.floats(1e-7, 1e-2), fr=st.lists(st.floats(0, 1), min_size=13, max_size=13))
+@given(
+    z=reduced_states(),
+    w=st.floats(1e-7, 1e-2),
+    fr=st.lists(st.floats(0, 1), min_size=13, max_size=13),
+)
 @settings(max_examples=40)
 def test_interval_field_encloses_points_and_jacobian(z, w, fr) -> None:
     half = w * SPREAD
     lo, hi = z - half, z + half
     box = straight_level_terms(iv_vars(lo, hi), H_CMD, V_CMD)
-    y = lo + (hi - lo) * np.array(fr)
+    y = np.clip(lo + (hi - lo) * np.array(fr), lo, hi)
     f = straight_level_terms([float(v) for v in y], H_CMD, V_CMD).xd
     for i in range(13):
         tol = 1e-12 * max(1.0, abs(f[i]))
@@ -106,7 +113,8 @@ def test_interval_field_encloses_points_and_jacobian(z, w, fr) -> None:
     # enclosure at y (which contains it) must meet the box enclosure
     pt = straight_level_terms(iv_vars(y, y), H_CMD, V_CMD)
     for i in range(13):
-        assert np.all(pt.xd[i].ghi >= box.xd[i].glo) and np.all(pt.xd[i].glo <= box.xd[i].ghi)
+        assert np.all(pt.xd[i].ghi >= box.xd[i].glo)
+        assert np.all(pt.xd[i].glo <= box.xd[i].ghi)
 
 
 def test_jacobian_against_finite_differences() -> None:
@@ -124,7 +132,8 @@ def test_jacobian_against_finite_differences() -> None:
         fd = (fp - fm) / (2 * h)
         fmag = np.maximum(np.abs(fp), np.abs(fm)) + 1.0
         tol = 1e-4 * (np.abs(jl[:, j]) + 1.0) + 1e-13 * fmag / h
-        assert np.all(fd >= jl[:, j] - tol) and np.all(fd <= jh[:, j] + tol), j
+        assert np.all(fd >= jl[:, j] - tol), j
+        assert np.all(fd <= jh[:, j] + tol), j
 
 
 def test_lateral_zero_at_q_zero_is_exact() -> None:
@@ -136,7 +145,8 @@ def test_lateral_zero_at_q_zero_is_exact() -> None:
         z[6] = 0.0
         f = straight_level_terms([float(v) for v in z], H_CMD, V_CMD)
         assert all(f.xd[i] == 0.0 for i in LATERAL)
-        assert f.psi_dot == 0.0 and f.ve0 == 0.0
+        assert f.psi_dot == 0.0
+        assert f.ve0 == 0.0
     z = XSTAR.copy()
     z[6] = 1e-3  # a pitch rate excites roll and yaw through the engine's momentum
     f = straight_level_terms([float(v) for v in z], H_CMD, V_CMD)

@@ -67,7 +67,9 @@ def _inside(v: float, lo: float, hi: float, rel: float = 0.0) -> bool:
     return lo - tol <= v <= hi + tol
 
 
-def _check_unary(name: str, fr: tuple[float, float], t: float, shrink: float = 0.0) -> bool:
+def _check_unary(
+    name: str, fr: tuple[float, float], t: float, shrink: float = 0.0
+) -> bool:
     op, fop, dop, (dlo, dhi) = UNARY[name]
     lo, hi = _box(dlo, dhi, *fr)
     (x,) = iv_vars([lo], [hi])
@@ -75,7 +77,7 @@ def _check_unary(name: str, fr: tuple[float, float], t: float, shrink: float = 0
     if not isinstance(y, Iv):
         raise TypeError(name)
     ylo, yhi = y.lo, y.hi - shrink * (y.hi - y.lo)
-    v = lo + (hi - lo) * t
+    v = min(max(lo + (hi - lo) * t, lo), hi)  # a point of the box (rounding may overshoot)
     if not _inside(fop(v), ylo, yhi):
         return False
     # the float value is within a few ulps of the exact one; the enclosure must
@@ -94,7 +96,9 @@ fractions = st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0))
 @pytest.mark.parametrize("name", sorted(UNARY))
 @given(fr=fractions, t=st.floats(0.0, 1.0))
 @settings(max_examples=150)
-def test_unary_encloses_value_and_derivative(name: str, fr: tuple[float, float], t: float) -> None:
+def test_unary_encloses_value_and_derivative(
+    name: str, fr: tuple[float, float], t: float
+) -> None:
     assert _check_unary(name, fr, t)
 
 
@@ -102,7 +106,9 @@ def test_unary_encloses_value_and_derivative(name: str, fr: tuple[float, float],
 @given(fx=fractions, fy=fractions, s=st.floats(0.0, 1.0), t=st.floats(0.0, 1.0),
        neg=st.booleans())  # fmt: skip
 @settings(max_examples=150)
-def test_binary_encloses_value_and_gradient(name: str, fx, fy, s: float, t: float, neg: bool) -> None:
+def test_binary_encloses_value_and_gradient(
+    name: str, fx, fy, s: float, t: float, neg: bool
+) -> None:
     op, fop, dop = BINARY[name]
     xlo, xhi = _box(-10.0, 10.0, *fx)
     ylo, yhi = _box(0.2, 10.0, *fy) if name == "div" else _box(-10.0, 10.0, *fy)
@@ -110,7 +116,8 @@ def test_binary_encloses_value_and_gradient(name: str, fx, fy, s: float, t: floa
         ylo, yhi = -yhi, -ylo
     x, y = iv_vars([xlo, ylo], [xhi, yhi])
     z = op(x, y)
-    a, b = xlo + (xhi - xlo) * s, ylo + (yhi - ylo) * t
+    a = min(max(xlo + (xhi - xlo) * s, xlo), xhi)
+    b = min(max(ylo + (yhi - ylo) * t, ylo), yhi)
     assert z.lo <= fop(a, b) <= z.hi
     ga, gb = dop(a, b)
     assert _inside(ga, z.glo[0], z.ghi[0], 1e-12)
@@ -123,7 +130,7 @@ def test_composite_chain_rule(fr: tuple[float, float], t: float) -> None:
     lo, hi = _box(0.1, 6.0, *fr)
     (x,) = iv_vars([lo], [hi])
     y = x.sin() * x.sqrt() / (x * x + 1.0)
-    v = lo + (hi - lo) * t
+    v = min(max(lo + (hi - lo) * t, lo), hi)
     f = math.sin(v) * math.sqrt(v) / (v * v + 1)
     df = (
         (math.cos(v) * math.sqrt(v) + math.sin(v) * 0.5 / math.sqrt(v)) * (v * v + 1)
@@ -142,9 +149,9 @@ def test_shrunk_enclosure_is_caught() -> None:
             fr = (float(rng.random()), float(rng.random()))
             if abs(fr[0] - fr[1]) < 0.05:
                 continue
-            if not _check_unary(name, fr, 1.0 - 1e-3 * float(rng.random()), shrink=0.05) or not _check_unary(
-                name, fr, float(rng.random()), shrink=0.05
-            ):
+            if not _check_unary(
+                name, fr, 1.0 - 1e-3 * float(rng.random()), shrink=0.05
+            ) or not _check_unary(name, fr, float(rng.random()), shrink=0.05):
                 caught = True
                 break
         assert caught, name
@@ -179,8 +186,10 @@ def test_branches_and_domain_errors() -> None:
         x.recip()
     with pytest.raises(UndecidedBranch):
         x.sqrt()
-    assert decide_gt(x, -2.0) and not decide_ge(x, 1.5)
+    assert decide_gt(x, -2.0)
+    assert not decide_ge(x, 1.5)
     h = fmin(x, 0.0)
-    assert isinstance(h, Iv) and h.glo[0] == 0.0 and h.ghi[0] == 1.0  # hull of both slopes
+    assert isinstance(h, Iv)
+    assert (h.glo[0], h.ghi[0]) == (0.0, 1.0)  # hull of both slopes
     with pytest.raises(ValueError, match="lo <= hi"):
         Iv(1.0, 0.0, np.zeros(1), np.zeros(1))

@@ -22,7 +22,9 @@ from bbverify.errors import MalformedCertificate
 
 @pytest.fixture(scope="module")
 def data() -> dict:
-    text = resources.files("bbverify.aircraft.f16").joinpath("asl_proof.json").read_text()
+    text = (
+        resources.files("bbverify.aircraft.f16").joinpath("asl_proof.json").read_text()
+    )
     return json.loads(text)
 
 
@@ -43,10 +45,16 @@ def test_thm_asl_stored_proof_closes(check) -> None:
 def test_thm_asl_claims_are_the_recomputed_ones(data, check) -> None:
     cl = data["claims"]
     n = check.numbers
-    assert cl["track_a"] >= n["track_a"] and cl["track_b"] >= n["track_b"]
+    assert cl["track_a"] >= n["track_a"]
+    assert cl["track_b"] >= n["track_b"]
     assert cl["speed_lo"] <= n["speed_lo"] <= n["speed_hi"] <= cl["speed_hi"]
     assert cl["alt_lo"] <= n["alt_lo"] <= n["alt_hi"] <= cl["alt_hi"]
-    assert (data["model"], data["flags"], data["h_cmd"], data["v_cmd"]) == (0, 0, 1000.0, 807.0)
+    assert (data["model"], data["flags"], data["h_cmd"], data["v_cmd"]) == (
+        0,
+        0,
+        1000.0,
+        807.0,
+    )
 
 
 def _mutated(data: dict, **changes) -> dict:
@@ -67,16 +75,29 @@ def _mutated(data: dict, **changes) -> dict:
         ("track_a down", lambda d: {"claims.track_a": d["claims"]["track_a"] * 0.9}),
         ("track_b down", lambda d: {"claims.track_b": d["claims"]["track_b"] * 0.5}),
         ("speed_lo up", lambda d: {"claims.speed_lo": d["claims"]["speed_lo"] + 0.01}),
-        ("speed_hi down", lambda d: {"claims.speed_hi": d["claims"]["speed_hi"] - 0.01}),
+        (
+            "speed_hi down",
+            lambda d: {"claims.speed_hi": d["claims"]["speed_hi"] - 0.01},
+        ),
         ("alt_lo up", lambda d: {"claims.alt_lo": d["claims"]["alt_lo"] + 0.01}),
         ("alt_hi down", lambda d: {"claims.alt_hi": d["claims"]["alt_hi"] - 0.01}),
         ("P halved", lambda d: {"P": (np.array(d["P"]) * 0.5).tolist()}),
         ("P asymmetric", lambda d: {"P": _asym(d["P"])}),
         ("P off-diagonal", lambda d: {"P": _offdiag(d["P"])}),
-        ("pinv bound down", lambda d: {"pinv_diag_bound": (np.array(d["pinv_diag_bound"]) * 0.9).tolist()}),
+        (
+            "pinv bound down",
+            lambda d: {
+                "pinv_diag_bound": (np.array(d["pinv_diag_bound"]) * 0.9).tolist()
+            },
+        ),
         ("xhat moved", lambda d: {"xhat": _moved(d["xhat"])}),
-        ("equilibrium box outside", lambda d: {"eq_box_lo": _moved(d["eq_box_lo"]),
-                                               "eq_box_hi": _moved(d["eq_box_hi"])}),  # fmt: skip
+        (
+            "equilibrium box outside",
+            lambda d: {
+                "eq_box_lo": _moved(d["eq_box_lo"]),
+                "eq_box_hi": _moved(d["eq_box_hi"]),
+            },
+        ),
         ("scale not power of two", lambda d: {"scale": [s * 1.5 for s in d["scale"]]}),
     ],
 )

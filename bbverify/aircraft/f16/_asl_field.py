@@ -29,7 +29,13 @@ from bbverify.aircraft.f16._interval import (
     fmin,
 )
 
-__all__ = ["LATERAL", "LONGITUDINAL", "REDUCED", "StraightTerms", "straight_level_terms"]
+__all__ = [
+    "LATERAL",
+    "LONGITUDINAL",
+    "REDUCED",
+    "StraightTerms",
+    "straight_level_terms",
+]
 
 Num = float | Iv
 
@@ -91,7 +97,9 @@ def _fix(v: float) -> int:
     return math.floor(v) if v > 0.0 else math.ceil(v)
 
 
-def _pieces(v: Num, cell: Callable[[float], int], edges: Callable[[int], tuple[float, float]]) -> list[tuple[int, Num]]:
+def _pieces(
+    v: Num, cell: Callable[[float], int], edges: Callable[[int], tuple[float, float]]
+) -> list[tuple[int, Num]]:
     """Cells of a piecewise formula met by v: (cell index, v restricted to that cell).
 
     ``cell(s)`` is the model's own cell choice at a float s, ``edges(i)`` the closed
@@ -270,9 +278,17 @@ def _morelli(
     b2 = bb * bb
     b3 = b2 * bb
     A, B, C, D, E, F, G, H = _MA, _MB, _MC, _MD, _ME, _MF, _MG, _MH
-    I, J, K, L, M, N, O, P = _MI, _MJ, _MK, _ML, _MM, _MN, _MO, _MP  # noqa: E741
+    I, J, K, L, M, N, O, P = _MI, _MJ, _MK, _ML, _MM, _MN, _MO, _MP
     Qc, Rc, Sc = _MQ, _MR, _MS
-    cx0 = A[0] + A[1] * a + A[2] * de * de + A[3] * de + A[4] * a * de + A[5] * a2 + A[6] * a3
+    cx0 = (
+        A[0]
+        + A[1] * a
+        + A[2] * de * de
+        + A[3] * de
+        + A[4] * a * de
+        + A[5] * a2
+        + A[6] * a3
+    )
     cxq = B[0] + B[1] * a + B[2] * a2 + B[3] * a3 + B[4] * a4
     cy0 = C[0] * bb + C[1] * da + C[2] * dr
     cyp = D[0] + D[1] * a + D[2] * a2 + D[3] * a3
@@ -285,8 +301,24 @@ def _morelli(
     )  # fmt: skip
     clp = I[0] + I[1] * a + I[2] * a2 + I[3] * a3
     clr = J[0] + J[1] * a + J[2] * a2 + J[3] * a3 + J[4] * a4
-    clda = K[0] + K[1] * a + K[2] * bb + K[3] * a2 + K[4] * a * bb + K[5] * a2 * bb + K[6] * a3
-    cldr = L[0] + L[1] * a + L[2] * bb + L[3] * a * bb + L[4] * a2 * bb + L[5] * a3 * bb + L[6] * b2
+    clda = (
+        K[0]
+        + K[1] * a
+        + K[2] * bb
+        + K[3] * a2
+        + K[4] * a * bb
+        + K[5] * a2 * bb
+        + K[6] * a3
+    )
+    cldr = (
+        L[0]
+        + L[1] * a
+        + L[2] * bb
+        + L[3] * a * bb
+        + L[4] * a2 * bb
+        + L[5] * a3 * bb
+        + L[6] * b2
+    )
     cm0 = (
         M[0] + M[1] * a + M[2] * de + M[3] * a * de + M[4] * de * de
         + M[5] * a2 * de + M[6] * de * de * de + M[7] * a * de * de
@@ -302,7 +334,9 @@ def _morelli(
         Rc[0] + Rc[1] * a + Rc[2] * bb + Rc[3] * a * bb + Rc[4] * a2 * bb
         + Rc[5] * a3 * bb + Rc[6] * a2 + Rc[7] * a3 + Rc[8] * b3 + Rc[9] * a * b3
     )  # fmt: skip
-    cndr = Sc[0] + Sc[1] * a + Sc[2] * bb + Sc[3] * a * bb + Sc[4] * a2 * bb + Sc[5] * a2
+    cndr = (
+        Sc[0] + Sc[1] * a + Sc[2] * bb + Sc[3] * a * bb + Sc[4] * a2 * bb + Sc[5] * a2
+    )
     cx = cx0 + cxq * qhat
     cy = cy0 + cyp * phat + cyr * rhat
     cz = cz0 + czq * qhat
@@ -396,7 +430,16 @@ def straight_level_terms(z: Sequence[Num], h_cmd: float, v_cmd: float) -> Straig
     thr = fmax(fmin(thr_raw, 1.0), 0.0)
 
     # ---- low-level LQR (_model.surface_commands)
-    e = [x1 - _XEQ_ALPHA, q - _XEQ_Q, i_nz, x2 - _XEQ_BETA, p - _XEQ_P, r - _XEQ_R, i_ps, i_ny]
+    e = [
+        x1 - _XEQ_ALPHA,
+        q - _XEQ_Q,
+        i_nz,
+        x2 - _XEQ_BETA,
+        p - _XEQ_P,
+        r - _XEQ_R,
+        i_ps,
+        i_ny,
+    ]
     surf: list[Num] = []
     for j in range(3):
         kr = _KL[j]

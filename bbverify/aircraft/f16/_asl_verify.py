@@ -120,7 +120,7 @@ def certified_lambda_min(mlo: FloatArray, mhi: FloatArray) -> float:
     delta = 0.5 * lam
     n = mid.shape[0]
     try:
-        L = np.linalg.cholesky(mid - delta * np.eye(n))
+        L = np.asarray(np.linalg.cholesky(mid - delta * np.eye(n)), dtype=np.float64)
     except np.linalg.LinAlgError:
         return -_INF
     llo, lhi = imatmul(L, L, L.T, L.T)
@@ -140,7 +140,9 @@ def sub_boxes(
     """
     edges = []
     for i, s in enumerate(splits):
-        e = [float(lo[i])] + [float(lo[i] + (hi[i] - lo[i]) * j / s) for j in range(1, s)]
+        e = [float(lo[i])] + [
+            float(lo[i] + (hi[i] - lo[i]) * j / s) for j in range(1, s)
+        ]
         e.append(float(hi[i]))
         edges.append(e)
     out = []
@@ -151,6 +153,12 @@ def sub_boxes(
     return out
 
 
+def _iv(v: float | Iv) -> Iv:
+    if not isinstance(v, Iv):
+        raise TypeError("internal: an interval evaluation returned a float")
+    return v
+
+
 def _jac(terms: Sequence[Iv]) -> tuple[FloatArray, FloatArray]:
     return np.array([t.glo for t in terms]), np.array([t.ghi for t in terms])
 
@@ -158,7 +166,7 @@ def _jac(terms: Sequence[Iv]) -> tuple[FloatArray, FloatArray]:
 def _quad_form_sup(p: FloatArray, zlo: FloatArray, zhi: FloatArray) -> float:
     """Upper bound on z^T P z over the box [zlo, zhi]."""
     plo, phi = imatmul(p, p, zlo[:, None], zhi[:, None])
-    qlo, qhi = imatmul(zlo[None, :], zhi[None, :], plo, phi)
+    _qlo, qhi = imatmul(zlo[None, :], zhi[None, :], plo, phi)
     return float(qhi[0, 0])
 
 
@@ -178,11 +186,15 @@ class AslCheck:
 def _arr(data: Mapping[str, Any], key: str, shape: tuple[int, ...]) -> FloatArray:
     a = np.array(data[key], dtype=np.float64)
     if a.shape != shape or not np.all(np.isfinite(a)):
-        raise ValueError(f"asl proof data: {key} must be finite with shape {shape}, got {a.shape}")
+        raise ValueError(
+            f"asl proof data: {key} must be finite with shape {shape}, got {a.shape}"
+        )
     return a
 
 
-def _box_of_s(xhat: FloatArray, scale: FloatArray, rho: float, tdiag: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _box_of_s(
+    xhat: FloatArray, scale: FloatArray, rho: float, tdiag: FloatArray
+) -> tuple[FloatArray, FloatArray]:
     half = np.array([_sup(math.sqrt(_sup(rho * float(t)))) for t in tdiag])
     w = _up(half * scale)
     return _dn(xhat - w), _up(xhat + w)
@@ -215,10 +227,10 @@ def _krawczyk(
     # the longitudinal field has q = 0, where the lateral derivatives vanish (below)
     box_terms = straight_level_terms(lift(iv_vars(elo[lon], ehi[lon])), h_cmd, v_cmd)
     pt_terms = straight_level_terms(lift(iv_vars(m, m)), h_cmd, v_cmd)
-    flo = np.array([pt_terms.xd[i].lo for i in lon])[:, None]
-    fhi = np.array([pt_terms.xd[i].hi for i in lon])[:, None]
-    jlo, jhi = _jac([box_terms.xd[i] for i in lon])
-    y = np.linalg.inv(0.5 * (jlo + jhi))
+    flo = np.array([_iv(pt_terms.xd[i]).lo for i in lon])[:, None]
+    fhi = np.array([_iv(pt_terms.xd[i]).hi for i in lon])[:, None]
+    jlo, jhi = _jac([_iv(box_terms.xd[i]) for i in lon])
+    y = np.asarray(np.linalg.inv(0.5 * (jlo + jhi)), dtype=np.float64)
     yf_lo, yf_hi = imatmul(y, y, flo, fhi)
     yj_lo, yj_hi = imatmul(y, y, jlo, jhi)
     eye = np.eye(n7)
@@ -241,8 +253,11 @@ def _krawczyk(
     vals[jq] = iv_const(0.0, n7)
     zt = straight_level_terms(lift(vals), h_cmd, v_cmd)
     for i in lat:
-        if not (zt.xd[i].lo == 0.0 and zt.xd[i].hi == 0.0):
-            out.failures.append(f"lateral derivative {i} is not exactly 0 at lateral = 0, q = 0")
+        zi = _iv(zt.xd[i])
+        if not (zi.lo == 0.0 and zi.hi == 0.0):
+            out.failures.append(
+                f"lateral derivative {i} is not exactly 0 at lateral = 0, q = 0"
+            )
 
 
 def _check_terms(t: StraightTerms, out: AslCheck, where: str) -> None:
@@ -262,10 +277,12 @@ def _check_terms(t: StraightTerms, out: AslCheck, where: str) -> None:
             checks.append((name, v, lo, hi))
     for name, v, lo, hi in checks:
         if not (v.lo > lo and v.hi < hi):
-            out.failures.append(f"{where}: {name} [{v.lo}, {v.hi}] not strictly inside ({lo}, {hi})")
+            out.failures.append(
+                f"{where}: {name} [{v.lo}, {v.hi}] not strictly inside ({lo}, {hi})"
+            )
 
 
-def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:  # noqa: C901, PLR0912, PLR0915
+def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:
     """Re-derive every claim of the stored THM-ASL proof data; see the module docstring.
 
     Parameters
@@ -330,23 +347,38 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:  # noqa: C901, PLR091
     pt = straight_level_terms(iv_vars(xhat, xhat), h_cmd, v_cmd)
     flo = np.array([t.lo for t in pt.xd if isinstance(t, Iv)])
     fhi = np.array([t.hi for t in pt.xd if isinstance(t, Iv)])
-    f_p = _sup(math.sqrt(max(_quad_form_sup(p, _dn(flo / scale), _up(fhi / scale)), 0.0)))
+    f_p = _sup(
+        math.sqrt(max(_quad_form_sup(p, _dn(flo / scale), _up(fhi / scale)), 0.0))
+    )
     out.numbers["residual_P"] = f_p
     if not _sdn(c * _sdn(math.sqrt(rho))) > f_p:
         out.failures.append("invariance: c sqrt(rho) <= |f(xhat)|_P")
     # --- the box B around S and the robust contraction inequality on every sub-box
     blo, bhi = _box_of_s(xhat, scale, rho, tdiag)
     out.numbers["box_halfwidth_max_scaled"] = float(np.max((bhi - blo) / scale) / 2)
-    for name, lo, hi in (("alpha", -_HARD_ALPHA, _HARD_ALPHA), ("vt", *_HARD_VT), ("h", *_HARD_H)):
+    for name, lo, hi in (
+        ("alpha", -_HARD_ALPHA, _HARD_ALPHA),
+        ("vt", *_HARD_VT),
+        ("h", *_HARD_H),
+    ):
         i = {"alpha": 1, "vt": 0, "h": 8}[name]
         if not (blo[i] > lo and bhi[i] < hi):
             out.failures.append(f"B leaves the hard domain in {name}")
-    if not (bhi[8] > 0.0 and blo[8] > 0.0 and blo[1] > math.radians(-10.0) and bhi[1] < math.radians(45.0)):
-        out.failures.append("B leaves the default limits (alt >= 0, alpha in [-10, 45] deg)")
+    if not (
+        bhi[8] > 0.0
+        and blo[8] > 0.0
+        and blo[1] > math.radians(-10.0)
+        and bhi[1] < math.radians(45.0)
+    ):
+        out.failures.append(
+            "B leaves the default limits (alt >= 0, alpha in [-10, 45] deg)"
+        )
     if not (max(abs(blo[2]), abs(bhi[2])) < math.radians(30.0)):
         out.failures.append("B leaves the default limit |beta| <= 30 deg")
     if not max(abs(blo[3]), abs(bhi[3])) < math.radians(15.0):
-        out.failures.append("B leaves |phi| < 15 deg (the _nz_track_altitude descent branch)")
+        out.failures.append(
+            "B leaves |phi| < 15 deg (the _nz_track_altitude descent branch)"
+        )
     two_c = 2.0 * c
     lam_min = _INF
     g_psi = np.zeros(N)
@@ -379,7 +411,9 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:  # noqa: C901, PLR091
         lam_min = min(lam_min, certified_lambda_min(m_lo, m_hi))
         psi_dot = t.psi_dot
         vn0, ve0 = t.vn0, t.ve0
-        if not (isinstance(psi_dot, Iv) and isinstance(vn0, Iv) and isinstance(ve0, Iv)):
+        if not (
+            isinstance(psi_dot, Iv) and isinstance(vn0, Iv) and isinstance(ve0, Iv)
+        ):
             out.failures.append("internal: interval evaluation lost its type")
             break
         g_psi = np.maximum(g_psi, psi_dot.gmag() * scale)
@@ -393,7 +427,9 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:  # noqa: C901, PLR091
         spd_lo, spd_hi = min(spd_lo, spd.lo), max(spd_hi, spd.hi)
     out.numbers["kink_boxes"] = float(kinks)
     if kinks:
-        out.failures.append(f"{kinks} sub-boxes of B meet the alpha = 0 / 5 deg kink of the damping table")
+        out.failures.append(
+            f"{kinks} sub-boxes of B meet the alpha = 0 / 5 deg kink of the damping table"
+        )
     out.numbers["contraction_lambda_min"] = lam_min
     if not lam_min > 0.0:
         out.failures.append(
@@ -416,6 +452,10 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:  # noqa: C901, PLR091
                     ("speed_hi", ">="), ("alt_lo", "<="), ("alt_hi", ">=")):  # fmt: skip
         claimed = float(cl[key])
         got = out.numbers[key]
-        if not math.isfinite(claimed) or not (claimed >= got if op == ">=" else claimed <= got):
-            out.failures.append(f"claim {key} = {claimed} is not {op} the recomputed {got}")
+        if not math.isfinite(claimed) or not (
+            claimed >= got if op == ">=" else claimed <= got
+        ):
+            out.failures.append(
+                f"claim {key} = {claimed} is not {op} the recomputed {got}"
+            )
     return out

@@ -244,8 +244,12 @@ class Iv:
 
     def _mul_value(self, alo: float, ahi: float) -> tuple[float, float]:
         blo, bhi = self.lo, self.hi
-        lo = min(_mul_dn(alo, blo), _mul_dn(alo, bhi), _mul_dn(ahi, blo), _mul_dn(ahi, bhi))
-        hi = max(_mul_up(alo, blo), _mul_up(alo, bhi), _mul_up(ahi, blo), _mul_up(ahi, bhi))
+        lo = min(
+            _mul_dn(alo, blo), _mul_dn(alo, bhi), _mul_dn(ahi, blo), _mul_dn(ahi, bhi)
+        )
+        hi = max(
+            _mul_up(alo, blo), _mul_up(alo, bhi), _mul_up(ahi, blo), _mul_up(ahi, bhi)
+        )
         return lo, hi
 
     def __mul__(self, other: float | Iv) -> Iv:
@@ -275,7 +279,9 @@ class Iv:
     def recip(self) -> Iv:
         """1 / x for an interval not containing 0; derivative -1/x^2."""
         if self.lo <= 0.0 <= self.hi:
-            raise UndecidedBranch(f"recip: interval [{self.lo!r}, {self.hi!r}] contains 0")
+            raise UndecidedBranch(
+                f"recip: interval [{self.lo!r}, {self.hi!r}] contains 0"
+            )
         lo = _dn(1.0 / self.hi)
         hi = _up(1.0 / self.lo)
         r = Iv(lo, hi, self._zero_grad(), self._zero_grad())
@@ -285,8 +291,11 @@ class Iv:
 
     def __truediv__(self, other: float | Iv) -> Iv:
         if isinstance(other, Iv):
-            if self.lo == 0.0 and self.hi == 0.0 and bool(np.all(self.glo == 0.0)) and bool(
-                np.all(self.ghi == 0.0)
+            if (
+                self.lo == 0.0
+                and self.hi == 0.0
+                and bool(np.all(self.glo == 0.0))
+                and bool(np.all(self.ghi == 0.0))
             ):
                 other.recip()  # still reject a divisor containing 0
                 return self
@@ -311,7 +320,9 @@ class Iv:
         if e == 2.0:
             return self.sqr()
         if not self.lo > 0.0:
-            raise UndecidedBranch(f"pow: base [{self.lo!r}, {self.hi!r}] is not positive")
+            raise UndecidedBranch(
+                f"pow: base [{self.lo!r}, {self.hi!r}] is not positive"
+            )
         lo, hi = _pow_range(self.lo, self.hi, e)
         dlo, dhi = _pow_range(self.lo, self.hi, e - 1.0)
         z = self._zero_grad()
@@ -339,7 +350,9 @@ class Iv:
         if self._is_exact_zero():
             return Iv(0.0, 0.0, self.glo, self.ghi)  # sin 0 = 0, cos 0 = 1 exactly
         lo, hi = _sin_range(self.lo, self.hi)
-        clo, chi = _sin_range(self.lo + math.pi / 2.0, self.hi + math.pi / 2.0, slack=True)
+        clo, chi = _sin_range(
+            self.lo + math.pi / 2.0, self.hi + math.pi / 2.0, slack=True
+        )
         glo, ghi = _vmul(clo, chi, self.glo, self.ghi)
         return Iv(lo, hi, glo, ghi)
 
@@ -348,7 +361,9 @@ class Iv:
         if self._is_exact_zero():
             z = self._zero_grad()
             return Iv(1.0, 1.0, z, z)
-        lo, hi = _sin_range(self.lo + math.pi / 2.0, self.hi + math.pi / 2.0, slack=True)
+        lo, hi = _sin_range(
+            self.lo + math.pi / 2.0, self.hi + math.pi / 2.0, slack=True
+        )
         slo, shi = _sin_range(self.lo, self.hi)
         glo, ghi = _vmul(-shi, -slo, self.glo, self.ghi)
         return Iv(lo, hi, glo, ghi)
@@ -407,7 +422,9 @@ def iv_const(c: float, n: int) -> Iv:
     return Iv(c, c, z, z)
 
 
-def iv_vars(lo: Sequence[float] | FloatArray, hi: Sequence[float] | FloatArray) -> list[Iv]:
+def iv_vars(
+    lo: Sequence[float] | FloatArray, hi: Sequence[float] | FloatArray
+) -> list[Iv]:
     """Independent variables x_i in [lo_i, hi_i], gradient e_i (identity)."""
     lo_a = np.asarray(lo, dtype=np.float64)
     hi_a = np.asarray(hi, dtype=np.float64)

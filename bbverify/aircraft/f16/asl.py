@@ -166,7 +166,11 @@ def _num(d: dict[str, Any], key: str, where: str = "asl proof") -> float:
     if key not in d:
         raise MalformedCertificate(f"{where}: missing field {key!r}")
     v = d[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, int | float)
+        or not math.isfinite(float(v))
+    ):
         raise MalformedCertificate(f"{where}: {key} must be a finite number, got {v!r}")
     return float(v)
 
@@ -179,7 +183,9 @@ def _array(d: dict[str, Any], key: str, shape: tuple[int, ...]) -> FloatArray:
     except (TypeError, ValueError) as exc:
         raise MalformedCertificate(f"asl proof: {key} is not numeric ({exc})") from None
     if a.shape != shape:
-        raise MalformedCertificate(f"asl proof: {key} has shape {a.shape}, expected {shape}")
+        raise MalformedCertificate(
+            f"asl proof: {key} has shape {a.shape}, expected {shape}"
+        )
     if not bool(np.all(np.isfinite(a))):
         raise MalformedCertificate(f"asl proof: {key} has non-finite entries")
     a.setflags(write=False)
@@ -197,15 +203,23 @@ def load_invariant(data: dict[str, Any]) -> StraightLevelInvariant:
     if not isinstance(data, dict):
         raise MalformedCertificate("asl proof: expected a JSON object")
     if data.get("theorem") != "THM-ASL":
-        raise MalformedCertificate(f"asl proof: theorem must be 'THM-ASL', got {data.get('theorem')!r}")
+        raise MalformedCertificate(
+            f"asl proof: theorem must be 'THM-ASL', got {data.get('theorem')!r}"
+        )
     if tuple(data.get("state_indices", ())) != REDUCED_INDICES:
-        raise MalformedCertificate("asl proof: state_indices differ from the reduced layout")
+        raise MalformedCertificate(
+            "asl proof: state_indices differ from the reduced layout"
+        )
     model, flags = data.get("model"), data.get("flags")
-    if not (isinstance(model, int) and isinstance(flags, int)) or isinstance(model, bool):
+    if not (isinstance(model, int) and isinstance(flags, int)) or isinstance(
+        model, bool
+    ):
         raise MalformedCertificate("asl proof: model and flags must be integers")
     scale = _array(data, "scale", (_N,))
     if not bool(np.all(scale > 0.0)) or not bool(np.all(np.frexp(scale)[0] == 0.5)):
-        raise MalformedCertificate("asl proof: scale entries must be positive powers of two")
+        raise MalformedCertificate(
+            "asl proof: scale entries must be positive powers of two"
+        )
     p = _array(data, "P", (_N, _N))
     if not np.array_equal(p, p.T):
         raise MalformedCertificate("asl proof: P is not symmetric")
@@ -231,11 +245,15 @@ def load_invariant(data: dict[str, Any]) -> StraightLevelInvariant:
 
 @functools.cache
 def _stored() -> StraightLevelInvariant:
-    text = resources.files("bbverify.aircraft.f16").joinpath("asl_proof.json").read_text()
+    text = (
+        resources.files("bbverify.aircraft.f16").joinpath("asl_proof.json").read_text()
+    )
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise MalformedCertificate(f"asl_proof.json is not valid JSON ({exc})") from None
+        raise MalformedCertificate(
+            f"asl_proof.json is not valid JSON ({exc})"
+        ) from None
     return load_invariant(data)
 
 
@@ -257,6 +275,11 @@ def proved_invariant(
         The stored proof data is malformed.
     """
     inv = _stored()
-    if (float(h_cmd), float(v_cmd), int(model), int(flags)) != (inv.h_cmd, inv.v_cmd, inv.model, inv.flags):
+    if (float(h_cmd), float(v_cmd), int(model), int(flags)) != (
+        inv.h_cmd,
+        inv.v_cmd,
+        inv.model,
+        inv.flags,
+    ):
         return None
     return inv
