@@ -77,7 +77,9 @@ def _check_unary(
     if not isinstance(y, Iv):
         raise TypeError(name)
     ylo, yhi = y.lo, y.hi - shrink * (y.hi - y.lo)
-    v = min(max(lo + (hi - lo) * t, lo), hi)  # a point of the box (rounding may overshoot)
+    v = min(
+        max(lo + (hi - lo) * t, lo), hi
+    )  # a point of the box (rounding may overshoot)
     if not _inside(fop(v), ylo, yhi):
         return False
     # the float value is within a few ulps of the exact one; the enclosure must

@@ -138,3 +138,27 @@ def test_malformed_data_is_rejected_with_a_clear_error(data, key, value, match) 
     bad = _mutated(data, **{key: value})
     with pytest.raises(MalformedCertificate, match=match):
         asl.load_invariant(bad)
+
+
+def _check_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "proofs" / "asl" / "check.py"
+    spec = importlib.util.spec_from_file_location("asl_check_script", path)
+    assert spec is not None
+    assert spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_check_script_exit_status(data, tmp_path, capsys) -> None:
+    """proofs/asl/check.py exits 0 on the stored data and 1 on a mutant."""
+    script = _check_script()
+    assert script.main([]) == 0
+    bad = _mutated(data, rho=data["rho"] * 1.1)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    assert script.main([str(path)]) == 1
+    assert "FAILED" in capsys.readouterr().err

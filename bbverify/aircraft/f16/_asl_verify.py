@@ -401,6 +401,12 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:
         b_s = _up(_up(shi[1] * k.RTOD) * 0.2)
         if math.floor(a_s) != math.floor(b_s) or math.floor(b_s) == b_s:
             kinks += 1
+        # thrust-table cells (altitude / 10^4 ft, 5 Mach): one cell, no breakpoint
+        mach = _iv(t.mach)
+        ma_lo, ma_hi = _sdn(5.0 * mach.lo), _sup(5.0 * mach.hi)
+        hh_lo, hh_hi = _sdn(1e-4 * float(slo[8])), _sup(1e-4 * float(shi[8]))
+        if math.floor(ma_lo) != math.floor(ma_hi) or math.floor(hh_lo) != math.floor(hh_hi):
+            kinks += 1
         jlo, jhi = _jac(xd)
         # scaled Jacobian D^-1 J D (exact: powers of two)
         sj_lo = jlo * scale[None, :] / scale[:, None]
@@ -428,7 +434,7 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:
     out.numbers["kink_boxes"] = float(kinks)
     if kinks:
         out.failures.append(
-            f"{kinks} sub-boxes of B meet the alpha = 0 / 5 deg kink of the damping table"
+            f"{kinks} sub-boxes of B meet a breakpoint of the damping or thrust tables"
         )
     out.numbers["contraction_lambda_min"] = lam_min
     if not lam_min > 0.0:
