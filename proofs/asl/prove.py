@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="bbverify/aircraft/f16/asl_proof.json")
     ap.add_argument("--c", type=float, default=C_RATE)
     ap.add_argument("--kappa-factor", type=float, default=16.0)
-    ap.add_argument("--splits", default="1" * 13, help="13 digits: sub-boxes per state")
+    ap.add_argument("--splits", default="1221143111121", help="13 digits: sub-boxes per state")
     args = ap.parse_args(argv)
     t0 = time.time()
     c = float(args.c)

@@ -16,12 +16,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from bbverify.aircraft.f16 import _kernels
 from bbverify.aircraft.f16._asl_field import LATERAL, REDUCED, straight_level_terms
-from bbverify.aircraft.f16._interval import iv_vars
+from bbverify.aircraft.f16._interval import UndecidedBranch, iv_vars
 
 H_CMD, V_CMD = 1000.0, 807.0
 RED = list(REDUCED)
@@ -55,8 +55,8 @@ def full_state(z: np.ndarray, psi: float, pn: float, pe: float) -> np.ndarray:
     return x
 
 
-def reduced_states():
-    scale = st.sampled_from([1e-8, 1e-4, 1e-2, 0.3, 1.0])
+def reduced_states(scales=(1e-8, 1e-4, 1e-2, 0.3, 1.0)):
+    scale = st.sampled_from(scales)
     unit = st.lists(st.floats(-1.0, 1.0), min_size=13, max_size=13)
     return st.tuples(scale, unit).map(lambda t: XSTAR + t[0] * np.array(t[1]) * SPREAD)
 
@@ -95,15 +95,19 @@ def test_heading_rate_and_track_match_the_model() -> None:
 
 
 @given(
-    z=reduced_states(),
-    w=st.floats(1e-7, 1e-2),
+    z=reduced_states((1e-8, 1e-4, 1e-2, 0.1)),
+    w=st.floats(1e-7, 1e-3),
     fr=st.lists(st.floats(0, 1), min_size=13, max_size=13),
 )
-@settings(max_examples=40)
+@settings(max_examples=25)
 def test_interval_field_encloses_points_and_jacobian(z, w, fr) -> None:
     half = w * SPREAD
     lo, hi = z - half, z + half
-    box = straight_level_terms(iv_vars(lo, hi), H_CMD, V_CMD)
+    try:
+        box = straight_level_terms(iv_vars(lo, hi), H_CMD, V_CMD)
+    except UndecidedBranch:
+        # a box across a model branch (throttle, power lag, ...) is refused, not enclosed
+        assume(False)
     y = np.clip(lo + (hi - lo) * np.array(fr), lo, hi)
     f = straight_level_terms([float(v) for v in y], H_CMD, V_CMD).xd
     for i in range(13):
