@@ -72,15 +72,6 @@ def _mutated(data: dict, **changes) -> dict:
     [
         ("rho up 3 %", lambda d: {"rho": d["rho"] * 1.03}),
         ("c up 50 %", lambda d: {"c": d["c"] * 1.5}),
-        ("track_a down", lambda d: {"claims.track_a": d["claims"]["track_a"] * 0.9}),
-        ("track_b down", lambda d: {"claims.track_b": d["claims"]["track_b"] * 0.5}),
-        ("speed_lo up", lambda d: {"claims.speed_lo": d["claims"]["speed_lo"] + 0.01}),
-        (
-            "speed_hi down",
-            lambda d: {"claims.speed_hi": d["claims"]["speed_hi"] - 0.01},
-        ),
-        ("alt_lo up", lambda d: {"claims.alt_lo": d["claims"]["alt_lo"] + 0.01}),
-        ("alt_hi down", lambda d: {"claims.alt_hi": d["claims"]["alt_hi"] - 0.01}),
         ("P halved", lambda d: {"P": (np.array(d["P"]) * 0.5).tolist()}),
         ("P asymmetric", lambda d: {"P": _asym(d["P"])}),
         ("P off-diagonal", lambda d: {"P": _offdiag(d["P"])}),
@@ -104,6 +95,26 @@ def _mutated(data: dict, **changes) -> dict:
 def test_thm_asl_mutation_is_caught(data, label, change) -> None:
     bad = _mutated(data, **change(data))
     assert not verify_asl_proof(bad).ok, label
+
+
+def test_thm_asl_every_weakened_claim_is_caught_and_named(data) -> None:
+    """Each claimed constant moved the wrong way is reported by name (one re-check)."""
+    cl = data["claims"]
+    bad = _mutated(
+        data,
+        **{
+            "claims.track_a": cl["track_a"] * 0.9,
+            "claims.track_b": cl["track_b"] * 0.5,
+            "claims.speed_lo": cl["speed_lo"] + 0.01,
+            "claims.speed_hi": cl["speed_hi"] - 0.01,
+            "claims.alt_lo": cl["alt_lo"] + 0.01,
+            "claims.alt_hi": cl["alt_hi"] - 0.01,
+        },
+    )
+    failures = verify_asl_proof(bad).failures
+    for key in ("track_a", "track_b", "speed_lo", "speed_hi", "alt_lo", "alt_hi"):
+        assert any(f.startswith(f"claim {key} ") for f in failures), key
+    assert len(failures) == 6  # nothing else changed
 
 
 def _asym(p):
