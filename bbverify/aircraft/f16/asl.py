@@ -135,6 +135,10 @@ class StraightLevelInvariant:
     def covers(self, x16: FloatArray) -> ProvedCone | None:
         """The forever cone of a state in S, or None (not in S, wrong shape, NaN/inf).
 
+        The cone holds for the aircraft flying STRAIGHT at (``h_cmd``, ``v_cmd``)
+        from this state on, with the model and flags of the proof (the caller
+        checks that; :func:`proved_invariant` only hands out matching invariants).
+
         Parameters
         ----------
         x16 : (16,) float64
