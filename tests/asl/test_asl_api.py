@@ -68,6 +68,19 @@ def test_covers_settled_scenario_states(inv, n: int, diameter: float) -> None:
     )
 
 
+def test_covers_states_settled_after_a_turn(inv) -> None:
+    """20 s of a 30 deg bank, then STRAIGHT: outside S at 10 s, inside at 16 s (measured)."""
+    x0 = CircleScenario(3, 90000).initial_state()[:1]
+    xb = f16.rollout(
+        x0, [f16.BANK_HOLD], [[math.radians(30.0), H_CMD, V_CMD, 0.0]], 20.0
+    )[-1]
+    xs = _straight(xb, 16.0)
+    assert inv.covers(xs[10][0]) is None
+    cone = inv.covers(xs[16][0])
+    assert cone is not None
+    assert cone.track_halfwidth < math.radians(0.2)
+
+
 def test_covers_rejects_states_outside_s_and_bad_input(inv) -> None:
     x = np.zeros(16)
     x[RED] = inv.xhat
