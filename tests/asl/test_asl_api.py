@@ -128,6 +128,16 @@ def _boundary_state(inv, u: np.ndarray, shrink: float, psi: float) -> np.ndarray
     return x
 
 
+@given(u=st.lists(st.floats(-1, 1), min_size=13, max_size=13), psi=st.floats(-4.0, 4.0))
+@settings(max_examples=60)
+def test_covers_boundary_is_sharp(inv, u, psi) -> None:
+    """Just inside the boundary of S: a cone; just outside (1e-7 relative in V): None."""
+    inside = _boundary_state(inv, np.array(u), 1e-7, psi)
+    outside = _boundary_state(inv, np.array(u), -2e-7, psi)
+    assert inv.covers(inside) is not None
+    assert inv.covers(outside) is None
+
+
 def _track_and_speed(x: np.ndarray) -> tuple[float, float]:
     t = straight_level_terms([float(v) for v in x[RED]], H_CMD, V_CMD)
     return x[f16.PSI] + math.atan2(t.ve0, t.vn0), math.hypot(t.vn0, t.ve0)
