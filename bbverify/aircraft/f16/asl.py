@@ -277,6 +277,18 @@ def proved_invariant(
     ------
     MalformedCertificate
         The stored proof data is malformed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> inv = proved_invariant(1000.0, 807.0, 0, 0)
+    >>> x = np.zeros(16)
+    >>> x[list(REDUCED_INDICES)] = inv.xhat
+    >>> cone = inv.covers(x)
+    >>> cone.speed_lo < 806.13 < cone.speed_hi
+    True
+    >>> proved_invariant(1000.0, 806.0, 0, 0) is None
+    True
     """
     inv = _stored()
     if (float(h_cmd), float(v_cmd), int(model), int(flags)) != (
