@@ -161,3 +161,57 @@ def test_lateral_zero_at_q_zero_is_exact() -> None:
 def test_wrong_length_is_rejected(bad: int) -> None:
     with pytest.raises(ValueError, match="expected 13"):
         straight_level_terms([0.0] * bad, H_CMD, V_CMD)
+
+
+@given(
+    a=st.floats(-12.0, 50.0),
+    b=st.floats(-12.0, 50.0),
+    t=st.floats(0, 1),
+    j=st.integers(0, 8),
+)
+@settings(max_examples=150)
+def test_damping_table_across_cells_is_enclosed(a, b, t, j) -> None:
+    """Boxes of alpha (deg) spanning breakpoints and the extrapolated ends: hull of the pieces."""
+    from bbverify.aircraft.f16._asl_field import _dampp
+    from bbverify.aircraft.f16._model import stevens_dampp
+
+    lo, hi = min(a, b), max(a, b)
+    (x,) = iv_vars([lo], [hi])
+    enc = _dampp(x, j)
+    v = min(max(lo + (hi - lo) * t, lo), hi)
+    out = np.empty(9)
+    stevens_dampp(v, out)
+    tol = 1e-12 * max(1.0, abs(out[j]))
+    assert enc.lo - tol <= out[j] <= enc.hi + tol
+    # one-sided slopes of the piecewise-linear table lie in the gradient hull
+    for h in (1e-6, -1e-6):
+        w = v + h
+        if lo <= w <= hi:
+            stevens_dampp(w, out2 := np.empty(9))
+            slope = (out2[j] - out[j]) / h
+            assert enc.glo[0] - 1e-6 <= slope <= enc.ghi[0] + 1e-6
+
+
+@given(p=st.tuples(st.floats(0.0, 100.0), st.floats(0.0, 100.0)),
+       h=st.tuples(st.floats(0.0, 60000.0), st.floats(0.0, 60000.0)),
+       m=st.tuples(st.floats(0.0, 1.3), st.floats(0.0, 1.3)),
+       t=st.tuples(st.floats(0, 1), st.floats(0, 1), st.floats(0, 1)))  # fmt: skip
+@settings(max_examples=150)
+def test_thrust_table_across_cells_is_enclosed(p, h, m, t) -> None:
+    """Altitude/Mach boxes across thrust-table cells: hull of the cells' bilinear pieces."""
+    from bbverify.aircraft.f16._asl_field import _thrust
+    from bbverify.aircraft.f16._interval import UndecidedBranch
+    from bbverify.aircraft.f16._model import thrust
+
+    (plo, phi), (hlo, hhi), (mlo, mhi) = sorted(p), sorted(h), sorted(m)
+    pw, alt, mach = iv_vars([plo, hlo, mlo], [phi, hhi, mhi])
+    try:
+        enc = _thrust(pw, alt, mach)
+    except UndecidedBranch:
+        assume(False)  # power straddles 50 %: a branch, not a continuous piece
+    pv = min(max(plo + (phi - plo) * t[0], plo), phi)
+    hv = min(max(hlo + (hhi - hlo) * t[1], hlo), hhi)
+    mv = min(max(mlo + (mhi - mlo) * t[2], mlo), mhi)
+    f = thrust(pv, hv, mv)
+    tol = 1e-11 * max(1.0, abs(f))
+    assert enc.lo - tol <= f <= enc.hi + tol
