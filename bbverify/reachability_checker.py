@@ -51,7 +51,7 @@ from reach import geometry2d
 from reach.reachability import BlockLinearSystem, BlockReachSequence
 from reach.sets import Box, Zonotope
 
-__all__ = ["ReachabilityChecker", "add_arguments", "robot_scene", "run"]
+__all__ = ["GRID_KINDS", "ReachabilityChecker", "add_arguments", "grid_scene", "robot_scene", "run"]
 
 FloatArray = NDArray[np.float64]
 
@@ -92,6 +92,12 @@ class ReachabilityChecker:
     separation : {"continuous", "samples"}
         Check the separation between samples too (default) or at the samples only
         (the paper's check).
+    prune : bool
+        Prune the pairwise stage by boxes first (default True): only pairs whose
+        boxes do not prove the separation, step by step, go through the tiers, and
+        a failure stops the search at the first violation. False runs every pair
+        and step through the tiers (the reference; same verdicts and the same
+        first violation).
 
     Notes
     -----
@@ -120,7 +126,11 @@ class ReachabilityChecker:
         velocity_dims: tuple[int, int] = (2, 3),
         persistent_disturbance: bool = True,
         separation: str = "continuous",
+        prune: bool = True,
     ) -> None:
+        if not isinstance(prune, (bool, np.bool_)):
+            raise InvalidArgument(f"prune: expected a bool, got {prune!r}")
+        self.prune = bool(prune)
         spec = ReachSpec(
             system, initial, disturbance, d_min, v_max, a_max,  # type: ignore[arg-type]
             position_dims, velocity_dims, bool(persistent_disturbance), separation,
@@ -236,30 +246,86 @@ class ReachabilityChecker:
                 f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
             )
         seq = spec.plan(U.shape[0])._propagate(x.reshape(N, s), U)
-        ia, ja = self._I, self._J
-        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-        margins = lower.min(axis=1) - spec.d_min  # per step
-        sep_margin = float(margins.min())
-        if not sep_margin > 0.0:
-            return self._separation_failure(seq, x, U, lower - spec.d_min)
-        seg_dirs = None
-        if spec.separation == "continuous":
-            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
-            seg_margin = seg_lower - spec.d_min
-            if not (seg_margin > 0.0).all():
-                return self._segment_failure(seq, x, U, seg_margin)
-            sep_margin = min(sep_margin, float(seg_margin.min()))
+        if self.prune:
+            found = self._pruned_separation(seq, x, U)
+        else:
+            found = self._full_separation(seq, x, U)
+        if isinstance(found, CheckResult):
+            return found
+        method, dirs, margins, seg_dirs, sep_margin = found
         vmax = seq.max_norm_upper(spec.velocity_dims, spec.v_max)
         speed_margin = spec.v_max - float(vmax.max())
         if not speed_margin >= 0.0:
             return self._speed_failure(seq, x, U, vmax)
         return PrefixEvidence(seq, method, dirs, margins, seg_dirs, min(sep_margin, speed_margin, acc_min))
 
+    def _pruned_separation(
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray
+    ) -> CheckResult | tuple[NDArray[np.int8], FloatArray, FloatArray, FloatArray | None, float]:
+        """Separation at (and between) the samples with box pruning first.
+
+        Only the pairs whose boxes do not prove the separation
+        (:meth:`~reach.reachability.BlockReachSequence.prune_pairs`) go through the
+        tiers, in (step, pair) order, stopping at the first failing chunk: the same
+        verdict and the same first violation as :meth:`_full_separation`.
+        """
+        spec = self.spec
+        pos, d_min = spec.position_dims, spec.d_min
+        K1, P = seq.horizon + 1, self._I.shape[0]
+        cand = seq.prune_pairs(pos, d_min)
+        lower, meth, dirs_c, first = seq.separation_bounds_at(
+            cand.rows, cand.ia, cand.ja, pos, d_min, first_failure=True
+        )
+        if first >= 0:
+            return self._separation_failure(seq, x, U, int(cand.rows[first]), int(cand.pairs[first]), float(lower[first]))
+        method = np.zeros((K1, P), dtype=np.int8)
+        method[cand.rows, cand.pairs] = meth
+        dirs = np.zeros((K1, P, 2))
+        dirs[cand.rows, cand.pairs] = dirs_c
+        step_min = cand.floor.copy()
+        np.minimum.at(step_min, cand.rows, lower)
+        margins = step_min - d_min
+        sep_margin = float(margins.min())
+        seg_dirs = None
+        if spec.separation == "continuous":
+            sc = seq.prune_pairs(pos, d_min, segments=True)
+            slower, sdirs, sfirst = seq.segment_bounds_at(sc.rows, sc.ia, sc.ja, pos, d_min, first_failure=True)
+            if sfirst >= 0:
+                return self._segment_failure(seq, x, U, int(sc.rows[sfirst]), int(sc.pairs[sfirst]), float(slower[sfirst]))
+            seg_dirs = np.zeros((K1 - 1, P, 2))
+            seg_dirs[sc.rows, sc.pairs] = sdirs
+            seg_min = float(min(sc.floor.min(), slower.min() if slower.size else np.inf))
+            sep_margin = min(sep_margin, seg_min - d_min)
+        return method, dirs, margins, seg_dirs, sep_margin
+
+    def _full_separation(
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray
+    ) -> CheckResult | tuple[NDArray[np.int8], FloatArray, FloatArray, FloatArray | None, float]:
+        """Separation with every pair and step through the tiers (``prune=False``, the reference)."""
+        spec = self.spec
+        ia, ja = self._I, self._J
+        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+        sep = lower - spec.d_min
+        margins = sep.min(axis=1)  # per step
+        sep_margin = float(margins.min())
+        if not sep_margin > 0.0:
+            k, p = (int(v) for v in np.argwhere(~(sep > 0.0))[0])
+            return self._separation_failure(seq, x, U, k, p, float(lower[k, p]))
+        seg_dirs = None
+        if spec.separation == "continuous":
+            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+            seg_margin = seg_lower - spec.d_min
+            if not (seg_margin > 0.0).all():
+                k, p = (int(v) for v in np.argwhere(~(seg_margin > 0.0))[0])
+                return self._segment_failure(seq, x, U, k, p, float(seg_lower[k, p]))
+            sep_margin = min(sep_margin, float(seg_margin.min()))
+        return method, dirs, margins, seg_dirs, sep_margin
+
     # ------------------------------------------------------------------ terminal
     def _terminal_guess(self, seq: BlockReachSequence) -> FloatArray:
         """First guess per pair (untrusted): the bisector of the relative position and
         velocity directions at step K, which works for clearly diverging pairs."""
-        pd = seq.pair_differences(self._I, self._J)[seq.horizon]  # (s, P)
+        pd = seq.pair_differences_at(seq.horizon, self._I, self._J)  # (s, P)
         # Q[0] holds the x components of dp and dv, Q[1] the y components: (2, 2, P).
         Q = pd[self._xy_rows].reshape(2, 2, -1)
         # The sum of the two unit vectors (a zero vector stays zero), not normalised: the
@@ -280,7 +346,7 @@ class ReachabilityChecker:
         spec = self.spec
         ia, ja = self._I, self._J
         K = seq.horizon
-        C = seq.pair_differences(ia, ja)[K].T  # (P, s)
+        C = seq.pair_differences_at(K, ia, ja).T  # (P, s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
@@ -316,10 +382,11 @@ class ReachabilityChecker:
 
     # ------------------------------------------------------------------ failures
     def _separation_failure(
-        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, sep: FloatArray
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, k: int, p: int, bound: float
     ) -> CheckResult:
+        """The separation bound of pair ``p`` at step ``k`` failed (``bound`` <= d_min):
+        replay the closest point of the difference set (UNSAFE only when replayed)."""
         spec = self.spec
-        k, p = (int(v) for v in np.argwhere(~(sep > 0.0))[0])
         i, j = int(self._I[p]), int(self._J[p])
         c, G = seq.pair_difference(np.array([k]), np.array([i]), np.array([j]), spec.position_dims)
         alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
@@ -336,16 +403,15 @@ class ReachabilityChecker:
             )
         return CheckResult.unknown(
             f"separation of agents {i} and {j} at step {k} not proved (lower bound "
-            f"{sep[k, p] + spec.d_min:.6g}); the replayed closest point is at {dist:.6g} (rounding)"
+            f"{bound:.6g}); the replayed closest point is at {dist:.6g} (rounding)"
         )
 
     def _segment_failure(
-        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, seg: FloatArray
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, k: int, p: int, bound: float
     ) -> CheckResult:
         """A segment bound failed: replay the closest points of the two step sets
         (UNSAFE only when a replayed execution comes within d_min between samples)."""
         spec = self.spec
-        k, p = (int(v) for v in np.argwhere(~(seg > 0.0))[0])
         i, j = int(self._I[p]), int(self._J[p])
         best = np.inf
         best_trace: list[FloatArray] | None = None
@@ -370,7 +436,7 @@ class ReachabilityChecker:
             )
         return CheckResult.unknown(
             f"separation of agents {i} and {j} between steps {k} and {k + 1} not proved (lower bound "
-            f"{seg[k, p] + spec.d_min:.6g}); the replayed closest points pass at {best:.6g}"
+            f"{bound:.6g}); the replayed closest points pass at {best:.6g}"
         )
 
     def _speed_failure(self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, vmax: FloatArray) -> CheckResult:
@@ -473,6 +539,57 @@ def robot_scene(
     U = np.zeros((horizon, n_agents, 2))
     U[: horizon - 1] = 0.8 * radial
     return checker, X.reshape(-1), CommandSequence(U.reshape(horizon, -1))
+
+
+#: Scene kinds of :func:`grid_scene`.
+GRID_KINDS = ("safe", "unsafe", "unknown")
+
+
+def grid_scene(
+    n_agents: int, horizon: int = 12, kind: str = "safe", *, spacing: float = 3.0, spread: float = 0.1
+) -> tuple[ReachabilityChecker, FloatArray, CommandSequence]:
+    """Return a scalable uncertain robot scene: a checker, a measured state, a proposal.
+
+    The agents stand on a square grid (``ceil(sqrt(N))`` columns, ``spacing`` apart,
+    centred at the origin) and move outward with velocity ``spread * p`` (a uniform
+    expansion, so every pair diverges); the proposal is zero acceleration for
+    ``horizon`` steps. Uncertainty as in :func:`robot_scene` case "A" (sensor
+    error 0.1 in position and velocity, outer 16-gons); d_min = 1.7, v_max = 2,
+    a_max = 1.5, dt = 0.3. Neighbours separate at 0.3 m/s, faster than their
+    relative uncertainty grows (0.2 m/s), so the scene is SAFE for 7 to 56 agents
+    and 12 or 48 steps.
+
+    ``kind``:
+
+    * ``"safe"``: as above;
+    * ``"unsafe"``: agent 1 closes on agent 0 at 0.4 m/s (relative): some
+      executions come within ``d_min`` at step 6 or 7 (a replayed counterexample);
+    * ``"unknown"``: agents 0 and 1 separate at only 0.15 m/s: separated over the
+      horizon, but no divergence direction exists over the final set (the
+      velocity difference set contains directions that converge), so the terminal
+      claim fails.
+
+    A synthetic proposal for the benchmark and the tests (not an MPC's output).
+    """
+    if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or n_agents < 2:
+        raise InvalidArgument(f"grid_scene: n_agents must be an int >= 2, got {n_agents!r}")
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise InvalidArgument(f"grid_scene: horizon must be an int >= 1, got {horizon!r}")
+    if kind not in GRID_KINDS:
+        raise InvalidArgument(f"grid_scene: kind must be one of {GRID_KINDS}, got {kind!r}")
+    N = int(n_agents)
+    checker, _, _ = robot_scene("A", N, 1)
+    cols = int(np.ceil(np.sqrt(N)))
+    idx = np.arange(N)
+    P = spacing * np.stack([idx % cols, idx // cols], axis=1).astype(np.float64)
+    P -= P.mean(axis=0)
+    V = spread * P
+    if kind != "safe":
+        rel = {"unsafe": -0.4, "unknown": 0.15}[kind]
+        e = (P[1] - P[0]) / np.hypot(*(P[1] - P[0]))
+        V[1] = V[0] + rel * e
+    X = np.hstack([P, V])
+    return checker, X.reshape(-1), CommandSequence(np.zeros((int(horizon), 2 * N)))
 
 
 def _outer_16gon(radius: float) -> Zonotope:

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +48,8 @@ __all__ = [
     "BlockLinearSystem",
     "BlockReachPlan",
     "BlockReachSequence",
+    "PRUNE_SLACK",
+    "PairCandidates",
     "block_reach",
     "direction_distance_bound",
     "reach_sequence",
@@ -584,17 +588,24 @@ class BlockReachSequence:
     def pair_differences(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
         """Centre differences ``c_i - c_j`` of every step and pair, shape (K+1, s, P).
 
-        One product with the pair incidence matrix (exact: the other terms are zeros);
-        the last result is reused when called again with the same read-only arrays.
+        The last result is reused when called again with the same read-only arrays.
         """
         last = self._cache.get("last")
         if last is not None and last[0] is ia and last[1] is ja:
             return last[2]  # the same read-only pair arrays as the previous call
-        K1, s, N = self.centers_t.shape
-        D = self.plan.pair_matrix(ia, ja)
-        out: FloatArray = frozen((self.centers_t.reshape(K1 * s, N) @ D.T).reshape(K1, s, len(ia)))
+        # A gather and one subtraction per entry (exact up to the one rounding a
+        # product with the +-1 incidence matrix also has), never a BLAS call whose
+        # threads would fight the caller's.
+        out: FloatArray = frozen(self.centers_t[:, :, ia] - self.centers_t[:, :, ja])
         if not (np.asarray(ia).flags.writeable or np.asarray(ja).flags.writeable):
             self._cache["last"] = (ia, ja, out)
+        return out
+
+    def pair_differences_at(self, k: int, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
+        """Centre differences ``c_i - c_j`` at step k only, shape (s, P) (the same values
+        as ``pair_differences(ia, ja)[k]``)."""
+        ck = self.centers_t[k]
+        out: FloatArray = ck[:, ia] - ck[:, ja]
         return out
 
     @property
@@ -756,7 +767,7 @@ class BlockReachSequence:
             steps = np.full(len(ia), k, dtype=np.intp)
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
         P, dd = W.shape
-        pdk = self.pair_differences(ia, ja)[k]  # (s, P)
+        pdk = self.pair_differences_at(k, ia, ja)  # (s, P)
         # The coordinate groups' centre differences in one gather, (R, dd, P).
         val = (W.T * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
         # Shared generator shape: both agents' independent copies give 2 sum |w . g|;
@@ -1047,6 +1058,220 @@ class BlockReachSequence:
             span /= 16.0
         return np.stack([np.cos(best), np.sin(best)], axis=1)
 
+    # ---------------------------------------------------------- box pruning
+    def position_boxes(self, dims: tuple[int, int]) -> tuple[FloatArray, FloatArray]:
+        """Return outward-rounded boxes of every agent's projected set, ``lo, hi`` (K+1, N, 2).
+
+        Soundness: ``[lo, hi]`` ⊇ the exact projected reach set of each agent at each
+        step (the centre ± the generators' absolute row sums, the rounding radius and
+        the step's margin, as in :meth:`box_bounds`).
+        """
+        d = _dims_index(tuple(dims))
+        r = self.plan.abs_rowsum[:, :, d] + (self.err[:, d] + self.margin[:, None])[:, None, :]
+        c = self.centers[:, :, d]
+        return c - r, c + r
+
+    def pruning_allowance(self, dims: tuple[int, int]) -> FloatArray:
+        """Rounding allowance of the exact tier per step, (K+1,): a pair whose box gap
+        exceeds ``threshold`` by more than this passes every tier of
+        :meth:`separation_lower_bounds` (the computed exact distance minus its margin
+        is at least the exact distance minus twice the margin, and the box gap is at
+        most the exact distance). Four times the largest margin of
+        :func:`reach.geometry2d.distance_margin` over the step's pairs."""
+        d = _dims_index(tuple(dims))
+        c1 = np.abs(self.centers[:, :, d]).sum(axis=2).max(axis=1)  # max |c_i|_1 per step
+        S = self.plan.abs_rowsum[:, :, d].sum(axis=2).max(axis=1)  # max sum_j |g_j|_1
+        e1 = self.err[:, d].sum(axis=1)
+        m = 2 * self.gens0.shape[3] + 2 * self.gens_w.shape[2] + 2
+        out: FloatArray = 4.0 * tol.margin(tol.round_up(2.0 * c1 + 4.0 * S + 8.0 * e1, 4), m + 16)
+        return out
+
+    def prune_pairs(
+        self, dims: tuple[int, int], threshold: float, *, segments: bool = False, method: str = "auto"
+    ) -> PairCandidates:
+        """Return the pairs whose boxes do not prove the separation, per step (or segment).
+
+        A pair ``i < j`` is pruned at step k when the Euclidean gap between the two
+        agents' boxes (:meth:`position_boxes`), rounded down, exceeds
+        ``threshold + allowance_k + PRUNE_SLACK (gap + diam_i + diam_j)``: then the
+        distance between the two sets exceeds ``threshold`` (the gap is a lower
+        bound of it), and every tier of the full check would prove it too
+        (``allowance_k`` is :meth:`pruning_allowance`; the relative slack covers the
+        angular search of the segment tier). With ``segments=True`` the boxes are the
+        hulls of each agent's boxes at steps k and k+1, which contain every position
+        an execution takes between the two samples, rows ``k = 0 .. K-1``.
+
+        ``method="sweep"`` sorts each row's boxes by their lower x bound
+        and sweeps: for an anchor box, partners further along the order have larger
+        lower x bounds, so their x gaps (and hence their box gaps) only grow; the
+        sweep stops for the anchor at the first partner whose x gap alone is past
+        the largest threshold of the row. ``method="all"`` tests every pair (the
+        reference); ``"auto"`` (default) tests every pair for small problems
+        (rows x pairs <= :data:`AUTO_ALL`, fewer numpy calls) and sweeps otherwise.
+        All return the same candidates; the sweep's ``floor`` may be lower.
+
+        Returns
+        -------
+        PairCandidates
+            Candidate entries sorted by (row, pair) and ``floor``, per row a sound
+            lower bound of the distance of every pruned pair (``inf`` when none).
+
+        Soundness: every pair not returned is separated by more than ``threshold``
+        at that step (or on that segment).
+        """
+        if method not in ("auto", "sweep", "all"):
+            raise InvalidArgument(f"prune_pairs: method must be 'auto', 'sweep' or 'all', got {method!r}")
+        lo, hi = self.position_boxes(dims)
+        alw = self.pruning_allowance(dims)
+        if segments:
+            lo = np.minimum(lo[:-1], lo[1:])
+            hi = np.maximum(hi[:-1], hi[1:])
+            alw = np.maximum(alw[:-1], alw[1:])
+        return _box_candidates(lo, hi, float(threshold) + alw, method)
+
+    def separation_bounds_at(
+        self,
+        ks: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
+        dims: tuple[int, int],
+        threshold: float,
+        *,
+        first_failure: bool = False,
+    ) -> tuple[FloatArray, NDArray[np.int8], FloatArray, int]:
+        """The tiers of :meth:`separation_lower_bounds` on a list of (step, i, j) entries.
+
+        Entry by entry the same numbers as the full grid; ``first_failure=True``
+        evaluates the exact tier in chunks, in the order of the entries, and stops
+        after the first chunk holding an entry whose bound does not exceed
+        ``threshold`` (entries after that chunk are left at their cheaper bounds).
+
+        Returns
+        -------
+        lower, method, directions
+            Shapes (B,), (B,) and (B, 2). Soundness: ``lower <=`` the exact distance.
+        first : int
+            Index of the first entry with ``not lower > threshold``, else -1.
+        """
+        ks = np.asarray(ks, dtype=np.intp)
+        lower = self.radius_separation_at(ks, ia, ja, dims)
+        method = np.zeros(lower.shape, dtype=np.int8)
+        directions = np.zeros((lower.shape[0], 2))
+        rest = np.nonzero(lower <= threshold)[0]
+        if rest.size:
+            d = _dims_index(tuple(dims))
+            dc = self.centers[ks[rest], ia[rest]][:, d] - self.centers[ks[rest], ja[rest]][:, d]
+            nrm = np.hypot.reduce(dc, axis=1)
+            ok = nrm > 0.0
+            e1 = rest[ok]
+            if e1.size:
+                w = dc[ok] / nrm[ok][:, None]
+                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
+                better = lb1 > lower[e1]
+                lower[e1[better]] = lb1[better]
+                method[e1[better]] = 1
+                directions[e1[better]] = w[better]
+            rest = rest[lower[rest] <= threshold]
+        for chunk in _chunks(rest, first_failure):
+            lower[chunk] = self.exact_pair_distance(ks[chunk], ia[chunk], ja[chunk], dims)
+            method[chunk] = 2
+            directions[chunk] = 0.0
+            if first_failure and not (lower[chunk] > threshold).all():
+                break
+        bad = np.nonzero(~(lower > threshold))[0]
+        return lower, method, directions, int(bad[0]) if bad.size else -1
+
+    def radius_separation_at(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
+    ) -> FloatArray:
+        """:meth:`radius_separation` at (step, i, j) entries, shape (B,) (same values)."""
+        x = self.centers_t[ks, dims[0], ia] - self.centers_t[ks, dims[0], ja]
+        y = self.centers_t[ks, dims[1], ia] - self.centers_t[ks, dims[1], ja]
+        nrm = np.hypot(x, y)
+        R = self._radius(dims)
+        if self.shared_generators:
+            out: FloatArray = nrm - (2.0 * R[:, 0] + self.margin)[ks]
+        else:
+            out = nrm - R[ks, ia] - R[ks, ja] - self.margin[ks]
+        return out
+
+    def segment_radius_separation_at(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
+    ) -> FloatArray:
+        """:meth:`segment_radius_separation` at (segment, i, j) entries, (B,) (same values)."""
+        ct = self.centers_t
+        ax = ct[ks, dims[0], ia] - ct[ks, dims[0], ja]
+        ay = ct[ks, dims[1], ia] - ct[ks, dims[1], ja]
+        bx = ct[ks + 1, dims[0], ia] - ct[ks + 1, dims[0], ja]
+        by = ct[ks + 1, dims[1], ia] - ct[ks + 1, dims[1], ja]
+        seg = geometry2d.segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
+        R = self._radius(dims)
+        if self.shared_generators:
+            rho = 2.0 * R[:, 0] + self.margin
+            r = np.maximum(rho[ks], rho[ks + 1])
+        else:
+            r = np.maximum(R[ks, ia] + R[ks, ja] + self.margin[ks], R[ks + 1, ia] + R[ks + 1, ja] + self.margin[ks + 1])
+        out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
+        return out
+
+    def segment_bounds_at(
+        self,
+        ks: NDArray[np.intp],
+        ia: NDArray[np.intp],
+        ja: NDArray[np.intp],
+        dims: tuple[int, int],
+        threshold: float,
+        *,
+        first_failure: bool = False,
+    ) -> tuple[FloatArray, FloatArray, int]:
+        """The tiers of :meth:`segment_separation_lower_bounds` on (segment, i, j) entries.
+
+        Entry by entry the same numbers as the full grid; ``first_failure=True``
+        runs the angular search in chunks and stops after the first chunk with a
+        failing entry.
+
+        Returns
+        -------
+        lower, directions
+            Shapes (B,) and (B, 2). Soundness: ``lower <=`` the exact distance over
+            the segment.
+        first : int
+            Index of the first entry with ``not lower > threshold``, else -1.
+        """
+        ks = np.asarray(ks, dtype=np.intp)
+        lower = self.segment_radius_separation_at(ks, ia, ja, dims)
+        directions = np.zeros((lower.shape[0], 2))
+        sel = np.nonzero(lower <= threshold)[0]
+        if sel.size:
+            k1, i1, j1 = ks[sel], ia[sel], ja[sel]
+            ct = self.centers_t
+            a = np.stack([ct[k1, dims[0], i1] - ct[k1, dims[0], j1], ct[k1, dims[1], i1] - ct[k1, dims[1], j1]], axis=-1)
+            e = np.stack(
+                [ct[k1 + 1, dims[0], i1] - ct[k1 + 1, dims[0], j1], ct[k1 + 1, dims[1], i1] - ct[k1 + 1, dims[1], j1]],
+                axis=-1,
+            ) - a
+            ee = (e * e).sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                t = np.clip(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
+            q = a + t[:, None] * e
+            nq = np.hypot(q[:, 0], q[:, 1])
+            w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
+            lb = self.segment_direction_bound(k1, i1, j1, w, dims)
+            rest = np.nonzero(lb <= threshold)[0]
+            for chunk in _chunks(rest, first_failure):
+                w2 = self._segment_search(k1[chunk], i1[chunk], j1[chunk], dims, w[chunk])
+                lb2 = self.segment_direction_bound(k1[chunk], i1[chunk], j1[chunk], w2, dims)
+                better = lb2 > lb[chunk]
+                idx = chunk[better]
+                lb[idx], w[idx] = lb2[better], w2[better]
+                if first_failure and not (np.fmax(lb[chunk], lower[sel[chunk]]) > threshold).all():
+                    break
+            better = lb > lower[sel]
+            lower[sel[better]] = lb[better]
+            directions[sel[better]] = w[better]
+        bad = np.nonzero(~(lower > threshold))[0]
+        return lower, directions, int(bad[0]) if bad.size else -1
+
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
         """How far any point of an agent's projected (2-D) set lies from its centre, (K+1, N0)."""
         return self.plan.radius(dims) + self._err_norm2()[:, None]
@@ -1108,6 +1333,126 @@ class BlockReachSequence:
             exact = np.hypot(V[..., 0], V[..., 1]).max(axis=1)
             out[ks, iis] = exact + np.broadcast_to(margin, out.shape)[ks, iis]
         return out
+
+
+#: Relative slack of box pruning (see :meth:`BlockReachSequence.prune_pairs`): a pair
+#: is pruned only when its box gap exceeds the threshold by this fraction of the
+#: gap and the two boxes' diameters, so that pruning never skips a pair that the
+#: full check's angular segment search (converged to ~1e-6 rad) would not prove.
+PRUNE_SLACK = 1e-5
+#: ``1 - 8 u``: a computed box gap times this is at most the exact gap.
+_DOWN8 = 1.0 - 8.0 * tol.UNIT_ROUNDOFF
+#: ``prune_pairs(method="auto")`` tests every pair up to this many (row, pair) entries.
+AUTO_ALL = 2048
+
+
+class PairCandidates(NamedTuple):
+    """Pairs left after box pruning (:meth:`BlockReachSequence.prune_pairs`).
+
+    ``rows``, ``pairs``, ``ia``, ``ja`` (B,): the step (or segment) and the pair
+    (index into ``numpy.triu_indices(N, 1)`` order, ``ia < ja`` its agents), sorted
+    by (row, pair). ``floor`` (R,): per row, a sound lower bound of the distance of
+    every pruned pair of that row (``inf`` when no pair was pruned).
+    """
+
+    rows: NDArray[np.intp]
+    pairs: NDArray[np.intp]
+    ia: NDArray[np.intp]
+    ja: NDArray[np.intp]
+    floor: FloatArray
+
+
+def _chunks(idx: NDArray[np.intp], first_failure: bool) -> Iterator[NDArray[np.intp]]:
+    """``idx`` whole, or in chunks of 32, 64, 128, ... (early exit on a failure)."""
+    if not first_failure:
+        if idx.size:
+            yield idx
+        return
+    start, size = 0, 32
+    while start < idx.size:
+        yield idx[start : start + size]
+        start += size
+        size *= 2
+
+
+def _box_gap_lower(
+    lo_a: FloatArray, hi_a: FloatArray, lo_b: FloatArray, hi_b: FloatArray
+) -> FloatArray:
+    """Sound lower bound of the Euclidean gap between boxes ``a`` and ``b`` (``(..., 2)``).
+
+    Per axis ``max(lo_b - hi_a, lo_a - hi_b, 0)`` (each difference within one rounding
+    of the exact one), then the larger of the ``hypot`` and the axis gaps (``hypot``
+    is within 2 ulps), times ``1 - 8 u``.
+    """
+    g = np.maximum(np.maximum(lo_b - hi_a, lo_a - hi_b), 0.0)
+    gx, gy = g[..., 0], g[..., 1]
+    out: FloatArray = np.maximum(np.hypot(gx, gy), np.maximum(gx, gy)) * _DOWN8
+    return out
+
+
+def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str) -> PairCandidates:
+    """The candidate pairs of boxes ``lo, hi`` (R, N, 2) for per-row thresholds ``thr`` (R,).
+
+    A pair (a, b) of row r is pruned iff
+    ``gap (1 - PRUNE_SLACK) > thr_r + PRUNE_SLACK (diam_a + diam_b)`` with ``gap``
+    from :func:`_box_gap_lower` (the test of :meth:`BlockReachSequence.prune_pairs`).
+    """
+    R, N = lo.shape[:2]
+    diam = np.hypot(hi[..., 0] - lo[..., 0], hi[..., 1] - lo[..., 1])  # (R, N)
+    floor = np.full(R, np.inf)
+    if method == "all" or (method == "auto" and R * N * (N - 1) <= 2 * AUTO_ALL):
+        a, b = np.triu_indices(N, 1)
+        r = np.repeat(np.arange(R), a.size)
+        a, b = np.tile(a, R), np.tile(b, R)
+    else:
+        # Sort-and-sweep on the lower x bounds. For anchor position t and partner
+        # t + d the computed x gap fl(lo_x[t+d] - hi_x[t]) grows with d (sorted,
+        # and rounding is monotone), and every box gap is at least its x gap; the
+        # sweep stops for the anchor once that x gap alone clears the row's largest
+        # threshold (partner diameter bounded by the row's largest).
+        order = np.argsort(lo[:, :, 0], axis=1, kind="stable")
+        slo = np.take_along_axis(lo[:, :, 0], order, axis=1).ravel()
+        shi = np.take_along_axis(hi[:, :, 0], order, axis=1).ravel()
+        stop_rhs = (
+            thr[:, None] + PRUNE_SLACK * (np.take_along_axis(diam, order, axis=1) + diam.max(axis=1)[:, None])
+        ).ravel()
+        c_stop = _DOWN8 * (1.0 - PRUNE_SLACK)
+        # Flat positions r N + t of the anchors still sweeping (t < N - 1).
+        at = (np.arange(R, dtype=np.intp)[:, None] * N + np.arange(N - 1, dtype=np.intp)[None]).ravel()
+        got_at: list[NDArray[np.intp]] = []
+        got_d: list[int] = []
+        stop_at: list[NDArray[np.intp]] = []
+        stop_xg: list[FloatArray] = []
+        d = 1
+        while at.size:
+            xg = slo[at + d] - shi[at]
+            stop = xg * c_stop > stop_rhs[at]
+            if stop.any():
+                # Every later partner of a stopped anchor is at least this far.
+                stop_at.append(at[stop])
+                stop_xg.append(xg[stop])
+                at = at[~stop]
+            got_at.append(at)
+            got_d.append(d)
+            d += 1
+            at = at[at % N + d < N]
+        if stop_at:
+            np.minimum.at(floor, np.concatenate(stop_at) // N, np.concatenate(stop_xg) * _DOWN8)
+        flat_t = np.concatenate(got_at) if got_at else np.zeros(0, dtype=np.intp)
+        flat_u = flat_t + np.repeat(np.array(got_d, dtype=np.intp), [g.size for g in got_at])
+        r = flat_t // N
+        ordf = order.ravel()
+        oa, ob = ordf[flat_t], ordf[flat_u]
+        a, b = np.minimum(oa, ob), np.maximum(oa, ob)
+    gap = _box_gap_lower(lo[r, a], hi[r, a], lo[r, b], hi[r, b])
+    pruned = gap * (1.0 - PRUNE_SLACK) > thr[r] + PRUNE_SLACK * (diam[r, a] + diam[r, b])
+    if pruned.any():
+        np.minimum.at(floor, r[pruned], gap[pruned])
+    keep = ~pruned
+    r, a, b = r[keep].astype(np.intp), a[keep].astype(np.intp), b[keep].astype(np.intp)
+    p = a * (2 * N - a - 1) // 2 + (b - a - 1)
+    srt = np.lexsort((p, r))
+    return PairCandidates(r[srt], p[srt], a[srt], b[srt], floor)
 
 
 #: sqrt(2) rounded up, times one ulp for the product's rounding.
