@@ -1390,6 +1390,19 @@ def _box_gap_lower(
     return out
 
 
+@functools.lru_cache(maxsize=32)
+def _all_pairs(R: int, N: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """Rows, agents ``a < b`` and pair indices of every (row, pair), (row, pair) order (read-only)."""
+    a, b = np.triu_indices(N, 1)
+    P = a.size
+    out = (
+        np.repeat(np.arange(R, dtype=np.intp), P), np.tile(a.astype(np.intp), R),
+        np.tile(b.astype(np.intp), R), np.tile(np.arange(P, dtype=np.intp), R),
+    )
+    for arr in out:
+        arr.flags.writeable = False
+    return out
+
 def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str) -> PairCandidates:
     """The candidate pairs of boxes ``lo, hi`` (R, N, 2) for per-row thresholds ``thr`` (R,).
 
@@ -1401,9 +1414,13 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
     diam = np.hypot(hi[..., 0] - lo[..., 0], hi[..., 1] - lo[..., 1])  # (R, N)
     floor = np.full(R, np.inf)
     if method == "all" or (method == "auto" and R * N * (N - 1) <= 2 * AUTO_ALL):
-        a, b = np.triu_indices(N, 1)
-        r = np.repeat(np.arange(R), a.size)
-        a, b = np.tile(a, R), np.tile(b, R)
+        r, a, b, pp = _all_pairs(R, N)
+        gap = _box_gap_lower(lo[r, a], hi[r, a], lo[r, b], hi[r, b])
+        pruned = gap * (1.0 - PRUNE_SLACK) > thr[r] + PRUNE_SLACK * (diam[r, a] + diam[r, b])
+        if pruned.any():
+            np.minimum.at(floor, r[pruned], gap[pruned])
+        keep = ~pruned  # already in (row, pair) order
+        return PairCandidates(r[keep], pp[keep], a[keep], b[keep], floor)
     else:
         # Sort-and-sweep on the lower x bounds. For anchor position t and partner
         # t + d the computed x gap fl(lo_x[t+d] - hi_x[t]) grows with d (sorted,

@@ -386,42 +386,54 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
 
     seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
     pos, vel = spec.position_dims, spec.velocity_dims
-    lower = seq.radius_separation(ia, ja, pos)
-    tier1, tier2 = method == DIRECTION, method == EXACT
+    # Box pruning, re-derived from the kernel's own reach sets: a pair whose boxes are
+    # separated by more than d_min (rounded down) is proved at that step; only the
+    # remaining (step, pair) entries are checked, with the certificate's claims for
+    # them (claims on pruned entries are not needed and not read).
+    cand = seq.prune_pairs(pos, spec.d_min)
+    ks, ps, ci, cj = cand.rows, cand.pairs, cand.ia, cand.ja
+    lower = seq.radius_separation_at(ks, ci, cj, pos)
+    claim = method[ks, ps]
     # A tier claim can only add a bound: every tier is sound, the largest counts
     # (fmax: a NaN bound never replaces a number).
-    if tier1.any():
-        ks, ps = np.nonzero(tier1)
-        w = dirs[ks, ps]
-        b1 = direction_distance_bound(seq.pair_min_projection(ks, ia[ps], ja[ps], w, pos), w)
-        lower[ks, ps] = np.fmax(lower[ks, ps], b1)
-    if tier2.any():
-        ks, ps = np.nonzero(tier2)
-        lower[ks, ps] = np.fmax(lower[ks, ps], seq.exact_pair_distance(ks, ia[ps], ja[ps], pos))
+    e1 = np.nonzero(claim == DIRECTION)[0]
+    if e1.size:
+        w = dirs[ks[e1], ps[e1]]
+        b1 = direction_distance_bound(seq.pair_min_projection(ks[e1], ci[e1], cj[e1], w, pos), w)
+        lower[e1] = np.fmax(lower[e1], b1)
+    e2 = np.nonzero(claim == EXACT)[0]
+    if e2.size:
+        lower[e2] = np.fmax(lower[e2], seq.exact_pair_distance(ks[e2], ci[e2], cj[e2], pos))
     sep_margin = lower - spec.d_min
     if not (sep_margin > 0.0).all():
-        k, p = np.argwhere(~(sep_margin > 0.0))[0]
+        e = int(np.argmax(~(sep_margin > 0.0)))
+        k, p = int(ks[e]), int(ps[e])
         return CheckResult.unknown(
-            f"kernel: separation claim fails at step {int(k)} for agents ({int(ia[p])}, {int(ja[p])}): "
-            f"re-derived lower bound {lower[k, p]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
+            f"kernel: separation claim fails at step {k} for agents ({int(ia[p])}, {int(ja[p])}): "
+            f"re-derived lower bound {lower[e]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
         )
-    margin_all = float(sep_margin.min())
+    margin_all = float(min(cand.floor.min(), lower.min() if lower.size else np.inf)) - spec.d_min
 
     if seg_dirs is not None:
-        seg = seq.segment_radius_separation(ia, ja, pos)
-        claimed = np.any(seg_dirs != 0.0, axis=2)
-        if claimed.any():
-            ks, ps = np.nonzero(claimed)
-            b = seq.segment_direction_bound(ks, ia[ps], ja[ps], seg_dirs[ks, ps], pos)
-            seg[ks, ps] = np.fmax(seg[ks, ps], b)
+        sc = seq.prune_pairs(pos, spec.d_min, segments=True)
+        ks, ps, ci, cj = sc.rows, sc.pairs, sc.ia, sc.ja
+        seg = seq.segment_radius_separation_at(ks, ci, cj, pos)
+        sw = seg_dirs[ks, ps]
+        e1 = np.nonzero(np.any(sw != 0.0, axis=1))[0]
+        if e1.size:
+            b = seq.segment_direction_bound(ks[e1], ci[e1], cj[e1], sw[e1], pos)
+            seg[e1] = np.fmax(seg[e1], b)
         seg_margin = seg - spec.d_min
         if not (seg_margin > 0.0).all():
-            k, p = np.argwhere(~(seg_margin > 0.0))[0]
+            e = int(np.argmax(~(seg_margin > 0.0)))
+            k, p = int(ks[e]), int(ps[e])
             return CheckResult.unknown(
-                f"kernel: separation between steps {int(k)} and {int(k) + 1} fails for agents "
-                f"({int(ia[p])}, {int(ja[p])}): re-derived lower bound {seg[k, p]:.6g} <= d_min {spec.d_min:.6g}"
+                f"kernel: separation between steps {k} and {k + 1} fails for agents "
+                f"({int(ia[p])}, {int(ja[p])}): re-derived lower bound {seg[e]:.6g} <= d_min {spec.d_min:.6g}"
             )
-        margin_all = min(margin_all, float(seg_margin.min()))
+        margin_all = min(margin_all, float(min(sc.floor.min(), seg.min() if seg.size else np.inf)) - spec.d_min)
+    if not margin_all > 0.0:  # the pruned pairs' floors exceed d_min by construction
+        return CheckResult.unknown(f"kernel: separation not proved (margin {margin_all:.6g})")
 
     vmax = seq.max_norm_upper(vel, spec.v_max)
     if not (vmax <= spec.v_max).all():

@@ -167,26 +167,42 @@ def test_certificate_claims_cannot_loosen_the_problem(unsafe, honest):
     assert "max_horizon" in result.reason
 
 
-@pytest.mark.parametrize("method", ["radius_separation", "segment_radius_separation", "max_norm_upper",
-                                    "min_projection_at", "pair_min_projection", "exact_pair_distance"])
+@pytest.mark.parametrize("method", ["radius_separation_at", "segment_radius_separation_at", "max_norm_upper",
+                                    "min_projection_at", "pair_min_projection", "exact_pair_distance",
+                                    "segment_direction_bound", "position_boxes", "pruning_allowance"])
 def test_every_acceptance_test_fails_on_nan(honest, monkeypatch, method):
-    """NaN from any bound the kernel computes must fail its comparison, not pass it."""
+    """NaN from any bound the kernel computes must fail its comparison, not pass it.
+
+    Box pruning would prove every pair of this scene without the tiers, so the boxes
+    are made useless (infinite) first: every tier then has to carry its proof. NaN
+    boxes or allowances must not prune (they are poisoned like the rest)."""
     checker, cert = honest
+    if method not in ("position_boxes", "pruning_allowance", "max_norm_upper", "min_projection_at"):
+        def no_boxes(self, dims):
+            shape = (self.horizon + 1, self.n_agents, 2)
+            return np.full(shape, -np.inf), np.full(shape, np.inf)
+
+        monkeypatch.setattr(BlockReachSequence, "position_boxes", no_boxes)
     original = getattr(BlockReachSequence, method)
 
     def poisoned(self, *args, **kwargs):
-        out = np.array(original(self, *args, **kwargs), dtype=np.float64)
-        return np.full_like(out, np.nan)
+        out = original(self, *args, **kwargs)
+        if isinstance(out, tuple):
+            return tuple(np.full_like(np.asarray(o, dtype=np.float64), np.nan) for o in out)
+        return np.full_like(np.array(out, dtype=np.float64), np.nan)
 
     monkeypatch.setattr(BlockReachSequence, method, poisoned)
-    if method in ("pair_min_projection", "exact_pair_distance"):
+    if method in ("pair_min_projection", "exact_pair_distance", "segment_direction_bound"):
         # Only consulted for tier-1/2 claims: force every claim onto that tier, and
-        # make the radius bound useless so that the claim has to carry the proof.
+        # make the radius bounds useless so that the claim has to carry the proof.
         tier = 1 if method == "pair_min_projection" else 2
         cert = dataclasses.replace(cert, separation_method=np.full_like(np.asarray(cert.separation_method), tier),
-                                   separation_directions=np.ones_like(np.asarray(cert.separation_directions)))
-        monkeypatch.setattr(BlockReachSequence, "radius_separation",
-                            lambda self, ia, ja, dims: np.zeros((self.horizon + 1, len(ia))))
+                                   separation_directions=np.ones_like(np.asarray(cert.separation_directions)),
+                                   segment_directions=np.ones_like(np.asarray(cert.segment_directions)))
+        monkeypatch.setattr(BlockReachSequence, "radius_separation_at",
+                            lambda self, ks, ia, ja, dims: np.zeros(len(ks)))
+        monkeypatch.setattr(BlockReachSequence, "segment_radius_separation_at",
+                            lambda self, ks, ia, ja, dims: np.zeros(len(ks)))
     assert kernel.check(cert, checker.problem).verdict is not Verdict.SAFE
 
 
