@@ -206,7 +206,8 @@ def test_pruned_pairs_are_separated_for_every_sampled_execution(N, K, seed, w):
             dist = np.zeros(4 * N) if w == 0 else rng.uniform(-w, w, size=4 * N)
             traj.append(A @ traj[-1] + B @ U[k] + dist)
         Pk = np.array(traj).reshape(K + 1, N, 4)[:, :, :2]
-        assert (Pk >= lo).all() and (Pk <= hi).all()
+        assert (Pk >= lo).all()
+        assert (Pk <= hi).all()
         d = np.hypot(*(Pk[:, ia] - Pk[:, ja]).transpose(2, 0, 1))
         assert (d[~is_cand] > D_MIN).all()
         for t in np.linspace(0.0, 1.0, 5):
@@ -226,7 +227,8 @@ def test_pruned_pairs_pass_the_exact_tier():
     mask = np.ones((K1, P), bool)
     mask[cand.rows, cand.pairs] = False
     ks, ps = np.nonzero(mask)
-    assert ks.size > 0 and cand.rows.size > 0
+    assert ks.size > 0
+    assert cand.rows.size > 0
     exact = seq.exact_pair_distance(ks, ia[ps], ja[ps], spec.position_dims)
     assert (exact > spec.d_min).all()
 
@@ -258,7 +260,8 @@ def test_per_agent_generators_prune_like_the_brute_force():
     for segments in (False, True):
         a = seq.prune_pairs((0, 1), 1.0, segments=segments, method="sweep")
         b = seq.prune_pairs((0, 1), 1.0, segments=segments, method="all")
-        assert np.array_equal(a.rows, b.rows) and np.array_equal(a.pairs, b.pairs)
+        assert np.array_equal(a.rows, b.rows)
+        assert np.array_equal(a.pairs, b.pairs)
     ia, ja = np.triu_indices(N, 1)
     lower, method, _ = seq.separation_lower_bounds(ia, ja, (0, 1), 1.0)
     cand = seq.prune_pairs((0, 1), 1.0)
@@ -306,7 +309,8 @@ def test_grid_scene_verdicts_and_kernel(kind, verdict, N, K):
     if verdict is Verdict.SAFE:
         assert check_proposal(result.certificate, checker.problem, x, proposal.commands).is_safe
     if verdict is Verdict.UNSAFE:
-        assert "step 7" in result.reason and result.counterexample is not None
+        assert "step 7" in result.reason
+        assert result.counterexample is not None
 
 
 @pytest.mark.parametrize(("args", "match"), [
