@@ -1376,16 +1376,18 @@ def _chunks(idx: NDArray[np.intp], first_failure: bool) -> Iterator[NDArray[np.i
 
 
 def _box_gap_lower(
-    lo_a: FloatArray, hi_a: FloatArray, lo_b: FloatArray, hi_b: FloatArray
+    lox_a: FloatArray, loy_a: FloatArray, hix_a: FloatArray, hiy_a: FloatArray,
+    lox_b: FloatArray, loy_b: FloatArray, hix_b: FloatArray, hiy_b: FloatArray,
 ) -> FloatArray:
-    """Sound lower bound of the Euclidean gap between boxes ``a`` and ``b`` (``(..., 2)``).
+    """Sound lower bound of the Euclidean gap between boxes ``a`` and ``b`` (1-D arrays
+    of their bounds).
 
     Per axis ``max(lo_b - hi_a, lo_a - hi_b, 0)`` (each difference within one rounding
     of the exact one), then the larger of the ``hypot`` and the axis gaps (``hypot``
     is within 2 ulps), times ``1 - 8 u``.
     """
-    g = np.maximum(np.maximum(lo_b - hi_a, lo_a - hi_b), 0.0)
-    gx, gy = g[..., 0], g[..., 1]
+    gx = np.maximum(np.maximum(lox_b - hix_a, lox_a - hix_b), 0.0)
+    gy = np.maximum(np.maximum(loy_b - hiy_a, loy_a - hiy_b), 0.0)
     out: FloatArray = np.maximum(np.hypot(gx, gy), np.maximum(gx, gy)) * _DOWN8
     return out
 
@@ -1409,33 +1411,32 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
     A pair (a, b) of row r is pruned iff
     ``gap (1 - PRUNE_SLACK) > thr_r + PRUNE_SLACK (diam_a + diam_b)`` with ``gap``
     from :func:`_box_gap_lower` (the test of :meth:`BlockReachSequence.prune_pairs`).
+    Everything works on flat, contiguous 1-D arrays indexed ``r N + agent``.
     """
     R, N = lo.shape[:2]
-    diam = np.hypot(hi[..., 0] - lo[..., 0], hi[..., 1] - lo[..., 1])  # (R, N)
+    lox, loy = np.ascontiguousarray(lo[..., 0]).ravel(), np.ascontiguousarray(lo[..., 1]).ravel()
+    hix, hiy = np.ascontiguousarray(hi[..., 0]).ravel(), np.ascontiguousarray(hi[..., 1]).ravel()
+    diam = np.hypot(hix - lox, hiy - loy)  # (R N,)
     floor = np.full(R, np.inf)
-    if method == "all" or (method == "auto" and R * N * (N - 1) <= 2 * AUTO_ALL):
+    brute = method == "all" or (method == "auto" and R * N * (N - 1) <= 2 * AUTO_ALL)
+    if brute:
         r, a, b, pp = _all_pairs(R, N)
-        gap = _box_gap_lower(lo[r, a], hi[r, a], lo[r, b], hi[r, b])
-        pruned = gap * (1.0 - PRUNE_SLACK) > thr[r] + PRUNE_SLACK * (diam[r, a] + diam[r, b])
-        if pruned.any():
-            np.minimum.at(floor, r[pruned], gap[pruned])
-        keep = ~pruned  # already in (row, pair) order
-        return PairCandidates(r[keep], pp[keep], a[keep], b[keep], floor)
+        fa, fb = r * N + a, r * N + b
     else:
         # Sort-and-sweep on the lower x bounds. For anchor position t and partner
         # t + d the computed x gap fl(lo_x[t+d] - hi_x[t]) grows with d (sorted,
         # and rounding is monotone), and every box gap is at least its x gap; the
         # sweep stops for the anchor once that x gap alone clears the row's largest
         # threshold (partner diameter bounded by the row's largest).
-        order = np.argsort(lo[:, :, 0], axis=1, kind="stable")
-        slo = np.take_along_axis(lo[:, :, 0], order, axis=1).ravel()
-        shi = np.take_along_axis(hi[:, :, 0], order, axis=1).ravel()
-        stop_rhs = (
-            thr[:, None] + PRUNE_SLACK * (np.take_along_axis(diam, order, axis=1) + diam.max(axis=1)[:, None])
-        ).ravel()
+        base = (np.arange(R, dtype=np.intp) * N)[:, None]
+        order = (np.argsort(lo[:, :, 0], axis=1, kind="stable") + base).ravel()  # flat agent index by rank
+        slo, shi = lox[order], hix[order]
+        row_rhs = thr + PRUNE_SLACK * diam.reshape(R, N).max(axis=1)  # (R,)
+        stop_rhs = (row_rhs[:, None] + PRUNE_SLACK * diam[order].reshape(R, N)).ravel()
         c_stop = _DOWN8 * (1.0 - PRUNE_SLACK)
-        # Flat positions r N + t of the anchors still sweeping (t < N - 1).
-        at = (np.arange(R, dtype=np.intp)[:, None] * N + np.arange(N - 1, dtype=np.intp)[None]).ravel()
+        # Flat rank positions r N + t of the anchors still sweeping (t < N - 1).
+        at = (base + np.arange(N - 1, dtype=np.intp)[None]).ravel()
+        t_of = np.tile(np.arange(N, dtype=np.intp), R)  # rank within the row
         got_at: list[NDArray[np.intp]] = []
         got_d: list[int] = []
         stop_at: list[NDArray[np.intp]] = []
@@ -1452,25 +1453,27 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
             got_at.append(at)
             got_d.append(d)
             d += 1
-            at = at[at % N + d < N]
+            at = at[t_of[at] + d < N]
         if stop_at:
             np.minimum.at(floor, np.concatenate(stop_at) // N, np.concatenate(stop_xg) * _DOWN8)
         flat_t = np.concatenate(got_at) if got_at else np.zeros(0, dtype=np.intp)
         flat_u = flat_t + np.repeat(np.array(got_d, dtype=np.intp), [g.size for g in got_at])
+        oa, ob = order[flat_t], order[flat_u]
+        fa, fb = np.minimum(oa, ob), np.maximum(oa, ob)  # same row: smaller flat = smaller agent
         r = flat_t // N
-        ordf = order.ravel()
-        oa, ob = ordf[flat_t], ordf[flat_u]
-        a, b = np.minimum(oa, ob), np.maximum(oa, ob)
-    gap = _box_gap_lower(lo[r, a], hi[r, a], lo[r, b], hi[r, b])
-    pruned = gap * (1.0 - PRUNE_SLACK) > thr[r] + PRUNE_SLACK * (diam[r, a] + diam[r, b])
+    gap = _box_gap_lower(lox[fa], loy[fa], hix[fa], hiy[fa], lox[fb], loy[fb], hix[fb], hiy[fb])
+    pruned = gap * (1.0 - PRUNE_SLACK) > thr[r] + PRUNE_SLACK * (diam[fa] + diam[fb])
     if pruned.any():
         np.minimum.at(floor, r[pruned], gap[pruned])
     keep = ~pruned
-    r, a, b = r[keep].astype(np.intp), a[keep].astype(np.intp), b[keep].astype(np.intp)
+    if brute:
+        # Already in (row, pair) order.
+        return PairCandidates(r[keep], pp[keep], a[keep], b[keep], floor)
+    r, fa, fb = r[keep], fa[keep], fb[keep]
+    a, b = fa - r * N, fb - r * N
     p = a * (2 * N - a - 1) // 2 + (b - a - 1)
     srt = np.lexsort((p, r))
     return PairCandidates(r[srt], p[srt], a[srt], b[srt], floor)
-
 
 #: sqrt(2) rounded up, times one ulp for the product's rounding.
 _SQRT2_UP = math.nextafter(math.nextafter(math.sqrt(2.0), math.inf), math.inf)
