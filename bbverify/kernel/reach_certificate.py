@@ -295,11 +295,14 @@ def terminal_lower_bounds(
     return direction_distance_bound(m[0], W), m[1]
 
 
-def _numeric(value: Any, name: str) -> FloatArray:
-    """A fresh finite float64 array from a certificate field, or MalformedCertificate.
+def _numeric(value: Any, name: str, shape: tuple[int, ...] | None = None, *, keep_int: bool = False) -> NDArray[Any]:
+    """A fresh finite array from a certificate field, or MalformedCertificate.
 
     Only real numeric data is accepted: integers and floats (no bools, strings,
     complex numbers or objects, which numpy would otherwise coerce or truncate).
+    The result is float64, or with ``keep_int`` an integer input keeps its dtype
+    (integers have no NaN or inf). ``shape``, when given, is checked before any
+    pass over the data.
     """
     try:
         arr = np.array(value)
@@ -309,21 +312,31 @@ def _numeric(value: Any, name: str) -> FloatArray:
         raise MalformedCertificate(
             f"certificate: {name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})"
         )
+    if shape is not None and arr.shape != shape:
+        raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
+    if arr.dtype.kind in "iu" and keep_int:
+        return arr  # np.array already made a fresh copy; integers are finite
     if arr.dtype == np.float64:
-        out = arr  # np.array already made a fresh copy
+        out = arr
     else:
         with np.errstate(over="ignore", invalid="ignore"):
             out = arr.astype(np.float64)
-    if not np.isfinite(out).all():
+    # One pass without a temporary: a sum of finite numbers is finite unless it
+    # overflows, and any NaN or inf makes it NaN or inf; only then look closer.
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.add.reduce(out, axis=None) if out.size else 0.0
+    if not np.isfinite(total) and not np.isfinite(out).all():
         raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
     return out
 
 
 def _array(value: Any, name: str, shape: tuple[int, ...], *, integral: bool = False) -> NDArray[Any]:
-    arr = _numeric(value, name)
-    if arr.shape != shape:
-        raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
+    arr = _numeric(value, name, shape, keep_int=integral)
     if integral:
+        if arr.dtype.kind in "iu":
+            if arr.size and not (int(arr.min()) > -(2**31) and int(arr.max()) < 2**31):
+                raise MalformedCertificate(f"certificate: {name} must hold integers")
+            return arr
         if not (arr == np.floor(arr)).all() or not (np.abs(arr) < 2.0**31).all():
             raise MalformedCertificate(f"certificate: {name} must hold integers")
         return arr.astype(np.int64)
@@ -363,7 +376,7 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
     dirs = _array(cert.separation_directions, "separation_directions", (K + 1, P, 2))
     tdirs = _array(cert.terminal_directions, "terminal_directions", (P, 2))
     _array(cert.margins, "margins", (K + 1,))  # informative only, but well-formed
-    if not ((method >= RADIUS) & (method <= EXACT)).all():  # the tier codes are 0, 1, 2
+    if method.size and not (int(method.min()) >= RADIUS and int(method.max()) <= EXACT):  # tier codes 0, 1, 2
         raise MalformedCertificate("certificate: separation_method entries must be 0, 1 or 2")
     seg_dirs: FloatArray | None = None
     if spec.separation == "continuous":
