@@ -93,11 +93,15 @@ class ReachabilityChecker:
         Check the separation between samples too (default) or at the samples only
         (the paper's check).
     prune : bool
-        Prune the pairwise stage by boxes first (default True): only pairs whose
-        boxes do not prove the separation, step by step, go through the tiers, and
-        a failure stops the search at the first violation. False runs every pair
-        and step through the tiers (the reference; same verdicts and the same
-        first violation).
+        Prune the pairwise stage by boxes first (default True) when the scene is
+        larger than ``prune_above`` (steps + 1) x pairs: only pairs whose boxes do
+        not prove the separation, step by step, go through the tiers, and a failure
+        stops the search at the first violation. False runs every pair and step
+        through the tiers (the reference; same verdicts and the same first
+        violation).
+    prune_above : int
+        :attr:`~bbverify.kernel.reach_certificate.ReachSpec.prune_above` (default
+        2048; 0 prunes always).
 
     Notes
     -----
@@ -127,6 +131,7 @@ class ReachabilityChecker:
         persistent_disturbance: bool = True,
         separation: str = "continuous",
         prune: bool = True,
+        prune_above: int = 2048,
     ) -> None:
         if not isinstance(prune, (bool, np.bool_)):
             raise InvalidArgument(f"prune: expected a bool, got {prune!r}")
@@ -134,6 +139,7 @@ class ReachabilityChecker:
         spec = ReachSpec(
             system, initial, disturbance, d_min, v_max, a_max,  # type: ignore[arg-type]
             position_dims, velocity_dims, bool(persistent_disturbance), separation,
+            prune_above=prune_above,
         )
         self.spec = spec
         A, B = system.dense()
@@ -246,7 +252,7 @@ class ReachabilityChecker:
                 f"command {int(k)} exceeds a_max for agent {int(i)} (margin {acc[k, i]:.6g})",
             )
         seq = spec.plan(U.shape[0])._propagate(x.reshape(N, s), U)
-        if self.prune:
+        if self.prune and spec.prunes(U.shape[0]):
             found = self._pruned_separation(seq, x, U)
         else:
             found = self._full_separation(seq, x, U)

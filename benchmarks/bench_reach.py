@@ -1,8 +1,23 @@
-"""Benchmark: reach sets and the DM's reachability check on the paper's robot scene.
+"""Benchmark: the DM's reachability check at scale, and on the paper's robot scene.
 
-Run on demand (never part of the test suite)::
+Run on demand (the test suite runs only ``--quick``, with no timing assertion)::
 
-    python benchmarks/bench_reach.py [--repeats 41] [--batch 200]
+    python benchmarks/bench_reach.py [--rounds 15] [--quick] [--paper] [--blas-threads 1]
+
+Scaling table (issue 16, "Reach at scale"): :func:`bbverify.reachability_checker.grid_scene`
+with 7, 14, 28 and 56 agents and 12 and 48 steps, three scenes each: SAFE (a uniformly
+expanding grid), UNSAFE (one pair closing: a replayed counterexample at step 7) and
+UNKNOWN (one pair separating too slowly for a divergence certificate). Per size, in
+interleaved rounds: the check's median and p95 (box pruning, the default), the same
+check without pruning (every pair and step through the tiers: the reference), and the
+kernel's re-check of the SAFE certificate (``check_proposal``, canonicalisation
+included). Cost per agent-step (``N (K + 1)``) and per agent-pair-step
+(``N (N - 1) / 2 (K + 1)``), and the ratio of the largest to the smallest per
+agent-step cost over the sizes. BLAS is pinned to ``--blas-threads`` (default 1,
+threadpoolctl if installed; 0 leaves the library default) so that the small matrix
+products do not spin threads on a shared machine.
+
+``--paper`` adds the original measurements on the paper's scene, below.
 
 Scene (Mehmood et al., section 3.1, "Handling Uncertainty"): 7 agents, double
 integrator, dt = 0.3, 12 steps.
@@ -34,12 +49,16 @@ and each median's ratio to the dense baseline measured in the same run.
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from bbverify.kernel import check_proposal
-from bbverify.reachability_checker import robot_scene
+from bbverify.reachability_checker import grid_scene, robot_scene
 
 
 def dense_box_bounds(A, B, c0, G0, U, W_gens=None):
@@ -56,14 +75,115 @@ def dense_box_bounds(A, B, c0, G0, U, W_gens=None):
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--repeats", type=int, default=41, help="interleaved rounds (median over them)")
-    parser.add_argument("--batch", type=int, default=200, help="calls per round and method")
-    args = parser.parse_args()
+SIZES = [(7, 12), (14, 12), (28, 12), (56, 12), (7, 48), (14, 48), (28, 48), (56, 48)]
+QUICK_SIZES = [(7, 12), (14, 12), (7, 48)]
 
-    for case, radius in (("A", 4.0), ("B", 4.0), ("A", 3.338)):
-        run_case(case, args.repeats, args.batch, radius)
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rounds", type=int, default=15, help="interleaved rounds of the scaling table")
+    parser.add_argument("--quick", action="store_true", help="smoke run: 3 sizes, 2 rounds, no paper scene")
+    parser.add_argument("--paper", action="store_true", help="also the paper-scene measurements")
+    parser.add_argument("--repeats", type=int, default=41, help="paper scene: interleaved rounds")
+    parser.add_argument("--batch", type=int, default=200, help="paper scene: calls per round and method")
+    parser.add_argument("--blas-threads", type=int, default=1, help="BLAS threads (0: library default)")
+    args = parser.parse_args(argv)
+    if args.rounds < 1 or args.repeats < 1 or args.batch < 1 or args.blas_threads < 0:
+        parser.error("--rounds, --repeats and --batch must be >= 1, --blas-threads >= 0")
+    limiter = _blas_limit(args.blas_threads)
+    try:
+        scaling_table(QUICK_SIZES if args.quick else SIZES, 2 if args.quick else args.rounds)
+        if args.paper and not args.quick:
+            for case, radius in (("A", 4.0), ("B", 4.0), ("A", 3.338)):
+                run_case(case, args.repeats, args.batch, radius)
+    finally:
+        if limiter is not None:
+            limiter.unregister()
+
+
+def _blas_limit(threads: int) -> Any:
+    """Pin BLAS to ``threads`` (threadpoolctl), or None when 0 or not installed."""
+    if threads == 0:
+        return None
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        print("(threadpoolctl not installed: BLAS threads left at the library default)")
+        return None
+    return threadpool_limits(limits=threads, user_api="blas")
+
+
+def _load() -> str:
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except OSError:
+        return "n/a"
+
+
+def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
+    """Measure and print the reach-at-scale table (see the module docstring)."""
+    kinds = ("safe", "unsafe", "unknown")
+    jobs: dict[tuple[int, int, str, str], Callable[[], object]] = {}
+    verdicts: dict[tuple[int, int, str], str] = {}
+    for N, K in sizes:
+        for kind in kinds:
+            checker, x, proposal = grid_scene(N, K, kind)
+            full = grid_scene(N, K, kind)[0]
+            full.prune = False
+            result = checker.check(x, proposal)
+            reference = full.check(x, proposal)
+            if (result.verdict, result.reason) != (reference.verdict, reference.reason) and not (
+                result.is_safe and reference.is_safe
+            ):
+                raise SystemExit(f"pruned and unpruned checks disagree at {N} x {K} {kind}")
+            verdicts[N, K, kind] = result.verdict.name
+            jobs[N, K, kind, "check"] = functools.partial(checker.check, x, proposal)
+            jobs[N, K, kind, "unpruned"] = functools.partial(full.check, x, proposal)
+            if result.certificate is not None:
+                jobs[N, K, kind, "kernel"] = functools.partial(
+                    check_proposal, result.certificate, checker.problem, x, proposal.commands
+                )
+    for fn in jobs.values():  # warm-up (plans, caches)
+        fn()
+    load_before = _load()
+    samples: dict[tuple[int, int, str, str], list[float]] = {key: [] for key in jobs}
+    for _ in range(rounds):
+        for key, fn in jobs.items():
+            t = time.perf_counter_ns()
+            fn()
+            samples[key].append((time.perf_counter_ns() - t) / 1e6)
+    load_after = _load()
+    med = {key: float(np.median(v)) for key, v in samples.items()}
+    p95 = {key: float(np.percentile(v, 95)) for key, v in samples.items()}
+    print(f"\nReach at scale: grid_scene, {rounds} interleaved rounds, medians in ms "
+          f"(load {load_before} before, {load_after} after)")
+    head = (f"  {'agents x steps':>14s} {'scene':>8s} {'verdict':>8s} {'check med':>9s} {'p95':>7s} "
+            f"{'unpruned':>9s} {'speed-up':>8s} {'kernel':>7s} {'kern/chk':>8s} "
+            f"{'us/agent-step':>13s} {'ns/pair-step':>12s}")
+    print(head)
+    per_unit: dict[str, list[float]] = {kind: [] for kind in kinds}
+    for N, K in sizes:
+        agent_steps = N * (K + 1)
+        pair_steps = N * (N - 1) // 2 * (K + 1)
+        for kind in kinds:
+            c = med[N, K, kind, "check"]
+            u = med[N, K, kind, "unpruned"]
+            k = med.get((N, K, kind, "kernel"))
+            per_unit[kind].append(c / agent_steps * 1e3)
+            kern = f"{k:7.2f}" if k is not None else f"{'-':>7s}"
+            ratio = f"{k / c:8.2f}" if k is not None else f"{'-':>8s}"
+            print(f"  {f'{N} x {K}':>14s} {kind:>8s} {verdicts[N, K, kind]:>8s} {c:9.2f} "
+                  f"{p95[N, K, kind, 'check']:7.2f} {u:9.2f} {u / c:8.1f} {kern} {ratio} "
+                  f"{c / agent_steps * 1e3:13.2f} {c / pair_steps * 1e6:12.1f}")
+    for kind in kinds:
+        vals = per_unit[kind]
+        big, small = vals[int(np.argmax([n * (k + 1) for n, k in sizes]))], vals[0]
+        print(f"  {kind}: cost per agent-step, largest / smallest size {big / small:.2f} "
+              f"(max / min over the sizes {max(vals) / min(vals):.2f})")
+    kernel_units = [med[N, K, "safe", "kernel"] / (N * (K + 1)) for N, K in sizes if (N, K, "safe", "kernel") in med]
+    if kernel_units:
+        print(f"  kernel re-check (safe): cost per agent-step, max / min over the sizes "
+              f"{max(kernel_units) / min(kernel_units):.2f}")
 
 
 def run_case(case: str, repeats: int, batch: int, radius: float) -> None:

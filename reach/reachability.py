@@ -1129,6 +1129,11 @@ class BlockReachSequence:
             alw = np.maximum(alw[:-1], alw[1:])
         return _box_candidates(lo, hi, float(threshold) + alw, method)
 
+    def all_pairs(self, rows: int) -> PairCandidates:
+        """Every (row, pair) for ``rows`` rows as candidates (no pruning; ``floor`` inf)."""
+        r, a, b, p = _all_pairs(int(rows), self.n_agents)
+        return PairCandidates(r, p, a, b, np.full(int(rows), np.inf))
+
     def separation_bounds_at(
         self,
         ks: NDArray[np.intp],

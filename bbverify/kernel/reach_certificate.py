@@ -121,6 +121,12 @@ class ReachSpec:
         propose 12 commands); longer ones get UNKNOWN (a reach plan's memory and
         build time grow with the square of the horizon). At most
         :data:`PLAN_CACHE` plans are kept.
+    prune_above
+        Box pruning of the pairwise stage applies when the steps times the pairs,
+        ``(K + 1) P``, exceed this (default 2048; 0: always). Below it every
+        (step, pair) goes through the tiers, which is cheaper for small scenes (the
+        paper's 7 agents x 12 steps: 273). The checker and the kernel read the same
+        value, so that a certificate carries a claim wherever the kernel looks.
     """
 
     system: BlockLinearSystem
@@ -134,6 +140,7 @@ class ReachSpec:
     persistent_disturbance: bool = True
     separation: str = "continuous"
     max_horizon: int = 64
+    prune_above: int = 2048
     _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
     constant_velocity: bool = field(default=False, init=False)
     _pairs: tuple[NDArray[np.intp], NDArray[np.intp]] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
@@ -169,6 +176,10 @@ class ReachSpec:
         if isinstance(mh, bool) or not isinstance(mh, (int, np.integer)) or mh < 1:
             raise InvalidArgument(f"max_horizon: expected an int >= 1, got {mh!r}")
         object.__setattr__(self, "max_horizon", int(mh))
+        pa = self.prune_above
+        if isinstance(pa, bool) or not isinstance(pa, (int, np.integer)) or pa < 0:
+            raise InvalidArgument(f"prune_above: expected an int >= 0, got {pa!r}")
+        object.__setattr__(self, "prune_above", int(pa))
         for name in ("position_dims", "velocity_dims"):
             dims = tuple(int(d) for d in getattr(self, name))
             if len(dims) != 2 or not all(0 <= d < s for d in dims) or dims[0] == dims[1]:
@@ -197,6 +208,10 @@ class ReachSpec:
                 self._plans.pop(next(iter(self._plans)))
             self._plans[horizon] = plan
         return plan
+
+    def prunes(self, horizon: int) -> bool:
+        """Whether box pruning applies to a ``horizon``-step sequence (see ``prune_above``)."""
+        return (int(horizon) + 1) * int(self._pairs[0].shape[0]) > self.prune_above
 
     @property
     def pairs(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -399,11 +414,13 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
 
     seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
     pos, vel = spec.position_dims, spec.velocity_dims
-    # Box pruning, re-derived from the kernel's own reach sets: a pair whose boxes are
-    # separated by more than d_min (rounded down) is proved at that step; only the
-    # remaining (step, pair) entries are checked, with the certificate's claims for
-    # them (claims on pruned entries are not needed and not read).
-    cand = seq.prune_pairs(pos, spec.d_min)
+    # Box pruning (larger scenes, ReachSpec.prune_above), re-derived from the kernel's
+    # own reach sets: a pair whose boxes are separated by more than d_min (rounded
+    # down) is proved at that step; only the remaining (step, pair) entries are
+    # checked, with the certificate's claims for them (claims on pruned entries are
+    # not needed and not read). Small scenes: every entry.
+    prune = spec.prunes(K)
+    cand = seq.prune_pairs(pos, spec.d_min) if prune else seq.all_pairs(K + 1)
     ks, ps, ci, cj = cand.rows, cand.pairs, cand.ia, cand.ja
     lower = seq.radius_separation_at(ks, ci, cj, pos)
     claim = method[ks, ps]
@@ -428,7 +445,7 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
     margin_all = float(min(cand.floor.min(), lower.min() if lower.size else np.inf)) - spec.d_min
 
     if seg_dirs is not None:
-        sc = seq.prune_pairs(pos, spec.d_min, segments=True)
+        sc = seq.prune_pairs(pos, spec.d_min, segments=True) if prune else seq.all_pairs(K)
         ks, ps, ci, cj = sc.rows, sc.pairs, sc.ia, sc.ja
         seg = seq.segment_radius_separation_at(ks, ci, cj, pos)
         sw = seg_dirs[ks, ps]

@@ -169,15 +169,15 @@ def test_certificate_claims_cannot_loosen_the_problem(unsafe, honest):
 
 @pytest.mark.parametrize("method", ["radius_separation_at", "segment_radius_separation_at", "max_norm_upper",
                                     "min_projection_at", "pair_min_projection", "exact_pair_distance",
-                                    "segment_direction_bound", "position_boxes", "pruning_allowance"])
+                                    "segment_direction_bound"])
 def test_every_acceptance_test_fails_on_nan(honest, monkeypatch, method):
     """NaN from any bound the kernel computes must fail its comparison, not pass it.
 
-    Box pruning would prove every pair of this scene without the tiers, so the boxes
-    are made useless (infinite) first: every tier then has to carry its proof. NaN
-    boxes or allowances must not prune (they are poisoned like the rest)."""
+    Box pruning (larger scenes) could prove pairs without the tiers, so the boxes are
+    made useless (infinite) first: every tier then has to carry its proof. NaN boxes
+    never prune (tests/reach/test_reach_pruning.py)."""
     checker, cert = honest
-    if method not in ("position_boxes", "pruning_allowance", "max_norm_upper", "min_projection_at"):
+    if method not in ("max_norm_upper", "min_projection_at"):
         def no_boxes(self, dims):
             shape = (self.horizon + 1, self.n_agents, 2)
             return np.full(shape, -np.inf), np.full(shape, np.inf)

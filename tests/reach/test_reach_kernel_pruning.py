@@ -12,7 +12,7 @@ import pytest
 from bbverify import Verdict
 from bbverify.errors import MalformedCertificate
 from bbverify.kernel import check
-from bbverify.reachability_checker import grid_scene, robot_scene
+from bbverify.reachability_checker import ReachabilityChecker, grid_scene, robot_scene
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,12 @@ def grid():
 
 @pytest.fixture(scope="module")
 def close():
-    checker, x, proposal = robot_scene("A", radius=3.338)
+    """The paper's close call (radius 3.338), with pruning at any size."""
+    scene, x, proposal = robot_scene("A", radius=3.338)
+    spec = scene.spec
+    checker = ReachabilityChecker(spec.system, spec.initial, spec.disturbance, d_min=spec.d_min,
+                                  v_max=spec.v_max, a_max=spec.a_max,
+                                  persistent_disturbance=spec.persistent_disturbance, prune_above=0)
     result = checker.check(x, proposal)
     assert result.verdict is Verdict.SAFE
     return checker, result.certificate

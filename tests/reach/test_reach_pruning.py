@@ -35,7 +35,7 @@ def _checker(N, r_pos, r_vel, w, prune, separation="continuous"):
     W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
     return ReachabilityChecker(
         system, disc_p.cartesian_product(disc_v), W, d_min=D_MIN, v_max=2.0, a_max=1.5,
-        persistent_disturbance=False, separation=separation, prune=prune,
+        persistent_disturbance=False, separation=separation, prune=prune, prune_above=0,
     )
 
 
@@ -304,6 +304,7 @@ def test_grid_scene_verdicts_and_kernel(kind, verdict, N, K):
     checker, x, proposal = grid_scene(N, K, kind)
     result = checker.check(x, proposal)
     assert result.verdict is verdict, result.reason
+    assert checker.spec.prunes(K) == (N * (N - 1) // 2 * (K + 1) > 2048)
     checker.prune = False
     assert _report(checker.check(x, proposal))[:2] == _report(result)[:2] or verdict is Verdict.SAFE
     if verdict is Verdict.SAFE:
@@ -321,6 +322,26 @@ def test_grid_scene_rejects_bad_input(args, match):
         grid_scene(*args)
 
 
+def test_small_scenes_skip_the_boxes_large_ones_prune(monkeypatch):
+    """Below ``prune_above`` neither the checker nor the kernel computes boxes."""
+    calls = []
+    original = BlockReachSequence.position_boxes
+
+    def spy(self, dims):
+        calls.append(self.n_agents)
+        return original(self, dims)
+
+    monkeypatch.setattr(BlockReachSequence, "position_boxes", spy)
+    for N, K, pruned in ((7, 12, False), (28, 12, True)):
+        checker, x, proposal = grid_scene(N, K)
+        calls.clear()
+        result = checker.check(x, proposal)
+        assert bool(calls) is pruned
+        calls.clear()
+        assert check_proposal(result.certificate, checker.problem, x, proposal.commands).is_safe
+        assert bool(calls) is pruned
+
+
 def test_bad_prune_arguments():
     checker, x, proposal = grid_scene(4, 2)
     seq = _seq(checker, x, proposal.commands)
@@ -329,3 +350,6 @@ def test_bad_prune_arguments():
     spec = checker.spec
     with pytest.raises(InvalidArgument, match="prune"):
         ReachabilityChecker(spec.system, spec.initial, d_min=1.0, v_max=2.0, a_max=1.0, prune="yes")
+    for bad in (-1, 2.5, True, None):
+        with pytest.raises(InvalidArgument, match="prune_above"):
+            ReachabilityChecker(spec.system, spec.initial, d_min=1.0, v_max=2.0, a_max=1.0, prune_above=bad)
