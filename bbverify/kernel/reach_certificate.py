@@ -319,10 +319,19 @@ def _numeric(value: Any, name: str, shape: tuple[int, ...] | None = None, *, kee
     (integers have no NaN or inf). ``shape``, when given, is checked before any
     pass over the data.
     """
-    try:
-        arr = np.array(value)
-    except (TypeError, ValueError, OverflowError):
-        raise MalformedCertificate(f"certificate: {name} must be a numeric array") from None
+    if (
+        type(value) is np.ndarray and value.base is None and not value.flags.writeable
+        and value.flags.c_contiguous
+    ):
+        # The boundary's canonical copy (kernel.check and check_proposal pass only
+        # certificates read once into fresh, read-only, owning arrays by
+        # bbverify.boundary): data already copied by trusted code, not copied again.
+        arr = value
+    else:
+        try:
+            arr = np.array(value)
+        except (TypeError, ValueError, OverflowError):
+            raise MalformedCertificate(f"certificate: {name} must be a numeric array") from None
     if arr.dtype.kind not in "iuf":
         raise MalformedCertificate(
             f"certificate: {name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})"
@@ -330,9 +339,9 @@ def _numeric(value: Any, name: str, shape: tuple[int, ...] | None = None, *, kee
     if shape is not None and arr.shape != shape:
         raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
     if arr.dtype.kind in "iu" and keep_int:
-        return arr  # np.array already made a fresh copy; integers are finite
+        return arr  # a fresh or canonical copy; integers are finite
     if arr.dtype == np.float64:
-        out = arr
+        out = arr  # fresh (np.array) or canonical: the kernel never writes to it
     else:
         with np.errstate(over="ignore", invalid="ignore"):
             out = arr.astype(np.float64)
