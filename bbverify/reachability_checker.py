@@ -145,6 +145,7 @@ class ReachabilityChecker:
         A, B = system.dense()
         n = system.state_dim
         plant = LinearPlant(A, B, np.eye(n) if spec.disturbance is not None else None)
+        self._plant = plant
         ia, ja = spec.pairs
         self._I, self._J = ia, ja
         pos, vel = list(spec.position_dims), list(spec.velocity_dims)
@@ -271,14 +272,16 @@ class ReachabilityChecker:
         """Separation at (and between) the samples with box pruning first.
 
         Only the pairs whose boxes do not prove the separation
-        (:meth:`~reach.reachability.BlockReachSequence.prune_pairs`) go through the
-        tiers, in (step, pair) order, stopping at the first failing chunk: the same
-        verdict and the same first violation as :meth:`_full_separation`.
+        (:meth:`~reach.reachability.BlockReachSequence.prune_pairs`; every pair in
+        scenes below ``spec.prune_above``) go through the tiers, in (step, pair)
+        order, stopping at the first failing chunk: the same verdict and the same
+        first violation as :meth:`_full_separation`.
         """
         spec = self.spec
         pos, d_min = spec.position_dims, spec.d_min
         K1, P = seq.horizon + 1, self._I.shape[0]
-        cand = seq.prune_pairs(pos, d_min)
+        prune = spec.prunes(seq.horizon)
+        cand = seq.prune_pairs(pos, d_min) if prune else seq.all_pairs(K1)
         lower, meth, dirs_c, first = seq.separation_bounds_at(
             cand.rows, cand.ia, cand.ja, pos, d_min, first_failure=True
         )
@@ -294,7 +297,7 @@ class ReachabilityChecker:
         sep_margin = float(margins.min())
         seg_dirs = None
         if spec.separation == "continuous":
-            sc = seq.prune_pairs(pos, d_min, segments=True)
+            sc = seq.prune_pairs(pos, d_min, segments=True) if prune else seq.all_pairs(K1 - 1)
             slower, sdirs, sfirst = seq.segment_bounds_at(sc.rows, sc.ia, sc.ja, pos, d_min, first_failure=True)
             if sfirst >= 0:
                 return self._segment_failure(seq, x, U, int(sc.rows[sfirst]), int(sc.pairs[sfirst]), float(slower[sfirst]))
@@ -384,7 +387,8 @@ class ReachabilityChecker:
             c, G = seq.pair_difference(steps, ia, ja, dims)
             scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
-        return grid[np.argmax(score, axis=1)]
+        out: FloatArray = grid[np.argmax(score, axis=1)]
+        return out
 
     # ------------------------------------------------------------------ failures
     def _separation_failure(
@@ -494,11 +498,24 @@ class ReachabilityChecker:
         return X0.reshape(-1), Wd.reshape(K, N * s)
 
     def _replay(self, x0: FloatArray, U: FloatArray, Wd: FloatArray, upto: int) -> list[FloatArray]:
-        plant = self.problem.plant
+        """The plant's states from ``x0`` under ``U`` and the disturbances ``Wd``, steps 0..upto.
+
+        The same expression as :meth:`bbverify.plant.LinearPlant.step` (``A x + B u``,
+        then ``+ E w``), so the states are bit for bit the plant's, without
+        re-validating inputs this checker built itself (finite by construction; a
+        non-finite state is still refused).
+        """
+        plant = self._plant
+        A, B, E = plant.A, plant.B, plant.E
         states = [np.asarray(x0, dtype=np.float64)]
-        for k in range(upto):
-            w = Wd[k] if plant.disturbance_dim else None
-            states.append(plant.step(states[-1], U[k], w))
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(upto):
+                out = A @ states[-1] + B @ U[k]
+                if E is not None:
+                    out = out + E @ Wd[k]
+                states.append(out)
+        if not np.isfinite(states[-1]).all():
+            raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
 
 

@@ -11,7 +11,9 @@ UNKNOWN (one pair separating too slowly for a divergence certificate). Per size,
 interleaved rounds: the check's median and p95 (box pruning, the default), the same
 check without pruning (every pair and step through the tiers: the reference), and the
 kernel's re-check of the SAFE certificate (``check_proposal``, canonicalisation
-included). Cost per agent-step (``N (K + 1)``) and per agent-pair-step
+included). Times are the calling thread's CPU time (``time.thread_time``, so that
+time spent descheduled on a loaded machine does not count), each sample the mean of a
+batch of calls, with the wall-clock median alongside. Cost per agent-step (``N (K + 1)``) and per agent-pair-step
 (``N (N - 1) / 2 (K + 1)``), and the ratio of the largest to the smallest per
 agent-step cost over the sizes. BLAS is pinned to ``--blas-threads`` (default 1,
 threadpoolctl if installed; 0 leaves the library default) so that the small matrix
@@ -143,21 +145,31 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
                 jobs[N, K, kind, "kernel"] = functools.partial(
                     check_proposal, result.certificate, checker.problem, x, proposal.commands
                 )
-    for fn in jobs.values():  # warm-up (plans, caches)
+    batch: dict[tuple[int, int, str, str], int] = {}
+    for key, fn in jobs.items():  # warm-up (plans, caches), and calls per sample (~4 ms of CPU)
         fn()
+        t = time.thread_time_ns()
+        fn()
+        batch[key] = int(min(max(4e6 / max(time.thread_time_ns() - t, 1), 1), 200))
     load_before = _load()
     samples: dict[tuple[int, int, str, str], list[float]] = {key: [] for key in jobs}
+    walls: dict[tuple[int, int, str, str], list[float]] = {key: [] for key in jobs}
     for _ in range(rounds):
         for key, fn in jobs.items():
-            t = time.perf_counter_ns()
-            fn()
-            samples[key].append((time.perf_counter_ns() - t) / 1e6)
+            n = batch[key]
+            w, t = time.perf_counter_ns(), time.thread_time_ns()
+            for _ in range(n):
+                fn()
+            samples[key].append((time.thread_time_ns() - t) / 1e6 / n)
+            walls[key].append((time.perf_counter_ns() - w) / 1e6 / n)
     load_after = _load()
     med = {key: float(np.median(v)) for key, v in samples.items()}
     p95 = {key: float(np.percentile(v, 95)) for key, v in samples.items()}
-    print(f"\nReach at scale: grid_scene, {rounds} interleaved rounds, medians in ms "
-          f"(load {load_before} before, {load_after} after)")
-    head = (f"  {'agents x steps':>14s} {'scene':>8s} {'verdict':>8s} {'check med':>9s} {'p95':>7s} "
+    wall = {key: float(np.median(v)) for key, v in walls.items()}
+    print(f"\nReach at scale: grid_scene, {rounds} interleaved rounds; CPU time of the calling thread "
+          f"per call in ms (median, p95 over the rounds; each sample averages a batch of calls), wall-clock "
+          f"median alongside (load {load_before} before, {load_after} after)")
+    head = (f"  {'agents x steps':>14s} {'scene':>8s} {'verdict':>8s} {'check med':>9s} {'p95':>7s} {'wall':>7s} "
             f"{'unpruned':>9s} {'speed-up':>8s} {'kernel':>7s} {'kern/chk':>8s} "
             f"{'us/agent-step':>13s} {'ns/pair-step':>12s}")
     print(head)
@@ -173,7 +185,7 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
             kern = f"{k:7.2f}" if k is not None else f"{'-':>7s}"
             ratio = f"{k / c:8.2f}" if k is not None else f"{'-':>8s}"
             print(f"  {f'{N} x {K}':>14s} {kind:>8s} {verdicts[N, K, kind]:>8s} {c:9.2f} "
-                  f"{p95[N, K, kind, 'check']:7.2f} {u:9.2f} {u / c:8.1f} {kern} {ratio} "
+                  f"{p95[N, K, kind, 'check']:7.2f} {wall[N, K, kind, 'check']:7.2f} {u:9.2f} {u / c:8.1f} {kern} {ratio} "
                   f"{c / agent_steps * 1e3:13.2f} {c / pair_steps * 1e6:12.1f}")
     for kind in kinds:
         vals = per_unit[kind]
