@@ -192,6 +192,12 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
         big, small = vals[int(np.argmax([n * (k + 1) for n, k in sizes]))], vals[0]
         print(f"  {kind}: cost per agent-step, largest / smallest size {big / small:.2f} "
               f"(max / min over the sizes {max(vals) / min(vals):.2f})")
+    units = np.array([n * (k + 1) for n, k in sizes], dtype=np.float64)
+    for kind in kinds:
+        times = np.array([med[n, k, kind, "check"] for n, k in sizes])
+        slope, fixed = np.polyfit(units, times, 1)
+        print(f"  {kind}: least-squares fit over the sizes: {fixed:.2f} ms fixed + "
+              f"{slope * 1e3:.2f} us per agent-step")
     kernel_units = [med[N, K, "safe", "kernel"] / (N * (K + 1)) for N, K in sizes if (N, K, "safe", "kernel") in med]
     if kernel_units:
         print(f"  kernel re-check (safe): cost per agent-step, max / min over the sizes "
