@@ -101,7 +101,7 @@ class ReachabilityChecker:
         violation).
     prune_above : int
         :attr:`~bbverify.kernel.reach_certificate.ReachSpec.prune_above` (default
-        2048; 0 prunes always).
+        8192; 0 prunes always).
 
     Notes
     -----
@@ -131,7 +131,7 @@ class ReachabilityChecker:
         persistent_disturbance: bool = True,
         separation: str = "continuous",
         prune: bool = True,
-        prune_above: int = 2048,
+        prune_above: int = 8192,
     ) -> None:
         if not isinstance(prune, (bool, np.bool_)):
             raise InvalidArgument(f"prune: expected a bool, got {prune!r}")
@@ -255,8 +255,8 @@ class ReachabilityChecker:
         seq = spec.plan(U.shape[0])._propagate(x.reshape(N, s), U)
         if self.prune and spec.prunes(U.shape[0]):
             found = self._pruned_separation(seq, x, U)
-        else:
-            found = self._full_separation(seq, x, U)
+        else:  # small scenes: the grid tiers, still stopping at the first violation
+            found = self._full_separation(seq, x, U, first_failure=self.prune)
         if isinstance(found, CheckResult):
             return found
         method, dirs, margins, seg_dirs, sep_margin = found
@@ -308,12 +308,15 @@ class ReachabilityChecker:
         return method, dirs, margins, seg_dirs, sep_margin
 
     def _full_separation(
-        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray
+        self, seq: BlockReachSequence, x: FloatArray, U: FloatArray, *, first_failure: bool = False
     ) -> CheckResult | tuple[NDArray[np.int8], FloatArray, FloatArray, FloatArray | None, float]:
-        """Separation with every pair and step through the tiers (``prune=False``, the reference)."""
+        """Separation with every pair and step through the tiers (small scenes; with
+        ``prune=False`` the reference, without the early exit)."""
         spec = self.spec
         ia, ja = self._I, self._J
-        lower, method, dirs = seq.separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+        lower, method, dirs = seq.separation_lower_bounds(
+            ia, ja, spec.position_dims, spec.d_min, first_failure=first_failure
+        )
         sep = lower - spec.d_min
         margins = sep.min(axis=1)  # per step
         sep_margin = float(margins.min())
@@ -322,7 +325,9 @@ class ReachabilityChecker:
             return self._separation_failure(seq, x, U, k, p, float(lower[k, p]))
         seg_dirs = None
         if spec.separation == "continuous":
-            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(ia, ja, spec.position_dims, spec.d_min)
+            seg_lower, seg_dirs = seq.segment_separation_lower_bounds(
+                ia, ja, spec.position_dims, spec.d_min, first_failure=first_failure
+            )
             seg_margin = seg_lower - spec.d_min
             if not (seg_margin > 0.0).all():
                 k, p = (int(v) for v in np.argwhere(~(seg_margin > 0.0))[0])

@@ -839,6 +839,8 @@ class BlockReachSequence:
         ja: NDArray[np.intp],
         dims: tuple[int, int],
         threshold: float,
+        *,
+        first_failure: bool = False,
     ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
         """Return sound lower bounds of the distance between agents' projected sets.
 
@@ -860,6 +862,11 @@ class BlockReachSequence:
             The two position coordinates of the agent state.
         threshold : float
             The distance that must be exceeded (e.g. ``d_min``).
+
+        first_failure : bool
+            Evaluate the exact tier in chunks in (step, pair) order and stop after
+            the first chunk with a failing entry: the first failing (step, pair) is
+            the same, later entries keep their cheaper bounds.
 
         Returns
         -------
@@ -888,12 +895,14 @@ class BlockReachSequence:
                 lower[ks1[better], ps1[better]] = lb1[better]
                 method[ks1[better], ps1[better]] = 1
                 directions[ks1[better], ps1[better]] = w[better]
-            rest = lower[ks, ps] <= threshold
-            ks2, ps2 = ks[rest], ps[rest]
-            if ks2.size:
+            rest = np.nonzero(lower[ks, ps] <= threshold)[0]  # in (step, pair) order
+            for chunk in _chunks(rest, first_failure):
+                ks2, ps2 = ks[chunk], ps[chunk]
                 lower[ks2, ps2] = self.exact_pair_distance(ks2, ia[ps2], ja[ps2], dims)
                 method[ks2, ps2] = 2
                 directions[ks2, ps2] = 0.0
+                if first_failure and not (lower[ks2, ps2] > threshold).all():
+                    break
         return lower, method, directions
 
     def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
@@ -986,6 +995,8 @@ class BlockReachSequence:
         ja: NDArray[np.intp],
         dims: tuple[int, int],
         threshold: float,
+        *,
+        first_failure: bool = False,
     ) -> tuple[FloatArray, FloatArray]:
         """Return lower bounds of the distance between two agents' position sets on
         the segments between consecutive steps, and the directions that prove them.
@@ -1020,13 +1031,16 @@ class BlockReachSequence:
         nq = np.hypot(q[:, 0], q[:, 1])
         w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
         lb = self.segment_direction_bound(ks, ia[ps], ja[ps], w, dims)
-        rest = lb <= threshold
-        if rest.any():
-            w2 = self._segment_search(ks[rest], ia[ps[rest]], ja[ps[rest]], dims, w[rest])
-            lb2 = self.segment_direction_bound(ks[rest], ia[ps[rest]], ja[ps[rest]], w2, dims)
-            better = lb2 > lb[rest]
-            idx = np.nonzero(rest)[0][better]
+        rest = np.nonzero(lb <= threshold)[0]  # in (segment, pair) order
+        for chunk in _chunks(rest, first_failure):
+            kc, pc = ks[chunk], ps[chunk]
+            w2 = self._segment_search(kc, ia[pc], ja[pc], dims, w[chunk])
+            lb2 = self.segment_direction_bound(kc, ia[pc], ja[pc], w2, dims)
+            better = lb2 > lb[chunk]
+            idx = chunk[better]
             lb[idx], w[idx] = lb2[better], w2[better]
+            if first_failure and not (np.fmax(lb[chunk], lower[kc, pc]) > threshold).all():
+                break
         better = lb > lower[ks, ps]
         lower[ks[better], ps[better]] = lb[better]
         directions[ks[better], ps[better]] = w[better]

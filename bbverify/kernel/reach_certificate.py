@@ -123,9 +123,10 @@ class ReachSpec:
         :data:`PLAN_CACHE` plans are kept.
     prune_above
         Box pruning of the pairwise stage applies when the steps times the pairs,
-        ``(K + 1) P``, exceed this (default 2048; 0: always). Below it every
-        (step, pair) goes through the tiers, which is cheaper for small scenes (the
-        paper's 7 agents x 12 steps: 273). The checker and the kernel read the same
+        ``(K + 1) P``, exceed this (default 8192, about the break-even measured by
+        ``benchmarks/bench_reach.py``; 0: always). Below it every (step, pair) goes
+        through the tiers, which is cheaper for small scenes (the paper's 7 agents
+        x 12 steps: 273). The checker and the kernel read the same
         value, so that a certificate carries a claim wherever the kernel looks.
     """
 
@@ -140,7 +141,7 @@ class ReachSpec:
     persistent_disturbance: bool = True
     separation: str = "continuous"
     max_horizon: int = 64
-    prune_above: int = 2048
+    prune_above: int = 8192
     _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
     constant_velocity: bool = field(default=False, init=False)
     _pairs: tuple[NDArray[np.intp], NDArray[np.intp]] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]

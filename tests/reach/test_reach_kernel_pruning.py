@@ -17,7 +17,7 @@ from bbverify.reachability_checker import ReachabilityChecker, grid_scene, robot
 
 @pytest.fixture(scope="module")
 def grid():
-    checker, x, proposal = grid_scene(28, 12)
+    checker, x, proposal = grid_scene(56, 12)
     result = checker.check(x, proposal)
     assert result.verdict is Verdict.SAFE
     return checker, result.certificate

@@ -304,7 +304,7 @@ def test_grid_scene_verdicts_and_kernel(kind, verdict, N, K):
     checker, x, proposal = grid_scene(N, K, kind)
     result = checker.check(x, proposal)
     assert result.verdict is verdict, result.reason
-    assert checker.spec.prunes(K) == (N * (N - 1) // 2 * (K + 1) > 2048)
+    assert checker.spec.prunes(K) == (N * (N - 1) // 2 * (K + 1) > 8192)
     checker.prune = False
     assert _report(checker.check(x, proposal))[:2] == _report(result)[:2] or verdict is Verdict.SAFE
     if verdict is Verdict.SAFE:
@@ -332,7 +332,7 @@ def test_small_scenes_skip_the_boxes_large_ones_prune(monkeypatch):
         return original(self, dims)
 
     monkeypatch.setattr(BlockReachSequence, "position_boxes", spy)
-    for N, K, pruned in ((7, 12, False), (28, 12, True)):
+    for N, K, pruned in ((7, 12, False), (56, 12, True)):
         checker, x, proposal = grid_scene(N, K)
         calls.clear()
         result = checker.check(x, proposal)
