@@ -108,6 +108,36 @@ def _report(result):
     return result.verdict, result.reason, where
 
 
+def _assert_sampled_executions_separated(checker, x, U, margin, n=20, seed=0):
+    """Try to break a pruned SAFE verdict: executions from vertices of the initial set
+    with extreme disturbances stay more than d_min + margin apart at every sample and,
+    if checked, between samples."""
+    spec = checker.spec
+    N = spec.system.n_agents
+    A, B = spec.system.dense()
+    G0 = spec.initial.generators
+    W = spec.disturbance
+    ia, ja = spec.pairs
+    rng = np.random.default_rng(seed)
+    X = np.asarray(x).reshape(N, 4)
+    for _ in range(n):
+        xs = (X + (G0 @ rng.choice([-1.0, 1.0], size=(G0.shape[1], N))).T).reshape(-1)
+        traj = [xs]
+        for k in range(U.shape[0]):
+            w = 0.0 if W is None else (W.center[None] + (W.generators @ rng.choice(
+                [-1.0, 1.0], size=(W.n_generators, N))).T).reshape(-1)
+            traj.append(A @ traj[-1] + B @ U[k] + w)
+        P = np.array(traj).reshape(len(traj), N, 4)[:, :, :2]
+        ts = np.linspace(0.0, 1.0, 6) if spec.separation == "continuous" else [0.0]
+        for t in ts:
+            Q = P if t == 0.0 else (1 - t) * P[:-1] + t * P[1:]
+            d = np.hypot(*(Q[:, ia] - Q[:, ja]).transpose(2, 0, 1))
+            # The sampled states are off by a few ulps per step (4-term sums, K <= 6
+            # steps): 2**-40 of the coordinates' magnitude is far above that.
+            slack = 2.0**-40 * (1.0 + float(np.abs(P).max()))
+            assert d.min() - spec.d_min >= margin - slack
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenes())
 def test_pruned_and_unpruned_give_the_same_verdict_and_first_violation(scene):
@@ -122,6 +152,7 @@ def test_pruned_and_unpruned_give_the_same_verdict_and_first_violation(scene):
         for r in (a, b):
             assert check_proposal(r.certificate, pruned.problem, x, proposal.commands).is_safe
         assert a.min_margin > 0.0
+        _assert_sampled_executions_separated(pruned, x, proposal.commands, a.min_margin)
     else:
         assert _report(a) == _report(b)
 
