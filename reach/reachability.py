@@ -24,6 +24,12 @@ with ``P_k`` the computed ``A^k``, ``|P_k - A^k| <= E_k`` where ``E_0 = 0`` and
 from ``A^k x`` by at most ``(gamma_N |P| + E) |x|`` entrywise, and the per-step error
 radius is the sum of these bounds over the centre, the generators, the commands and
 the disturbance, inflated by 3 (second-order terms) and rounded up.
+
+Pairwise queries at scale (:meth:`BlockReachSequence.prune_pairs`): outward-rounded
+position boxes per agent and step, a sort-and-sweep on their lower x bounds, and the
+tiers only for the (step, pair) entries whose boxes do not prove the separation
+(:meth:`BlockReachSequence.separation_bounds_at`, :meth:`~BlockReachSequence.segment_bounds_at`,
+entry by entry the numbers of the full-grid methods).
 """
 
 from __future__ import annotations
