@@ -121,6 +121,13 @@ class ReachSpec:
         propose 12 commands); longer ones get UNKNOWN (a reach plan's memory and
         build time grow with the square of the horizon). At most
         :data:`PLAN_CACHE` plans are kept.
+    prune_above
+        Box pruning of the pairwise stage applies when the steps times the pairs,
+        ``(K + 1) P``, exceed this (default 8192, about the break-even measured by
+        ``benchmarks/bench_reach.py``; 0: always). Below it every (step, pair) goes
+        through the tiers, which is cheaper for small scenes (the paper's 7 agents
+        x 12 steps: 273). The checker and the kernel read the same
+        value, so that a certificate carries a claim wherever the kernel looks.
     """
 
     system: BlockLinearSystem
@@ -134,6 +141,7 @@ class ReachSpec:
     persistent_disturbance: bool = True
     separation: str = "continuous"
     max_horizon: int = 64
+    prune_above: int = 8192
     _plans: dict[int, BlockReachPlan] = field(default_factory=dict, repr=False, compare=False)
     constant_velocity: bool = field(default=False, init=False)
     _pairs: tuple[NDArray[np.intp], NDArray[np.intp]] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
@@ -169,6 +177,10 @@ class ReachSpec:
         if isinstance(mh, bool) or not isinstance(mh, (int, np.integer)) or mh < 1:
             raise InvalidArgument(f"max_horizon: expected an int >= 1, got {mh!r}")
         object.__setattr__(self, "max_horizon", int(mh))
+        pa = self.prune_above
+        if isinstance(pa, bool) or not isinstance(pa, (int, np.integer)) or pa < 0:
+            raise InvalidArgument(f"prune_above: expected an int >= 0, got {pa!r}")
+        object.__setattr__(self, "prune_above", int(pa))
         for name in ("position_dims", "velocity_dims"):
             dims = tuple(int(d) for d in getattr(self, name))
             if len(dims) != 2 or not all(0 <= d < s for d in dims) or dims[0] == dims[1]:
@@ -197,6 +209,10 @@ class ReachSpec:
                 self._plans.pop(next(iter(self._plans)))
             self._plans[horizon] = plan
         return plan
+
+    def prunes(self, horizon: int) -> bool:
+        """Whether box pruning applies to a ``horizon``-step sequence (see ``prune_above``)."""
+        return (int(horizon) + 1) * int(self._pairs[0].shape[0]) > self.prune_above
 
     @property
     def pairs(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -295,35 +311,57 @@ def terminal_lower_bounds(
     return direction_distance_bound(m[0], W), m[1]
 
 
-def _numeric(value: Any, name: str) -> FloatArray:
-    """A fresh finite float64 array from a certificate field, or MalformedCertificate.
+def _numeric(value: Any, name: str, shape: tuple[int, ...] | None = None, *, keep_int: bool = False) -> NDArray[Any]:
+    """A fresh finite array from a certificate field, or MalformedCertificate.
 
     Only real numeric data is accepted: integers and floats (no bools, strings,
     complex numbers or objects, which numpy would otherwise coerce or truncate).
+    The result is float64, or with ``keep_int`` an integer input keeps its dtype
+    (integers have no NaN or inf). ``shape``, when given, is checked before any
+    pass over the data.
     """
-    try:
-        arr = np.array(value)
-    except (TypeError, ValueError, OverflowError):
-        raise MalformedCertificate(f"certificate: {name} must be a numeric array") from None
+    if (
+        type(value) is np.ndarray and value.base is None and not value.flags.writeable
+        and value.flags.c_contiguous
+    ):
+        # The boundary's canonical copy (kernel.check and check_proposal pass only
+        # certificates read once into fresh, read-only, owning arrays by
+        # bbverify.boundary): data already copied by trusted code, not copied again.
+        arr = value
+    else:
+        try:
+            arr = np.array(value)
+        except (TypeError, ValueError, OverflowError):
+            raise MalformedCertificate(f"certificate: {name} must be a numeric array") from None
     if arr.dtype.kind not in "iuf":
         raise MalformedCertificate(
             f"certificate: {name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})"
         )
+    if shape is not None and arr.shape != shape:
+        raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
+    if arr.dtype.kind in "iu" and keep_int:
+        return arr  # a fresh or canonical copy; integers are finite
     if arr.dtype == np.float64:
-        out = arr  # np.array already made a fresh copy
+        out = arr  # fresh (np.array) or canonical: the kernel never writes to it
     else:
         with np.errstate(over="ignore", invalid="ignore"):
             out = arr.astype(np.float64)
-    if not np.isfinite(out).all():
+    # One pass without a temporary: a sum of finite numbers is finite unless it
+    # overflows, and any NaN or inf makes it NaN or inf; only then look closer.
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.add.reduce(out, axis=None) if out.size else 0.0
+    if not np.isfinite(total) and not np.isfinite(out).all():
         raise MalformedCertificate(f"certificate: {name} holds NaN or inf")
     return out
 
 
 def _array(value: Any, name: str, shape: tuple[int, ...], *, integral: bool = False) -> NDArray[Any]:
-    arr = _numeric(value, name)
-    if arr.shape != shape:
-        raise MalformedCertificate(f"certificate: {name} must have shape {shape}, got {arr.shape}")
+    arr = _numeric(value, name, shape, keep_int=integral)
     if integral:
+        if arr.dtype.kind in "iu":
+            if arr.size and not (int(arr.min()) > -(2**31) and int(arr.max()) < 2**31):
+                raise MalformedCertificate(f"certificate: {name} must hold integers")
+            return arr
         if not (arr == np.floor(arr)).all() or not (np.abs(arr) < 2.0**31).all():
             raise MalformedCertificate(f"certificate: {name} must hold integers")
         return arr.astype(np.int64)
@@ -363,7 +401,7 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
     dirs = _array(cert.separation_directions, "separation_directions", (K + 1, P, 2))
     tdirs = _array(cert.terminal_directions, "terminal_directions", (P, 2))
     _array(cert.margins, "margins", (K + 1,))  # informative only, but well-formed
-    if not ((method >= RADIUS) & (method <= EXACT)).all():  # the tier codes are 0, 1, 2
+    if method.size and not (int(method.min()) >= RADIUS and int(method.max()) <= EXACT):  # tier codes 0, 1, 2
         raise MalformedCertificate("certificate: separation_method entries must be 0, 1 or 2")
     seg_dirs: FloatArray | None = None
     if spec.separation == "continuous":
@@ -386,42 +424,56 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
 
     seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
     pos, vel = spec.position_dims, spec.velocity_dims
-    lower = seq.radius_separation(ia, ja, pos)
-    tier1, tier2 = method == DIRECTION, method == EXACT
+    # Box pruning (larger scenes, ReachSpec.prune_above), re-derived from the kernel's
+    # own reach sets: a pair whose boxes are separated by more than d_min (rounded
+    # down) is proved at that step; only the remaining (step, pair) entries are
+    # checked, with the certificate's claims for them (claims on pruned entries are
+    # not needed and not read). Small scenes: every entry.
+    prune = spec.prunes(K)
+    cand = seq.prune_pairs(pos, spec.d_min) if prune else seq.all_pairs(K + 1)
+    ks, ps, ci, cj = cand.rows, cand.pairs, cand.ia, cand.ja
+    lower = seq.radius_separation_at(ks, ci, cj, pos)
+    claim = method[ks, ps]
     # A tier claim can only add a bound: every tier is sound, the largest counts
     # (fmax: a NaN bound never replaces a number).
-    if tier1.any():
-        ks, ps = np.nonzero(tier1)
-        w = dirs[ks, ps]
-        b1 = direction_distance_bound(seq.pair_min_projection(ks, ia[ps], ja[ps], w, pos), w)
-        lower[ks, ps] = np.fmax(lower[ks, ps], b1)
-    if tier2.any():
-        ks, ps = np.nonzero(tier2)
-        lower[ks, ps] = np.fmax(lower[ks, ps], seq.exact_pair_distance(ks, ia[ps], ja[ps], pos))
+    e1 = np.nonzero(claim == DIRECTION)[0]
+    if e1.size:
+        w = dirs[ks[e1], ps[e1]]
+        b1 = direction_distance_bound(seq.pair_min_projection(ks[e1], ci[e1], cj[e1], w, pos), w)
+        lower[e1] = np.fmax(lower[e1], b1)
+    e2 = np.nonzero(claim == EXACT)[0]
+    if e2.size:
+        lower[e2] = np.fmax(lower[e2], seq.exact_pair_distance(ks[e2], ci[e2], cj[e2], pos))
     sep_margin = lower - spec.d_min
     if not (sep_margin > 0.0).all():
-        k, p = np.argwhere(~(sep_margin > 0.0))[0]
+        e = int(np.argmax(~(sep_margin > 0.0)))
+        k, p = int(ks[e]), int(ps[e])
         return CheckResult.unknown(
-            f"kernel: separation claim fails at step {int(k)} for agents ({int(ia[p])}, {int(ja[p])}): "
-            f"re-derived lower bound {lower[k, p]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
+            f"kernel: separation claim fails at step {k} for agents ({int(ia[p])}, {int(ja[p])}): "
+            f"re-derived lower bound {lower[e]:.6g} <= d_min {spec.d_min:.6g} (tier {int(method[k, p])})"
         )
-    margin_all = float(sep_margin.min())
+    margin_all = float(min(cand.floor.min(), lower.min() if lower.size else np.inf)) - spec.d_min
 
     if seg_dirs is not None:
-        seg = seq.segment_radius_separation(ia, ja, pos)
-        claimed = np.any(seg_dirs != 0.0, axis=2)
-        if claimed.any():
-            ks, ps = np.nonzero(claimed)
-            b = seq.segment_direction_bound(ks, ia[ps], ja[ps], seg_dirs[ks, ps], pos)
-            seg[ks, ps] = np.fmax(seg[ks, ps], b)
+        sc = seq.prune_pairs(pos, spec.d_min, segments=True) if prune else seq.all_pairs(K)
+        ks, ps, ci, cj = sc.rows, sc.pairs, sc.ia, sc.ja
+        seg = seq.segment_radius_separation_at(ks, ci, cj, pos)
+        sw = seg_dirs[ks, ps]
+        e1 = np.nonzero(np.any(sw != 0.0, axis=1))[0]
+        if e1.size:
+            b = seq.segment_direction_bound(ks[e1], ci[e1], cj[e1], sw[e1], pos)
+            seg[e1] = np.fmax(seg[e1], b)
         seg_margin = seg - spec.d_min
         if not (seg_margin > 0.0).all():
-            k, p = np.argwhere(~(seg_margin > 0.0))[0]
+            e = int(np.argmax(~(seg_margin > 0.0)))
+            k, p = int(ks[e]), int(ps[e])
             return CheckResult.unknown(
-                f"kernel: separation between steps {int(k)} and {int(k) + 1} fails for agents "
-                f"({int(ia[p])}, {int(ja[p])}): re-derived lower bound {seg[k, p]:.6g} <= d_min {spec.d_min:.6g}"
+                f"kernel: separation between steps {k} and {k + 1} fails for agents "
+                f"({int(ia[p])}, {int(ja[p])}): re-derived lower bound {seg[e]:.6g} <= d_min {spec.d_min:.6g}"
             )
-        margin_all = min(margin_all, float(seg_margin.min()))
+        margin_all = min(margin_all, float(min(sc.floor.min(), seg.min() if seg.size else np.inf)) - spec.d_min)
+    if not margin_all > 0.0:  # the pruned pairs' floors exceed d_min by construction
+        return CheckResult.unknown(f"kernel: separation not proved (margin {margin_all:.6g})")
 
     vmax = seq.max_norm_upper(vel, spec.v_max)
     if not (vmax <= spec.v_max).all():
