@@ -59,9 +59,10 @@ from bbverify.aircraft.geometry import (
     ROUNDING,
     circling_pair_min_distance,
     diverging_witness_margin,
+    min_pairwise_distance,
     pair_indices,
     pairwise_distances,
-    swept_pairwise_distances,
+    swept_low_pairs,
 )
 from bbverify.certificates import Certificate, TerminalCertificate, register_certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
@@ -405,19 +406,19 @@ def check_flight(
     n = rollout.positions.shape[1]
     if n > 1:
         # Between samples: the exact distance to the chord of each step, less the
-        # curvature allowance and the rounding slack.
-        dist = swept_pairwise_distances(rollout.positions[:end], curvature_allowance(rollout.dt))
-        slack = ROUNDING * (1.0 + np.abs(rollout.positions[:end]).max())
-        low = ~(dist - slack >= d)  # NaN fails
-        if low.any():
-            ks, ps = np.unravel_index(int(np.argmax(low.reshape(-1))), low.shape)
-            ki, pi_ = int(ks), int(ps)
+        # curvature allowance and the rounding slack. Pairs are pruned per chunk of
+        # steps by their bounding boxes (swept_low_pairs: same failures as the brute
+        # force over every pair, the first one included).
+        positions = np.asarray(rollout.positions[:end])
+        slack = ROUNDING * (1.0 + np.abs(positions).max())
+        ks, ps, dist = swept_low_pairs(positions, d, curvature_allowance(rollout.dt), slack)
+        if ks.size:
+            ki, pi_, dk = int(ks[0]), int(ps[0]), float(dist[0])
             i, j = pair_indices(n)
             return CheckResult.unsafe(
                 Counterexample(offset_steps + ki, f"separation:{i[pi_]}-{j[pi_]}",
-                               float(dist[ki, pi_] - d),
-                               np.asarray(rollout.positions[ki]).reshape(-1).copy()),
-                f"aircraft {i[pi_]} and {j[pi_]} come within {dist[ki, pi_]:.1f} ft (< {d:g} ft) "
+                               dk - d, np.asarray(rollout.positions[ki]).reshape(-1).copy()),
+                f"aircraft {i[pi_]} and {j[pi_]} come within {dk:.1f} ft (< {d:g} ft) "
                 f"at integration step {offset_steps + ki}",
             )
     return None
@@ -480,7 +481,7 @@ def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) 
     result = kernel.check(terminal, problem)
     if not result.is_safe:
         return result
-    sep = float(pairwise_distances(rollout.positions).min()) if model.n > 1 else math.inf
+    sep = min_pairwise_distance(np.asarray(rollout.positions)) if model.n > 1 else math.inf
     return CheckResult.safe(cert, min(sep - d, result.min_margin),
                             f"kernel: fleet rollout re-flown; terminal: {result.reason}")
 

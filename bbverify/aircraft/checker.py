@@ -38,6 +38,7 @@ from bbverify.aircraft.fleet import (
 from bbverify.aircraft.geometry import (
     circling_pair_min_distance,
     diverging_witness_margin,
+    min_pairwise_distance,
     pair_indices,
     pairwise_distances,
     ray_min_distance,
@@ -376,6 +377,6 @@ class FleetChecker:
         evidence = self.certify_terminal(final, commands[-1])
         if isinstance(evidence, str):
             return CheckResult.unknown(f"terminal not certified after {len(proposal)} commands: {evidence}")
-        sep = float(pairwise_distances(rollout.positions).min()) if m.n > 1 else math.inf
+        sep = min_pairwise_distance(np.asarray(rollout.positions)) if m.n > 1 else math.inf
         cert = FleetRolloutCertificate(x0=x, commands=commands, min_separation=sep, terminal=evidence)
         return CheckResult.safe(cert, sep - d)
