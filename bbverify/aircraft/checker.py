@@ -119,22 +119,33 @@ def _best_witness(
     rel: FloatArray, dv: FloatArray, track_i: FloatArray, track_j: FloatArray,
     speed_i: FloatArray, speed_j: FloatArray, tol: float, d: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per pair, the witness among directions between unit(dp) and unit(dv) that
-    maximises the smaller of the two margins (position margin over d, velocity
-    margin in ft/s scaled by 10 s); returns (w, position margin, velocity margin)."""
+    """Per pair, a witness among directions between unit(dp) and unit(dv): unit(dp)
+    when it passes, else the one that maximises the smaller of the two margins
+    (position margin over d, velocity margin in ft/s scaled by 10 s); returns (w,
+    position margin, velocity margin). A pair passes here iff some direction of the
+    search passes (the same answer as maximising for every pair)."""
     a_p = np.arctan2(rel[:, 1], rel[:, 0])
     a_v = np.arctan2(dv[:, 1], dv[:, 0])
     gap = np.mod(a_v - a_p + math.pi, 2 * math.pi) - math.pi
     best_w = np.stack([np.cos(a_p), np.sin(a_p)], 1)
     best_p, best_v = diverging_witness_margin(rel, best_w, track_i, track_j, speed_i, speed_j, tol)
     best_score = np.minimum(best_p - d, 10.0 * best_v)
+    # Pairs the first direction already proves keep it (the search could only raise
+    # their score, never turn a pass into a fail): far, diverging pairs (most of a large
+    # fleet) cost one test; the rest search as before.
+    todo = np.flatnonzero(~((best_p > d) & (best_v >= 0)))
+    if todo.size == 0:
+        return best_w, best_p, best_v
+    rel_t, a_pt, gap_t = rel[todo], a_p[todo], gap[todo]
+    args_t = (track_i[todo], track_j[todo], speed_i[todo], speed_j[todo], tol)
     for f in np.linspace(0.1, 1.0, 10):
-        ang = a_p + f * gap
+        ang = a_pt + f * gap_t
         w = np.stack([np.cos(ang), np.sin(ang)], 1)
-        pm, vm = diverging_witness_margin(rel, w, track_i, track_j, speed_i, speed_j, tol)
+        pm, vm = diverging_witness_margin(rel_t, w, *args_t)
         score = np.minimum(pm - d, 10.0 * vm)
-        better = score > best_score
-        best_w[better], best_p[better], best_v[better], best_score[better] = (
+        better = score > best_score[todo]
+        rows = todo[better]
+        best_w[rows], best_p[rows], best_v[rows], best_score[rows] = (
             w[better], pm[better], vm[better], score[better]
         )
     return best_w, best_p, best_v
