@@ -20,10 +20,15 @@ machine is shared, so absolute times are noisy; look at medians, tails and ratio
     thread, numba threads 1 or 2 for the rollouts and the check), plus the batched
     ACAS Xu evaluation alone under 1 BLAS thread and the default.
 ``scaling``
-    Cost per aircraft at 15/30/60/120/240 aircraft at constant density (the circle's
-    diameter grows with the fleet: 6,000 ft per aircraft, the 15-aircraft scenario's
-    spacing): fleet advisories with and without the k-d tree pair pruning, one LBC
-    call, one DM check, from the initial state.
+    Cost per aircraft at 15/30/60/120/240 aircraft with the work per aircraft held
+    constant: copies of the paper's 15-aircraft scenario (90,000 ft circle) tiled
+    400,000 ft apart (beyond the networks' 60,760 ft range and the look-ahead's
+    reach), so every aircraft meets the same conflicts whatever the fleet size
+    (a single circle of growing diameter changes the conflicts instead: at 240
+    aircraft, 18,850 ft apart, nobody diverges within the LBC's horizon). A short
+    Black-Box Simplex run per size, no deadlines: per-step LBC, DM check (with its
+    kernel re-check), ACAS Xu inference and whole step, median per aircraft, then
+    the ratio of the largest fleet's cost per aircraft to the smallest's.
 
 The real networks are read from ``--networks`` (default ``../shared/acasxu`` when it
 exists); without them the project's own networks are used, and the header says so.
@@ -32,6 +37,7 @@ exists); without them the project's own networks are used, and the header says s
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -42,7 +48,6 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout, not an installed copy
 
-from bbverify import CommandSequence
 from bbverify.aircraft import f16
 from bbverify.aircraft.acasxu.advisory import (
     NetworkSet,
@@ -50,8 +55,7 @@ from bbverify.aircraft.acasxu.advisory import (
     load_networks,
     pairs_in_range,
 )
-from bbverify.aircraft.checker import FleetChecker
-from bbverify.aircraft.controllers import AcasXuLBC, WaypointAC, pinned_threads
+from bbverify.aircraft.fleet import FleetModel
 from bbverify.aircraft.scenarios import CircleScenario
 from bbverify.aircraft.system import (
     DEFAULT_BLAS_THREADS,
@@ -67,6 +71,39 @@ SCENARIOS = {3: 90000.0, 7: 70000.0, 15: 90000.0, 30: 120000.0, 60: 120000.0}
 SPACING_DIAMETER_PER_AIRCRAFT = 6000.0
 TABLE_VARIANTS: tuple[bool, ...] = (True, False)
 REAL = Path(__file__).resolve().parents[2] / "shared" / "acasxu"
+TILE = CircleScenario(15, 90000.0)
+TILE_SPACING = 400000.0
+
+
+class TiledScenario:
+    """``tiles`` copies of the 15-aircraft circle scenario on a square grid, far apart.
+
+    Duck-types :class:`CircleScenario` for :func:`run_bsa` (``n``, ``diameter``,
+    ``initial_state``, ``model``). The copies differ only in the last bits of their
+    coordinates (the offsets are exact, the sums round), so they may take slightly
+    different decisions.
+    """
+
+    def __init__(self, tiles: int, base: CircleScenario = TILE, spacing: float = TILE_SPACING) -> None:
+        self.tiles, self.base, self.spacing = tiles, base, spacing
+        self.n = tiles * base.n
+        self.diameter = base.diameter
+
+    def _offsets(self) -> np.ndarray:
+        cols = math.ceil(math.sqrt(self.tiles))
+        k = np.arange(self.tiles)
+        return np.repeat(np.stack([(k // cols) * self.spacing, (k % cols) * self.spacing], 1), self.base.n, axis=0)
+
+    def initial_state(self) -> np.ndarray:
+        x = np.concatenate([self.base.initial_state()] * self.tiles)
+        off = self._offsets()
+        x[:, f16.PN] += off[:, 0]
+        x[:, f16.PE] += off[:, 1]
+        return x
+
+    def model(self, **kwargs: object) -> FleetModel:
+        wp = np.concatenate([self.base.waypoints()] * self.tiles) + self._offsets()
+        return FleetModel(wp, h_set=self.base.altitude, v_set=self.base.speed, **kwargs)  # type: ignore[arg-type]
 
 
 def _networks(path: Path | None) -> tuple[NetworkSet, str]:
@@ -105,18 +142,35 @@ def part_table(sizes: list[int], steps: int, networks: NetworkSet) -> None:
     print("| fleet | deadlines | step median / p95 / p99 / max s | LBC median / p95 s | check median / p95 s "
           "| LBC misses | check misses | AC share | min sep ft | load |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    summary = []
     for n in sizes:
         _run(n, 1, networks, deadlines=False)  # compile, warm caches
+        share: dict[bool, float] = {}
+        extra: dict[bool, tuple[int, int, int, int]] = {}
         for on in TABLE_VARIANTS:
             run = _run(n, steps, networks, deadlines=on)
             med, p95, p99, mx = _q(run.timings["total"])
             tr = run.trace
             assert tr is not None
             lbc, chk = run.timings["lbc"], run.timings["check"]
+            share[on] = 100 * tr.transparency
+            st = run.lbc_stats
+            extra[on] = (run.misses["lbc"], len(tr.commands), st.anytime if st else 0,
+                         round(100 * st.reused_periods / max(1, st.reused_periods + st.flown_periods)) if st else 0)
             print(f"| {n} ({run.scenario.diameter:,.0f} ft) | {'on' if on else 'off'} | {med:.2f} / {p95:.2f} / "
                   f"{p99:.2f} / {mx:.2f} | {np.median(lbc):.2f} / {np.percentile(lbc, 95):.2f} | "
                   f"{np.median(chk):.2f} / {np.percentile(chk, 95):.2f} | {run.misses['lbc']} | {run.misses['check']} | "
-                  f"{100 * tr.transparency:.0f}% | {run.min_separation[0]:.0f} | {_load()} |", flush=True)
+                  f"{share[on]:.0f}% | {run.min_separation[0]:.0f} | {_load()} |", flush=True)
+        summary.append((n, share, extra))
+    print("\n| fleet | LBC misses (share of steps, deadlines on) | AC share on / off (difference, points) "
+          "| LBC anytime returns (on) | reused rollout periods (on / off) |")
+    print("|---|---|---|---|---|")
+    for n, share, extra in summary:
+        on = extra.get(True, (0, 1, 0, 0))
+        off = extra.get(False, (0, 1, 0, 0))
+        diff = share.get(True, math.nan) - share.get(False, math.nan)
+        print(f"| {n} | {on[0]} of {on[1]} ({100 * on[0] / on[1]:.1f}%) | {share.get(True, math.nan):.0f}% / "
+              f"{share.get(False, math.nan):.0f}% ({diff:+.0f}) | {on[2]} | {on[3]}% / {off[3]}% |")
 
 
 def part_threads(n: int, steps: int, networks: NetworkSet) -> None:
@@ -163,41 +217,33 @@ def part_threads(n: int, steps: int, networks: NetworkSet) -> None:
           f"{1e3 * np.percentile(out[1], 95):.1f}); ratio default / 1 thread {d / o:.2f}; {_load()}")
 
 
-def _median_time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
-
-
-def part_scaling(sizes: list[int], networks: NetworkSet, repeats: int) -> None:
-    print(f"\n## cost per aircraft at constant density ({SPACING_DIAMETER_PER_AIRCRAFT:,.0f} ft of "
-          f"diameter per aircraft), from the initial state; threads BLAS {DEFAULT_BLAS_THREADS}, "
-          f"numba {DEFAULT_NUMBA_THREADS}")
-    print("| fleet | pairs in range | advisories brute / pruned ms | per aircraft us (brute / pruned) "
-          "| LBC call ms (per aircraft) | DM check ms (per aircraft) | load |")
-    print("|---|---|---|---|---|---|---|")
-    with threadpool_limits(limits=DEFAULT_BLAS_THREADS, user_api="blas"), pinned_threads(DEFAULT_NUMBA_THREADS):
-        for n in sizes:
-            scenario = CircleScenario(n, SPACING_DIAMETER_PER_AIRCRAFT * n)
-            model = scenario.model()
-            x = scenario.initial_state()
-            args = (x[:, f16.PN], x[:, f16.PE], x[:, f16.PSI], x[:, f16.VT], np.zeros((n, n), np.int64), networks)
-            pairs = pairs_in_range(x[:, f16.PN], x[:, f16.PE], prune=True)[0].shape[0]
-            brute = _median_time(lambda: fleet_advisories(*args, check_ranges=False, prune=False), 5 * repeats)
-            pruned = _median_time(lambda: fleet_advisories(*args, check_ranges=False, prune=True), 5 * repeats)
-            checker = FleetChecker(model, 1500.0)
-            lbc = AcasXuLBC(model, networks, checker)
-            flat = x.reshape(-1)
-            z = WaypointAC(n)(flat)
-            proposal = CommandSequence(lbc(flat, z).commands)
-            t_lbc = _median_time(lambda: lbc(flat, z), repeats)
-            t_check = _median_time(lambda: checker.check(flat, proposal), repeats)
-            print(f"| {n} | {pairs} | {1e3 * brute:.1f} / {1e3 * pruned:.1f} | {1e6 * brute / n:.0f} / "
-                  f"{1e6 * pruned / n:.0f} | {1e3 * t_lbc:.0f} ({1e3 * t_lbc / n:.2f}) | "
-                  f"{1e3 * t_check:.0f} ({1e3 * t_check / n:.2f}) | {_load()} |", flush=True)
+def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
+    print(f"\n## cost per aircraft with constant work per aircraft (tiles of the {TILE.n}-aircraft scenario "
+          f"{TILE_SPACING:,.0f} ft apart), {steps} BSA steps without deadlines, medians per step; "
+          f"threads BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS}")
+    print("| fleet | pairs in range | LBC ms/aircraft | DM check ms/aircraft | ACAS Xu inference ms/aircraft "
+          "| whole step ms/aircraft | proposal length median | load |")
+    print("|---|---|---|---|---|---|---|---|")
+    rows = []
+    for n in sizes:
+        tiles = max(1, round(n / TILE.n))
+        scenario = TiledScenario(tiles, TILE)
+        x = scenario.initial_state()
+        pairs = pairs_in_range(x[:, f16.PN], x[:, f16.PE], prune=True)[0].shape[0]
+        run_bsa(scenario, steps=1, networks=networks, blas_threads=DEFAULT_BLAS_THREADS,  # type: ignore[arg-type]
+                numba_threads=DEFAULT_NUMBA_THREADS)
+        run = run_bsa(scenario, steps=steps, networks=networks,  # type: ignore[arg-type]
+                      blas_threads=DEFAULT_BLAS_THREADS, numba_threads=DEFAULT_NUMBA_THREADS)
+        t = run.timings
+        per = [1e3 * float(np.median(t[k])) / scenario.n for k in ("lbc", "check", "inference", "total")]
+        lengths = run.lbc_stats.lengths if run.lbc_stats is not None and run.lbc_stats.lengths else [0]
+        rows.append(per)
+        print(f"| {scenario.n} | {pairs} | {per[0]:.2f} | {per[1]:.2f} | {per[2]:.2f} | {per[3]:.2f} | "
+              f"{np.median(lengths):.0f} | {_load()} |", flush=True)
+    if len(rows) > 1:
+        ratio = [rows[-1][k] / rows[0][k] for k in range(4)]
+        print(f"| ratio {sizes[-1]} / {sizes[0]} | | {ratio[0]:.2f} | {ratio[1]:.2f} | {ratio[2]:.2f} | "
+              f"{ratio[3]:.2f} | | |")
 
 
 def main() -> None:
@@ -209,14 +255,17 @@ def main() -> None:
     parser.add_argument("--threads-size", type=int, default=30)
     parser.add_argument("--parts", nargs="+", choices=("table", "threads", "scaling"),
                         default=["table", "threads", "scaling"])
+    parser.add_argument("--scaling-steps", type=int, default=8)
     parser.add_argument("--quick", action="store_true", help="few steps and small fleets (a smoke run)")
     parser.add_argument("--lbc-deadline", type=float, default=None, help="override the default LBC deadline")
     parser.add_argument("--check-deadline", type=float, default=None, help="override the default check deadline")
     parser.add_argument("--deadlines-only", action="store_true", help="table: only the runs with deadlines")
     args = parser.parse_args()
-    if args.quick:
-        args.steps, args.sizes, args.scaling_sizes, args.threads_size = 4, [15], [15, 30], 15
     global DEFAULT_LBC_DEADLINE, DEFAULT_CHECK_DEADLINE, TABLE_VARIANTS
+    if args.quick:
+        global TILE
+        args.steps, args.sizes, args.threads_size, args.scaling_steps = 2, [3], 3, 1
+        TILE, args.scaling_sizes = CircleScenario(3, 90000.0), [3, 6]
     if args.lbc_deadline is not None:
         DEFAULT_LBC_DEADLINE = args.lbc_deadline
     if args.check_deadline is not None:
@@ -230,7 +279,7 @@ def main() -> None:
     if "threads" in args.parts:
         part_threads(args.threads_size, args.steps, networks)
     if "scaling" in args.parts:
-        part_scaling(args.scaling_sizes, networks, 1 if args.quick else 3)
+        part_scaling(args.scaling_sizes, networks, args.scaling_steps)
 
 
 if __name__ == "__main__":

@@ -244,11 +244,29 @@ class FleetChecker:
         i, j = pair_indices(n)
         return bool(np.all(ray_min_distance(pos[i] - pos[j], vel[i] - vel[j]) > self.safety_distance))
 
+    @property
+    def straight_tail_periods(self) -> int:
+        """Periods of STRAIGHT flight the diverging evidence flies (settle + window)."""
+        ts = self.terminal
+        return math.ceil((ts.settle + ts.window) / self.model.period - 1e-9)
+
     def _diverging(self, state: FloatArray, u: FloatArray) -> DivergingFlightCertificate | str:
-        ts, m, d = self.terminal, self.model, self.safety_distance
+        m = self.model
         x = np.asarray(state).reshape(m.n, f16.NUM_STATES)
-        periods = math.ceil((ts.settle + ts.window) / m.period - 1e-9)
-        rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
+        rollout = m.simulate(x, np.tile(u, (self.straight_tail_periods, 1)), record_every=1)
+        return self.diverging_from_tail(state, rollout)
+
+    def diverging_from_tail(self, state: FloatArray, rollout: f16.Rollout) -> DivergingFlightCertificate | str:
+        """Diverging-flight evidence from ``state`` given its STRAIGHT tail, or why not.
+
+        ``rollout`` must be the flight of :attr:`straight_tail_periods` periods of
+        STRAIGHT from ``state`` with every state recorded (``record_every=1``), as
+        :meth:`certify_terminal` flies it; the LBC passes one assembled from reused
+        per-aircraft flights. The DM never takes it on trust: its own check flies
+        the tail again, and the kernel flies it once more.
+        """
+        ts, m, d = self.terminal, self.model, self.safety_distance
+        u = np.full(m.n, float(STRAIGHT))
         failure = check_flight(rollout, d)
         if failure is not None:
             return f"flying straight: {failure.reason}"

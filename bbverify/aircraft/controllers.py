@@ -190,7 +190,13 @@ def original_commands(advisory: NDArray[np.int64], coc: Literal["waypoint", "lev
 
 @dataclass
 class LbcStats:
-    """Where an LBC call spent its time."""
+    """Where an LBC call spent its time.
+
+    ``reused_periods`` counts aircraft-periods taken from an earlier flight of the
+    same call instead of flown again (incremental rollouts); ``anytime`` the calls
+    that returned a screened but not yet certified proposal because the budget left
+    no time for the terminal evidence.
+    """
 
     calls: int = 0
     rollout_time: float = 0.0
@@ -199,7 +205,27 @@ class LbcStats:
     terminal_attempts: int = 0
     gave_up: int = 0
     over_budget: int = 0
+    anytime: int = 0
+    flown_periods: int = 0
+    reused_periods: int = 0
     lengths: list[int] = field(default_factory=list)
+
+
+class _Tail:
+    """The STRAIGHT tail flown from the current state by the last terminal attempt."""
+
+    __slots__ = ("rollout",)
+
+    def __init__(self, rollout: f16.Rollout) -> None:
+        self.rollout = rollout
+
+
+def _rollout(states: FloatArray, positions: FloatArray, admissible: NDArray[np.bool_], dt: float) -> f16.Rollout:
+    steps = positions.shape[0] - 1
+    step_times = np.arange(steps + 1) * dt
+    for a in (states, positions, admissible, step_times):
+        a.flags.writeable = False
+    return f16.Rollout(states, step_times, positions, step_times, admissible, steps, dt)
 
 
 class AcasXuLBC:
@@ -226,6 +252,12 @@ class AcasXuLBC:
     numba_threads
         numba threads for the look-ahead rollouts (None: numba's default for the
         calling thread); see :func:`pinned_threads`.
+    incremental
+        Reuse flights within a call (default True; same proposals as False, tested):
+        see Notes.
+    anytime
+        Under a ``budget``, stop at the first screened prefix when the time left
+        would not cover its terminal evidence (default True); see Notes.
 
     Notes
     -----
@@ -235,6 +267,22 @@ class AcasXuLBC:
     certify (a cheap straight-line screen first, then the full terminal evidence).
     ACAS Xu memory starts from all-COC at every call, so the LBC is a function of
     the state.
+
+    *Incremental rollouts.* Each aircraft's flight depends only on its own state and
+    command codes (the autopilots are per aircraft; neighbours enter only through the
+    advisories, which are recomputed every period), and the fixed-step integrator
+    gives the same bits for an aircraft whichever other aircraft share the call. So
+    when the last terminal attempt flew the STRAIGHT tail from the current state,
+    an aircraft whose next command is STRAIGHT (clear of conflict) takes its next
+    period from that tail, and the next terminal attempt takes all but the last
+    period of its tail from it too: only aircraft whose advisory changed fly again.
+
+    *Anytime.* The prefixes are tried shortest first. With a budget, when the time
+    left is less than the slowest terminal attempt of this call or the previous one, a prefix that passes
+    the straight-line screen is returned without the LBC's own terminal evidence
+    (the DM builds and checks it anyway): a large fleet then degrades to proposals
+    the DM may reject (fewer AC steps), not to a missed period. Without a screened
+    prefix the call still raises at its budget.
     """
 
     def __init__(
@@ -246,6 +294,9 @@ class AcasXuLBC:
         coc: Literal["straight", "waypoint"] = "straight",
         budget: float | None = None,
         numba_threads: int | None = None,
+        *,
+        incremental: bool = True,
+        anytime: bool = True,
     ) -> None:
         self.model = model
         self.networks = networks
@@ -254,7 +305,13 @@ class AcasXuLBC:
         self.coc = coc
         self.budget = None if budget is None else float(budget)
         self.numba_threads = numba_threads
+        self.incremental = bool(incremental)
+        self.anytime = bool(anytime)
         self.stats = LbcStats()
+        # Slowest terminal attempt (s) of the previous call and of this one: the
+        # anytime rule's estimate of what the next attempt costs.
+        self._attempt_cost_previous = 0.0
+        self._attempt_cost = 0.0
 
     def __repr__(self) -> str:
         return f"AcasXuLBC(n={self.model.n}, horizon={self.horizon}, coc={self.coc!r})"
@@ -270,14 +327,88 @@ class AcasXuLBC:
         with pinned_threads(self.numba_threads):
             return self._propose(x, z, time.perf_counter())
 
+    # --- flights, full or incremental ------------------------------------------------
+    def _fly(self, x: FloatArray, codes: FloatArray, idx: NDArray[np.intp], record_every: int) -> f16.Rollout:
+        """Fly aircraft ``idx`` (their states ``x[idx]``) through the fleet codes ``(S, N)``."""
+        m = self.model
+        modes, params = m.autopilot_arrays(codes)
+        return f16.simulate_segments(
+            x[idx], modes[:, idx], params[:, idx], m.period, m.dt, record_every=record_every,
+            model=m.model, integrator=m.integrator,
+        )
+
+    def _period(self, fleet: FloatArray, u: FloatArray, tail: _Tail | None) -> tuple[FloatArray, FloatArray] | None:
+        """End states ``(N, 16)`` and positions ``(spp + 1, N, 2)`` of one period of ``u``
+        (None when the flight leaves the model's domain)."""
+        m, st = self.model, self.stats
+        spp = m.steps_per_period
+        reuse = np.zeros(m.n, dtype=bool) if tail is None else (u == STRAIGHT)
+        fly = np.flatnonzero(~reuse)
+        end = np.empty((m.n, f16.NUM_STATES))
+        pos = np.empty((spp + 1, m.n, 2))
+        if fly.size:
+            r = self._fly(fleet, u[None], fly, spp)
+            if not r.completed:
+                return None
+            end[fly] = r.states[-1]
+            pos[:, fly] = r.positions
+        if tail is not None and reuse.any():
+            t = tail.rollout
+            end[reuse] = t.states[spp, reuse]
+            pos[:, reuse] = t.positions[:spp + 1, reuse]
+        st.flown_periods += int(fly.size)
+        st.reused_periods += int(m.n - fly.size)
+        return end, pos
+
+    def _tail(self, fleet: FloatArray, previous: _Tail | None, reused: NDArray[np.bool_]) -> f16.Rollout | None:
+        """The STRAIGHT tail from ``fleet``, every state recorded; aircraft ``reused``
+        (which flew the first period of ``previous``) take all but its last period from it."""
+        m, st = self.model, self.stats
+        spp, periods = m.steps_per_period, self.checker.straight_tail_periods
+        k = periods * spp
+        straight = np.full(m.n, float(STRAIGHT))
+        if previous is None:
+            reused = np.zeros(m.n, dtype=bool)
+        states = np.empty((k + 1, m.n, f16.NUM_STATES))
+        positions = np.empty((k + 1, m.n, 2))
+        adm = np.empty((k + 1, m.n), dtype=bool)
+        fresh = np.flatnonzero(~reused)
+        if fresh.size:
+            r = self._fly(fleet, np.tile(straight, (periods, 1)), fresh, 1)
+            if not r.completed:
+                return None
+            states[:, fresh], positions[:, fresh], adm[:, fresh] = r.states, r.positions, r.admissible
+        if previous is not None and reused.any():
+            p, old = previous.rollout, np.flatnonzero(reused)
+            states[:k - spp + 1, old] = p.states[spp:, old]
+            positions[:k - spp + 1, old] = p.positions[spp:, old]
+            adm[:k - spp + 1, old] = p.admissible[spp:, old]
+            r = self._fly(np.asarray(p.states[-1]), straight[None], old, 1)
+            if not r.completed:
+                return None
+            states[k - spp + 1:, old] = r.states[1:]
+            positions[k - spp + 1:, old] = r.positions[1:]
+            adm[k - spp + 1:, old] = r.admissible[1:]
+        st.flown_periods += periods * int(fresh.size) + int(m.n - fresh.size)
+        st.reused_periods += (periods - 1) * int(m.n - fresh.size)
+        return _rollout(states, positions, adm, m.dt)
+
+    def _can_reuse(self) -> bool:
+        return (self.incremental and self.model.integrator == "rk4"
+                and self.checker.terminal.kind == "diverging" and self.checker.model is self.model)
+
+    # --- the look-ahead -------------------------------------------------------------
     def _propose(self, x: FloatArray, z: FloatArray, began: float) -> CommandSequence:
         m, st = self.model, self.stats
         st.calls += 1
+        self._attempt_cost_previous, self._attempt_cost = self._attempt_cost, 0.0
         advisor = AcasXuFleet(self.networks, m.n)
         fleet = np.asarray(x, dtype=np.float64).reshape(m.n, f16.NUM_STATES)
         commands = [np.asarray(z, dtype=np.float64)]
         straight = np.full(m.n, float(STRAIGHT))
         on_coc = float(STRAIGHT) if self.coc == "straight" else float(WAYPOINT)
+        reuse = self._can_reuse()
+        tail: _Tail | None = None
         try:
             for _ in range(self.horizon + 1):
                 start = time.perf_counter()
@@ -286,18 +417,33 @@ class AcasXuLBC:
                     raise LbcBudgetExceeded(
                         f"AcasXuLBC: past its budget of {self.budget} s after {len(commands) - 1} periods"
                     )
-                rollout = m.simulate(fleet, commands[-1][None])
+                u = commands[-1]
+                flown = self._period(fleet, u, tail if reuse else None)
                 st.rollout_time += time.perf_counter() - start
-                if not rollout.completed:
+                if flown is None:
                     break
-                fleet = np.asarray(rollout.states[-1])
-                if closer_than(np.asarray(rollout.positions), self.checker.safety_distance):
+                fleet, positions = flown
+                previous, reused = tail, (u == STRAIGHT)
+                tail = None
+                if closer_than(positions, self.checker.safety_distance):
                     break  # already unsafe: no continuation can repair the past
                 if self.checker.quick_diverging(fleet):
+                    estimate = max(self._attempt_cost, self._attempt_cost_previous)
+                    if (self.anytime and self.budget is not None and estimate > 0
+                            and time.perf_counter() - began + estimate > self.budget):
+                        st.anytime += 1
+                        break  # screened, not certified here: the DM decides
                     st.terminal_attempts += 1
                     start = time.perf_counter()
-                    evidence = self.checker.certify_terminal(fleet.reshape(-1), straight)
-                    st.terminal_time += time.perf_counter() - start
+                    rollout = self._tail(fleet, previous, reused) if reuse else None
+                    if rollout is not None:
+                        tail = _Tail(rollout)
+                        evidence = self.checker.diverging_from_tail(fleet.reshape(-1), rollout)
+                    else:
+                        evidence = self.checker.certify_terminal(fleet.reshape(-1), straight)
+                    spent = time.perf_counter() - start
+                    st.terminal_time += spent
+                    self._attempt_cost = max(self._attempt_cost, spent)
                     if not isinstance(evidence, str):
                         break
                 if len(commands) > self.horizon:

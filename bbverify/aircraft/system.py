@@ -44,6 +44,7 @@ from bbverify.aircraft.checker import FleetChecker, TerminalSettings
 from bbverify.aircraft.controllers import (
     AcasXuFleet,
     AcasXuLBC,
+    LbcStats,
     WaypointAC,
     original_commands,
     pinned_threads,
@@ -138,6 +139,9 @@ class AircraftRun:
     misses
         Deadline misses per controller, ``{"lbc": ..., "check": ...}``
         (see :func:`deadline_misses`).
+    lbc_stats
+        The LBC's :class:`~bbverify.aircraft.controllers.LbcStats` (None for the
+        original system, or when the LBC ran in a worker process).
     """
 
     scenario: CircleScenario
@@ -151,6 +155,7 @@ class AircraftRun:
     label: str = ""
     deadlines: tuple[float | None, float | None] = (None, None)
     misses: dict[str, int] = field(default_factory=dict)
+    lbc_stats: LbcStats | None = None
 
     @property
     def min_separation(self) -> tuple[float, float, int, int]:
@@ -277,6 +282,7 @@ def run_bsa(
         label=f"Black-Box Simplex ({terminal} certificate, {safety_distance:g} ft)",
         deadlines=(lbc_deadline, check_deadline),
         misses=deadline_misses(trace),
+        lbc_stats=None if isolation == "process" else lbc.stats,
     )
 
 
