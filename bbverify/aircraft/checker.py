@@ -198,6 +198,13 @@ class FleetChecker:
     terminal
         How to certify the repeated STRAIGHT command (:class:`TerminalSettings`).
 
+    accept_flights
+        Take the flights an LBC offers (:meth:`offer_flight`) instead of flying the
+        same sequence again (default False). Only for a DM that re-checks every
+        certificate in the kernel (``recheck=True``): the kernel flies the sequence
+        and the tail itself, so an offered flight can shorten the producer's work
+        but never change a verdict that counts.
+
     Notes
     -----
     A sequence must end in a command that has a terminal certificate: STRAIGHT for
@@ -207,8 +214,10 @@ class FleetChecker:
 
     def __init__(
         self, model: FleetModel, safety_distance: float, terminal: TerminalSettings | None = None,
-        assumptions: AircraftAssumptions | None = None,
+        assumptions: AircraftAssumptions | None = None, *, accept_flights: bool = False,
     ) -> None:
+        self.accept_flights = bool(accept_flights)
+        self._offered: tuple[bytes, f16.Rollout, f16.Rollout] | None = None
         self.model = model
         self.safety_distance = float(safety_distance)
         self.terminal = terminal or TerminalSettings()
@@ -382,6 +391,34 @@ class FleetChecker:
             radius=radius, phase=phase, deviation=deviation,
         )
 
+    # --- flights offered by the LBC ----------------------------------------------------
+    @staticmethod
+    def _flight_key(x: FloatArray, commands: FloatArray) -> bytes:
+        return (np.ascontiguousarray(x, dtype=np.float64).tobytes() + b"|"
+                + np.ascontiguousarray(commands, dtype=np.float64).tobytes())
+
+    def offer_flight(self, x: FloatArray, commands: FloatArray, flight: f16.Rollout, tail: f16.Rollout) -> None:
+        """Remember the flight of ``commands`` from ``x`` and the STRAIGHT tail after it.
+
+        ``flight`` holds positions and admissibility at every integration step of the
+        whole sequence and (at least) its final state as ``states[-1]``; ``tail`` is
+        the :attr:`straight_tail_periods` STRAIGHT tail from that final state with
+        every state recorded. The next :meth:`check` of exactly this ``(x, commands)``
+        uses them instead of flying (only with ``accept_flights``; one offer is kept).
+        """
+        if self.accept_flights:
+            self._offered = (self._flight_key(x, commands), flight, tail)
+
+    def _take_offer(self, x: FloatArray, commands: FloatArray) -> tuple[f16.Rollout, f16.Rollout] | None:
+        offer = self._offered  # one read: an abandoned LBC may offer concurrently
+        if (offer is None or not self.accept_flights or self.terminal.kind != "diverging"
+                or not np.all(commands[-1] == STRAIGHT)):
+            return None
+        key, flight, tail = offer
+        if key != self._flight_key(x, commands):
+            return None
+        return flight, tail
+
     # --- the checker protocol -----------------------------------------------------------
     def check(self, x: FloatArray, proposal: CommandSequence) -> CheckResult:
         """Fly ``proposal`` from fleet state ``x`` and certify it, or say why not."""
@@ -398,12 +435,19 @@ class FleetChecker:
                     Counterexample(k, "command:code", -1.0, np.array(x)),
                     f"command {k} holds an invalid code (integers 0..7 only)",
                 )
-        rollout = m.simulate(x.reshape(m.n, f16.NUM_STATES), commands)
+        offered = self._take_offer(x, commands)
+        if offered is None:
+            rollout = m.simulate(x.reshape(m.n, f16.NUM_STATES), commands)
+        else:
+            rollout = offered[0]
         failure = check_flight(rollout, d)
         if failure is not None:
             return failure
         final = np.asarray(rollout.states[-1]).reshape(-1)
-        evidence = self.certify_terminal(final, commands[-1])
+        if offered is None:
+            evidence = self.certify_terminal(final, commands[-1])
+        else:
+            evidence = self.diverging_from_tail(final, offered[1])
         if isinstance(evidence, str):
             return CheckResult.unknown(f"terminal not certified after {len(proposal)} commands: {evidence}")
         sep = min_pairwise_distance(np.asarray(rollout.positions)) if m.n > 1 else math.inf

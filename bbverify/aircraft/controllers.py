@@ -221,11 +221,13 @@ class _Tail:
 
 
 def _rollout(states: FloatArray, positions: FloatArray, admissible: NDArray[np.bool_], dt: float) -> f16.Rollout:
+    """A completed Rollout of assembled arrays (``states`` at evenly spaced steps)."""
     steps = positions.shape[0] - 1
     step_times = np.arange(steps + 1) * dt
-    for a in (states, positions, admissible, step_times):
+    times = step_times[::steps // (states.shape[0] - 1)].copy() if states.shape[0] > 1 else step_times[:1].copy()
+    for a in (states, positions, admissible, step_times, times):
         a.flags.writeable = False
-    return f16.Rollout(states, step_times, positions, step_times, admissible, steps, dt)
+    return f16.Rollout(states, times, positions, step_times, admissible, steps, dt)
 
 
 class AcasXuLBC:
@@ -337,28 +339,34 @@ class AcasXuLBC:
             model=m.model, integrator=m.integrator,
         )
 
-    def _period(self, fleet: FloatArray, u: FloatArray, tail: _Tail | None) -> tuple[FloatArray, FloatArray] | None:
-        """End states ``(N, 16)`` and positions ``(spp + 1, N, 2)`` of one period of ``u``
-        (None when the flight leaves the model's domain)."""
+    def _period(
+        self, fleet: FloatArray, u: FloatArray, tail: _Tail | None
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]] | None:
+        """End states ``(N, 16)``, positions ``(spp + 1, N, 2)`` and admissibility
+        ``(spp + 1, N)`` of one period of ``u`` (None when the flight leaves the model's
+        domain)."""
         m, st = self.model, self.stats
         spp = m.steps_per_period
         reuse = np.zeros(m.n, dtype=bool) if tail is None else (u == STRAIGHT)
         fly = np.flatnonzero(~reuse)
         end = np.empty((m.n, f16.NUM_STATES))
         pos = np.empty((spp + 1, m.n, 2))
+        adm = np.empty((spp + 1, m.n), dtype=bool)
         if fly.size:
             r = self._fly(fleet, u[None], fly, spp)
             if not r.completed:
                 return None
             end[fly] = r.states[-1]
             pos[:, fly] = r.positions
+            adm[:, fly] = r.admissible
         if tail is not None and reuse.any():
             t = tail.rollout
             end[reuse] = t.states[spp, reuse]
             pos[:, reuse] = t.positions[:spp + 1, reuse]
+            adm[:, reuse] = t.admissible[:spp + 1, reuse]
         st.flown_periods += int(fly.size)
         st.reused_periods += int(m.n - fly.size)
-        return end, pos
+        return end, pos, adm
 
     def _tail(self, fleet: FloatArray, previous: _Tail | None, reused: NDArray[np.bool_]) -> f16.Rollout | None:
         """The STRAIGHT tail from ``fleet``, every state recorded; aircraft ``reused``
@@ -409,6 +417,8 @@ class AcasXuLBC:
         on_coc = float(STRAIGHT) if self.coc == "straight" else float(WAYPOINT)
         reuse = self._can_reuse()
         tail: _Tail | None = None
+        flight: list[tuple[FloatArray, NDArray[np.bool_]]] = []  # positions, admissibility per period
+        certified: f16.Rollout | None = None
         try:
             for _ in range(self.horizon + 1):
                 start = time.perf_counter()
@@ -422,7 +432,8 @@ class AcasXuLBC:
                 st.rollout_time += time.perf_counter() - start
                 if flown is None:
                     break
-                fleet, positions = flown
+                fleet, positions, admissible = flown
+                flight.append((positions, admissible))
                 previous, reused = tail, (u == STRAIGHT)
                 tail = None
                 if closer_than(positions, self.checker.safety_distance):
@@ -445,6 +456,7 @@ class AcasXuLBC:
                     st.terminal_time += spent
                     self._attempt_cost = max(self._attempt_cost, spent)
                     if not isinstance(evidence, str):
+                        certified = rollout
                         break
                 if len(commands) > self.horizon:
                     st.gave_up += 1
@@ -455,4 +467,31 @@ class AcasXuLBC:
             st.inference_time += advisor.inference_time
         commands.append(straight)
         st.lengths.append(len(commands))
-        return CommandSequence(np.array(commands))
+        proposal = np.array(commands)
+        if certified is not None and self.checker.accept_flights:
+            self._offer(x, proposal, flight, certified)
+        return CommandSequence(proposal)
+
+    def _offer(
+        self, x: FloatArray, proposal: FloatArray,
+        flight: list[tuple[FloatArray, NDArray[np.bool_]]], tail: f16.Rollout,
+    ) -> None:
+        """Hand the DM's checker the flight of ``proposal`` and the tail after it.
+
+        The proposal's last period is the first period of the certified tail, and
+        the DM's terminal evidence starts one period later: its tail is this one's
+        periods 2.. plus one more period (flown here, every aircraft reused).
+        """
+        m = self.model
+        spp = m.steps_per_period
+        final = np.asarray(tail.states[spp])
+        dm_tail = self._tail(final, _Tail(tail), np.ones(m.n, dtype=bool))
+        if dm_tail is None:
+            return
+        positions = np.concatenate([flight[0][0]] + [p[1:] for p, _ in flight[1:]]
+                                   + [np.asarray(tail.positions[1:spp + 1])])
+        adm = np.concatenate([flight[0][1]] + [a[1:] for _, a in flight[1:]]
+                             + [np.asarray(tail.admissible[1:spp + 1])])
+        x0 = np.asarray(x, dtype=np.float64).reshape(m.n, f16.NUM_STATES)
+        self.checker.offer_flight(np.asarray(x, dtype=np.float64).reshape(-1), proposal,
+                                  _rollout(np.stack([x0, final]), positions, adm, m.dt), dm_tail)

@@ -207,7 +207,8 @@ def aircraft_system(
     """
     nets = networks if isinstance(networks, NetworkSet) else load_networks(networks)
     model = scenario.model()
-    checker = FleetChecker(model, safety_distance, TerminalSettings(kind=terminal))
+    # The LBC may hand its flights to the producer only when the kernel re-flies them.
+    checker = FleetChecker(model, safety_distance, TerminalSettings(kind=terminal), accept_flights=recheck)
     s0 = CommandSequence(np.full((1, scenario.n), float(CIRCLE)))
     x0 = scenario.initial_state().reshape(-1)
     first = DecisionModule(checker, s0, recheck=recheck).verify_initial(x0)

@@ -24,4 +24,5 @@ def test_bench_aircraft_quick_prints_every_table():
     assert "whole step ms/aircraft" in text
     assert "| ratio 6 / 3 |" in text
     # Both table rows (deadlines on and off) for the quick fleet.
-    assert "| 3 (90,000 ft) | on |" in text and "| 3 (90,000 ft) | off |" in text
+    assert "| 3 (90,000 ft) | on |" in text
+    assert "| 3 (90,000 ft) | off |" in text

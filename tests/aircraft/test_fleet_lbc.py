@@ -93,7 +93,7 @@ def test_incremental_tail_equals_a_fresh_flight(networks):
     reused = np.zeros(model.n, dtype=bool)
     reused[[0, 3, 8, 10]] = True
     u = np.where(reused, float(STRAIGHT), 1.0)
-    end, _ = lbc._period(x, u, prev)
+    end, _, _ = lbc._period(x, u, prev)
     tail = lbc._tail(end, prev, reused)
     fresh = model.simulate(end, np.tile(straight, (periods, 1)), record_every=1)
     np.testing.assert_array_equal(tail.states, fresh.states)
@@ -136,4 +136,58 @@ def test_anytime_never_fires_without_a_budget(networks):
     x = x0.reshape(-1)
     z = WaypointAC(model.n)(x)
     np.testing.assert_array_equal(a(x, z).commands, b(x, z).commands)
-    assert a.stats.anytime == 0 and b.stats.anytime == 0
+    assert a.stats.anytime == 0
+    assert b.stats.anytime == 0
+
+
+def _same_result(a, b):
+    assert (a.verdict, a.reason, repr(a.min_margin)) == (b.verdict, b.reason, repr(b.min_margin))
+    ca, cb = a.certificate, b.certificate
+    assert (ca is None) == (cb is None)
+    if ca is not None:
+        np.testing.assert_array_equal(ca.commands, cb.commands)
+        assert ca.min_separation == cb.min_separation
+        for name in ("state", "track", "speed_lo", "speed_hi", "witness"):
+            np.testing.assert_array_equal(getattr(ca.terminal, name), getattr(cb.terminal, name))
+
+
+def test_offered_flights_give_the_flown_checks_results(networks, bsa_states):
+    """The DM's producer with the LBC's flights returns what flying returns, bit for bit,
+    and the kernel (which flies everything itself) agrees."""
+    from bbverify import kernel
+
+    model, states = bsa_states
+    offered = FleetChecker(model, 1500.0, accept_flights=True)
+    flying = FleetChecker(model, 1500.0)
+    lbc = AcasXuLBC(model, networks, offered)
+    used = 0
+    for x in states:
+        p = lbc(x, WaypointAC(model.n)(x))
+        used += offered._take_offer(x, p.commands) is not None
+        a, b = offered.check(x, p), flying.check(x, p)
+        _same_result(a, b)
+        if a.certificate is not None:
+            assert kernel.check(a.certificate, offered.problem).verdict == b.verdict
+    assert used > 0
+
+
+def test_an_offer_for_another_sequence_or_state_is_ignored(networks, bsa_states):
+    model, states = bsa_states
+    checker = FleetChecker(model, 1500.0, accept_flights=True)
+    lbc = AcasXuLBC(model, networks, checker)
+    for x in states:  # the first state whose proposal the LBC certified (so offered)
+        p = lbc(x, WaypointAC(model.n)(x))
+        if checker._take_offer(x, p.commands) is not None:
+            break
+    else:
+        pytest.fail("no proposal was certified by the LBC along the run")
+    other = p.commands.copy()
+    other[0, 0] = 1.0
+    assert checker._take_offer(x, other) is None
+    y = x.copy()
+    y[0] += 1e-9
+    assert checker._take_offer(y, p.commands) is None
+    # A checker that does not accept flights never takes one.
+    plain = FleetChecker(model, 1500.0)
+    AcasXuLBC(model, networks, plain)(x, WaypointAC(model.n)(x))
+    assert plain._take_offer(x, p.commands) is None

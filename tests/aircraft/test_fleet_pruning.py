@@ -130,7 +130,8 @@ def test_chunk_boxes_cover_every_chord():
         for c, s in enumerate(starts):
             e = min(int(s) + chunk, 100)
             seg = pos[s:e + 1]
-            assert np.all(seg >= lo[c]) and np.all(seg <= hi[c])
+            assert np.all(seg >= lo[c])
+            assert np.all(seg <= hi[c])
         assert starts[-1] + chunk >= 100
 
 
