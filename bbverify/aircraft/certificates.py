@@ -612,7 +612,7 @@ def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckR
         return CheckResult.unknown(
             f"kernel: aircraft {k} strays {err[k]:.1f} ft from its claimed circle (claimed {dev[k]:.1f})"
         )
-    sep = float(pairwise_distances(np.asarray(rollout.positions)).min()) - d if n > 1 else math.inf
+    sep = min_pairwise_distance(np.asarray(rollout.positions)) - d if n > 1 else math.inf
     what = (f"kernel: circling proved separated at every step for {flown:g} s "
             f"({settle_periods * model.period:g} s transient + {flown - settle_periods * model.period:g} s); "
             "beyond that the circle fit is assumed to persist (assumption A-CIRCLE, not proved)")
