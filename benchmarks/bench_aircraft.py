@@ -21,9 +21,10 @@ machine is shared, so absolute times are noisy; look at medians, tails and ratio
     ACAS Xu evaluation alone under 1 BLAS thread and the default.
 ``scaling``
     Cost per aircraft at 15/30/60/120/240 aircraft with the work per aircraft held
-    constant: copies of the paper's 15-aircraft scenario (90,000 ft circle) tiled
-    400,000 ft apart (beyond the networks' 60,760 ft range and the look-ahead's
-    reach), so every aircraft meets the same conflicts whatever the fleet size
+    constant: copies of the paper's 15-aircraft scenario (90,000 ft circle, headings
+    perturbed by up to 0.05 rad, the same in every copy) tiled 400,000 ft apart
+    (beyond the networks' 60,760 ft range and the look-ahead's reach), so every
+    aircraft meets the same conflicts whatever the fleet size
     (a single circle of growing diameter changes the conflicts instead: at 240
     aircraft, 18,850 ft apart, nobody diverges within the LBC's horizon). A short
     Black-Box Simplex run per size, no deadlines: per-step LBC, DM check (with its
@@ -73,19 +74,25 @@ TABLE_VARIANTS: tuple[bool, ...] = (True, False)
 REAL = Path(__file__).resolve().parents[2] / "shared" / "acasxu"
 TILE = CircleScenario(15, 90000.0)
 TILE_SPACING = 400000.0
+#: Heading perturbation (rad) of the tiles, the same pattern in every tile: the exact
+#: circle is a tie that ACAS Xu breaks on last bits, which the offsets change, so exact
+#: copies drift apart (proposal lengths 23 / 23 / 18 / 18 for 1 / 2 / 4 / 8 copies);
+#: perturbed copies take the same decisions.
+TILE_HEADING_JITTER = 0.05
 
 
 class TiledScenario:
     """``tiles`` copies of the 15-aircraft circle scenario on a square grid, far apart.
 
     Duck-types :class:`CircleScenario` for :func:`run_bsa` (``n``, ``diameter``,
-    ``initial_state``, ``model``). The copies differ only in the last bits of their
-    coordinates (the offsets are exact, the sums round), so they may take slightly
-    different decisions.
+    ``initial_state``, ``model``). Every copy's headings are perturbed by the same
+    pattern (``heading_jitter``, see :data:`TILE_HEADING_JITTER`); the waypoints stay
+    the unperturbed scenario's.
     """
 
-    def __init__(self, tiles: int, base: CircleScenario = TILE, spacing: float = TILE_SPACING) -> None:
-        self.tiles, self.base, self.spacing = tiles, base, spacing
+    def __init__(self, tiles: int, base: CircleScenario = TILE, spacing: float = TILE_SPACING,
+                 heading_jitter: float = TILE_HEADING_JITTER) -> None:
+        self.tiles, self.base, self.spacing, self.heading_jitter = tiles, base, spacing, heading_jitter
         self.n = tiles * base.n
         self.diameter = base.diameter
 
@@ -99,6 +106,8 @@ class TiledScenario:
         off = self._offsets()
         x[:, f16.PN] += off[:, 0]
         x[:, f16.PE] += off[:, 1]
+        k = np.arange(self.n) % self.base.n
+        x[:, f16.PSI] += self.heading_jitter * np.sin(1.7 * k + 0.3)
         return x
 
     def model(self, **kwargs: object) -> FleetModel:
@@ -219,7 +228,8 @@ def part_threads(n: int, steps: int, networks: NetworkSet) -> None:
 
 def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
     print(f"\n## cost per aircraft with constant work per aircraft (tiles of the {TILE.n}-aircraft scenario "
-          f"{TILE_SPACING:,.0f} ft apart), {steps} BSA steps without deadlines, medians per step; "
+          f"{TILE_SPACING:,.0f} ft apart, headings perturbed by up to {TILE_HEADING_JITTER} rad), {steps} BSA "
+          "steps without deadlines, medians per step; "
           f"threads BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS}")
     print("| fleet | pairs in range | LBC ms/aircraft | DM check ms/aircraft | ACAS Xu inference ms/aircraft "
           "| whole step ms/aircraft | proposal length median | load |")
