@@ -28,8 +28,11 @@ machine is shared, so absolute times are noisy; look at medians, tails and ratio
     (a single circle of growing diameter changes the conflicts instead: at 240
     aircraft, 18,850 ft apart, nobody diverges within the LBC's horizon). A short
     Black-Box Simplex run per size, no deadlines: per-step LBC, DM check (with its
-    kernel re-check), ACAS Xu inference and whole step, median per aircraft, then
-    the ratio of the largest fleet's cost per aircraft to the smallest's.
+    kernel re-check), ACAS Xu inference and whole step, median per aircraft; the LBC
+    and the check per aircraft-period of the step's proposal (the DM accepts or
+    rejects the whole fleet's proposal, so the copies' look-aheads couple through it
+    and the proposals grow with the number of copies); then the ratio of the largest
+    fleet's cost to the smallest's.
 
 The real networks are read from ``--networks`` (default ``../shared/acasxu`` when it
 exists); without them the project's own networks are used, and the header says so.
@@ -232,8 +235,8 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
           "steps without deadlines, medians per step; "
           f"threads BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS}")
     print("| fleet | pairs in range | LBC ms/aircraft | DM check ms/aircraft | ACAS Xu inference ms/aircraft "
-          "| whole step ms/aircraft | proposal length median | load |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| whole step ms/aircraft | proposal length median | LBC / DM check us per aircraft-period | load |")
+    print("|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
         tiles = max(1, round(n / TILE.n))
@@ -246,14 +249,22 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
                       blas_threads=DEFAULT_BLAS_THREADS, numba_threads=DEFAULT_NUMBA_THREADS)
         t = run.timings
         per = [1e3 * float(np.median(t[k])) / scenario.n for k in ("lbc", "check", "inference", "total")]
-        lengths = run.lbc_stats.lengths if run.lbc_stats is not None and run.lbc_stats.lengths else [0]
+        lengths = np.array(run.lbc_stats.lengths if run.lbc_stats is not None else [], dtype=float)
+        # Work of a step: aircraft x periods of its proposal (the LBC flies them, the
+        # check flies them and the tail twice); without deadlines one proposal per step.
+        if lengths.size == len(t["lbc"]):
+            work = scenario.n * lengths
+            per += [1e6 * float(np.median(t["lbc"] / work)), 1e6 * float(np.median(t["check"] / work))]
+        else:
+            per += [math.nan, math.nan]
         rows.append(per)
         print(f"| {scenario.n} | {pairs} | {per[0]:.2f} | {per[1]:.2f} | {per[2]:.2f} | {per[3]:.2f} | "
-              f"{np.median(lengths):.0f} | {_load()} |", flush=True)
+              f"{np.median(lengths) if lengths.size else math.nan:.0f} | {per[4]:.0f} / {per[5]:.0f} | {_load()} |",
+              flush=True)
     if len(rows) > 1:
-        ratio = [rows[-1][k] / rows[0][k] for k in range(4)]
+        ratio = [rows[-1][k] / rows[0][k] for k in range(6)]
         print(f"| ratio {sizes[-1]} / {sizes[0]} | | {ratio[0]:.2f} | {ratio[1]:.2f} | {ratio[2]:.2f} | "
-              f"{ratio[3]:.2f} | | |")
+              f"{ratio[3]:.2f} | | {ratio[4]:.2f} / {ratio[5]:.2f} | |")
 
 
 def main() -> None:
