@@ -38,6 +38,7 @@ from bbverify.aircraft.fleet import (
 from bbverify.aircraft.geometry import (
     circling_pair_min_distance,
     diverging_witness_margin,
+    min_pairwise_distance,
     pair_indices,
     pairwise_distances,
     ray_min_distance,
@@ -118,22 +119,33 @@ def _best_witness(
     rel: FloatArray, dv: FloatArray, track_i: FloatArray, track_j: FloatArray,
     speed_i: FloatArray, speed_j: FloatArray, tol: float, d: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per pair, the witness among directions between unit(dp) and unit(dv) that
-    maximises the smaller of the two margins (position margin over d, velocity
-    margin in ft/s scaled by 10 s); returns (w, position margin, velocity margin)."""
+    """Per pair, a witness among directions between unit(dp) and unit(dv): unit(dp)
+    when it passes, else the one that maximises the smaller of the two margins
+    (position margin over d, velocity margin in ft/s scaled by 10 s); returns (w,
+    position margin, velocity margin). A pair passes here iff some direction of the
+    search passes (the same answer as maximising for every pair)."""
     a_p = np.arctan2(rel[:, 1], rel[:, 0])
     a_v = np.arctan2(dv[:, 1], dv[:, 0])
     gap = np.mod(a_v - a_p + math.pi, 2 * math.pi) - math.pi
     best_w = np.stack([np.cos(a_p), np.sin(a_p)], 1)
     best_p, best_v = diverging_witness_margin(rel, best_w, track_i, track_j, speed_i, speed_j, tol)
     best_score = np.minimum(best_p - d, 10.0 * best_v)
+    # Pairs the first direction already proves keep it (the search could only raise
+    # their score, never turn a pass into a fail): far, diverging pairs (most of a large
+    # fleet) cost one test; the rest search as before.
+    todo = np.flatnonzero(~((best_p > d) & (best_v >= 0)))
+    if todo.size == 0:
+        return best_w, best_p, best_v
+    rel_t, a_pt, gap_t = rel[todo], a_p[todo], gap[todo]
+    args_t = (track_i[todo], track_j[todo], speed_i[todo], speed_j[todo], tol)
     for f in np.linspace(0.1, 1.0, 10):
-        ang = a_p + f * gap
+        ang = a_pt + f * gap_t
         w = np.stack([np.cos(ang), np.sin(ang)], 1)
-        pm, vm = diverging_witness_margin(rel, w, track_i, track_j, speed_i, speed_j, tol)
+        pm, vm = diverging_witness_margin(rel_t, w, *args_t)
         score = np.minimum(pm - d, 10.0 * vm)
-        better = score > best_score
-        best_w[better], best_p[better], best_v[better], best_score[better] = (
+        better = score > best_score[todo]
+        rows = todo[better]
+        best_w[rows], best_p[rows], best_v[rows], best_score[rows] = (
             w[better], pm[better], vm[better], score[better]
         )
     return best_w, best_p, best_v
@@ -232,11 +244,29 @@ class FleetChecker:
         i, j = pair_indices(n)
         return bool(np.all(ray_min_distance(pos[i] - pos[j], vel[i] - vel[j]) > self.safety_distance))
 
+    @property
+    def straight_tail_periods(self) -> int:
+        """Periods of STRAIGHT flight the diverging evidence flies (settle + window)."""
+        ts = self.terminal
+        return math.ceil((ts.settle + ts.window) / self.model.period - 1e-9)
+
     def _diverging(self, state: FloatArray, u: FloatArray) -> DivergingFlightCertificate | str:
-        ts, m, d = self.terminal, self.model, self.safety_distance
+        m = self.model
         x = np.asarray(state).reshape(m.n, f16.NUM_STATES)
-        periods = math.ceil((ts.settle + ts.window) / m.period - 1e-9)
-        rollout = m.simulate(x, np.tile(u, (periods, 1)), record_every=1)
+        rollout = m.simulate(x, np.tile(u, (self.straight_tail_periods, 1)), record_every=1)
+        return self.diverging_from_tail(state, rollout)
+
+    def diverging_from_tail(self, state: FloatArray, rollout: f16.Rollout) -> DivergingFlightCertificate | str:
+        """Diverging-flight evidence from ``state`` given its STRAIGHT tail, or why not.
+
+        ``rollout`` must be the flight of :attr:`straight_tail_periods` periods of
+        STRAIGHT from ``state`` with every state recorded (``record_every=1``), as
+        :meth:`certify_terminal` flies it; the LBC passes one assembled from reused
+        per-aircraft flights. The DM never takes it on trust: its own check flies
+        the tail again, and the kernel flies it once more.
+        """
+        ts, m, d = self.terminal, self.model, self.safety_distance
+        u = np.full(m.n, float(STRAIGHT))
         failure = check_flight(rollout, d)
         if failure is not None:
             return f"flying straight: {failure.reason}"
@@ -376,6 +406,6 @@ class FleetChecker:
         evidence = self.certify_terminal(final, commands[-1])
         if isinstance(evidence, str):
             return CheckResult.unknown(f"terminal not certified after {len(proposal)} commands: {evidence}")
-        sep = float(pairwise_distances(rollout.positions).min()) if m.n > 1 else math.inf
+        sep = min_pairwise_distance(np.asarray(rollout.positions)) if m.n > 1 else math.inf
         cert = FleetRolloutCertificate(x0=x, commands=commands, min_separation=sep, terminal=evidence)
         return CheckResult.safe(cert, sep - d)
