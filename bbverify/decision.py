@@ -72,6 +72,9 @@ class Decision:
         The checker's result, when it produced one.
     kernel_verdict
         The kernel's verdict on the certificate (None when not re-checked).
+    kernel_reason
+        The kernel's reason for that verdict: what the acceptance rests on (for
+        example which terminal theorem or assumption); None when not re-checked.
     """
 
     accepted: bool
@@ -80,6 +83,7 @@ class Decision:
     check_time: float
     result: CheckResult | None = None
     kernel_verdict: Verdict | None = None
+    kernel_reason: str | None = None
 
 
 def decide(
@@ -180,6 +184,7 @@ def _decide_trusted(
     if config.deadline is not None and time.perf_counter() - start > config.deadline:
         return reject(f"check exceeded its deadline of {config.deadline} s", result.verdict, result)
     kernel_verdict: Verdict | None = None
+    kernel_reason: str | None = None
     if config.recheck:
         if problem is None:
             return reject(
@@ -200,7 +205,7 @@ def _decide_trusted(
         if rechecked[0] != "ok" or not isinstance(rechecked[1], CheckResult):
             why = "timed out" if rechecked[0] == "timeout" else f"failed: {rechecked[1]!r}"
             return reject(f"kernel re-check {why}", result.verdict, result)
-        kernel_verdict = rechecked[1].verdict
+        kernel_verdict, kernel_reason = rechecked[1].verdict, rechecked[1].reason
         if kernel_verdict is not Verdict.SAFE:
             return reject(
                 f"kernel rejected the certificate: {rechecked[1].reason}",
@@ -208,7 +213,8 @@ def _decide_trusted(
             )
         if config.deadline is not None and time.perf_counter() - start > config.deadline:
             return reject(f"check exceeded its deadline of {config.deadline} s", result.verdict, result, kernel_verdict)
-    return Decision(True, Verdict.SAFE, result.reason, time.perf_counter() - start, result, kernel_verdict)
+    return Decision(True, Verdict.SAFE, result.reason, time.perf_counter() - start, result, kernel_verdict,
+                    kernel_reason)
 
 
 class DecisionModule:

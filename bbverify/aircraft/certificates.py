@@ -13,12 +13,18 @@ only the claims under test.
 What "forever" rests on (stated in each certificate's docstring, and tested against
 long simulations in ``tests/casestudies/test_aircraft_certificates.py``):
 
-* **Diverging straight flight** (assumption A-SL): once every aircraft has flown
-  straight and level, settled (|roll| <= ``settled_roll_deg``), through a window in
-  which every ground velocity lies within ``track_tol`` of its nominal track and
-  inside its speed interval, its ground velocity stays in that set forever (the
-  autopilot holds wings level, altitude and speed, and the residual turn after
-  settling is exponentially small). Under A-SL the witness test is a proof.
+* **Diverging straight flight**, proved forever by THM-ASL (``proofs/THM-ASL.md``)
+  where it applies: when the fleet flies the STRAIGHT autopilot at the set points
+  the theorem holds for (:func:`bbverify.aircraft.f16.asl.proved_invariant`) and an
+  aircraft's state at the end of the re-flown tail lies in the proved invariant set
+  S, its ground track stays forever within a proved cone around its heading and its
+  ground speed within proved bounds (the ODE of the model contracts on S). The
+  witness test over those cones is then a proof. An aircraft the theorem does not
+  cover falls back on **assumption A-SL**: once it has flown straight and level,
+  settled (|roll| <= ``settled_roll_deg``), through a window in which every ground
+  velocity lies within ``track_tol`` of its nominal track and inside its speed
+  interval, its ground velocity stays in that set forever. The verdict's reason says
+  which aircraft rest on which (:data:`PROVED_TAG`, :data:`ASSUMED_TAG`).
 * **Circling** (bounded horizon; assumption A-CIRCLE beyond it): the kernel flies the
   constant circling command for the problem's ``circling_horizon`` seconds (after the
   transient) and checks model limits and separation at every integration step: that
@@ -54,6 +60,8 @@ from numpy.typing import NDArray
 
 from bbverify import kernel
 from bbverify.aircraft import f16
+from bbverify.aircraft.f16 import asl
+from bbverify.aircraft.f16._model import MODEL_MORELLI
 from bbverify.aircraft.fleet import CIRCLE, STRAIGHT, FleetModel, is_valid_codes
 from bbverify.aircraft.geometry import (
     ROUNDING,
@@ -70,11 +78,13 @@ from bbverify.kernel._guard import guarded
 from bbverify.verdict import CheckResult, Counterexample
 
 __all__ = [
+    "ASSUMED_TAG",
     "ASSUMPTIONS_KEY",
     "AircraftAssumptions",
     "CirclingCertificate",
     "DivergingFlightCertificate",
     "FleetRolloutCertificate",
+    "PROVED_TAG",
     "PaperDivergenceCertificate",
     "assumptions_of",
     "check_flight",
@@ -85,6 +95,11 @@ FloatArray = NDArray[np.float64]
 _C = TypeVar("_C")
 
 ASSUMPTIONS_KEY = "aircraft_assumptions"
+
+#: In a SAFE diverging-flight verdict's reason: every aircraft is covered by THM-ASL.
+PROVED_TAG = "forever by THM-ASL"
+#: In a SAFE diverging-flight verdict's reason: some aircraft rest on assumption A-SL.
+ASSUMED_TAG = "under assumption A-SL"
 
 #: Physical bounds of certificate fields: anything outside is malformed. No F-16
 #: turns faster than ~26 deg/s even instantaneously (9 g at ~650 ft/s); no ACAS Xu
@@ -254,8 +269,16 @@ class DivergingFlightCertificate(TerminalCertificate):
     in the cones of half-angle ``T_v`` with speeds in ``[speed_lo, speed_hi]``. Under
     assumption A-SL (module docstring) the pair never comes closer than d.
 
+    THM-ASL (module docstring): the kernel flies ``max(S + W, proved_after)``
+    seconds; every aircraft whose end state lies in the theorem's invariant set takes
+    the theorem's cone (centred on its heading, half-angle from its Lyapunov value)
+    and speed bounds in place of the claimed ones, and needs no settled window; the
+    others are checked as above, under A-SL. ``proved_after`` (s, 0 for none) is the
+    producer's hint of how long to fly until every aircraft is in that set; it only
+    lengthens the flight the kernel checks.
+
     Claims (re-derived by the kernel): ``track``, ``speed_lo``, ``speed_hi``,
-    ``witness``. Parameters (from the problem's :class:`AircraftAssumptions` ``P``;
+    ``witness``, ``proved_after``. Parameters (from the problem's :class:`AircraftAssumptions` ``P``;
     the certificate's fields of the same name only tighten):
     ``S = max(settle, P.settle)``, ``W = max(window, P.window)``,
     ``R = min(settled_roll_deg, P.settled_roll_deg)``, ``T_w = min(track_tol,
@@ -271,11 +294,13 @@ class DivergingFlightCertificate(TerminalCertificate):
     speed_lo: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     speed_hi: FloatArray = field(default_factory=lambda: np.zeros(0), repr=False)
     witness: FloatArray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    proved_after: float = 0.0
 
     def validate(self) -> None:
         """Load-time bounds of every field (NaN, inf and unphysical values are malformed)."""
         _terminal_fields(self)
         n = np.size(self.state) // f16.NUM_STATES
+        _real(self.proved_after, "proved_after", 0.0, MAX_TAIL_SECONDS)
         _real(self.settle, "settle", 0.0, MAX_TAIL_SECONDS)
         _real(self.window, "window", 0.0, MAX_TAIL_SECONDS)
         _real(self.settled_roll_deg, "settled_roll_deg", 0.0, 90.0)
@@ -496,28 +521,45 @@ def _seconds(value: object, name: str) -> float:
     return _real(value, name, 0.0, MAX_TAIL_SECONDS)
 
 
+def proved_straight_level(model: FleetModel) -> asl.StraightLevelInvariant | None:
+    """THM-ASL's invariant for the fleet's STRAIGHT set points, or None where it does not apply.
+
+    The theorem is proved for the Morelli model with the default flags at stored set
+    points (:func:`bbverify.aircraft.f16.asl.proved_invariant`); the fleet model flies
+    those flags always, so only the aerodynamic model and the set points decide.
+    """
+    if model.model != "morelli":
+        return None
+    return asl.proved_invariant(model.h_set, model.v_set, MODEL_MORELLI, 0)
+
+
 @kernel.register(DivergingFlightCertificate)
 @guarded
 def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -> CheckResult:
-    """Re-fly settle + window, re-check the settled window and every pair's witness.
+    """Re-fly the straight tail, then prove every pair's witness over each aircraft's cone.
 
-    The premises of A-SL come from the problem (:class:`AircraftAssumptions`); the
-    certificate's ``settle``, ``window``, ``settled_roll_deg`` and ``track_tol`` can
-    only tighten them (see :class:`DivergingFlightCertificate`).
+    Every aircraft whose end state lies in THM-ASL's invariant set takes the theorem's
+    cone and speed bounds (proved forever); the others take the claimed cone and
+    speeds, checked over the settled window, under A-SL. The premises of A-SL come
+    from the problem (:class:`AircraftAssumptions`); the certificate's ``settle``,
+    ``window``, ``settled_roll_deg``, ``track_tol`` and ``proved_after`` can only
+    tighten them or lengthen the flight (see :class:`DivergingFlightCertificate`).
     """
     model, d = fleet_problem_parts(problem)
     a = assumptions_of(problem)
     n = model.n
     settle = max(_seconds(cert.settle, "settle"), a.settle)
     window = max(_seconds(cert.window, "window"), a.window)
+    proved_after = _real(cert.proved_after, "proved_after", 0.0, MAX_TAIL_SECONDS)
     roll_bound = min(_real(cert.settled_roll_deg, "settled_roll_deg", 0.0, 90.0), a.settled_roll_deg)
     cert_tol = _real(cert.track_tol, "track_tol", 0.0, math.pi / 4)
     tol_window, tol_future = min(cert_tol, a.track_tol), max(cert_tol, a.track_tol)
     track = _array(cert.track, "track", (n,), -4 * math.pi, 4 * math.pi)
     lo = _array(cert.speed_lo, "speed_lo", (n,), 0.0, MAX_SPEED)
     hi = _array(cert.speed_hi, "speed_hi", (n,), 0.0, MAX_SPEED)
-    # Whole periods covering settle + window (the window only grows by rounding up).
-    periods = math.ceil((settle + window) / model.period - 1e-9)
+    # Whole periods covering the flight (the window only grows by rounding up).
+    flown = max(settle + window, proved_after)
+    periods = math.ceil(flown / model.period - 1e-9)
     rollout = _fly_tail(cert, model, d, STRAIGHT, periods * model.period)
     if isinstance(rollout, CheckResult):
         return rollout
@@ -526,24 +568,44 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
     positions = np.asarray(rollout.positions[settle_steps:])
     if positions.shape[0] < 2:
         return CheckResult.unknown("kernel: the settled window is empty")
-    roll = np.abs(states[..., f16.PHI])
-    if not np.all(roll <= math.radians(roll_bound)):
-        return CheckResult.unknown(
-            f"kernel: not settled: roll up to {math.degrees(float(np.nanmax(roll))):.2f} deg in the window "
-            f"(bound {roll_bound:g} deg)"
-        )
-    speed, heading = _window_velocities(positions, model.dt)
-    gap = np.abs(np.mod(heading - track + math.pi, 2 * math.pi) - math.pi)
-    with np.errstate(over="raise", invalid="raise"):
-        inside = (np.all(gap <= tol_window) and np.all(speed >= lo + a.speed_slack)
-                  and np.all(speed <= hi - a.speed_slack))
-    if not inside:
-        return CheckResult.unknown(
-            "kernel: a window velocity lies outside the claimed track/speed set "
-            f"(cone {tol_window:.3g} rad, speed slack {a.speed_slack:g} ft/s)"
-        )
+    invariant = proved_straight_level(model)
+    end_states = np.asarray(rollout.states[-1])
+    cones = [None if invariant is None else invariant.covers(end_states[k]) for k in range(n)]
+    assumed = np.array([c is None for c in cones], dtype=bool)
+    if assumed.any():
+        # A-SL's premises, for the aircraft THM-ASL does not cover.
+        roll = np.abs(states[:, assumed, f16.PHI])
+        if not np.all(roll <= math.radians(roll_bound)):
+            return CheckResult.unknown(
+                f"kernel: not settled: roll up to {math.degrees(float(np.nanmax(roll))):.2f} deg in the "
+                f"window (bound {roll_bound:g} deg) of an aircraft outside THM-ASL's invariant set"
+            )
+        speed, heading = _window_velocities(positions[:, assumed], model.dt)
+        gap = np.abs(np.mod(heading - track[assumed] + math.pi, 2 * math.pi) - math.pi)
+        with np.errstate(over="raise", invalid="raise"):
+            inside = (np.all(gap <= tol_window) and np.all(speed >= lo[assumed] + a.speed_slack)
+                      and np.all(speed <= hi[assumed] - a.speed_slack))
+        if not inside:
+            return CheckResult.unknown(
+                "kernel: a window velocity lies outside the claimed track/speed set "
+                f"(cone {tol_window:.3g} rad, speed slack {a.speed_slack:g} ft/s)"
+            )
+    # Each aircraft's forever velocity set: the proved cone where THM-ASL covers it.
+    center, half = track.copy(), np.full(n, tol_future)
+    s_lo, s_hi = lo.copy(), hi.copy()
+    for k, cone in enumerate(cones):
+        if cone is not None:
+            center[k], half[k] = cone.track_center, cone.track_halfwidth
+            s_lo[k], s_hi[k] = cone.speed_lo, cone.speed_hi
+    proved = n - int(assumed.sum())
+    if proved == n:
+        basis = f"{PROVED_TAG} for all {n} aircraft (each in the proved invariant set after {flown:g} s)"
+    else:
+        basis = (f"THM-ASL covers {proved} of {n} aircraft, the other {n - proved} {ASSUMED_TAG} "
+                 f"(settle {settle:g} s, window {window:g} s, roll <= {roll_bound:g} deg, "
+                 f"track cone {tol_future:.3g} rad)")
     if n == 1:
-        return CheckResult.safe(cert, math.inf, "kernel: single aircraft (assumption A-SL)")
+        return CheckResult.safe(cert, math.inf, f"kernel: single aircraft; {basis}")
     i, j = pair_indices(n)
     w = _array(cert.witness, "witness", (i.size, 2), -2.0, 2.0)
     norms = np.hypot(w[:, 0], w[:, 1])
@@ -554,7 +616,8 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
     dp = end[i] - end[j]
     with np.errstate(over="raise", invalid="raise"):
         pos_m, vel_m = diverging_witness_margin(
-            dp, w, track[i], track[j], np.stack([lo[i], hi[i]], 1), np.stack([lo[j], hi[j]], 1), tol_future
+            dp, w, center[i], center[j], np.stack([s_lo[i], s_hi[i]], 1),
+            np.stack([s_lo[j], s_hi[j]], 1), half[i], half[j],
         )
         slack = ROUNDING * (1.0 + np.abs(end).max())
         good = (pos_m - slack > d) & (vel_m >= 0)
@@ -566,9 +629,7 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
         )
     return CheckResult.safe(
         cert, float(pos_m.min() - d),
-        f"kernel: diverging straight flight proved for {settle + window:g} s flown; forever under "
-        f"assumption A-SL (settle {settle:g} s, window {window:g} s, roll <= {roll_bound:g} deg, "
-        f"track cone {tol_future:.3g} rad)",
+        f"kernel: diverging straight flight checked for {periods * model.period:g} s flown; {basis}",
     )
 
 

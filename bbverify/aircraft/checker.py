@@ -26,8 +26,10 @@ from bbverify.aircraft.certificates import (
     FleetRolloutCertificate,
     PaperDivergenceCertificate,
     check_flight,
+    proved_straight_level,
 )
 from bbverify.aircraft.f16._constants import G0
+from bbverify.aircraft.f16.asl import ProvedCone
 from bbverify.aircraft.fleet import (
     CIRCLE,
     STRAIGHT,
@@ -75,6 +77,11 @@ class TerminalSettings:
         Seconds of circling transient before the fitted period.
     paper_tail, paper_increasing
         The paper variant's tail and "increasing for several seconds".
+    proved_extension
+        Seconds of STRAIGHT flight the diverging evidence may add after settle +
+        window (whole periods) until every aircraft lies in THM-ASL's invariant set,
+        so that the certificate rests on the theorem rather than on A-SL; 0 never
+        extends (aircraft already inside at settle + window are still proved).
     """
 
     kind: str = "diverging"
@@ -86,10 +93,15 @@ class TerminalSettings:
     circle_settle: float = 30.0
     paper_tail: float = 6.0
     paper_increasing: float = 4.0
+    proved_extension: float = 20.0
 
     def __post_init__(self) -> None:
         if self.kind not in ("diverging", "paper"):
             raise InvalidArgument(f"kind: expected 'diverging' or 'paper', got {self.kind!r}")
+        if not (isinstance(self.proved_extension, float | int) and 0.0 <= self.proved_extension <= 600.0):
+            raise InvalidArgument(
+                f"proved_extension: expected seconds in [0, 600], got {self.proved_extension!r}"
+            )
 
     def check_granted(self, a: AircraftAssumptions) -> None:
         """Raise unless every certificate these settings produce needs only what ``a`` grants.
@@ -117,7 +129,7 @@ class TerminalSettings:
 
 def _best_witness(
     rel: FloatArray, dv: FloatArray, track_i: FloatArray, track_j: FloatArray,
-    speed_i: FloatArray, speed_j: FloatArray, tol: float, d: float,
+    speed_i: FloatArray, speed_j: FloatArray, tol_i: FloatArray, tol_j: FloatArray, d: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Per pair, a witness among directions between unit(dp) and unit(dv): unit(dp)
     when it passes, else the one that maximises the smaller of the two margins
@@ -128,7 +140,7 @@ def _best_witness(
     a_v = np.arctan2(dv[:, 1], dv[:, 0])
     gap = np.mod(a_v - a_p + math.pi, 2 * math.pi) - math.pi
     best_w = np.stack([np.cos(a_p), np.sin(a_p)], 1)
-    best_p, best_v = diverging_witness_margin(rel, best_w, track_i, track_j, speed_i, speed_j, tol)
+    best_p, best_v = diverging_witness_margin(rel, best_w, track_i, track_j, speed_i, speed_j, tol_i, tol_j)
     best_score = np.minimum(best_p - d, 10.0 * best_v)
     # Pairs the first direction already proves keep it (the search could only raise
     # their score, never turn a pass into a fail): far, diverging pairs (most of a large
@@ -137,7 +149,7 @@ def _best_witness(
     if todo.size == 0:
         return best_w, best_p, best_v
     rel_t, a_pt, gap_t = rel[todo], a_p[todo], gap[todo]
-    args_t = (track_i[todo], track_j[todo], speed_i[todo], speed_j[todo], tol)
+    args_t = (track_i[todo], track_j[todo], speed_i[todo], speed_j[todo], tol_i[todo], tol_j[todo])
     for f in np.linspace(0.1, 1.0, 10):
         ang = a_pt + f * gap_t
         w = np.stack([np.cos(ang), np.sin(ang)], 1)
@@ -270,31 +282,46 @@ class FleetChecker:
         failure = check_flight(rollout, d)
         if failure is not None:
             return f"flying straight: {failure.reason}"
+        states, positions = np.asarray(rollout.states), np.asarray(rollout.positions)
+        proof = self._proved_cones(states, positions)
+        if isinstance(proof, str):
+            return proof
+        cones, proved_after, states, positions = proof
+        n = m.n
+        assumed = np.array([c is None for c in cones], dtype=bool)
         k0 = round(ts.settle / m.dt)
-        roll = np.abs(np.asarray(rollout.states[k0:])[..., f16.PHI])
-        if roll.max() > math.radians(ts.settled_roll_deg):
-            return f"not settled after {ts.settle} s (roll {math.degrees(roll.max()):.1f} deg)"
-        dp = np.diff(np.asarray(rollout.positions[k0:]), axis=0) / m.dt
+        dp = np.diff(positions[k0:], axis=0) / m.dt
         speed = np.hypot(dp[..., 0], dp[..., 1])
         heading = np.arctan2(dp[..., 1], dp[..., 0])
         track = heading[-1]
         tol = math.radians(ts.track_tol_deg)
-        gap = np.abs(np.mod(heading - track + math.pi, 2 * math.pi) - math.pi)
-        if gap.max() > tol:
-            return f"track still turning in the window ({math.degrees(gap.max()):.2f} deg)"
+        if assumed.any():
+            # A-SL's premises, for the aircraft outside THM-ASL's invariant set.
+            roll = np.abs(states[k0:, assumed, f16.PHI])
+            if roll.max() > math.radians(ts.settled_roll_deg):
+                return f"not settled after {ts.settle} s (roll {math.degrees(roll.max()):.1f} deg)"
+            gap = np.abs(np.mod(heading[:, assumed] - track[assumed] + math.pi, 2 * math.pi) - math.pi)
+            if gap.max() > tol:
+                return f"track still turning in the window ({math.degrees(gap.max()):.2f} deg)"
         # The kernel requires the window speeds inside [lo + slack, hi - slack] for the
         # problem's slack (<= ours); 1e-6 ft/s more absorbs the rounding of lo + slack.
         lo = np.maximum(speed.min(axis=0) - ts.speed_slack - 1e-6, 0.0)
         hi = speed.max(axis=0) + ts.speed_slack + 1e-6
-        if m.n == 1:
+        # The velocity sets the kernel will use: THM-ASL's cone where it covers.
+        center, half, s_lo, s_hi = track.copy(), np.full(n, tol), lo.copy(), hi.copy()
+        for k, cone in enumerate(cones):
+            if cone is not None:
+                center[k], half[k] = cone.track_center, cone.track_halfwidth
+                s_lo[k], s_hi[k] = cone.speed_lo, cone.speed_hi
+        if n == 1:
             w = np.zeros((0, 2))
         else:
-            i, j = pair_indices(m.n)
-            end = np.asarray(rollout.positions[-1])
+            i, j = pair_indices(n)
+            end = positions[-1]
             rel = end[i] - end[j]
             w, pos_m, vel_m = _best_witness(
-                rel, dp[-1, i] - dp[-1, j], track[i], track[j],
-                np.stack([lo[i], hi[i]], 1), np.stack([lo[j], hi[j]], 1), tol, d,
+                rel, dp[-1, i] - dp[-1, j], center[i], center[j],
+                np.stack([s_lo[i], s_hi[i]], 1), np.stack([s_lo[j], s_hi[j]], 1), half[i], half[j], d,
             )
             bad = (pos_m <= d) | (vel_m < 0)
             if bad.any():
@@ -303,8 +330,46 @@ class FleetChecker:
         return DivergingFlightCertificate(
             state=np.asarray(state, dtype=np.float64).reshape(-1), command=u, settle=ts.settle,
             window=ts.window, settled_roll_deg=ts.settled_roll_deg, track_tol=tol, track=track,
-            speed_lo=lo, speed_hi=hi, witness=w,
+            speed_lo=lo, speed_hi=hi, witness=w, proved_after=proved_after,
         )
+
+    def _proved_cones(
+        self, states: FloatArray, positions: FloatArray
+    ) -> tuple[list[ProvedCone | None], float, FloatArray, FloatArray] | str:
+        """THM-ASL's cones at the end of the straight tail, extended while that helps.
+
+        Returns the per-aircraft cones (None: outside the invariant set), the
+        certificate's ``proved_after`` and the states and positions of the flight the
+        kernel will check. ``proved_after`` is 0 when the tail as flown is used (every
+        aircraft proved already, or no extension of at most ``proved_extension``
+        seconds brings them all in), else the seconds of the extended flight. A
+        string says why the extension failed (a limit or a separation).
+        """
+        m, d = self.model, self.safety_distance
+        invariant = proved_straight_level(m)
+        if invariant is None:
+            return [None] * m.n, 0.0, states, positions
+        cones = [invariant.covers(x) for x in states[-1]]
+        extra = math.floor(self.terminal.proved_extension / m.period + 1e-9)
+        if all(c is not None for c in cones) or extra < 1:
+            return cones, 0.0, states, positions
+        u = np.full(m.n, float(STRAIGHT))
+        ext = m.simulate(states[-1], np.tile(u, (extra, 1)), record_every=1)
+        spp = m.steps_per_period
+        ext_states, ext_positions = np.asarray(ext.states), np.asarray(ext.positions)
+        for k in range(1, extra + 1):
+            if ext.completed_steps < k * spp:
+                break
+            at = [invariant.covers(x) for x in ext_states[k * spp]]
+            if all(c is not None for c in at):
+                failure = check_flight(ext, d, last_step=k * spp)
+                if failure is not None:
+                    return f"flying straight into THM-ASL's set: {failure.reason}", 0.0
+                periods = (states.shape[0] - 1) // spp + k
+                return (at, periods * m.period,
+                        np.concatenate([states, ext_states[1 : k * spp + 1]]),
+                        np.concatenate([positions, ext_positions[1 : k * spp + 1]]))
+        return cones, 0.0, states, positions
 
     def _paper(self, state: FloatArray, u: FloatArray) -> PaperDivergenceCertificate | str:
         ts, m = self.terminal, self.model

@@ -144,6 +144,17 @@ def output_stem(args: argparse.Namespace) -> str:
     return "_".join(parts)
 
 
+def _basis_line(result: object) -> str:
+    """What the accepted straight-flight certificates' "forever" rests on."""
+    basis: dict[str, int] = getattr(result, "straight_basis", {})
+    total = sum(basis.values())
+    if total == 0:
+        return "  straight-flight certs          0 accepted"
+    proved = basis.get("THM-ASL", 0)
+    return (f"  straight-flight certs {total:9d} accepted: {proved} proved forever by THM-ASL "
+            f"({100 * proved / total:.0f}%), {total - proved} under assumption A-SL")
+
+
 def _pct(a: np.ndarray, q: float) -> float:
     return float(np.percentile(a, q)) if a.size else float("nan")
 
@@ -199,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
             f"  AC actuated          {sum(s == 'advanced' for s in tr.sources):10d} of {tr.steps} steps"
             f" ({100 * tr.transparency:.0f}%)",
             f"  rejections           {len(tr.rejections):10d}" + (f" at steps {list(tr.rejections)[:15]}" if tr.rejections else ""),
+            _basis_line(result),
             "  controllers run      " + ("in-process" if isolation_option(args) is None
                                          else "in a worker process (--isolation process)"),
             "  per-step time (s)        median      p95      max",

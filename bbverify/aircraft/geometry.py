@@ -334,7 +334,7 @@ def ray_min_distance(dp: FloatArray, dv: FloatArray) -> FloatArray:
     return np.where(dot >= 0, now, later)
 
 
-def _cos_bounds(angle_gap: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
+def _cos_bounds(angle_gap: FloatArray, tol: float | FloatArray) -> tuple[FloatArray, FloatArray]:
     """min and max of cos(g + a) over |a| <= tol, for gaps g wrapped to [-pi, pi]."""
     g = np.abs(np.mod(angle_gap + math.pi, 2 * math.pi) - math.pi)
     lo = np.cos(np.minimum(g + tol, math.pi))
@@ -349,7 +349,8 @@ def diverging_witness_margin(
     track_j: FloatArray,
     speed_i: FloatArray,
     speed_j: FloatArray,
-    track_tol: float,
+    track_tol: float | FloatArray,
+    track_tol_j: float | FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Margins of the diverging-straight-flight test for rows of aircraft pairs.
 
@@ -364,7 +365,10 @@ def diverging_witness_margin(
     speed_i, speed_j
         ``(P, 2)`` ground-speed intervals ``[lo, hi]`` (ft/s, lo >= 0).
     track_tol
-        Every future ground track stays within this angle (rad) of the nominal one.
+        Every future ground track stays within this angle (rad) of the nominal one: a
+        number, or ``(P,)`` per pair for aircraft i.
+    track_tol_j
+        The same for aircraft j (default: ``track_tol``).
 
     Returns
     -------
@@ -384,7 +388,7 @@ def diverging_witness_margin(
     w = np.asarray(witness, dtype=np.float64)
     w_angle = np.arctan2(w[:, 1], w[:, 0])  # from north toward east
     lo_i, _ = _cos_bounds(w_angle - track_i, track_tol)
-    _, hi_j = _cos_bounds(w_angle - track_j, track_tol)
+    _, hi_j = _cos_bounds(w_angle - track_j, track_tol if track_tol_j is None else track_tol_j)
     # min over s in [a, b] of s c = a c if c >= 0 else b c; max likewise.
     min_i = np.where(lo_i >= 0, speed_i[:, 0] * lo_i, speed_i[:, 1] * lo_i)
     max_j = np.where(hi_j >= 0, speed_j[:, 1] * hi_j, speed_j[:, 0] * hi_j)

@@ -40,6 +40,7 @@ from threadpoolctl import threadpool_limits
 
 from bbverify.aircraft import f16
 from bbverify.aircraft.acasxu.advisory import NetworkSet, load_networks
+from bbverify.aircraft.certificates import ASSUMED_TAG, PROVED_TAG
 from bbverify.aircraft.checker import FleetChecker, TerminalSettings
 from bbverify.aircraft.controllers import (
     AcasXuFleet,
@@ -142,6 +143,10 @@ class AircraftRun:
     lbc_stats
         The LBC's :class:`~bbverify.aircraft.controllers.LbcStats` (None for the
         original system, or when the LBC ran in a worker process).
+    straight_basis
+        Accepted proposals ending in diverging straight flight, by what the kernel's
+        forever rests on: ``{"THM-ASL": proved for every aircraft, "A-SL": some
+        aircraft under the assumption}`` (see :func:`straight_basis`).
     """
 
     scenario: CircleScenario
@@ -156,6 +161,7 @@ class AircraftRun:
     deadlines: tuple[float | None, float | None] = (None, None)
     misses: dict[str, int] = field(default_factory=dict)
     lbc_stats: LbcStats | None = None
+    straight_basis: dict[str, int] = field(default_factory=dict)
 
     @property
     def min_separation(self) -> tuple[float, float, int, int]:
@@ -167,6 +173,15 @@ class AircraftRun:
         k, p = np.unravel_index(int(np.argmin(dist)), dist.shape)
         i, j = pair_indices(n)
         return float(dist[k, p]), float(self.times[k]), int(i[p]), int(j[p])
+
+
+def straight_basis(kernel_reason: str | None) -> str | None:
+    """``"THM-ASL"`` or ``"A-SL"`` for an accepted diverging-flight verdict's reason, else None."""
+    if kernel_reason is None or "diverging straight flight" not in kernel_reason:
+        return None
+    if PROVED_TAG in kernel_reason:
+        return "THM-ASL"
+    return "A-SL" if ASSUMED_TAG in kernel_reason else None
 
 
 def _fly(model: FleetModel, x0: FloatArray, commands: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -260,6 +275,7 @@ def run_bsa(
     inference: list[float] = []
     totals: list[float] = []
     seen_inference = 0.0  # the LBC's cumulative network time at the previous step
+    basis = {"THM-ASL": 0, "A-SL": 0}
 
     def on_step(i: int, record: StepRecord) -> None:
         nonlocal seen_inference
@@ -268,6 +284,10 @@ def run_bsa(
         inference.append(lbc.stats.inference_time - seen_inference)
         seen_inference = lbc.stats.inference_time
         totals.append(record.ac_time + record.lbc_time + check_times[-1])
+        if record.decision is not None and record.decision.accepted:
+            b = straight_basis(record.decision.kernel_reason)
+            if b is not None:
+                basis[b] += 1
         if progress is not None:
             progress(i, record)
 
@@ -283,6 +303,7 @@ def run_bsa(
         deadlines=(lbc_deadline, check_deadline),
         misses=deadline_misses(trace),
         lbc_stats=None if isolation == "process" else lbc.stats,
+        straight_basis=basis,
     )
 
 
