@@ -137,6 +137,10 @@ class AircraftAssumptions:
         proved part of the circling certificate).
     paper_tail, paper_increasing, paper_roll_limit_deg
         The paper's (unsound) condition.
+    thm_asl
+        Use THM-ASL where it applies (default). False makes every aircraft of a
+        diverging-flight certificate rest on A-SL, as before the theorem (for
+        comparisons, and to exercise the A-SL path).
     """
 
     settle: float = 10.0
@@ -149,9 +153,14 @@ class AircraftAssumptions:
     paper_tail: float = 6.0
     paper_increasing: float = 4.0
     paper_roll_limit_deg: float = 15.0
+    thm_asl: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.thm_asl, bool):
+            raise InvalidArgument(f"thm_asl: expected True or False, got {self.thm_asl!r}")
         for f in fields(self):
+            if f.name == "thm_asl":
+                continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, float | int) or not (0.0 < v <= MAX_TAIL_SECONDS):
                 raise InvalidArgument(f"{f.name}: expected a number in (0, {MAX_TAIL_SECONDS:g}], got {v!r}")
@@ -568,7 +577,7 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
     positions = np.asarray(rollout.positions[settle_steps:])
     if positions.shape[0] < 2:
         return CheckResult.unknown("kernel: the settled window is empty")
-    invariant = proved_straight_level(model)
+    invariant = proved_straight_level(model) if a.thm_asl else None
     end_states = np.asarray(rollout.states[-1])
     cones = [None if invariant is None else invariant.covers(end_states[k]) for k in range(n)]
     assumed = np.array([c is None for c in cones], dtype=bool)
@@ -602,10 +611,10 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
         basis = f"{PROVED_TAG} for all {n} aircraft (each in the proved invariant set after {flown:g} s)"
     else:
         basis = (f"THM-ASL covers {proved} of {n} aircraft, the other {n - proved} {ASSUMED_TAG} "
-                 f"(settle {settle:g} s, window {window:g} s, roll <= {roll_bound:g} deg, "
-                 f"track cone {tol_future:.3g} rad)")
+                 f"(roll <= {roll_bound:g} deg, track cone {tol_future:.3g} rad)")
     if n == 1:
-        return CheckResult.safe(cert, math.inf, f"kernel: single aircraft; {basis}")
+        return CheckResult.safe(cert, math.inf, f"kernel: single aircraft, straight flight "
+                                f"(settle {settle:g} s, window {window:g} s); {basis}")
     i, j = pair_indices(n)
     w = _array(cert.witness, "witness", (i.size, 2), -2.0, 2.0)
     norms = np.hypot(w[:, 0], w[:, 1])
@@ -629,7 +638,8 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
         )
     return CheckResult.safe(
         cert, float(pos_m.min() - d),
-        f"kernel: diverging straight flight checked for {periods * model.period:g} s flown; {basis}",
+        f"kernel: diverging straight flight checked for {periods * model.period:g} s flown "
+        f"(settle {settle:g} s, window {window:g} s); {basis}",
     )
 
 

@@ -346,7 +346,7 @@ class FleetChecker:
         string says why the extension failed (a limit or a separation).
         """
         m, d = self.model, self.safety_distance
-        invariant = proved_straight_level(m)
+        invariant = proved_straight_level(m) if self.assumptions.thm_asl else None
         if invariant is None:
             return [None] * m.n, 0.0, states, positions
         cones = [invariant.covers(x) for x in states[-1]]

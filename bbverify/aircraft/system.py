@@ -177,7 +177,7 @@ class AircraftRun:
 
 def straight_basis(kernel_reason: str | None) -> str | None:
     """``"THM-ASL"`` or ``"A-SL"`` for an accepted diverging-flight verdict's reason, else None."""
-    if kernel_reason is None or "diverging straight flight" not in kernel_reason:
+    if kernel_reason is None or "straight flight" not in kernel_reason:
         return None
     if PROVED_TAG in kernel_reason:
         return "THM-ASL"

@@ -3,6 +3,7 @@ adversarial controllers, and the original system against the reference scenarios
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,6 +14,9 @@ from hypothesis import strategies as st
 from bbverify import CommandSequence, DecisionModule, Verdict, kernel
 from bbverify.aircraft.acasxu.advisory import load_networks
 from bbverify.aircraft.certificates import (
+    ASSUMPTIONS_KEY,
+    PROVED_TAG,
+    AircraftAssumptions,
     CirclingCertificate,
     DivergingFlightCertificate,
     FleetRolloutCertificate,
@@ -154,7 +158,14 @@ def test_kernel_rejects_tampered_aircraft_certificates(own_networks):
     )
     forged = FleetRolloutCertificate(x0=cert.x0, commands=cert.commands,
                                      min_separation=cert.min_separation, terminal=narrow)
-    assert kernel.check(forged, problem).verdict is not Verdict.SAFE
+    # Under A-SL the claimed speeds are what "forever" rests on: rejected.
+    asl_only = dataclasses.replace(
+        problem, extra={**problem.extra, ASSUMPTIONS_KEY: AircraftAssumptions(thm_asl=False)})
+    assert kernel.check(forged, asl_only).verdict is not Verdict.SAFE
+    # Under THM-ASL the theorem's cones replace the claims, so the verdict may stand,
+    # but only as a proof for every aircraft.
+    result = kernel.check(forged, problem)
+    assert result.verdict is not Verdict.SAFE or PROVED_TAG in result.reason
     # The same evidence for a sequence that flies the AC's collision course longer.
     longer = np.vstack([np.full((20, bsa.plant.model.n), float(WAYPOINT)), cert.commands])
     assert kernel.check_proposal(cert, problem, x, longer).verdict is not Verdict.SAFE

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from bbverify.aircraft import f16
+from bbverify.aircraft.certificates import AircraftAssumptions
 from bbverify.aircraft.checker import FleetChecker
 from bbverify.aircraft.fleet import CIRCLE, STRAIGHT, FleetModel
 from bbverify.sequence import CommandSequence
@@ -30,10 +31,13 @@ def model_for(x: np.ndarray, v_set: float = 807.0) -> FleetModel:
 
 
 @functools.cache
-def diverging():
-    """(checker, x0, rollout certificate): two aircraft flying apart, STRAIGHT."""
+def diverging(thm_asl: bool = True):
+    """(checker, x0, rollout certificate): two aircraft flying apart, STRAIGHT.
+
+    ``thm_asl=False``: the problem does not use THM-ASL, so the terminal rests on A-SL.
+    """
     x = pair_state(20000.0, 0.0, math.pi)
-    checker = FleetChecker(model_for(x), SAFETY)
+    checker = FleetChecker(model_for(x), SAFETY, assumptions=AircraftAssumptions(thm_asl=thm_asl))
     result = checker.check(x, CommandSequence(np.full((1, 2), float(STRAIGHT))))
     assert result.is_safe, result.reason
     return checker, x, result.certificate

@@ -52,7 +52,8 @@ def test_forged_empty_window_on_a_collision_course_is_not_safe():
 
 
 def test_certificate_parameters_only_tighten():
-    checker, _, cert = diverging()
+    # On the A-SL path (the problem does not grant THM-ASL), where the premises matter.
+    checker, _, cert = diverging(thm_asl=False)
     term = cert.terminal
     problem = checker.problem
     assert kernel.check(term, problem).is_safe
