@@ -68,6 +68,19 @@ def test_covers_settled_scenario_states(inv, n: int, diameter: float) -> None:
     )
 
 
+def test_covers_states_settled_after_a_turn(inv) -> None:
+    """20 s of a 30 deg bank, then STRAIGHT: outside S at 10 s, inside at 16 s (measured)."""
+    x0 = CircleScenario(3, 90000).initial_state()[:1]
+    xb = f16.rollout(
+        x0, [f16.BANK_HOLD], [[math.radians(30.0), H_CMD, V_CMD, 0.0]], 20.0
+    )[-1]
+    xs = _straight(xb, 16.0)
+    assert inv.covers(xs[10][0]) is None
+    cone = inv.covers(xs[16][0])
+    assert cone is not None
+    assert cone.track_halfwidth < math.radians(0.2)
+
+
 def test_covers_rejects_states_outside_s_and_bad_input(inv) -> None:
     x = np.zeros(16)
     x[RED] = inv.xhat
@@ -113,6 +126,16 @@ def _boundary_state(inv, u: np.ndarray, shrink: float, psi: float) -> np.ndarray
     x[RED] = inv.xhat + z * inv.scale
     x[f16.PSI] = psi
     return x
+
+
+@given(u=st.lists(st.floats(-1, 1), min_size=13, max_size=13), psi=st.floats(-4.0, 4.0))
+@settings(max_examples=60)
+def test_covers_boundary_is_sharp(inv, u, psi) -> None:
+    """Just inside the boundary of S: a cone; just outside (1e-7 relative in V): None."""
+    inside = _boundary_state(inv, np.array(u), 1e-7, psi)
+    outside = _boundary_state(inv, np.array(u), -2e-7, psi)
+    assert inv.covers(inside) is not None
+    assert inv.covers(outside) is None
 
 
 def _track_and_speed(x: np.ndarray) -> tuple[float, float]:

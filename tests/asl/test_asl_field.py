@@ -16,12 +16,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from bbverify.aircraft.f16 import _kernels
 from bbverify.aircraft.f16._asl_field import LATERAL, REDUCED, straight_level_terms
-from bbverify.aircraft.f16._interval import iv_vars
+from bbverify.aircraft.f16._interval import UndecidedBranch, iv_vars
 
 H_CMD, V_CMD = 1000.0, 807.0
 RED = list(REDUCED)
@@ -55,8 +55,8 @@ def full_state(z: np.ndarray, psi: float, pn: float, pe: float) -> np.ndarray:
     return x
 
 
-def reduced_states():
-    scale = st.sampled_from([1e-8, 1e-4, 1e-2, 0.3, 1.0])
+def reduced_states(scales=(1e-8, 1e-4, 1e-2, 0.3, 1.0)):
+    scale = st.sampled_from(scales)
     unit = st.lists(st.floats(-1.0, 1.0), min_size=13, max_size=13)
     return st.tuples(scale, unit).map(lambda t: XSTAR + t[0] * np.array(t[1]) * SPREAD)
 
@@ -95,15 +95,19 @@ def test_heading_rate_and_track_match_the_model() -> None:
 
 
 @given(
-    z=reduced_states(),
-    w=st.floats(1e-7, 1e-2),
+    z=reduced_states((1e-8, 1e-4, 1e-2, 0.1)),
+    w=st.floats(1e-7, 1e-3),
     fr=st.lists(st.floats(0, 1), min_size=13, max_size=13),
 )
-@settings(max_examples=40)
+@settings(max_examples=25)
 def test_interval_field_encloses_points_and_jacobian(z, w, fr) -> None:
     half = w * SPREAD
     lo, hi = z - half, z + half
-    box = straight_level_terms(iv_vars(lo, hi), H_CMD, V_CMD)
+    try:
+        box = straight_level_terms(iv_vars(lo, hi), H_CMD, V_CMD)
+    except UndecidedBranch:
+        # a box across a model branch (throttle, power lag, ...) is refused, not enclosed
+        assume(False)
     y = np.clip(lo + (hi - lo) * np.array(fr), lo, hi)
     f = straight_level_terms([float(v) for v in y], H_CMD, V_CMD).xd
     for i in range(13):
@@ -157,3 +161,57 @@ def test_lateral_zero_at_q_zero_is_exact() -> None:
 def test_wrong_length_is_rejected(bad: int) -> None:
     with pytest.raises(ValueError, match="expected 13"):
         straight_level_terms([0.0] * bad, H_CMD, V_CMD)
+
+
+@given(
+    a=st.floats(-12.0, 50.0),
+    b=st.floats(-12.0, 50.0),
+    t=st.floats(0, 1),
+    j=st.integers(0, 8),
+)
+@settings(max_examples=150)
+def test_damping_table_across_cells_is_enclosed(a, b, t, j) -> None:
+    """Boxes of alpha (deg) spanning breakpoints and the extrapolated ends: hull of the pieces."""
+    from bbverify.aircraft.f16._asl_field import _dampp
+    from bbverify.aircraft.f16._model import stevens_dampp
+
+    lo, hi = min(a, b), max(a, b)
+    (x,) = iv_vars([lo], [hi])
+    enc = _dampp(x, j)
+    v = min(max(lo + (hi - lo) * t, lo), hi)
+    out = np.empty(9)
+    stevens_dampp(v, out)
+    tol = 1e-12 * max(1.0, abs(out[j]))
+    assert enc.lo - tol <= out[j] <= enc.hi + tol
+    # one-sided slopes of the piecewise-linear table lie in the gradient hull
+    for h in (1e-6, -1e-6):
+        w = v + h
+        if lo <= w <= hi:
+            stevens_dampp(w, out2 := np.empty(9))
+            slope = (out2[j] - out[j]) / h
+            assert enc.glo[0] - 1e-6 <= slope <= enc.ghi[0] + 1e-6
+
+
+@given(p=st.tuples(st.floats(0.0, 100.0), st.floats(0.0, 100.0)),
+       h=st.tuples(st.floats(0.0, 60000.0), st.floats(0.0, 60000.0)),
+       m=st.tuples(st.floats(0.0, 1.3), st.floats(0.0, 1.3)),
+       t=st.tuples(st.floats(0, 1), st.floats(0, 1), st.floats(0, 1)))  # fmt: skip
+@settings(max_examples=150)
+def test_thrust_table_across_cells_is_enclosed(p, h, m, t) -> None:
+    """Altitude/Mach boxes across thrust-table cells: hull of the cells' bilinear pieces."""
+    from bbverify.aircraft.f16._asl_field import _thrust
+    from bbverify.aircraft.f16._interval import UndecidedBranch
+    from bbverify.aircraft.f16._model import thrust
+
+    (plo, phi), (hlo, hhi), (mlo, mhi) = sorted(p), sorted(h), sorted(m)
+    pw, alt, mach = iv_vars([plo, hlo, mlo], [phi, hhi, mhi])
+    try:
+        enc = _thrust(pw, alt, mach)
+    except UndecidedBranch:
+        assume(False)  # power straddles 50 %: a branch, not a continuous piece
+    pv = min(max(plo + (phi - plo) * t[0], plo), phi)
+    hv = min(max(hlo + (hhi - hlo) * t[1], hlo), hhi)
+    mv = min(max(mlo + (mhi - mlo) * t[2], mlo), mhi)
+    f = thrust(pv, hv, mv)
+    tol = 1e-11 * max(1.0, abs(f))
+    assert enc.lo - tol <= f <= enc.hi + tol

@@ -135,6 +135,10 @@ class StraightLevelInvariant:
     def covers(self, x16: FloatArray) -> ProvedCone | None:
         """The forever cone of a state in S, or None (not in S, wrong shape, NaN/inf).
 
+        The cone holds for the aircraft flying STRAIGHT at (``h_cmd``, ``v_cmd``)
+        from this state on, with the model and flags of the proof (the caller
+        checks that; :func:`proved_invariant` only hands out matching invariants).
+
         Parameters
         ----------
         x16 : (16,) float64
@@ -273,6 +277,18 @@ def proved_invariant(
     ------
     MalformedCertificate
         The stored proof data is malformed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> inv = proved_invariant(1000.0, 807.0, 0, 0)
+    >>> x = np.zeros(16)
+    >>> x[list(REDUCED_INDICES)] = inv.xhat
+    >>> cone = inv.covers(x)
+    >>> cone.speed_lo < 806.13 < cone.speed_hi
+    True
+    >>> proved_invariant(1000.0, 806.0, 0, 0) is None
+    True
     """
     inv = _stored()
     if (float(h_cmd), float(v_cmd), int(model), int(flags)) != (
