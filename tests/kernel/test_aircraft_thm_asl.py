@@ -27,7 +27,7 @@ from bbverify.aircraft.certificates import (
     proved_straight_level,
 )
 from bbverify.aircraft.checker import FleetChecker, TerminalSettings
-from bbverify.aircraft.fleet import SL, STRAIGHT
+from bbverify.aircraft.fleet import CIRCLE, STRAIGHT
 from bbverify.aircraft.geometry import pairwise_distances
 from bbverify.errors import MalformedCertificate
 from bbverify.sequence import CommandSequence
@@ -36,15 +36,17 @@ from .aircraft_scenes import SAFETY, diverging, model_for, pair_state
 
 
 def _turned_trio(extension: float = 20.0) -> tuple[FleetChecker, np.ndarray, np.ndarray]:
-    """Three aircraft flying apart; aircraft 0 has just banked hard (SL) for 20 s."""
+    """Three aircraft flying apart; aircraft 0 has just circled (54 deg bank) for 4 s
+    starting 400 ft above the altitude set point, so after 16 s of STRAIGHT it is still
+    settling (outside THM-ASL's set) while the others are inside."""
     x = np.stack([
-        f16.initial_state(807.0, 1000.0, 0.0, 0.0, 0.0),
+        f16.initial_state(807.0, 1400.0, 0.0, 0.0, 0.0),
         f16.initial_state(807.0, 1000.0, math.pi, -30000.0, 0.0),
         f16.initial_state(807.0, 1000.0, math.pi / 2, -15000.0, 40000.0),
     ])
     model = model_for(x.reshape(-1))
-    turn = np.array([float(SL), float(STRAIGHT), float(STRAIGHT)])
-    x = np.asarray(model.simulate(x, np.tile(turn, (10, 1))).states[-1]).reshape(-1)
+    turn = np.array([float(CIRCLE), float(STRAIGHT), float(STRAIGHT)])
+    x = np.asarray(model.simulate(x, np.tile(turn, (2, 1))).states[-1]).reshape(-1)
     checker = FleetChecker(model, SAFETY, TerminalSettings(proved_extension=extension))
     return checker, x, np.full(3, float(STRAIGHT))
 
