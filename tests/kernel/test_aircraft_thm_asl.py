@@ -146,3 +146,16 @@ def test_a_proved_fleet_stays_separated_for_30_minutes():
     rollout = model.simulate(x.reshape(3, -1), np.tile(u, (periods, 1)), record_every=900)
     assert rollout.completed
     assert pairwise_distances(np.asarray(rollout.positions)).min() > SAFETY
+
+
+def test_the_thm_asl_benchmark_runs_in_its_smoke_mode():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, str(root / "benchmarks" / "bench_thm_asl.py"), "--quick"],
+                         capture_output=True, text=True, cwd=root, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert "ratio THM-ASL / A-SL" in out.stdout
+    assert "proved by THM-ASL" in out.stdout
