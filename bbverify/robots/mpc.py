@@ -42,7 +42,11 @@ from numpy.typing import NDArray
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, agent_view
 
-__all__ = ["MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
+__all__ = ["SOLVERS", "MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
+
+#: The MPC solvers: the sequential convex QP on clarabel's native API, SLSQP, and the
+#: cvxpy + clarabel SCP.
+SOLVERS = ("qp", "slsqp", "scp")
 
 FloatArray = NDArray[np.float64]
 
@@ -187,11 +191,16 @@ class MPCController:
         seed: int | None = 0,
         ftol: float = 1e-5,
         budget: float | None = None,
+        separation: float | None = None,
     ) -> None:
         if role not in ("ac", "bc"):
             raise InvalidArgument(f"role: expected 'ac' or 'bc', got {role!r}")
-        if solver not in ("slsqp", "scp"):
-            raise InvalidArgument(f"solver: expected 'slsqp' or 'scp', got {solver!r}")
+        if solver not in SOLVERS:
+            raise InvalidArgument(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+        if separation is not None and not (np.isfinite(separation) and separation > 0):
+            raise InvalidArgument(f"separation: expected None or a finite number > 0, got {separation!r}")
+        if separation is not None and solver != "qp":
+            raise InvalidArgument(f"separation: linearised separation constraints need solver='qp', got {solver!r}")
         if int(max_iter) != max_iter or max_iter < 1:
             raise InvalidArgument(f"max_iter: expected an integer >= 1, got {max_iter!r}")
         if not 0 <= bound_margin < 0.5:
@@ -227,6 +236,8 @@ class MPCController:
         self.last_info: SolveInfo | None = None
         self.last_plan: FloatArray | None = None
         self._scp: Any = None
+        self._qp: Any = None
+        self.separation = None if separation is None else float(separation)
         if not (np.isfinite(ftol) and ftol > 0):
             raise InvalidArgument(f"ftol: expected a finite number > 0, got {ftol!r}")
         self.ftol = float(ftol)
@@ -335,6 +346,10 @@ class MPCController:
         guess = self._initial_guess()
         if self.solver == "slsqp":
             sol, iters, status, msg = self._solve_slsqp(x, guess)
+        elif self.solver == "qp":
+            from bbverify.robots.qp_mpc import solve_qp
+
+            sol, iters, status, msg = solve_qp(self, x, guess)
         else:
             sol, iters, status, msg = self._solve_scp(x, guess)
         if not np.all(np.isfinite(sol)):

@@ -1,0 +1,490 @@
+"""Sequential convex QP for the robot MPC, clarabel's native API (untrusted, private).
+
+The MPC's problem (:mod:`bbverify.robots.mpc`) has convex constraints (second-order
+cones ``|a_{t,i}| <= a_max`` and ``|v_{t,i}| <= v_max``, the velocities affine in the
+accelerations) and a non-convex cost (the separation potential, and the BC's
+divergence term). Each iteration solves, for the step ``d = a - a_k``,
+
+    min  g^T d + 1/2 d^T (H + rho I) d
+    s.t. |a_k + d|_{t,i} <= a_max,   |V(a_k + d)|_{t,i} <= v_max,
+         [optional] u_{t,ij} . (D_{t,ij}(a_k) + dD_{t,ij}) >= d_sep - s,  s >= 0,
+
+where ``g`` is the exact gradient of the MPC cost at ``a_k`` and ``H`` a convex
+model of its Hessian: exact for the convex terms (input penalty, target seeking),
+the positive semi-definite part for the non-convex ones, and the pair terms
+majorised per agent (``c (x - y)^2 <= 2 c x^2 + 2 c y^2``), so that ``H`` is block
+diagonal with one dense ``2T x 2T`` block per agent. The sparsity of every matrix is
+then fixed per controller: the clarabel solver is built once and each iteration
+only updates ``P``'s values, ``q`` and ``b`` (``DefaultSolver.update``). A step is
+taken with Armijo backtracking on the true cost (the constraints are convex, so
+every point between two feasible iterates is feasible); ``rho`` grows when the
+model's step does not decrease the cost and shrinks after full steps. Because the
+gradient is exact, a fixed point is a KKT point of the MPC problem (up to the
+optional separation constraints).
+
+Separation constraints (``separation=d_sep``, off by default so that the MPC is
+the paper's potential-field MPC): linearised around ``a_k`` (``|D| >= u . D`` for a
+unit ``u``, so the linear constraint is a convex inner approximation of the
+separation constraint), for the pairs whose predicted distance at the start of the
+solve comes within ``d_sep + reach`` at some step of the horizon (``reach``: twice
+the distance an agent can travel relative to its current plan, so pairs that
+cannot meet are pruned); an L1-penalised slack keeps every subproblem feasible
+(the first predicted state does not depend on the accelerations).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from bbverify.robots.model import RobotParams
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+__all__ = ["QPSolver", "solve_qp"]
+
+#: Penalty (per unit of slack, on the normalised cost) of a violated linearised separation.
+SLACK_PENALTY = 1e3
+import os
+_DEBUG = bool(os.environ.get('QPDBG'))
+_ADAPT = bool(os.environ.get('QPADAPT'))
+
+
+class _Weights(Protocol):
+    lam: float
+    w_t: float
+    w_s: float
+    w_d: float
+    eps: float
+
+
+class MPCProblem(Protocol):
+    """What the QP solver reads of a controller (``bbverify.robots.mpc.MPCController``)."""
+
+    params: RobotParams
+    role: str
+    weights: _Weights
+    a_bound: float
+    v_bound: float
+    goals: FloatArray | None
+    center: FloatArray
+    max_iter: int
+    ftol: float
+    separation: float | None
+    _Mp: FloatArray
+    _Mv: FloatArray
+    _k: FloatArray
+    _I: IntArray
+    _J: IntArray
+    _qp: Any
+
+    def check_budget(self, iterate: FloatArray | None = None) -> None:
+        """Raise when the solve is past the controller's time budget."""
+        ...
+
+    def cost(self, x: FloatArray, a: FloatArray) -> tuple[float, FloatArray]: ...
+
+
+def _divergence_hessian(U: FloatArray, V: FloatArray, eps: float) -> FloatArray:
+    """Hessian of ``1 - U.V / (|U| sqrt(|V|^2 + eps^2))`` in ``(U, V)``, shape ``(..., 4, 4)``.
+
+    Central differences of the analytic gradient (a model only: its accuracy sets
+    the convergence speed, never the fixed point).
+    """
+
+    def grad(U: FloatArray, V: FloatArray) -> FloatArray:
+        nu = np.sqrt(np.sum(U * U, axis=-1) + 1e-12)[..., None]
+        nv = np.sqrt(np.sum(V * V, axis=-1) + eps * eps)[..., None]
+        c = np.sum(U * V, axis=-1)[..., None] / (nu * nv)
+        gu = -(V / nv - c * U / nu) / nu
+        gv = -(U / nu - c * V / nv) / nv
+        return np.concatenate([gu, gv], axis=-1)
+
+    h = 1e-6 * np.maximum(1.0, np.sqrt(np.sum(U * U, axis=-1) + np.sum(V * V, axis=-1)))[..., None]
+    H = np.empty((*U.shape[:-1], 4, 4))
+    for c in range(4):
+        e = np.zeros(4)
+        e[c] = 1.0
+        up = grad(U + h * e[:2], V + h * e[2:])
+        dn = grad(U - h * e[:2], V - h * e[2:])
+        H[..., c, :] = (up - dn) / (2 * h)
+    return 0.5 * (H + np.swapaxes(H, -1, -2))
+
+
+def _psd_part(H: FloatArray) -> FloatArray:
+    """The positive semi-definite part of symmetric matrices ``(..., m, m)``."""
+    w, Q = np.linalg.eigh(H)
+    return np.einsum("...ij,...j,...kj->...ik", Q, np.maximum(w, 0.0), Q)
+
+
+class QPSolver:
+    """The clarabel problem of one controller: fixed sparsity, values updated per iteration.
+
+    Variable order: the controller's flat accelerations ``a[t, i, k]`` (``(T, n, 2)``
+    flattened), then one slack per separation row when separation constraints are on.
+    """
+
+    def __init__(self, ctrl: MPCProblem) -> None:
+        import clarabel
+
+        self.clarabel = clarabel
+        n, T = ctrl.params.n_agents, ctrl.params.horizon
+        self.n, self.T = n, T
+        self.m = T * n * 2
+        self.scale = 1.0 / (T * n)
+        self.ctrl = ctrl
+        # Upper triangle of the per-agent 2T x 2T blocks, in the flat variable order.
+        s, k, u, l = np.meshgrid(np.arange(T), np.arange(2), np.arange(T), np.arange(2), indexing="ij")
+        loc_r = (s * 2 + k).ravel()
+        loc_c = (u * 2 + l).ravel()
+        upper = loc_r <= loc_c
+        self._block_r, self._block_c = loc_r[upper], loc_c[upper]  # local (t, k) indices
+        agents = np.arange(n)[:, None]
+
+        def flat(local: IntArray) -> IntArray:
+            t, kk = local // 2, local % 2
+            return np.asarray((t[None, :] * n + agents) * 2 + kk[None, :], dtype=np.intp)
+
+        self._P_rows = flat(self._block_r).ravel()
+        self._P_cols = flat(self._block_c).ravel()
+        # Constant cone rows of A (acceleration and velocity cones).
+        rows, cols, vals = [], [], []
+        b0 = []
+        r = 0
+        Mv = ctrl._Mv
+        for t in range(T):
+            for i in range(n):
+                # acceleration cone: s = (a_bound, a_k + d)
+                for kk in range(2):
+                    rows.append(r + 1 + kk)
+                    cols.append((t * n + i) * 2 + kk)
+                    vals.append(-1.0)
+                b0.append(ctrl.a_bound)
+                b0.extend([0.0, 0.0])
+                r += 3
+        for t in range(T):
+            for i in range(n):
+                for kk in range(2):
+                    for s_ in range(t + 1):
+                        rows.append(r + 1 + kk)
+                        cols.append((s_ * n + i) * 2 + kk)
+                        vals.append(-Mv[t, s_])
+                b0.append(ctrl.v_bound)
+                b0.extend([0.0, 0.0])
+                r += 3
+        self._cone_rows = r
+        self._A_cone = (np.array(rows), np.array(cols), np.array(vals))
+        self._b_cone = np.array(b0)
+        self._solver: Any = None
+        self._pairs: tuple[IntArray, IntArray, IntArray] | None = None  # (t, i, j) of separation rows
+        self._P_perm: IntArray | None = None
+        self._A_perm: IntArray | None = None
+        self.last_blocks = np.zeros((n, 2 * T, 2 * T))
+        #: Curvature scale of the non-convex terms, carried from call to call.
+        self.beta = 1.0
+
+    # --- model ------------------------------------------------------------------
+
+    def hessian_values(self, x: FloatArray, a: FloatArray, rho: float, beta: float = 1.0) -> FloatArray:
+        """Values of the convex model's Hessian (normalised), in ``_P_rows/_P_cols`` order.
+
+        ``beta`` in (0, 1] scales the curvature of the non-convex terms (their PSD
+        part, majorised: too large for motions the model cannot tell apart, such as
+        two close agents moving together); ``rho`` is the proximal weight. The
+        per-agent blocks are kept in ``last_blocks`` (normalised) for the predicted
+        decrease.
+        """
+        ctrl, n, T = self.ctrl, self.n, self.T
+        w = ctrl.weights
+        P, V = _predict(ctrl, x, a)
+        # W[t, i, alpha, k, beta, l]: curvature on (P if alpha = 0 else V)[t, i, k].
+        W = np.zeros((T, n, 2, 2, 2, 2))
+        if ctrl.role == "ac":
+            W[:, :, 0, 0, 0, 0] += 2.0 * w.w_t
+            W[:, :, 0, 1, 0, 1] += 2.0 * w.w_t
+        else:
+            Hd = _psd_part(_divergence_hessian(P - ctrl.center[None, None], V, w.eps)) * w.w_d
+            W += beta * Hd.reshape(T, n, 2, 2, 2, 2)
+        D = P[:, ctrl._I] - P[:, ctrl._J]
+        r2 = np.maximum(np.einsum("tpk,tpk->tp", D, D), 1e-9)
+        # PSD part of the Hessian of w_s / |D|^2: 6 w_s / r^4 along D (the
+        # perpendicular -2 w_s / r^4 is dropped); doubled onto each agent (majoriser).
+        coef = beta * 12.0 * w.w_s / (r2 * r2 * r2)  # 2 * 6 / r^4 * (D D^T / r^2)
+        C = coef[:, :, None, None] * D[:, :, :, None] * D[:, :, None, :]
+        Cp = np.zeros((T, n, 2, 2))
+        np.add.at(Cp, (slice(None), ctrl._I), C)
+        np.add.at(Cp, (slice(None), ctrl._J), C)
+        W[:, :, 0, :, 0, :] += Cp
+        M = np.stack([ctrl._Mp, ctrl._Mv])  # (2, T, T): alpha, t, s
+        H = np.einsum("ats,btu,tiakbl->iskul", M, M, W).reshape(n, 2 * T, 2 * T)
+        diag = np.arange(2 * T)
+        H[:, diag, diag] += 2.0 * w.lam + rho
+        self.last_blocks = self.scale * H
+        return self.scale * H[:, self._block_r, self._block_c].ravel()
+
+    def predicted_decrease(self, grad: FloatArray, d: FloatArray) -> float:
+        """``-(g.d + d^T H d / 2)`` of the last model, in the cost's (unnormalised) units."""
+        D = d.reshape(self.T, self.n, 2).transpose(1, 0, 2).reshape(self.n, 2 * self.T)
+        quad = float(np.einsum("ia,iab,ib->", D, self.last_blocks, D)) / self.scale
+        return -(float(grad @ d) + 0.5 * quad)
+
+    # --- clarabel -----------------------------------------------------------------
+
+    def _separation_rows(self, x: FloatArray, a: FloatArray) -> tuple[IntArray, IntArray, IntArray]:
+        """Pairs and steps (t >= 1, 0-based; t = 0 does not depend on ``a``) within reach."""
+        ctrl, T = self.ctrl, self.T
+        d_sep = float(ctrl.separation or 0.0)
+        P, _ = _predict(ctrl, x, a)
+        dist = np.hypot(*(P[:, ctrl._I] - P[:, ctrl._J]).transpose(2, 0, 1))  # (T, pairs)
+        # How far a plan can move an agent from its current prediction by step t:
+        # |dp_t| <= sum_s Mp[t, s] |da_s| <= 2 a_max sum_s Mp[t, s].
+        reach = 2.0 * 2.0 * ctrl.params.a_max * ctrl._Mp.sum(axis=1)  # both agents
+        near = dist < d_sep + reach[:, None]
+        near[0] = False
+        t, p = np.nonzero(near)
+        return t.astype(np.intp), ctrl._I[p].astype(np.intp), ctrl._J[p].astype(np.intp)
+
+    def _build(self, pairs: tuple[IntArray, IntArray, IntArray]) -> None:
+        ctrl, n, T, m = self.ctrl, self.n, self.T, self.m
+        t, i, j = pairs
+        ns = t.size
+        nv = m + ns
+        # P: the agents' blocks, then a zero diagonal for the slacks (kept explicit so
+        # that the pattern never changes).
+        rows = np.concatenate([self._P_rows, np.arange(m, nv)])
+        cols = np.concatenate([self._P_cols, np.arange(m, nv)])
+        self._P_shape = (nv, nv)
+        self._P_perm = _csc_order(rows, cols, self._P_shape)
+        self._P_rc = (rows, cols)
+        # A: cones (constant) + separation rows (values change) + slack >= 0 rows.
+        ar, ac, av = self._A_cone
+        sep_r, sep_c = [], []
+        for q in range(ns):
+            for s_ in range(t[q]):
+                for kk in range(2):
+                    sep_r.extend([q, q])
+                    sep_c.extend([(s_ * n + i[q]) * 2 + kk, (s_ * n + j[q]) * 2 + kk])
+        sep_r_arr = np.asarray(sep_r, dtype=np.intp)
+        sep_c_arr = np.asarray(sep_c, dtype=np.intp)
+        base = self._cone_rows
+        rows_a = np.concatenate([ar, base + sep_r_arr, base + np.arange(ns), base + ns + np.arange(ns)])
+        cols_a = np.concatenate([ac, sep_c_arr, m + np.arange(ns), m + np.arange(ns)])
+        self._A_shape = (base + 2 * ns, nv)
+        self._A_perm = _csc_order(rows_a, cols_a, self._A_shape)
+        self._A_rc = (rows_a, cols_a)
+        self._A_fixed = (av, -np.ones(ns), -np.ones(ns))
+        self._sep_rc = (sep_r_arr, sep_c_arr)
+        self._pairs = pairs
+        cones = [self.clarabel.SecondOrderConeT(3)] * (2 * T * n)
+        if ns:
+            cones.append(self.clarabel.NonnegativeConeT(2 * ns))
+        self._cones = cones
+        self._solver = None
+
+    def _A_values(self, x: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Values of A (CSC order) and the separation part of b at iterate ``a``."""
+        ctrl = self.ctrl
+        assert self._pairs is not None
+        t, i, j = self._pairs
+        ns = t.size
+        av, sl1, sl2 = self._A_fixed
+        if ns == 0:
+            return av[self._A_perm], np.zeros(0)
+        d_sep = float(ctrl.separation or 0.0)
+        P, _ = _predict(ctrl, x, a)
+        D = P[t, i] - P[t, j]
+        u = D / np.maximum(np.hypot(D[:, 0], D[:, 1]), 1e-9)[:, None]
+        # Row q: -u . (dP_i - dP_j) - s_q <= u . D - d_sep,  dP_{t} = sum_s Mp[t, s] da_s.
+        sep_r, sep_c = self._sep_rc
+        kk = sep_c % 2
+        s_ = sep_c // (2 * self.n)
+        agent = (sep_c // 2) % self.n
+        sign = np.where(agent == i[sep_r], 1.0, -1.0)
+        vals = -sign * u[sep_r, kk] * ctrl._Mp[t[sep_r], s_]
+        allv = np.concatenate([av, vals, sl1, sl2])
+        b_sep = np.concatenate([np.einsum("qk,qk->q", u, D) - d_sep, np.zeros(ns)])
+        return allv[self._A_perm], b_sep
+
+    def solve_step(
+        self, x: FloatArray, a: FloatArray, grad: FloatArray, rho: float, beta: float = 1.0
+    ) -> FloatArray | None:
+        """The step ``d`` of the subproblem at iterate ``a`` (None if clarabel fails)."""
+        ctrl, m = self.ctrl, self.m
+        assert self._pairs is not None and self._P_perm is not None
+        ns = self._pairs[0].size
+        hv = np.concatenate([self.hessian_values(x, a, rho, beta), np.zeros(ns)])[self._P_perm]
+        q = np.concatenate([self.scale * grad, np.full(ns, SLACK_PENALTY * self.scale)])
+        _, V = _predict(ctrl, x, a)
+        a3 = a.reshape(self.T, self.n, 2)
+        b_acc = np.concatenate([np.full((self.T, self.n, 1), ctrl.a_bound), a3], axis=2).ravel()
+        b_vel = np.concatenate([np.full((self.T, self.n, 1), ctrl.v_bound), V], axis=2).ravel()
+        av, b_sep = self._A_values(x, a)
+        b = np.concatenate([b_acc, b_vel, b_sep])
+        solver = self._solver
+        if solver is None:
+            Pm = sp.csc_matrix((hv, *_csc_indices(self._P_perm, self._P_rc, self._P_shape)), shape=self._P_shape)
+            Am = sp.csc_matrix((av, *_csc_indices(self._A_perm, self._A_rc, self._A_shape)), shape=self._A_shape)
+            settings = self.clarabel.DefaultSettings()
+            settings.verbose = False
+            settings.presolve_enable = False
+            settings.tol_gap_abs = 1e-7
+            settings.tol_gap_rel = 1e-7
+            settings.tol_feas = 1e-7
+            self._Pm, self._Am = Pm, Am
+            solver = self.clarabel.DefaultSolver(Pm, q, Am, b, self._cones, settings)
+            self._solver = solver
+        else:
+            solver.update(P=hv, q=q, A=av, b=b)
+        sol = solver.solve()
+        status = str(sol.status)
+        if not status.startswith(("Solved", "AlmostSolved")):
+            return None
+        d = np.asarray(sol.x, dtype=np.float64)[:m]
+        return d if np.all(np.isfinite(d)) else None
+
+    def prepare(self, x: FloatArray, a: FloatArray) -> None:
+        """Choose the separation rows for this solve (rebuilding clarabel's problem only
+        when they change)."""
+        pairs: tuple[IntArray, IntArray, IntArray]
+        if self.ctrl.separation is None:
+            pairs = (np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0, np.intp))
+        else:
+            pairs = self._separation_rows(x, a)
+        old = self._pairs
+        if old is None or any(p.shape != o.shape or not np.array_equal(p, o) for p, o in zip(pairs, old)):
+            self._build(pairs)
+
+    @property
+    def separation_rows(self) -> tuple[IntArray, IntArray, IntArray]:
+        """``(t, i, j)`` of the linearised separation constraints of the last solve (``t`` 0-based)."""
+        if self._pairs is None:
+            empty = np.zeros(0, np.intp)
+            return empty, empty, empty
+        return self._pairs
+
+
+def _csc_order(rows: IntArray, cols: IntArray, shape: tuple[int, int]) -> IntArray:
+    """The permutation that sorts COO entries into CSC order (column, then row)."""
+    return np.lexsort((rows, cols)).astype(np.intp)
+
+
+def _csc_indices(
+    perm: IntArray, rc: tuple[IntArray, IntArray], shape: tuple[int, int]
+) -> tuple[IntArray, IntArray]:
+    rows, cols = rc
+    r, c = rows[perm], cols[perm]
+    indptr = np.zeros(shape[1] + 1, dtype=np.intp)
+    np.add.at(indptr, c + 1, 1)
+    return r.astype(np.intp), np.cumsum(indptr).astype(np.intp)
+
+
+def _predict(ctrl: MPCProblem, x: FloatArray, a_flat: FloatArray) -> tuple[FloatArray, FloatArray]:
+    n, T = ctrl.params.n_agents, ctrl.params.horizon
+    a = a_flat.reshape(T, n, 2)
+    agents = x.reshape(n, 4)
+    P0, V0 = agents[:, :2], agents[:, 2:]
+    P = P0[None] + ctrl._k[:, None, None] * V0[None] + np.einsum("ts,snk->tnk", ctrl._Mp, a)
+    V = V0[None] + np.einsum("ts,snk->tnk", ctrl._Mv, a)
+    return P, V
+
+
+def is_feasible(ctrl: MPCProblem, x: FloatArray, a: FloatArray, tol: float = 1e-9) -> bool:
+    """Whether ``a`` meets the controller's acceleration and speed bounds."""
+    _, V = _predict(ctrl, x, a)
+    an = np.hypot(*a.reshape(-1, 2).T)
+    vn = np.hypot(*V.reshape(-1, 2).T)
+    return bool(np.all(an <= ctrl.a_bound + tol) and np.all(vn <= ctrl.v_bound + tol))
+
+
+def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
+    """Run at most ``ctrl.max_iter`` sequential QP iterations from ``guess``.
+
+    Returns ``(a, iterations, status, message)`` with status 0 (converged), 9
+    (iteration limit) or 4 (the subproblem failed).
+    """
+    if ctrl._qp is None:
+        ctrl._qp = QPSolver(ctrl)
+    qp: QPSolver = ctrl._qp
+    a = guess.copy()
+    qp.prepare(x, a)
+    feasible = is_feasible(ctrl, x, a)
+    f, grad = ctrl.cost(x, a)
+    f += _separation_penalty(qp, x, a)
+    rho = 0.0
+    beta = qp.beta
+    status, message = 9, "iteration limit reached"
+    it = 0
+    for it in range(1, ctrl.max_iter + 1):  # noqa: B007 - returned after the loop
+        ctrl.check_budget(a)
+        d = qp.solve_step(x, a, grad, rho, beta)
+        if d is None:
+            rho = max(10.0 * rho, 1.0)
+            if rho > 1e6:
+                status, message = 4, "convex subproblem failed"
+                break
+            continue
+        predicted = qp.predicted_decrease(grad, d)
+        slope = float(grad @ d)
+        tau = 1.0
+        accepted = False
+        for _ in range(6):
+            new = a + tau * d
+            f_new, g_new = ctrl.cost(x, new)
+            f_new += _separation_penalty(qp, x, new)
+            # An infeasible start (the BC's warm start from another state) takes the
+            # first full step: it lands inside the bounds.
+            if not feasible or f_new <= f + 1e-4 * tau * min(slope, 0.0):
+                accepted = True
+                break
+            tau *= 0.5
+        if not accepted:
+            if beta < 1.0:
+                beta = min(1.0, 4.0 * beta)
+            else:
+                rho = max(10.0 * rho, 1.0)
+            if float(np.max(np.abs(d))) < 1e-6 or rho > 1e6:
+                status, message = 0, "converged (no further decrease)"
+                break
+            continue
+        improvement = f - f_new
+        step = tau * float(np.max(np.abs(d)))
+        # Trust in the model: a full step that decreases the cost as predicted (or
+        # more) lowers the curvature of the non-convex terms, a short or poorly
+        # predicted step raises it.
+        ratio = improvement / predicted if predicted > 0 else 0.0
+        if not _ADAPT:
+            rho = rho / 4.0 if tau >= 1.0 else max(rho, 1e-2) * 2.0
+        elif tau >= 1.0 and ratio > 0.5:
+            beta = max(beta / 4.0, 1e-3)
+            rho = rho / 4.0
+        elif tau < 1.0 or ratio < 0.1:
+            beta = min(1.0, 4.0 * beta)
+            if tau < 1.0 and beta >= 1.0:
+                rho = max(rho, 1e-2) * 2.0
+        if _DEBUG:
+            print("it", it, "tau", tau, "beta", beta, "rho", rho, "ratio", round(ratio, 3),
+                  "impr", improvement, "dmax", float(np.max(np.abs(d))))
+        was_feasible = feasible
+        a, f, grad = new, f_new, g_new
+        feasible = True
+        if was_feasible and (step < 1e-4 or improvement * qp.scale < ctrl.ftol):
+            status, message = 0, "converged"
+            break
+    qp.beta = max(beta, 1e-2)
+    return a, it, status, message
+
+
+def _separation_penalty(qp: QPSolver, x: FloatArray, a: FloatArray) -> float:
+    """The exact L1 penalty of the (true, not linearised) separation shortfall on the
+    constrained rows, in the cost's units (so that line searches see the constraints)."""
+    ctrl = qp.ctrl
+    t, i, j = qp.separation_rows
+    if ctrl.separation is None or t.size == 0:
+        return 0.0
+    P, _ = _predict(ctrl, x, a)
+    dist = np.hypot(*(P[t, i] - P[t, j]).T)
+    return SLACK_PENALTY * float(np.sum(np.maximum(ctrl.separation - dist, 0.0)))
