@@ -4,19 +4,24 @@
 
 Prints medians (and ratios against a baseline measured in the same run):
 
-1. MPC time per controller call, SLSQP vs sequential convex programming (SCP), for
-   7 and 12 agents, AC and BC, on states along a 7/12-agent run (the baseline is
-   SLSQP; the target is <= 0.3 s per call for 12 agents).
+1. MPC time per controller call, SLSQP vs the sequential convex QP on clarabel's
+   native API (QP) and the cvxpy + clarabel SCP, for 7 and 12 agents, AC and BC, on
+   states along a 7/12-agent run (the baseline is SLSQP).
 2. The DM check time: deterministic (rollout + exact divergence certificate, and
    the paper's ray check) and uncertain (the reach library's zonotope checker,
    sensor and disturbance), each with its kernel re-check; the baseline is the
    plain rollout of the deterministic check.
 3. A whole 12-agent stress run (wall time, per-step medians).
-4. Per step of the stress scenario at 7, 12, 16 and 20 agents: AC, BC (the LBC's
-   solve), DM check and the whole step (AC + LBC + check), median and p95, against
-   the 0.3 s period; without deadlines (the library default) and with the defaults
-   of ``bbverify run robots`` (``robots.system.DEFAULT_LBC_DEADLINE`` and
+4. Per step of the stress scenario at 7, 12, 16 and 20 agents, for each MPC solver
+   (``--solvers``, default QP and SLSQP, in the same run; the ratio column is the
+   whole-step median against SLSQP's): AC, BC (the LBC's solve), DM check and the
+   whole step (AC + LBC + check), median and p95, against the 0.3 s period; without
+   deadlines (the library default) and with the defaults of ``bbverify run robots
+   --real-time`` (``robots.system.DEFAULT_LBC_DEADLINE`` and
    ``DEFAULT_CHECK_DEADLINE``): misses per controller and the AC's share of steps.
+5. Closed loop on the paper's scenes (7 agents: recovery; 12 agents: stress test, to
+   all targets), per solver: targets reached, rejections, minimum separation (at
+   the samples and between them), whole-step median / p95.
 
 The machine has 2 shared, noisy cores: medians over repeats, and the numbers move
 with the load.
@@ -41,11 +46,13 @@ from bbverify.robots import (
     initial_state,
     make_checker,
     make_lbc,
+    paper_recovery_scenario,
     paper_stress_scenario,
     robot_plant,
     run_scenario,
     targets,
 )
+from bbverify.robots.mpc import SOLVERS
 
 
 def states_along_run(n: int, steps: int) -> list[np.ndarray]:
@@ -66,7 +73,7 @@ def bench_mpc(n: int, samples: list[int], repeats: int) -> dict[str, float]:
     states = states_along_run(n, max(samples) + 1)
     goals = targets(params, states[0])
     med = {}
-    for solver in ("slsqp", "scp"):
+    for solver in ("slsqp", "qp", "scp"):
         for role in ("ac", "bc"):
             times = []
             for k in samples:
@@ -156,37 +163,68 @@ def _p(a: np.ndarray, q: float) -> float:
     return float(np.percentile(a, q)) if a.size else float("nan")
 
 
-def bench_steps(sizes: list[int], steps: int, deadlines: bool) -> None:
+def _ms(a: np.ndarray) -> str:
+    return f"{1e3 * np.median(a):.0f} / {1e3 * _p(a, 95):.0f}" if a.size else "n/a"
+
+
+def _step_times(run) -> np.ndarray:  # type: ignore[no-untyped-def]
+    tr = run.trace
+    return np.asarray(tr.ac_time) + np.asarray(tr.lbc_time) + np.asarray(tr.check_time)
+
+
+def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str]) -> None:
     from dataclasses import replace
 
     from bbverify.robots.system import DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
 
     print(f"\n4. Per-step times, stress scenario, {steps} steps per size (ms, median / p95; "
-          "period 300 ms)")
-    print("| agents | deadlines | AC | BC | DM check | whole step | steps over 0.3 s | LBC / check misses "
-          "| AC share | min sep | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "period 300 ms; ratio: whole-step median / SLSQP's, same run)")
+    print("| agents | MPC | deadlines | AC | BC | DM check | whole step | ratio | steps over 0.3 s "
+          "| LBC / check misses | AC share | rejections | min sep | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
-        base = paper_stress_scenario(n_agents=n, steps=steps, stop_when_reached=False)
-        variants = [("off", base)]
-        if deadlines:
-            variants.append(("on", replace(base, lbc_deadline=DEFAULT_LBC_DEADLINE,
-                                            check_deadline=DEFAULT_CHECK_DEADLINE)))
-        for label, scenario in variants:
+        base_median: dict[str, float] = {}
+        for solver in solvers:
+            base = paper_stress_scenario(n_agents=n, steps=steps, stop_when_reached=False, solver=solver)
+            variants = [("off", base)]
+            if deadlines:
+                variants.append(("on", replace(base, lbc_deadline=DEFAULT_LBC_DEADLINE,
+                                                check_deadline=DEFAULT_CHECK_DEADLINE)))
+            for label, scenario in variants:
+                run = run_scenario(scenario)
+                tr = run.trace
+                step = _step_times(run)
+                check = np.asarray(tr.check_time)[np.asarray(tr.check_time) > 0]
+                misses = tr.deadline_misses(("MPCBudgetExceeded",))
+                med = float(np.median(step))
+                if solver == "slsqp":
+                    base_median[label] = med
+                ref = base_median.get(label)
+                ratio = f"{med / ref:.2f}" if ref else "-"
+                print(f"| {n} | {solver} | {label} | {_ms(run.ac_time)} | {_ms(run.bc_time)} | {_ms(check)} | "
+                      f"{_ms(step)} | {ratio} | {int(np.sum(step > 0.3))} of {step.size} | "
+                      f"{misses['lbc']} / {misses['check']} | {100 * tr.transparency:.0f}% | "
+                      f"{len(tr.rejections)} | {run.min_separation:.3f} | {os.getloadavg()[0]:.1f} |",
+                      flush=True)
+
+
+def bench_closed_loop(sizes: list[int], solvers: list[str], steps: int | None) -> None:
+    print("\n5. Closed loop on the paper's scenes (no deadlines): outcomes per MPC solver")
+    print("| scene | MPC | steps | targets | rejections (k) | min sep samples / between | "
+          "AC | BC | whole step (ms, median / p95) | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        for solver in solvers:
+            extra = {} if steps is None else {"steps": steps}
+            scenario = (paper_recovery_scenario(solver=solver, **extra) if n == 7
+                        else paper_stress_scenario(n_agents=n, solver=solver, **extra))
             run = run_scenario(scenario)
             tr = run.trace
-            step = np.asarray(tr.ac_time) + np.asarray(tr.lbc_time) + np.asarray(tr.check_time)
-            check = np.asarray(tr.check_time)[np.asarray(tr.check_time) > 0]
-            misses = tr.deadline_misses(("MPCBudgetExceeded",))
-            lbc_miss, check_miss = misses["lbc"], misses["check"]
-
-            def ms(a: np.ndarray) -> str:
-                return f"{1e3 * np.median(a):.0f} / {1e3 * _p(a, 95):.0f}" if a.size else "n/a"
-
-            print(f"| {n} | {label} | {ms(run.ac_time)} | {ms(run.bc_time)} | {ms(check)} | {ms(step)} | "
-                  f"{int(np.sum(step > 0.3))} of {step.size} | {lbc_miss} / {check_miss} | "
-                  f"{100 * tr.transparency:.0f}% | {run.min_separation:.3f} | {os.getloadavg()[0]:.1f} |",
-                  flush=True)
+            rej = ", ".join(str(k + 1) for k in tr.rejections)
+            print(f"| {n} ({'recovery' if n == 7 else 'stress'}) | {solver} | {tr.steps} | "
+                  f"{run.targets_reached} / {n} | {len(tr.rejections)} ({rej}) | "
+                  f"{run.min_separation:.4f} / {run.min_continuous_separation:.4f} | {_ms(run.ac_time)} | "
+                  f"{_ms(run.bc_time)} | {_ms(_step_times(run))} | {os.getloadavg()[0]:.1f} |", flush=True)
 
 
 def main() -> int:
@@ -205,9 +243,14 @@ def main() -> int:
     parser.add_argument("--mpc-sizes", type=int, nargs="+", default=[7, 12],
                         help="fleet sizes of the MPC comparison (part 1)")
     parser.add_argument("--only-mpc", action="store_true", help="run part 1 only")
+    parser.add_argument("--solvers", nargs="+", default=["qp", "slsqp"], choices=list(SOLVERS),
+                        help="MPC solvers of parts 4 and 5 (default: qp slsqp)")
+    parser.add_argument("--closed-loop-sizes", type=int, nargs="+", default=None,
+                        help="fleet sizes of part 5 (default 7 12; --quick: 7)")
+    parser.add_argument("--skip-closed-loop", action="store_true", help="skip part 5")
     args = parser.parse_args()
     if args.only_steps:
-        args.skip_mpc = args.skip_dm = args.skip_run = True
+        args.skip_mpc = args.skip_dm = args.skip_run = args.skip_closed_loop = True
     repeats = 1 if args.quick else 3
     samples = [3, 12] if args.quick else [2, 8, 12, 16, 20]
     print(f"bench_robots  (pid {os.getpid()}, load average {os.getloadavg()[0]:.2f})")
@@ -215,9 +258,9 @@ def main() -> int:
     for n in () if args.skip_mpc else args.mpc_sizes:
         med = bench_mpc(n, samples, repeats)
         for role in ("ac", "bc"):
-            s, c = med[f"slsqp/{role}"], med[f"scp/{role}"]
-            print(f"   {n:2d} agents {role.upper()}: SLSQP {1e3 * s:8.1f} ms   SCP {1e3 * c:8.1f} ms   "
-                  f"SCP / SLSQP = {c / s:5.2f}" + ("   (target <= 300 ms)" if n == 12 else ""))
+            s, q, c = med[f"slsqp/{role}"], med[f"qp/{role}"], med[f"scp/{role}"]
+            print(f"   {n:2d} agents {role.upper()}: SLSQP {1e3 * s:8.1f} ms   QP {1e3 * q:8.1f} ms   "
+                  f"SCP {1e3 * c:8.1f} ms   QP / SLSQP = {q / s:5.2f}   SCP / SLSQP = {c / s:5.2f}")
     if args.only_mpc:
         args.skip_dm = args.skip_run = True
     if not args.skip_dm:
@@ -240,7 +283,11 @@ def main() -> int:
     if args.only_mpc:
         return 0
     steps = args.steps if args.steps is not None else (4 if args.quick else 30)
-    bench_steps(args.sizes, steps, deadlines=not args.no_deadline_runs)
+    bench_steps(args.sizes, steps, deadlines=not args.no_deadline_runs, solvers=args.solvers)
+    if not args.skip_closed_loop:
+        sizes = args.closed_loop_sizes or ([7] if args.quick else [7, 12])
+        bench_closed_loop(sizes, args.solvers, 6 if args.quick else None)
+    print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -25,6 +25,11 @@ from bbverify._cli_checks import (
 
 __all__ = ["add_arguments", "run"]
 
+#: ``--mpc`` choices (a copy of ``bbverify.robots.mpc.SOLVERS``; tests check they agree,
+#: so that ``--help`` needs no numpy import) and the default.
+MPC_SOLVERS = ("qp", "slsqp", "scp")
+DEFAULT_MPC = "slsqp"
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``bbverify run robots``."""
@@ -49,8 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
     parser.add_argument("--steps", type=int, default=None,
                         help="maximum number of steps (default: the scenario's)")
-    parser.add_argument("--solver", choices=["slsqp", "scp"], default="slsqp",
-                        help="MPC solver (default slsqp)")
+    parser.add_argument("--mpc", "--solver", dest="solver", choices=list(MPC_SOLVERS), default=DEFAULT_MPC,
+                        help=f"MPC solver of the AC and the BC (default {DEFAULT_MPC}): qp = sequential "
+                             "convex QP on clarabel's native API, slsqp = scipy SLSQP with analytic "
+                             "Jacobians, scp = cvxpy + clarabel SCP (--solver: older spelling)")
     parser.add_argument("--out", type=Path, default=None,
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
@@ -142,7 +149,7 @@ def output_stem(args: argparse.Namespace) -> str:
     separation = "continuous" if args.between_samples else (getattr(args, "separation", None) or default_separation)
     if separation != default_separation:
         parts.append(f"{separation}-separation")
-    if args.solver != "slsqp":
+    if args.solver != DEFAULT_MPC:
         parts.append(args.solver)
     if args.seed != 0:
         parts.append(f"seed{args.seed}")
@@ -175,7 +182,9 @@ def validate(args: argparse.Namespace) -> None:
     if args.out is not None:
         require(prog, "matplotlib", "PIL", extra="plot", what="for the figures and GIF in --out")
     if args.solver == "scp":
-        require(prog, "cvxpy", "clarabel", extra="mpc", what="for --solver scp")
+        require(prog, "cvxpy", "clarabel", extra="mpc", what="for --mpc scp")
+    if args.solver == "qp":
+        require(prog, "clarabel", extra="mpc", what="for --mpc qp")
 
 
 def step_progress(bar, steps: int, *, quiet: bool = False):  # type: ignore[no-untyped-def]

@@ -349,7 +349,8 @@ class MPCController:
         elif self.solver == "qp":
             from bbverify.robots.qp_mpc import solve_qp
 
-            sol, iters, status, msg = solve_qp(self, x, guess)
+            with _one_blas_thread():
+                sol, iters, status, msg = solve_qp(self, x, guess)
         else:
             sol, iters, status, msg = self._solve_scp(x, guess)
         if not np.all(np.isfinite(sol)):

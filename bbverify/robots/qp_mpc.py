@@ -49,9 +49,6 @@ __all__ = ["QPSolver", "solve_qp"]
 
 #: Penalty (per unit of slack, on the normalised cost) of a violated linearised separation.
 SLACK_PENALTY = 1e3
-import os
-_DEBUG = bool(os.environ.get('QPDBG'))
-_ADAPT = bool(os.environ.get('QPADAPT'))
 
 
 class _Weights(Protocol):
@@ -183,21 +180,12 @@ class QPSolver:
         self._pairs: tuple[IntArray, IntArray, IntArray] | None = None  # (t, i, j) of separation rows
         self._P_perm: IntArray | None = None
         self._A_perm: IntArray | None = None
-        self.last_blocks = np.zeros((n, 2 * T, 2 * T))
-        #: Curvature scale of the non-convex terms, carried from call to call.
-        self.beta = 1.0
 
     # --- model ------------------------------------------------------------------
 
-    def hessian_values(self, x: FloatArray, a: FloatArray, rho: float, beta: float = 1.0) -> FloatArray:
-        """Values of the convex model's Hessian (normalised), in ``_P_rows/_P_cols`` order.
-
-        ``beta`` in (0, 1] scales the curvature of the non-convex terms (their PSD
-        part, majorised: too large for motions the model cannot tell apart, such as
-        two close agents moving together); ``rho`` is the proximal weight. The
-        per-agent blocks are kept in ``last_blocks`` (normalised) for the predicted
-        decrease.
-        """
+    def hessian_values(self, x: FloatArray, a: FloatArray, rho: float) -> FloatArray:
+        """Values of the convex model's Hessian (normalised), in ``_P_rows/_P_cols`` order;
+        ``rho`` is the proximal weight."""
         ctrl, n, T = self.ctrl, self.n, self.T
         w = ctrl.weights
         P, V = _predict(ctrl, x, a)
@@ -208,12 +196,12 @@ class QPSolver:
             W[:, :, 0, 1, 0, 1] += 2.0 * w.w_t
         else:
             Hd = _psd_part(_divergence_hessian(P - ctrl.center[None, None], V, w.eps)) * w.w_d
-            W += beta * Hd.reshape(T, n, 2, 2, 2, 2)
+            W += Hd.reshape(T, n, 2, 2, 2, 2)
         D = P[:, ctrl._I] - P[:, ctrl._J]
         r2 = np.maximum(np.einsum("tpk,tpk->tp", D, D), 1e-9)
         # PSD part of the Hessian of w_s / |D|^2: 6 w_s / r^4 along D (the
         # perpendicular -2 w_s / r^4 is dropped); doubled onto each agent (majoriser).
-        coef = beta * 12.0 * w.w_s / (r2 * r2 * r2)  # 2 * 6 / r^4 * (D D^T / r^2)
+        coef = 12.0 * w.w_s / (r2 * r2 * r2)  # 2 * 6 / r^4 * (D D^T / r^2)
         C = coef[:, :, None, None] * D[:, :, :, None] * D[:, :, None, :]
         Cp = np.zeros((T, n, 2, 2))
         np.add.at(Cp, (slice(None), ctrl._I), C)
@@ -223,20 +211,13 @@ class QPSolver:
         H = np.einsum("ats,btu,tiakbl->iskul", M, M, W).reshape(n, 2 * T, 2 * T)
         diag = np.arange(2 * T)
         H[:, diag, diag] += 2.0 * w.lam + rho
-        self.last_blocks = self.scale * H
         return self.scale * H[:, self._block_r, self._block_c].ravel()
-
-    def predicted_decrease(self, grad: FloatArray, d: FloatArray) -> float:
-        """``-(g.d + d^T H d / 2)`` of the last model, in the cost's (unnormalised) units."""
-        D = d.reshape(self.T, self.n, 2).transpose(1, 0, 2).reshape(self.n, 2 * self.T)
-        quad = float(np.einsum("ia,iab,ib->", D, self.last_blocks, D)) / self.scale
-        return -(float(grad @ d) + 0.5 * quad)
 
     # --- clarabel -----------------------------------------------------------------
 
     def _separation_rows(self, x: FloatArray, a: FloatArray) -> tuple[IntArray, IntArray, IntArray]:
         """Pairs and steps (t >= 1, 0-based; t = 0 does not depend on ``a``) within reach."""
-        ctrl, T = self.ctrl, self.T
+        ctrl = self.ctrl
         d_sep = float(ctrl.separation or 0.0)
         P, _ = _predict(ctrl, x, a)
         dist = np.hypot(*(P[:, ctrl._I] - P[:, ctrl._J]).transpose(2, 0, 1))  # (T, pairs)
@@ -249,7 +230,7 @@ class QPSolver:
         return t.astype(np.intp), ctrl._I[p].astype(np.intp), ctrl._J[p].astype(np.intp)
 
     def _build(self, pairs: tuple[IntArray, IntArray, IntArray]) -> None:
-        ctrl, n, T, m = self.ctrl, self.n, self.T, self.m
+        n, T, m = self.n, self.T, self.m
         t, i, j = pairs
         ns = t.size
         nv = m + ns
@@ -310,13 +291,14 @@ class QPSolver:
         return allv[self._A_perm], b_sep
 
     def solve_step(
-        self, x: FloatArray, a: FloatArray, grad: FloatArray, rho: float, beta: float = 1.0
+        self, x: FloatArray, a: FloatArray, grad: FloatArray, rho: float
     ) -> FloatArray | None:
         """The step ``d`` of the subproblem at iterate ``a`` (None if clarabel fails)."""
         ctrl, m = self.ctrl, self.m
-        assert self._pairs is not None and self._P_perm is not None
+        assert self._pairs is not None
+        assert self._P_perm is not None
         ns = self._pairs[0].size
-        hv = np.concatenate([self.hessian_values(x, a, rho, beta), np.zeros(ns)])[self._P_perm]
+        hv = np.concatenate([self.hessian_values(x, a, rho), np.zeros(ns)])[self._P_perm]
         q = np.concatenate([self.scale * grad, np.full(ns, SLACK_PENALTY * self.scale)])
         _, V = _predict(ctrl, x, a)
         a3 = a.reshape(self.T, self.n, 2)
@@ -415,19 +397,17 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
     f, grad = ctrl.cost(x, a)
     f += _separation_penalty(qp, x, a)
     rho = 0.0
-    beta = qp.beta
     status, message = 9, "iteration limit reached"
     it = 0
     for it in range(1, ctrl.max_iter + 1):  # noqa: B007 - returned after the loop
         ctrl.check_budget(a)
-        d = qp.solve_step(x, a, grad, rho, beta)
+        d = qp.solve_step(x, a, grad, rho)
         if d is None:
             rho = max(10.0 * rho, 1.0)
             if rho > 1e6:
                 status, message = 4, "convex subproblem failed"
                 break
             continue
-        predicted = qp.predicted_decrease(grad, d)
         slope = float(grad @ d)
         tau = 1.0
         accepted = False
@@ -442,39 +422,35 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
                 break
             tau *= 0.5
         if not accepted:
-            if beta < 1.0:
-                beta = min(1.0, 4.0 * beta)
-            else:
-                rho = max(10.0 * rho, 1.0)
+            rho = max(10.0 * rho, 1.0)
             if float(np.max(np.abs(d))) < 1e-6 or rho > 1e6:
                 status, message = 0, "converged (no further decrease)"
                 break
             continue
+        if tau == 1.0 and feasible:
+            # The model drops the potential's negative curvature and majorises the
+            # pair terms, so it is conservative: try longer steps along d while they
+            # stay inside the bounds and keep decreasing the true cost.
+            for _ in range(3):
+                longer = a + 2.0 * tau * d
+                if not is_feasible(ctrl, x, longer):
+                    break
+                f_long, g_long = ctrl.cost(x, longer)
+                f_long += _separation_penalty(qp, x, longer)
+                if f_long >= f_new:
+                    break
+                tau *= 2.0
+                new, f_new, g_new = longer, f_long, g_long
         improvement = f - f_new
         step = tau * float(np.max(np.abs(d)))
-        # Trust in the model: a full step that decreases the cost as predicted (or
-        # more) lowers the curvature of the non-convex terms, a short or poorly
-        # predicted step raises it.
-        ratio = improvement / predicted if predicted > 0 else 0.0
-        if not _ADAPT:
-            rho = rho / 4.0 if tau >= 1.0 else max(rho, 1e-2) * 2.0
-        elif tau >= 1.0 and ratio > 0.5:
-            beta = max(beta / 4.0, 1e-3)
-            rho = rho / 4.0
-        elif tau < 1.0 or ratio < 0.1:
-            beta = min(1.0, 4.0 * beta)
-            if tau < 1.0 and beta >= 1.0:
-                rho = max(rho, 1e-2) * 2.0
-        if _DEBUG:
-            print("it", it, "tau", tau, "beta", beta, "rho", rho, "ratio", round(ratio, 3),
-                  "impr", improvement, "dmax", float(np.max(np.abs(d))))
+        # The proximal weight: relaxed after full steps, raised after short ones.
+        rho = rho / 4.0 if tau >= 1.0 else max(rho, 1e-2) * 2.0
         was_feasible = feasible
         a, f, grad = new, f_new, g_new
         feasible = True
         if was_feasible and (step < 1e-4 or improvement * qp.scale < ctrl.ftol):
             status, message = 0, "converged"
             break
-    qp.beta = max(beta, 1e-2)
     return a, it, status, message
 
 
