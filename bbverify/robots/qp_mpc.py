@@ -325,7 +325,10 @@ class QPSolver:
         status = str(sol.status)
         if not status.startswith(("Solved", "AlmostSolved")):
             return None
-        d = np.asarray(sol.x, dtype=np.float64)[:m]
+        sx = np.asarray(sol.x, dtype=np.float64)
+        d = sx[:m]
+        #: The separation slacks of the last subproblem (zeros when none).
+        self.last_slack = sx[m:]
         return d if np.all(np.isfinite(d)) else None
 
     def prepare(self, x: FloatArray, a: FloatArray) -> None:
