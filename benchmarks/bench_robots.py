@@ -184,7 +184,8 @@ def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         base_median: dict[str, float] = {}
-        for solver in solvers:
+        # SLSQP first: the other solvers' ratios refer to its medians of this run.
+        for solver in sorted(solvers, key=lambda s: s != "slsqp"):
             base = paper_stress_scenario(n_agents=n, steps=steps, stop_when_reached=False, solver=solver)
             variants = [("off", base)]
             if deadlines:

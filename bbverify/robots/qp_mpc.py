@@ -316,6 +316,11 @@ class QPSolver:
             settings.tol_gap_abs = 1e-7
             settings.tol_gap_rel = 1e-7
             settings.tol_feas = 1e-7
+            # Iterative refinement roughly doubles each solve here (measured, 12
+            # agents: 41 vs 75 ms under load, solutions equal to 3e-9); a subproblem
+            # that fails without it only raises rho.
+            settings.iterative_refinement_enable = False
+            settings.max_threads = 1
             self._Pm, self._Am = Pm, Am
             solver = self.clarabel.DefaultSolver(Pm, q, Am, b, self._cones, settings)
             self._solver = solver
