@@ -74,8 +74,8 @@ _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.2, 0.05
 def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
     """``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines`` (defaults: robots.system)."""
     group = parser.add_argument_group(
-        "real time (one step every dt = 0.3 s; off by default: the SLSQP MPC does not yet "
-        "fit the period on 2 cores, and the paper's figures are reproduced without it)")
+        "real time (one step every dt = 0.3 s; off by default: neither MPC (SLSQP, QP) fits "
+        "the period on 2 cores yet, and the paper's figures are reproduced without it)")
     group.add_argument("--real-time", action="store_true",
                        help=f"deadlines inside the period: LBC {_LBC_DEADLINE_HELP} s (late = no proposal), "
                             f"check {_CHECK_DEADLINE_HELP} s (late = rejection)")

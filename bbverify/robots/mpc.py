@@ -18,8 +18,11 @@ and an iteration-capped BC produces unsafe sequences). The cost at ``v = 0`` of 
 divergence term is undefined; we use ``|v|_eps = sqrt(|v|^2 + eps^2)``.
 
 The solver is scipy's SLSQP with analytic gradients and constraint Jacobians
-(``solver="slsqp"``, the default; see ``benchmarks/bench_robots.py`` for the
-comparison with sequential convex programming, ``solver="scp"``). The iteration
+(``solver="slsqp"``, the default), a sequential convex QP on clarabel's native API
+(``solver="qp"``, :mod:`bbverify.robots.qp_mpc`: exact gradient, convex model of the
+Hessian, matrices built once and updated in place; optional linearised separation
+constraints, ``separation=``), or sequential convex programming with cvxpy
+(``solver="scp"``); ``benchmarks/bench_robots.py`` compares them. The iteration
 cap ``max_iter`` gives the paper's unsafe variants: SLSQP stops early and its
 current iterate is used. Each call warm-starts from the previous solution shifted
 by one step. The optimiser works with bounds shrunk by ``bound_margin`` and the
@@ -152,8 +155,9 @@ class MPCController:
     max_iter
         Iteration cap of the optimiser (small values give the unsafe variants).
     solver
-        ``"slsqp"`` (default) or ``"scp"`` (sequential convex programming with cvxpy
-        and clarabel).
+        ``"slsqp"`` (default), ``"qp"`` (sequential convex QP, clarabel's native API;
+        ``max_iter`` counts its subproblems) or ``"scp"`` (sequential convex
+        programming with cvxpy and clarabel).
     bound_margin
         Relative shrink of ``a_max`` and ``v_max`` inside the optimiser.
     seed
@@ -165,7 +169,12 @@ class MPCController:
     budget
         Seconds one :meth:`plan` may take (None, the default: no limit); past it the
         solve raises :class:`MPCBudgetExceeded` at its next cost evaluation (SLSQP)
-        or iteration (SCP). Set it to the deadline of the call that uses it.
+        or iteration (SCP, QP). Set it to the deadline of the call that uses it.
+    separation
+        ``solver="qp"`` only: keep every pair at least this far apart at the
+        predicted steps, as linearised constraints with L1-penalised slacks, for the
+        pairs within reach over the horizon (None, the default: the paper's
+        potential-field MPC, no such constraints).
 
     Examples
     --------

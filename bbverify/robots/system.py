@@ -190,7 +190,8 @@ class RobotScenario:
     weights
         MPC cost weights.
     solver
-        ``"slsqp"`` or ``"scp"``.
+        ``"slsqp"`` (default), ``"qp"`` or ``"scp"``
+        (:data:`bbverify.robots.mpc.SOLVERS`).
     target_tol
         An agent has reached its target within this distance.
     stop_when_reached
