@@ -26,9 +26,13 @@ from bbverify._cli_checks import (
 __all__ = ["add_arguments", "run"]
 
 #: ``--mpc`` choices (a copy of ``bbverify.robots.mpc.SOLVERS``; tests check they agree,
-#: so that ``--help`` needs no numpy import) and the default.
+#: so that ``--help`` needs no numpy import) and the defaults: SLSQP without deadlines
+#: (the paper's figures, README's case-study table), the QP with them (measured 0.4-0.7x
+#: SLSQP's step median without deadlines, and under the default deadlines the only one
+#: whose BC ever finishes at 12 agents; README "Real time at scale").
 MPC_SOLVERS = ("qp", "slsqp", "scp")
 DEFAULT_MPC = "slsqp"
+DEFAULT_MPC_REAL_TIME = "qp"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,10 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
     parser.add_argument("--steps", type=int, default=None,
                         help="maximum number of steps (default: the scenario's)")
-    parser.add_argument("--mpc", "--solver", dest="solver", choices=list(MPC_SOLVERS), default=DEFAULT_MPC,
-                        help=f"MPC solver of the AC and the BC (default {DEFAULT_MPC}): qp = sequential "
-                             "convex QP on clarabel's native API, slsqp = scipy SLSQP with analytic "
-                             "Jacobians, scp = cvxpy + clarabel SCP (--solver: older spelling)")
+    parser.add_argument("--mpc", "--solver", dest="solver", choices=list(MPC_SOLVERS), default=None,
+                        help=f"MPC solver of the AC and the BC: qp = sequential convex QP on clarabel's "
+                             "native API, slsqp = scipy SLSQP with analytic Jacobians, scp = cvxpy + "
+                             f"clarabel SCP (default {DEFAULT_MPC}; {DEFAULT_MPC_REAL_TIME} with deadlines, "
+                             "when clarabel is installed; --solver: older spelling)")
     parser.add_argument("--out", type=Path, default=None,
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
@@ -85,6 +90,19 @@ def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
                        help="seconds the DM's check may take (implies --real-time)")
     group.add_argument("--no-deadlines", action="store_true",
                        help="no deadlines (the default; results independent of the machine's speed)")
+
+
+def mpc_solver(args: argparse.Namespace) -> str:
+    """The MPC solver: ``--mpc`` if given, else the QP with deadlines (when clarabel is
+    installed) and SLSQP without."""
+    chosen = getattr(args, "solver", None)
+    if chosen is not None:
+        return str(chosen)
+    import importlib.util
+
+    if deadline_options(args)["lbc_deadline"] is not None and importlib.util.find_spec("clarabel") is not None:
+        return DEFAULT_MPC_REAL_TIME
+    return DEFAULT_MPC
 
 
 def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
@@ -125,7 +143,7 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from bbverify.robots.system import paper_recovery_scenario, paper_stress_scenario
 
     overrides = {"n_agents": args.agents, "certificate": args.certificate, "seed": args.seed,
-                 "solver": args.solver, "separation": args.separation,
+                 "solver": mpc_solver(args), "separation": args.separation,
                  "between_samples": True if args.between_samples else None,
                  "isolation": isolation_option(args), **deadline_options(args)}
     if args.steps is not None:
@@ -149,8 +167,8 @@ def output_stem(args: argparse.Namespace) -> str:
     separation = "continuous" if args.between_samples else (getattr(args, "separation", None) or default_separation)
     if separation != default_separation:
         parts.append(f"{separation}-separation")
-    if args.solver != DEFAULT_MPC:
-        parts.append(args.solver)
+    if mpc_solver(args) != DEFAULT_MPC:
+        parts.append(mpc_solver(args))
     if args.seed != 0:
         parts.append(f"seed{args.seed}")
     if isolation_option(args) is not None:
@@ -183,7 +201,7 @@ def validate(args: argparse.Namespace) -> None:
         require(prog, "matplotlib", "PIL", extra="plot", what="for the figures and GIF in --out")
     if args.solver == "scp":
         require(prog, "cvxpy", "clarabel", extra="mpc", what="for --mpc scp")
-    if args.solver == "qp":
+    if args.solver == "qp":  # the real-time default falls back to SLSQP without clarabel
         require(prog, "clarabel", extra="mpc", what="for --mpc qp")
 
 
@@ -229,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar(scenario.steps, f"robots {scenario.n_agents}", quiet=args.quiet) as bar:
         result = run_scenario(scenario, progress=step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")
-    rows = [*result.rows(), ("controllers run", isolation_text(scenario.isolation)),
+    rows = [*result.rows(), ("MPC solver", scenario.solver), ("controllers run", isolation_text(scenario.isolation)),
             *_deadline_lines(result.trace, scenario),
             ("wall time", f"{time.perf_counter() - start:.1f} s")]
     print(format_rows(rows))
@@ -257,7 +275,7 @@ def _run_uncertain(args: argparse.Namespace) -> int:
         uncertain_scenario,
     )
 
-    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": args.solver,
+    overrides: dict[str, Any] = {"n_agents": args.agents, "seed": args.seed, "solver": mpc_solver(args),
                                  "separation": getattr(args, "separation", None),
                                  "isolation": isolation_option(args)}
     if args.steps is not None:

@@ -224,3 +224,35 @@ def test_bench_robots_quick_smoke() -> None:
     assert "QP / SLSQP" in text
     assert "| 3 | qp | off |" in text and "| 3 | slsqp | off |" in text
     assert "5. Closed loop" in text and "| 3 (stress) | qp |" in text
+
+
+def test_qp_solve_honours_its_budget() -> None:
+    """A QP solve past its budget stops with MPCBudgetExceeded (the architecture
+    counts it as a deadline miss) and hands its iterate on as the next warm start."""
+    from bbverify.robots import initial_state
+    from bbverify.robots.mpc import MPCBudgetExceeded
+
+    params = RobotParams(n_agents=3, horizon=4)
+    x = initial_state(params, jitter=0.01, seed=0)
+    bc = MPCController(params, "bc", solver="qp", budget=1e-9)
+    with pytest.raises(MPCBudgetExceeded, match="past its budget"):
+        bc(x)
+    assert MPCController(params, "bc", solver="qp")(x).shape == (4, 6)
+
+
+@pytest.mark.parametrize(("argv", "expected"), [
+    ([], "slsqp"),
+    (["--real-time"], "qp"),
+    (["--lbc-deadline", "0.25"], "qp"),
+    (["--real-time", "--mpc", "slsqp"], "slsqp"),
+    (["--solver", "scp"], "scp"),
+    (["--no-deadlines"], "slsqp"),
+])
+def test_cli_mpc_default_is_slsqp_offline_and_qp_with_deadlines(argv, expected) -> None:  # type: ignore[no-untyped-def]
+    import argparse
+
+    from bbverify.robots import cli
+
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    assert cli.mpc_solver(parser.parse_args(argv)) == expected
