@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 
 pytest.importorskip("clarabel")
 
-from bbverify.errors import InvalidArgument  # noqa: E402
-from bbverify.robots import (  # noqa: E402
+from bbverify.errors import InvalidArgument
+from bbverify.robots import (
     MPCController,
     MPCWeights,
     RobotParams,
@@ -30,7 +30,7 @@ from bbverify.robots import (  # noqa: E402
     paper_stress_scenario,
     run_scenario,
 )
-from bbverify.robots.qp_mpc import _predict, solve_qp  # noqa: E402
+from bbverify.robots.qp_mpc import _predict, solve_qp
 
 ROOT = Path(__file__).resolve().parents[2]
 TOL = 1e-6
@@ -78,7 +78,8 @@ def test_qp_solution_meets_acceleration_and_speed_bounds(scene) -> None:  # type
     _, V = _predict(ctrl, x, a)
     assert np.max(np.hypot(*a.reshape(-1, 2).T)) <= ctrl.a_bound + TOL
     assert np.max(np.hypot(*V.reshape(-1, 2).T)) <= ctrl.v_bound + TOL
-    assert ctrl.a_bound + TOL < params.a_max and ctrl.v_bound + TOL < params.v_max
+    assert ctrl.a_bound + TOL < params.a_max
+    assert ctrl.v_bound + TOL < params.v_max
 
 
 @given(scenes())
@@ -222,8 +223,10 @@ def test_bench_robots_quick_smoke() -> None:
     assert out.returncode == 0, out.stderr[-2000:]
     text = out.stdout
     assert "QP / SLSQP" in text
-    assert "| 3 | qp | off |" in text and "| 3 | slsqp | off |" in text
-    assert "5. Closed loop" in text and "| 3 (stress) | qp |" in text
+    assert "| 3 | qp | off |" in text
+    assert "| 3 | slsqp | off |" in text
+    assert "5. Closed loop" in text
+    assert "| 3 (stress) | qp |" in text
 
 
 def test_qp_solve_honours_its_budget() -> None:
