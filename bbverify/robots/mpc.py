@@ -166,6 +166,8 @@ class MPCController:
     ftol
         SLSQP's stopping tolerance on the normalised cost (cost / (T n)); 1e-5 gives
         the same costs as 1e-7 to about 1e-4 relative, 1.5-2x faster (measured).
+        The QP stops when a step improves the normalised cost by less than
+        ``ftol * max(1, normalised cost)``.
     budget
         Seconds one :meth:`plan` may take (None, the default: no limit); past it the
         solve raises :class:`MPCBudgetExceeded` at its next cost evaluation (SLSQP)

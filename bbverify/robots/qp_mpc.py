@@ -456,7 +456,12 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
         was_feasible = feasible
         a, f, grad = new, f_new, g_new
         feasible = True
-        if was_feasible and (step < 1e-4 or improvement * qp.scale < ctrl.ftol):
+        # Relative to the normalised cost: on the crowded crossing states the iterates
+        # creep along the active speed bounds (the majoriser overcharges agents moving
+        # together) by 1e-4 of the cost per step for ~80 steps; an absolute ftol
+        # waited for all of them (12 agents: 9 rejections, 12 / 12 targets either way,
+        # whole-step median 213 vs 602 ms).
+        if was_feasible and (step < 1e-4 or improvement * qp.scale < ctrl.ftol * max(1.0, abs(f) * qp.scale)):
             status, message = 0, "converged"
             break
     return a, it, status, message
