@@ -259,3 +259,21 @@ def test_cli_mpc_default_is_slsqp_offline_and_qp_with_deadlines(argv, expected) 
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)
     assert cli.mpc_solver(parser.parse_args(argv)) == expected
+
+
+@pytest.mark.parametrize("role", ["ac", "bc"])
+def test_qp_from_a_state_faster_than_the_bounds_still_returns_bounded_commands(role) -> None:  # type: ignore[no-untyped-def]
+    """Adversarial start: every agent at 1.5 v_max (a state no plan of the controller
+    reaches, so the speed cones are infeasible at the first steps). The solver must
+    not raise or return NaN; the commands stay within a_max (plan() saturates), and
+    the DM, not the controller, is what keeps such a state safe."""
+    params = RobotParams(n_agents=3, horizon=4)
+    rng = np.random.default_rng(5)
+    P = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    angle = rng.uniform(0, 2 * np.pi, 3)
+    V = 1.5 * params.v_max * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    x = np.concatenate([P, V], axis=1).reshape(-1)
+    ctrl = _controller(params, role, None)
+    plan = ctrl.plan(x)
+    assert np.all(np.isfinite(plan))
+    assert np.max(np.hypot(*plan.reshape(-1, 2).T)) <= params.a_max
