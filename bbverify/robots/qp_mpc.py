@@ -208,7 +208,7 @@ class QPSolver:
         np.add.at(Cp, (slice(None), ctrl._J), C)
         W[:, :, 0, :, 0, :] += Cp
         M = np.stack([ctrl._Mp, ctrl._Mv])  # (2, T, T): alpha, t, s
-        H = np.einsum("ats,btu,tiakbl->iskul", M, M, W).reshape(n, 2 * T, 2 * T)
+        H = np.einsum("ats,btu,tiakbl->iskul", M, M, W, optimize=True).reshape(n, 2 * T, 2 * T)
         diag = np.arange(2 * T)
         H[:, diag, diag] += 2.0 * w.lam + rho
         return self.scale * H[:, self._block_r, self._block_c].ravel()
