@@ -18,8 +18,11 @@ and an iteration-capped BC produces unsafe sequences). The cost at ``v = 0`` of 
 divergence term is undefined; we use ``|v|_eps = sqrt(|v|^2 + eps^2)``.
 
 The solver is scipy's SLSQP with analytic gradients and constraint Jacobians
-(``solver="slsqp"``, the default; see ``benchmarks/bench_robots.py`` for the
-comparison with sequential convex programming, ``solver="scp"``). The iteration
+(``solver="slsqp"``, the default), a sequential convex QP on clarabel's native API
+(``solver="qp"``, :mod:`bbverify.robots.qp_mpc`: exact gradient, convex model of the
+Hessian, matrices built once and updated in place; optional linearised separation
+constraints, ``separation=``), or sequential convex programming with cvxpy
+(``solver="scp"``); ``benchmarks/bench_robots.py`` compares them. The iteration
 cap ``max_iter`` gives the paper's unsafe variants: SLSQP stops early and its
 current iterate is used. Each call warm-starts from the previous solution shifted
 by one step. The optimiser works with bounds shrunk by ``bound_margin`` and the
@@ -42,7 +45,11 @@ from numpy.typing import NDArray
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, agent_view
 
-__all__ = ["MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
+__all__ = ["SOLVERS", "MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
+
+#: The MPC solvers: the sequential convex QP on clarabel's native API, SLSQP, and the
+#: cvxpy + clarabel SCP.
+SOLVERS = ("qp", "slsqp", "scp")
 
 FloatArray = NDArray[np.float64]
 
@@ -148,8 +155,9 @@ class MPCController:
     max_iter
         Iteration cap of the optimiser (small values give the unsafe variants).
     solver
-        ``"slsqp"`` (default) or ``"scp"`` (sequential convex programming with cvxpy
-        and clarabel).
+        ``"slsqp"`` (default), ``"qp"`` (sequential convex QP, clarabel's native API;
+        ``max_iter`` counts its subproblems) or ``"scp"`` (sequential convex
+        programming with cvxpy and clarabel).
     bound_margin
         Relative shrink of ``a_max`` and ``v_max`` inside the optimiser.
     seed
@@ -158,10 +166,17 @@ class MPCController:
     ftol
         SLSQP's stopping tolerance on the normalised cost (cost / (T n)); 1e-5 gives
         the same costs as 1e-7 to about 1e-4 relative, 1.5-2x faster (measured).
+        The QP stops when a step improves the normalised cost by less than
+        ``ftol * max(1, normalised cost)``.
     budget
         Seconds one :meth:`plan` may take (None, the default: no limit); past it the
         solve raises :class:`MPCBudgetExceeded` at its next cost evaluation (SLSQP)
-        or iteration (SCP). Set it to the deadline of the call that uses it.
+        or iteration (SCP, QP). Set it to the deadline of the call that uses it.
+    separation
+        ``solver="qp"`` only: keep every pair at least this far apart at the
+        predicted steps, as linearised constraints with L1-penalised slacks, for the
+        pairs within reach over the horizon (None, the default: the paper's
+        potential-field MPC, no such constraints).
 
     Examples
     --------
@@ -187,11 +202,16 @@ class MPCController:
         seed: int | None = 0,
         ftol: float = 1e-5,
         budget: float | None = None,
+        separation: float | None = None,
     ) -> None:
         if role not in ("ac", "bc"):
             raise InvalidArgument(f"role: expected 'ac' or 'bc', got {role!r}")
-        if solver not in ("slsqp", "scp"):
-            raise InvalidArgument(f"solver: expected 'slsqp' or 'scp', got {solver!r}")
+        if solver not in SOLVERS:
+            raise InvalidArgument(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+        if separation is not None and not (np.isfinite(separation) and separation > 0):
+            raise InvalidArgument(f"separation: expected None or a finite number > 0, got {separation!r}")
+        if separation is not None and solver != "qp":
+            raise InvalidArgument(f"separation: linearised separation constraints need solver='qp', got {solver!r}")
         if int(max_iter) != max_iter or max_iter < 1:
             raise InvalidArgument(f"max_iter: expected an integer >= 1, got {max_iter!r}")
         if not 0 <= bound_margin < 0.5:
@@ -227,6 +247,8 @@ class MPCController:
         self.last_info: SolveInfo | None = None
         self.last_plan: FloatArray | None = None
         self._scp: Any = None
+        self._qp: Any = None
+        self.separation = None if separation is None else float(separation)
         if not (np.isfinite(ftol) and ftol > 0):
             raise InvalidArgument(f"ftol: expected a finite number > 0, got {ftol!r}")
         self.ftol = float(ftol)
@@ -335,6 +357,11 @@ class MPCController:
         guess = self._initial_guess()
         if self.solver == "slsqp":
             sol, iters, status, msg = self._solve_slsqp(x, guess)
+        elif self.solver == "qp":
+            from bbverify.robots.qp_mpc import solve_qp
+
+            with _one_blas_thread():
+                sol, iters, status, msg = solve_qp(self, x, guess)
         else:
             sol, iters, status, msg = self._solve_scp(x, guess)
         if not np.all(np.isfinite(sol)):
