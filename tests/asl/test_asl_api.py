@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from bbverify.aircraft import f16
@@ -118,8 +118,10 @@ def test_rounding_allowance_is_conservative(inv) -> None:
 
 def _boundary_state(inv, u: np.ndarray, shrink: float, psi: float) -> np.ndarray:
     u = np.asarray(u, dtype=float)
-    if not np.any(u):
-        u = np.ones(13)
+    # Only the direction matters: normalise it so that u^T P u cannot underflow
+    # (hypothesis draws subnormal entries).
+    top = float(np.max(np.abs(u)))
+    u = np.ones(13) if top == 0.0 else u / top
     v = float(u @ inv.p_matrix @ u)
     z = u * math.sqrt(inv.rho * (1.0 - 1e-9) * (1.0 - shrink) / v)
     x = np.zeros(16)
@@ -162,6 +164,7 @@ def _fly_and_check(inv, x0: np.ndarray, seconds: float) -> None:
 @given(u=st.lists(st.floats(-1, 1), min_size=13, max_size=13),
        shrink=st.sampled_from([0.0, 0.0, 0.0, 0.5, 0.99]), psi=st.floats(-4.0, 4.0))  # fmt: skip
 @settings(max_examples=12)
+@example(u=[0.0] * 12 + [2.2250738585072014e-308], shrink=0.0, psi=0.0)  # once underflowed u^T P u
 def test_thm_asl_trajectories_from_s_stay_in_the_cone(inv, u, shrink, psi) -> None:
     """States on (or inside) the boundary of S flown 10 min with RK4 at dt = 1/30 s."""
     _fly_and_check(inv, _boundary_state(inv, np.array(u), shrink, psi), 600.0)
