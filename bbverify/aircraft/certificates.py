@@ -89,6 +89,8 @@ __all__ = [
     "assumptions_of",
     "check_flight",
     "fleet_problem_parts",
+    "forever_velocity_sets",
+    "proved_straight_level",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -542,6 +544,29 @@ def proved_straight_level(model: FleetModel) -> asl.StraightLevelInvariant | Non
     return asl.proved_invariant(model.h_set, model.v_set, MODEL_MORELLI, 0)
 
 
+def forever_velocity_sets(
+    cones: list[asl.ProvedCone | None], track: FloatArray, halfwidth: float,
+    speed_lo: FloatArray, speed_hi: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Each aircraft's velocity set for all future time: ``(center, halfwidth, lo, hi)``.
+
+    THM-ASL's proved cone and speed bounds where ``cones[k]`` is not None; elsewhere
+    the claimed track cone (``track[k]`` +- ``halfwidth``) and speeds, which hold
+    under assumption A-SL only. One function for the kernel and for the producer,
+    so that the certificate is built over the sets the kernel will use.
+    """
+    n = len(cones)
+    center = np.array(track, dtype=np.float64, copy=True)
+    half = np.full(n, float(halfwidth))
+    lo = np.array(speed_lo, dtype=np.float64, copy=True)
+    hi = np.array(speed_hi, dtype=np.float64, copy=True)
+    for k, cone in enumerate(cones):
+        if cone is not None:
+            center[k], half[k] = cone.track_center, cone.track_halfwidth
+            lo[k], hi[k] = cone.speed_lo, cone.speed_hi
+    return center, half, lo, hi
+
+
 @kernel.register(DivergingFlightCertificate)
 @guarded
 def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -> CheckResult:
@@ -599,13 +624,7 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
                 "kernel: a window velocity lies outside the claimed track/speed set "
                 f"(cone {tol_window:.3g} rad, speed slack {a.speed_slack:g} ft/s)"
             )
-    # Each aircraft's forever velocity set: the proved cone where THM-ASL covers it.
-    center, half = track.copy(), np.full(n, tol_future)
-    s_lo, s_hi = lo.copy(), hi.copy()
-    for k, cone in enumerate(cones):
-        if cone is not None:
-            center[k], half[k] = cone.track_center, cone.track_halfwidth
-            s_lo[k], s_hi[k] = cone.speed_lo, cone.speed_hi
+    center, half, s_lo, s_hi = forever_velocity_sets(cones, track, tol_future, lo, hi)
     proved = n - int(assumed.sum())
     if proved == n:
         basis = f"{PROVED_TAG} for all {n} aircraft (each in the proved invariant set after {flown:g} s)"

@@ -26,6 +26,7 @@ from bbverify.aircraft.certificates import (
     FleetRolloutCertificate,
     PaperDivergenceCertificate,
     check_flight,
+    forever_velocity_sets,
     proved_straight_level,
 )
 from bbverify.aircraft.f16._constants import G0
@@ -317,11 +318,7 @@ class FleetChecker:
         lo = np.maximum(speed.min(axis=0) - ts.speed_slack - 1e-6, 0.0)
         hi = speed.max(axis=0) + ts.speed_slack + 1e-6
         # The velocity sets the kernel will use: THM-ASL's cone where it covers.
-        center, half, s_lo, s_hi = track.copy(), np.full(n, tol), lo.copy(), hi.copy()
-        for k, cone in enumerate(cones):
-            if cone is not None:
-                center[k], half[k] = cone.track_center, cone.track_halfwidth
-                s_lo[k], s_hi[k] = cone.speed_lo, cone.speed_hi
+        center, half, s_lo, s_hi = forever_velocity_sets(cones, track, tol, lo, hi)
         if n == 1:
             w = np.zeros((0, 2))
         else:

@@ -24,9 +24,11 @@ from bbverify.aircraft.certificates import (
     ASSUMPTIONS_KEY,
     PROVED_TAG,
     AircraftAssumptions,
+    forever_velocity_sets,
     proved_straight_level,
 )
 from bbverify.aircraft.checker import FleetChecker, TerminalSettings
+from bbverify.aircraft.f16.asl import ProvedCone
 from bbverify.aircraft.fleet import CIRCLE, STRAIGHT
 from bbverify.aircraft.geometry import pairwise_distances
 from bbverify.errors import MalformedCertificate
@@ -159,3 +161,24 @@ def test_the_thm_asl_benchmark_runs_in_its_smoke_mode():
     assert out.returncode == 0, out.stderr
     assert "ratio THM-ASL / A-SL" in out.stdout
     assert "proved by THM-ASL" in out.stdout
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.booleans(), min_size=1, max_size=8), st.floats(0.0, 0.5))
+def test_forever_velocity_sets_take_the_cone_exactly_where_the_theorem_covers(covered, half):
+    """Kernel and producer share this: proved aircraft get the theorem's set, the
+    others the claimed one, and the caller's arrays are left alone."""
+    n = len(covered)
+    track = np.linspace(-1.0, 1.0, n)
+    lo, hi = np.full(n, 700.0), np.full(n, 900.0)
+    cone = ProvedCone(0.25, 1e-4, 806.0, 806.3, 999.0, 1001.0)
+    cones = [cone if c else None for c in covered]
+    before = track.copy(), lo.copy(), hi.copy()
+    center, width, s_lo, s_hi = forever_velocity_sets(cones, track, half, lo, hi)
+    mask = np.array(covered)
+    np.testing.assert_array_equal(center, np.where(mask, 0.25, track))
+    np.testing.assert_array_equal(width, np.where(mask, 1e-4, half))
+    np.testing.assert_array_equal(s_lo, np.where(mask, 806.0, 700.0))
+    np.testing.assert_array_equal(s_hi, np.where(mask, 806.3, 900.0))
+    for a, b in zip(before, (track, lo, hi)):
+        np.testing.assert_array_equal(a, b)
