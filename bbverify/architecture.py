@@ -37,7 +37,7 @@ from bbverify._validation import as_finite_array, as_index, as_positive_float
 from bbverify.boundary import read_command, read_proposal, trusted_state, untrusted_copy
 from bbverify.decision import Decision, DecisionModule
 from bbverify.errors import DimensionMismatch, InvalidArgument
-from bbverify.isolation import InProcessRunner, ProcessRunner
+from bbverify.isolation import InProcessRunner, ProcessRunner, check_clock
 from bbverify.plant import Plant, SafetySpec
 from bbverify.sequence import CommandSequence
 from bbverify.trace import SOURCE_ADVANCED, SOURCE_STORED, Trace
@@ -164,6 +164,11 @@ class BlackBoxSimplex:
     spec
         Safety specification used to log each state's margin in the trace; defaults
         to the DM checker's ``spec`` when it has one.
+    deadline_clock
+        What the controllers' deadlines measure: ``"wall"`` (default, real time) or
+        ``"cpu"`` (the CPU time each call used, so that an offline study's decisions
+        do not depend on the machine's load; in-process only, see
+        :mod:`bbverify.isolation`). The DM's check has its own (``DecisionModule``).
 
     Examples
     --------
@@ -192,6 +197,7 @@ class BlackBoxSimplex:
         lbc_deadline: float | None = None,
         isolation: str | None = None,
         spec: SafetySpec | None = None,
+        deadline_clock: str = "wall",
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidArgument(f"plant: expected a Plant, got {type(plant).__name__}")
@@ -207,9 +213,13 @@ class BlackBoxSimplex:
         self.ac_deadline = None if ac_deadline is None else as_positive_float(ac_deadline, "ac_deadline")
         self.lbc_deadline = None if lbc_deadline is None else as_positive_float(lbc_deadline, "lbc_deadline")
         controllers: dict[str, Callable[..., Any]] = {"ac": ac, "lbc": lbc}
+        check_clock(deadline_clock, "deadline_clock")
         if isolation is None:
-            self._runner: InProcessRunner | ProcessRunner = InProcessRunner(controllers)
+            self._runner: InProcessRunner | ProcessRunner = InProcessRunner(controllers, clock=deadline_clock)
         elif isolation == "process":
+            if deadline_clock != "wall":
+                raise InvalidArgument("deadline_clock: a worker process's calls are capped on the wall "
+                                      "clock; 'cpu' needs isolation=None")
             self._runner = ProcessRunner(controllers)
         else:
             raise InvalidArgument(f"isolation: expected None or 'process', got {isolation!r}")

@@ -18,7 +18,12 @@ from bbverify.boundary import (
 )
 from bbverify.checkers import Checker
 from bbverify.errors import DimensionMismatch, InvalidArgument
-from bbverify.isolation import MAX_ABANDONED, AbandonedCalls, run_with_deadline
+from bbverify.isolation import (
+    MAX_ABANDONED,
+    AbandonedCalls,
+    check_clock,
+    run_with_deadline,
+)
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Verdict
 
@@ -42,16 +47,22 @@ class Config:
         Checks abandoned at their deadline that may still be running (they cannot be
         stopped in-process); while that many are, no new check starts and every
         proposal is rejected.
+    clock
+        What the deadline measures: ``"wall"`` (default, real time) or ``"cpu"``, the
+        CPU time the check and its re-check used, so that a decision does not depend
+        on the machine's load (offline studies; :mod:`bbverify.isolation`).
     """
 
     deadline: float | None = None
     recheck: bool = True
     max_abandoned: int = MAX_ABANDONED
+    clock: str = "wall"
 
     def __post_init__(self) -> None:
         if self.deadline is not None:
             object.__setattr__(self, "deadline", as_positive_float(self.deadline, "deadline"))
         object.__setattr__(self, "max_abandoned", as_index(self.max_abandoned, "max_abandoned", minimum=1))
+        check_clock(self.clock)
 
 
 @dataclass(frozen=True)
@@ -163,9 +174,16 @@ def _decide_trusted(
         except Exception as exc:
             return None, str(exc)
 
+    # Seconds used so far on the deadline's clock: wall time since `start`, or the
+    # CPU time of the check (and re-check) calls.
+    spent: list[float] = []
+
+    def elapsed() -> float:
+        return time.perf_counter() - start if config.clock == "wall" else sum(spent)
+
     status, value = run_with_deadline(
         run_check, config.deadline, "bbverify-check",
-        abandoned=abandoned, max_abandoned=config.max_abandoned,
+        abandoned=abandoned, max_abandoned=config.max_abandoned, clock=config.clock, used=spent,
     )
     if status == "timeout":
         return reject(f"check exceeded its deadline of {config.deadline} s")
@@ -181,7 +199,7 @@ def _decide_trusted(
         return reject(f"check returned a malformed result, not a CheckResult: {why}")
     if result.verdict is not Verdict.SAFE:
         return reject(f"{result.verdict.value}: {result.reason}", result.verdict, result)
-    if config.deadline is not None and time.perf_counter() - start > config.deadline:
+    if config.deadline is not None and elapsed() > config.deadline:
         return reject(f"check exceeded its deadline of {config.deadline} s", result.verdict, result)
     kernel_verdict: Verdict | None = None
     kernel_reason: str | None = None
@@ -197,10 +215,11 @@ def _decide_trusted(
             return reject("a SAFE result without a certificate", result.verdict, result)
         kernel_problem = problem
         # The deadline covers the check and its re-check together.
-        remaining = None if config.deadline is None else config.deadline - (time.perf_counter() - start)
+        remaining = None if config.deadline is None else config.deadline - elapsed()
         rechecked = run_with_deadline(
             lambda: kernel.check_proposal(cert, kernel_problem, x, proposal.commands), remaining,
             "bbverify-kernel", abandoned=abandoned, max_abandoned=config.max_abandoned,
+            clock=config.clock, used=spent,
         )
         if rechecked[0] != "ok" or not isinstance(rechecked[1], CheckResult):
             why = "timed out" if rechecked[0] == "timeout" else f"failed: {rechecked[1]!r}"
@@ -211,7 +230,7 @@ def _decide_trusted(
                 f"kernel rejected the certificate: {rechecked[1].reason}",
                 result.verdict, result, kernel_verdict,
             )
-        if config.deadline is not None and time.perf_counter() - start > config.deadline:
+        if config.deadline is not None and elapsed() > config.deadline:
             return reject(f"check exceeded its deadline of {config.deadline} s", result.verdict, result, kernel_verdict)
     return Decision(True, Verdict.SAFE, result.reason, time.perf_counter() - start, result, kernel_verdict,
                     kernel_reason)
@@ -233,6 +252,8 @@ class DecisionModule:
         Re-check SAFE certificates in the kernel before accepting (default True).
     problem
         Kernel problem for the re-check (default: ``checker.problem``).
+    deadline_clock
+        What ``deadline`` measures: ``"wall"`` (default) or ``"cpu"`` (see :class:`Config`).
 
     Notes
     -----
@@ -256,6 +277,7 @@ class DecisionModule:
         *,
         recheck: bool = True,
         problem: kernel.Problem | None = None,
+        deadline_clock: str = "wall",
     ) -> None:
         if not hasattr(checker, "check"):
             raise InvalidArgument(
@@ -266,7 +288,7 @@ class DecisionModule:
                 f"initial: expected a CommandSequence, got {type(initial).__name__}"
             )
         self.checker = checker
-        self.config = Config(deadline=deadline, recheck=recheck)
+        self.config = Config(deadline=deadline, recheck=recheck, clock=deadline_clock)
         self.problem = problem if problem is not None else getattr(checker, "problem", None)
         self._stored = trusted_sequence(initial, name="initial")
         self._command_dim = self._stored.command_dim

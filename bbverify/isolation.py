@@ -30,6 +30,15 @@ What each mode enforces:
 
 In-process, a controller shares the decision module's memory: it can rewrite the
 library itself (monkeypatching, ``ctypes``), which no in-process check can stop.
+
+Two clocks (``clock=``): ``"wall"`` (the default, real time: a call is late when the
+caller has waited ``deadline`` seconds) and ``"cpu"``: a call is late when its worker
+thread has *used* ``deadline`` seconds of CPU time (Linux's per-thread CPU clock), or,
+whatever it used, after :data:`CPU_WALL_BACKSTOP` times its deadline of wall-clock time
+(a call that sleeps or blocks). With the CPU clock an outcome does not depend on the
+machine's load nor on other threads holding the GIL, so offline studies (fuzz
+campaigns, their replays) get the same decisions on a loaded machine as on an idle
+one; a real-time loop measures real time and keeps the wall clock.
 """
 
 from __future__ import annotations
@@ -52,6 +61,8 @@ from bbverify import _wire
 from bbverify.errors import InvalidArgument, UnsupportedOperation
 
 __all__ = [
+    "CLOCKS",
+    "CPU_WALL_BACKSTOP",
     "MAX_ABANDONED",
     "AbandonedCalls",
     "CallOutcome",
@@ -62,6 +73,25 @@ __all__ = [
 
 #: Default cap on abandoned calls still running, per controller (and per DM check).
 MAX_ABANDONED = 2
+
+#: The clocks a deadline can be measured on (see the module docstring).
+CLOCKS = ("wall", "cpu")
+
+#: With ``clock="cpu"``, a call is abandoned after this many times its deadline of
+#: wall-clock time even when it has used less CPU time (it sleeps, waits or is
+#: starved): a hang that burns no CPU still ends.
+CPU_WALL_BACKSTOP = 20.0
+
+
+def check_clock(clock: object, name: str = "clock") -> str:
+    """``clock`` if it is one of :data:`CLOCKS` (and the CPU clock is available here),
+    else :class:`InvalidArgument` in one line."""
+    if not isinstance(clock, str) or clock not in CLOCKS:
+        raise InvalidArgument(f"{name}: expected one of {CLOCKS}, got {clock!r}")
+    if clock == "cpu" and not hasattr(time, "pthread_getcpuclockid"):
+        raise InvalidArgument(f"{name}: 'cpu' needs per-thread CPU clocks (time.pthread_getcpuclockid), "
+                              "which this platform lacks; use 'wall'")
+    return clock
 
 
 class AbandonedCalls:
@@ -91,7 +121,7 @@ class AbandonedCalls:
 
 
 class _Task:
-    __slots__ = ("abandoned", "box", "done", "fn", "tracker")
+    __slots__ = ("abandoned", "box", "cpu_start", "cpu_used", "done", "fn", "tracker")
 
     def __init__(self, fn: Callable[[], Any], tracker: AbandonedCalls | None) -> None:
         self.fn = fn
@@ -99,6 +129,10 @@ class _Task:
         self.box: dict[str, Any] = {}
         self.done = threading.Event()
         self.abandoned = False
+        #: The worker thread's CPU clock when the call started (None: not started yet).
+        self.cpu_start: float | None = None
+        #: CPU seconds the call used (set when it returns).
+        self.cpu_used = 0.0
 
 
 class _Worker:
@@ -115,27 +149,64 @@ class _Worker:
         self._tasks: queue.SimpleQueue[_Task | None] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self.abandoned = False
-        threading.Thread(target=self._serve, daemon=True, name=name).start()
+        thread = threading.Thread(target=self._serve, daemon=True, name=name)
+        thread.start()  # returns once the thread runs, so its ident is known
+        self._cpu_clock: int | None = None
+        if hasattr(time, "pthread_getcpuclockid") and thread.ident is not None:
+            self._cpu_clock = time.pthread_getcpuclockid(thread.ident)
 
     def _serve(self) -> None:
         while True:
             task = self._tasks.get()
             if task is None:  # abandoned: its caller stopped waiting
                 return
+            task.cpu_start = self._cpu_now()
             try:
                 task.box["ok"] = task.fn()
             except BaseException as exc:  # reported to the caller, never raised here
                 task.box["error"] = exc
+            task.cpu_used = self._cpu_now() - task.cpu_start
             task.fn = _done  # drop the controller's closure and its arguments
             with self._lock:
                 task.done.set()
                 if task.abandoned and task.tracker is not None:
                     task.tracker._finish()
 
-    def run(self, fn: Callable[[], Any], deadline: float, tracker: AbandonedCalls | None = None) -> tuple[str, Any]:
+    def _cpu_now(self) -> float:
+        """This worker thread's CPU clock (0 where the platform has none)."""
+        return 0.0 if self._cpu_clock is None else time.clock_gettime(self._cpu_clock)
+
+    def _cpu_used(self, task: _Task) -> float:
+        if task.done.is_set():
+            return task.cpu_used
+        start = task.cpu_start
+        return 0.0 if start is None else self._cpu_now() - start
+
+    def _wait_cpu(self, task: _Task, deadline: float) -> bool:
+        """Wait until the call returns (True) or has used ``deadline`` CPU seconds or
+        :data:`CPU_WALL_BACKSTOP` deadlines of wall time (False)."""
+        give_up = time.monotonic() + CPU_WALL_BACKSTOP * deadline
+        while True:
+            left = deadline - self._cpu_used(task)
+            wall_left = give_up - time.monotonic()
+            if left <= 0.0 or wall_left <= 0.0:
+                return task.done.is_set()
+            # The call cannot use more CPU than wall time: waiting `left` is never too long.
+            if task.done.wait(min(left, wall_left)):
+                return True
+
+    def run(
+        self, fn: Callable[[], Any], deadline: float, tracker: AbandonedCalls | None = None,
+        clock: str = "wall", used: list[float] | None = None,
+    ) -> tuple[str, Any]:
         task = _Task(fn, tracker)
+        began = time.perf_counter()
         self._tasks.put(task)
-        if not task.done.wait(deadline):
+        finished = task.done.wait(deadline) if clock == "wall" else self._wait_cpu(task, deadline)
+        if used is not None:
+            took = time.perf_counter() - began if clock == "wall" else task.cpu_used
+            used.append(took if finished else deadline)
+        if not finished:
             with self._lock:
                 if not task.done.is_set():
                     task.abandoned = True
@@ -143,6 +214,10 @@ class _Worker:
                         tracker._add()
             self.abandoned = True  # the next call gets a fresh worker
             self._tasks.put(None)  # this one exits once its late call ends
+            return "timeout", None
+        if clock == "cpu" and task.cpu_used > deadline:
+            # Returned, but over its CPU budget: late, whatever the waiter saw (so the
+            # outcome depends on the CPU the call used only). The worker is free again.
             return "timeout", None
         if "error" in task.box:
             return "error", task.box["error"]
@@ -175,6 +250,8 @@ def run_with_deadline(
     *,
     abandoned: AbandonedCalls | None = None,
     max_abandoned: int | None = None,
+    clock: str = "wall",
+    used: list[float] | None = None,
 ) -> tuple[str, Any]:
     """Run ``fn()``; return ``("ok", value)``, ``("error", exc)``, ``("timeout", None)``
     or ``("absent", n)``.
@@ -192,14 +269,24 @@ def run_with_deadline(
         Counts this caller's abandoned calls still running; with ``max_abandoned``,
         a call is not started while ``abandoned.running >= max_abandoned`` and the
         result is ``("absent", abandoned.running)``.
+    clock
+        ``"wall"`` or ``"cpu"`` (the module docstring says what each measures).
+    used
+        When given, the seconds the call took on ``clock`` are appended (a call
+        abandoned or over its budget counts as its whole deadline).
     """
+    check_clock(clock)
     if deadline is None:
+        began = time.perf_counter() if clock == "wall" else time.thread_time()
         try:
             return "ok", fn()
         except KeyboardInterrupt:
             raise
         except BaseException as exc:  # a failure is data for the caller
             return "error", exc
+        finally:
+            if used is not None:
+                used.append((time.perf_counter() if clock == "wall" else time.thread_time()) - began)
     if abandoned is not None and max_abandoned is not None and abandoned.running >= max_abandoned:
         return "absent", abandoned.running
     key = (threading.get_ident(), name)
@@ -207,7 +294,7 @@ def run_with_deadline(
         worker = _WORKERS.get(key)
         if worker is None or worker.abandoned:
             worker = _WORKERS[key] = _Worker(name)
-    return worker.run(fn, deadline, abandoned)
+    return worker.run(fn, deadline, abandoned, clock, used)
 
 
 class CallOutcome:
@@ -232,11 +319,17 @@ class InProcessRunner:
         Per controller, the number of calls abandoned at their deadline that may
         still be running; while that many are, the controller is not called and the
         outcome is a fault ("treated as absent").
+    clock
+        What the deadlines measure: ``"wall"`` (default) or ``"cpu"`` (module docstring).
     """
 
-    def __init__(self, controllers: dict[str, Callable[..., Any]], max_abandoned: int = MAX_ABANDONED) -> None:
+    def __init__(
+        self, controllers: dict[str, Callable[..., Any]], max_abandoned: int = MAX_ABANDONED,
+        clock: str = "wall",
+    ) -> None:
         self._controllers = dict(controllers)
         self.max_abandoned = int(max_abandoned)
+        self.clock = check_clock(clock)
         self._abandoned = {name: AbandonedCalls() for name in self._controllers}
 
     def abandoned(self, name: str) -> int:
@@ -270,7 +363,8 @@ class InProcessRunner:
             def call() -> Any:
                 return convert(fn(*args))
         status, value = run_with_deadline(
-            call, deadline, name=f"bbverify-{name}", abandoned=tracker, max_abandoned=self.max_abandoned
+            call, deadline, name=f"bbverify-{name}", abandoned=tracker, max_abandoned=self.max_abandoned,
+            clock=self.clock,
         )
         if status == "timeout":
             return CallOutcome(

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bbverify.decision import Config, decide
 from bbverify.errors import InvalidArgument
 from bbverify.fuzz.episode import (
     EpisodeConfig,
@@ -45,7 +46,8 @@ from bbverify.fuzz.strategies import (
     hostile_adversaries,
     parse_faults,
 )
-from bbverify.fuzz.targets import load_target
+from bbverify.fuzz.targets import FuzzTarget, System, load_target
+from bbverify.isolation import check_clock
 
 __all__ = [
     "COLUMNS",
@@ -69,7 +71,7 @@ FAULT_COLUMNS = (
     *FAULT_KINDS,
 )
 COLUMNS = (
-    "target", "dm", "seed", "params", "faults", "hostile", "isolation", "examples",
+    "target", "dm", "seed", "params", "faults", "hostile", "isolation", "deadline_clock", "examples",
     "episodes", "steps", "accepted", "violations", "violating_episodes", "stored_losses",
     "escaped_exceptions", "hung_steps", "tampered", "leaked_fds",
     *(f"rejected:{c}" for c in REJECTION_COLUMNS),
@@ -117,6 +119,8 @@ class CampaignTask:
         :func:`hostile_tasks` makes one task per class).
     isolation
         ``None`` or ``"process"``: where the controllers run.
+    deadline_clock
+        ``"cpu"`` (default) or ``"wall"``; see :class:`~bbverify.fuzz.episode.EpisodeConfig`.
     """
 
     target: str
@@ -135,8 +139,10 @@ class CampaignTask:
     adversaries: str | None = None
     hostile: str | None = None
     isolation: str | None = None
+    deadline_clock: str = "cpu"
 
     def __post_init__(self) -> None:
+        check_clock(self.deadline_clock, "deadline_clock")
         if int(self.examples) != self.examples or self.examples < 1:
             raise InvalidArgument(f"examples: expected an integer >= 1, got {self.examples!r}")
         if int(self.seed) != self.seed or self.seed < 0:
@@ -184,6 +190,22 @@ def _resolve(spec: str) -> Any:
     return fn
 
 
+def _warm_up(target: FuzzTarget, system: System, dm: str) -> None:
+    """One untimed decision on the initial sequence before the campaign starts.
+
+    The first check of a process pays for lazy imports, compiled kernels and caches
+    (measured on the robots target: 7 ms against 2 ms for the next ones). Inside a
+    deadline that first-call cost is load-dependent noise, and a campaign's results
+    must depend on its seed, not on the machine's mood: a real-time loop warms up
+    before it goes live, and so does a campaign. The warm-up's outcome is discarded.
+    """
+    try:
+        warm = target.build_dm(system, dm, None)
+        decide(warm.checker, system.x0, system.initial, Config(), getattr(warm.checker, "problem", None))
+    except Exception:  # the campaign itself reports what goes wrong
+        return
+
+
 def run_task(task: CampaignTask) -> TaskOutcome:
     """Run one campaign task in this process and return its row.
 
@@ -202,10 +224,12 @@ def run_task(task: CampaignTask) -> TaskOutcome:
     target = load_target(task.target)
     params = dict(task.params)
     system = target.make_system(task.seed, params)
+    _warm_up(target, system, task.dm)
     steps = int(task.steps or target.steps)
     config = EpisodeConfig(
         steps=steps, ac_deadline=task.ac_deadline, lbc_deadline=task.lbc_deadline,
         check_deadline=task.check_deadline, oracle=task.oracle, isolation=task.isolation,
+        deadline_clock=task.deadline_clock,
     )
     totals: dict[str, Any] = {
         "episodes": 0, "steps": 0, "accepted": 0, "violating": 0, "losses": 0,
@@ -295,6 +319,7 @@ def run_task(task: CampaignTask) -> TaskOutcome:
         "target": target.name, "dm": task.dm, "seed": task.seed,
         "params": row_params, "faults": ",".join(task.faults),
         "hostile": task.hostile or ("all" if hostile else ""), "isolation": task.isolation or "",
+        "deadline_clock": task.deadline_clock,
         "examples": task.examples, "episodes": totals["episodes"], "steps": totals["steps"],
         "accepted": totals["accepted"], "violations": violations,
         "violating_episodes": totals["violating"], "stored_losses": totals["losses"],

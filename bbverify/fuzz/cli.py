@@ -81,6 +81,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="controller deadline in seconds (default 0.02)")
     parser.add_argument("--check-deadline", type=float, default=0.1,
                         help="DM check deadline in seconds (default 0.1)")
+    parser.add_argument("--wall-clock", action="store_true",
+                        help="measure the deadlines in real time; by default they measure the CPU time "
+                             "each call used, so that results do not depend on the machine's load")
     parser.add_argument("--no-oracle", action="store_true",
                         help="skip re-checking the stored sequence after every step")
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
@@ -181,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
             ac_deadline=args.deadline, lbc_deadline=args.deadline,
             check_deadline=args.check_deadline, oracle=not args.no_oracle,
             out_dir=str(args.out), adversaries=args.adversaries, isolation=_isolation(args),
+            deadline_clock="wall" if args.wall_clock else "cpu",
         )
         if HOSTILE in task.faults:
             if args.sweep or args.adversaries:
@@ -262,6 +266,7 @@ def run_campaign(args: argparse.Namespace) -> int:
                 ac_deadline=args.deadline, lbc_deadline=args.deadline,
                 check_deadline=args.check_deadline, oracle=not args.no_oracle,
                 out_dir=str(args.out), isolation=_isolation(args),
+                deadline_clock="wall" if args.wall_clock else "cpu",
             )
             if HOSTILE in faults:
                 for per_class in hostile_tasks(task):

@@ -26,6 +26,7 @@ without the code that produced it: :func:`save_counterexample` writes it as JSON
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -43,7 +44,9 @@ from numpy.typing import NDArray
 from bbverify.architecture import BlackBoxSimplex
 from bbverify.errors import InvalidArgument
 from bbverify.fuzz.targets import FuzzTarget, System, load_target
+from bbverify.isolation import CPU_WALL_BACKSTOP, check_clock
 from bbverify.sequence import CommandSequence
+from bbverify.testing.strategies import hold
 from bbverify.verdict import Verdict
 
 __all__ = [
@@ -101,6 +104,13 @@ class EpisodeConfig:
     isolation
         ``None`` (controllers in-process) or ``"process"`` (a worker process, see
         :class:`~bbverify.isolation.ProcessRunner`).
+    deadline_clock
+        What the deadlines measure (:mod:`bbverify.isolation`): ``"cpu"`` (default),
+        the CPU time each call used, so that an episode, a campaign and a replay
+        decide alike on a loaded machine and an idle one (injected hangs burn CPU
+        past the deadline, :func:`bbverify.testing.strategies.hold`); or ``"wall"``,
+        real time. With ``isolation="process"`` the controllers' deadlines are on
+        the wall clock (the DM's check keeps this clock).
     """
 
     steps: int = 40
@@ -109,10 +119,12 @@ class EpisodeConfig:
     check_deadline: float | None = 0.1
     oracle: bool = True
     isolation: str | None = None
+    deadline_clock: str = "cpu"
 
     def __post_init__(self) -> None:
         if self.isolation not in (None, "process"):
             raise InvalidArgument(f"isolation: expected None or 'process', got {self.isolation!r}")
+        check_clock(self.deadline_clock, "deadline_clock")
         if int(self.steps) != self.steps or self.steps < 1:
             raise InvalidArgument(f"steps: expected an integer >= 1, got {self.steps!r}")
         for name in ("ac_deadline", "lbc_deadline", "check_deadline"):
@@ -273,7 +285,7 @@ class _Scripted:
         if "raise" in entry:
             raise RuntimeError(f"replayed: {entry['raise']}")
         if "hang" in entry:
-            time.sleep(self.hang_seconds)
+            hold(self.hang_seconds)
             return None
         return decode_value(entry["value"])
 
@@ -451,6 +463,7 @@ def run_episode(
     EpisodeResult
     """
     inner_dm = target.build_dm(system, dm, config.check_deadline)
+    inner_dm.config = dataclasses.replace(inner_dm.config, clock=config.deadline_clock)
     faults = [f if isinstance(f, Mapping) or f == "" else encode_check_fault(f) for f in check_faults]
     if config.check_deadline is None:
         # Without a deadline a hanging check is only slow: leave it out.
@@ -469,9 +482,12 @@ def run_episode(
         system.plant, ac_rec or witness or ac, lbc_rec or lbc, inner_dm,
         ac_deadline=config.ac_deadline, lbc_deadline=config.lbc_deadline, spec=system.spec,
         isolation=config.isolation,
+        deadline_clock=config.deadline_clock if config.isolation is None else "wall",
     )
     deadlines = (config.ac_deadline, config.lbc_deadline, config.check_deadline)
-    budget = None if None in deadlines else sum(d for d in deadlines if d is not None) + HUNG_SLACK
+    # On the CPU clock a call that sleeps is waited for up to its wall-clock backstop.
+    stretch = CPU_WALL_BACKSTOP if config.deadline_clock == "cpu" else 1.0
+    budget = None if None in deadlines else stretch * sum(d for d in deadlines if d is not None) + HUNG_SLACK
     result = EpisodeResult()
     try:
         _run_steps(system, config, bsa, inner_dm, injector, ac, lbc, ac_rec, lbc_rec, witness,
@@ -681,6 +697,7 @@ def save_counterexample(
         "config": {
             "steps": result.steps, "ac_deadline": config.ac_deadline,
             "lbc_deadline": config.lbc_deadline, "check_deadline": config.check_deadline,
+            "deadline_clock": config.deadline_clock,
         },
         "violation": result.violation,
         "recipe": dict(recipe or {}),
@@ -717,10 +734,11 @@ def replay(path_or_data: str | Path | Mapping[str, Any]) -> EpisodeResult:
     """Replay a saved counterexample with scripted controllers; return the episode.
 
     The controllers' recorded answers are played back step by step (a recorded hang
-    sleeps past the deadline, a recorded exception is raised again), the same check
-    faults are injected, and the same disturbances applied. The plant, checker and
-    decision module are rebuilt from the target, so the replay exercises the current
-    code: a fixed bug no longer reproduces.
+    holds the thread past the deadline, a recorded exception is raised again), the
+    same check faults are injected, and the same disturbances applied, with the
+    deadlines on the recorded clock (files without one were made on the wall clock).
+    The plant, checker and decision module are rebuilt from the target, so the replay
+    exercises the current code: a fixed bug no longer reproduces.
     """
     data = path_or_data if isinstance(path_or_data, Mapping) else load_counterexample(path_or_data)
     target = load_target(data["target"])
@@ -729,6 +747,7 @@ def replay(path_or_data: str | Path | Mapping[str, Any]) -> EpisodeResult:
     config = EpisodeConfig(
         steps=int(cfg["steps"]), ac_deadline=cfg["ac_deadline"],
         lbc_deadline=cfg["lbc_deadline"], check_deadline=cfg["check_deadline"], oracle=True,
+        deadline_clock=cfg.get("deadline_clock", "wall"),
     )
     log = data["log"]
     ac = _Scripted([e["ac"] for e in log], "ac", 1.5 * (config.ac_deadline or 0.0) + 0.005)

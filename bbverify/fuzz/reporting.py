@@ -83,6 +83,7 @@ def summarize(outcomes: Sequence[TaskOutcome]) -> dict[str, Any]:
     out["p99_step_ms"] = float(np.percentile(times, 99) * 1e3) if times.size else math.nan
     out["counterexamples"] = [r["counterexample"] for r in rows if r["counterexample"]]
     out["targets"] = sorted({f"{r['target']} ({r['dm']})" for r in rows})
+    out["deadline_clocks"] = sorted({str(r.get("deadline_clock", "wall")) for r in rows})
     return out
 
 
@@ -106,10 +107,14 @@ def format_hostile_table(outcomes: Sequence[TaskOutcome]) -> str:
     return "\n".join(lines)
 
 
+_CLOCK_TEXT = {"cpu": "CPU time per call (load-independent)", "wall": "wall-clock time (real time)"}
+
+
 def format_summary(summary: dict[str, Any], wall_s: float | None = None) -> str:
     """The printed report of a campaign."""
     lines = [
         f"targets                  {', '.join(summary['targets'])}",
+        f"deadlines measure        {', '.join(_CLOCK_TEXT.get(c, c) for c in summary.get('deadline_clocks', ()))}",
         f"examples / episodes      {summary['examples']} / {summary['episodes']}",
         f"steps fuzzed             {summary['steps']}",
         f"proposals accepted       {summary['accepted']}",

@@ -69,6 +69,7 @@ __all__ = [
     "faulty_checkers",
     "malformed_command_values",
     "malformed_commands",
+    "hold",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -230,16 +231,27 @@ class Raise(Behaviour):
         return f"Raise({self.exc.__name__!r})"
 
 
+def hold(seconds: float) -> None:
+    """Keep the calling thread busy for ``seconds`` of its own CPU time (so at least as
+    much wall time): a hang that overruns a deadline on either clock
+    (:mod:`bbverify.isolation`), whatever the machine's load. A sleep would overrun
+    the wall clock only."""
+    end = time.thread_time() + seconds
+    while time.thread_time() < end:
+        pass
+
+
 class Hang(Behaviour):
-    """Sleep ``seconds`` (longer than the deadline), then behave like ``then``."""
+    """Hold the thread for ``seconds`` (longer than the deadline; :func:`hold`), then
+    behave like ``then``."""
 
     def __init__(self, seconds: float, then: Behaviour) -> None:
         self.seconds = seconds
         self.then = then
 
     def act(self, x: FloatArray, z: FloatArray | None) -> Any:
-        """Sleep, then delegate."""
-        time.sleep(self.seconds)
+        """Hold, then delegate."""
+        hold(self.seconds)
         return self.then.act(x, z)
 
     def __repr__(self) -> str:
@@ -663,7 +675,7 @@ class CheckerFault:
         if self.fault == "raise":
             raise RuntimeError("faulty checker")
         if self.fault == "hang":
-            time.sleep(self.seconds)
+            hold(self.seconds)
             return self.inner.check(x, proposal)
         if self.fault == "garbage":
             return self.value

@@ -155,19 +155,51 @@ def test_controller_faults_are_counted_by_kind(demo):
     assert result.faults["lbc-wrong-first"] > 0
 
 
-def test_hangs_past_the_deadline_are_faults(demo):
+@pytest.mark.parametrize(("clock", "hang"), [
+    ("wall", "sleep"), ("wall", "hold"),
+    ("cpu", "hold"),  # the CPU clock counts the CPU a call used
+    ("cpu", "sleep-past-backstop"),  # a call that sleeps is caught by the wall backstop
+])
+def test_hangs_past_the_deadline_are_faults(demo, clock, hang):
+    import time
+
+    from bbverify.isolation import CPU_WALL_BACKSTOP
+    from bbverify.testing.strategies import hold
+
+    target, system = demo
+    deadline = 0.01
+
+    def ac(x):
+        if hang == "hold":
+            hold(5 * deadline)
+        elif hang == "sleep":
+            time.sleep(5 * deadline)
+        else:
+            time.sleep(2 * CPU_WALL_BACKSTOP * deadline)
+        return np.zeros(1)
+
+    cfg = EpisodeConfig(steps=3, ac_deadline=deadline, lbc_deadline=deadline, check_deadline=0.05,
+                        deadline_clock=clock)
+    result = run_episode(target, system, ac, system.nominal_lbc, config=cfg)
+    assert result.faults["ac-hang"] == 3
+    assert all(entry["ac"] == {"hang": True} for entry in result.log)
+
+
+def test_on_the_cpu_clock_a_short_sleep_is_not_a_hang(demo):
+    """The CPU clock measures work, not waiting: a call that sleeps longer than its
+    deadline but less than the wall backstop, using next to no CPU, is on time."""
     import time
 
     target, system = demo
 
     def ac(x):
-        time.sleep(0.05)
+        time.sleep(0.03)
         return np.zeros(1)
 
-    cfg = EpisodeConfig(steps=3, ac_deadline=0.01, lbc_deadline=0.01, check_deadline=0.05)
+    cfg = EpisodeConfig(steps=2, ac_deadline=0.01, lbc_deadline=0.01, check_deadline=0.05,
+                        deadline_clock="cpu")
     result = run_episode(target, system, ac, system.nominal_lbc, config=cfg)
-    assert result.faults["ac-hang"] == 3
-    assert all(entry["ac"] == {"hang": True} for entry in result.log)
+    assert result.faults.get("ac-hang", 0) == 0
 
 
 CHECK_FAULT_CASES = [
