@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -45,13 +45,17 @@ from numpy.typing import NDArray
 from bbverify.errors import InvalidArgument
 from bbverify.robots.model import RobotParams, agent_view
 
-__all__ = ["SOLVERS", "MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
+__all__ = ["CUT_SHORT", "SOLVERS", "MPCBudgetExceeded", "MPCController", "MPCWeights", "SolveInfo"]
 
 #: The MPC solvers: the sequential convex QP on clarabel's native API, SLSQP, and the
 #: cvxpy + clarabel SCP.
 SOLVERS = ("qp", "slsqp", "scp")
 
 FloatArray = NDArray[np.float64]
+
+#: ``SolveInfo.status`` of an anytime solve cut short by its budget (the QP and
+#: SLSQP): the plan is the best feasible iterate found in time.
+CUT_SHORT = 10
 
 # One BLAS thread for the SLSQP solves (issue 16): its subproblems are a few hundred
 # variables, and multi-threaded OpenBLAS makes them 10-20x slower on a loaded 2-core
@@ -127,13 +131,16 @@ class MPCWeights:
 
 @dataclass(frozen=True)
 class SolveInfo:
-    """What the last solve did: iterations, status, cost, seconds."""
+    """What the last solve did: iterations, status, cost, seconds, and whether the
+    budget cut it short (``cut_short``: the plan is the best feasible iterate found
+    in time, status :data:`CUT_SHORT`)."""
 
     iterations: int
     status: int
     message: str
     cost: float
     seconds: float
+    cut_short: bool = False
 
 
 class MPCController:
@@ -169,9 +176,18 @@ class MPCController:
         The QP stops when a step improves the normalised cost by less than
         ``ftol * max(1, normalised cost)``.
     budget
-        Seconds one :meth:`plan` may take (None, the default: no limit); past it the
-        solve raises :class:`MPCBudgetExceeded` at its next cost evaluation (SLSQP)
-        or iteration (SCP, QP). Set it to the deadline of the call that uses it.
+        Seconds one :meth:`plan` may take (None, the default: no limit). With
+        ``anytime`` (the default) the QP stops before an iteration that its running
+        estimate says would end past the budget, and SLSQP at its first cost
+        evaluation past it; both return their best *feasible* iterate (the last
+        accepted one: the iterates decrease the cost once feasible) and mark the solve
+        ``cut_short``. Without a feasible iterate, or with ``anytime=False``, or with
+        the SCP, a solve past its budget raises :class:`MPCBudgetExceeded`.
+    anytime
+        Return the best feasible iterate when the budget runs out (see ``budget``).
+    clock
+        The clock the budget is measured on (default ``time.perf_counter``; tests
+        inject a fake one).
     separation
         ``solver="qp"`` only: keep every pair at least this far apart at the
         predicted steps, as linearised constraints with L1-penalised slacks, for the
@@ -203,6 +219,8 @@ class MPCController:
         ftol: float = 1e-5,
         budget: float | None = None,
         separation: float | None = None,
+        anytime: bool = True,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         if role not in ("ac", "bc"):
             raise InvalidArgument(f"role: expected 'ac' or 'bc', got {role!r}")
@@ -212,6 +230,8 @@ class MPCController:
             raise InvalidArgument(f"separation: expected None or a finite number > 0, got {separation!r}")
         if separation is not None and solver != "qp":
             raise InvalidArgument(f"separation: linearised separation constraints need solver='qp', got {solver!r}")
+        if budget is not None and not (np.isfinite(budget) and budget > 0):
+            raise InvalidArgument(f"budget: expected None or a finite number > 0 (seconds), got {budget!r}")
         if int(max_iter) != max_iter or max_iter < 1:
             raise InvalidArgument(f"max_iter: expected an integer >= 1, got {max_iter!r}")
         if not 0 <= bound_margin < 0.5:
@@ -231,6 +251,8 @@ class MPCController:
         self.max_iter = int(max_iter)
         self.solver = solver
         self.budget = None if budget is None else float(budget)
+        self.anytime = bool(anytime)
+        self.clock = clock
         self._ends_at = float("inf")
         self.a_bound = params.a_max * (1 - bound_margin)
         self.v_bound = params.v_max * (1 - bound_margin)
@@ -346,13 +368,11 @@ class MPCController:
 
         Every command is saturated to ``|a_i| <= a_max``.
         """
-        import time
-
         n, T = self.params.n_agents, self.params.horizon
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (4 * n,) or not np.all(np.isfinite(x)):
             raise InvalidArgument(f"x: expected a finite state of shape ({4 * n},), got shape {x.shape}")
-        start = time.perf_counter()
+        start = self.clock()
         self._ends_at = float("inf") if self.budget is None else start + self.budget
         guess = self._initial_guess()
         if self.solver == "slsqp":
@@ -373,7 +393,7 @@ class MPCController:
         scale = np.minimum(1.0, self.params.a_max * (1 - 1e-9) / np.maximum(norms, 1e-300))
         a = a * scale[..., None]
         cost = self.cost(x, a.reshape(-1))[0]
-        self.last_info = SolveInfo(iters, status, msg, cost, time.perf_counter() - start)
+        self.last_info = SolveInfo(iters, status, msg, cost, self.clock() - start, status == CUT_SHORT)
         self.last_plan = a.reshape(T, 2 * n)
         return self.last_plan
 
@@ -384,33 +404,62 @@ class MPCController:
         # SLSQP's ftol is absolute, so the objective is normalised by T n.
         scale = 1.0 / (self.params.horizon * self.params.n_agents)
 
+        # SLSQP's iterates (after each major iteration) for the anytime return; the
+        # last feasible one is the best so far (SLSQP's merit function decreases, so
+        # among feasible iterates the cost does too, up to its line search).
+        accepted: dict[str, Any] = {"x": None, "nit": 0}
+
         def fun(a: FloatArray) -> tuple[float, FloatArray]:
-            self.check_budget(a)
+            self.check_budget(a, keep_warm=not self._has_feasible(accepted))
             f, g = self.cost(x, a)
             return f * scale, g * scale
 
-        with _one_blas_thread():
-            res = minimize(
-                fun, guess, jac=True, method="SLSQP", constraints=self._constraints(x),
-                options={"maxiter": self.max_iter, "ftol": self.ftol},
-            )
+        def callback(a: FloatArray) -> None:
+            accepted["nit"] += 1
+            if self._feasible(x, a):
+                accepted["x"] = np.array(a, dtype=np.float64)
+
+        if self._feasible(x, guess):
+            accepted["x"] = guess.copy()
+        try:
+            with _one_blas_thread():
+                res = minimize(
+                    fun, guess, jac=True, method="SLSQP", constraints=self._constraints(x),
+                    options={"maxiter": self.max_iter, "ftol": self.ftol}, callback=callback,
+                )
+        except MPCBudgetExceeded:
+            if not self._has_feasible(accepted):
+                raise
+            return accepted["x"], int(accepted["nit"]), CUT_SHORT, "budget: best feasible iterate"
         return np.asarray(res.x, dtype=np.float64), int(res.nit), int(res.status), str(res.message)
+
+    def _has_feasible(self, accepted: dict[str, Any]) -> bool:
+        return self.anytime and accepted["x"] is not None
+
+    def _feasible(self, x: FloatArray, a: FloatArray) -> bool:
+        from bbverify.robots.qp_mpc import is_feasible
+
+        return is_feasible(self, x, np.asarray(a, dtype=np.float64))
 
     def _solve_scp(self, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
         from bbverify.robots._scp import solve_scp
 
         return solve_scp(self, x, guess)
 
-    def check_budget(self, iterate: FloatArray | None = None) -> None:
+    def time_left(self) -> float:
+        """Seconds left of the current solve's budget (``inf`` without a budget)."""
+        return self._ends_at - self.clock()
+
+    def check_budget(self, iterate: FloatArray | None = None, *, keep_warm: bool = True) -> None:
         """Raise :class:`MPCBudgetExceeded` when the current solve is past its budget.
 
-        The solver's current ``iterate`` (when given and finite) becomes the next
-        call's warm start, so a solve cut short still hands its progress on: without
-        it, a BC that misses its deadline once starts the next call cold, misses
-        again, and never catches up.
+        The solver's current ``iterate`` (when given and finite, and ``keep_warm``)
+        becomes the next call's warm start, so a solve cut short still hands its
+        progress on: without it, a BC that misses its deadline once starts the next
+        call cold, misses again, and never catches up.
         """
-        if time.perf_counter() > self._ends_at:
-            if iterate is not None and np.all(np.isfinite(iterate)):
+        if self.clock() > self._ends_at:
+            if keep_warm and iterate is not None and np.all(np.isfinite(iterate)):
                 self._warm = np.array(iterate, dtype=np.float64)
             raise MPCBudgetExceeded(f"MPCController({self.role}): solve past its budget of {self.budget} s")
 

@@ -34,6 +34,7 @@ cannot meet are pruned); an L1-penalised slack keeps every subproblem feasible
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -45,10 +46,12 @@ from bbverify.robots.model import RobotParams
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-__all__ = ["QPSolver", "solve_qp"]
+__all__ = ["QPSolver", "is_feasible", "solve_qp"]
 
 #: Penalty (per unit of slack, on the normalised cost) of a violated linearised separation.
 SLACK_PENALTY = 1e3
+#: clarabel's gap and feasibility tolerances of each subproblem.
+SUBPROBLEM_TOL = 1e-7
 
 
 class _Weights(Protocol):
@@ -72,6 +75,8 @@ class MPCProblem(Protocol):
     max_iter: int
     ftol: float
     separation: float | None
+    anytime: bool
+    clock: Callable[[], float]
     _Mp: FloatArray
     _Mv: FloatArray
     _k: FloatArray
@@ -79,8 +84,12 @@ class MPCProblem(Protocol):
     _J: IntArray
     _qp: Any
 
-    def check_budget(self, iterate: FloatArray | None = None) -> None:
+    def check_budget(self, iterate: FloatArray | None = None, *, keep_warm: bool = True) -> None:
         """Raise when the solve is past the controller's time budget."""
+        ...
+
+    def time_left(self) -> float:
+        """Seconds left of the solve's budget (``inf`` without one)."""
         ...
 
     def cost(self, x: FloatArray, a: FloatArray) -> tuple[float, FloatArray]: ...
@@ -89,27 +98,36 @@ class MPCProblem(Protocol):
 def _divergence_hessian(U: FloatArray, V: FloatArray, eps: float) -> FloatArray:
     """Hessian of ``1 - U.V / (|U| sqrt(|V|^2 + eps^2))`` in ``(U, V)``, shape ``(..., 4, 4)``.
 
-    Central differences of the analytic gradient (a model only: its accuracy sets
-    the convergence speed, never the fixed point).
+    Closed form. With ``g = U.V``, ``a = |U|`` and ``b = sqrt(|V|^2 + eps^2)``, the
+    gradient is ``(-V/(ab) + g U/(a^3 b), -U/(ab) + g V/(a b^3))`` and
+
+        H_UU = (V U^T + U V^T + g I) / (a^3 b) - 3 g U U^T / (a^5 b)
+        H_UV = -I/(ab) + V V^T/(a b^3) + U U^T/(a^3 b) - g U V^T/(a^3 b^3)
+        H_VV = (U V^T + V U^T + g I) / (a b^3) - 3 g V V^T / (a b^5)
+
+    (``a`` regularised as in the cost, ``sqrt(|U|^2 + 1e-12)``). A model only: its
+    accuracy sets the convergence speed, never the fixed point.
     """
-
-    def grad(U: FloatArray, V: FloatArray) -> FloatArray:
-        nu = np.sqrt(np.sum(U * U, axis=-1) + 1e-12)[..., None]
-        nv = np.sqrt(np.sum(V * V, axis=-1) + eps * eps)[..., None]
-        c = np.sum(U * V, axis=-1)[..., None] / (nu * nv)
-        gu = -(V / nv - c * U / nu) / nu
-        gv = -(U / nu - c * V / nv) / nv
-        return np.concatenate([gu, gv], axis=-1)
-
-    h = 1e-6 * np.maximum(1.0, np.sqrt(np.sum(U * U, axis=-1) + np.sum(V * V, axis=-1)))[..., None]
+    a2 = np.sum(U * U, axis=-1) + 1e-12
+    a = np.sqrt(a2)
+    b2 = np.sum(V * V, axis=-1) + eps * eps
+    b = np.sqrt(b2)
+    g = np.sum(U * V, axis=-1)
+    ab = (a * b)[..., None, None]
+    ia2 = (1.0 / a2)[..., None, None]
+    ib2 = (1.0 / b2)[..., None, None]
+    gg = g[..., None, None]
+    UU = U[..., :, None] * U[..., None, :]
+    VV = V[..., :, None] * V[..., None, :]
+    UV = U[..., :, None] * V[..., None, :]
+    VU = np.swapaxes(UV, -1, -2)
+    eye = np.eye(2)
     H = np.empty((*U.shape[:-1], 4, 4))
-    for c in range(4):
-        e = np.zeros(4)
-        e[c] = 1.0
-        up = grad(U + h * e[:2], V + h * e[2:])
-        dn = grad(U - h * e[:2], V - h * e[2:])
-        H[..., c, :] = (up - dn) / (2 * h)
-    return 0.5 * (H + np.swapaxes(H, -1, -2))
+    H[..., :2, :2] = ((VU + UV + gg * eye) - 3.0 * gg * ia2 * UU) * ia2 / ab
+    H[..., :2, 2:] = (-eye + VV * ib2 + UU * ia2 - gg * ia2 * ib2 * UV) / ab
+    H[..., 2:, :2] = np.swapaxes(H[..., :2, 2:], -1, -2)
+    H[..., 2:, 2:] = ((UV + VU + gg * eye) - 3.0 * gg * ib2 * VV) * ib2 / ab
+    return H
 
 
 def _psd_part(H: FloatArray) -> FloatArray:
@@ -180,6 +198,15 @@ class QPSolver:
         self._pairs: tuple[IntArray, IntArray, IntArray] | None = None  # (t, i, j) of separation rows
         self._P_perm: IntArray | None = None
         self._A_perm: IntArray | None = None
+        #: Interior-point iterations of clarabel over the controller's life.
+        self.ip_iterations = 0
+        incidence = np.zeros((n, ctrl._I.size))
+        incidence[ctrl._I, np.arange(ctrl._I.size)] = 1.0
+        incidence[ctrl._J, np.arange(ctrl._J.size)] = 1.0
+        self._incidence = incidence
+        #: Seconds of one iteration (subproblem and line search), a running estimate
+        #: kept across calls: the anytime rule's forecast of the next iteration.
+        self.iteration_seconds = 0.0
 
     # --- model ------------------------------------------------------------------
 
@@ -203,9 +230,9 @@ class QPSolver:
         # perpendicular -2 w_s / r^4 is dropped); doubled onto each agent (majoriser).
         coef = 12.0 * w.w_s / (r2 * r2 * r2)  # 2 * 6 / r^4 * (D D^T / r^2)
         C = coef[:, :, None, None] * D[:, :, :, None] * D[:, :, None, :]
-        Cp = np.zeros((T, n, 2, 2))
-        np.add.at(Cp, (slice(None), ctrl._I), C)
-        np.add.at(Cp, (slice(None), ctrl._J), C)
+        # Each pair's block onto both of its agents: the unsigned incidence matrix
+        # (n, pairs) times the blocks (a matmul; np.add.at was 3x dearer).
+        Cp = np.matmul(self._incidence, C.reshape(T, -1, 4)).reshape(T, n, 2, 2)
         W[:, :, 0, :, 0, :] += Cp
         M = np.stack([ctrl._Mp, ctrl._Mv])  # (2, T, T): alpha, t, s
         H = np.einsum("ats,btu,tiakbl->iskul", M, M, W, optimize=True).reshape(n, 2 * T, 2 * T)
@@ -313,9 +340,9 @@ class QPSolver:
             settings = self.clarabel.DefaultSettings()
             settings.verbose = False
             settings.presolve_enable = False
-            settings.tol_gap_abs = 1e-7
-            settings.tol_gap_rel = 1e-7
-            settings.tol_feas = 1e-7
+            settings.tol_gap_abs = SUBPROBLEM_TOL
+            settings.tol_gap_rel = SUBPROBLEM_TOL
+            settings.tol_feas = SUBPROBLEM_TOL
             # Iterative refinement roughly doubles each solve here (measured, 12
             # agents: 41 vs 75 ms under load, solutions equal to 3e-9); a subproblem
             # that fails without it only raises rho.
@@ -327,6 +354,7 @@ class QPSolver:
         else:
             solver.update(P=hv, q=q, A=av, b=b)
         sol = solver.solve()
+        self.ip_iterations += int(sol.iterations)
         status = str(sol.status)
         if not status.startswith(("Solved", "AlmostSolved")):
             return None
@@ -390,11 +418,24 @@ def is_feasible(ctrl: MPCProblem, x: FloatArray, a: FloatArray, tol: float = 1e-
     return bool(np.all(an <= ctrl.a_bound + tol) and np.all(vn <= ctrl.v_bound + tol))
 
 
+#: ``solve_qp``'s status of a solve cut short by its budget (``mpc.CUT_SHORT``).
+CUT_SHORT = 10
+#: Margin of the anytime forecast: the next iteration is started only when the
+#: budget has this many times the estimated iteration time left.
+FORECAST_MARGIN = 1.5
+
+
 def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
     """Run at most ``ctrl.max_iter`` sequential QP iterations from ``guess``.
 
     Returns ``(a, iterations, status, message)`` with status 0 (converged), 9
-    (iteration limit) or 4 (the subproblem failed).
+    (iteration limit), 4 (the subproblem failed) or :data:`CUT_SHORT` (anytime:
+    the budget would not fit the next iteration, so the current iterate, feasible
+    and the best so far, is returned). The forecast is a running estimate of one
+    iteration's time (subproblem and line search), kept across calls, times
+    :data:`FORECAST_MARGIN`. Without a feasible iterate (an infeasible warm start
+    before its first step), or with ``ctrl.anytime`` off, a solve past its budget
+    raises ``MPCBudgetExceeded`` as before.
     """
     if ctrl._qp is None:
         ctrl._qp = QPSolver(ctrl)
@@ -407,64 +448,98 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
     rho = 0.0
     status, message = 9, "iteration limit reached"
     it = 0
-    for it in range(1, ctrl.max_iter + 1):  # noqa: B007 - returned after the loop
+    done = 0
+    for it in range(1, ctrl.max_iter + 1):
+        began = ctrl.clock()
+        if feasible and ctrl.anytime and ctrl.time_left() < FORECAST_MARGIN * qp.iteration_seconds:
+            return a, done, CUT_SHORT, "budget: best feasible iterate"
         ctrl.check_budget(a)
-        d = qp.solve_step(x, a, grad, rho)
-        if d is None:
-            rho = max(10.0 * rho, 1.0)
-            if rho > 1e6:
-                status, message = 4, "convex subproblem failed"
-                break
+        done = it
+        try:
+            step = _iterate(ctrl, qp, x, a, f, grad, rho, feasible)
+        finally:
+            spent = ctrl.clock() - began
+            qp.iteration_seconds = spent if qp.iteration_seconds == 0.0 else (
+                0.7 * qp.iteration_seconds + 0.3 * spent)
+        rho = step.rho
+        if step.status is not None:
+            status, message = step.status, step.message
+            break
+        if step.a is None:
             continue
-        slope = float(grad @ d)
-        tau = 1.0
-        accepted = False
-        for _ in range(6):
-            new = a + tau * d
-            f_new, g_new = ctrl.cost(x, new)
-            f_new += _separation_penalty(qp, x, new)
-            # An infeasible start (the BC's warm start from another state) takes the
-            # first full step: it lands inside the bounds.
-            if not feasible or f_new <= f + 1e-4 * tau * min(slope, 0.0):
-                accepted = True
-                break
-            tau *= 0.5
-        if not accepted:
-            rho = max(10.0 * rho, 1.0)
-            if float(np.max(np.abs(d))) < 1e-6 or rho > 1e6:
-                status, message = 0, "converged (no further decrease)"
-                break
-            continue
-        if tau == 1.0 and feasible:
-            # The model drops the potential's negative curvature and majorises the
-            # pair terms, so it is conservative: try longer steps along d while they
-            # stay inside the bounds and keep decreasing the true cost.
-            for _ in range(3):
-                longer = a + 2.0 * tau * d
-                if not is_feasible(ctrl, x, longer):
-                    break
-                f_long, g_long = ctrl.cost(x, longer)
-                f_long += _separation_penalty(qp, x, longer)
-                if f_long >= f_new:
-                    break
-                tau *= 2.0
-                new, f_new, g_new = longer, f_long, g_long
-        improvement = f - f_new
-        step = tau * float(np.max(np.abs(d)))
-        # The proximal weight: relaxed after full steps, raised after short ones.
-        rho = rho / 4.0 if tau >= 1.0 else max(rho, 1e-2) * 2.0
-        was_feasible = feasible
-        a, f, grad = new, f_new, g_new
-        feasible = True
-        # Relative to the normalised cost: on the crowded crossing states the iterates
-        # creep along the active speed bounds (the majoriser overcharges agents moving
-        # together) by 1e-4 of the cost per step for ~80 steps; an absolute ftol
-        # waited for all of them (12 agents: 9 rejections, 12 / 12 targets either way,
-        # whole-step median 213 vs 602 ms).
-        if was_feasible and (step < 1e-4 or improvement * qp.scale < ctrl.ftol * max(1.0, abs(f) * qp.scale)):
+        a, f, grad, feasible = step.a, step.f, step.grad, True
+        if step.converged:
             status, message = 0, "converged"
             break
     return a, it, status, message
+
+
+class _Step:
+    """The outcome of one iteration of :func:`solve_qp`."""
+
+    __slots__ = ("a", "converged", "f", "grad", "message", "rho", "status")
+
+    def __init__(self, rho: float, a: FloatArray | None = None, f: float = 0.0,
+                 grad: FloatArray | None = None, converged: bool = False,
+                 status: int | None = None, message: str = "") -> None:
+        self.rho, self.a, self.f, self.grad = rho, a, f, grad
+        self.converged, self.status, self.message = converged, status, message
+
+
+def _iterate(ctrl: MPCProblem, qp: QPSolver, x: FloatArray, a: FloatArray, f: float,
+             grad: FloatArray, rho: float, feasible: bool) -> _Step:
+    """One sequential-QP iteration from ``a``: the subproblem, the line search, the
+    proximal weight's update and the stopping test."""
+    d = qp.solve_step(x, a, grad, rho)
+    if d is None:
+        rho = max(10.0 * rho, 1.0)
+        if rho > 1e6:
+            return _Step(rho, status=4, message="convex subproblem failed")
+        return _Step(rho)
+    slope = float(grad @ d)
+    tau = 1.0
+    accepted = False
+    for _ in range(6):
+        new = a + tau * d
+        f_new, g_new = ctrl.cost(x, new)
+        f_new += _separation_penalty(qp, x, new)
+        # An infeasible start (the BC's warm start from another state) takes the
+        # first full step: it lands inside the bounds.
+        if not feasible or f_new <= f + 1e-4 * tau * min(slope, 0.0):
+            accepted = True
+            break
+        tau *= 0.5
+    if not accepted:
+        rho = max(10.0 * rho, 1.0)
+        if float(np.max(np.abs(d))) < 1e-6 or rho > 1e6:
+            return _Step(rho, status=0, message="converged (no further decrease)")
+        return _Step(rho)
+    if tau == 1.0 and feasible:
+        # The model drops the potential's negative curvature and majorises the
+        # pair terms, so it is conservative: try longer steps along d while they
+        # stay inside the bounds and keep decreasing the true cost.
+        for _ in range(3):
+            longer = a + 2.0 * tau * d
+            if not is_feasible(ctrl, x, longer):
+                break
+            f_long, g_long = ctrl.cost(x, longer)
+            f_long += _separation_penalty(qp, x, longer)
+            if f_long >= f_new:
+                break
+            tau *= 2.0
+            new, f_new, g_new = longer, f_long, g_long
+    improvement = f - f_new
+    step = tau * float(np.max(np.abs(d)))
+    # The proximal weight: relaxed after full steps, raised after short ones.
+    rho = rho / 4.0 if tau >= 1.0 else max(rho, 1e-2) * 2.0
+    # Relative to the normalised cost: on the crowded crossing states the iterates
+    # creep along the active speed bounds (the majoriser overcharges agents moving
+    # together) by 1e-4 of the cost per step for ~80 steps; an absolute ftol
+    # waited for all of them (12 agents: 9 rejections, 12 / 12 targets either way,
+    # whole-step median 213 vs 602 ms).
+    converged = feasible and (
+        step < 1e-4 or improvement * qp.scale < ctrl.ftol * max(1.0, abs(f_new) * qp.scale))
+    return _Step(rho, new, f_new, g_new, converged)
 
 
 def _separation_penalty(qp: QPSolver, x: FloatArray, a: FloatArray) -> float:

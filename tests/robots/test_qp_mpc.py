@@ -230,14 +230,15 @@ def test_bench_robots_quick_smoke() -> None:
 
 
 def test_qp_solve_honours_its_budget() -> None:
-    """A QP solve past its budget stops with MPCBudgetExceeded (the architecture
-    counts it as a deadline miss) and hands its iterate on as the next warm start."""
+    """Without the anytime return, a QP solve past its budget stops with
+    MPCBudgetExceeded (the architecture counts it as a deadline miss) and hands its
+    iterate on as the next warm start."""
     from bbverify.robots import initial_state
     from bbverify.robots.mpc import MPCBudgetExceeded
 
     params = RobotParams(n_agents=3, horizon=4)
     x = initial_state(params, jitter=0.01, seed=0)
-    bc = MPCController(params, "bc", solver="qp", budget=1e-9)
+    bc = MPCController(params, "bc", solver="qp", budget=1e-9, anytime=False)
     with pytest.raises(MPCBudgetExceeded, match="past its budget"):
         bc(x)
     assert MPCController(params, "bc", solver="qp")(x).shape == (4, 6)
