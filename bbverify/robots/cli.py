@@ -26,10 +26,11 @@ from bbverify._cli_checks import (
 __all__ = ["add_arguments", "run"]
 
 #: ``--mpc`` choices (a copy of ``bbverify.robots.mpc.SOLVERS``; tests check they agree,
-#: so that ``--help`` needs no numpy import) and the defaults: SLSQP without deadlines
-#: (the paper's figures, README's case-study table), the QP with them (measured 0.4-0.7x
-#: SLSQP's step median without deadlines, and under the default deadlines the only one
-#: whose BC ever finishes at 12 agents; README "Real time at scale").
+#: so that ``--help`` needs no numpy import) and the defaults: the QP with deadlines
+#: (the CLI's default; measured 0.1-0.5x SLSQP's step median, and under the deadlines
+#: the only one whose BC finishes at 12 agents; README "Robots' MPC solver"), SLSQP
+#: without them (``--no-deadlines`` or ``--uncertainty``: the paper's figures, README's
+#: case-study table).
 MPC_SOLVERS = ("qp", "slsqp", "scp")
 DEFAULT_MPC = "slsqp"
 DEFAULT_MPC_REAL_TIME = "qp"
@@ -61,8 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mpc", "--solver", dest="solver", choices=list(MPC_SOLVERS), default=None,
                         help=f"MPC solver of the AC and the BC: qp = sequential convex QP on clarabel's "
                              "native API, slsqp = scipy SLSQP with analytic Jacobians, scp = cvxpy + "
-                             f"clarabel SCP (default {DEFAULT_MPC}; {DEFAULT_MPC_REAL_TIME} with deadlines, "
-                             "when clarabel is installed; --solver: older spelling)")
+                             f"clarabel SCP (default {DEFAULT_MPC_REAL_TIME} with deadlines, when clarabel is "
+                             f"installed; {DEFAULT_MPC} with --no-deadlines or --uncertainty; --solver: older "
+                             "spelling)")
     parser.add_argument("--out", type=Path, default=None,
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
@@ -73,23 +75,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: The help text's copy of robots.system's defaults (tests/scale checks they agree).
-_LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.2, 0.05
+_AC_BUDGET_HELP, _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.07, 0.16, 0.04
 
 
 def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines`` (defaults: robots.system)."""
+    """``--ac-budget``, ``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines``
+    (defaults: robots.system)."""
     group = parser.add_argument_group(
-        "real time (one step every dt = 0.3 s; off by default: neither MPC (SLSQP, QP) fits "
-        "the period on 2 cores yet, and the paper's figures are reproduced without it)")
+        f"real time (one step every dt = 0.3 s; on by default: AC budget {_AC_BUDGET_HELP} s, "
+        f"LBC deadline {_LBC_DEADLINE_HELP} s, check deadline {_CHECK_DEADLINE_HELP} s; not "
+        "with --uncertainty)")
     group.add_argument("--real-time", action="store_true",
-                       help=f"deadlines inside the period: LBC {_LBC_DEADLINE_HELP} s (late = no proposal), "
-                            f"check {_CHECK_DEADLINE_HELP} s (late = rejection)")
+                       help="the default deadlines (kept for older scripts: they are on by default)")
+    group.add_argument("--ac-budget", type=float, default=None, metavar="S",
+                       help=f"seconds the AC's MPC may take (default {_AC_BUDGET_HELP}; anytime: past it the "
+                            "AC returns its best feasible plan)")
     group.add_argument("--lbc-deadline", type=float, default=None, metavar="S",
-                       help="seconds the LBC may take (implies --real-time)")
+                       help=f"seconds the LBC may take (default {_LBC_DEADLINE_HELP}; late = no proposal; "
+                            "its MPC returns its best feasible plan a little earlier)")
     group.add_argument("--check-deadline", type=float, default=None, metavar="S",
-                       help="seconds the DM's check may take (implies --real-time)")
+                       help=f"seconds the DM's check may take (default {_CHECK_DEADLINE_HELP}; late = rejection)")
     group.add_argument("--no-deadlines", action="store_true",
-                       help="no deadlines (the default; results independent of the machine's speed)")
+                       help="no deadlines, no budgets (offline studies: results independent of the "
+                            "machine's speed, the paper's figures)")
 
 
 def mpc_solver(args: argparse.Namespace) -> str:
@@ -98,6 +106,12 @@ def mpc_solver(args: argparse.Namespace) -> str:
     chosen = getattr(args, "solver", None)
     if chosen is not None:
         return str(chosen)
+    return default_mpc(args)
+
+
+def default_mpc(args: argparse.Namespace) -> str:
+    """The solver without ``--mpc``: the QP with deadlines (when clarabel is installed),
+    SLSQP without."""
     import importlib.util
 
     if deadline_options(args)["lbc_deadline"] is not None and importlib.util.find_spec("clarabel") is not None:
@@ -106,32 +120,39 @@ def mpc_solver(args: argparse.Namespace) -> str:
 
 
 def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
-    """The scenario's ``lbc_deadline`` and ``check_deadline`` chosen on the command line."""
-    from bbverify.robots.system import DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
+    """The scenario's ``ac_budget``, ``lbc_deadline`` and ``check_deadline`` chosen on the
+    command line: the defaults of :mod:`bbverify.robots.system` unless a flag changes
+    them, none with ``--no-deadlines`` or ``--uncertainty`` (whose runner has none)."""
+    from bbverify.robots.system import DEFAULT_AC_BUDGET, DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
 
+    if getattr(args, "no_deadlines", False) or getattr(args, "uncertainty", None) is not None:
+        return {"ac_budget": None, "lbc_deadline": None, "check_deadline": None}
+    ac = getattr(args, "ac_budget", None)
     lbc = getattr(args, "lbc_deadline", None)
     check = getattr(args, "check_deadline", None)
-    real_time = getattr(args, "real_time", False) or lbc is not None or check is not None
-    if getattr(args, "no_deadlines", False) or not real_time:
-        return {"lbc_deadline": None, "check_deadline": None}
-    return {"lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
+    return {"ac_budget": DEFAULT_AC_BUDGET if ac is None else ac,
+            "lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
             "check_deadline": DEFAULT_CHECK_DEADLINE if check is None else check}
 
 
-def _deadline_lines(trace, scenario) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
-    """Summary rows: deadlines, misses per controller, worst step."""
+def _deadline_lines(result, scenario) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
+    """Summary rows: deadlines, misses per controller, anytime cuts, worst step."""
     import numpy as np
 
+    trace = result.trace
     misses = trace.deadline_misses(("MPCBudgetExceeded",))
     lbc, check = misses["lbc"], misses["check"]
     step = np.asarray(trace.ac_time) + np.asarray(trace.lbc_time) + np.asarray(trace.check_time)
     worst = f"{step.max():.3f} s at k = {int(np.argmax(step)) + 1}" if step.size else "n/a"
-    if scenario.lbc_deadline is None and scenario.check_deadline is None:
-        what = "off (--real-time turns them on)"
+    if scenario.lbc_deadline is None and scenario.check_deadline is None and scenario.ac_budget is None:
+        what = "off (--no-deadlines)"
     else:
-        what = f"LBC {scenario.lbc_deadline} s, check {scenario.check_deadline} s (period 0.3 s)"
-    return [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps"),
-            ("worst step (AC + LBC + check)", worst)]
+        what = (f"AC budget {scenario.ac_budget} s, LBC {scenario.lbc_deadline} s, "
+                f"check {scenario.check_deadline} s (period 0.3 s)")
+    rows = [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps")]
+    if not any(k == "MPC solves cut short (anytime)" for k, _ in result.rows()):
+        rows.append(("MPC solves cut short (anytime)", result.cut_short_text))
+    return [*rows, ("worst step (AC + LBC + check)", worst)]
 
 
 #: Fleet sizes the dense MPC handles: its cost has agents^2 pair terms per step.
@@ -167,7 +188,7 @@ def output_stem(args: argparse.Namespace) -> str:
     separation = "continuous" if args.between_samples else (getattr(args, "separation", None) or default_separation)
     if separation != default_separation:
         parts.append(f"{separation}-separation")
-    if mpc_solver(args) != DEFAULT_MPC:
+    if mpc_solver(args) != default_mpc(args):
         parts.append(mpc_solver(args))
     if args.seed != 0:
         parts.append(f"seed{args.seed}")
@@ -189,11 +210,16 @@ def validate(args: argparse.Namespace) -> None:
     check_int(prog, "--agents", args.agents, 2, MAX_AGENTS,
               " (the dense MPC grows as agents^2 per step)")
     check_int(prog, "--steps", args.steps, 0, MAX_STEPS)
-    for flag, value in (("--lbc-deadline", args.lbc_deadline), ("--check-deadline", args.check_deadline)):
+    timing = (("--ac-budget", args.ac_budget), ("--lbc-deadline", args.lbc_deadline),
+              ("--check-deadline", args.check_deadline))
+    for flag, value in timing:
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UsageError(prog, f"{flag} must be a number > 0, got {value}")
-    if args.no_deadlines and (args.lbc_deadline is not None or args.check_deadline is not None or args.real_time):
-        raise UsageError(prog, "--no-deadlines contradicts --real-time, --lbc-deadline and --check-deadline")
+    given = [flag for flag, value in timing if value is not None] + (["--real-time"] if args.real_time else [])
+    if args.no_deadlines and given:
+        raise UsageError(prog, f"--no-deadlines contradicts {', '.join(given)}")
+    if args.uncertainty is not None and given:
+        raise UsageError(prog, f"--uncertainty runs have no deadlines; drop {', '.join(given)}")
     if args.between_samples and args.separation == "samples":
         raise UsageError(prog, "--between-samples contradicts --separation samples")
     check_out_dir(prog, args.out)
@@ -248,7 +274,7 @@ def run(args: argparse.Namespace) -> int:
         result = run_scenario(scenario, progress=step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")
     rows = [*result.rows(), ("MPC solver", scenario.solver), ("controllers run", isolation_text(scenario.isolation)),
-            *_deadline_lines(result.trace, scenario),
+            *_deadline_lines(result, scenario),
             ("wall time", f"{time.perf_counter() - start:.1f} s")]
     print(format_rows(rows))
     if args.out is not None:

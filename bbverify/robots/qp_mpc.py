@@ -139,8 +139,18 @@ def _psd_part(H: FloatArray) -> FloatArray:
 class QPSolver:
     """The clarabel problem of one controller: fixed sparsity, values updated per iteration.
 
-    Variable order: the controller's flat accelerations ``a[t, i, k]`` (``(T, n, 2)``
-    flattened), then one slack per separation row when separation constraints are on.
+    Variables: the step ``d`` of the controller's flat accelerations ``a[t, i, k]``
+    (``(T, n, 2)`` flattened, ``m = 2 T n`` of them), then the steps ``dp`` and ``dv``
+    of the predicted positions and velocities (same order; lifted, see below), then
+    one slack per separation row when separation constraints are on.
+
+    The lifting: the cost's curvature lives on the predicted positions and
+    velocities, one ``4 x 4`` block per step and agent, and ``dp``, ``dv`` follow
+    ``d`` through the double integrator's recursion (``dv_t = dv_{t-1} + dt d_t``,
+    ``dp_t = dp_{t-1} + dt dv_{t-1}``, equality rows). The QP is the same as with
+    ``P = M^T W M`` on ``d`` alone (dense ``2T x 2T`` blocks per agent, velocity cones
+    dense in time), but its KKT system is banded in time: clarabel's factorisation
+    has no dense per-agent block to fill in (measured, 20 agents: see the README).
     """
 
     def __init__(self, ctrl: MPCProblem) -> None:
@@ -149,51 +159,48 @@ class QPSolver:
         self.clarabel = clarabel
         n, T = ctrl.params.n_agents, ctrl.params.horizon
         self.n, self.T = n, T
-        self.m = T * n * 2
+        m = T * n * 2
+        self.m = m
         self.scale = 1.0 / (T * n)
         self.ctrl = ctrl
-        # Upper triangle of the per-agent 2T x 2T blocks, in the flat variable order.
-        s, k, u, l = np.meshgrid(np.arange(T), np.arange(2), np.arange(T), np.arange(2), indexing="ij")
-        loc_r = (s * 2 + k).ravel()
-        loc_c = (u * 2 + l).ravel()
-        upper = loc_r <= loc_c
-        self._block_r, self._block_c = loc_r[upper], loc_c[upper]  # local (t, k) indices
-        agents = np.arange(n)[:, None]
+        dt = ctrl.params.dt
+        # P: the diagonal on d, then the upper triangle of each (t, i)'s 4 x 4 block
+        # on (dp, dv)[t, i, :], local index 2 * alpha + k (alpha 0: p, 1: v).
+        r4, c4 = np.triu_indices(4)
+        self._r4, self._c4 = r4, c4
+        base = 2 * np.arange(T * n)[:, None]  # (t n + i) * 2
 
-        def flat(local: IntArray) -> IntArray:
-            t, kk = local // 2, local % 2
-            return np.asarray((t[None, :] * n + agents) * 2 + kk[None, :], dtype=np.intp)
+        def lifted(local: IntArray) -> IntArray:
+            return np.asarray(base + m + (local // 2)[None, :] * m + (local % 2)[None, :], dtype=np.intp)
 
-        self._P_rows = flat(self._block_r).ravel()
-        self._P_cols = flat(self._block_c).ravel()
-        # Constant cone rows of A (acceleration and velocity cones).
-        rows, cols, vals = [], [], []
-        b0 = []
-        r = 0
-        Mv = ctrl._Mv
-        for t in range(T):
-            for i in range(n):
-                # acceleration cone: s = (a_bound, a_k + d)
-                for kk in range(2):
-                    rows.append(r + 1 + kk)
-                    cols.append((t * n + i) * 2 + kk)
-                    vals.append(-1.0)
-                b0.append(ctrl.a_bound)
-                b0.extend([0.0, 0.0])
-                r += 3
-        for t in range(T):
-            for i in range(n):
-                for kk in range(2):
-                    for s_ in range(t + 1):
-                        rows.append(r + 1 + kk)
-                        cols.append((s_ * n + i) * 2 + kk)
-                        vals.append(-Mv[t, s_])
-                b0.append(ctrl.v_bound)
-                b0.extend([0.0, 0.0])
-                r += 3
-        self._cone_rows = r
-        self._A_cone = (np.array(rows), np.array(cols), np.array(vals))
-        self._b_cone = np.array(b0)
+        self._P_rows = np.concatenate([np.arange(m), lifted(r4).ravel()]).astype(np.intp)
+        self._P_cols = np.concatenate([np.arange(m), lifted(c4).ravel()]).astype(np.intp)
+        # Constant rows of A: acceleration cones (on d), velocity cones (on dv), then
+        # the recursion's equality rows (zero cone).
+        flat = np.arange(m).reshape(T, n, 2)
+        P_of, V_of = m + flat, 2 * m + flat
+        rows: list[IntArray] = []
+        cols: list[IntArray] = []
+        vals: list[FloatArray] = []
+        cone = 3 * np.arange(T * n).reshape(T, n, 1) + 1 + np.arange(2)  # rows of a cone's vector part
+
+        def add(r: IntArray, c: IntArray, v: float) -> None:
+            rows.append(np.asarray(r, np.intp).ravel())
+            cols.append(np.asarray(c, np.intp).ravel())
+            vals.append(np.full(np.asarray(r).size, v))
+
+        add(cone, flat, -1.0)  # s = (a_bound, a_k + d)
+        add(3 * T * n + cone, V_of, -1.0)  # s = (v_bound, V_k + dv)
+        eq_v = 6 * T * n + flat
+        eq_p = 6 * T * n + m + flat
+        add(eq_v, V_of, 1.0)
+        add(eq_v[1:], V_of[:-1], -1.0)
+        add(eq_v, flat, -dt)
+        add(eq_p, P_of, 1.0)
+        add(eq_p[1:], P_of[:-1], -1.0)
+        add(eq_p[1:], V_of[:-1], -dt)
+        self._cone_rows = 6 * T * n + 2 * m
+        self._A_cone = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
         self._solver: Any = None
         self._pairs: tuple[IntArray, IntArray, IntArray] | None = None  # (t, i, j) of separation rows
         self._P_perm: IntArray | None = None
@@ -204,9 +211,6 @@ class QPSolver:
         incidence[ctrl._I, np.arange(ctrl._I.size)] = 1.0
         incidence[ctrl._J, np.arange(ctrl._J.size)] = 1.0
         self._incidence = incidence
-        #: Seconds of one iteration (subproblem and line search), a running estimate
-        #: kept across calls: the anytime rule's forecast of the next iteration.
-        self.iteration_seconds = 0.0
 
     # --- model ------------------------------------------------------------------
 
@@ -234,11 +238,8 @@ class QPSolver:
         # (n, pairs) times the blocks (a matmul; np.add.at was 3x dearer).
         Cp = np.matmul(self._incidence, C.reshape(T, -1, 4)).reshape(T, n, 2, 2)
         W[:, :, 0, :, 0, :] += Cp
-        M = np.stack([ctrl._Mp, ctrl._Mv])  # (2, T, T): alpha, t, s
-        H = np.einsum("ats,btu,tiakbl->iskul", M, M, W, optimize=True).reshape(n, 2 * T, 2 * T)
-        diag = np.arange(2 * T)
-        H[:, diag, diag] += 2.0 * w.lam + rho
-        return self.scale * H[:, self._block_r, self._block_c].ravel()
+        blocks = W.reshape(T * n, 4, 4)[:, self._r4, self._c4].ravel()
+        return self.scale * np.concatenate([np.full(self.m, 2.0 * w.lam + rho), blocks])
 
     # --- clarabel -----------------------------------------------------------------
 
@@ -260,11 +261,12 @@ class QPSolver:
         n, T, m = self.n, self.T, self.m
         t, i, j = pairs
         ns = t.size
-        nv = m + ns
-        # P: the agents' blocks, then a zero diagonal for the slacks (kept explicit so
+        nx = 3 * m  # d, dp, dv
+        nv = nx + ns
+        # P: the model's blocks, then a zero diagonal for the slacks (kept explicit so
         # that the pattern never changes).
-        rows = np.concatenate([self._P_rows, np.arange(m, nv)])
-        cols = np.concatenate([self._P_cols, np.arange(m, nv)])
+        rows = np.concatenate([self._P_rows, np.arange(nx, nv)])
+        cols = np.concatenate([self._P_cols, np.arange(nx, nv)])
         self._P_shape = (nv, nv)
         self._P_perm = _csc_order(rows, cols, self._P_shape)
         self._P_rc = (rows, cols)
@@ -280,14 +282,14 @@ class QPSolver:
         sep_c_arr = np.asarray(sep_c, dtype=np.intp)
         base = self._cone_rows
         rows_a = np.concatenate([ar, base + sep_r_arr, base + np.arange(ns), base + ns + np.arange(ns)])
-        cols_a = np.concatenate([ac, sep_c_arr, m + np.arange(ns), m + np.arange(ns)])
+        cols_a = np.concatenate([ac, sep_c_arr, nx + np.arange(ns), nx + np.arange(ns)])
         self._A_shape = (base + 2 * ns, nv)
         self._A_perm = _csc_order(rows_a, cols_a, self._A_shape)
         self._A_rc = (rows_a, cols_a)
         self._A_fixed = (av, -np.ones(ns), -np.ones(ns))
         self._sep_rc = (sep_r_arr, sep_c_arr)
         self._pairs = pairs
-        cones = [self.clarabel.SecondOrderConeT(3)] * (2 * T * n)
+        cones = [self.clarabel.SecondOrderConeT(3)] * (2 * T * n) + [self.clarabel.ZeroConeT(2 * m)]
         if ns:
             cones.append(self.clarabel.NonnegativeConeT(2 * ns))
         self._cones = cones
@@ -326,13 +328,13 @@ class QPSolver:
         assert self._P_perm is not None
         ns = self._pairs[0].size
         hv = np.concatenate([self.hessian_values(x, a, rho), np.zeros(ns)])[self._P_perm]
-        q = np.concatenate([self.scale * grad, np.full(ns, SLACK_PENALTY * self.scale)])
+        q = np.concatenate([self.scale * grad, np.zeros(2 * m), np.full(ns, SLACK_PENALTY * self.scale)])
         _, V = _predict(ctrl, x, a)
         a3 = a.reshape(self.T, self.n, 2)
         b_acc = np.concatenate([np.full((self.T, self.n, 1), ctrl.a_bound), a3], axis=2).ravel()
         b_vel = np.concatenate([np.full((self.T, self.n, 1), ctrl.v_bound), V], axis=2).ravel()
         av, b_sep = self._A_values(x, a)
-        b = np.concatenate([b_acc, b_vel, b_sep])
+        b = np.concatenate([b_acc, b_vel, np.zeros(2 * m), b_sep])
         solver = self._solver
         if solver is None:
             Pm = sp.csc_matrix((hv, *_csc_indices(self._P_perm, self._P_rc, self._P_shape)), shape=self._P_shape)
@@ -361,7 +363,7 @@ class QPSolver:
         sx = np.asarray(sol.x, dtype=np.float64)
         d = sx[:m]
         #: The separation slacks of the last subproblem (zeros when none).
-        self.last_slack = sx[m:]
+        self.last_slack = sx[3 * m:]
         return d if np.all(np.isfinite(d)) else None
 
     def prepare(self, x: FloatArray, a: FloatArray) -> None:
@@ -432,8 +434,9 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
     (iteration limit), 4 (the subproblem failed) or :data:`CUT_SHORT` (anytime:
     the budget would not fit the next iteration, so the current iterate, feasible
     and the best so far, is returned). The forecast is a running estimate of one
-    iteration's time (subproblem and line search), kept across calls, times
-    :data:`FORECAST_MARGIN`. Without a feasible iterate (an infeasible warm start
+    iteration's time (subproblem and line search) in this call, times
+    :data:`FORECAST_MARGIN`; the first iteration always runs (the hard deadline
+    of the call that uses the plan keeps a margin for it). Without a feasible iterate (an infeasible warm start
     before its first step), or with ``ctrl.anytime`` off, a solve past its budget
     raises ``MPCBudgetExceeded`` as before.
     """
@@ -448,19 +451,18 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
     rho = 0.0
     status, message = 9, "iteration limit reached"
     it = 0
-    done = 0
+    spent = 0.0  # seconds of this call's iterations so far
     for it in range(1, ctrl.max_iter + 1):
         began = ctrl.clock()
-        if feasible and ctrl.anytime and ctrl.time_left() < FORECAST_MARGIN * qp.iteration_seconds:
-            return a, done, CUT_SHORT, "budget: best feasible iterate"
+        # The forecast uses this call's iterations only: an estimate carried across
+        # calls that once grew past the budget (one slow iteration under load) would
+        # cut every later call before its first iteration, for good.
+        if (it > 1 and feasible and ctrl.anytime
+                and ctrl.time_left() < FORECAST_MARGIN * spent / (it - 1)):
+            return a, it - 1, CUT_SHORT, "budget: best feasible iterate"
         ctrl.check_budget(a)
-        done = it
-        try:
-            step = _iterate(ctrl, qp, x, a, f, grad, rho, feasible)
-        finally:
-            spent = ctrl.clock() - began
-            qp.iteration_seconds = spent if qp.iteration_seconds == 0.0 else (
-                0.7 * qp.iteration_seconds + 0.3 * spent)
+        step = _iterate(ctrl, qp, x, a, f, grad, rho, feasible)
+        spent += ctrl.clock() - began
         rho = step.rho
         if step.status is not None:
             status, message = step.status, step.message

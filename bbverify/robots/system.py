@@ -73,14 +73,23 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 CERTIFICATES = ("exact", "paper")
 
-# --- real time (issue 16): defaults of `bbverify run robots`; the library runs
-# without deadlines unless a scenario sets them. The period is dt = 0.3 s; the AC
-# (one MPC solve) is not capped, the LBC (the BC's MPC solve and the prediction)
-# and the DM's check are.
-#: Seconds the LBC may take per step in real-time runs (late: no proposal).
-DEFAULT_LBC_DEADLINE: float = 0.2
-#: Seconds the DM's check may take in real-time runs (late: rejection).
-DEFAULT_CHECK_DEADLINE: float = 0.05
+# --- real time (issue 16): defaults of `bbverify run robots` (on unless
+# --no-deadlines); the library runs without deadlines unless a scenario sets them,
+# so that its results depend on the seed only. The period is dt = 0.3 s and the
+# three budgets sum to 0.27 s, leaving 30 ms for the plant step and the loop:
+#: Seconds the AC's MPC may take per step (anytime: past it the solve returns its
+#: best feasible iterate; a late AC iterate is still an AC command, which the DM
+#: gates like any other).
+DEFAULT_AC_BUDGET: float = 0.07
+#: Seconds the LBC may take per step (the architecture's hard deadline: a late LBC
+#: is no proposal).
+DEFAULT_LBC_DEADLINE: float = 0.16
+#: Seconds the DM's check may take (late: rejection).
+DEFAULT_CHECK_DEADLINE: float = 0.04
+#: The BC's anytime budget is the LBC deadline less this: room for the LBC's
+#: prediction step and the forecast's error, so that the anytime plan arrives before
+#: the hard deadline.
+LBC_MARGIN: float = 0.02
 # --- end real time
 
 
@@ -204,7 +213,13 @@ class RobotScenario:
     lbc_deadline, check_deadline
         Seconds the LBC and the DM's check may take per step (None, the default: no
         cap, so the run depends on its seed only). ``bbverify run robots`` uses
-        :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`.
+        :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`. With an LBC
+        deadline, the BC's MPC solves under an anytime budget of ``lbc_deadline -
+        LBC_MARGIN`` (at least half the deadline) and returns its best feasible plan
+        in time; the hard deadline stays the backstop.
+    ac_budget
+        Seconds the AC's MPC may take per step, anytime (None, the default: no
+        cap). ``bbverify run robots`` uses :data:`DEFAULT_AC_BUDGET`.
     isolation
         Where the AC and the LBC run: None (in-process, default) or ``"process"`` (a
         worker process with a data-only wire); passed to :class:`BlackBoxSimplex`.
@@ -230,7 +245,16 @@ class RobotScenario:
     bound_margin: float = 0.01
     lbc_deadline: float | None = None  # real time (issue 16)
     check_deadline: float | None = None  # real time (issue 16)
+    ac_budget: float | None = None  # real time (issue 16)
     isolation: str | None = None  # trust boundary (issue 13)
+
+    @property
+    def bc_budget(self) -> float | None:
+        """The BC's anytime budget: ``lbc_deadline - LBC_MARGIN`` (at least half of
+        the deadline), None without an LBC deadline."""
+        if self.lbc_deadline is None:
+            return None
+        return max(self.lbc_deadline - LBC_MARGIN, 0.5 * self.lbc_deadline)
 
     @property
     def separation_mode(self) -> str:
@@ -312,25 +336,28 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
     goals = targets(params, x0)
     ac = MPCController(params, "ac", goals=goals, weights=scenario.weights,
                        max_iter=scenario.ac_max_iter, solver=scenario.solver, seed=scenario.seed,
-                       bound_margin=scenario.bound_margin)
+                       bound_margin=scenario.bound_margin,
+                       budget=scenario.ac_budget)  # real time (issue 16): anytime AC
     bc = MPCController(params, "bc", weights=scenario.weights, max_iter=scenario.bc_max_iter,
                        solver=scenario.solver, seed=scenario.seed + 1,
                        bound_margin=scenario.bound_margin,
-                       budget=scenario.lbc_deadline)  # real time (issue 16): a late BC stops
+                       budget=scenario.bc_budget)  # real time (issue 16): anytime BC
     gate = _Gate()
-    timings: dict[str, list[float]] = {"ac": [], "bc": []}
+    timings: dict[str, list[float]] = {"ac": [], "bc": [], "ac_cut": [], "bc_cut": []}
 
     def timed_ac(x: FloatArray) -> FloatArray:
         gate.check()
         start = time.perf_counter()
         out = ac(x)
         timings["ac"].append(time.perf_counter() - start)
+        timings["ac_cut"].append(float(ac.last_info is not None and ac.last_info.cut_short))
         return out
 
     def timed_bc(x: FloatArray) -> FloatArray:
         start = time.perf_counter()
         out = bc(x)
         timings["bc"].append(time.perf_counter() - start)
+        timings["bc_cut"].append(float(bc.last_info is not None and bc.last_info.cut_short))
         return out
 
     checker = make_checker(params, scenario.certificate, separation=scenario.separation_mode)
@@ -359,6 +386,10 @@ class RobotRun:
     observed
         ``(steps, 4n)``: the state the controllers and the DM saw at each step, when
         it differs from the true state (sensor uncertainty); ``None`` otherwise.
+    ac_cut, bc_cut
+        Per AC and BC call, whether its budget cut the solve short (anytime: the
+        plan is the best feasible iterate found in time); ``None`` when the
+        controllers ran in a worker process (their solve records stay there).
     """
 
     scenario: RobotScenario
@@ -369,6 +400,16 @@ class RobotRun:
     ac_time: FloatArray
     bc_time: FloatArray
     observed: FloatArray | None = None
+    ac_cut: FloatArray | None = None
+    bc_cut: FloatArray | None = None
+
+    @property
+    def cut_short_text(self) -> str:
+        """``"AC a of N, BC b of M"``: the solves the anytime budgets cut short."""
+        if self.ac_cut is None or self.bc_cut is None:
+            return "n/a (not recorded: controllers in a worker process)"
+        return (f"AC {int(np.sum(self.ac_cut))} of {self.ac_cut.size}, "
+                f"BC {int(np.sum(self.bc_cut))} of {self.bc_cut.size}")
 
     @property
     def min_separation(self) -> float:
@@ -426,6 +467,8 @@ class RobotRun:
             ("AC time per call (median)", _ms(self.ac_time)),
             ("BC time per call (median)", _ms(self.bc_time)),
             ("DM check time (median)", _ms(tr.check_time[tr.check_time > 0])),
+            *([("MPC solves cut short (anytime)", self.cut_short_text)]
+              if self.scenario.ac_budget is not None or self.scenario.lbc_deadline is not None else []),
         ]
 
     def table(self) -> str:
@@ -477,7 +520,17 @@ def run_scenario(
         system.bsa.close()
     trace = system.bsa._trace(system.x0, records)
     ac_time, bc_time = controller_times(system, records)
-    return RobotRun(scenario, system.params, trace, system.goals, proposals_of(records), ac_time, bc_time)
+    ac_cut, bc_cut = controller_cuts(system)
+    return RobotRun(scenario, system.params, trace, system.goals, proposals_of(records), ac_time, bc_time,
+                    ac_cut=ac_cut, bc_cut=bc_cut)
+
+
+def controller_cuts(system: RobotSystem) -> tuple[FloatArray | None, FloatArray | None]:
+    """Per AC and BC call, 1.0 where the anytime budget cut the solve short (None
+    with process isolation: the controllers' solve records stay in the worker)."""
+    if system.scenario.isolation is not None:
+        return None, None
+    return np.array(system.timings["ac_cut"]), np.array(system.timings["bc_cut"])
 
 
 def controller_times(system: RobotSystem, records: list[StepRecord]) -> tuple[FloatArray, FloatArray]:
