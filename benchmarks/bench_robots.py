@@ -14,11 +14,12 @@ Prints medians (and ratios against a baseline measured in the same run):
 3. A whole 12-agent stress run (wall time, per-step medians).
 4. Per step of the stress scenario at 7, 12, 16 and 20 agents, for each MPC solver
    (``--solvers``, default QP and SLSQP, in the same run; the ratio column is the
-   whole-step median against SLSQP's): AC, BC (the LBC's solve), DM check and the
-   whole step (AC + LBC + check), median and p95, against the 0.3 s period; without
-   deadlines (the library default) and with the defaults of ``bbverify run robots
-   --real-time`` (``robots.system.DEFAULT_LBC_DEADLINE`` and
-   ``DEFAULT_CHECK_DEADLINE``): misses per controller and the AC's share of steps.
+   whole-step median against SLSQP's): AC, BC (the LBC's solve), AC + BC per step, DM
+   check and the whole step (AC + LBC + check), median and p95, against the 0.3 s
+   period; without deadlines (the library default) and with the defaults of
+   ``bbverify run robots --real-time`` (``robots.system.DEFAULT_AC_BUDGET``,
+   ``DEFAULT_LBC_DEADLINE`` and ``DEFAULT_CHECK_DEADLINE``): misses per controller,
+   the solves the anytime budgets cut short, and the AC's share of steps.
 5. Closed loop on the paper's scenes (7 agents: recovery; 12 agents: stress test, to
    all targets), per solver: targets reached, rejections, minimum separation (at
    the samples and between them), whole-step median / p95.
@@ -172,16 +173,28 @@ def _step_times(run) -> np.ndarray:  # type: ignore[no-untyped-def]
     return np.asarray(tr.ac_time) + np.asarray(tr.lbc_time) + np.asarray(tr.check_time)
 
 
+def _ac_plus_bc(run) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """AC + BC seconds per step with both calls (each BC call follows its step's AC call;
+    a step whose LBC missed its deadline counts the deadline, the LBC's time)."""
+    tr = run.trace
+    called = np.asarray(tr.ac_time) > 0
+    return (np.asarray(tr.ac_time) + np.asarray(tr.lbc_time))[called & (np.asarray(tr.lbc_time) > 0)]
+
+
 def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str]) -> None:
     from dataclasses import replace
 
-    from bbverify.robots.system import DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
+    from bbverify.robots.system import (
+        DEFAULT_AC_BUDGET,
+        DEFAULT_CHECK_DEADLINE,
+        DEFAULT_LBC_DEADLINE,
+    )
 
     print(f"\n4. Per-step times, stress scenario, {steps} steps per size (ms, median / p95; "
           "period 300 ms; ratio: whole-step median / SLSQP's, same run)")
-    print("| agents | MPC | deadlines | AC | BC | DM check | whole step | ratio | steps over 0.3 s "
-          "| LBC / check misses | AC share | rejections | min sep | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| agents | MPC | deadlines | AC | BC | AC + BC | DM check | whole step | ratio | steps over 0.3 s "
+          "| LBC / check misses | cut short AC / BC | AC share | rejections | min sep | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         base_median: dict[str, float] = {}
         # SLSQP first: the other solvers' ratios refer to its medians of this run.
@@ -189,7 +202,7 @@ def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str
             base = paper_stress_scenario(n_agents=n, steps=steps, stop_when_reached=False, solver=solver)
             variants = [("off", base)]
             if deadlines:
-                variants.append(("on", replace(base, lbc_deadline=DEFAULT_LBC_DEADLINE,
+                variants.append(("on", replace(base, ac_budget=DEFAULT_AC_BUDGET, lbc_deadline=DEFAULT_LBC_DEADLINE,
                                                 check_deadline=DEFAULT_CHECK_DEADLINE)))
             for label, scenario in variants:
                 run = run_scenario(scenario)
@@ -202,9 +215,12 @@ def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str
                     base_median[label] = med
                 ref = base_median.get(label)
                 ratio = f"{med / ref:.2f}" if ref else "-"
-                print(f"| {n} | {solver} | {label} | {_ms(run.ac_time)} | {_ms(run.bc_time)} | {_ms(check)} | "
-                      f"{_ms(step)} | {ratio} | {int(np.sum(step > 0.3))} of {step.size} | "
-                      f"{misses['lbc']} / {misses['check']} | {100 * tr.transparency:.0f}% | "
+                both = _ac_plus_bc(run)
+                cuts = "n/a" if run.ac_cut is None or run.bc_cut is None else (
+                    f"{int(np.sum(run.ac_cut))} / {int(np.sum(run.bc_cut))}")
+                print(f"| {n} | {solver} | {label} | {_ms(run.ac_time)} | {_ms(run.bc_time)} | {_ms(both)} | "
+                      f"{_ms(check)} | {_ms(step)} | {ratio} | {int(np.sum(step > 0.3))} of {step.size} | "
+                      f"{misses['lbc']} / {misses['check']} | {cuts} | {100 * tr.transparency:.0f}% | "
                       f"{len(tr.rejections)} | {run.min_separation:.3f} | {os.getloadavg()[0]:.1f} |",
                       flush=True)
 
@@ -212,8 +228,8 @@ def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str
 def bench_closed_loop(sizes: list[int], solvers: list[str], steps: int | None) -> None:
     print("\n5. Closed loop on the paper's scenes (no deadlines): outcomes per MPC solver")
     print("| scene | MPC | steps | targets | rejections (k) | min sep samples / between | "
-          "AC | BC | whole step (ms, median / p95) | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "AC | BC | AC + BC | whole step (ms, median / p95) | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         for solver in solvers:
             extra = {} if steps is None else {"steps": steps}
@@ -225,7 +241,8 @@ def bench_closed_loop(sizes: list[int], solvers: list[str], steps: int | None) -
             print(f"| {n} ({'recovery' if n == 7 else 'stress'}) | {solver} | {tr.steps} | "
                   f"{run.targets_reached} / {n} | {len(tr.rejections)} ({rej}) | "
                   f"{run.min_separation:.4f} / {run.min_continuous_separation:.4f} | {_ms(run.ac_time)} | "
-                  f"{_ms(run.bc_time)} | {_ms(_step_times(run))} | {os.getloadavg()[0]:.1f} |", flush=True)
+                  f"{_ms(run.bc_time)} | {_ms(_ac_plus_bc(run))} | {_ms(_step_times(run))} | "
+                  f"{os.getloadavg()[0]:.1f} |", flush=True)
 
 
 def main() -> int:

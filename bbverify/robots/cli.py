@@ -26,11 +26,10 @@ from bbverify._cli_checks import (
 __all__ = ["add_arguments", "run"]
 
 #: ``--mpc`` choices (a copy of ``bbverify.robots.mpc.SOLVERS``; tests check they agree,
-#: so that ``--help`` needs no numpy import) and the defaults: the QP with deadlines
-#: (the CLI's default; measured 0.1-0.5x SLSQP's step median, and under the deadlines
-#: the only one whose BC finishes at 12 agents; README "Robots' MPC solver"), SLSQP
-#: without them (``--no-deadlines`` or ``--uncertainty``: the paper's figures, README's
-#: case-study table).
+#: so that ``--help`` needs no numpy import) and the defaults: SLSQP without deadlines
+#: (the CLI's default: the paper's figures, README's case-study table), the QP with them
+#: (``--real-time``; measured 0.1-0.5x SLSQP's step median, and under the deadlines the
+#: only one whose BC finishes at 12 agents; README "Robots' MPC solver").
 MPC_SOLVERS = ("qp", "slsqp", "scp")
 DEFAULT_MPC = "slsqp"
 DEFAULT_MPC_REAL_TIME = "qp"
@@ -62,9 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mpc", "--solver", dest="solver", choices=list(MPC_SOLVERS), default=None,
                         help=f"MPC solver of the AC and the BC: qp = sequential convex QP on clarabel's "
                              "native API, slsqp = scipy SLSQP with analytic Jacobians, scp = cvxpy + "
-                             f"clarabel SCP (default {DEFAULT_MPC_REAL_TIME} with deadlines, when clarabel is "
-                             f"installed; {DEFAULT_MPC} with --no-deadlines or --uncertainty; --solver: older "
-                             "spelling)")
+                             f"clarabel SCP (default {DEFAULT_MPC}; {DEFAULT_MPC_REAL_TIME} with deadlines, "
+                             "when clarabel is installed; --solver: older spelling)")
     parser.add_argument("--out", type=Path, default=None,
                         help="write the trace, PNG figures and an animated GIF here")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
@@ -75,29 +73,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: The help text's copy of robots.system's defaults (tests/scale checks they agree).
-_AC_BUDGET_HELP, _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.07, 0.16, 0.04
+_AC_BUDGET_HELP, _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.07, 0.16, 0.05
 
 
 def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
     """``--ac-budget``, ``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines``
     (defaults: robots.system)."""
     group = parser.add_argument_group(
-        f"real time (one step every dt = 0.3 s; on by default: AC budget {_AC_BUDGET_HELP} s, "
-        f"LBC deadline {_LBC_DEADLINE_HELP} s, check deadline {_CHECK_DEADLINE_HELP} s; not "
-        "with --uncertainty)")
+        "real time (one step every dt = 0.3 s; off by default: with them the stress scene's "
+        "closed loop depends on the machine's speed and changed in our runs, README "
+        "\"Robots' MPC solver\"; not with --uncertainty)")
     group.add_argument("--real-time", action="store_true",
-                       help="the default deadlines (kept for older scripts: they are on by default)")
+                       help=f"budgets inside the period: AC {_AC_BUDGET_HELP} s (anytime: its best feasible "
+                            f"plan), LBC {_LBC_DEADLINE_HELP} s (late = no proposal; its MPC returns its best "
+                            f"feasible plan a little earlier), check {_CHECK_DEADLINE_HELP} s (late = rejection)")
     group.add_argument("--ac-budget", type=float, default=None, metavar="S",
-                       help=f"seconds the AC's MPC may take (default {_AC_BUDGET_HELP}; anytime: past it the "
-                            "AC returns its best feasible plan)")
+                       help="seconds the AC's MPC may take (implies --real-time)")
     group.add_argument("--lbc-deadline", type=float, default=None, metavar="S",
-                       help=f"seconds the LBC may take (default {_LBC_DEADLINE_HELP}; late = no proposal; "
-                            "its MPC returns its best feasible plan a little earlier)")
+                       help="seconds the LBC may take (implies --real-time)")
     group.add_argument("--check-deadline", type=float, default=None, metavar="S",
-                       help=f"seconds the DM's check may take (default {_CHECK_DEADLINE_HELP}; late = rejection)")
+                       help="seconds the DM's check may take (implies --real-time)")
     group.add_argument("--no-deadlines", action="store_true",
-                       help="no deadlines, no budgets (offline studies: results independent of the "
-                            "machine's speed, the paper's figures)")
+                       help="no deadlines, no budgets (the default; results independent of the machine's "
+                            "speed, the paper's figures)")
 
 
 def mpc_solver(args: argparse.Namespace) -> str:
@@ -121,15 +119,22 @@ def default_mpc(args: argparse.Namespace) -> str:
 
 def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
     """The scenario's ``ac_budget``, ``lbc_deadline`` and ``check_deadline`` chosen on the
-    command line: the defaults of :mod:`bbverify.robots.system` unless a flag changes
-    them, none with ``--no-deadlines`` or ``--uncertainty`` (whose runner has none)."""
-    from bbverify.robots.system import DEFAULT_AC_BUDGET, DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
+    command line: none by default, with ``--no-deadlines`` or ``--uncertainty`` (whose
+    runner has none); with ``--real-time`` or any of the three flags, the defaults of
+    :mod:`bbverify.robots.system` for those not given."""
+    from bbverify.robots.system import (
+        DEFAULT_AC_BUDGET,
+        DEFAULT_CHECK_DEADLINE,
+        DEFAULT_LBC_DEADLINE,
+    )
 
-    if getattr(args, "no_deadlines", False) or getattr(args, "uncertainty", None) is not None:
-        return {"ac_budget": None, "lbc_deadline": None, "check_deadline": None}
     ac = getattr(args, "ac_budget", None)
     lbc = getattr(args, "lbc_deadline", None)
     check = getattr(args, "check_deadline", None)
+    real_time = getattr(args, "real_time", False) or any(v is not None for v in (ac, lbc, check))
+    if (getattr(args, "no_deadlines", False) or getattr(args, "uncertainty", None) is not None
+            or not real_time):
+        return {"ac_budget": None, "lbc_deadline": None, "check_deadline": None}
     return {"ac_budget": DEFAULT_AC_BUDGET if ac is None else ac,
             "lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
             "check_deadline": DEFAULT_CHECK_DEADLINE if check is None else check}
@@ -145,7 +150,7 @@ def _deadline_lines(result, scenario) -> list[tuple[str, str]]:  # type: ignore[
     step = np.asarray(trace.ac_time) + np.asarray(trace.lbc_time) + np.asarray(trace.check_time)
     worst = f"{step.max():.3f} s at k = {int(np.argmax(step)) + 1}" if step.size else "n/a"
     if scenario.lbc_deadline is None and scenario.check_deadline is None and scenario.ac_budget is None:
-        what = "off (--no-deadlines)"
+        what = "off (--real-time turns them on)"
     else:
         what = (f"AC budget {scenario.ac_budget} s, LBC {scenario.lbc_deadline} s, "
                 f"check {scenario.check_deadline} s (period 0.3 s)")

@@ -436,10 +436,14 @@ class MPCController:
     def _has_feasible(self, accepted: dict[str, Any]) -> bool:
         return self.anytime and accepted["x"] is not None
 
-    def _feasible(self, x: FloatArray, a: FloatArray) -> bool:
-        from bbverify.robots.qp_mpc import is_feasible
-
-        return is_feasible(self, x, np.asarray(a, dtype=np.float64))
+    def _feasible(self, x: FloatArray, a: FloatArray, tol: float = 1e-9) -> bool:
+        """Whether the flat accelerations ``a`` meet the optimiser's acceleration and
+        speed bounds from ``x``."""
+        n, T = self.params.n_agents, self.params.horizon
+        a3 = np.asarray(a, dtype=np.float64).reshape(T, n, 2)
+        _, V = self.predict(x, a3)
+        return bool(np.all(np.einsum("tnk,tnk->tn", a3, a3) <= (self.a_bound + tol) ** 2)
+                    and np.all(np.einsum("tnk,tnk->tn", V, V) <= (self.v_bound + tol) ** 2))
 
     def _solve_scp(self, x: FloatArray, guess: FloatArray) -> tuple[FloatArray, int, int, str]:
         from bbverify.robots._scp import solve_scp

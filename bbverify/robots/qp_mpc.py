@@ -11,16 +11,27 @@ divergence term). Each iteration solves, for the step ``d = a - a_k``,
 
 where ``g`` is the exact gradient of the MPC cost at ``a_k`` and ``H`` a convex
 model of its Hessian: exact for the convex terms (input penalty, target seeking),
-the positive semi-definite part for the non-convex ones, and the pair terms
-majorised per agent (``c (x - y)^2 <= 2 c x^2 + 2 c y^2``), so that ``H`` is block
-diagonal with one dense ``2T x 2T`` block per agent. The sparsity of every matrix is
-then fixed per controller: the clarabel solver is built once and each iteration
-only updates ``P``'s values, ``q`` and ``b`` (``DefaultSolver.update``). A step is
-taken with Armijo backtracking on the true cost (the constraints are convex, so
-every point between two feasible iterates is feasible); ``rho`` grows when the
-model's step does not decrease the cost and shrinks after full steps. Because the
-gradient is exact, a fixed point is a KKT point of the MPC problem (up to the
-optional separation constraints).
+the positive semi-definite part for the non-convex ones (the divergence term's
+Hessian in closed form, projected per step and agent), and each pair term's PSD
+block put on each of its two agents alone (:data:`PAIR_FACTOR` times the block:
+1, the pair Hessian's own diagonal blocks, measured 33% fewer AC subproblems at
+20 agents than 2, the majoriser ``c (x - y)^2 <= 2 c x^2 + 2 c y^2``; the line
+search keeps every accepted step a descent step either way), so that ``H`` has no
+coupling between agents. The curvature lives on the predicted positions and
+velocities, so the QP lifts them as variables (``4 x 4`` blocks per step and agent,
+the double integrator's recursion as equality rows; see :class:`QPSolver`). The
+sparsity of every matrix is fixed per controller: the clarabel solver is built once
+and each iteration only updates ``P``'s values, ``q`` and ``b``
+(``DefaultSolver.update``). A step is taken with Armijo backtracking on the true
+cost (the constraints are convex, so every point between two feasible iterates is
+feasible); ``rho`` grows when the model's step does not decrease the cost and
+shrinks after full steps. Because the gradient is exact, a fixed point is a KKT
+point of the MPC problem (up to the optional separation constraints).
+
+Anytime (``ctrl.budget`` with ``ctrl.anytime``): before each iteration after the
+first, the solve stops and returns its current iterate (feasible, and the best so
+far: accepted steps decrease the cost) when the budget left is under
+:data:`FORECAST_MARGIN` times this call's mean iteration time.
 
 Separation constraints (``separation=d_sep``, off by default so that the MPC is
 the paper's potential-field MPC): linearised around ``a_k`` (``|D| >= u . D`` for a
@@ -50,7 +61,19 @@ __all__ = ["QPSolver", "is_feasible", "solve_qp"]
 
 #: Penalty (per unit of slack, on the normalised cost) of a violated linearised separation.
 SLACK_PENALTY = 1e3
-#: clarabel's gap and feasibility tolerances of each subproblem.
+#: Further clarabel settings of the subproblems (name: value; none by default:
+#: equilibration off, the faer solver, other regularisation were within noise of
+#: the defaults per subproblem, measured at 12 and 20 agents).
+SOLVER_SETTINGS: dict[str, Any] = {}
+#: Each pair term's PSD block, times this, on each of its agents (2 majorises the
+#: pair term, ``c (x - y)^2 <= 2 c x^2 + 2 c y^2``; 1 is its Hessian's diagonal
+#: blocks, the default: measured at 20 agents over 30 stress steps, 361 instead of
+#: 536 AC subproblems; coupling the pairs exactly in P instead gave 3 instead of 5
+#: AC subproblems per call at 12 agents, each 5x dearer: clarabel's KKT fills in).
+PAIR_FACTOR = 1.0
+#: clarabel's gap and feasibility tolerances of each subproblem (1e-6 saves ~15% of
+#: the interior-point iterations, but the stress scene's closed loop moved: 48
+#: rejections instead of 9, measured with the per-agent majoriser).
 SUBPROBLEM_TOL = 1e-7
 
 
@@ -207,6 +230,8 @@ class QPSolver:
         self._A_perm: IntArray | None = None
         #: Interior-point iterations of clarabel over the controller's life.
         self.ip_iterations = 0
+        #: clarabel's own solve time over the controller's life (seconds).
+        self.solve_seconds = 0.0
         incidence = np.zeros((n, ctrl._I.size))
         incidence[ctrl._I, np.arange(ctrl._I.size)] = 1.0
         incidence[ctrl._J, np.arange(ctrl._J.size)] = 1.0
@@ -232,7 +257,7 @@ class QPSolver:
         r2 = np.maximum(np.einsum("tpk,tpk->tp", D, D), 1e-9)
         # PSD part of the Hessian of w_s / |D|^2: 6 w_s / r^4 along D (the
         # perpendicular -2 w_s / r^4 is dropped); doubled onto each agent (majoriser).
-        coef = 12.0 * w.w_s / (r2 * r2 * r2)  # 2 * 6 / r^4 * (D D^T / r^2)
+        coef = PAIR_FACTOR * 6.0 * w.w_s / (r2 * r2 * r2)  # PAIR_FACTOR * 6 / r^4 * (D D^T / r^2)
         C = coef[:, :, None, None] * D[:, :, :, None] * D[:, :, None, :]
         # Each pair's block onto both of its agents: the unsigned incidence matrix
         # (n, pairs) times the blocks (a matmul; np.add.at was 3x dearer).
@@ -350,6 +375,8 @@ class QPSolver:
             # that fails without it only raises rho.
             settings.iterative_refinement_enable = False
             settings.max_threads = 1
+            for key, value in SOLVER_SETTINGS.items():
+                setattr(settings, key, value)
             self._Pm, self._Am = Pm, Am
             solver = self.clarabel.DefaultSolver(Pm, q, Am, b, self._cones, settings)
             self._solver = solver
@@ -357,6 +384,7 @@ class QPSolver:
             solver.update(P=hv, q=q, A=av, b=b)
         sol = solver.solve()
         self.ip_iterations += int(sol.iterations)
+        self.solve_seconds += float(sol.solve_time)
         status = str(sol.status)
         if not status.startswith(("Solved", "AlmostSolved")):
             return None

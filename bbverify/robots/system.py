@@ -73,10 +73,10 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 CERTIFICATES = ("exact", "paper")
 
-# --- real time (issue 16): defaults of `bbverify run robots` (on unless
-# --no-deadlines); the library runs without deadlines unless a scenario sets them,
-# so that its results depend on the seed only. The period is dt = 0.3 s and the
-# three budgets sum to 0.27 s, leaving 30 ms for the plant step and the loop:
+# --- real time (issue 16): defaults of `bbverify run robots --real-time`; the
+# library runs without deadlines unless a scenario sets them, so that its results
+# depend on the seed only. The period is dt = 0.3 s and the three budgets sum to
+# 0.28 s, leaving 20 ms for the plant step and the loop:
 #: Seconds the AC's MPC may take per step (anytime: past it the solve returns its
 #: best feasible iterate; a late AC iterate is still an AC command, which the DM
 #: gates like any other).
@@ -85,7 +85,7 @@ DEFAULT_AC_BUDGET: float = 0.07
 #: is no proposal).
 DEFAULT_LBC_DEADLINE: float = 0.16
 #: Seconds the DM's check may take (late: rejection).
-DEFAULT_CHECK_DEADLINE: float = 0.04
+DEFAULT_CHECK_DEADLINE: float = 0.05
 #: The BC's anytime budget is the LBC deadline less this: room for the LBC's
 #: prediction step and the forecast's error, so that the anytime plan arrives before
 #: the hard deadline.
@@ -212,14 +212,14 @@ class RobotScenario:
         larger values leave room for uncertainty the controllers ignore.
     lbc_deadline, check_deadline
         Seconds the LBC and the DM's check may take per step (None, the default: no
-        cap, so the run depends on its seed only). ``bbverify run robots`` uses
-        :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`. With an LBC
+        cap, so the run depends on its seed only). ``bbverify run robots --real-time``
+        uses :data:`DEFAULT_LBC_DEADLINE` and :data:`DEFAULT_CHECK_DEADLINE`. With an LBC
         deadline, the BC's MPC solves under an anytime budget of ``lbc_deadline -
         LBC_MARGIN`` (at least half the deadline) and returns its best feasible plan
         in time; the hard deadline stays the backstop.
     ac_budget
         Seconds the AC's MPC may take per step, anytime (None, the default: no
-        cap). ``bbverify run robots`` uses :data:`DEFAULT_AC_BUDGET`.
+        cap). ``bbverify run robots --real-time`` uses :data:`DEFAULT_AC_BUDGET`.
     isolation
         Where the AC and the LBC run: None (in-process, default) or ``"process"`` (a
         worker process with a data-only wire); passed to :class:`BlackBoxSimplex`.
