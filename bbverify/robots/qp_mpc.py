@@ -485,10 +485,11 @@ def solve_qp(ctrl: MPCProblem, x: FloatArray, guess: FloatArray) -> tuple[FloatA
         # The forecast uses this call's iterations only: an estimate carried across
         # calls that once grew past the budget (one slow iteration under load) would
         # cut every later call before its first iteration, for good.
-        if (it > 1 and feasible and ctrl.anytime
-                and ctrl.time_left() < FORECAST_MARGIN * spent / (it - 1)):
-            return a, it - 1, CUT_SHORT, "budget: best feasible iterate"
-        ctrl.check_budget(a)
+        if feasible and ctrl.anytime:
+            if it > 1 and ctrl.time_left() < FORECAST_MARGIN * spent / (it - 1):
+                return a, it - 1, CUT_SHORT, "budget: best feasible iterate"
+        else:
+            ctrl.check_budget(a)  # no feasible iterate to return: past the budget, raise
         step = _iterate(ctrl, qp, x, a, f, grad, rho, feasible)
         spent += ctrl.clock() - began
         rho = step.rho

@@ -174,12 +174,14 @@ def test_qp_recovery_scenario_outcomes_match_the_slsqp_acceptance_numbers() -> N
 
 @pytest.mark.slow
 def test_qp_stress_scenario_outcomes_match_the_slsqp_acceptance_numbers() -> None:
-    """12 agents, stress test: SLSQP gives 9 rejections, 12 / 12 targets, minimum
-    separation 1.727; the QP: rejections 7-11, all targets, separation >= d_min."""
+    """12 agents, stress test, no deadlines: SLSQP gives 9 rejections, 12 / 12 targets,
+    minimum separation 1.727; the QP: rejections 7-11 (9 +- 2), all targets, minimum
+    separation >= 1.7 (issue 16's bar for a faster solver), at the samples and between."""
     run = run_scenario(paper_stress_scenario(solver="qp"))
     assert 7 <= len(run.trace.rejections) <= 11
     assert run.targets_reached == 12
-    assert run.min_separation >= run.params.d_min
+    assert run.min_separation >= 1.7
+    assert run.min_continuous_separation >= 1.7
 
 
 def test_bad_solver_and_separation_options_raise_one_line_errors() -> None:

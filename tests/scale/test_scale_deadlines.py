@@ -138,7 +138,7 @@ def test_mpc_past_its_budget_stops():
     params = RobotParams(n_agents=3, horizon=4)
     x = initial_state(params)
     for solver in ("slsqp", "scp"):
-        bc = MPCController(params, "bc", solver=solver, budget=1e-9)
+        bc = MPCController(params, "bc", solver=solver, budget=1e-9, anytime=False)
         with pytest.raises(MPCBudgetExceeded):
             bc(x)
         assert MPCController(params, "bc", solver=solver)(x).shape == (4, 6)
@@ -147,7 +147,8 @@ def test_mpc_past_its_budget_stops():
 def test_robot_lbc_deadline_is_the_bc_budget():
     scenario = robots_system_module.paper_stress_scenario(n_agents=4, steps=2, lbc_deadline=0.2)
     system = robots_system_module.make_system(scenario)
-    assert system.bc.budget == 0.2
+    # The BC's anytime budget sits inside the LBC deadline (robots.system.LBC_MARGIN).
+    assert system.bc.budget == pytest.approx(0.2 - robots_system_module.LBC_MARGIN)
     assert system.ac.budget is None
     assert robots_system_module.make_system(robots_system_module.paper_stress_scenario(n_agents=4)).bc.budget is None
 
