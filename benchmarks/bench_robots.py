@@ -31,10 +31,12 @@ with the load.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -225,24 +227,36 @@ def bench_steps(sizes: list[int], steps: int, deadlines: bool, solvers: list[str
                       flush=True)
 
 
-def bench_closed_loop(sizes: list[int], solvers: list[str], steps: int | None) -> None:
-    print("\n5. Closed loop on the paper's scenes (no deadlines): outcomes per MPC solver")
-    print("| scene | MPC | steps | targets | rejections (k) | min sep samples / between | "
-          "AC | BC | AC + BC | whole step (ms, median / p95) | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for n in sizes:
-        for solver in solvers:
-            extra = {} if steps is None else {"steps": steps}
-            scenario = (paper_recovery_scenario(solver=solver, **extra) if n == 7
-                        else paper_stress_scenario(n_agents=n, solver=solver, **extra))
-            run = run_scenario(scenario)
-            tr = run.trace
-            rej = ", ".join(str(k + 1) for k in tr.rejections)
-            print(f"| {n} ({'recovery' if n == 7 else 'stress'}) | {solver} | {tr.steps} | "
-                  f"{run.targets_reached} / {n} | {len(tr.rejections)} ({rej}) | "
-                  f"{run.min_separation:.4f} / {run.min_continuous_separation:.4f} | {_ms(run.ac_time)} | "
-                  f"{_ms(run.bc_time)} | {_ms(_ac_plus_bc(run))} | {_ms(_step_times(run))} | "
-                  f"{os.getloadavg()[0]:.1f} |", flush=True)
+def bench_closed_loop(sizes: list[int], solvers: list[str], steps: int | None, with_deadlines: bool = False) -> None:
+    from bbverify.robots.system import (
+        DEFAULT_AC_BUDGET,
+        DEFAULT_CHECK_DEADLINE,
+        DEFAULT_LBC_DEADLINE,
+    )
+
+    on = {"ac_budget": DEFAULT_AC_BUDGET, "lbc_deadline": DEFAULT_LBC_DEADLINE,
+          "check_deadline": DEFAULT_CHECK_DEADLINE}
+    print("\n5. Closed loop on the paper's scenes: outcomes per MPC solver"
+          + (" and deadline setting (on: the --real-time defaults)" if with_deadlines else " (no deadlines)"))
+    print("| scene | MPC | deadlines | steps | targets | rejections (k) | min sep samples / between | "
+          "AC | BC | AC + BC | whole step (ms, median / p95) | cut short AC / BC | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for n, solver, label in itertools.product(sizes, solvers, ("off", "on") if with_deadlines else ("off",)):
+        extra: dict[str, Any] = {} if steps is None else {"steps": steps}
+        if label == "on":
+            extra.update(on)
+        scenario = (paper_recovery_scenario(solver=solver, **extra) if n == 7
+                    else paper_stress_scenario(n_agents=n, solver=solver, **extra))
+        run = run_scenario(scenario)
+        tr = run.trace
+        rej = ", ".join(str(k + 1) for k in tr.rejections)
+        cuts = "n/a" if run.ac_cut is None or run.bc_cut is None else (
+            f"{int(np.sum(run.ac_cut))} / {int(np.sum(run.bc_cut))}")
+        print(f"| {n} ({'recovery' if n == 7 else 'stress'}) | {solver} | {label} | {tr.steps} | "
+              f"{run.targets_reached} / {n} | {len(tr.rejections)} ({rej}) | "
+              f"{run.min_separation:.4f} / {run.min_continuous_separation:.4f} | {_ms(run.ac_time)} | "
+              f"{_ms(run.bc_time)} | {_ms(_ac_plus_bc(run))} | {_ms(_step_times(run))} | {cuts} | "
+              f"{os.getloadavg()[0]:.1f} |", flush=True)
 
 
 def main() -> int:
@@ -266,7 +280,12 @@ def main() -> int:
     parser.add_argument("--closed-loop-sizes", type=int, nargs="+", default=None,
                         help="fleet sizes of part 5 (default 7 12; --quick: 7)")
     parser.add_argument("--skip-closed-loop", action="store_true", help="skip part 5")
+    parser.add_argument("--closed-loop-deadlines", action="store_true",
+                        help="part 5 also with the --real-time defaults")
+    parser.add_argument("--only-closed-loop", action="store_true", help="run part 5 only")
     args = parser.parse_args()
+    if args.only_closed_loop:
+        args.skip_mpc = args.skip_dm = args.skip_run = True
     if args.only_steps:
         args.skip_mpc = args.skip_dm = args.skip_run = args.skip_closed_loop = True
     repeats = 1 if args.quick else 3
@@ -301,10 +320,11 @@ def main() -> int:
     if args.only_mpc:
         return 0
     steps = args.steps if args.steps is not None else (4 if args.quick else 30)
-    bench_steps(args.sizes, steps, deadlines=not args.no_deadline_runs, solvers=args.solvers)
+    if not args.only_closed_loop:
+        bench_steps(args.sizes, steps, deadlines=not args.no_deadline_runs, solvers=args.solvers)
     if not args.skip_closed_loop:
         sizes = args.closed_loop_sizes or ([7] if args.quick else [7, 12])
-        bench_closed_loop(sizes, args.solvers, 6 if args.quick else None)
+        bench_closed_loop(sizes, args.solvers, 6 if args.quick else None, args.closed_loop_deadlines)
     print(f"\nload average at the end {os.getloadavg()[0]:.2f}")
     return 0
 
