@@ -71,9 +71,10 @@ SOLVER_SETTINGS: dict[str, Any] = {}
 #: 536 AC subproblems; coupling the pairs exactly in P instead gave 3 instead of 5
 #: AC subproblems per call at 12 agents, each 5x dearer: clarabel's KKT fills in).
 PAIR_FACTOR = 1.0
-#: clarabel's gap and feasibility tolerances of each subproblem (1e-6 saves ~15% of
-#: the interior-point iterations, but the stress scene's closed loop moved: 48
-#: rejections instead of 9, measured with the per-agent majoriser).
+#: clarabel's gap and feasibility tolerances of each subproblem (1e-6 saves 10-20%
+#: of the interior-point iterations; kept at 1e-7: with ftol 1e-4 as well the stress
+#: scene moved from 9 to 48 rejections, and the tolerance alone was not measured on
+#: the whole scene).
 SUBPROBLEM_TOL = 1e-7
 
 
