@@ -141,7 +141,7 @@ def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
 
 
 def _deadline_lines(result, scenario) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
-    """Summary rows: deadlines, misses per controller, anytime cuts, worst step."""
+    """Summary rows: deadlines, misses per controller, worst step."""
     import numpy as np
 
     trace = result.trace
@@ -154,10 +154,9 @@ def _deadline_lines(result, scenario) -> list[tuple[str, str]]:  # type: ignore[
     else:
         what = (f"AC budget {scenario.ac_budget} s, LBC {scenario.lbc_deadline} s, "
                 f"check {scenario.check_deadline} s (period 0.3 s)")
-    rows = [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps")]
-    if not any(k == "MPC solves cut short (anytime)" for k, _ in result.rows()):
-        rows.append(("MPC solves cut short (anytime)", result.cut_short_text))
-    return [*rows, ("worst step (AC + LBC + check)", worst)]
+    # (the solves cut short by the budgets are a row of result.rows() when budgets are set)
+    return [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps"),
+            ("worst step (AC + LBC + check)", worst)]
 
 
 #: Fleet sizes the dense MPC handles: its cost has agents^2 pair terms per step.
