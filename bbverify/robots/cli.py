@@ -27,9 +27,9 @@ __all__ = ["add_arguments", "run"]
 
 #: ``--mpc`` choices (a copy of ``bbverify.robots.mpc.SOLVERS``; tests check they agree,
 #: so that ``--help`` needs no numpy import) and the defaults: SLSQP without deadlines
-#: (the paper's figures, README's case-study table), the QP with them (measured 0.4-0.7x
-#: SLSQP's step median without deadlines, and under the default deadlines the only one
-#: whose BC ever finishes at 12 agents; README "Real time at scale").
+#: (the CLI's default: the paper's figures, README's case-study table), the QP with them
+#: (``--real-time``; measured 0.1-0.5x SLSQP's step median, and under the deadlines the
+#: only one whose BC finishes at 12 agents; README "Robots' MPC solver").
 MPC_SOLVERS = ("qp", "slsqp", "scp")
 DEFAULT_MPC = "slsqp"
 DEFAULT_MPC_REAL_TIME = "qp"
@@ -73,23 +73,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: The help text's copy of robots.system's defaults (tests/scale checks they agree).
-_LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.2, 0.05
+_AC_BUDGET_HELP, _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.07, 0.16, 0.05
 
 
 def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines`` (defaults: robots.system)."""
+    """``--ac-budget``, ``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines``
+    (defaults: robots.system)."""
     group = parser.add_argument_group(
-        "real time (one step every dt = 0.3 s; off by default: neither MPC (SLSQP, QP) fits "
-        "the period on 2 cores yet, and the paper's figures are reproduced without it)")
+        "real time (one step every dt = 0.3 s; off by default: with them the stress scene's "
+        "closed loop depends on the machine's speed and changed in our runs, README "
+        "\"Robots' MPC solver\"; not with --uncertainty)")
     group.add_argument("--real-time", action="store_true",
-                       help=f"deadlines inside the period: LBC {_LBC_DEADLINE_HELP} s (late = no proposal), "
-                            f"check {_CHECK_DEADLINE_HELP} s (late = rejection)")
+                       help=f"budgets inside the period: AC {_AC_BUDGET_HELP} s (anytime: its best feasible "
+                            f"plan), LBC {_LBC_DEADLINE_HELP} s (late = no proposal; its MPC returns its best "
+                            f"feasible plan a little earlier), check {_CHECK_DEADLINE_HELP} s (late = rejection)")
+    group.add_argument("--ac-budget", type=float, default=None, metavar="S",
+                       help="seconds the AC's MPC may take (implies --real-time)")
     group.add_argument("--lbc-deadline", type=float, default=None, metavar="S",
                        help="seconds the LBC may take (implies --real-time)")
     group.add_argument("--check-deadline", type=float, default=None, metavar="S",
                        help="seconds the DM's check may take (implies --real-time)")
     group.add_argument("--no-deadlines", action="store_true",
-                       help="no deadlines (the default; results independent of the machine's speed)")
+                       help="no deadlines, no budgets (the default; results independent of the machine's "
+                            "speed, the paper's figures)")
 
 
 def mpc_solver(args: argparse.Namespace) -> str:
@@ -98,6 +104,12 @@ def mpc_solver(args: argparse.Namespace) -> str:
     chosen = getattr(args, "solver", None)
     if chosen is not None:
         return str(chosen)
+    return default_mpc(args)
+
+
+def default_mpc(args: argparse.Namespace) -> str:
+    """The solver without ``--mpc``: the QP with deadlines (when clarabel is installed),
+    SLSQP without."""
     import importlib.util
 
     if deadline_options(args)["lbc_deadline"] is not None and importlib.util.find_spec("clarabel") is not None:
@@ -106,30 +118,43 @@ def mpc_solver(args: argparse.Namespace) -> str:
 
 
 def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
-    """The scenario's ``lbc_deadline`` and ``check_deadline`` chosen on the command line."""
-    from bbverify.robots.system import DEFAULT_CHECK_DEADLINE, DEFAULT_LBC_DEADLINE
+    """The scenario's ``ac_budget``, ``lbc_deadline`` and ``check_deadline`` chosen on the
+    command line: none by default, with ``--no-deadlines`` or ``--uncertainty`` (whose
+    runner has none); with ``--real-time`` or any of the three flags, the defaults of
+    :mod:`bbverify.robots.system` for those not given."""
+    from bbverify.robots.system import (
+        DEFAULT_AC_BUDGET,
+        DEFAULT_CHECK_DEADLINE,
+        DEFAULT_LBC_DEADLINE,
+    )
 
+    ac = getattr(args, "ac_budget", None)
     lbc = getattr(args, "lbc_deadline", None)
     check = getattr(args, "check_deadline", None)
-    real_time = getattr(args, "real_time", False) or lbc is not None or check is not None
-    if getattr(args, "no_deadlines", False) or not real_time:
-        return {"lbc_deadline": None, "check_deadline": None}
-    return {"lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
+    real_time = getattr(args, "real_time", False) or any(v is not None for v in (ac, lbc, check))
+    if (getattr(args, "no_deadlines", False) or getattr(args, "uncertainty", None) is not None
+            or not real_time):
+        return {"ac_budget": None, "lbc_deadline": None, "check_deadline": None}
+    return {"ac_budget": DEFAULT_AC_BUDGET if ac is None else ac,
+            "lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
             "check_deadline": DEFAULT_CHECK_DEADLINE if check is None else check}
 
 
-def _deadline_lines(trace, scenario) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
+def _deadline_lines(result, scenario) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
     """Summary rows: deadlines, misses per controller, worst step."""
     import numpy as np
 
+    trace = result.trace
     misses = trace.deadline_misses(("MPCBudgetExceeded",))
     lbc, check = misses["lbc"], misses["check"]
     step = np.asarray(trace.ac_time) + np.asarray(trace.lbc_time) + np.asarray(trace.check_time)
     worst = f"{step.max():.3f} s at k = {int(np.argmax(step)) + 1}" if step.size else "n/a"
-    if scenario.lbc_deadline is None and scenario.check_deadline is None:
+    if scenario.lbc_deadline is None and scenario.check_deadline is None and scenario.ac_budget is None:
         what = "off (--real-time turns them on)"
     else:
-        what = f"LBC {scenario.lbc_deadline} s, check {scenario.check_deadline} s (period 0.3 s)"
+        what = (f"AC budget {scenario.ac_budget} s, LBC {scenario.lbc_deadline} s, "
+                f"check {scenario.check_deadline} s (period 0.3 s)")
+    # (the solves cut short by the budgets are a row of result.rows() when budgets are set)
     return [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps"),
             ("worst step (AC + LBC + check)", worst)]
 
@@ -167,7 +192,7 @@ def output_stem(args: argparse.Namespace) -> str:
     separation = "continuous" if args.between_samples else (getattr(args, "separation", None) or default_separation)
     if separation != default_separation:
         parts.append(f"{separation}-separation")
-    if mpc_solver(args) != DEFAULT_MPC:
+    if mpc_solver(args) != default_mpc(args):
         parts.append(mpc_solver(args))
     if args.seed != 0:
         parts.append(f"seed{args.seed}")
@@ -189,11 +214,16 @@ def validate(args: argparse.Namespace) -> None:
     check_int(prog, "--agents", args.agents, 2, MAX_AGENTS,
               " (the dense MPC grows as agents^2 per step)")
     check_int(prog, "--steps", args.steps, 0, MAX_STEPS)
-    for flag, value in (("--lbc-deadline", args.lbc_deadline), ("--check-deadline", args.check_deadline)):
+    timing = (("--ac-budget", args.ac_budget), ("--lbc-deadline", args.lbc_deadline),
+              ("--check-deadline", args.check_deadline))
+    for flag, value in timing:
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UsageError(prog, f"{flag} must be a number > 0, got {value}")
-    if args.no_deadlines and (args.lbc_deadline is not None or args.check_deadline is not None or args.real_time):
-        raise UsageError(prog, "--no-deadlines contradicts --real-time, --lbc-deadline and --check-deadline")
+    given = [flag for flag, value in timing if value is not None] + (["--real-time"] if args.real_time else [])
+    if args.no_deadlines and given:
+        raise UsageError(prog, f"--no-deadlines contradicts {', '.join(given)}")
+    if args.uncertainty is not None and given:
+        raise UsageError(prog, f"--uncertainty runs have no deadlines; drop {', '.join(given)}")
     if args.between_samples and args.separation == "samples":
         raise UsageError(prog, "--between-samples contradicts --separation samples")
     check_out_dir(prog, args.out)
@@ -248,7 +278,7 @@ def run(args: argparse.Namespace) -> int:
         result = run_scenario(scenario, progress=step_progress(bar, scenario.steps, quiet=args.quiet))
     print(f"Robots under Black-Box Simplex: {scenario.n_agents} agents, seed {scenario.seed}")
     rows = [*result.rows(), ("MPC solver", scenario.solver), ("controllers run", isolation_text(scenario.isolation)),
-            *_deadline_lines(result.trace, scenario),
+            *_deadline_lines(result, scenario),
             ("wall time", f"{time.perf_counter() - start:.1f} s")]
     print(format_rows(rows))
     if args.out is not None:
