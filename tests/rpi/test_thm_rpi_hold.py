@@ -266,8 +266,13 @@ def test_thm_rpi_no_escape_from_omega_over_1e5_steps(checker, hset):
     assert escapes == 0
 
 
-def test_thm_rpi_certified_sequence_then_1e5_steps_of_attack(checker, hset):
-    """Accept a proposal, run it on the disturbed plant, then hold under attack for 10^5 steps.
+@pytest.mark.parametrize("n_steps", [
+    20_000,  # the default suite's run (a few seconds)
+    pytest.param(N_STEPS, marks=pytest.mark.slow, id="1e5"),
+])
+def test_thm_rpi_certified_sequence_then_1e5_steps_of_attack(checker, hset, n_steps):
+    """Accept a proposal, run it on the disturbed plant, then hold under attack for 10^5
+    steps (``-m slow``; 2 x 10^4 in the default suite).
 
     Three groups of trajectories: random vertices at every step; switching vertices
     (each held for a random dwell of 1..50 steps); and a greedy optimiser that at
@@ -333,7 +338,7 @@ def test_thm_rpi_certified_sequence_then_1e5_steps_of_attack(checker, hset):
         a = prop.commands[k, :-1].reshape(n, 2)
         X = X @ A1.T + a @ B1.T + w * pattern(X)
     E = X - XH
-    for t in range(N_STEPS):
+    for t in range(n_steps):
         acc = -E @ K.T
         observe(E + XH, acc)
         if t >= checker.hold.transient:
