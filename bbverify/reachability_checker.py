@@ -48,7 +48,11 @@ from bbverify.plant import LinearPlant, SafetySpec
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Counterexample
 from reach import geometry2d
-from reach.reachability import BlockLinearSystem, BlockReachSequence
+from reach.reachability import (
+    BlockLinearSystem,
+    BlockReachSequence,
+    direction_distance_bound,
+)
 from reach.sets import Box, Zonotope
 
 __all__ = ["GRID_KINDS", "ReachabilityChecker", "add_arguments", "grid_scene", "robot_scene", "run"]
@@ -214,9 +218,14 @@ class ReachabilityChecker:
         dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
         term_margin = float(dp_min.min()) - spec.d_min
         if not (term_margin > 0.0 and dv_min.min() >= 0.0):
-            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
-            W[bad] = self._terminal_directions(seq)[bad]
-            dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
+            # Only the pairs whose first guess failed are searched and re-bounded
+            # (the kernel re-derives every pair's bound from the final directions).
+            redo = np.nonzero(~((dp_min > spec.d_min) & (dv_min >= 0.0)))[0]
+            W[redo] = self._terminal_directions(seq, redo)
+            m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
+                seq.horizon, ia[redo], ja[redo], W[redo], (spec.position_dims, spec.velocity_dims)
+            )
+            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W[redo]), m[1]
             term_margin = float(dp_min.min()) - spec.d_min
             bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
@@ -348,7 +357,7 @@ class ReachabilityChecker:
         out: FloatArray = (Q / np.maximum(np.hypot(Q[0], Q[1]), 1e-300)).sum(axis=1).T  # (P, 2)
         return out
 
-    def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
+    def _terminal_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
         """Pick a direction per pair for the terminal certificate (untrusted search).
 
         Tier 0 (closed form): with ``R_p, R_v`` the pair's radius bounds, the unit
@@ -358,9 +367,9 @@ class ReachabilityChecker:
         the exact supports.
         """
         spec = self.spec
-        ia, ja = self._I, self._J
+        ia, ja = self._I[ps], self._J[ps]
         K = seq.horizon
-        C = seq.pair_differences_at(K, ia, ja).T  # (P, s)
+        C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
@@ -378,7 +387,7 @@ class ReachabilityChecker:
         theta = ta + 0.5 * (lo + hi)
         W = np.stack([np.cos(theta), np.sin(theta)], axis=1)
         if not ok.all():
-            W[~ok] = self._grid_directions(seq, np.nonzero(~ok)[0])
+            W[~ok] = self._grid_directions(seq, ps[~ok])
         return W
 
     def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
@@ -403,8 +412,8 @@ class ReachabilityChecker:
         replay the closest point of the difference set (UNSAFE only when replayed)."""
         spec = self.spec
         i, j = int(self._I[p]), int(self._J[p])
-        c, G = seq.pair_difference(np.array([k]), np.array([i]), np.array([j]), spec.position_dims)
-        alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+        # The exact tier's vertices for this entry are reused when it computed them.
+        alpha = seq.closest_point_coefficients_at(k, i, j, spec.position_dims)
         a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
         x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
         trace = self._replay(x_true, U, w_seq, k)
@@ -431,8 +440,7 @@ class ReachabilityChecker:
         best = np.inf
         best_trace: list[FloatArray] | None = None
         for step in (k, k + 1):
-            c, G = seq.pair_difference(np.array([step]), np.array([i]), np.array([j]), spec.position_dims)
-            alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+            alpha = seq.closest_point_coefficients_at(step, i, j, spec.position_dims)
             a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
             x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
             trace = self._replay(x_true, U, w_seq, k + 1)

@@ -11,6 +11,8 @@ and generators ``G`` of shape ``(B, 2, m)``, one generator per column.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -26,6 +28,32 @@ __all__ = [
 ]
 
 
+def _canonical_xy(
+    G: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """Flip generators into the upper half plane and sort them by angle.
+
+    Returns the sorted flipped generators' coordinates ``hx, hy`` (B, m), the flip
+    signs (B, m) (+1 or -1, in original column order) and the sort order (B, m).
+    Coordinate arrays instead of a (B, 2, m) stack: fewer, contiguous numpy calls
+    (the batch is often a single small problem, where call overhead dominates).
+    """
+    gx = G[:, 0, :]
+    gy = G[:, 1, :]
+    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
+    sign = np.where(flip, -1.0, 1.0)
+    hx = gx * sign  # exact (a sign change), contiguous (B, m)
+    hy = gy * sign
+    # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
+    # two generators can only be mis-ordered when they are parallel to within ~1e-16
+    # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
+    # the rounding margin applied to every distance.
+    order = np.argsort(np.arctan2(hy, hx), axis=1, kind="stable")
+    B, m = order.shape
+    flat = order + (np.arange(B, dtype=np.intp) * m)[:, None]
+    return np.take(hx, flat), np.take(hy, flat), sign, order
+
+
 def _canonical_generators(
     G: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
@@ -34,19 +62,70 @@ def _canonical_generators(
     Returns the sorted flipped generators ``(B, 2, m)``, the flip signs ``(B, m)``
     (+1 or -1, in original column order) and the sort order ``(B, m)``.
     """
-    gx = G[:, 0, :]
-    gy = G[:, 1, :]
-    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
-    sign = np.where(flip, -1.0, 1.0)
-    H = G * sign[:, None, :]
-    # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
-    # two generators can only be mis-ordered when they are parallel to within ~1e-16
-    # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
-    # the rounding margin applied to every distance.
-    ang = np.arctan2(H[:, 1, :], H[:, 0, :])
-    order = np.argsort(ang, axis=1, kind="stable")
-    Hs = np.take_along_axis(H, order[:, None, :], axis=2)
-    return Hs, sign, order
+    hx, hy, sign, order = _canonical_xy(G)
+    return np.stack([hx, hy], axis=1), sign, order
+
+
+def _vertices_xy(
+    cx: NDArray[np.float64], cy: NDArray[np.float64], hx: NDArray[np.float64], hy: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Vertex coordinates ``(B, 2m)`` each from centres ``(B,)`` and sorted flipped
+    generators ``(B, m)`` (:func:`_canonical_xy`); see :func:`zonotope_vertices`."""
+    B, m = hx.shape
+    out = []
+    for c, h in ((cx, hx), (cy, hy)):
+        start = c - h.sum(axis=1)  # the lowest vertex
+        steps = 2.0 * np.cumsum(h, axis=1)
+        top = start + steps[:, -1]
+        V = np.empty((B, 2 * m))
+        V[:, 0] = start
+        V[:, 1:m] = start[:, None] + steps[:, :-1]
+        V[:, m] = top
+        V[:, m + 1 :] = top[:, None] - steps[:, :-1]
+        out.append(V)
+    return out[0], out[1]
+
+
+def _polygon_distance_xy(
+    Vx: NDArray[np.float64], Vy: NDArray[np.float64], qx: NDArray[np.float64], qy: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+    """:func:`point_polygon_distance` on coordinate arrays: vertices ``(B, N)`` each,
+    query points ``(B,)`` each (the same arithmetic, operation by operation)."""
+    B, n = Vx.shape
+    Ex = np.empty((B, n))
+    Ey = np.empty((B, n))
+    Ex[:, :-1] = Vx[:, 1:] - Vx[:, :-1]
+    Ex[:, -1] = Vx[:, 0] - Vx[:, -1]
+    Ey[:, :-1] = Vy[:, 1:] - Vy[:, :-1]
+    Ey[:, -1] = Vy[:, 0] - Vy[:, -1]
+    Wx = qx[:, None] - Vx
+    Wy = qy[:, None] - Vy
+    # Scale each problem by a power of two (exact) so that the products below neither
+    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
+    big = np.maximum(
+        np.maximum(np.abs(Wx).max(axis=1), np.abs(Wy).max(axis=1)),
+        np.maximum(np.abs(Ex).max(axis=1), np.abs(Ey).max(axis=1)),
+    )
+    _, ex = np.frexp(big)
+    sc = np.ldexp(1.0, np.minimum(np.maximum(-ex, -1020), 1020))  # 2^1020 stays finite
+    sc2 = sc[:, None]
+    Ex *= sc2
+    Ey *= sc2
+    Wx *= sc2
+    Wy *= sc2
+    cross = Ex * Wy - Ey * Wx
+    in_box = (Vx.min(axis=1) <= qx) & (qx <= Vx.max(axis=1)) & (Vy.min(axis=1) <= qy) & (qy <= Vy.max(axis=1))
+    inside = (cross >= 0.0).all(axis=1) & in_box
+    den = Ex * Ex + Ey * Ey
+    num = Wx * Ex + Wy * Ey
+    pos = den > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+    d = np.hypot(Wx - s * Ex, Wy - s * Ey)  # hypot: no underflow of tiny distances
+    edge = np.argmin(d, axis=1)
+    flat = edge + np.arange(B, dtype=np.intp) * n
+    dist = np.where(inside, 0.0, np.take(d, flat) / sc)
+    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, np.take(s, flat))
 
 
 def merged_generators(G: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -97,17 +176,9 @@ def zonotope_vertices(
     of its generator segments, traversed by angle). In floats each coordinate is a
     sum of at most ``m + 1`` terms of magnitude ``|c| + sum |g|``.
     """
-    Hs, _, _ = _canonical_generators(G)
-    B, _, _m = Hs.shape
-    start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
-    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
-    lower = start[:, :, None] + np.concatenate(
-        [np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2
-    )
-    top = start + steps[:, :, -1]
-    upper = top[:, :, None] - np.concatenate([np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2)
-    V = np.concatenate([lower, upper], axis=2)  # (B, 2, 2m)
-    return np.transpose(V, (0, 2, 1))
+    hx, hy, _, _ = _canonical_xy(G)
+    Vx, Vy = _vertices_xy(c[:, 0], c[:, 1], hx, hy)
+    return np.stack([Vx, Vy], axis=2)
 
 
 def point_polygon_distance(
@@ -140,27 +211,9 @@ def point_polygon_distance(
     the point-to-segment distance. The computed value overestimates the exact one by
     at most a few ulps of ``|q| + max |V|`` (see :func:`reach._tolerance.margin`).
     """
-    E = np.roll(V, -1, axis=1) - V  # (B, N, 2)
-    W = q[:, None, :] - V
-    # Scale each problem by a power of two (exact) so that the products below neither
-    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
-    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
-    sc = np.ldexp(1.0, -np.clip(ex, -1020, 1020))[:, None, None]  # 2^1020 stays finite
-    E = E * sc
-    W = W * sc
-    cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
-    in_box = np.all((V.min(axis=1) <= q) & (q <= V.max(axis=1)), axis=1)
-    inside = np.all(cross >= 0.0, axis=1) & in_box
-    den = np.einsum("bni,bni->bn", E, E)
-    num = np.einsum("bni,bni->bn", W, E)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(den > 0.0, np.clip(num / np.where(den > 0.0, den, 1.0), 0.0, 1.0), 0.0)
-    D = W - s[..., None] * E
-    d = np.hypot(D[..., 0], D[..., 1])  # hypot: no underflow of tiny distances
-    edge = np.argmin(d, axis=1)
-    idx = np.arange(V.shape[0])
-    dist = np.where(inside, 0.0, d[idx, edge] / sc[:, 0, 0])
-    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, s[idx, edge])
+    return _polygon_distance_xy(
+        np.ascontiguousarray(V[..., 0]), np.ascontiguousarray(V[..., 1]), q[:, 0], q[:, 1]
+    )
 
 
 def distance_margin(
@@ -196,56 +249,102 @@ def closest_point_coefficients(
     numpy.ndarray, shape (B, m)
         Coefficients in the original column order and orientation.
     """
-    Hs, sign, order = _canonical_generators(G)
-    B, _, m = Hs.shape
-    V = zonotope_vertices(c, G)
-    _dist, edge, s = point_polygon_distance(V, q)
-    coef_sorted = np.empty((B, m))
-    inside = edge < 0
-    # Outside: the closest point lies on edge t between vertices t and t+1.
-    for b in np.nonzero(~inside)[0]:
-        coef_sorted[b] = _edge_coefficients(int(edge[b]), float(s[b]), m)
-    # Inside: q = c + lam (p - c) with p the exit point of the ray from c through q,
-    # so alpha(q) = lam alpha(p) (alpha(c) = 0).
-    for b in np.nonzero(inside)[0]:
-        d = q[b] - c[b]
-        nd = float(np.hypot(d[0], d[1]))
-        if nd == 0.0:
-            coef_sorted[b] = 0.0
-            continue
-        Vb = V[b]
-        E = np.roll(Vb, -1, axis=0) - Vb
-        best_key: tuple[float, float] = (np.inf, np.inf)
-        best_t, best_s, best_mu = -1, 0.0, 1.0
-        for t in range(2 * m):
-            # Solve c + mu d = Vb[t] + s E[t] for (mu, s) by Cramer's rule.
-            den = d[1] * E[t, 0] - d[0] * E[t, 1]
-            if den == 0.0:
-                continue
-            r = Vb[t] - c[b]
-            mu = (r[1] * E[t, 0] - r[0] * E[t, 1]) / den
-            st = (d[0] * r[1] - d[1] * r[0]) / den
-            if not mu > 0.0:
-                continue
-            # The exit edge has st in [0, 1]; rounding at a vertex may push it a hair
-            # outside, so rank by the violation first, then by the exit distance.
-            key = (max(-st, st - 1.0, 0.0), mu)
-            if key < best_key:
-                best_key, best_t, best_s, best_mu = key, t, min(max(st, 0.0), 1.0), mu
-        if best_t < 0:
-            # Degenerate polygon (a segment) with the ray along it: q lies on the
-            # boundary, so the nearest edge point is q itself.
-            W = q[b] - Vb
-            den = np.einsum("ni,ni->n", E, E)
-            st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
-            dd = np.hypot(*(W - st_all[:, None] * E).T)
-            t = int(np.argmin(dd))
-            coef_sorted[b] = _edge_coefficients(t, float(st_all[t]), m)
-            continue
-        coef_sorted[b] = _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
-    coef = np.empty((B, m))
-    np.put_along_axis(coef, order, coef_sorted, axis=1)
-    return np.clip(coef * sign, -1.0, 1.0)
+    data = zonotope_distance_data(c, G, q)
+    out = np.empty((c.shape[0], G.shape[2]))
+    for b in range(c.shape[0]):
+        out[b] = data.coefficients(b, c[b], q[b])
+    return out
+
+
+class DistanceData(NamedTuple):
+    """Everything :func:`zonotope_distance_data` computed for a batch of planar
+    zonotopes and query points: the computed distances (no margin) with the closest
+    edges and edge positions (:func:`point_polygon_distance`), and the canonical
+    generators and vertices they came from, so that a closest point's coefficients
+    (:meth:`coefficients`) need no second pass."""
+
+    dist: NDArray[np.float64]
+    edge: NDArray[np.intp]
+    s: NDArray[np.float64]
+    sign: NDArray[np.float64]
+    order: NDArray[np.intp]
+    Vx: NDArray[np.float64]
+    Vy: NDArray[np.float64]
+
+    def coefficients(self, b: int, c: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Row ``b`` of :func:`closest_point_coefficients` (``c``, ``q``: that row's
+        centre and query point, shape (2,)), from the stored data."""
+        m = self.order.shape[1]
+        e = int(self.edge[b])
+        if e >= 0:
+            # Outside: the closest point lies on edge e between vertices e and e+1.
+            coef_sorted = _edge_coefficients(e, float(self.s[b]), m)
+        else:
+            coef_sorted = _inside_coefficients(np.stack([self.Vx[b], self.Vy[b]], axis=1), c, q, m)
+        coef = np.empty(m)
+        coef[self.order[b]] = coef_sorted
+        out: NDArray[np.float64] = np.minimum(np.maximum(coef * self.sign[b], -1.0), 1.0)
+        return out
+
+
+def zonotope_distance_data(
+    c: NDArray[np.float64], G: NDArray[np.float64], q: NDArray[np.float64]
+) -> DistanceData:
+    """Distances from ``q`` to planar zonotopes ``(c, G)`` with the data behind them.
+
+    ``c`` (B, 2), ``G`` (B, 2, m), ``q`` (B, 2). ``dist`` equals
+    ``point_polygon_distance(zonotope_vertices(c, G), q)[0]`` bit for bit (the same
+    operations), without rounding margin.
+    """
+    hx, hy, sign, order = _canonical_xy(G)
+    Vx, Vy = _vertices_xy(c[:, 0], c[:, 1], hx, hy)
+    dist, edge, s = _polygon_distance_xy(Vx, Vy, q[:, 0], q[:, 1])
+    return DistanceData(dist, edge, s, sign, order, Vx, Vy)
+
+
+def _inside_coefficients(
+    Vb: NDArray[np.float64], c: NDArray[np.float64], q: NDArray[np.float64], m: int
+) -> NDArray[np.float64]:
+    """Sorted-order coefficients of ``q`` inside the zonotope with vertices ``Vb`` (2m, 2).
+
+    ``q = c + lam (p - c)`` with ``p`` the exit point of the ray from ``c`` through
+    ``q``, so ``alpha(q) = lam alpha(p)`` (``alpha(c) = 0``).
+    """
+    d = q - c
+    nd = float(np.hypot(d[0], d[1]))
+    if nd == 0.0:
+        return np.zeros(m)
+    E = np.empty_like(Vb)  # E[t] = Vb[t+1] - Vb[t], cyclic
+    E[:-1] = Vb[1:] - Vb[:-1]
+    E[-1] = Vb[0] - Vb[-1]
+    # Solve c + mu d = Vb[t] + s E[t] for (mu, s) by Cramer's rule, every edge t
+    # at once (the same operations per edge as a scalar loop).
+    r = Vb - c
+    den = d[1] * E[:, 0] - d[0] * E[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        mu = (r[:, 1] * E[:, 0] - r[:, 0] * E[:, 1]) / den
+        st = (d[0] * r[:, 1] - d[1] * r[:, 0]) / den
+        # The exit edge has st in [0, 1]; rounding at a vertex may push it a hair
+        # outside, so rank by the violation first, then by the exit distance:
+        # the lexicographically smallest (violation, mu) over the edges with
+        # den != 0 and mu > 0, the first edge among ties.
+        viol = np.maximum(np.maximum(-st, st - 1.0), 0.0)
+    ok = (den != 0.0) & (mu > 0.0) & ~np.isnan(viol) & ((viol < np.inf) | (mu < np.inf))
+    cand = np.nonzero(ok)[0]
+    best_t = -1
+    if cand.size:
+        best_t = int(cand[np.lexsort((mu[cand], viol[cand]))[0]])
+        best_s, best_mu = min(max(float(st[best_t]), 0.0), 1.0), float(mu[best_t])
+    if best_t < 0:
+        # Degenerate polygon (a segment) with the ray along it: q lies on the
+        # boundary, so the nearest edge point is q itself.
+        W = q - Vb
+        den = np.einsum("ni,ni->n", E, E)
+        st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
+        dd = np.hypot(*(W - st_all[:, None] * E).T)
+        t = int(np.argmin(dd))
+        return _edge_coefficients(t, float(st_all[t]), m)
+    return _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
 
 
 def _edge_coefficients(t: int, s: float, m: int) -> NDArray[np.float64]:

@@ -38,7 +38,7 @@ import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -581,7 +581,7 @@ class BlockReachSequence:
     margin: FloatArray = field(repr=False)
     err_max: FloatArray = field(repr=False)
     plan: BlockReachPlan = field(repr=False)
-    _cache: dict[str, tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]] = field(
+    _cache: dict[str, Any] = field(
         default_factory=dict, repr=False, compare=False
     )
 
@@ -774,15 +774,19 @@ class BlockReachSequence:
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
         P, dd = W.shape
         pdk = self.pair_differences_at(k, ia, ja)  # (s, P)
+        WT = np.ascontiguousarray(W.T)  # (dd, P): pairs along the contiguous axis
         # The coordinate groups' centre differences in one gather, (R, dd, P).
-        val = (W.T * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
+        val = (WT * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
         # Shared generator shape: both agents' independent copies give 2 sum |w . g|;
-        # one product against the coordinate groups side by side, (dd, R ng).
-        proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list))).reshape(P, R, -1).sum(axis=2)
-        w1 = np.abs(W).sum(axis=1)  # |w|_1 bounds |w . e| for |e|_inf <= max err
+        # one product against the coordinate groups side by side, Gg (dd, R ng), laid
+        # out (R ng, P) with the pairs on the contiguous axis, so that the sum over
+        # the generators runs across pairs (never a short reduction per pair).
+        T = self.plan.grouped_generators(k, tuple(dims_list)).T @ WT
+        proj = np.abs(T, out=T).reshape(R, -1, P).sum(axis=1)  # (R, P)
+        w1 = np.abs(WT).sum(axis=0)  # |w|_1 bounds |w . e| for |e|_inf <= max err
         # seq.margin[k] covers these sums for |w|_1 <= 2; scaled up for longer directions.
         margin = np.maximum(0.5 * w1, 1.0) * self.margin[k]
-        out: FloatArray = val - 2.0 * (proj.T + w1 * self.err_max[k]) - margin
+        out: FloatArray = val - 2.0 * (proj + w1 * self.err_max[k]) - margin
         return out
 
     def pair_difference(
@@ -1317,10 +1321,35 @@ class BlockReachSequence:
         Soundness: result <= exact distance.
         """
         c, G = self.pair_difference(steps, ia, ja, dims)
-        V = geometry2d.zonotope_vertices(c, G)
         q = np.zeros_like(c)
-        dist, _, _ = geometry2d.point_polygon_distance(V, q)
-        return np.maximum(dist - geometry2d.distance_margin(c, G, q), 0.0)
+        data = geometry2d.zonotope_distance_data(c, G, q)
+        # Kept for a witness of a failing entry (closest_point_coefficients_at):
+        # the last batch only, read-only inputs, never part of a bound.
+        self._cache["exact"] = (np.array(steps), np.array(ia), np.array(ja), tuple(dims), c, data)
+        out: FloatArray = np.maximum(data.dist - geometry2d.distance_margin(c, G, q), 0.0)
+        return out
+
+    def closest_point_coefficients_at(self, k: int, i: int, j: int, dims: tuple[int, int]) -> FloatArray:
+        """Coefficients of :meth:`pair_difference`'s generators at a closest point of
+        ``X_i - X_j`` (step k, projected on ``dims``) to the origin, (m,).
+
+        The same numbers as ``geometry2d.closest_point_coefficients`` on the
+        pair's difference zonotope; when the last :meth:`exact_pair_distance` batch
+        held the entry, its vertices and closest edge are reused (no second pass).
+        A witness for a replay, not a bound: the replay decides.
+        """
+        hit = self._cache.get("exact")
+        if hit is not None:
+            ks, ia, ja, hdims, c, data = hit
+            if hdims == tuple(dims):
+                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                if where.size:
+                    b = int(where[0])
+                    coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
+                    return coef
+        c1, G1 = self.pair_difference(np.array([k]), np.array([i]), np.array([j]), dims)
+        out: FloatArray = geometry2d.closest_point_coefficients(c1, G1, np.zeros((1, 2)))[0]
+        return out
 
     def max_norm_upper(self, dims: tuple[int, int], threshold: float) -> FloatArray:
         """Return sound upper bounds of ``max |x[dims]|_2`` over each agent's set.
