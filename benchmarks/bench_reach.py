@@ -202,6 +202,17 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
     if kernel_units:
         print(f"  kernel re-check (safe): cost per agent-step, max / min over the sizes "
               f"{max(kernel_units) / min(kernel_units):.2f}")
+    for kind in kinds:
+        vals = per_unit[kind]
+        print(f"  {kind}: cost per agent-step over the sizes, min {min(vals):.2f} us, max {max(vals):.2f} us, "
+              f"max / min {max(vals) / min(vals):.2f}")
+    print("  per size, median against median in the same run: unsafe / safe, unknown / safe, kernel / check (safe)")
+    for N, K in sizes:
+        safe = med[N, K, "safe", "check"]
+        kern = med.get((N, K, "safe", "kernel"))
+        kc = f"{kern / safe:.2f}" if kern is not None else "-"
+        print(f"  {f'{N} x {K}':>14s}  unsafe/safe {med[N, K, 'unsafe', 'check'] / safe:5.2f}  "
+              f"unknown/safe {med[N, K, 'unknown', 'check'] / safe:5.2f}  kernel/check {kc:>5s}")
 
 
 def run_case(case: str, repeats: int, batch: int, radius: float) -> None:

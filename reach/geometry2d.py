@@ -320,8 +320,8 @@ def _inside_coefficients(
     # Solve c + mu d = Vb[t] + s E[t] for (mu, s) by Cramer's rule, every edge t
     # at once (the same operations per edge as a scalar loop).
     r = Vb - c
-    den = d[1] * E[:, 0] - d[0] * E[:, 1]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        den = d[1] * E[:, 0] - d[0] * E[:, 1]
         mu = (r[:, 1] * E[:, 0] - r[:, 0] * E[:, 1]) / den
         st = (d[0] * r[:, 1] - d[1] * r[:, 0]) / den
         # The exit edge has st in [0, 1]; rounding at a vertex may push it a hair
@@ -340,7 +340,8 @@ def _inside_coefficients(
         # boundary, so the nearest edge point is q itself.
         W = q - Vb
         den = np.einsum("ni,ni->n", E, E)
-        st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
         dd = np.hypot(*(W - st_all[:, None] * E).T)
         t = int(np.argmin(dd))
         return _edge_coefficients(t, float(st_all[t]), m)

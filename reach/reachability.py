@@ -598,7 +598,8 @@ class BlockReachSequence:
         """
         last = self._cache.get("last")
         if last is not None and last[0] is ia and last[1] is ja:
-            return last[2]  # the same read-only pair arrays as the previous call
+            hit: FloatArray = last[2]  # the same read-only pair arrays as the previous call
+            return hit
         # A gather and one subtraction per entry (exact up to the one rounding a
         # product with the +-1 incidence matrix also has), never a BLAS call whose
         # threads would fight the caller's.
@@ -814,16 +815,37 @@ class BlockReachSequence:
         to agent i's and agent j's initial states and disturbances
         (:meth:`split_coefficients`).
         """
-        d = list(dims)
-        ci = self.centers[steps, ia][:, d]
-        cj = self.centers[steps, ja][:, d]
-        gi = self.gens0[steps, self._g(ia)][:, d, :]
-        gj = self.gens0[steps, self._g(ja)][:, d, :]
-        gw = self.gens_w[steps][:, d, :]
+        d = _dims_index(tuple(dims))
+        dd = len(dims)
+        steps = np.asarray(steps, dtype=np.intp)
+        B = steps.shape[0]
+        p0, kq = self.gens0.shape[3], self.gens_w.shape[2]
+        # Columns written in place (no concatenation): the same numbers as
+        # [gi, gw, -gj, -gw, 2 diag(err)].
+        G = np.empty((B, dd, 2 * p0 + 2 * kq + dd))
+        shared = self.shared_generators
+        if isinstance(d, slice):  # views first, then gather only what is needed
+            cs = self.centers_t[:, d, :]
+            c = cs[steps, :, ia] - cs[steps, :, ja]  # (B, dd)
+            g0 = self.gens0[:, :, d, :]
+            gi = g0[steps, 0] if shared else g0[steps, ia]
+            gj = gi if shared else g0[steps, ja]
+            gw = self.gens_w[:, d, :][steps]
+        else:
+            c = self.centers[steps, ia][:, d] - self.centers[steps, ja][:, d]
+            gi = self.gens0[steps, self._g(ia)][:, d, :]
+            gj = gi if shared else self.gens0[steps, ja][:, d, :]
+            gw = self.gens_w[steps][:, d, :]
+        G[:, :, :p0] = gi
+        np.negative(gj, out=G[:, :, p0 + kq : 2 * p0 + kq])
+        G[:, :, p0 : p0 + kq] = gw
+        np.negative(gw, out=G[:, :, 2 * p0 + kq : 2 * p0 + 2 * kq])
+        tail = G[:, :, 2 * p0 + 2 * kq :]
+        tail[...] = 0.0
         e = 2.0 * self.err[steps][:, d]
-        eye = np.eye(len(d))
-        G = np.concatenate([gi, gw, -gj, -gw, e[:, :, None] * eye[None]], axis=2)
-        return ci - cj, G
+        for t in range(dd):
+            tail[:, t, t] = e[:, t]
+        return c, G
 
     def split_coefficients(self, alpha: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Split coefficients of :meth:`pair_difference` generators per agent.
@@ -1153,6 +1175,18 @@ class BlockReachSequence:
             alw = np.maximum(alw[:-1], alw[1:])
         return _box_candidates(lo, hi, float(threshold) + alw, method)
 
+    def _grid_pairs(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], rows: int
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]] | None:
+        """The pairs ``a < b`` (P,) when ``(ks, ia, ja)`` are :meth:`all_pairs`' own
+        (read-only, cached) arrays for ``rows`` rows, else None."""
+        if rows < 1:
+            return None
+        r, a, b, _ = _all_pairs(rows, self.n_agents)
+        if ks is r and ia is a and ja is b:
+            return _triu_pairs(self.n_agents)
+        return None
+
     def all_pairs(self, rows: int) -> PairCandidates:
         """Every (row, pair) for ``rows`` rows as candidates (no pruning; ``floor`` inf)."""
         r, a, b, p = _all_pairs(int(rows), self.n_agents)
@@ -1213,7 +1247,16 @@ class BlockReachSequence:
     def radius_separation_at(
         self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
     ) -> FloatArray:
-        """:meth:`radius_separation` at (step, i, j) entries, shape (B,) (same values)."""
+        """:meth:`radius_separation` at (step, i, j) entries, shape (B,) (same values).
+
+        The entries of :meth:`all_pairs` (the same read-only arrays) take the grid
+        path: one gather of the pair differences instead of four, the same
+        operations entry by entry, so the same bits.
+        """
+        grid = self._grid_pairs(ks, ia, ja, self.horizon + 1)
+        if grid is not None:
+            out_grid: FloatArray = self.radius_separation(grid[0], grid[1], dims).ravel()
+            return out_grid
         x = self.centers_t[ks, dims[0], ia] - self.centers_t[ks, dims[0], ja]
         y = self.centers_t[ks, dims[1], ia] - self.centers_t[ks, dims[1], ja]
         nrm = np.hypot(x, y)
@@ -1227,7 +1270,13 @@ class BlockReachSequence:
     def segment_radius_separation_at(
         self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
     ) -> FloatArray:
-        """:meth:`segment_radius_separation` at (segment, i, j) entries, (B,) (same values)."""
+        """:meth:`segment_radius_separation` at (segment, i, j) entries, (B,) (same values;
+        the entries of :meth:`all_pairs` take the grid path, as in
+        :meth:`radius_separation_at`)."""
+        grid = self._grid_pairs(ks, ia, ja, self.horizon)
+        if grid is not None:
+            out_grid: FloatArray = self.segment_radius_separation(grid[0], grid[1], dims).ravel()
+            return out_grid
         ct = self.centers_t
         ax = ct[ks, dims[0], ia] - ct[ks, dims[0], ja]
         ay = ct[ks, dims[1], ia] - ct[ks, dims[1], ja]
@@ -1444,6 +1493,15 @@ def _box_gap_lower(
     gy = np.maximum(np.maximum(loy_b - hiy_a, loy_a - hiy_b), 0.0)
     out: FloatArray = np.maximum(np.hypot(gx, gy), np.maximum(gx, gy)) * _DOWN8
     return out
+
+
+@functools.lru_cache(maxsize=32)
+def _triu_pairs(N: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Agents ``a < b`` of every pair, ``numpy.triu_indices`` order (read-only)."""
+    a, b = (v.astype(np.intp) for v in np.triu_indices(N, 1))
+    a.flags.writeable = False
+    b.flags.writeable = False
+    return a, b
 
 
 @functools.lru_cache(maxsize=32)

@@ -433,7 +433,8 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
     cand = seq.prune_pairs(pos, spec.d_min) if prune else seq.all_pairs(K + 1)
     ks, ps, ci, cj = cand.rows, cand.pairs, cand.ia, cand.ja
     lower = seq.radius_separation_at(ks, ci, cj, pos)
-    claim = method[ks, ps]
+    # Every (step, pair) in (step, pair) order when not pruned: the claims as they lie.
+    claim = method[ks, ps] if prune else method.ravel()
     # A tier claim can only add a bound: every tier is sound, the largest counts
     # (fmax: a NaN bound never replaces a number).
     e1 = np.nonzero(claim == DIRECTION)[0]
@@ -458,8 +459,8 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
         sc = seq.prune_pairs(pos, spec.d_min, segments=True) if prune else seq.all_pairs(K)
         ks, ps, ci, cj = sc.rows, sc.pairs, sc.ia, sc.ja
         seg = seq.segment_radius_separation_at(ks, ci, cj, pos)
-        sw = seg_dirs[ks, ps]
-        e1 = np.nonzero(np.any(sw != 0.0, axis=1))[0]
+        sw = seg_dirs[ks, ps] if prune else seg_dirs.reshape(-1, 2)
+        e1 = np.nonzero((sw[:, 0] != 0.0) | (sw[:, 1] != 0.0))[0]
         if e1.size:
             b = seq.segment_direction_bound(ks[e1], ci[e1], cj[e1], sw[e1], pos)
             seg[e1] = np.fmax(seg[e1], b)

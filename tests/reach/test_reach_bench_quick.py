@@ -26,6 +26,13 @@ def test_bench_reach_quick_prints_the_scaling_table():
         assert verdict in text
     assert "cost per agent-step, largest / smallest size" in text
     assert "kernel re-check (safe)" in text
+    assert "cost per agent-step over the sizes, min" in text
+    assert "unsafe / safe, unknown / safe, kernel / check" in text
+    # One ratio line per size, each with the three ratios.
+    for row in ("7 x 12", "14 x 12", "7 x 48"):
+        lines = [ln for ln in text.splitlines() if ln.strip().startswith(row) and "unsafe/safe" in ln]
+        assert len(lines) == 1
+        assert "kernel/check" in lines[0]
 
 
 def test_bench_reach_rejects_bad_arguments():

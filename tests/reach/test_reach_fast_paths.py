@@ -1,0 +1,393 @@
+"""Fast paths of the reach check's fixed costs (issue 16, "Reach at scale").
+
+Each fast path must give what the general path gives:
+
+* the 2-D geometry on coordinate arrays: bit for bit the vertices, distances, closest
+  edges and closest-point coefficients of a plain reference (the library's former
+  (B, 2, m) implementation, restated here), including zero, parallel and degenerate
+  generators, points at the centre, on the boundary and inside, and extreme scales;
+* the counterexample witness that reuses the exact tier's vertices: the same
+  coefficients as a fresh computation, so the same replayed counterexample;
+* the kernel's full-grid path of the tier-0 bounds: the same bits as the gather path;
+* the terminal search restricted to the pairs whose first guess failed: the same
+  verdict, reason and margin as searching every pair;
+* the pairs-contiguous terminal bound: within the arithmetic's tolerance of a per-pair
+  reference, and never above the exact minimum (``Fraction``) over the sets.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bbverify import CommandSequence, Verdict
+from bbverify.kernel import check_proposal
+from bbverify.kernel.reach_certificate import terminal_lower_bounds
+from bbverify.reachability_checker import ReachabilityChecker, grid_scene, robot_scene
+from reach import BlockLinearSystem, Box, Polygon, geometry2d
+from reach.reachability import BlockReachPlan, BlockReachSequence
+
+SEEDS = st.integers(0, 2**32 - 1)
+D_MIN = 1.0
+
+
+# ----------------------------------------------------------------- reference geometry
+def _ref_vertices(c, G):
+    gx, gy = G[:, 0, :], G[:, 1, :]
+    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
+    sign = np.where(flip, -1.0, 1.0)
+    H = G * sign[:, None, :]
+    order = np.argsort(np.arctan2(H[:, 1, :], H[:, 0, :]), axis=1, kind="stable")
+    Hs = np.take_along_axis(H, order[:, None, :], axis=2)
+    B = Hs.shape[0]
+    start = c - Hs.sum(axis=2)
+    steps = 2.0 * np.cumsum(Hs, axis=2)
+    lower = start[:, :, None] + np.concatenate([np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2)
+    top = start + steps[:, :, -1]
+    upper = top[:, :, None] - np.concatenate([np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2)
+    return np.transpose(np.concatenate([lower, upper], axis=2), (0, 2, 1)), sign, order
+
+
+def _ref_distance(V, q):
+    E = np.roll(V, -1, axis=1) - V
+    W = q[:, None, :] - V
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
+    sc = np.ldexp(1.0, -np.clip(ex, -1020, 1020))[:, None, None]
+    E, W = E * sc, W * sc
+    cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
+    in_box = np.all((V.min(axis=1) <= q) & (q <= V.max(axis=1)), axis=1)
+    inside = np.all(cross >= 0.0, axis=1) & in_box
+    den = (E * E).sum(axis=2)
+    num = (W * E).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(den > 0.0, np.clip(num / np.where(den > 0.0, den, 1.0), 0.0, 1.0), 0.0)
+    D = W - s[..., None] * E
+    d = np.hypot(D[..., 0], D[..., 1])
+    edge = np.argmin(d, axis=1)
+    idx = np.arange(V.shape[0])
+    return (np.where(inside, 0.0, d[idx, edge] / sc[:, 0, 0]), np.where(inside, -1, edge),
+            np.where(inside, 0.0, s[idx, edge]))
+
+
+def _ref_edge(t, s, m):
+    a = np.empty(m)
+    if t < m:
+        a[:t], a[t:] = 1.0, -1.0
+        a[t] = -1.0 + 2.0 * s
+    else:
+        u = t - m
+        a[:u], a[u:] = -1.0, 1.0
+        a[u] = 1.0 - 2.0 * s
+    return a
+
+
+def _ref_coefficients(c, G, q):
+    """The former scalar loop over the edges (ray exit for a point inside)."""
+    V, sign, order = _ref_vertices(c, G)
+    B, m = sign.shape
+    _, edge, s = _ref_distance(V, q)
+    out = np.empty((B, m))
+    for b in range(B):
+        if edge[b] >= 0:
+            out[b] = _ref_edge(int(edge[b]), float(s[b]), m)
+            continue
+        d = q[b] - c[b]
+        if float(np.hypot(d[0], d[1])) == 0.0:
+            out[b] = 0.0
+            continue
+        Vb = V[b]
+        E = np.roll(Vb, -1, axis=0) - Vb
+        best_key, best_t, best_s, best_mu = (np.inf, np.inf), -1, 0.0, 1.0
+        with np.errstate(all="ignore"):
+            for t in range(2 * m):
+                den = d[1] * E[t, 0] - d[0] * E[t, 1]
+                if den == 0.0:
+                    continue
+                r = Vb[t] - c[b]
+                mu = (r[1] * E[t, 0] - r[0] * E[t, 1]) / den
+                st_ = (d[0] * r[1] - d[1] * r[0]) / den
+                if not mu > 0.0:
+                    continue
+                key = (max(-st_, st_ - 1.0, 0.0), mu)
+                if key < best_key:
+                    best_key, best_t, best_s, best_mu = key, t, min(max(st_, 0.0), 1.0), mu
+            if best_t < 0:
+                W = q[b] - Vb
+                den = (E * E).sum(axis=1)
+                st_all = np.clip((W * E).sum(axis=1) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
+                t = int(np.argmin(np.hypot(*(W - st_all[:, None] * E).T)))
+                out[b] = _ref_edge(t, float(st_all[t]), m)
+                continue
+        out[b] = _ref_edge(best_t, best_s, m) / max(best_mu, 1.0)
+    coef = np.empty((B, m))
+    np.put_along_axis(coef, order, out, axis=1)
+    return np.clip(coef * sign, -1.0, 1.0)
+
+
+@st.composite
+def zonotope_batches(draw):
+    rng = np.random.default_rng(draw(SEEDS))
+    B = draw(st.integers(1, 5))
+    m = draw(st.integers(1, 12))
+    scale = 2.0 ** draw(st.sampled_from([0, 0, -40, 40, -900, 900, -1060]))
+    G = rng.normal(size=(B, 2, m)) * scale
+    shape = draw(st.sampled_from(["generic", "zero", "parallel", "flat", "axis", "point"]))
+    if shape == "zero":
+        G[:, :, rng.integers(0, m)] = 0.0
+    elif shape == "parallel":
+        G[:, :, 1:] = G[:, :, :1] * rng.normal(size=(1, 1, m - 1))
+    elif shape == "flat":
+        G[:, 1, :] = 0.0
+    elif shape == "axis":
+        G = np.round(G / scale) * scale
+    elif shape == "point":
+        G[:] = 0.0
+    c = rng.normal(size=(B, 2)) * scale
+    where = draw(st.sampled_from(["far", "near", "centre", "inside", "vertex", "origin"]))
+    if where == "far":
+        q = c + rng.normal(size=(B, 2)) * scale * 10.0
+    elif where == "near":
+        q = c + rng.normal(size=(B, 2)) * scale
+    elif where == "centre":
+        q = c.copy()
+    elif where == "inside":
+        q = c + 0.3 * (G * rng.uniform(-1, 1, size=(B, 1, m))).sum(axis=2)
+    elif where == "vertex":
+        q = c + G.sum(axis=2)
+    else:
+        q = np.zeros((B, 2))
+    return c, G, q
+
+
+@settings(max_examples=400, deadline=None)
+@given(zonotope_batches())
+def test_geometry_on_coordinate_arrays_is_bit_identical(batch):
+    c, G, q = batch
+    V_ref, _, _ = _ref_vertices(c, G)
+    V = geometry2d.zonotope_vertices(c, G)
+    np.testing.assert_array_equal(V + 0.0, V_ref + 0.0)  # + 0.0: -0.0 and 0.0 alike
+    for got, want in zip(geometry2d.point_polygon_distance(V_ref, q), _ref_distance(V_ref, q), strict=True):
+        np.testing.assert_array_equal(got, want)
+    with np.errstate(all="ignore"):
+        want = _ref_coefficients(c, G, q)
+    np.testing.assert_array_equal(geometry2d.closest_point_coefficients(c, G, q), want)
+    data = geometry2d.zonotope_distance_data(c, G, q)
+    np.testing.assert_array_equal(data.dist, _ref_distance(V_ref, q)[0])
+
+
+# ----------------------------------------------------------------- reach scenes
+def _checker(N, r_pos, r_vel, w, separation="continuous", prune_above=8192):
+    system = BlockLinearSystem.double_integrator(0.3, N)
+    disc_p = Polygon.outer_regular([0, 0], r_pos, 8).to_zonotope()
+    disc_v = Polygon.outer_regular([0, 0], r_vel, 8).to_zonotope()
+    W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
+    return ReachabilityChecker(
+        system, disc_p.cartesian_product(disc_v), W, d_min=D_MIN, v_max=2.0, a_max=1.5,
+        persistent_disturbance=False, separation=separation, prune_above=prune_above,
+    )
+
+
+@st.composite
+def scenes(draw):
+    """Random scenes with close pairs on purpose (UNSAFE, UNKNOWN and SAFE alike)."""
+    N = draw(st.integers(2, 9))
+    K = draw(st.integers(1, 6))
+    checker = _checker(N, draw(st.floats(1e-3, 0.3)), draw(st.floats(1e-3, 0.3)),
+                       draw(st.sampled_from([0.0, 0.0, 0.01])),
+                       draw(st.sampled_from(["continuous", "samples"])),
+                       draw(st.sampled_from([8192, 0])))
+    rng = np.random.default_rng(draw(SEEDS))
+    spread = draw(st.floats(0.6, 4.0)) * np.sqrt(N)
+    X = np.zeros((N, 4))
+    X[:, :2] = rng.uniform(-spread, spread, size=(N, 2))
+    X[:, 2:] = 0.5 * X[:, :2] / (np.hypot(*X[:, :2].T)[:, None] + 1e-9)
+    X[:, 2:] += rng.uniform(-1.0, 1.0, size=(N, 2)) * draw(st.sampled_from([0.0, 0.2, 0.6]))
+    if draw(st.booleans()):  # a pair right at d_min (exactly, or a hair either side)
+        X[1, :2] = X[0, :2] + np.array([D_MIN * (1.0 + draw(st.sampled_from([-1e-3, 0.0, 1e-12, 0.3]))), 0.0])
+    U = rng.uniform(-1.0, 1.0, size=(K, N, 2)) * draw(st.sampled_from([0.0, 0.3]))
+    U[-1] = 0.0
+    return checker, X.reshape(-1), CommandSequence(U.reshape(K, 2 * N))
+
+
+def _report(result):
+    ce = result.counterexample
+    where = None if ce is None else (ce.step, ce.constraint, ce.margin, np.asarray(ce.state).tobytes())
+    return result.verdict, result.reason, result.min_margin if result.is_safe else None, where
+
+
+def _fresh_coefficients(self, k, i, j, dims):
+    """The general path: the closest point computed afresh, no reuse."""
+    c, G = self.pair_difference(np.array([k]), np.array([i]), np.array([j]), dims)
+    return geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                  HealthCheck.function_scoped_fixture])
+@given(scenes())
+def test_witness_reuse_gives_the_same_result(monkeypatch, scene):
+    checker, x, proposal = scene
+    fast = _report(checker.check(x, proposal))
+    with monkeypatch.context() as mp:
+        mp.setattr(BlockReachSequence, "closest_point_coefficients_at", _fresh_coefficients)
+        general = _report(checker.check(x, proposal))
+    assert fast == general
+
+
+@pytest.mark.parametrize("kind", ["unsafe", "unknown", "safe"])
+def test_witness_reuse_on_the_grid_scenes(monkeypatch, kind):
+    checker, x, proposal = grid_scene(7, 12, kind)
+    fast = _report(checker.check(x, proposal))
+    monkeypatch.setattr(BlockReachSequence, "closest_point_coefficients_at", _fresh_coefficients)
+    assert _report(checker.check(x, proposal)) == fast
+    assert fast[0] is {"unsafe": Verdict.UNSAFE, "unknown": Verdict.UNKNOWN, "safe": Verdict.SAFE}[kind]
+
+
+def test_closest_point_coefficients_at_hits_and_misses():
+    checker, x, proposal = grid_scene(7, 12, "unsafe")
+    seq = checker.spec.plan(12).propagate(x, proposal.commands)
+    ks = np.array([3, 7, 7])
+    ia = np.array([0, 0, 2])
+    ja = np.array([1, 1, 5])
+    seq.exact_pair_distance(ks, ia, ja, (0, 1))
+    for k, i, j in [(7, 0, 1), (7, 2, 5), (2, 0, 1), (7, 0, 3)]:  # two cached, two not
+        np.testing.assert_array_equal(seq.closest_point_coefficients_at(k, i, j, (0, 1)),
+                                      _fresh_coefficients(seq, k, i, j, (0, 1)))
+    # Other coordinates never read the cached position data.
+    np.testing.assert_array_equal(seq.closest_point_coefficients_at(7, 0, 1, (2, 3)),
+                                  _fresh_coefficients(seq, 7, 0, 1, (2, 3)))
+    # The cache holds copies: changing the caller's arrays afterwards changes nothing.
+    ks[:] = 0
+    np.testing.assert_array_equal(seq.closest_point_coefficients_at(7, 0, 1, (0, 1)),
+                                  _fresh_coefficients(seq, 7, 0, 1, (0, 1)))
+
+
+# ----------------------------------------------------------------- kernel grid path
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 9), st.integers(1, 6), SEEDS, st.booleans(), st.sampled_from([0.0, 0.02]))
+def test_tier0_grid_path_is_bit_identical(N, K, seed, per_agent, w):
+    rng = np.random.default_rng(seed)
+    system = BlockLinearSystem.double_integrator(0.3, N)
+    G0 = rng.normal(size=(N, 4, 3)) * 0.1 if per_agent else rng.normal(size=(4, 3)) * 0.1
+    W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
+    seq = BlockReachPlan(system, K, G0, W).propagate(rng.normal(size=4 * N) * 3, rng.normal(size=(K, 2 * N)))
+    for rows, fn in ((K + 1, seq.radius_separation_at), (K, seq.segment_radius_separation_at)):
+        cand = seq.all_pairs(rows)
+        assert seq._grid_pairs(cand.rows, cand.ia, cand.ja, rows) is not None
+        copies = (np.array(cand.rows), np.array(cand.ia), np.array(cand.ja))
+        assert seq._grid_pairs(*copies, rows) is None
+        for dims in ((0, 1), (2, 3)):
+            np.testing.assert_array_equal(fn(cand.rows, cand.ia, cand.ja, dims), fn(*copies, dims))
+
+
+@pytest.mark.parametrize(("N", "K"), [(7, 12), (14, 48)])
+def test_kernel_grid_path_gives_the_same_verdict_and_margin(monkeypatch, N, K):
+    checker, x, proposal = grid_scene(N, K, "safe")
+    result = checker.check(x, proposal)
+    fast = check_proposal(result.certificate, checker.problem, x, proposal.commands)
+    monkeypatch.setattr(BlockReachSequence, "_grid_pairs", lambda self, *a: None)
+    general = check_proposal(result.certificate, checker.problem, x, proposal.commands)
+    assert fast.verdict is general.verdict is Verdict.SAFE
+    assert fast.min_margin == general.min_margin
+    assert fast.reason == general.reason
+
+
+# ----------------------------------------------------------------- terminal
+def _terminal_all_pairs(checker, x, proposal):
+    """The general path: every failing pair's direction from a search over all pairs,
+    every pair's bound recomputed."""
+    spec = checker.spec
+    U = proposal.commands
+    prefix = checker.check_prefix(x, U)
+    if not isinstance(prefix, tuple):
+        return None
+    seq = prefix[0]
+    W = checker._terminal_guess(seq)
+    dp, dv = terminal_lower_bounds(seq, spec, W)
+    bad = ~((dp > spec.d_min) & (dv >= 0.0))
+    if bad.any():
+        W[bad] = checker._terminal_directions(seq, np.arange(W.shape[0]))[bad]
+        dp, dv = terminal_lower_bounds(seq, spec, W)
+    return W, dp, dv
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes())
+def test_terminal_search_on_failing_pairs_only_matches_all_pairs(scene):
+    checker, x, proposal = scene
+    result = checker.check(x, proposal)
+    ref = _terminal_all_pairs(checker, x, proposal)
+    if ref is None or ("terminal" not in result.reason and not result.is_safe):
+        return  # the prefix decided: no terminal stage
+    W, dp, dv = ref
+    ok = (dp > checker.spec.d_min) & (dv >= 0.0)
+    assert result.is_safe == bool(ok.all())
+    if result.is_safe:
+        np.testing.assert_array_equal(result.certificate.terminal_directions, W)
+        again = check_proposal(result.certificate, checker.problem, x, proposal.commands)
+        assert again.verdict is Verdict.SAFE
+    else:
+        p = int(np.argmax(~ok))
+        ia, ja = checker.spec.pairs
+        assert f"agents ({int(ia[p])}, {int(ja[p])})" in result.reason
+
+
+def test_terminal_search_on_the_unknown_grid_scene():
+    checker, x, proposal = grid_scene(14, 12, "unknown")
+    result = checker.check(x, proposal)
+    assert result.verdict is Verdict.UNKNOWN
+    assert "agents (0, 1)" in result.reason
+    _, dp, dv = _terminal_all_pairs(checker, x, proposal)
+    assert not (dp[0] > checker.spec.d_min and dv[0] >= 0.0)
+
+
+def _exact_min_projection(seq, k, i, j, w, dims_list):
+    """min over Z(c_i - c_j, [G, -G]) of w . z in rationals, per coordinate group (the
+    float data taken as exact; the rounding radius left out, which only raises it)."""
+    gens = seq.plan.gens_cat[k]
+    out = []
+    for dims in dims_list:
+        wq = [Fraction(float(v)) for v in w]
+        val = sum(wq[t] * (Fraction(float(seq.centers_t[k, d, i])) - Fraction(float(seq.centers_t[k, d, j])))
+                  for t, d in enumerate(dims))
+        rad = sum(abs(sum(wq[t] * Fraction(float(gens[d, g])) for t, d in enumerate(dims)))
+                  for g in range(gens.shape[1]))
+        out.append(val - 2 * rad)
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 6), st.integers(1, 5), SEEDS, st.sampled_from([1.0, 1e-8, 1e6]))
+def test_terminal_bound_layout_is_sound_and_tight(N, K, seed, scale):
+    rng = np.random.default_rng(seed)
+    system = BlockLinearSystem.double_integrator(0.3, N)
+    seq = BlockReachPlan(system, K, rng.normal(size=(4, 5)) * 0.1 * scale, None).propagate(
+        rng.normal(size=4 * N) * 3 * scale, rng.normal(size=(K, 2 * N)) * scale)
+    ia, ja = np.triu_indices(N, 1)
+    W = rng.normal(size=(ia.size, 2))
+    dims_list = ((0, 1), (2, 3))
+    got = seq.min_projection_at(K, ia, ja, W, dims_list)
+    steps = np.full(ia.size, K)
+    for r, dims in enumerate(dims_list):
+        general = seq.pair_min_projection(steps, ia, ja, W, dims)  # the general per-pair path
+        # Both are the exact minimum over the same sets minus margins of the same order.
+        tol = 4.0 * seq.margin[K] * np.maximum(np.abs(W).sum(axis=1), 1.0) + 1e-300
+        assert np.all(np.abs(got[r] - general) <= tol + np.abs(general) * 1e-12)
+    for p in range(ia.size):
+        exact = _exact_min_projection(seq, K, ia[p], ja[p], W[p], dims_list)
+        for r in range(2):
+            assert Fraction(float(got[r, p])) <= exact[r]
+
+
+def test_robot_scenes_unchanged_verdicts():
+    """The paper's scenes: SAFE for both cases and the close call, UNSAFE just past it."""
+    for case, radius, verdict in (("A", 4.0, Verdict.SAFE), ("B", 4.0, Verdict.SAFE),
+                                  ("A", 3.338, Verdict.SAFE), ("A", 3.337, Verdict.UNSAFE)):
+        checker, x, proposal = robot_scene(case, radius=radius)
+        result = checker.check(x, proposal)
+        assert result.verdict is verdict
+        if result.is_safe:
+            assert check_proposal(result.certificate, checker.problem, x, proposal.commands).is_safe
