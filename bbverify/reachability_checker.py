@@ -375,9 +375,9 @@ class ReachabilityChecker:
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
         Rv = 2.0 * seq._radius(spec.velocity_dims)[K].max() + seq.margin[K]
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ha = np.arccos(np.clip(Rv / na, -1.0, 1.0))
-            hb = np.arccos(np.clip((spec.d_min + Rp) / nb, -1.0, 1.0))
+        with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
+            ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))
+            hb = np.arccos(np.minimum(np.maximum((spec.d_min + Rp) / nb, -1.0), 1.0))
         ta = np.arctan2(dv[:, 1], dv[:, 0])
         # Signed angle from dv to dp in (-pi, pi].
         delta = np.arctan2(dv[:, 0] * dp[:, 1] - dv[:, 1] * dp[:, 0], (dv * dp).sum(axis=1))
@@ -392,8 +392,7 @@ class ReachabilityChecker:
 
     def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
         spec = self.spec
-        theta = np.linspace(-np.pi, np.pi, 256, endpoint=False)
-        grid = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (G, 2)
+        grid = _TERMINAL_GRID  # (G, 2)
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
         ia, ja = self._I[ps], self._J[ps]
         scores = []
@@ -530,6 +529,14 @@ class ReachabilityChecker:
         if not np.isfinite(states[-1]).all():
             raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
+
+
+#: The terminal search's grid of 256 unit directions (read-only, built once).
+_TERMINAL_GRID = np.stack(
+    [np.cos(np.linspace(-np.pi, np.pi, 256, endpoint=False)), np.sin(np.linspace(-np.pi, np.pi, 256, endpoint=False))],
+    axis=1,
+)
+_TERMINAL_GRID.flags.writeable = False
 
 
 # ---------------------------------------------------------------------- robot scene

@@ -399,7 +399,7 @@ def _segment_xy(
     with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
         big = np.maximum(np.maximum(np.abs(ax), np.abs(ay)), np.maximum(np.abs(ex), np.abs(ey)))
         _, expo = np.frexp(big)
-        sc = np.ldexp(1.0, -np.clip(expo, -1020, 1020))
+        sc = np.ldexp(1.0, np.minimum(np.maximum(-expo, -1020), 1020))  # -clip(expo, -1020, 1020)
         ax, ay, ex, ey = ax * sc, ay * sc, ex * sc, ey * sc
         bx, by = ax + ex, ay + ey
         ae = ax * ex + ay * ey

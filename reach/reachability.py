@@ -1058,7 +1058,7 @@ class BlockReachSequence:
         e = np.stack([pd[ks + 1, dims[0], ps], pd[ks + 1, dims[1], ps]], axis=-1) - a
         ee = (e * e).sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.clip(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
+            t = np.minimum(np.maximum(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0), 1.0)
         q = a + t[:, None] * e
         nq = np.hypot(q[:, 0], q[:, 1])
         w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
@@ -1188,9 +1188,13 @@ class BlockReachSequence:
         return None
 
     def all_pairs(self, rows: int) -> PairCandidates:
-        """Every (row, pair) for ``rows`` rows as candidates (no pruning; ``floor`` inf)."""
+        """Every (row, pair) for ``rows`` rows as candidates (no pruning; ``floor`` inf).
+
+        The arrays are cached and read-only (the same objects on every call, which
+        :meth:`radius_separation_at` and :meth:`segment_radius_separation_at`
+        recognise)."""
         r, a, b, p = _all_pairs(int(rows), self.n_agents)
-        return PairCandidates(r, p, a, b, np.full(int(rows), np.inf))
+        return PairCandidates(r, p, a, b, _inf_floor(int(rows)))
 
     def separation_bounds_at(
         self,
@@ -1330,7 +1334,7 @@ class BlockReachSequence:
             ) - a
             ee = (e * e).sum(axis=1)
             with np.errstate(invalid="ignore", divide="ignore"):
-                t = np.clip(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
+                t = np.minimum(np.maximum(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0), 1.0)
             q = a + t[:, None] * e
             nq = np.hypot(q[:, 0], q[:, 1])
             w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
@@ -1492,6 +1496,14 @@ def _box_gap_lower(
     gx = np.maximum(np.maximum(lox_b - hix_a, lox_a - hix_b), 0.0)
     gy = np.maximum(np.maximum(loy_b - hiy_a, loy_a - hiy_b), 0.0)
     out: FloatArray = np.maximum(np.hypot(gx, gy), np.maximum(gx, gy)) * _DOWN8
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _inf_floor(R: int) -> FloatArray:
+    """``R`` infinities (read-only): the floor of rows where nothing was pruned."""
+    out = np.full(R, np.inf)
+    out.flags.writeable = False
     return out
 
 

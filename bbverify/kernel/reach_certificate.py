@@ -422,7 +422,9 @@ def check_reach_certificate(cert: ReachCertificate, problem: Problem, *, prefix_
             f"kernel: command {int(k)} exceeds a_max for agent {int(i)}",
         )
 
-    seq = spec.plan(K).propagate(x0, U)  # the kernel's own reach sets
+    # The kernel's own reach sets. x0 and U were validated above (float64, finite,
+    # exact shapes), so the propagation's own input checks are not repeated.
+    seq = spec.plan(K)._propagate(x0.reshape(N, s), U)
     pos, vel = spec.position_dims, spec.velocity_dims
     # Box pruning (larger scenes, ReachSpec.prune_above), re-derived from the kernel's
     # own reach sets: a pair whose boxes are separated by more than d_min (rounded
