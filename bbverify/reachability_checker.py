@@ -396,9 +396,19 @@ class ReachabilityChecker:
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
         ia, ja = self._I[ps], self._J[ps]
         scores = []
+        K = seq.horizon
+        gens = seq.plan.gens_cat
+        C = seq.pair_differences_at(K, ia, ja)  # (s, B)
         for dims in (spec.position_dims, spec.velocity_dims):
-            c, G = seq.pair_difference(steps, ia, ja, dims)
-            scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
+            d = list(dims)
+            if gens is not None:
+                # Shared generator shape: the support part, 2 sum_g |w . g| plus the
+                # rounding box, is the same for every pair; one row per direction.
+                spread = 2.0 * np.abs(grid @ gens[K][d]).sum(axis=1) + 2.0 * (np.abs(grid) @ seq.err[K][d])
+                scores.append(C[d].T @ grid.T - spread)
+            else:
+                c, G = seq.pair_difference(steps, ia, ja, dims)
+                scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         out: FloatArray = grid[np.argmax(score, axis=1)]
         return out
