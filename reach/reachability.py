@@ -913,28 +913,47 @@ class BlockReachSequence:
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((*lower.shape, 2))
         if lower.min() <= threshold:
-            ks, ps = np.nonzero(lower <= threshold)
-            d = _dims_index(tuple(dims))
-            dc = self.centers[ks, ia[ps]][:, d] - self.centers[ks, ja[ps]][:, d]
+            ks, ps = np.nonzero(lower <= threshold)  # in (step, pair) order
+            lo, me, di = self._sample_tiers(ks, ia[ps], ja[ps], lower[ks, ps], dims, threshold, first_failure)
+            lower[ks, ps], method[ks, ps], directions[ks, ps] = lo, me, di
+        return lower, method, directions
+
+    def _sample_tiers(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], lower: FloatArray,
+        dims: tuple[int, int], threshold: float, first_failure: bool,
+    ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
+        """Tiers 1 and 2 on (step, i, j) entries whose tier-0 bound ``lower`` (B,) did
+        not exceed ``threshold``; returns the new bounds, tiers and directions (B,).
+
+        ``first_failure=True``: in order, tier 1 in chunks of 256, 1024, ... entries,
+        the exact tier on a chunk's remaining entries in chunks of 8, 16, ...; the
+        first chunk holding an entry that fails both stops everything (later entries
+        keep their tier-0 bounds), so a violation costs the work of its chunk, not of
+        every entry. Entry by entry the numbers do not depend on the chunking.
+        """
+        lower = np.array(lower, dtype=np.float64)
+        method = np.zeros(lower.shape, dtype=np.int8)
+        directions = np.zeros((lower.shape[0], 2))
+        d = _dims_index(tuple(dims))
+        for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
+            kc = ks[chunk]
+            dc = self.centers[kc, ia[chunk]][:, d] - self.centers[kc, ja[chunk]][:, d]
             nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
-            ks1, ps1 = ks[ok], ps[ok]
-            if ks1.size:
+            e1 = chunk[ok]
+            if e1.size:
                 w = dc[ok] / nrm[ok][:, None]
-                mins = self.pair_min_projection(ks1, ia[ps1], ja[ps1], w, dims)
-                lb1 = direction_distance_bound(mins, w)
-                better = lb1 > lower[ks1, ps1]
-                lower[ks1[better], ps1[better]] = lb1[better]
-                method[ks1[better], ps1[better]] = 1
-                directions[ks1[better], ps1[better]] = w[better]
-            rest = np.nonzero(lower[ks, ps] <= threshold)[0]  # in (step, pair) order
-            for chunk in _chunks(rest, first_failure):
-                ks2, ps2 = ks[chunk], ps[chunk]
-                lower[ks2, ps2] = self.exact_pair_distance(ks2, ia[ps2], ja[ps2], dims)
-                method[ks2, ps2] = 2
-                directions[ks2, ps2] = 0.0
-                if first_failure and not (lower[ks2, ps2] > threshold).all():
-                    break
+                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
+                better = lb1 > lower[e1]
+                lower[e1[better]] = lb1[better]
+                method[e1[better]] = 1
+                directions[e1[better]] = w[better]
+            for sub in _chunks(chunk[lower[chunk] <= threshold], first_failure, 8):
+                lower[sub] = self.exact_pair_distance(ks[sub], ia[sub], ja[sub], dims)
+                method[sub] = 2
+                directions[sub] = 0.0
+                if first_failure and not (lower[sub] > threshold).all():
+                    return lower, method, directions
         return lower, method, directions
 
     def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
@@ -1052,30 +1071,9 @@ class BlockReachSequence:
         directions = np.zeros((*lower.shape, 2))
         if lower.size == 0 or lower.min() > threshold:
             return lower, directions
-        ks, ps = np.nonzero(lower <= threshold)
-        pd = self.pair_differences(ia, ja)
-        a = np.stack([pd[ks, dims[0], ps], pd[ks, dims[1], ps]], axis=-1)
-        e = np.stack([pd[ks + 1, dims[0], ps], pd[ks + 1, dims[1], ps]], axis=-1) - a
-        ee = (e * e).sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.minimum(np.maximum(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0), 1.0)
-        q = a + t[:, None] * e
-        nq = np.hypot(q[:, 0], q[:, 1])
-        w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
-        lb = self.segment_direction_bound(ks, ia[ps], ja[ps], w, dims)
-        rest = np.nonzero(lb <= threshold)[0]  # in (segment, pair) order
-        for chunk in _chunks(rest, first_failure):
-            kc, pc = ks[chunk], ps[chunk]
-            w2 = self._segment_search(kc, ia[pc], ja[pc], dims, w[chunk])
-            lb2 = self.segment_direction_bound(kc, ia[pc], ja[pc], w2, dims)
-            better = lb2 > lb[chunk]
-            idx = chunk[better]
-            lb[idx], w[idx] = lb2[better], w2[better]
-            if first_failure and not (np.fmax(lb[chunk], lower[kc, pc]) > threshold).all():
-                break
-        better = lb > lower[ks, ps]
-        lower[ks[better], ps[better]] = lb[better]
-        directions[ks[better], ps[better]] = w[better]
+        ks, ps = np.nonzero(lower <= threshold)  # in (segment, pair) order
+        lo, di = self._segment_tiers(ks, ia[ps], ja[ps], lower[ks, ps], dims, threshold, first_failure)
+        lower[ks, ps], directions[ks, ps] = lo, di
         return lower, directions
 
     def _segment_search(
@@ -1226,25 +1224,8 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         rest = np.nonzero(lower <= threshold)[0]
         if rest.size:
-            d = _dims_index(tuple(dims))
-            dc = self.centers[ks[rest], ia[rest]][:, d] - self.centers[ks[rest], ja[rest]][:, d]
-            nrm = np.hypot.reduce(dc, axis=1)
-            ok = nrm > 0.0
-            e1 = rest[ok]
-            if e1.size:
-                w = dc[ok] / nrm[ok][:, None]
-                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
-                better = lb1 > lower[e1]
-                lower[e1[better]] = lb1[better]
-                method[e1[better]] = 1
-                directions[e1[better]] = w[better]
-            rest = rest[lower[rest] <= threshold]
-        for chunk in _chunks(rest, first_failure):
-            lower[chunk] = self.exact_pair_distance(ks[chunk], ia[chunk], ja[chunk], dims)
-            method[chunk] = 2
-            directions[chunk] = 0.0
-            if first_failure and not (lower[chunk] > threshold).all():
-                break
+            lo, me, di = self._sample_tiers(ks[rest], ia[rest], ja[rest], lower[rest], dims, threshold, first_failure)
+            lower[rest], method[rest], directions[rest] = lo, me, di
         bad = np.nonzero(~(lower > threshold))[0]
         return lower, method, directions, int(bad[0]) if bad.size else -1
 
@@ -1325,8 +1306,25 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         sel = np.nonzero(lower <= threshold)[0]
         if sel.size:
-            k1, i1, j1 = ks[sel], ia[sel], ja[sel]
-            ct = self.centers_t
+            lo, di = self._segment_tiers(ks[sel], ia[sel], ja[sel], lower[sel], dims, threshold, first_failure)
+            lower[sel], directions[sel] = lo, di
+        bad = np.nonzero(~(lower > threshold))[0]
+        return lower, directions, int(bad[0]) if bad.size else -1
+
+    def _segment_tiers(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], lower: FloatArray,
+        dims: tuple[int, int], threshold: float, first_failure: bool,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Tier 1 of the segments (direction to the closest point of the centre
+        segment, then the angular search) on (segment, i, j) entries whose tier-0
+        bound ``lower`` (B,) did not exceed ``threshold``; returns the new bounds and
+        directions. Chunked as :meth:`_sample_tiers` (tier 1 in chunks of 256, 1024,
+        ..., the search in chunks of 32, 64, ...) when ``first_failure``."""
+        lower = np.array(lower, dtype=np.float64)
+        directions = np.zeros((lower.shape[0], 2))
+        ct = self.centers_t
+        for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
+            k1, i1, j1 = ks[chunk], ia[chunk], ja[chunk]
             a = np.stack([ct[k1, dims[0], i1] - ct[k1, dims[0], j1], ct[k1, dims[1], i1] - ct[k1, dims[1], j1]], axis=-1)
             e = np.stack(
                 [ct[k1 + 1, dims[0], i1] - ct[k1 + 1, dims[0], j1], ct[k1 + 1, dims[1], i1] - ct[k1 + 1, dims[1], j1]],
@@ -1339,20 +1337,22 @@ class BlockReachSequence:
             nq = np.hypot(q[:, 0], q[:, 1])
             w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
             lb = self.segment_direction_bound(k1, i1, j1, w, dims)
-            rest = np.nonzero(lb <= threshold)[0]
-            for chunk in _chunks(rest, first_failure):
-                w2 = self._segment_search(k1[chunk], i1[chunk], j1[chunk], dims, w[chunk])
-                lb2 = self.segment_direction_bound(k1[chunk], i1[chunk], j1[chunk], w2, dims)
-                better = lb2 > lb[chunk]
-                idx = chunk[better]
+            stop = False
+            for sub in _chunks(np.nonzero(lb <= threshold)[0], first_failure):  # in order
+                w2 = self._segment_search(k1[sub], i1[sub], j1[sub], dims, w[sub])
+                lb2 = self.segment_direction_bound(k1[sub], i1[sub], j1[sub], w2, dims)
+                better = lb2 > lb[sub]
+                idx = sub[better]
                 lb[idx], w[idx] = lb2[better], w2[better]
-                if first_failure and not (np.fmax(lb[chunk], lower[sel[chunk]]) > threshold).all():
+                if first_failure and not (np.fmax(lb[sub], lower[chunk[sub]]) > threshold).all():
+                    stop = True
                     break
-            better = lb > lower[sel]
-            lower[sel[better]] = lb[better]
-            directions[sel[better]] = w[better]
-        bad = np.nonzero(~(lower > threshold))[0]
-        return lower, directions, int(bad[0]) if bad.size else -1
+            better = lb > lower[chunk]
+            lower[chunk[better]] = lb[better]
+            directions[chunk[better]] = w[better]
+            if stop:
+                break
+        return lower, directions
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
         """How far any point of an agent's projected (2-D) set lies from its centre, (K+1, N0)."""
@@ -1469,17 +1469,20 @@ class PairCandidates(NamedTuple):
     floor: FloatArray
 
 
-def _chunks(idx: NDArray[np.intp], first_failure: bool) -> Iterator[NDArray[np.intp]]:
-    """``idx`` whole, or in chunks of 32, 64, 128, ... (early exit on a failure)."""
+def _chunks(
+    idx: NDArray[np.intp], first_failure: bool, first: int = 32, growth: int = 2
+) -> Iterator[NDArray[np.intp]]:
+    """``idx`` whole, or in chunks of ``first``, ``first * growth``, ... (early exit on a
+    failure; default 32, 64, 128, ...)."""
     if not first_failure:
         if idx.size:
             yield idx
         return
-    start, size = 0, 32
+    start, size = 0, first
     while start < idx.size:
         yield idx[start : start + size]
         start += size
-        size *= 2
+        size *= growth
 
 
 def _box_gap_lower(
