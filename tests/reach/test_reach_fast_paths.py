@@ -391,3 +391,49 @@ def test_robot_scenes_unchanged_verdicts():
         assert result.verdict is verdict
         if result.is_safe:
             assert check_proposal(result.certificate, checker.problem, x, proposal.commands).is_safe
+
+
+# ----------------------------------------------------------------- early exit
+@settings(max_examples=80, deadline=None)
+@given(st.integers(2, 12), st.integers(1, 8), SEEDS, st.sampled_from([0.0, 0.02]),
+       st.sampled_from(["grid", "entries"]), st.integers(0, 10**6))
+def test_early_exit_keeps_the_first_violation(N, K, seed, w, form, pick):
+    """With ``first_failure`` the tiers stop at the first failing chunk: the same first
+    failing entry and bound as the full evaluation, and without a failure the same
+    arrays, also with the threshold set exactly at an entry's bound."""
+    rng = np.random.default_rng(seed)
+    system = BlockLinearSystem.double_integrator(0.3, N)
+    W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
+    G0 = Polygon.outer_regular([0, 0], 0.2, 8).to_zonotope().cartesian_product(
+        Polygon.outer_regular([0, 0], 0.1, 8).to_zonotope())
+    X = rng.uniform(-1.5, 1.5, size=(N, 4)) * np.array([np.sqrt(N), np.sqrt(N), 1.0, 1.0])
+    seq = BlockReachPlan(system, K, G0, W).propagate(X.reshape(-1), rng.normal(size=(K, 2 * N)) * 0.3)
+    ia, ja = (v.astype(np.intp) for v in np.triu_indices(N, 1))
+    pos = (0, 1)
+    full, _, _ = seq.separation_lower_bounds(ia, ja, pos, 0.0)
+    flat = full.ravel()
+    thr = float(np.sort(flat)[pick % flat.size])  # exactly at an entry's bound
+    for threshold in (thr, 0.5 * thr, np.nextafter(thr, -np.inf)):
+        if form == "grid":
+            got = seq.separation_lower_bounds(ia, ja, pos, threshold, first_failure=True)[0].ravel()
+            ref = seq.separation_lower_bounds(ia, ja, pos, threshold)[0].ravel()
+            sgot = seq.segment_separation_lower_bounds(ia, ja, pos, threshold, first_failure=True)[0].ravel()
+            sref = seq.segment_separation_lower_bounds(ia, ja, pos, threshold)[0].ravel()
+        else:
+            cand = seq.all_pairs(K + 1)
+            ks, ci, cj = (np.array(v) for v in (cand.rows, cand.ia, cand.ja))  # the gather path
+            got = seq.separation_bounds_at(ks, ci, cj, pos, threshold, first_failure=True)[0]
+            ref = seq.separation_bounds_at(ks, ci, cj, pos, threshold)[0]
+            sc = seq.all_pairs(K)
+            sks, sci, scj = (np.array(v) for v in (sc.rows, sc.ia, sc.ja))
+            sgot = seq.segment_bounds_at(sks, sci, scj, pos, threshold, first_failure=True)[0]
+            sref = seq.segment_bounds_at(sks, sci, scj, pos, threshold)[0]
+        for a, b in ((got, ref), (sgot, sref)):
+            fa, fb = np.nonzero(~(a > threshold))[0], np.nonzero(~(b > threshold))[0]
+            if fb.size == 0:
+                assert fa.size == 0
+                np.testing.assert_array_equal(a, b)
+            else:
+                assert fa[0] == fb[0]
+                assert a[fa[0]] == b[fb[0]]
+                np.testing.assert_array_equal(a[: fa[0]] > threshold, True)
