@@ -111,7 +111,7 @@ def test_safe_verdict_survives_sampled_trajectories(scene, seed):
         cx = result.counterexample
         assert cx.margin <= 0.0
         state = cx.state.reshape(N, 4)
-        if cx.constraint.startswith("separation"):
+        if cx.constraint.startswith("separation("):  # not separation_between_samples(i,j)
             i, j = (int(v) for v in cx.constraint[len("separation("):-1].split(","))
             assert np.hypot(*(state[i, :2] - state[j, :2])) <= D_MIN
         elif cx.constraint.startswith("speed"):
