@@ -1002,8 +1002,6 @@ class BlockReachSequence:
         """
         pd = self.pair_differences(ia, ja)  # (K+1, s, P)
         x, y = pd[:, dims[0]], pd[:, dims[1]]  # (K+1, P)
-        ax, ay = x[:-1], y[:-1]
-        seg = geometry2d.segment_distance_lower_xy(ax, ay, x[1:] - ax, y[1:] - ay)
         R = self._radius(dims)
         if self.shared_generators:
             rho = 2.0 * R[:, 0] + self.margin  # (K+1,), the same for every pair
@@ -1011,9 +1009,7 @@ class BlockReachSequence:
         else:
             rho2 = R[:, ia] + R[:, ja] + self.margin[:, None]
             r = np.maximum(rho2[:-1], rho2[1:])
-        # One more margin for the last subtraction (rounded down).
-        out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
-        return out
+        return _segment_tier0(x[:-1], y[:-1], x[1:], y[1:], r)
 
     def segment_direction_bound(
         self,
@@ -1267,15 +1263,13 @@ class BlockReachSequence:
         ay = ct[ks, dims[1], ia] - ct[ks, dims[1], ja]
         bx = ct[ks + 1, dims[0], ia] - ct[ks + 1, dims[0], ja]
         by = ct[ks + 1, dims[1], ia] - ct[ks + 1, dims[1], ja]
-        seg = geometry2d.segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
         R = self._radius(dims)
         if self.shared_generators:
             rho = 2.0 * R[:, 0] + self.margin
             r = np.maximum(rho[ks], rho[ks + 1])
         else:
             r = np.maximum(R[ks, ia] + R[ks, ja] + self.margin[ks], R[ks + 1, ia] + R[ks + 1, ja] + self.margin[ks + 1])
-        out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
-        return out
+        return _segment_tier0(ax, ay, bx, by, r)
 
     def segment_bounds_at(
         self,
@@ -1601,6 +1595,25 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
     p = a * (2 * N - a - 1) // 2 + (b - a - 1)
     srt = np.lexsort((p, r))
     return PairCandidates(r[srt], p[srt], a[srt], b[srt], floor)
+
+def _segment_tier0(
+    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, r: FloatArray
+) -> FloatArray:
+    """The segments' tier-0 bound from the centre differences ``a`` (step k) and ``b``
+    (step k+1) of each (segment, pair) entry and the radius ``r`` (broadcast) that
+    contains both difference sets about their centres:
+    ``dist(0, [a, b]) - r``, rounded down (the one formula of
+    :meth:`BlockReachSequence.segment_radius_separation` and its entry form).
+
+    Soundness: result <= the exact distance from the origin to ``conv(D_k ∪ D_{k+1})``
+    when ``D_k ⊆ disc(a, r)`` and ``D_{k+1} ⊆ disc(b, r)``: the segment distance is
+    rounded down by :func:`reach.geometry2d.segment_distance_lower_xy` (its margin
+    also covers the rounding of ``b - a``), the subtraction by one more margin.
+    """
+    seg = geometry2d.segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
+    out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
+    return out
+
 
 #: sqrt(2) rounded up, times one ulp for the product's rounding.
 _SQRT2_UP = math.nextafter(math.nextafter(math.sqrt(2.0), math.inf), math.inf)

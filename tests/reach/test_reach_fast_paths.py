@@ -437,3 +437,40 @@ def test_early_exit_keeps_the_first_violation(N, K, seed, w, form, pick):
                 assert fa[0] == fb[0]
                 assert a[fa[0]] == b[fb[0]]
                 np.testing.assert_array_equal(a[: fa[0]] > threshold, True)
+
+
+# ----------------------------------------------------------------- folded tier 0
+def _exact_segment_distance_sq(a, b):
+    """Squared distance from the origin to the segment [a, b], in rationals."""
+    a = [Fraction(float(v)) for v in a]
+    e = [Fraction(float(b[0])) - a[0], Fraction(float(b[1])) - a[1]]
+    ee = e[0] * e[0] + e[1] * e[1]
+    t = Fraction(0) if ee == 0 else min(max(-(a[0] * e[0] + a[1] * e[1]) / ee, Fraction(0)), Fraction(1))
+    q = (a[0] + t * e[0], a[1] + t * e[1])
+    return q[0] * q[0] + q[1] * q[1]
+
+
+COORD = st.one_of(
+    st.floats(-1e3, 1e3, allow_nan=False),
+    st.floats(-1e-150, 1e-150, allow_nan=False),
+    st.floats(-1e150, 1e150, allow_nan=False),
+    st.sampled_from([0.0, 1.0, -1.0, 1.7, 5e-324]),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(st.tuples(COORD, COORD, COORD, COORD, st.floats(0.0, 1e3)), min_size=1, max_size=6))
+def test_segment_tier0_is_a_lower_bound_of_the_stadium_distance(entries):
+    """``_segment_tier0(a, b, r)`` never exceeds the exact distance from the origin to
+    the points within ``r`` of the segment [a, b] (which contains conv(D_k ∪ D_{k+1}))."""
+    from reach.reachability import _segment_tier0
+
+    arr = np.array(entries, dtype=np.float64)
+    with np.errstate(all="ignore"):
+        out = _segment_tier0(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4])
+    for (ax, ay, bx, by, r), bound in zip(entries, out, strict=True):
+        if not np.isfinite(bound) or bound <= 0.0:
+            continue  # says nothing (or -inf on overflow)
+        # bound > 0 claims dist(0, [a, b]) - r >= bound, i.e. (bound + r)^2 <= dist^2.
+        lhs = Fraction(float(bound)) + Fraction(float(r))
+        assert lhs * lhs <= _exact_segment_distance_sq((ax, ay), (bx, by))
