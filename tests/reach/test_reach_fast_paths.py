@@ -474,3 +474,31 @@ def test_segment_tier0_is_a_lower_bound_of_the_stadium_distance(entries):
         # bound > 0 claims dist(0, [a, b]) - r >= bound, i.e. (bound + r)^2 <= dist^2.
         lhs = Fraction(float(bound)) + Fraction(float(r))
         assert lhs * lhs <= _exact_segment_distance_sq((ax, ay), (bx, by))
+
+
+# ----------------------------------------------------------------- pair differences
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 7), st.integers(1, 6), SEEDS, st.booleans(), st.sampled_from([0.0, 0.02]),
+       st.sampled_from([(0, 1), (2, 3), (1, 3), (3, 0), (0, 1, 2)]))
+def test_pair_difference_written_in_place_is_bit_identical(N, K, seed, per_agent, w, dims):
+    """The in-place pair difference equals the former concatenation
+    ``[gi, gw, -gj, -gw, 2 diag(err)]`` (and centre difference) bit for bit."""
+    rng = np.random.default_rng(seed)
+    system = BlockLinearSystem.double_integrator(0.3, N)
+    G0 = rng.normal(size=(N, 4, 3)) if per_agent else rng.normal(size=(4, 3))
+    W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
+    seq = BlockReachPlan(system, K, G0, W).propagate(rng.normal(size=4 * N), rng.normal(size=(K, 2 * N)))
+    B = 7
+    steps = rng.integers(0, K + 1, B)
+    ia, ja = rng.integers(0, N, B), rng.integers(0, N, B)
+    d = list(dims)
+    g = (lambda i: np.zeros_like(i)) if seq.shared_generators else (lambda i: i)
+    ref_c = seq.centers[steps, ia][:, d] - seq.centers[steps, ja][:, d]
+    e = 2.0 * seq.err[steps][:, d]
+    ref_G = np.concatenate([
+        seq.gens0[steps, g(ia)][:, d, :], seq.gens_w[steps][:, d, :], -seq.gens0[steps, g(ja)][:, d, :],
+        -seq.gens_w[steps][:, d, :], e[:, :, None] * np.eye(len(d))[None],
+    ], axis=2)
+    c, G = seq.pair_difference(steps, ia, ja, dims)
+    np.testing.assert_array_equal(c, ref_c)
+    np.testing.assert_array_equal(G, ref_G)
