@@ -28,93 +28,67 @@ __all__ = [
 ]
 
 
-def _canonical_xy(
-    G: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
-    """Flip generators into the upper half plane and sort them by angle.
-
-    Returns the sorted flipped generators' coordinates ``hx, hy`` (B, m), the flip
-    signs (B, m) (+1 or -1, in original column order) and the sort order (B, m).
-    Coordinate arrays instead of a (B, 2, m) stack: fewer, contiguous numpy calls
-    (the batch is often a single small problem, where call overhead dominates).
-    """
-    gx = G[:, 0, :]
-    gy = G[:, 1, :]
-    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
-    sign = np.where(flip, -1.0, 1.0)
-    hx = gx * sign  # exact (a sign change), contiguous (B, m)
-    hy = gy * sign
-    # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
-    # two generators can only be mis-ordered when they are parallel to within ~1e-16
-    # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
-    # the rounding margin applied to every distance.
-    order = np.argsort(np.arctan2(hy, hx), axis=1, kind="stable")
-    B, m = order.shape
-    flat = order + (np.arange(B, dtype=np.intp) * m)[:, None]
-    return np.take(hx, flat), np.take(hy, flat), sign, order
-
-
 def _canonical_generators(
     G: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
     """Flip generators into the upper half plane and sort them by angle.
 
-    Returns the sorted flipped generators ``(B, 2, m)``, the flip signs ``(B, m)``
-    (+1 or -1, in original column order) and the sort order ``(B, m)``.
+    Returns the sorted flipped generators ``(B, 2, m)`` (contiguous), the flip signs
+    ``(B, m)`` (+1 or -1, in original column order) and the sort order ``(B, m)``.
     """
-    hx, hy, sign, order = _canonical_xy(G)
-    return np.stack([hx, hy], axis=1), sign, order
+    gx = G[:, 0, :]
+    gy = G[:, 1, :]
+    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
+    sign = np.where(flip, -1.0, 1.0)
+    H = G * sign[:, None, :]  # exact (a sign change)
+    # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
+    # two generators can only be mis-ordered when they are parallel to within ~1e-16
+    # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
+    # the rounding margin applied to every distance.
+    order = np.argsort(np.arctan2(H[:, 1, :], H[:, 0, :]), axis=1, kind="stable")
+    B, m = order.shape
+    # One gather for both coordinates: flat index (2 b + i) m + order[b, t].
+    base = np.arange(0, 2 * B * m, m, dtype=np.intp).reshape(B, 2, 1)
+    return np.take(H, order[:, None, :] + base), sign, order
 
 
-def _vertices_xy(
-    cx: NDArray[np.float64], cy: NDArray[np.float64], hx: NDArray[np.float64], hy: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Vertex coordinates ``(B, 2m)`` each from centres ``(B,)`` and sorted flipped
-    generators ``(B, m)`` (:func:`_canonical_xy`); see :func:`zonotope_vertices`."""
-    B, m = hx.shape
-    out = []
-    for c, h in ((cx, hx), (cy, hy)):
-        start = c - h.sum(axis=1)  # the lowest vertex
-        steps = 2.0 * np.cumsum(h, axis=1)
-        top = start + steps[:, -1]
-        V = np.empty((B, 2 * m))
-        V[:, 0] = start
-        V[:, 1:m] = start[:, None] + steps[:, :-1]
-        V[:, m] = top
-        V[:, m + 1 :] = top[:, None] - steps[:, :-1]
-        out.append(V)
-    return out[0], out[1]
+def _vertices(c: NDArray[np.float64], Hs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Vertices ``(B, 2, 2m)`` (coordinate-major) from centres ``(B, 2)`` and sorted
+    flipped generators ``(B, 2, m)`` (:func:`_canonical_generators`); see
+    :func:`zonotope_vertices`."""
+    B, _, m = Hs.shape
+    start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
+    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
+    top = start + steps[:, :, -1]
+    V = np.empty((B, 2, 2 * m))
+    V[:, :, 0] = start
+    V[:, :, 1:m] = start[:, :, None] + steps[:, :, :-1]
+    V[:, :, m] = top
+    V[:, :, m + 1 :] = top[:, :, None] - steps[:, :, :-1]
+    return V
 
 
-def _polygon_distance_xy(
-    Vx: NDArray[np.float64], Vy: NDArray[np.float64], qx: NDArray[np.float64], qy: NDArray[np.float64]
+def _polygon_distance(
+    V: NDArray[np.float64], q: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
-    """:func:`point_polygon_distance` on coordinate arrays: vertices ``(B, N)`` each,
-    query points ``(B,)`` each (the same arithmetic, operation by operation)."""
-    B, n = Vx.shape
-    Ex = np.empty((B, n))
-    Ey = np.empty((B, n))
-    Ex[:, :-1] = Vx[:, 1:] - Vx[:, :-1]
-    Ex[:, -1] = Vx[:, 0] - Vx[:, -1]
-    Ey[:, :-1] = Vy[:, 1:] - Vy[:, :-1]
-    Ey[:, -1] = Vy[:, 0] - Vy[:, -1]
-    Wx = qx[:, None] - Vx
-    Wy = qy[:, None] - Vy
+    """:func:`point_polygon_distance` on coordinate-major vertices ``(B, 2, N)`` and
+    query points ``(B, 2)`` (the same arithmetic, operation by operation, in fewer
+    numpy calls: the batch is often one small problem, where call overhead dominates)."""
+    B, _, n = V.shape
+    E = np.empty((B, 2, n))
+    E[:, :, :-1] = V[:, :, 1:] - V[:, :, :-1]
+    E[:, :, -1] = V[:, :, 0] - V[:, :, -1]
+    W = q[:, :, None] - V
     # Scale each problem by a power of two (exact) so that the products below neither
     # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
-    big = np.maximum(
-        np.maximum(np.abs(Wx).max(axis=1), np.abs(Wy).max(axis=1)),
-        np.maximum(np.abs(Ex).max(axis=1), np.abs(Ey).max(axis=1)),
-    )
-    _, ex = np.frexp(big)
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
     sc = np.ldexp(1.0, np.minimum(np.maximum(-ex, -1020), 1020))  # 2^1020 stays finite
-    sc2 = sc[:, None]
-    Ex *= sc2
-    Ey *= sc2
-    Wx *= sc2
-    Wy *= sc2
+    sc3 = sc[:, None, None]
+    E *= sc3
+    W *= sc3
+    Ex, Ey, Wx, Wy = E[:, 0], E[:, 1], W[:, 0], W[:, 1]
     cross = Ex * Wy - Ey * Wx
-    in_box = (Vx.min(axis=1) <= qx) & (qx <= Vx.max(axis=1)) & (Vy.min(axis=1) <= qy) & (qy <= Vy.max(axis=1))
+    in_box = ((V.min(axis=2) <= q) & (q <= V.max(axis=2))).all(axis=1)
     inside = (cross >= 0.0).all(axis=1) & in_box
     den = Ex * Ex + Ey * Ey
     num = Wx * Ex + Wy * Ey
@@ -176,9 +150,8 @@ def zonotope_vertices(
     of its generator segments, traversed by angle). In floats each coordinate is a
     sum of at most ``m + 1`` terms of magnitude ``|c| + sum |g|``.
     """
-    hx, hy, _, _ = _canonical_xy(G)
-    Vx, Vy = _vertices_xy(c[:, 0], c[:, 1], hx, hy)
-    return np.stack([Vx, Vy], axis=2)
+    Hs, _, _ = _canonical_generators(G)
+    return np.transpose(_vertices(c, Hs), (0, 2, 1))
 
 
 def point_polygon_distance(
@@ -211,9 +184,7 @@ def point_polygon_distance(
     the point-to-segment distance. The computed value overestimates the exact one by
     at most a few ulps of ``|q| + max |V|`` (see :func:`reach._tolerance.margin`).
     """
-    return _polygon_distance_xy(
-        np.ascontiguousarray(V[..., 0]), np.ascontiguousarray(V[..., 1]), q[:, 0], q[:, 1]
-    )
+    return _polygon_distance(np.transpose(V, (0, 2, 1)), q)
 
 
 def distance_margin(
@@ -268,8 +239,7 @@ class DistanceData(NamedTuple):
     s: NDArray[np.float64]
     sign: NDArray[np.float64]
     order: NDArray[np.intp]
-    Vx: NDArray[np.float64]
-    Vy: NDArray[np.float64]
+    V: NDArray[np.float64]  # (B, 2, 2m), coordinate-major
 
     def coefficients(self, b: int, c: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Row ``b`` of :func:`closest_point_coefficients` (``c``, ``q``: that row's
@@ -280,7 +250,7 @@ class DistanceData(NamedTuple):
             # Outside: the closest point lies on edge e between vertices e and e+1.
             coef_sorted = _edge_coefficients(e, float(self.s[b]), m)
         else:
-            coef_sorted = _inside_coefficients(np.stack([self.Vx[b], self.Vy[b]], axis=1), c, q, m)
+            coef_sorted = _inside_coefficients(self.V[b].T, c, q, m)
         coef = np.empty(m)
         coef[self.order[b]] = coef_sorted
         out: NDArray[np.float64] = np.minimum(np.maximum(coef * self.sign[b], -1.0), 1.0)
@@ -296,10 +266,10 @@ def zonotope_distance_data(
     ``point_polygon_distance(zonotope_vertices(c, G), q)[0]`` bit for bit (the same
     operations), without rounding margin.
     """
-    hx, hy, sign, order = _canonical_xy(G)
-    Vx, Vy = _vertices_xy(c[:, 0], c[:, 1], hx, hy)
-    dist, edge, s = _polygon_distance_xy(Vx, Vy, q[:, 0], q[:, 1])
-    return DistanceData(dist, edge, s, sign, order, Vx, Vy)
+    Hs, sign, order = _canonical_generators(G)
+    V = _vertices(c, Hs)
+    dist, edge, s = _polygon_distance(V, q)
+    return DistanceData(dist, edge, s, sign, order, V)
 
 
 def _inside_coefficients(
