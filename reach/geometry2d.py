@@ -69,11 +69,22 @@ def _vertices(c: NDArray[np.float64], Hs: NDArray[np.float64]) -> NDArray[np.flo
 
 
 def _polygon_distance(
-    V: NDArray[np.float64], q: NDArray[np.float64]
+    V: NDArray[np.float64], q: NDArray[np.float64], vertex_error: NDArray[np.float64] | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
     """:func:`point_polygon_distance` on coordinate-major vertices ``(B, 2, N)`` and
     query points ``(B, 2)`` (the same arithmetic, operation by operation, in fewer
-    numpy calls: the batch is often one small problem, where call overhead dominates)."""
+    numpy calls: the batch is often one small problem, where call overhead dominates).
+
+    ``vertex_error`` (B,): a bound on how far each computed vertex coordinate lies
+    from the exact polygon's (a zonotope's vertices are rounded sums). Then the inside
+    test allows each edge's cross product the rounding it can carry and the box test
+    that error, so that no point of the exact polygon is ever called outside: a
+    nearly degenerate edge (a tiny generator, or the closing edge, computed along two
+    rounding paths) can otherwise get a cross product of the wrong sign, and an
+    interior point would get the distance to its nearest edge instead of 0. Calling
+    a point within the rounding of an edge inside gives 0, which is a lower bound.
+    ``None``: the vertices are exact (a polygon given by its vertices).
+    """
     B, _, n = V.shape
     E = np.empty((B, 2, n))
     E[:, :, :-1] = V[:, :, 1:] - V[:, :, :-1]
@@ -88,8 +99,25 @@ def _polygon_distance(
     W *= sc3
     Ex, Ey, Wx, Wy = E[:, 0], E[:, 1], W[:, 0], W[:, 1]
     cross = Ex * Wy - Ey * Wx
-    in_box = ((V.min(axis=2) <= q) & (q <= V.max(axis=2))).all(axis=1)
-    inside = (cross >= 0.0).all(axis=1) & in_box
+    if vertex_error is None:
+        in_box = ((V.min(axis=2) <= q) & (q <= V.max(axis=2))).all(axis=1)
+        inside = (cross >= 0.0).all(axis=1) & in_box
+    else:
+        # Exact vertex v, computed v' with |v' - v| <= e per coordinate: the exact edge
+        # and offset differ from the computed ones by at most 2e + u|E'| and
+        # e + u|W'| per coordinate, so the exact cross product differs from the
+        # computed one by at most (in the scaled units of E, W)
+        # 2 (2e + u|E|)(|W| + e + u|W|) + 2 |E| (e + u|W|) + 3 u |E| |W| (the products
+        # and the subtraction, |.| the 1-norms); 8 (e + u (|E| + |W|)) (|E| + |W| + 2e)
+        # bounds it, rounded up by the 1 + 2^-40 factor. An exact cross product >= 0
+        # (a point of the exact polygon) then never fails the test below.
+        e = (vertex_error * sc)[:, None]
+        e1 = np.abs(Ex) + np.abs(Ey)
+        w1 = np.abs(Wx) + np.abs(Wy)
+        slack = 8.0 * (e + tol.UNIT_ROUNDOFF * (e1 + w1)) * (e1 + w1 + 2.0 * e) * (1.0 + 2.0**-40)
+        eb = vertex_error[:, None]
+        in_box = ((V.min(axis=2) - eb <= q) & (q <= V.max(axis=2) + eb)).all(axis=1)
+        inside = (cross >= -slack).all(axis=1) & in_box
     den = Ex * Ex + Ey * Ey
     num = Wx * Ex + Wy * Ey
     pos = den > 0.0
@@ -268,8 +296,22 @@ def zonotope_distance_data(
     """
     Hs, sign, order = _canonical_generators(G)
     V = _vertices(c, Hs)
-    dist, edge, s = _polygon_distance(V, q)
+    dist, edge, s = _polygon_distance(V, q, vertex_error(c, G))
     return DistanceData(dist, edge, s, sign, order, V)
+
+
+def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A bound on the rounding of every computed vertex coordinate of
+    :func:`zonotope_vertices`, per zonotope (B,).
+
+    A vertex coordinate is ``c - sum h + 2 (h_1 + ... + h_t)`` (lower chain) or that
+    top vertex minus ``2 (h_1 + ... + h_t)`` (upper chain), summed along at most
+    ``m + 3`` roundings of terms no larger than ``|c| + 5 sum |h|``:
+    ``gamma_(m+4) (|c| + 5 sum_j |g_j|)`` (the largest coordinate), rounded up.
+    """
+    m = G.shape[2]
+    mag = np.abs(c).max(axis=1) + 5.0 * np.abs(G).sum(axis=2).max(axis=1)
+    return tol.round_up(tol.gamma(m + 4) * mag, 2)
 
 
 def _inside_coefficients(

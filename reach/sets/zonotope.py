@@ -167,9 +167,10 @@ class Zonotope(ConvexSet):
         return frozen(V if H.shape[1] > 1 else V[[0, 1]])
 
     def _distance_computed(self, x: NDArray[np.float64]) -> float:
-        V = geometry2d.zonotope_vertices(self._c[None, :], self._G[None, :, :])
-        dist, _, _ = geometry2d.point_polygon_distance(V, x[None, :])
-        return float(dist[0])
+        # The vertices are rounded sums: the inside test allows for their rounding
+        # (geometry2d.zonotope_distance_data), so no point of Z is called outside.
+        data = geometry2d.zonotope_distance_data(self._c[None, :], self._G[None, :, :], x[None, :])
+        return float(data.dist[0])
 
     def _distance_margin(self, x: NDArray[np.float64]) -> float:
         return float(geometry2d.distance_margin(self._c[None, :], self._G[None, :, :], x[None, :])[0])

@@ -172,11 +172,19 @@ def test_geometry_on_coordinate_arrays_is_bit_identical(batch):
     np.testing.assert_array_equal(V + 0.0, V_ref + 0.0)  # + 0.0: -0.0 and 0.0 alike
     for got, want in zip(geometry2d.point_polygon_distance(V_ref, q), _ref_distance(V_ref, q), strict=True):
         np.testing.assert_array_equal(got, want)
+    # The zonotope path's inside test allows for the vertices' rounding: it may call
+    # a point inside (distance 0) that the exact-vertex test calls outside, never the
+    # reverse, and agrees bit for bit wherever both call it outside.
+    ref_dist, ref_edge, _ = _ref_distance(V_ref, q)
+    data = geometry2d.zonotope_distance_data(c, G, q)
+    assert np.all((data.edge == ref_edge) | (data.edge == -1))
+    same = data.edge == ref_edge
+    np.testing.assert_array_equal(data.dist[same], ref_dist[same])
+    np.testing.assert_array_equal(data.dist[~same], 0.0)
     with np.errstate(all="ignore"):
         want = _ref_coefficients(c, G, q)
-    np.testing.assert_array_equal(geometry2d.closest_point_coefficients(c, G, q), want)
-    data = geometry2d.zonotope_distance_data(c, G, q)
-    np.testing.assert_array_equal(data.dist, _ref_distance(V_ref, q)[0])
+    got = geometry2d.closest_point_coefficients(c, G, q)
+    np.testing.assert_array_equal(got[same], want[same])
 
 
 # ----------------------------------------------------------------- reach scenes
@@ -502,3 +510,45 @@ def test_pair_difference_written_in_place_is_bit_identical(N, K, seed, per_agent
     c, G = seq.pair_difference(steps, ia, ja, dims)
     np.testing.assert_array_equal(c, ref_c)
     np.testing.assert_array_equal(G, ref_G)
+
+
+# ----------------------------------------------------------------- inside test
+@settings(max_examples=300, deadline=None)
+@given(SEEDS, st.integers(1, 8), st.sampled_from([1e-15, 1e-300, 2e-168, 0.0]),
+       st.sampled_from([1.0, 10.0, 1e3, 1e-3]), st.booleans())
+def test_points_of_the_zonotope_are_never_called_outside(seed, m, tiny, scale, axis):
+    """Regression: a nearly degenerate edge (a tiny generator tied in angle with a
+    large one, e.g. the rounding radius's diagonal columns beside a box's generators,
+    or the closing edge) used to get a cross product of the wrong sign, and a point
+    inside the zonotope got the distance to its nearest edge: an unsound lower bound.
+    Every point ``c + G a`` (``|a| < 1``) must now be at computed distance 0 (or
+    within the margin), and ``Zonotope.contains`` it."""
+    from reach.sets import Zonotope
+
+    rng = np.random.default_rng(seed)
+    G = np.zeros((1, 2, m + 2))
+    if axis:
+        ax = rng.integers(0, 2, m)
+        G[0, ax, np.arange(m)] = rng.uniform(0.01, 1, m) * rng.choice([-1, 1], m)
+    else:
+        G[0, :, :m] = rng.normal(size=(2, m))
+    G[0, 0, m], G[0, 1, m + 1] = tiny, tiny
+    G *= scale
+    c = rng.normal(size=(1, 2)) * scale * rng.choice([1.0, 100.0])
+    for _ in range(20):
+        a = rng.uniform(-0.999, 0.999, size=m + 2)
+        q = (c[0] + G[0] @ a)[None]
+        data = geometry2d.zonotope_distance_data(c, G, q)
+        assert data.dist[0] <= geometry2d.distance_margin(c, G, q)[0]
+        assert Zonotope(c[0], G[0]).contains(q[0])
+
+
+def test_contract_example_is_contained():
+    """The example that exposed the wrong-sign edge (tests/contracts)."""
+    from reach.sets import Zonotope
+
+    Z = Zonotope(np.array([0.0, 1.00001]),
+                 np.array([[0.0, 1.0, 0.0, 1.0, 1.0], [1.0, 1.0, 2.3449251044860072e-168, 1.0, 1.0]]))
+    x = np.array([-0.8449168733699428, -0.03580319372688634])
+    assert Z.contains(x)
+    assert Z.distance(x) == 0.0
