@@ -111,10 +111,12 @@ def _polygon_distance(
         # and the subtraction, |.| the 1-norms); 8 (e + u (|E| + |W|)) (|E| + |W| + 2e)
         # bounds it, rounded up by the 1 + 2^-40 factor. An exact cross product >= 0
         # (a point of the exact polygon) then never fails the test below.
-        e = (vertex_error * sc)[:, None]
-        e1 = np.abs(Ex) + np.abs(Ey)
-        w1 = np.abs(Wx) + np.abs(Wy)
-        slack = 8.0 * (e + tol.UNIT_ROUNDOFF * (e1 + w1)) * (e1 + w1 + 2.0 * e) * (1.0 + 2.0**-40)
+        # (An overflow to inf calls the point inside: distance 0, still a lower bound.)
+        with np.errstate(over="ignore"):
+            e = (vertex_error * sc)[:, None]
+            e1 = np.abs(Ex) + np.abs(Ey)
+            w1 = np.abs(Wx) + np.abs(Wy)
+            slack = 8.0 * (e + tol.UNIT_ROUNDOFF * (e1 + w1)) * (e1 + w1 + 2.0 * e) * (1.0 + 2.0**-40)
         eb = vertex_error[:, None]
         in_box = ((V.min(axis=2) - eb <= q) & (q <= V.max(axis=2) + eb)).all(axis=1)
         inside = (cross >= -slack).all(axis=1) & in_box
