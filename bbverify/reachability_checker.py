@@ -48,7 +48,11 @@ from bbverify.plant import LinearPlant, SafetySpec
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Counterexample
 from reach import geometry2d
-from reach.reachability import BlockLinearSystem, BlockReachSequence
+from reach.reachability import (
+    BlockLinearSystem,
+    BlockReachSequence,
+    direction_distance_bound,
+)
 from reach.sets import Box, Zonotope
 
 __all__ = ["GRID_KINDS", "ReachabilityChecker", "add_arguments", "grid_scene", "robot_scene", "run"]
@@ -214,9 +218,14 @@ class ReachabilityChecker:
         dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
         term_margin = float(dp_min.min()) - spec.d_min
         if not (term_margin > 0.0 and dv_min.min() >= 0.0):
-            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
-            W[bad] = self._terminal_directions(seq)[bad]
-            dp_min, dv_min = terminal_lower_bounds(seq, spec, W)
+            # Only the pairs whose first guess failed are searched and re-bounded
+            # (the kernel re-derives every pair's bound from the final directions).
+            redo = np.nonzero(~((dp_min > spec.d_min) & (dv_min >= 0.0)))[0]
+            W[redo] = self._terminal_directions(seq, redo)
+            m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
+                seq.horizon, ia[redo], ja[redo], W[redo], (spec.position_dims, spec.velocity_dims)
+            )
+            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W[redo]), m[1]
             term_margin = float(dp_min.min()) - spec.d_min
             bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
@@ -348,7 +357,7 @@ class ReachabilityChecker:
         out: FloatArray = (Q / np.maximum(np.hypot(Q[0], Q[1]), 1e-300)).sum(axis=1).T  # (P, 2)
         return out
 
-    def _terminal_directions(self, seq: BlockReachSequence) -> FloatArray:
+    def _terminal_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
         """Pick a direction per pair for the terminal certificate (untrusted search).
 
         Tier 0 (closed form): with ``R_p, R_v`` the pair's radius bounds, the unit
@@ -358,17 +367,17 @@ class ReachabilityChecker:
         the exact supports.
         """
         spec = self.spec
-        ia, ja = self._I, self._J
+        ia, ja = self._I[ps], self._J[ps]
         K = seq.horizon
-        C = seq.pair_differences_at(K, ia, ja).T  # (P, s)
+        C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
         Rv = 2.0 * seq._radius(spec.velocity_dims)[K].max() + seq.margin[K]
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ha = np.arccos(np.clip(Rv / na, -1.0, 1.0))
-            hb = np.arccos(np.clip((spec.d_min + Rp) / nb, -1.0, 1.0))
+        with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
+            ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))
+            hb = np.arccos(np.minimum(np.maximum((spec.d_min + Rp) / nb, -1.0), 1.0))
         ta = np.arctan2(dv[:, 1], dv[:, 0])
         # Signed angle from dv to dp in (-pi, pi].
         delta = np.arctan2(dv[:, 0] * dp[:, 1] - dv[:, 1] * dp[:, 0], (dv * dp).sum(axis=1))
@@ -378,19 +387,28 @@ class ReachabilityChecker:
         theta = ta + 0.5 * (lo + hi)
         W = np.stack([np.cos(theta), np.sin(theta)], axis=1)
         if not ok.all():
-            W[~ok] = self._grid_directions(seq, np.nonzero(~ok)[0])
+            W[~ok] = self._grid_directions(seq, ps[~ok])
         return W
 
     def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
         spec = self.spec
-        theta = np.linspace(-np.pi, np.pi, 256, endpoint=False)
-        grid = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (G, 2)
+        grid = _TERMINAL_GRID  # (G, 2)
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
         ia, ja = self._I[ps], self._J[ps]
         scores = []
+        K = seq.horizon
+        gens = seq.plan.gens_cat
+        C = seq.pair_differences_at(K, ia, ja)  # (s, B)
         for dims in (spec.position_dims, spec.velocity_dims):
-            c, G = seq.pair_difference(steps, ia, ja, dims)
-            scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
+            d = list(dims)
+            if gens is not None:
+                # Shared generator shape: the support part, 2 sum_g |w . g| plus the
+                # rounding box, is the same for every pair; one row per direction.
+                spread = 2.0 * np.abs(grid @ gens[K][d]).sum(axis=1) + 2.0 * (np.abs(grid) @ seq.err[K][d])
+                scores.append(C[d].T @ grid.T - spread)
+            else:
+                c, G = seq.pair_difference(steps, ia, ja, dims)
+                scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         out: FloatArray = grid[np.argmax(score, axis=1)]
         return out
@@ -403,8 +421,8 @@ class ReachabilityChecker:
         replay the closest point of the difference set (UNSAFE only when replayed)."""
         spec = self.spec
         i, j = int(self._I[p]), int(self._J[p])
-        c, G = seq.pair_difference(np.array([k]), np.array([i]), np.array([j]), spec.position_dims)
-        alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+        # The exact tier's vertices for this entry are reused when it computed them.
+        alpha = seq.closest_point_coefficients_at(k, i, j, spec.position_dims)
         a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
         x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
         trace = self._replay(x_true, U, w_seq, k)
@@ -431,8 +449,7 @@ class ReachabilityChecker:
         best = np.inf
         best_trace: list[FloatArray] | None = None
         for step in (k, k + 1):
-            c, G = seq.pair_difference(np.array([step]), np.array([i]), np.array([j]), spec.position_dims)
-            alpha = geometry2d.closest_point_coefficients(c, G, np.zeros((1, 2)))[0]
+            alpha = seq.closest_point_coefficients_at(step, i, j, spec.position_dims)
             a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
             x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
             trace = self._replay(x_true, U, w_seq, k + 1)
@@ -522,6 +539,14 @@ class ReachabilityChecker:
         if not np.isfinite(states[-1]).all():
             raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
+
+
+#: The terminal search's grid of 256 unit directions (read-only, built once).
+_TERMINAL_GRID = np.stack(
+    [np.cos(np.linspace(-np.pi, np.pi, 256, endpoint=False)), np.sin(np.linspace(-np.pi, np.pi, 256, endpoint=False))],
+    axis=1,
+)
+_TERMINAL_GRID.flags.writeable = False
 
 
 # ---------------------------------------------------------------------- robot scene

@@ -11,6 +11,8 @@ and generators ``G`` of shape ``(B, 2, m)``, one generator per column.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -31,22 +33,103 @@ def _canonical_generators(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
     """Flip generators into the upper half plane and sort them by angle.
 
-    Returns the sorted flipped generators ``(B, 2, m)``, the flip signs ``(B, m)``
-    (+1 or -1, in original column order) and the sort order ``(B, m)``.
+    Returns the sorted flipped generators ``(B, 2, m)`` (contiguous), the flip signs
+    ``(B, m)`` (+1 or -1, in original column order) and the sort order ``(B, m)``.
     """
     gx = G[:, 0, :]
     gy = G[:, 1, :]
     flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
     sign = np.where(flip, -1.0, 1.0)
-    H = G * sign[:, None, :]
+    H = G * sign[:, None, :]  # exact (a sign change)
     # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
     # two generators can only be mis-ordered when they are parallel to within ~1e-16
     # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
     # the rounding margin applied to every distance.
-    ang = np.arctan2(H[:, 1, :], H[:, 0, :])
-    order = np.argsort(ang, axis=1, kind="stable")
-    Hs = np.take_along_axis(H, order[:, None, :], axis=2)
-    return Hs, sign, order
+    order = np.argsort(np.arctan2(H[:, 1, :], H[:, 0, :]), axis=1, kind="stable")
+    B, m = order.shape
+    # One gather for both coordinates: flat index (2 b + i) m + order[b, t].
+    base = np.arange(0, 2 * B * m, m, dtype=np.intp).reshape(B, 2, 1)
+    return np.take(H, order[:, None, :] + base), sign, order
+
+
+def _vertices(c: NDArray[np.float64], Hs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Vertices ``(B, 2, 2m)`` (coordinate-major) from centres ``(B, 2)`` and sorted
+    flipped generators ``(B, 2, m)`` (:func:`_canonical_generators`); see
+    :func:`zonotope_vertices`."""
+    B, _, m = Hs.shape
+    start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
+    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
+    top = start + steps[:, :, -1]
+    V = np.empty((B, 2, 2 * m))
+    V[:, :, 0] = start
+    V[:, :, 1:m] = start[:, :, None] + steps[:, :, :-1]
+    V[:, :, m] = top
+    V[:, :, m + 1 :] = top[:, :, None] - steps[:, :, :-1]
+    return V
+
+
+def _polygon_distance(
+    V: NDArray[np.float64], q: NDArray[np.float64], vertex_error: NDArray[np.float64] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+    """:func:`point_polygon_distance` on coordinate-major vertices ``(B, 2, N)`` and
+    query points ``(B, 2)`` (the same arithmetic, operation by operation, in fewer
+    numpy calls: the batch is often one small problem, where call overhead dominates).
+
+    ``vertex_error`` (B,): a bound on how far each computed vertex coordinate lies
+    from the exact polygon's (a zonotope's vertices are rounded sums). Then the inside
+    test allows each edge's cross product the rounding it can carry and the box test
+    that error, so that no point of the exact polygon is ever called outside: a
+    nearly degenerate edge (a tiny generator, or the closing edge, computed along two
+    rounding paths) can otherwise get a cross product of the wrong sign, and an
+    interior point would get the distance to its nearest edge instead of 0. Calling
+    a point within the rounding of an edge inside gives 0, which is a lower bound.
+    ``None``: the vertices are exact (a polygon given by its vertices).
+    """
+    B, _, n = V.shape
+    E = np.empty((B, 2, n))
+    E[:, :, :-1] = V[:, :, 1:] - V[:, :, :-1]
+    E[:, :, -1] = V[:, :, 0] - V[:, :, -1]
+    W = q[:, :, None] - V
+    # Scale each problem by a power of two (exact) so that the products below neither
+    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
+    sc = np.ldexp(1.0, np.minimum(np.maximum(-ex, -1020), 1020))  # 2^1020 stays finite
+    sc3 = sc[:, None, None]
+    E *= sc3
+    W *= sc3
+    Ex, Ey, Wx, Wy = E[:, 0], E[:, 1], W[:, 0], W[:, 1]
+    cross = Ex * Wy - Ey * Wx
+    if vertex_error is None:
+        in_box = ((V.min(axis=2) <= q) & (q <= V.max(axis=2))).all(axis=1)
+        inside = (cross >= 0.0).all(axis=1) & in_box
+    else:
+        # Exact vertex v, computed v' with |v' - v| <= e per coordinate: the exact edge
+        # and offset differ from the computed ones by at most 2e + u|E'| and
+        # e + u|W'| per coordinate, so the exact cross product differs from the
+        # computed one by at most (in the scaled units of E, W)
+        # 2 (2e + u|E|)(|W| + e + u|W|) + 2 |E| (e + u|W|) + 3 u |E| |W| (the products
+        # and the subtraction, |.| the 1-norms); 8 (e + u (|E| + |W|)) (|E| + |W| + 2e)
+        # bounds it, rounded up by the 1 + 2^-40 factor. An exact cross product >= 0
+        # (a point of the exact polygon) then never fails the test below.
+        # (An overflow to inf calls the point inside: distance 0, still a lower bound.)
+        with np.errstate(over="ignore"):
+            e = (vertex_error * sc)[:, None]
+            e1 = np.abs(Ex) + np.abs(Ey)
+            w1 = np.abs(Wx) + np.abs(Wy)
+            slack = 8.0 * (e + tol.UNIT_ROUNDOFF * (e1 + w1)) * (e1 + w1 + 2.0 * e) * (1.0 + 2.0**-40)
+        eb = vertex_error[:, None]
+        in_box = ((V.min(axis=2) - eb <= q) & (q <= V.max(axis=2) + eb)).all(axis=1)
+        inside = (cross >= -slack).all(axis=1) & in_box
+    den = Ex * Ex + Ey * Ey
+    num = Wx * Ex + Wy * Ey
+    pos = den > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+    d = np.hypot(Wx - s * Ex, Wy - s * Ey)  # hypot: no underflow of tiny distances
+    edge = np.argmin(d, axis=1)
+    flat = edge + np.arange(B, dtype=np.intp) * n
+    dist = np.where(inside, 0.0, np.take(d, flat) / sc)
+    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, np.take(s, flat))
 
 
 def merged_generators(G: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -98,16 +181,7 @@ def zonotope_vertices(
     sum of at most ``m + 1`` terms of magnitude ``|c| + sum |g|``.
     """
     Hs, _, _ = _canonical_generators(G)
-    B, _, _m = Hs.shape
-    start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
-    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
-    lower = start[:, :, None] + np.concatenate(
-        [np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2
-    )
-    top = start + steps[:, :, -1]
-    upper = top[:, :, None] - np.concatenate([np.zeros((B, 2, 1)), steps[:, :, :-1]], axis=2)
-    V = np.concatenate([lower, upper], axis=2)  # (B, 2, 2m)
-    return np.transpose(V, (0, 2, 1))
+    return np.transpose(_vertices(c, Hs), (0, 2, 1))
 
 
 def point_polygon_distance(
@@ -140,27 +214,7 @@ def point_polygon_distance(
     the point-to-segment distance. The computed value overestimates the exact one by
     at most a few ulps of ``|q| + max |V|`` (see :func:`reach._tolerance.margin`).
     """
-    E = np.roll(V, -1, axis=1) - V  # (B, N, 2)
-    W = q[:, None, :] - V
-    # Scale each problem by a power of two (exact) so that the products below neither
-    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
-    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
-    sc = np.ldexp(1.0, -np.clip(ex, -1020, 1020))[:, None, None]  # 2^1020 stays finite
-    E = E * sc
-    W = W * sc
-    cross = E[..., 0] * W[..., 1] - E[..., 1] * W[..., 0]
-    in_box = np.all((V.min(axis=1) <= q) & (q <= V.max(axis=1)), axis=1)
-    inside = np.all(cross >= 0.0, axis=1) & in_box
-    den = np.einsum("bni,bni->bn", E, E)
-    num = np.einsum("bni,bni->bn", W, E)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(den > 0.0, np.clip(num / np.where(den > 0.0, den, 1.0), 0.0, 1.0), 0.0)
-    D = W - s[..., None] * E
-    d = np.hypot(D[..., 0], D[..., 1])  # hypot: no underflow of tiny distances
-    edge = np.argmin(d, axis=1)
-    idx = np.arange(V.shape[0])
-    dist = np.where(inside, 0.0, d[idx, edge] / sc[:, 0, 0])
-    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, s[idx, edge])
+    return _polygon_distance(np.transpose(V, (0, 2, 1)), q)
 
 
 def distance_margin(
@@ -196,56 +250,116 @@ def closest_point_coefficients(
     numpy.ndarray, shape (B, m)
         Coefficients in the original column order and orientation.
     """
+    data = zonotope_distance_data(c, G, q)
+    out = np.empty((c.shape[0], G.shape[2]))
+    for b in range(c.shape[0]):
+        out[b] = data.coefficients(b, c[b], q[b])
+    return out
+
+
+class DistanceData(NamedTuple):
+    """Everything :func:`zonotope_distance_data` computed for a batch of planar
+    zonotopes and query points: the computed distances (no margin) with the closest
+    edges and edge positions (:func:`point_polygon_distance`), and the canonical
+    generators and vertices they came from, so that a closest point's coefficients
+    (:meth:`coefficients`) need no second pass."""
+
+    dist: NDArray[np.float64]
+    edge: NDArray[np.intp]
+    s: NDArray[np.float64]
+    sign: NDArray[np.float64]
+    order: NDArray[np.intp]
+    V: NDArray[np.float64]  # (B, 2, 2m), coordinate-major
+
+    def coefficients(self, b: int, c: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Row ``b`` of :func:`closest_point_coefficients` (``c``, ``q``: that row's
+        centre and query point, shape (2,)), from the stored data."""
+        m = self.order.shape[1]
+        e = int(self.edge[b])
+        if e >= 0:
+            # Outside: the closest point lies on edge e between vertices e and e+1.
+            coef_sorted = _edge_coefficients(e, float(self.s[b]), m)
+        else:
+            coef_sorted = _inside_coefficients(self.V[b].T, c, q, m)
+        coef = np.empty(m)
+        coef[self.order[b]] = coef_sorted
+        out: NDArray[np.float64] = np.minimum(np.maximum(coef * self.sign[b], -1.0), 1.0)
+        return out
+
+
+def zonotope_distance_data(
+    c: NDArray[np.float64], G: NDArray[np.float64], q: NDArray[np.float64]
+) -> DistanceData:
+    """Distances from ``q`` to planar zonotopes ``(c, G)`` with the data behind them.
+
+    ``c`` (B, 2), ``G`` (B, 2, m), ``q`` (B, 2). ``dist`` equals
+    ``point_polygon_distance(zonotope_vertices(c, G), q)[0]`` bit for bit (the same
+    operations), without rounding margin.
+    """
     Hs, sign, order = _canonical_generators(G)
-    B, _, m = Hs.shape
-    V = zonotope_vertices(c, G)
-    _dist, edge, s = point_polygon_distance(V, q)
-    coef_sorted = np.empty((B, m))
-    inside = edge < 0
-    # Outside: the closest point lies on edge t between vertices t and t+1.
-    for b in np.nonzero(~inside)[0]:
-        coef_sorted[b] = _edge_coefficients(int(edge[b]), float(s[b]), m)
-    # Inside: q = c + lam (p - c) with p the exit point of the ray from c through q,
-    # so alpha(q) = lam alpha(p) (alpha(c) = 0).
-    for b in np.nonzero(inside)[0]:
-        d = q[b] - c[b]
-        nd = float(np.hypot(d[0], d[1]))
-        if nd == 0.0:
-            coef_sorted[b] = 0.0
-            continue
-        Vb = V[b]
-        E = np.roll(Vb, -1, axis=0) - Vb
-        best_key: tuple[float, float] = (np.inf, np.inf)
-        best_t, best_s, best_mu = -1, 0.0, 1.0
-        for t in range(2 * m):
-            # Solve c + mu d = Vb[t] + s E[t] for (mu, s) by Cramer's rule.
-            den = d[1] * E[t, 0] - d[0] * E[t, 1]
-            if den == 0.0:
-                continue
-            r = Vb[t] - c[b]
-            mu = (r[1] * E[t, 0] - r[0] * E[t, 1]) / den
-            st = (d[0] * r[1] - d[1] * r[0]) / den
-            if not mu > 0.0:
-                continue
-            # The exit edge has st in [0, 1]; rounding at a vertex may push it a hair
-            # outside, so rank by the violation first, then by the exit distance.
-            key = (max(-st, st - 1.0, 0.0), mu)
-            if key < best_key:
-                best_key, best_t, best_s, best_mu = key, t, min(max(st, 0.0), 1.0), mu
-        if best_t < 0:
-            # Degenerate polygon (a segment) with the ray along it: q lies on the
-            # boundary, so the nearest edge point is q itself.
-            W = q[b] - Vb
-            den = np.einsum("ni,ni->n", E, E)
+    V = _vertices(c, Hs)
+    dist, edge, s = _polygon_distance(V, q, vertex_error(c, G))
+    return DistanceData(dist, edge, s, sign, order, V)
+
+
+def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A bound on the rounding of every computed vertex coordinate of
+    :func:`zonotope_vertices`, per zonotope (B,).
+
+    A vertex coordinate is ``c - sum h + 2 (h_1 + ... + h_t)`` (lower chain) or that
+    top vertex minus ``2 (h_1 + ... + h_t)`` (upper chain), summed along at most
+    ``m + 3`` roundings of terms no larger than ``|c| + 5 sum |h|``:
+    ``gamma_(m+4) (|c| + 5 sum_j |g_j|)`` (the largest coordinate), rounded up.
+    """
+    m = G.shape[2]
+    mag = np.abs(c).max(axis=1) + 5.0 * np.abs(G).sum(axis=2).max(axis=1)
+    return tol.round_up(tol.gamma(m + 4) * mag, 2)
+
+
+def _inside_coefficients(
+    Vb: NDArray[np.float64], c: NDArray[np.float64], q: NDArray[np.float64], m: int
+) -> NDArray[np.float64]:
+    """Sorted-order coefficients of ``q`` inside the zonotope with vertices ``Vb`` (2m, 2).
+
+    ``q = c + lam (p - c)`` with ``p`` the exit point of the ray from ``c`` through
+    ``q``, so ``alpha(q) = lam alpha(p)`` (``alpha(c) = 0``).
+    """
+    d = q - c
+    nd = float(np.hypot(d[0], d[1]))
+    if nd == 0.0:
+        return np.zeros(m)
+    E = np.empty_like(Vb)  # E[t] = Vb[t+1] - Vb[t], cyclic
+    E[:-1] = Vb[1:] - Vb[:-1]
+    E[-1] = Vb[0] - Vb[-1]
+    # Solve c + mu d = Vb[t] + s E[t] for (mu, s) by Cramer's rule, every edge t
+    # at once (the same operations per edge as a scalar loop).
+    r = Vb - c
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        den = d[1] * E[:, 0] - d[0] * E[:, 1]
+        mu = (r[:, 1] * E[:, 0] - r[:, 0] * E[:, 1]) / den
+        st = (d[0] * r[:, 1] - d[1] * r[:, 0]) / den
+        # The exit edge has st in [0, 1]; rounding at a vertex may push it a hair
+        # outside, so rank by the violation first, then by the exit distance:
+        # the lexicographically smallest (violation, mu) over the edges with
+        # den != 0 and mu > 0, the first edge among ties.
+        viol = np.maximum(np.maximum(-st, st - 1.0), 0.0)
+    ok = (den != 0.0) & (mu > 0.0) & ~np.isnan(viol) & ((viol < np.inf) | (mu < np.inf))
+    cand = np.nonzero(ok)[0]
+    best_t = -1
+    if cand.size:
+        best_t = int(cand[np.lexsort((mu[cand], viol[cand]))[0]])
+        best_s, best_mu = min(max(float(st[best_t]), 0.0), 1.0), float(mu[best_t])
+    if best_t < 0:
+        # Degenerate polygon (a segment) with the ray along it: q lies on the
+        # boundary, so the nearest edge point is q itself.
+        W = q - Vb
+        den = np.einsum("ni,ni->n", E, E)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             st_all = np.clip(np.einsum("ni,ni->n", W, E) / np.where(den > 0.0, den, 1.0), 0.0, 1.0)
-            dd = np.hypot(*(W - st_all[:, None] * E).T)
-            t = int(np.argmin(dd))
-            coef_sorted[b] = _edge_coefficients(t, float(st_all[t]), m)
-            continue
-        coef_sorted[b] = _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
-    coef = np.empty((B, m))
-    np.put_along_axis(coef, order, coef_sorted, axis=1)
-    return np.clip(coef * sign, -1.0, 1.0)
+        dd = np.hypot(*(W - st_all[:, None] * E).T)
+        t = int(np.argmin(dd))
+        return _edge_coefficients(t, float(st_all[t]), m)
+    return _edge_coefficients(best_t, best_s, m) / max(best_mu, 1.0)
 
 
 def _edge_coefficients(t: int, s: float, m: int) -> NDArray[np.float64]:
@@ -299,7 +413,7 @@ def _segment_xy(
     with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
         big = np.maximum(np.maximum(np.abs(ax), np.abs(ay)), np.maximum(np.abs(ex), np.abs(ey)))
         _, expo = np.frexp(big)
-        sc = np.ldexp(1.0, -np.clip(expo, -1020, 1020))
+        sc = np.ldexp(1.0, np.minimum(np.maximum(-expo, -1020), 1020))  # -clip(expo, -1020, 1020)
         ax, ay, ex, ey = ax * sc, ay * sc, ex * sc, ey * sc
         bx, by = ax + ex, ay + ey
         ae = ax * ex + ay * ey

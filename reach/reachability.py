@@ -38,7 +38,7 @@ import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -581,7 +581,7 @@ class BlockReachSequence:
     margin: FloatArray = field(repr=False)
     err_max: FloatArray = field(repr=False)
     plan: BlockReachPlan = field(repr=False)
-    _cache: dict[str, tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]] = field(
+    _cache: dict[str, Any] = field(
         default_factory=dict, repr=False, compare=False
     )
 
@@ -598,7 +598,8 @@ class BlockReachSequence:
         """
         last = self._cache.get("last")
         if last is not None and last[0] is ia and last[1] is ja:
-            return last[2]  # the same read-only pair arrays as the previous call
+            hit: FloatArray = last[2]  # the same read-only pair arrays as the previous call
+            return hit
         # A gather and one subtraction per entry (exact up to the one rounding a
         # product with the +-1 incidence matrix also has), never a BLAS call whose
         # threads would fight the caller's.
@@ -774,15 +775,19 @@ class BlockReachSequence:
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
         P, dd = W.shape
         pdk = self.pair_differences_at(k, ia, ja)  # (s, P)
+        WT = np.ascontiguousarray(W.T)  # (dd, P): pairs along the contiguous axis
         # The coordinate groups' centre differences in one gather, (R, dd, P).
-        val = (W.T * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
+        val = (WT * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
         # Shared generator shape: both agents' independent copies give 2 sum |w . g|;
-        # one product against the coordinate groups side by side, (dd, R ng).
-        proj = np.abs(W @ self.plan.grouped_generators(k, tuple(dims_list))).reshape(P, R, -1).sum(axis=2)
-        w1 = np.abs(W).sum(axis=1)  # |w|_1 bounds |w . e| for |e|_inf <= max err
+        # one product against the coordinate groups side by side, Gg (dd, R ng), laid
+        # out (R ng, P) with the pairs on the contiguous axis, so that the sum over
+        # the generators runs across pairs (never a short reduction per pair).
+        T = self.plan.grouped_generators(k, tuple(dims_list)).T @ WT
+        proj = np.abs(T, out=T).reshape(R, -1, P).sum(axis=1)  # (R, P)
+        w1 = np.abs(WT).sum(axis=0)  # |w|_1 bounds |w . e| for |e|_inf <= max err
         # seq.margin[k] covers these sums for |w|_1 <= 2; scaled up for longer directions.
         margin = np.maximum(0.5 * w1, 1.0) * self.margin[k]
-        out: FloatArray = val - 2.0 * (proj.T + w1 * self.err_max[k]) - margin
+        out: FloatArray = val - 2.0 * (proj + w1 * self.err_max[k]) - margin
         return out
 
     def pair_difference(
@@ -810,16 +815,37 @@ class BlockReachSequence:
         to agent i's and agent j's initial states and disturbances
         (:meth:`split_coefficients`).
         """
-        d = list(dims)
-        ci = self.centers[steps, ia][:, d]
-        cj = self.centers[steps, ja][:, d]
-        gi = self.gens0[steps, self._g(ia)][:, d, :]
-        gj = self.gens0[steps, self._g(ja)][:, d, :]
-        gw = self.gens_w[steps][:, d, :]
+        d = _dims_index(tuple(dims))
+        dd = len(dims)
+        steps = np.asarray(steps, dtype=np.intp)
+        B = steps.shape[0]
+        p0, kq = self.gens0.shape[3], self.gens_w.shape[2]
+        # Columns written in place (no concatenation): the same numbers as
+        # [gi, gw, -gj, -gw, 2 diag(err)].
+        G = np.empty((B, dd, 2 * p0 + 2 * kq + dd))
+        shared = self.shared_generators
+        if isinstance(d, slice):  # views first, then gather only what is needed
+            cs = self.centers_t[:, d, :]
+            c = cs[steps, :, ia] - cs[steps, :, ja]  # (B, dd)
+            g0 = self.gens0[:, :, d, :]
+            gi = g0[steps, 0] if shared else g0[steps, ia]
+            gj = gi if shared else g0[steps, ja]
+            gw = self.gens_w[:, d, :][steps]
+        else:
+            c = self.centers[steps, ia][:, d] - self.centers[steps, ja][:, d]
+            gi = self.gens0[steps, self._g(ia)][:, d, :]
+            gj = gi if shared else self.gens0[steps, ja][:, d, :]
+            gw = self.gens_w[steps][:, d, :]
+        G[:, :, :p0] = gi
+        np.negative(gj, out=G[:, :, p0 + kq : 2 * p0 + kq])
+        G[:, :, p0 : p0 + kq] = gw
+        np.negative(gw, out=G[:, :, 2 * p0 + kq : 2 * p0 + 2 * kq])
+        tail = G[:, :, 2 * p0 + 2 * kq :]
+        tail[...] = 0.0
         e = 2.0 * self.err[steps][:, d]
-        eye = np.eye(len(d))
-        G = np.concatenate([gi, gw, -gj, -gw, e[:, :, None] * eye[None]], axis=2)
-        return ci - cj, G
+        for t in range(dd):
+            tail[:, t, t] = e[:, t]
+        return c, G
 
     def split_coefficients(self, alpha: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Split coefficients of :meth:`pair_difference` generators per agent.
@@ -887,28 +913,47 @@ class BlockReachSequence:
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((*lower.shape, 2))
         if lower.min() <= threshold:
-            ks, ps = np.nonzero(lower <= threshold)
-            d = _dims_index(tuple(dims))
-            dc = self.centers[ks, ia[ps]][:, d] - self.centers[ks, ja[ps]][:, d]
+            ks, ps = np.nonzero(lower <= threshold)  # in (step, pair) order
+            lo, me, di = self._sample_tiers(ks, ia[ps], ja[ps], lower[ks, ps], dims, threshold, first_failure)
+            lower[ks, ps], method[ks, ps], directions[ks, ps] = lo, me, di
+        return lower, method, directions
+
+    def _sample_tiers(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], lower: FloatArray,
+        dims: tuple[int, int], threshold: float, first_failure: bool,
+    ) -> tuple[FloatArray, NDArray[np.int8], FloatArray]:
+        """Tiers 1 and 2 on (step, i, j) entries whose tier-0 bound ``lower`` (B,) did
+        not exceed ``threshold``; returns the new bounds, tiers and directions (B,).
+
+        ``first_failure=True``: in order, tier 1 in chunks of 256, 1024, ... entries,
+        the exact tier on a chunk's remaining entries in chunks of 8, 16, ...; the
+        first chunk holding an entry that fails both stops everything (later entries
+        keep their tier-0 bounds), so a violation costs the work of its chunk, not of
+        every entry. Entry by entry the numbers do not depend on the chunking.
+        """
+        lower = np.array(lower, dtype=np.float64)
+        method = np.zeros(lower.shape, dtype=np.int8)
+        directions = np.zeros((lower.shape[0], 2))
+        d = _dims_index(tuple(dims))
+        for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
+            kc = ks[chunk]
+            dc = self.centers[kc, ia[chunk]][:, d] - self.centers[kc, ja[chunk]][:, d]
             nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
-            ks1, ps1 = ks[ok], ps[ok]
-            if ks1.size:
+            e1 = chunk[ok]
+            if e1.size:
                 w = dc[ok] / nrm[ok][:, None]
-                mins = self.pair_min_projection(ks1, ia[ps1], ja[ps1], w, dims)
-                lb1 = direction_distance_bound(mins, w)
-                better = lb1 > lower[ks1, ps1]
-                lower[ks1[better], ps1[better]] = lb1[better]
-                method[ks1[better], ps1[better]] = 1
-                directions[ks1[better], ps1[better]] = w[better]
-            rest = np.nonzero(lower[ks, ps] <= threshold)[0]  # in (step, pair) order
-            for chunk in _chunks(rest, first_failure):
-                ks2, ps2 = ks[chunk], ps[chunk]
-                lower[ks2, ps2] = self.exact_pair_distance(ks2, ia[ps2], ja[ps2], dims)
-                method[ks2, ps2] = 2
-                directions[ks2, ps2] = 0.0
-                if first_failure and not (lower[ks2, ps2] > threshold).all():
-                    break
+                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
+                better = lb1 > lower[e1]
+                lower[e1[better]] = lb1[better]
+                method[e1[better]] = 1
+                directions[e1[better]] = w[better]
+            for sub in _chunks(chunk[lower[chunk] <= threshold], first_failure, 8):
+                lower[sub] = self.exact_pair_distance(ks[sub], ia[sub], ja[sub], dims)
+                method[sub] = 2
+                directions[sub] = 0.0
+                if first_failure and not (lower[sub] > threshold).all():
+                    return lower, method, directions
         return lower, method, directions
 
     def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
@@ -957,8 +1002,6 @@ class BlockReachSequence:
         """
         pd = self.pair_differences(ia, ja)  # (K+1, s, P)
         x, y = pd[:, dims[0]], pd[:, dims[1]]  # (K+1, P)
-        ax, ay = x[:-1], y[:-1]
-        seg = geometry2d.segment_distance_lower_xy(ax, ay, x[1:] - ax, y[1:] - ay)
         R = self._radius(dims)
         if self.shared_generators:
             rho = 2.0 * R[:, 0] + self.margin  # (K+1,), the same for every pair
@@ -966,9 +1009,7 @@ class BlockReachSequence:
         else:
             rho2 = R[:, ia] + R[:, ja] + self.margin[:, None]
             r = np.maximum(rho2[:-1], rho2[1:])
-        # One more margin for the last subtraction (rounded down).
-        out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
-        return out
+        return _segment_tier0(x[:-1], y[:-1], x[1:], y[1:], r)
 
     def segment_direction_bound(
         self,
@@ -1026,30 +1067,9 @@ class BlockReachSequence:
         directions = np.zeros((*lower.shape, 2))
         if lower.size == 0 or lower.min() > threshold:
             return lower, directions
-        ks, ps = np.nonzero(lower <= threshold)
-        pd = self.pair_differences(ia, ja)
-        a = np.stack([pd[ks, dims[0], ps], pd[ks, dims[1], ps]], axis=-1)
-        e = np.stack([pd[ks + 1, dims[0], ps], pd[ks + 1, dims[1], ps]], axis=-1) - a
-        ee = (e * e).sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.clip(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
-        q = a + t[:, None] * e
-        nq = np.hypot(q[:, 0], q[:, 1])
-        w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
-        lb = self.segment_direction_bound(ks, ia[ps], ja[ps], w, dims)
-        rest = np.nonzero(lb <= threshold)[0]  # in (segment, pair) order
-        for chunk in _chunks(rest, first_failure):
-            kc, pc = ks[chunk], ps[chunk]
-            w2 = self._segment_search(kc, ia[pc], ja[pc], dims, w[chunk])
-            lb2 = self.segment_direction_bound(kc, ia[pc], ja[pc], w2, dims)
-            better = lb2 > lb[chunk]
-            idx = chunk[better]
-            lb[idx], w[idx] = lb2[better], w2[better]
-            if first_failure and not (np.fmax(lb[chunk], lower[kc, pc]) > threshold).all():
-                break
-        better = lb > lower[ks, ps]
-        lower[ks[better], ps[better]] = lb[better]
-        directions[ks[better], ps[better]] = w[better]
+        ks, ps = np.nonzero(lower <= threshold)  # in (segment, pair) order
+        lo, di = self._segment_tiers(ks, ia[ps], ja[ps], lower[ks, ps], dims, threshold, first_failure)
+        lower[ks, ps], directions[ks, ps] = lo, di
         return lower, directions
 
     def _segment_search(
@@ -1149,10 +1169,26 @@ class BlockReachSequence:
             alw = np.maximum(alw[:-1], alw[1:])
         return _box_candidates(lo, hi, float(threshold) + alw, method)
 
+    def _grid_pairs(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], rows: int
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp]] | None:
+        """The pairs ``a < b`` (P,) when ``(ks, ia, ja)`` are :meth:`all_pairs`' own
+        (read-only, cached) arrays for ``rows`` rows, else None."""
+        if rows < 1:
+            return None
+        r, a, b, _ = _all_pairs(rows, self.n_agents)
+        if ks is r and ia is a and ja is b:
+            return _triu_pairs(self.n_agents)
+        return None
+
     def all_pairs(self, rows: int) -> PairCandidates:
-        """Every (row, pair) for ``rows`` rows as candidates (no pruning; ``floor`` inf)."""
+        """Every (row, pair) for ``rows`` rows as candidates (no pruning; ``floor`` inf).
+
+        The arrays are cached and read-only (the same objects on every call, which
+        :meth:`radius_separation_at` and :meth:`segment_radius_separation_at`
+        recognise)."""
         r, a, b, p = _all_pairs(int(rows), self.n_agents)
-        return PairCandidates(r, p, a, b, np.full(int(rows), np.inf))
+        return PairCandidates(r, p, a, b, _inf_floor(int(rows)))
 
     def separation_bounds_at(
         self,
@@ -1184,32 +1220,24 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         rest = np.nonzero(lower <= threshold)[0]
         if rest.size:
-            d = _dims_index(tuple(dims))
-            dc = self.centers[ks[rest], ia[rest]][:, d] - self.centers[ks[rest], ja[rest]][:, d]
-            nrm = np.hypot.reduce(dc, axis=1)
-            ok = nrm > 0.0
-            e1 = rest[ok]
-            if e1.size:
-                w = dc[ok] / nrm[ok][:, None]
-                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
-                better = lb1 > lower[e1]
-                lower[e1[better]] = lb1[better]
-                method[e1[better]] = 1
-                directions[e1[better]] = w[better]
-            rest = rest[lower[rest] <= threshold]
-        for chunk in _chunks(rest, first_failure):
-            lower[chunk] = self.exact_pair_distance(ks[chunk], ia[chunk], ja[chunk], dims)
-            method[chunk] = 2
-            directions[chunk] = 0.0
-            if first_failure and not (lower[chunk] > threshold).all():
-                break
+            lo, me, di = self._sample_tiers(ks[rest], ia[rest], ja[rest], lower[rest], dims, threshold, first_failure)
+            lower[rest], method[rest], directions[rest] = lo, me, di
         bad = np.nonzero(~(lower > threshold))[0]
         return lower, method, directions, int(bad[0]) if bad.size else -1
 
     def radius_separation_at(
         self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
     ) -> FloatArray:
-        """:meth:`radius_separation` at (step, i, j) entries, shape (B,) (same values)."""
+        """:meth:`radius_separation` at (step, i, j) entries, shape (B,) (same values).
+
+        The entries of :meth:`all_pairs` (the same read-only arrays) take the grid
+        path: one gather of the pair differences instead of four, the same
+        operations entry by entry, so the same bits.
+        """
+        grid = self._grid_pairs(ks, ia, ja, self.horizon + 1)
+        if grid is not None:
+            out_grid: FloatArray = self.radius_separation(grid[0], grid[1], dims).ravel()
+            return out_grid
         x = self.centers_t[ks, dims[0], ia] - self.centers_t[ks, dims[0], ja]
         y = self.centers_t[ks, dims[1], ia] - self.centers_t[ks, dims[1], ja]
         nrm = np.hypot(x, y)
@@ -1223,21 +1251,25 @@ class BlockReachSequence:
     def segment_radius_separation_at(
         self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]
     ) -> FloatArray:
-        """:meth:`segment_radius_separation` at (segment, i, j) entries, (B,) (same values)."""
+        """:meth:`segment_radius_separation` at (segment, i, j) entries, (B,) (same values;
+        the entries of :meth:`all_pairs` take the grid path, as in
+        :meth:`radius_separation_at`)."""
+        grid = self._grid_pairs(ks, ia, ja, self.horizon)
+        if grid is not None:
+            out_grid: FloatArray = self.segment_radius_separation(grid[0], grid[1], dims).ravel()
+            return out_grid
         ct = self.centers_t
         ax = ct[ks, dims[0], ia] - ct[ks, dims[0], ja]
         ay = ct[ks, dims[1], ia] - ct[ks, dims[1], ja]
         bx = ct[ks + 1, dims[0], ia] - ct[ks + 1, dims[0], ja]
         by = ct[ks + 1, dims[1], ia] - ct[ks + 1, dims[1], ja]
-        seg = geometry2d.segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
         R = self._radius(dims)
         if self.shared_generators:
             rho = 2.0 * R[:, 0] + self.margin
             r = np.maximum(rho[ks], rho[ks + 1])
         else:
             r = np.maximum(R[ks, ia] + R[ks, ja] + self.margin[ks], R[ks + 1, ia] + R[ks + 1, ja] + self.margin[ks + 1])
-        out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
-        return out
+        return _segment_tier0(ax, ay, bx, by, r)
 
     def segment_bounds_at(
         self,
@@ -1268,8 +1300,25 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         sel = np.nonzero(lower <= threshold)[0]
         if sel.size:
-            k1, i1, j1 = ks[sel], ia[sel], ja[sel]
-            ct = self.centers_t
+            lo, di = self._segment_tiers(ks[sel], ia[sel], ja[sel], lower[sel], dims, threshold, first_failure)
+            lower[sel], directions[sel] = lo, di
+        bad = np.nonzero(~(lower > threshold))[0]
+        return lower, directions, int(bad[0]) if bad.size else -1
+
+    def _segment_tiers(
+        self, ks: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], lower: FloatArray,
+        dims: tuple[int, int], threshold: float, first_failure: bool,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Tier 1 of the segments (direction to the closest point of the centre
+        segment, then the angular search) on (segment, i, j) entries whose tier-0
+        bound ``lower`` (B,) did not exceed ``threshold``; returns the new bounds and
+        directions. Chunked as :meth:`_sample_tiers` (tier 1 in chunks of 256, 1024,
+        ..., the search in chunks of 32, 64, ...) when ``first_failure``."""
+        lower = np.array(lower, dtype=np.float64)
+        directions = np.zeros((lower.shape[0], 2))
+        ct = self.centers_t
+        for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
+            k1, i1, j1 = ks[chunk], ia[chunk], ja[chunk]
             a = np.stack([ct[k1, dims[0], i1] - ct[k1, dims[0], j1], ct[k1, dims[1], i1] - ct[k1, dims[1], j1]], axis=-1)
             e = np.stack(
                 [ct[k1 + 1, dims[0], i1] - ct[k1 + 1, dims[0], j1], ct[k1 + 1, dims[1], i1] - ct[k1 + 1, dims[1], j1]],
@@ -1277,25 +1326,27 @@ class BlockReachSequence:
             ) - a
             ee = (e * e).sum(axis=1)
             with np.errstate(invalid="ignore", divide="ignore"):
-                t = np.clip(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0, 1.0)
+                t = np.minimum(np.maximum(np.where(ee > 0, -(a * e).sum(axis=1) / np.where(ee > 0, ee, 1.0), 0.0), 0.0), 1.0)
             q = a + t[:, None] * e
             nq = np.hypot(q[:, 0], q[:, 1])
             w = np.where(nq[:, None] > 0, q / np.where(nq > 0, nq, 1.0)[:, None], 0.0)
             lb = self.segment_direction_bound(k1, i1, j1, w, dims)
-            rest = np.nonzero(lb <= threshold)[0]
-            for chunk in _chunks(rest, first_failure):
-                w2 = self._segment_search(k1[chunk], i1[chunk], j1[chunk], dims, w[chunk])
-                lb2 = self.segment_direction_bound(k1[chunk], i1[chunk], j1[chunk], w2, dims)
-                better = lb2 > lb[chunk]
-                idx = chunk[better]
+            stop = False
+            for sub in _chunks(np.nonzero(lb <= threshold)[0], first_failure):  # in order
+                w2 = self._segment_search(k1[sub], i1[sub], j1[sub], dims, w[sub])
+                lb2 = self.segment_direction_bound(k1[sub], i1[sub], j1[sub], w2, dims)
+                better = lb2 > lb[sub]
+                idx = sub[better]
                 lb[idx], w[idx] = lb2[better], w2[better]
-                if first_failure and not (np.fmax(lb[chunk], lower[sel[chunk]]) > threshold).all():
+                if first_failure and not (np.fmax(lb[sub], lower[chunk[sub]]) > threshold).all():
+                    stop = True
                     break
-            better = lb > lower[sel]
-            lower[sel[better]] = lb[better]
-            directions[sel[better]] = w[better]
-        bad = np.nonzero(~(lower > threshold))[0]
-        return lower, directions, int(bad[0]) if bad.size else -1
+            better = lb > lower[chunk]
+            lower[chunk[better]] = lb[better]
+            directions[chunk[better]] = w[better]
+            if stop:
+                break
+        return lower, directions
 
     def _radius(self, dims: tuple[int, int]) -> FloatArray:
         """How far any point of an agent's projected (2-D) set lies from its centre, (K+1, N0)."""
@@ -1317,10 +1368,35 @@ class BlockReachSequence:
         Soundness: result <= exact distance.
         """
         c, G = self.pair_difference(steps, ia, ja, dims)
-        V = geometry2d.zonotope_vertices(c, G)
         q = np.zeros_like(c)
-        dist, _, _ = geometry2d.point_polygon_distance(V, q)
-        return np.maximum(dist - geometry2d.distance_margin(c, G, q), 0.0)
+        data = geometry2d.zonotope_distance_data(c, G, q)
+        # Kept for a witness of a failing entry (closest_point_coefficients_at):
+        # the last batch only, read-only inputs, never part of a bound.
+        self._cache["exact"] = (np.array(steps), np.array(ia), np.array(ja), tuple(dims), c, data)
+        out: FloatArray = np.maximum(data.dist - geometry2d.distance_margin(c, G, q), 0.0)
+        return out
+
+    def closest_point_coefficients_at(self, k: int, i: int, j: int, dims: tuple[int, int]) -> FloatArray:
+        """Coefficients of :meth:`pair_difference`'s generators at a closest point of
+        ``X_i - X_j`` (step k, projected on ``dims``) to the origin, (m,).
+
+        The same numbers as ``geometry2d.closest_point_coefficients`` on the
+        pair's difference zonotope; when the last :meth:`exact_pair_distance` batch
+        held the entry, its vertices and closest edge are reused (no second pass).
+        A witness for a replay, not a bound: the replay decides.
+        """
+        hit = self._cache.get("exact")
+        if hit is not None:
+            ks, ia, ja, hdims, c, data = hit
+            if hdims == tuple(dims):
+                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                if where.size:
+                    b = int(where[0])
+                    coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
+                    return coef
+        c1, G1 = self.pair_difference(np.array([k]), np.array([i]), np.array([j]), dims)
+        out: FloatArray = geometry2d.closest_point_coefficients(c1, G1, np.zeros((1, 2)))[0]
+        return out
 
     def max_norm_upper(self, dims: tuple[int, int], threshold: float) -> FloatArray:
         """Return sound upper bounds of ``max |x[dims]|_2`` over each agent's set.
@@ -1387,17 +1463,20 @@ class PairCandidates(NamedTuple):
     floor: FloatArray
 
 
-def _chunks(idx: NDArray[np.intp], first_failure: bool) -> Iterator[NDArray[np.intp]]:
-    """``idx`` whole, or in chunks of 32, 64, 128, ... (early exit on a failure)."""
+def _chunks(
+    idx: NDArray[np.intp], first_failure: bool, first: int = 32, growth: int = 2
+) -> Iterator[NDArray[np.intp]]:
+    """``idx`` whole, or in chunks of ``first``, ``first * growth``, ... (early exit on a
+    failure; default 32, 64, 128, ...)."""
     if not first_failure:
         if idx.size:
             yield idx
         return
-    start, size = 0, 32
+    start, size = 0, first
     while start < idx.size:
         yield idx[start : start + size]
         start += size
-        size *= 2
+        size *= growth
 
 
 def _box_gap_lower(
@@ -1415,6 +1494,23 @@ def _box_gap_lower(
     gy = np.maximum(np.maximum(loy_b - hiy_a, loy_a - hiy_b), 0.0)
     out: FloatArray = np.maximum(np.hypot(gx, gy), np.maximum(gx, gy)) * _DOWN8
     return out
+
+
+@functools.lru_cache(maxsize=32)
+def _inf_floor(R: int) -> FloatArray:
+    """``R`` infinities (read-only): the floor of rows where nothing was pruned."""
+    out = np.full(R, np.inf)
+    out.flags.writeable = False
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _triu_pairs(N: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Agents ``a < b`` of every pair, ``numpy.triu_indices`` order (read-only)."""
+    a, b = (v.astype(np.intp) for v in np.triu_indices(N, 1))
+    a.flags.writeable = False
+    b.flags.writeable = False
+    return a, b
 
 
 @functools.lru_cache(maxsize=32)
@@ -1499,6 +1595,25 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
     p = a * (2 * N - a - 1) // 2 + (b - a - 1)
     srt = np.lexsort((p, r))
     return PairCandidates(r[srt], p[srt], a[srt], b[srt], floor)
+
+def _segment_tier0(
+    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, r: FloatArray
+) -> FloatArray:
+    """The segments' tier-0 bound from the centre differences ``a`` (step k) and ``b``
+    (step k+1) of each (segment, pair) entry and the radius ``r`` (broadcast) that
+    contains both difference sets about their centres:
+    ``dist(0, [a, b]) - r``, rounded down (the one formula of
+    :meth:`BlockReachSequence.segment_radius_separation` and its entry form).
+
+    Soundness: result <= the exact distance from the origin to ``conv(D_k ∪ D_{k+1})``
+    when ``D_k ⊆ disc(a, r)`` and ``D_{k+1} ⊆ disc(b, r)``: the segment distance is
+    rounded down by :func:`reach.geometry2d.segment_distance_lower_xy` (its margin
+    also covers the rounding of ``b - a``), the subtraction by one more margin.
+    """
+    seg = geometry2d.segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
+    out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
+    return out
+
 
 #: sqrt(2) rounded up, times one ulp for the product's rounding.
 _SQRT2_UP = math.nextafter(math.nextafter(math.sqrt(2.0), math.inf), math.inf)
