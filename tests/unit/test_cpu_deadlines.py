@@ -105,34 +105,29 @@ def test_process_isolation_keeps_the_wall_clock():
                         ac_deadline=0.1, isolation="process", deadline_clock="cpu")
 
 
+class _Slow:
+    """The cart's honest checker after ``seconds`` of CPU work."""
+
+    def __init__(self, seconds: float) -> None:
+        _, self.inner = _cart()
+        self.problem = self.inner.problem
+        self.seconds = seconds
+
+    def check(self, x, proposal):
+        hold(self.seconds)
+        return self.inner.check(x, proposal)
+
+
 def test_decisions_on_the_cpu_clock_do_not_change_when_starved(gil_hogs):
     """The same honest check, with a CPU budget 10x its work, is accepted every time."""
-    _, checker = _cart()
-
-    class Slow:
-        problem = checker.problem
-
-        def check(self, x, proposal):
-            hold(0.005)
-            return checker.check(x, proposal)
-
     config = Config(deadline=0.05, clock="cpu")
     for _ in range(5):
-        decision = decide(Slow(), np.zeros(1), CommandSequence([[0.3], [0.0]]), config)
+        decision = decide(_Slow(0.005), np.zeros(1), CommandSequence([[0.3], [0.0]]), config)
         assert decision.accepted, decision.reason
 
 
-def test_the_cpu_budget_covers_the_check_and_its_re_check_together():
-    _, checker = _cart()
-
-    class Slow:
-        problem = checker.problem
-
-        def check(self, x, proposal):
-            hold(0.03)
-            return checker.check(x, proposal)
-
-    decision = decide(Slow(), np.zeros(1), CommandSequence([[0.3], [0.0]]), Config(deadline=0.02, clock="cpu"))
+def test_a_check_over_its_cpu_budget_is_a_rejection():
+    decision = decide(_Slow(0.03), np.zeros(1), CommandSequence([[0.3], [0.0]]), Config(deadline=0.02, clock="cpu"))
     assert not decision.accepted
     assert "deadline" in decision.reason
 
