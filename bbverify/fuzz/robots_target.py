@@ -38,36 +38,14 @@ from numpy.typing import NDArray
 from bbverify.decision import DecisionModule
 from bbverify.errors import InvalidArgument
 from bbverify.fuzz.targets import FuzzTarget, System
+from bbverify.robots.braking import braking_command as _braking
+from bbverify.robots.braking import clip_norms as _clip_norms
 from bbverify.sequence import CommandSequence
 
 __all__ = ["robots_target"]
 
 FloatArray = NDArray[np.float64]
 PARAMS = ("n_agents", "radius", "d_min", "jitter")
-
-
-def _clip_norms(a: FloatArray, a_max: float) -> FloatArray:
-    norms = np.hypot(a[:, 0], a[:, 1])
-    scale = np.where(norms > a_max, a_max / np.where(norms > 0, norms, 1.0), 1.0)
-    # Just inside the bound: the command spec is |a_i| <= a_max, checked in floats.
-    return a * scale[:, None] * (1 - 1e-9)
-
-
-def _braking(v: FloatArray, dt: float, a_max: float) -> FloatArray:
-    """Full braking; an agent that can stop this step gets the command that makes
-    ``v + dt a`` exactly 0 in floating point (so that coasting is exactly at rest)."""
-    a = _clip_norms(-v / dt, a_max)
-    can_stop = np.hypot(v[:, 0], v[:, 1]) * (1 + 1e-6) <= a_max * dt
-    for i in np.flatnonzero(can_stop):
-        for k in range(2):
-            ak = -v[i, k] / dt
-            for _ in range(8):
-                rest = v[i, k] + dt * ak
-                if rest == 0.0:
-                    break
-                ak = float(np.nextafter(ak, -np.inf if rest > 0 else np.inf))
-            a[i, k] = ak
-    return a
 
 
 def _robots_system(seed: int, params: Mapping[str, Any]) -> System:

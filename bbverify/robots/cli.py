@@ -73,20 +73,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 #: The help text's copy of robots.system's defaults (tests/scale checks they agree).
-_AC_BUDGET_HELP, _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = 0.07, 0.16, 0.05
+_AC_BUDGET_HELP, _LBC_DEADLINE_HELP, _CHECK_DEADLINE_HELP = None, 0.16, 0.10
 
 
 def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
     """``--ac-budget``, ``--lbc-deadline``, ``--check-deadline``, ``--no-deadlines``
     (defaults: robots.system)."""
     group = parser.add_argument_group(
-        "real time (one step every dt = 0.3 s; off by default: with them the stress scene's "
-        "closed loop depends on the machine's speed and changed in our runs, README "
-        "\"Robots' MPC solver\"; not with --uncertainty)")
+        "real time (one step every dt = 0.3 s; deadlines are on by default, except with "
+        "--uncertainty; --no-deadlines for offline studies and the paper's figures)")
     group.add_argument("--real-time", action="store_true",
-                       help=f"budgets inside the period: AC {_AC_BUDGET_HELP} s (anytime: its best feasible "
-                            f"plan), LBC {_LBC_DEADLINE_HELP} s (late = no proposal; its MPC returns its best "
-                            f"feasible plan a little earlier), check {_CHECK_DEADLINE_HELP} s (late = rejection)")
+                       help=f"the default: deadlines inside the period, LBC {_LBC_DEADLINE_HELP} s (late = no "
+                            f"proposal; its MPC returns its best feasible plan a little earlier, or the LBC "
+                            f"proposes z then braking to rest), check {_CHECK_DEADLINE_HELP} s (late = "
+                            f"rejection); the AC is not capped unless --ac-budget is given")
     group.add_argument("--ac-budget", type=float, default=None, metavar="S",
                        help="seconds the AC's MPC may take (implies --real-time)")
     group.add_argument("--lbc-deadline", type=float, default=None, metavar="S",
@@ -94,8 +94,8 @@ def _add_deadline_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--check-deadline", type=float, default=None, metavar="S",
                        help="seconds the DM's check may take (implies --real-time)")
     group.add_argument("--no-deadlines", action="store_true",
-                       help="no deadlines, no budgets (the default; results independent of the machine's "
-                            "speed, the paper's figures)")
+                       help="no deadlines, no budgets (results independent of the machine's speed: offline "
+                            "studies, the paper's figures)")
 
 
 def mpc_solver(args: argparse.Namespace) -> str:
@@ -119,9 +119,9 @@ def default_mpc(args: argparse.Namespace) -> str:
 
 def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
     """The scenario's ``ac_budget``, ``lbc_deadline`` and ``check_deadline`` chosen on the
-    command line: none by default, with ``--no-deadlines`` or ``--uncertainty`` (whose
-    runner has none); with ``--real-time`` or any of the three flags, the defaults of
-    :mod:`bbverify.robots.system` for those not given."""
+    command line: by default (``--real-time`` says the same) the defaults of
+    :mod:`bbverify.robots.system` for those not given; none with ``--no-deadlines`` or
+    ``--uncertainty`` (whose runner has none)."""
     from bbverify.robots.system import (
         DEFAULT_AC_BUDGET,
         DEFAULT_CHECK_DEADLINE,
@@ -131,9 +131,7 @@ def deadline_options(args: argparse.Namespace) -> dict[str, float | None]:
     ac = getattr(args, "ac_budget", None)
     lbc = getattr(args, "lbc_deadline", None)
     check = getattr(args, "check_deadline", None)
-    real_time = getattr(args, "real_time", False) or any(v is not None for v in (ac, lbc, check))
-    if (getattr(args, "no_deadlines", False) or getattr(args, "uncertainty", None) is not None
-            or not real_time):
+    if getattr(args, "no_deadlines", False) or getattr(args, "uncertainty", None) is not None:
         return {"ac_budget": None, "lbc_deadline": None, "check_deadline": None}
     return {"ac_budget": DEFAULT_AC_BUDGET if ac is None else ac,
             "lbc_deadline": DEFAULT_LBC_DEADLINE if lbc is None else lbc,
@@ -150,9 +148,10 @@ def _deadline_lines(result, scenario) -> list[tuple[str, str]]:  # type: ignore[
     step = np.asarray(trace.ac_time) + np.asarray(trace.lbc_time) + np.asarray(trace.check_time)
     worst = f"{step.max():.3f} s at k = {int(np.argmax(step)) + 1}" if step.size else "n/a"
     if scenario.lbc_deadline is None and scenario.check_deadline is None and scenario.ac_budget is None:
-        what = "off (--real-time turns them on)"
+        what = "off (--no-deadlines or --uncertainty)"
     else:
-        what = (f"AC budget {scenario.ac_budget} s, LBC {scenario.lbc_deadline} s, "
+        ac_budget = "none" if scenario.ac_budget is None else f"{scenario.ac_budget} s"
+        what = (f"AC budget {ac_budget}, LBC {scenario.lbc_deadline} s, "
                 f"check {scenario.check_deadline} s (period 0.3 s)")
     # (the solves cut short by the budgets are a row of result.rows() when budgets are set)
     return [("deadlines", what), ("deadline misses", f"LBC {lbc}, check {check} of {step.size} steps"),

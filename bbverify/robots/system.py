@@ -75,17 +75,22 @@ CERTIFICATES = ("exact", "paper")
 
 # --- real time (issue 16): defaults of `bbverify run robots --real-time`; the
 # library runs without deadlines unless a scenario sets them, so that its results
-# depend on the seed only. The period is dt = 0.3 s and the three budgets sum to
-# 0.28 s, leaving 20 ms for the plant step and the loop:
-#: Seconds the AC's MPC may take per step (anytime: past it the solve returns its
-#: best feasible iterate; a late AC iterate is still an AC command, which the DM
-#: gates like any other).
-DEFAULT_AC_BUDGET: float = 0.07
+# depend on the seed only. The period is dt = 0.3 s; the LBC and the check get
+# 0.26 s of it together, and the AC, like the aircraft's, is not capped by default:
+# cutting the AC short changed the stress scene's outcome (20-35 rejections against
+# 9), while the LBC's anytime plan with the braking fallback does not.
+#: Seconds the AC's MPC may take per step (None: uncapped; with a budget the solve
+#: is anytime and returns its best feasible iterate, which the DM gates like any
+#: other AC command). ``--ac-budget S`` sets one.
+DEFAULT_AC_BUDGET: float | None = None
 #: Seconds the LBC may take per step (the architecture's hard deadline: a late LBC
-#: is no proposal).
+#: is no proposal). The BC's MPC is anytime inside it, and a plan cut short that
+#: does not look safe is replaced by ``[z, brake to rest]`` (:func:`make_lbc`).
 DEFAULT_LBC_DEADLINE: float = 0.16
-#: Seconds the DM's check may take (late: rejection).
-DEFAULT_CHECK_DEADLINE: float = 0.05
+#: Seconds the DM's check and its kernel re-check may take together (late:
+#: rejection). 0.05 s was too tight under load: at load 4-5, 20 of 30 rejections
+#: of the 12-agent stress scene were re-checks timed out.
+DEFAULT_CHECK_DEADLINE: float = 0.10
 #: The BC's anytime budget is the LBC deadline less this: room for the LBC's
 #: prediction step and the forecast's error, so that the anytime plan arrives before
 #: the hard deadline.
@@ -149,7 +154,12 @@ def zero_sequence(params: RobotParams) -> CommandSequence:
 
 
 def make_lbc(
-    params: RobotParams, bc: Callable[[FloatArray], FloatArray]
+    params: RobotParams,
+    bc: Callable[[FloatArray], FloatArray],
+    *,
+    braking_fallback: bool = False,
+    cut_short: Callable[[], bool] | None = None,
+    on_fallback: Callable[[], None] | None = None,
 ) -> Callable[[FloatArray, FloatArray], CommandSequence]:
     """The paper's LBC: ``[z, bc(x'), 0]`` with ``x' = f(x, z)``.
 
@@ -159,14 +169,38 @@ def make_lbc(
         Scene parameters (for the model used to predict ``x'``).
     bc
         The baseline controller, ``bc(x) -> (T, 2n)`` sequence.
+    braking_fallback
+        Real time (issue 16): when the BC's solve was cut short by its budget
+        (``cut_short()`` says so) or ran out of it without a plan
+        (:class:`~bbverify.robots.mpc.MPCBudgetExceeded`), propose the BC's plan only
+        if :func:`~bbverify.robots.braking.looks_safe` says the DM may take it, else
+        ``[z, full braking to rest, 0]`` (:func:`~bbverify.robots.braking.braking_plan`).
+        Off (the paper's LBC) by default; a BC that finishes is always proposed as is.
+    on_fallback
+        Called each time the braking plan is proposed (for the run's counts).
     """
+    from bbverify.robots.braking import braking_plan, looks_safe
+    from bbverify.robots.mpc import MPCBudgetExceeded
+
     plant = robot_plant(params)
     zero = np.zeros((1, params.command_dim))
 
     def lbc(x: FloatArray, z: FloatArray) -> CommandSequence:
         x_next = plant.step(x, z)
-        seq = np.asarray(bc(x_next), dtype=np.float64).reshape(-1, params.command_dim)
-        return CommandSequence(np.concatenate([np.asarray(z).reshape(1, -1), seq, zero]))
+        first = np.asarray(z).reshape(1, -1)
+        try:
+            seq: FloatArray | None = np.asarray(bc(x_next), dtype=np.float64).reshape(-1, params.command_dim)
+        except MPCBudgetExceeded:
+            if not braking_fallback:
+                raise
+            seq = None
+        if braking_fallback and (seq is None or (cut_short is not None and cut_short())):
+            if seq is None or not looks_safe(params, x_next, np.concatenate([seq, zero])):
+                if on_fallback is not None:
+                    on_fallback()
+                return CommandSequence(np.concatenate([first, braking_plan(params, x_next)]))
+        assert seq is not None
+        return CommandSequence(np.concatenate([first, seq, zero]))
 
     return lbc
 
@@ -343,7 +377,7 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
                        bound_margin=scenario.bound_margin,
                        budget=scenario.bc_budget)  # real time (issue 16): anytime BC
     gate = _Gate()
-    timings: dict[str, list[float]] = {"ac": [], "bc": [], "ac_cut": [], "bc_cut": []}
+    timings: dict[str, list[float]] = {"ac": [], "bc": [], "ac_cut": [], "bc_cut": [], "braking": []}
 
     def timed_ac(x: FloatArray) -> FloatArray:
         gate.check()
@@ -362,7 +396,10 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
 
     checker = make_checker(params, scenario.certificate, separation=scenario.separation_mode)
     dm = DecisionModule(checker, zero_sequence(params), scenario.check_deadline)
-    bsa = BlackBoxSimplex(robot_plant(params), timed_ac, make_lbc(params, timed_bc), dm,
+    lbc = make_lbc(params, timed_bc, braking_fallback=scenario.bc_budget is not None,
+                   cut_short=lambda: bool(bc.last_info is not None and bc.last_info.cut_short),
+                   on_fallback=lambda: timings["braking"].append(1.0))
+    bsa = BlackBoxSimplex(robot_plant(params), timed_ac, lbc, dm,
                           lbc_deadline=scenario.lbc_deadline, isolation=scenario.isolation)
     return RobotSystem(scenario, params, bsa, ac, bc, x0, goals, gate, timings)
 

@@ -87,7 +87,7 @@ def test_withheld_controllers_are_not_faults_and_the_summary_says_why():
 
 def _robot_args(**kw):
     base = {"agents": 7, "uncertainty": None, "certificate": "exact", "between_samples": False,
-            "separation": None, "solver": "slsqp", "seed": 0}
+            "separation": None, "solver": None, "seed": 0}
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -101,6 +101,10 @@ def test_output_names_carry_the_variant():
              output_stem(_robot_args(certificate="paper", separation="continuous"))}
     assert len(names) == 6
     assert output_stem(_robot_args()) == "robots_7"
+    # The default MPC (the QP under the default deadlines) leaves the name alone;
+    # another solver is a variant.
+    assert output_stem(_robot_args(solver="slsqp")) == "robots_7_slsqp"
+    assert output_stem(_robot_args(no_deadlines=True)) == "robots_7"  # SLSQP is the offline default
     # --between-samples is the default (continuous) separation: the same files.
     assert output_stem(_robot_args(between_samples=True)) == "robots_7"
     air = {"aircraft": 3, "diameter": 90000.0, "safety": 1500.0, "original": False,

@@ -247,14 +247,14 @@ def test_qp_solve_honours_its_budget() -> None:
 
 
 @pytest.mark.parametrize(("argv", "expected"), [
-    ([], "slsqp"),
+    ([], "qp"),  # deadlines are on by default
     (["--real-time"], "qp"),
     (["--lbc-deadline", "0.25"], "qp"),
     (["--real-time", "--mpc", "slsqp"], "slsqp"),
     (["--solver", "scp"], "scp"),
     (["--no-deadlines"], "slsqp"),
 ])
-def test_cli_mpc_default_is_slsqp_offline_and_qp_with_deadlines(argv, expected) -> None:  # type: ignore[no-untyped-def]
+def test_cli_mpc_default_is_qp_with_deadlines_and_slsqp_offline(argv, expected) -> None:  # type: ignore[no-untyped-def]
     import argparse
 
     from bbverify.robots import cli

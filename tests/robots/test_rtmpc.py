@@ -234,7 +234,7 @@ def test_cut_short_solves_are_counted_in_the_summary() -> None:
 
 
 def test_default_budgets_fit_the_period_with_margin() -> None:
-    total = (robots_system.DEFAULT_AC_BUDGET + robots_system.DEFAULT_LBC_DEADLINE
+    total = ((robots_system.DEFAULT_AC_BUDGET or 0.0) + robots_system.DEFAULT_LBC_DEADLINE
              + robots_system.DEFAULT_CHECK_DEADLINE)
     assert total <= 0.3 - 0.01
     assert robots_cli._AC_BUDGET_HELP == robots_system.DEFAULT_AC_BUDGET
@@ -249,12 +249,14 @@ def _args(*argv: str) -> argparse.Namespace:
 
 
 def test_cli_budget_flags_parse_to_the_scenario() -> None:
-    off = robots_cli._scenario(_args("--agents", "4"))
+    off = robots_cli._scenario(_args("--agents", "4", "--no-deadlines"))
     assert (off.ac_budget, off.lbc_deadline, off.check_deadline) == (None, None, None)
-    on = robots_cli._scenario(_args("--agents", "4", "--real-time"))
-    assert (on.ac_budget, on.lbc_deadline, on.check_deadline) == (
-        robots_system.DEFAULT_AC_BUDGET, robots_system.DEFAULT_LBC_DEADLINE, robots_system.DEFAULT_CHECK_DEADLINE)
-    assert on.solver == "qp"
+    assert off.solver == "slsqp"
+    for argv in ((), ("--real-time",)):  # on by default; --real-time says the same
+        on = robots_cli._scenario(_args("--agents", "4", *argv))
+        assert (on.ac_budget, on.lbc_deadline, on.check_deadline) == (
+            robots_system.DEFAULT_AC_BUDGET, robots_system.DEFAULT_LBC_DEADLINE, robots_system.DEFAULT_CHECK_DEADLINE)
+        assert on.solver == "qp"
     some = robots_cli._scenario(_args("--agents", "4", "--ac-budget", "0.05"))
     assert (some.ac_budget, some.lbc_deadline) == (0.05, robots_system.DEFAULT_LBC_DEADLINE)
 

@@ -60,12 +60,13 @@ def test_robots_flags_parse_to_scenario_fields():
     assert system.bsa.dm.config.deadline == 0.03
     off = robots_cli._scenario(_parse("run", "robots", "--agents", "4", "--no-deadlines"))
     assert (off.lbc_deadline, off.check_deadline) == (None, None)
-    # Robots run without deadlines unless asked (the SLSQP MPC does not fit 0.3 s here).
-    default = robots_cli._scenario(_parse("run", "robots", "--agents", "4"))
-    assert (default.lbc_deadline, default.check_deadline) == (None, None)
-    real = robots_cli._scenario(_parse("run", "robots", "--agents", "4", "--real-time"))
-    assert real.lbc_deadline == robots_system_module.DEFAULT_LBC_DEADLINE
-    assert real.check_deadline == robots_system_module.DEFAULT_CHECK_DEADLINE
+    # Robots run with deadlines by default (--real-time says the same).
+    for argv in ((), ("--real-time",)):
+        real = robots_cli._scenario(_parse("run", "robots", "--agents", "4", *argv))
+        assert real.lbc_deadline == robots_system_module.DEFAULT_LBC_DEADLINE
+        assert real.check_deadline == robots_system_module.DEFAULT_CHECK_DEADLINE
+    uncertain = robots_cli._scenario(_parse("run", "robots", "--agents", "4", "--uncertainty", "sensor"))
+    assert (uncertain.lbc_deadline, uncertain.check_deadline) == (None, None)
 
 
 @pytest.mark.parametrize("flag", ["--lbc-deadline", "--check-deadline"])
