@@ -192,7 +192,9 @@ class _Worker:
             if left <= 0.0 or wall_left <= 0.0:
                 return task.done.is_set()
             # The call cannot use more CPU than wall time: waiting `left` is never too long.
-            if task.done.wait(min(left, wall_left)):
+            # A floor of 0.5 ms keeps a starved worker's last microseconds from turning
+            # this loop into a spin (a call that ends over budget is late anyway).
+            if task.done.wait(max(min(left, wall_left), 5e-4)):
                 return True
 
     def run(
