@@ -279,7 +279,8 @@ def run_with_deadline(
     """
     check_clock(clock)
     if deadline is None:
-        began = time.perf_counter() if clock == "wall" else time.thread_time()
+        now = time.perf_counter if clock == "wall" else time.thread_time  # this thread runs it
+        began = now()
         try:
             return "ok", fn()
         except KeyboardInterrupt:
@@ -288,7 +289,7 @@ def run_with_deadline(
             return "error", exc
         finally:
             if used is not None:
-                used.append((time.perf_counter() if clock == "wall" else time.thread_time()) - began)
+                used.append(now() - began)
     if abandoned is not None and max_abandoned is not None and abandoned.running >= max_abandoned:
         return "absent", abandoned.running
     key = (threading.get_ident(), name)

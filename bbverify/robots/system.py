@@ -73,8 +73,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 CERTIFICATES = ("exact", "paper")
 
-# --- real time (issue 16): defaults of `bbverify run robots --real-time`; the
-# library runs without deadlines unless a scenario sets them, so that its results
+# --- real time (issue 16): defaults of `bbverify run robots` (on unless
+# --no-deadlines or --uncertainty); the library runs without deadlines unless a scenario sets them, so that its results
 # depend on the seed only. The period is dt = 0.3 s; the LBC and the check get
 # 0.26 s of it together, and the AC, like the aircraft's, is not capped by default:
 # cutting the AC short changed the stress scene's outcome (20-35 rejections against
