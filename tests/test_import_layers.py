@@ -2,10 +2,11 @@
 
 Every ``import`` and ``from ... import`` in ``bbverify/`` and ``reach/`` counts, lazy
 ones inside functions included (a lazy import is still a dependency), except those
-under ``if TYPE_CHECKING:``. Two cycles are by design and listed: the kernel package
+under ``if TYPE_CHECKING:``. One cycle is by design and listed: the kernel package
 imports its registered checks so that they register, and the checks import the
-registry from the package; the concrete sets of ``reach.sets`` convert into each other
-(``Box.to_zonotope``, ``Zonotope.to_polygon``).
+registry from the package. The concrete sets of ``reach.sets`` convert into each other
+(``Zonotope.box``, ``Box.to_zonotope``, ``Zonotope.to_polygon``) through the role
+registry of ``ConvexSet`` instead of importing each other back (tested below).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 ALLOWED = [
     {"bbverify.kernel", "bbverify.kernel._rollout", "bbverify.kernel.divergence",
      "bbverify.kernel.lyapunov", "bbverify.kernel.reach_certificate", "bbverify.kernel.rpi"},
-    {"reach.sets.box", "reach.sets.polygon", "reach.sets.zonotope"},
 ]
 
 
@@ -98,3 +98,28 @@ def test_no_import_cycles_beyond_the_listed_ones():
 
 def test_the_cycle_finder_finds_a_cycle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]
+
+
+def test_the_sets_convert_through_the_role_registry():
+    import numpy as np
+    import pytest
+
+    from bbverify.errors import UnsupportedOperation
+    from reach.sets import Box, ConvexSet, Polygon, Zonotope
+
+    assert ConvexSet._set_type("interval_hull") is Box
+    assert ConvexSet._set_type("zonotope") is Zonotope
+    assert ConvexSet._set_type("polygon") is Polygon
+    Z = Box([-1.0, -2.0], [1.0, 2.0]).to_zonotope()
+    assert isinstance(Z, Zonotope)
+    assert np.all(np.diag(Z.generators) >= [1.0, 2.0])
+    P = Z.to_polygon()
+    assert isinstance(P, Polygon)
+    assert P.n_vertices == 4
+    assert isinstance(Box([0.0], [1.0]).linear_map([[2.0]]), Zonotope)
+    with pytest.raises(TypeError, match="already Box"):
+        type("Box2", (Box,), {}, role="interval_hull")
+    with pytest.raises(TypeError, match="role must be one of"):
+        type("Odd", (Box,), {}, role="ellipsoid")
+    with pytest.raises(UnsupportedOperation, match=r"is not defined: import reach\.sets"):
+        ConvexSet._set_type("no such role")

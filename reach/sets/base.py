@@ -38,22 +38,39 @@ class ConvexSet(ABC):
     Every set is immutable: constructors copy their arrays and mark them read-only,
     and operations return new sets.
 
-    The interval-hull type that :meth:`box` returns registers itself when its class is
-    defined (``class Box(ConvexSet, interval_hull=True)``), so this module never
-    imports the concrete sets that import it.
+    The concrete sets convert into each other (:meth:`box` returns a Box,
+    ``Box.to_zonotope`` a Zonotope, ``Zonotope.to_polygon`` a Polygon). Each concrete
+    type registers itself under its role when its class is defined
+    (``class Box(ConvexSet, role="interval_hull")``, ``role="zonotope"``,
+    ``role="polygon"``), and a conversion looks its target up with :meth:`_set_type`;
+    so the modules import one way only (base <- box <- zonotope <- polygon), never a
+    set that imports them back.
     """
 
-    _interval_hull_type: ClassVar[Any] = None
+    _ROLES: ClassVar[tuple[str, ...]] = ("interval_hull", "zonotope", "polygon")
+    _registered: ClassVar[dict[str, Any]] = {}
 
-    def __init_subclass__(cls, *, interval_hull: bool = False, **kwargs: Any) -> None:
+    def __init_subclass__(cls, *, role: str | None = None, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if interval_hull:
-            if ConvexSet._interval_hull_type is not None:
-                raise TypeError(
-                    f"{cls.__name__}: the interval-hull type is already "
-                    f"{ConvexSet._interval_hull_type.__name__}"
-                )
-            ConvexSet._interval_hull_type = cls
+        if role is None:
+            return
+        if role not in ConvexSet._ROLES:
+            raise TypeError(f"{cls.__name__}: role must be one of {ConvexSet._ROLES}, got {role!r}")
+        if role in ConvexSet._registered:
+            raise TypeError(
+                f"{cls.__name__}: the {role} type is already {ConvexSet._registered[role].__name__}"
+            )
+        ConvexSet._registered[role] = cls
+
+    @staticmethod
+    def _set_type(role: str) -> Any:
+        """Return the concrete set class registered under ``role`` (see the class notes)."""
+        try:
+            return ConvexSet._registered[role]
+        except KeyError:
+            raise UnsupportedOperation(
+                f"the {role} set type is not defined: import reach.sets"
+            ) from None
 
     __slots__ = ()
 
@@ -149,7 +166,7 @@ class ConvexSet(ABC):
         Soundness: result ⊇ exact set.
         """
         lo, hi = self._box_impl()
-        hull: Box = ConvexSet._interval_hull_type(lo, hi)
+        hull: Box = ConvexSet._set_type("interval_hull")(lo, hi)
         return hull
 
     def _box_impl(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

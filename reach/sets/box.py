@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bbverify.errors import DimensionMismatch, InvalidArgument
+from bbverify.errors import DimensionMismatch, InvalidArgument, UnsupportedOperation
 from reach import _tolerance as tol
 from reach._validate import as_vector, frozen
 from reach.sets.base import ConvexSet
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 __all__ = ["Box"]
 
 
-class Box(ConvexSet, interval_hull=True):
+class Box(ConvexSet, role="interval_hull"):
     """The box ``{x : lo <= x <= hi}`` in R^n.
 
     Parameters
@@ -197,16 +197,13 @@ class Box(ConvexSet, interval_hull=True):
         Soundness: result ⊇ exact set (centre and radius rounded so that the zonotope
         covers the box; exact whenever the midpoint is representable).
         """
-        from reach.sets.zonotope import Zonotope
-
         r = self.radius
-        return Zonotope(self.center, np.diag(r))
+        zonotope: Zonotope = ConvexSet._set_type("zonotope")(self.center, np.diag(r))
+        return zonotope
 
     def vertices(self) -> NDArray[np.float64]:
         """Return the 2^n vertices (n <= 16), shape (2^n, n); exact."""
         if self.dim > 16:
-            from bbverify.errors import UnsupportedOperation
-
             raise UnsupportedOperation(f"Box.vertices: dim {self.dim} > 16 has too many vertices")
         grid = np.array(np.meshgrid(*[[lo, hi] for lo, hi in zip(self._lo, self._hi)], indexing="ij"))
         return grid.reshape(self.dim, -1).T.copy()

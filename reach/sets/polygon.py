@@ -43,7 +43,7 @@ def _hull_ccw(points: NDArray[np.float64]) -> NDArray[np.float64]:
     return frozen(np.array(lower[:-1] + upper[:-1]))
 
 
-class Polygon(ConvexSet):
+class Polygon(ConvexSet, role="polygon"):
     """A convex polygon in R^2 given by its vertices in counter-clockwise order.
 
     Parameters

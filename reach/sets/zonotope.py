@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 __all__ = ["Zonotope"]
 
 
-class Zonotope(ConvexSet):
+class Zonotope(ConvexSet, role="zonotope"):
     """The zonotope ``Z = {c + G a : a in [-1, 1]^p}`` in R^n.
 
     Parameters
@@ -216,9 +216,8 @@ class Zonotope(ConvexSet):
 
     def to_polygon(self) -> Polygon:
         """Return the 2-D zonotope as a :class:`Polygon` (same vertices; exact)."""
-        from reach.sets.polygon import Polygon
-
-        return Polygon._trusted(self.vertices())
+        polygon: Polygon = ConvexSet._set_type("polygon")._trusted(self.vertices())
+        return polygon
 
     # ------------------------------------------------------------------ operations
     def linear_map(self, M: ArrayLike) -> Zonotope:
