@@ -15,7 +15,8 @@ included). Times are the calling thread's CPU time (``time.thread_time``, so tha
 time spent descheduled on a loaded machine does not count), each sample the mean of a
 batch of calls, with the wall-clock median alongside. Cost per agent-step (``N (K + 1)``) and per agent-pair-step
 (``N (N - 1) / 2 (K + 1)``), and the ratio of the largest to the smallest per
-agent-step cost over the sizes. BLAS is pinned to ``--blas-threads`` (default 1,
+agent-step cost over the sizes, overall and per horizon K (the fleet-size scaling at
+that K, with its own affine fit: fixed ms + us per agent-step). BLAS is pinned to ``--blas-threads`` (default 1,
 threadpoolctl if installed; 0 leaves the library default) so that the small matrix
 products do not spin threads on a shared machine.
 
@@ -198,6 +199,18 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
         slope, fixed = np.polyfit(units, times, 1)
         print(f"  {kind}: least-squares fit over the sizes: {fixed:.2f} ms fixed + "
               f"{slope * 1e3:.2f} us per agent-step")
+    for K in sorted({k for _, k in sizes}):
+        at_k = [(n, k) for n, k in sizes if k == K]
+        if len(at_k) < 2:
+            continue
+        ns = ", ".join(str(n) for n, _ in at_k)
+        u_k = np.array([n * (K + 1) for n, _ in at_k], dtype=np.float64)
+        for kind in kinds:
+            vals = [med[n, K, kind, "check"] / (n * (K + 1)) * 1e3 for n, _ in at_k]
+            slope, fixed = np.polyfit(u_k, np.array([med[n, K, kind, "check"] for n, _ in at_k]), 1)
+            print(f"  K = {K} (N = {ns}), {kind}: cost per agent-step, max / min {max(vals) / min(vals):.2f} "
+                  f"(min {min(vals):.2f} us, max {max(vals):.2f} us); fit {fixed:.2f} ms fixed + "
+                  f"{slope * 1e3:.2f} us per agent-step")
     kernel_units = [med[N, K, "safe", "kernel"] / (N * (K + 1)) for N, K in sizes if (N, K, "safe", "kernel") in med]
     if kernel_units:
         print(f"  kernel re-check (safe): cost per agent-step, max / min over the sizes "
