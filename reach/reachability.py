@@ -1368,12 +1368,10 @@ class BlockReachSequence:
         Soundness: result <= exact distance.
         """
         c, G = self.pair_difference(steps, ia, ja, dims)
-        q = np.zeros_like(c)
-        data = geometry2d.zonotope_distance_data(c, G, q)
+        out, data = geometry2d.origin_distance_lower(c, G)
         # Kept for a witness of a failing entry (closest_point_coefficients_at):
         # the last batch only, read-only inputs, never part of a bound.
         self._cache["exact"] = (np.array(steps), np.array(ia), np.array(ja), tuple(dims), c, data)
-        out: FloatArray = np.maximum(data.dist - geometry2d.distance_margin(c, G, q), 0.0)
         return out
 
     def closest_point_coefficients_at(self, k: int, i: int, j: int, dims: tuple[int, int]) -> FloatArray:

@@ -1,0 +1,295 @@
+"""Small-batch fast paths of the exact 2-D tier (issue 16, "Reach at scale").
+
+The exact tier runs on a handful of (step, pair) entries on the counterexample path,
+where numpy call overhead dominates, so :mod:`reach.geometry2d` computes it with fewer
+calls (a stacked buffer for edges and offsets, one product and one pairwise sum for
+the cross products, projections and squared lengths, one reduction for the inside
+test, the absolute values of ``c`` and ``G`` taken once). These tests hold the new
+code to the implementation it replaced, restated below as the oracle operation by
+operation: the same bits (compared as integers, so that ``-0.0`` and ``0.0`` and NaN
+payloads count) for vertices, distances, closest edges, edge positions, the vertex
+rounding bound and the distance margin, on degenerate generators (zero, parallel,
+a tiny generator tied in angle with a large one), tiny and huge coordinates
+(``2**-1060`` to ``2**900``), and query points far, near, inside, at the centre, on a
+vertex, on an edge and at the origin. The checker's verdicts on the same scenes are
+the subject of ``test_reach_fast_paths.py`` and ``test_reach_pruning.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.typing import NDArray
+
+from reach import _tolerance as tol
+from reach import geometry2d
+
+SEEDS = st.integers(0, 2**32 - 1)
+
+
+# ----------------------------------------------------------------- the oracle
+# The former implementation (reach/geometry2d.py before the small-batch rewrite),
+# copied verbatim apart from the names.
+def _old_canonical_generators(
+    G: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """Flip generators into the upper half plane and sort them by angle.
+
+    Returns the sorted flipped generators ``(B, 2, m)`` (contiguous), the flip signs
+    ``(B, m)`` (+1 or -1, in original column order) and the sort order ``(B, m)``.
+    """
+    gx = G[:, 0, :]
+    gy = G[:, 1, :]
+    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
+    sign = np.where(flip, -1.0, 1.0)
+    H = G * sign[:, None, :]  # exact (a sign change)
+    # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
+    # two generators can only be mis-ordered when they are parallel to within ~1e-16
+    # rad; swapping such a pair moves the polygon by at most |g| * 1e-16, far below
+    # the rounding margin applied to every distance.
+    order = np.argsort(np.arctan2(H[:, 1, :], H[:, 0, :]), axis=1, kind="stable")
+    B, m = order.shape
+    # One gather for both coordinates: flat index (2 b + i) m + order[b, t].
+    base = np.arange(0, 2 * B * m, m, dtype=np.intp).reshape(B, 2, 1)
+    return np.take(H, order[:, None, :] + base), sign, order
+
+
+def _old_vertices(c: NDArray[np.float64], Hs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Vertices ``(B, 2, 2m)`` (coordinate-major) from centres ``(B, 2)`` and sorted
+    flipped generators ``(B, 2, m)`` (:func:`_canonical_generators`); see
+    :func:`zonotope_vertices`."""
+    B, _, m = Hs.shape
+    start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
+    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
+    top = start + steps[:, :, -1]
+    V = np.empty((B, 2, 2 * m))
+    V[:, :, 0] = start
+    V[:, :, 1:m] = start[:, :, None] + steps[:, :, :-1]
+    V[:, :, m] = top
+    V[:, :, m + 1 :] = top[:, :, None] - steps[:, :, :-1]
+    return V
+
+
+def _old_polygon_distance(
+    V: NDArray[np.float64], q: NDArray[np.float64], vertex_error: NDArray[np.float64] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+    """:func:`point_polygon_distance` on coordinate-major vertices ``(B, 2, N)`` and
+    query points ``(B, 2)`` (the same arithmetic, operation by operation, in fewer
+    numpy calls: the batch is often one small problem, where call overhead dominates).
+
+    ``vertex_error`` (B,): a bound on how far each computed vertex coordinate lies
+    from the exact polygon's (a zonotope's vertices are rounded sums). Then the inside
+    test allows each edge's cross product the rounding it can carry and the box test
+    that error, so that no point of the exact polygon is ever called outside: a
+    nearly degenerate edge (a tiny generator, or the closing edge, computed along two
+    rounding paths) can otherwise get a cross product of the wrong sign, and an
+    interior point would get the distance to its nearest edge instead of 0. Calling
+    a point within the rounding of an edge inside gives 0, which is a lower bound.
+    ``None``: the vertices are exact (a polygon given by its vertices).
+    """
+    B, _, n = V.shape
+    E = np.empty((B, 2, n))
+    E[:, :, :-1] = V[:, :, 1:] - V[:, :, :-1]
+    E[:, :, -1] = V[:, :, 0] - V[:, :, -1]
+    W = q[:, :, None] - V
+    # Scale each problem by a power of two (exact) so that the products below neither
+    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
+    sc = np.ldexp(1.0, np.minimum(np.maximum(-ex, -1020), 1020))  # 2^1020 stays finite
+    sc3 = sc[:, None, None]
+    E *= sc3
+    W *= sc3
+    Ex, Ey, Wx, Wy = E[:, 0], E[:, 1], W[:, 0], W[:, 1]
+    cross = Ex * Wy - Ey * Wx
+    if vertex_error is None:
+        in_box = ((V.min(axis=2) <= q) & (q <= V.max(axis=2))).all(axis=1)
+        inside = (cross >= 0.0).all(axis=1) & in_box
+    else:
+        # Exact vertex v, computed v' with |v' - v| <= e per coordinate: the exact edge
+        # and offset differ from the computed ones by at most 2e + u|E'| and
+        # e + u|W'| per coordinate, so the exact cross product differs from the
+        # computed one by at most (in the scaled units of E, W)
+        # 2 (2e + u|E|)(|W| + e + u|W|) + 2 |E| (e + u|W|) + 3 u |E| |W| (the products
+        # and the subtraction, |.| the 1-norms); 8 (e + u (|E| + |W|)) (|E| + |W| + 2e)
+        # bounds it, rounded up by the 1 + 2^-40 factor. An exact cross product >= 0
+        # (a point of the exact polygon) then never fails the test below.
+        # (An overflow to inf calls the point inside: distance 0, still a lower bound.)
+        with np.errstate(over="ignore"):
+            e = (vertex_error * sc)[:, None]
+            e1 = np.abs(Ex) + np.abs(Ey)
+            w1 = np.abs(Wx) + np.abs(Wy)
+            slack = 8.0 * (e + tol.UNIT_ROUNDOFF * (e1 + w1)) * (e1 + w1 + 2.0 * e) * (1.0 + 2.0**-40)
+        eb = vertex_error[:, None]
+        in_box = ((V.min(axis=2) - eb <= q) & (q <= V.max(axis=2) + eb)).all(axis=1)
+        inside = (cross >= -slack).all(axis=1) & in_box
+    den = Ex * Ex + Ey * Ey
+    num = Wx * Ex + Wy * Ey
+    pos = den > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+    d = np.hypot(Wx - s * Ex, Wy - s * Ey)  # hypot: no underflow of tiny distances
+    edge = np.argmin(d, axis=1)
+    flat = edge + np.arange(B, dtype=np.intp) * n
+    dist = np.where(inside, 0.0, np.take(d, flat) / sc)
+    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, np.take(s, flat))
+
+
+def _old_distance_margin(
+    c: NDArray[np.float64], G: NDArray[np.float64], q: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Return the rounding margin of the zonotope-to-point distance, shape (B,).
+
+    Magnitude ``M = |q|_1 + |c|_1 + 2 sum_j |g_j|_1``, chain length ``m + 16`` (the
+    vertex sums, the edge projection and the norm).
+    """
+    M = np.abs(q).sum(axis=1) + np.abs(c).sum(axis=1) + 2.0 * np.abs(G).sum(axis=(1, 2))
+    return tol.margin(M, G.shape[2] + 16)
+
+
+def _old_vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A bound on the rounding of every computed vertex coordinate of
+    :func:`zonotope_vertices`, per zonotope (B,).
+
+    A vertex coordinate is ``c - sum h + 2 (h_1 + ... + h_t)`` (lower chain) or that
+    top vertex minus ``2 (h_1 + ... + h_t)`` (upper chain), summed along at most
+    ``m + 3`` roundings of terms no larger than ``|c| + 5 sum |h|``:
+    ``gamma_(m+4) (|c| + 5 sum_j |g_j|)`` (the largest coordinate), rounded up.
+    """
+    m = G.shape[2]
+    mag = np.abs(c).max(axis=1) + 5.0 * np.abs(G).sum(axis=2).max(axis=1)
+    return tol.round_up(tol.gamma(m + 4) * mag, 2)
+
+
+
+
+def _old_zonotope_distance_data(c, G, q):
+    Hs, sign, order = _old_canonical_generators(G)
+    V = _old_vertices(c, Hs)
+    dist, edge, s = _old_polygon_distance(V, q, _old_vertex_error(c, G))
+    return dist, edge, s, sign, order, V
+
+
+def _bits(a: NDArray[np.float64]) -> NDArray[np.int64]:
+    return np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
+
+
+def _same_bits(got, want) -> None:
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape
+    if got.dtype.kind == "f":
+        np.testing.assert_array_equal(_bits(got), _bits(want))
+    else:
+        np.testing.assert_array_equal(got, want)
+
+
+# ----------------------------------------------------------------- inputs
+@st.composite
+def zonotope_batches(draw):
+    rng = np.random.default_rng(draw(SEEDS))
+    B = draw(st.integers(1, 9))
+    m = draw(st.integers(1, 20))
+    scale = 2.0 ** draw(st.sampled_from([0, 0, 0, -30, 30, -500, 500, -900, 900, -1060]))
+    G = rng.normal(size=(B, 2, m)) * scale
+    shape = draw(st.sampled_from(["generic", "zero", "parallel", "flat", "axis", "point", "tiny", "signed_zero"]))
+    if shape == "zero":
+        G[:, :, rng.integers(0, m)] = 0.0
+    elif shape == "parallel":
+        G[:, :, 1:] = G[:, :, :1] * rng.normal(size=(1, 1, m - 1))
+    elif shape == "flat":
+        G[:, 1, :] = 0.0
+    elif shape == "axis":
+        G = np.round(G / scale) * scale
+    elif shape == "point":
+        G[:] = 0.0
+    elif shape == "tiny":
+        # A tiny generator tied in angle with a large one, beside diagonal columns
+        # (the rounding radius of a difference zonotope).
+        G[:, :, 0] = G[:, :, -1] * 1e-12
+        if m >= 3:
+            G[:, :, 1] = 0.0
+            G[:, 0, 1] = 1e-13 * scale
+    elif shape == "signed_zero":
+        G[:, 1, :] = rng.choice([0.0, -0.0], size=(B, m))
+        G[:, 0, rng.integers(0, m)] = -0.0
+    c = rng.normal(size=(B, 2)) * scale * draw(st.sampled_from([0.0, 1.0, 1e3]))
+    where = draw(st.sampled_from(["far", "near", "centre", "inside", "vertex", "edge", "origin"]))
+    if where == "far":
+        q = c + rng.normal(size=(B, 2)) * scale * 10.0
+    elif where == "near":
+        q = c + rng.normal(size=(B, 2)) * scale
+    elif where == "centre":
+        q = c.copy()
+    elif where == "inside":
+        q = c + 0.3 * (G * rng.uniform(-1, 1, size=(B, 1, m))).sum(axis=2)
+    elif where == "vertex":
+        q = c + G.sum(axis=2)
+    elif where == "edge":
+        # The midpoint of an edge of the computed vertices (on the boundary).
+        V = np.transpose(_old_vertices(c, _old_canonical_generators(G)[0]), (0, 2, 1))
+        t = rng.integers(0, 2 * m)
+        q = 0.5 * (V[:, t] + V[:, (t + 1) % (2 * m)])
+    else:
+        q = np.zeros((B, 2))
+    return c, G, q
+
+
+# ----------------------------------------------------------------- the properties
+@settings(max_examples=600, deadline=None)
+@given(zonotope_batches())
+def test_small_batch_zonotope_geometry_has_the_former_bits(batch):
+    c, G, q = batch
+    with np.errstate(all="ignore"):
+        want_H = _old_canonical_generators(G)
+        want_V = _old_vertices(c, want_H[0])
+        want = _old_zonotope_distance_data(c, G, q)
+        want_ve = _old_vertex_error(c, G)
+        want_margin = _old_distance_margin(c, G, q)
+    for got_a, want_a in zip(geometry2d._canonical_generators(G), want_H, strict=True):
+        _same_bits(got_a, want_a)
+    _same_bits(geometry2d._vertices(c, want_H[0]), want_V)
+    _same_bits(geometry2d.vertex_error(c, G), want_ve)
+    _same_bits(geometry2d.distance_margin(c, G, q), want_margin)
+    data = geometry2d.zonotope_distance_data(c, G, q)
+    for got_a, want_a in zip(data, want, strict=True):
+        _same_bits(got_a, want_a)
+
+
+@settings(max_examples=600, deadline=None)
+@given(zonotope_batches())
+def test_origin_distance_lower_has_the_former_bits(batch):
+    c, G, _ = batch
+    q = np.zeros_like(c)
+    with np.errstate(all="ignore"):
+        want = _old_zonotope_distance_data(c, G, q)
+        want_lower = np.maximum(want[0] - _old_distance_margin(c, G, q), 0.0)
+    lower, data = geometry2d.origin_distance_lower(c, G)
+    _same_bits(lower, want_lower)
+    for got_a, want_a in zip(data, want, strict=True):
+        _same_bits(got_a, want_a)
+
+
+@settings(max_examples=400, deadline=None)
+@given(zonotope_batches())
+def test_exact_vertex_polygon_distance_has_the_former_bits(batch):
+    """The polygon path (exact vertices, no vertex error): the same bits too."""
+    c, G, q = batch
+    with np.errstate(all="ignore"):
+        V = _old_vertices(c, _old_canonical_generators(G)[0])
+        want = _old_polygon_distance(V, q)
+    for got_a, want_a in zip(geometry2d._polygon_distance(V, q), want, strict=True):
+        _same_bits(got_a, want_a)
+
+
+def test_the_comparison_can_fail():
+    """The bit comparison is not vacuous: it tells ``-0.0`` from ``0.0`` and one ulp
+    apart, and a moved polygon gets another distance."""
+    np.testing.assert_raises(AssertionError, _same_bits, np.array([-0.0]), np.array([0.0]))
+    np.testing.assert_raises(AssertionError, _same_bits, np.array([1.0]), np.array([np.nextafter(1.0, 2.0)]))
+    c = np.array([[3.0, 0.5]])
+    G = np.array([[[1.0, 0.2, -0.3], [0.1, 1.0, 0.4]]])
+    q = np.zeros((1, 2))
+    V = _old_vertices(c, _old_canonical_generators(G)[0])
+    d1 = geometry2d._polygon_distance(V, q)[0]
+    d2 = geometry2d._polygon_distance(V + 1e-3, q)[0]
+    np.testing.assert_raises(AssertionError, _same_bits, d2, d1)
