@@ -50,6 +50,7 @@ from bbverify.verdict import CheckResult, Counterexample
 from reach import geometry2d
 from reach.reachability import (
     BlockLinearSystem,
+    BlockReachPlan,
     BlockReachSequence,
     direction_distance_bound,
 )
@@ -157,6 +158,7 @@ class ReachabilityChecker:
         self._agents_states = (N, s)
         (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
         self._xy_rows = np.array([p0, v0, p1, v1], dtype=np.intp)
+        self._spread_cache: dict[tuple[int, tuple[int, int]], tuple[BlockReachPlan, FloatArray]] = {}
 
         def min_separation(x: FloatArray) -> float:
             X = np.asarray(x).reshape(N, s)
@@ -404,13 +406,32 @@ class ReachabilityChecker:
             if gens is not None:
                 # Shared generator shape: the support part, 2 sum_g |w . g| plus the
                 # rounding box, is the same for every pair; one row per direction.
-                spread = 2.0 * np.abs(grid @ gens[K][d]).sum(axis=1) + 2.0 * (np.abs(grid) @ seq.err[K][d])
+                # Its generator term depends only on the plan: computed once per
+                # plan, step and coordinates (the same numbers).
+                spread = self._grid_spread(seq.plan, K, dims) + 2.0 * (_TERMINAL_GRID_ABS @ seq.err[K][d])
                 scores.append(C[d].T @ grid.T - spread)
             else:
                 c, G = seq.pair_difference(steps, ia, ja, dims)
                 scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         out: FloatArray = grid[np.argmax(score, axis=1)]
+        return out
+
+    def _grid_spread(self, plan: BlockReachPlan, K: int, dims: tuple[int, int]) -> FloatArray:
+        """``2 sum_g |w . g|`` over the plan's shared step-K generators on ``dims``, one
+        entry per direction of the terminal grid (read-only, cached per plan)."""
+        key = (K, tuple(dims))
+        hit = self._spread_cache.get(key)
+        if hit is not None and hit[0] is plan:
+            return hit[1]
+        gens = plan.gens_cat
+        if gens is None:
+            raise InvalidArgument("_grid_spread: needs a shared generator shape")
+        out: FloatArray = 2.0 * np.abs(_TERMINAL_GRID @ gens[K][list(dims)]).sum(axis=1)
+        out.flags.writeable = False
+        if len(self._spread_cache) >= 16:  # bounded: horizons come from proposals
+            self._spread_cache.pop(next(iter(self._spread_cache)))
+        self._spread_cache[key] = (plan, out)
         return out
 
     # ------------------------------------------------------------------ failures
@@ -547,6 +568,8 @@ _TERMINAL_GRID = np.stack(
     axis=1,
 )
 _TERMINAL_GRID.flags.writeable = False
+_TERMINAL_GRID_ABS = np.abs(_TERMINAL_GRID)
+_TERMINAL_GRID_ABS.flags.writeable = False
 
 
 # ---------------------------------------------------------------------- robot scene

@@ -25,6 +25,7 @@ __all__ = [
     "point_polygon_distance",
     "segment_distance_lower",
     "segment_distance_lower_xy",
+    "segment_lower_stacked",
     "segment_origin_distance",
     "zonotope_vertices",
 ]
@@ -500,6 +501,38 @@ def _segment_xy(
         # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
         out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
         return out, (na + ne) / sc
+
+
+def segment_lower_stacked(Z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`segment_distance_lower_xy` on a stacked buffer, bit for bit (fewer calls).
+
+    ``Z`` has shape ``(3, 2, ...)``: ``Z[0]`` the start points ``a`` and ``Z[1]`` the
+    displacements ``e`` (rows x, y); ``Z[2]`` is scratch. The buffer is overwritten.
+    The same operations element by element as :func:`_segment_xy` and the margin of
+    :func:`segment_distance_lower_xy`: the scale from the largest of the four
+    absolute values (a maximum is exact in any order), one product for the
+    scaling, one for ``a . e`` and ``b . e`` (``b = a + e``), one ``hypot`` for
+    ``|a|``, ``|e|``, ``|b|`` and one product for the cross terms.
+
+    Soundness: as :func:`segment_distance_lower` (result <= the exact distance from
+    the origin to ``[a, a + e]``; a non-finite result becomes ``-inf``).
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        A = Z[:2]
+        _, expo = np.frexp(np.maximum.reduce(np.abs(A).reshape(4, -1), axis=0).reshape(Z.shape[2:]))
+        sc = np.ldexp(1.0, np.minimum(np.maximum(-expo, -1020), 1020))  # -clip(expo, -1020, 1020)
+        A *= sc
+        np.add(Z[0], Z[1], out=Z[2])  # b = a + e
+        P = Z[0::2] * Z[1]  # [[ax ex, ay ey], [bx ex, by ey]]
+        dots = P[:, 0] + P[:, 1]  # [a.e, b.e]
+        norms = np.hypot(Z[:, 0], Z[:, 1])  # [|a|, |e|, |b|]
+        X = Z[0] * Z[1, ::-1]  # [ax ey, ay ex]
+        line = np.abs(X[0] - X[1]) / norms[1]
+        # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
+        dist = np.where(dots[0] >= 0, norms[0], np.where(dots[1] <= 0, norms[2], line)) / sc
+        out = dist - tol.margin((norms[0] + norms[1]) / sc, 8)
+    res: NDArray[np.float64] = np.where(np.isfinite(out), out, -np.inf)
+    return res
 
 
 def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -163,6 +163,49 @@ def _old_vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray
 
 
 
+def _old_segment_xy(
+    ax: NDArray[np.float64], ay: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(computed distance, magnitude ``|a| + |e|``) from coordinate arrays.
+
+    Each problem is first scaled by a power of two (exact) so that its largest
+    coordinate is near 1: the products below then neither overflow nor lose
+    accuracy to gradual underflow (an underflowed product is off by up to
+    ``2**-1074`` absolutely, which the relative margin would not cover for tiny
+    inputs); the results are scaled back exactly.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
+        big = np.maximum(np.maximum(np.abs(ax), np.abs(ay)), np.maximum(np.abs(ex), np.abs(ey)))
+        _, expo = np.frexp(big)
+        sc = np.ldexp(1.0, np.minimum(np.maximum(-expo, -1020), 1020))  # -clip(expo, -1020, 1020)
+        ax, ay, ex, ey = ax * sc, ay * sc, ex * sc, ey * sc
+        bx, by = ax + ex, ay + ey
+        ae = ax * ex + ay * ey
+        be = bx * ex + by * ey
+        na = np.hypot(ax, ay)
+        ne = np.hypot(ex, ey)
+        line = np.abs(ax * ey - ay * ex) / ne
+        # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
+        out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
+        return out, (na + ne) / sc
+
+
+def _old_segment_distance_lower_xy(
+    ax: NDArray[np.float64], ay: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`segment_distance_lower` from coordinate arrays (same shapes, broadcast)."""
+    dist, mag = _old_segment_xy(ax, ay, ex, ey)
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = dist - tol.margin(mag, 8)
+    res: NDArray[np.float64] = np.where(np.isfinite(out), out, -np.inf)
+    return res
+
+
+def _old_segment_tier0(ax, ay, bx, by, r):
+    seg = _old_segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
+    return seg - r - tol.margin(np.abs(seg) + r, 2)
+
+
 def _old_zonotope_distance_data(c, G, q):
     Hs, sign, order = _old_canonical_generators(G)
     V = _old_vertices(c, Hs)
@@ -293,3 +336,79 @@ def test_the_comparison_can_fail():
     d1 = geometry2d._polygon_distance(V, q)[0]
     d2 = geometry2d._polygon_distance(V + 1e-3, q)[0]
     np.testing.assert_raises(AssertionError, _same_bits, d2, d1)
+
+
+@st.composite
+def segment_batches(draw):
+    rng = np.random.default_rng(draw(SEEDS))
+    shape = draw(st.sampled_from([(0,), (1,), (7,), (3, 5), (12, 21)]))
+    scale = 2.0 ** draw(st.sampled_from([0, 0, -30, 30, -500, 500, -1000, 1000, -1070]))
+    a = rng.normal(size=(2, *shape)) * scale
+    kind = draw(st.sampled_from(["generic", "still", "through", "endpoint", "axis", "zero", "huge_step"]))
+    if kind == "still":
+        b = a.copy()
+    elif kind == "through":
+        b = -a * rng.uniform(0.1, 3.0)  # the segment passes the origin
+    elif kind == "endpoint":
+        b = a + rng.normal(size=a.shape) * scale * 1e-9
+    elif kind == "zero":
+        a[:] = rng.choice([0.0, -0.0], size=a.shape)
+        b = rng.choice([0.0, -0.0, 1.0], size=a.shape) * scale
+    elif kind == "huge_step":
+        b = a + rng.normal(size=a.shape) * scale * 1e6
+    else:
+        b = a + rng.normal(size=a.shape) * scale * 0.1
+        if kind == "axis":
+            a[1] = 0.0
+            b[1] = 0.0
+    r = np.abs(rng.normal(size=shape)) * scale
+    return a, b, r
+
+
+@settings(max_examples=600, deadline=None)
+@given(segment_batches())
+def test_segment_tier0_has_the_former_bits(batch):
+    """The segments' tier-0 bound on stacked coordinates: the bits of the former
+    four-array formula (segment_distance_lower_xy on a, b - a, minus the radius)."""
+    from reach.reachability import _segment_tier0
+
+    a, b, r = batch
+    with np.errstate(all="ignore"):
+        want = _old_segment_tier0(a[0], a[1], b[0], b[1], r)
+        want_seg = _old_segment_distance_lower_xy(a[0], a[1], b[0] - a[0], b[1] - a[1])
+        Z = np.empty((3, *a.shape))
+        Z[0] = a
+        Z[1] = b - a
+        got_seg = geometry2d.segment_lower_stacked(Z)
+        got = _segment_tier0(a, b, r)
+    _same_bits(got_seg, want_seg)
+    _same_bits(got, want)
+    _same_bits(geometry2d.segment_distance_lower_xy(a[0], a[1], b[0] - a[0], b[1] - a[1]), want_seg)
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.sampled_from([2, 3, 7]), st.sampled_from([1, 4, 12]), st.sampled_from(["safe", "unsafe", "unknown"]))
+def test_segment_radius_separation_paths_have_the_former_bits(seed, N, K, kind):
+    """The grid path and the entry path of the segments' tier 0 (the gathers now take
+    both coordinates at once): the former formula's bits on the same centres."""
+    from bbverify.reachability_checker import grid_scene
+
+    rng = np.random.default_rng(seed)
+    checker, x, proposal = grid_scene(N, K, kind)
+    x = x + rng.normal(size=x.shape) * 0.3
+    U = proposal.commands + rng.normal(size=proposal.commands.shape) * 0.1
+    seq = checker.spec.plan(K).propagate(x, U)
+    ia, ja = checker.spec.pairs
+    dims = checker.spec.position_dims
+    pd = seq.pair_differences(ia, ja)
+    xs, ys = pd[:, dims[0]], pd[:, dims[1]]
+    R = seq._radius(dims)
+    rho = 2.0 * R[:, 0] + seq.margin
+    r = np.maximum(rho[:-1], rho[1:])[:, None]
+    with np.errstate(all="ignore"):
+        want = _old_segment_tier0(xs[:-1], ys[:-1], xs[1:], ys[1:], r)
+    _same_bits(seq.segment_radius_separation(ia, ja, dims), want)
+    n = int(rng.integers(1, 3 * K * ia.size + 1))
+    ks = rng.integers(0, K, size=n).astype(np.intp)
+    ps = rng.integers(0, ia.size, size=n)
+    _same_bits(seq.segment_radius_separation_at(ks, ia[ps], ja[ps], dims), want[ks, ps])
