@@ -25,7 +25,6 @@ __all__ = [
     "point_polygon_distance",
     "segment_distance_lower",
     "segment_distance_lower_xy",
-    "segment_lower_stacked",
     "segment_origin_distance",
     "zonotope_vertices",
 ]
@@ -83,18 +82,13 @@ def _vertices(c: NDArray[np.float64], Hs: NDArray[np.float64]) -> NDArray[np.flo
     :func:`zonotope_vertices`."""
     B, _, m = Hs.shape
     start = c - Hs.sum(axis=2)  # (B, 2): the lowest vertex
-    # S[:, :, t] = 2 (h_1 + ... + h_t), after a leading zero column, so that each chain
-    # is one operation: the lower chain start + S[t] (t < m, a leading -0.0: x + -0.0
-    # is x for every x), the upper one top - S[t] (a leading +0.0: x - 0.0 is x).
-    S = np.empty((B, 2, m + 1))
-    S[:, :, 0] = -0.0
-    np.cumsum(Hs, axis=2, out=S[:, :, 1:])
-    S[:, :, 1:] *= 2.0
+    steps = 2.0 * np.cumsum(Hs, axis=2)  # (B, 2, m)
+    top = start + steps[:, :, -1]
     V = np.empty((B, 2, 2 * m))
-    np.add(start[:, :, None], S[:, :, :m], out=V[:, :, :m])
-    top = start + S[:, :, m]
-    S[:, :, 0] = 0.0
-    np.subtract(top[:, :, None], S[:, :, :m], out=V[:, :, m:])
+    V[:, :, 0] = start
+    V[:, :, 1:m] = start[:, :, None] + steps[:, :, :-1]
+    V[:, :, m] = top
+    V[:, :, m + 1 :] = top[:, :, None] - steps[:, :, :-1]
     return V
 
 
@@ -501,38 +495,6 @@ def _segment_xy(
         # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
         out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
         return out, (na + ne) / sc
-
-
-def segment_lower_stacked(Z: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`segment_distance_lower_xy` on a stacked buffer, bit for bit (fewer calls).
-
-    ``Z`` has shape ``(3, 2, ...)``: ``Z[0]`` the start points ``a`` and ``Z[1]`` the
-    displacements ``e`` (rows x, y); ``Z[2]`` is scratch. The buffer is overwritten.
-    The same operations element by element as :func:`_segment_xy` and the margin of
-    :func:`segment_distance_lower_xy`: the scale from the largest of the four
-    absolute values (a maximum is exact in any order), one product for the
-    scaling, one for ``a . e`` and ``b . e`` (``b = a + e``), one ``hypot`` for
-    ``|a|``, ``|e|``, ``|b|`` and one product for the cross terms.
-
-    Soundness: as :func:`segment_distance_lower` (result <= the exact distance from
-    the origin to ``[a, a + e]``; a non-finite result becomes ``-inf``).
-    """
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore", under="ignore"):
-        A = Z[:2]
-        _, expo = np.frexp(np.maximum.reduce(np.abs(A).reshape(4, -1), axis=0).reshape(Z.shape[2:]))
-        sc = np.ldexp(1.0, np.minimum(np.maximum(-expo, -1020), 1020))  # -clip(expo, -1020, 1020)
-        A *= sc
-        np.add(Z[0], Z[1], out=Z[2])  # b = a + e
-        P = Z[0::2] * Z[1]  # [[ax ex, ay ey], [bx ex, by ey]]
-        dots = P[:, 0] + P[:, 1]  # [a.e, b.e]
-        norms = np.hypot(Z[:, 0], Z[:, 1])  # [|a|, |e|, |b|]
-        X = Z[0] * Z[1, ::-1]  # [ax ey, ay ex]
-        line = np.abs(X[0] - X[1]) / norms[1]
-        # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
-        dist = np.where(dots[0] >= 0, norms[0], np.where(dots[1] <= 0, norms[2], line)) / sc
-        out = dist - tol.margin((norms[0] + norms[1]) / sc, 8)
-    res: NDArray[np.float64] = np.where(np.isfinite(out), out, -np.inf)
-    return res
 
 
 def segment_distance_lower(a: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:

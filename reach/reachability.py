@@ -1001,7 +1001,7 @@ class BlockReachSequence:
         is rounded down by one more margin.
         """
         pd = self.pair_differences(ia, ja)  # (K+1, s, P)
-        xy = pd[:, _dims_index(tuple(dims))].transpose(1, 0, 2)  # (2, K+1, P), a view
+        x, y = pd[:, dims[0]], pd[:, dims[1]]  # (K+1, P)
         R = self._radius(dims)
         if self.shared_generators:
             rho = 2.0 * R[:, 0] + self.margin  # (K+1,), the same for every pair
@@ -1009,7 +1009,7 @@ class BlockReachSequence:
         else:
             rho2 = R[:, ia] + R[:, ja] + self.margin[:, None]
             r = np.maximum(rho2[:-1], rho2[1:])
-        return _segment_tier0(xy[:, :-1], xy[:, 1:], r)
+        return _segment_tier0(x[:-1], y[:-1], x[1:], y[1:], r)
 
     def segment_direction_bound(
         self,
@@ -1259,17 +1259,17 @@ class BlockReachSequence:
             out_grid: FloatArray = self.segment_radius_separation(grid[0], grid[1], dims).ravel()
             return out_grid
         ct = self.centers_t
-        dd = _dims_column(tuple(dims))  # both coordinates in one gather: rows x, y
-        k1 = ks + 1
-        a = ct[ks, dd, ia] - ct[ks, dd, ja]  # (2, B)
-        b = ct[k1, dd, ia] - ct[k1, dd, ja]
+        ax = ct[ks, dims[0], ia] - ct[ks, dims[0], ja]
+        ay = ct[ks, dims[1], ia] - ct[ks, dims[1], ja]
+        bx = ct[ks + 1, dims[0], ia] - ct[ks + 1, dims[0], ja]
+        by = ct[ks + 1, dims[1], ia] - ct[ks + 1, dims[1], ja]
         R = self._radius(dims)
         if self.shared_generators:
             rho = 2.0 * R[:, 0] + self.margin
             r = np.maximum(rho[ks], rho[ks + 1])
         else:
             r = np.maximum(R[ks, ia] + R[ks, ja] + self.margin[ks], R[ks + 1, ia] + R[ks + 1, ja] + self.margin[ks + 1])
-        return _segment_tier0(a, b, r)
+        return _segment_tier0(ax, ay, bx, by, r)
 
     def segment_bounds_at(
         self,
@@ -1594,20 +1594,13 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
     srt = np.lexsort((p, r))
     return PairCandidates(r[srt], p[srt], a[srt], b[srt], floor)
 
-@functools.lru_cache(maxsize=64)
-def _dims_column(dims: tuple[int, ...]) -> NDArray[np.intp]:
-    """The coordinates as a (len(dims), 1) index column (read-only), so that one gather
-    ``ct[ks, column, ia]`` takes every coordinate of every entry."""
-    out = np.array(dims, dtype=np.intp)[:, None]
-    out.flags.writeable = False
-    return out
-
-
-def _segment_tier0(a: FloatArray, b: FloatArray, r: FloatArray) -> FloatArray:
+def _segment_tier0(
+    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, r: FloatArray
+) -> FloatArray:
     """The segments' tier-0 bound from the centre differences ``a`` (step k) and ``b``
-    (step k+1) of each (segment, pair) entry, stacked ``(2, ...)`` (rows x, y), and
-    the radius ``r`` (broadcast) that contains both difference sets about their
-    centres: ``dist(0, [a, b]) - r``, rounded down (the one formula of
+    (step k+1) of each (segment, pair) entry and the radius ``r`` (broadcast) that
+    contains both difference sets about their centres:
+    ``dist(0, [a, b]) - r``, rounded down (the one formula of
     :meth:`BlockReachSequence.segment_radius_separation` and its entry form).
 
     Soundness: result <= the exact distance from the origin to ``conv(D_k ∪ D_{k+1})``
@@ -1615,10 +1608,7 @@ def _segment_tier0(a: FloatArray, b: FloatArray, r: FloatArray) -> FloatArray:
     rounded down by :func:`reach.geometry2d.segment_distance_lower_xy` (its margin
     also covers the rounding of ``b - a``), the subtraction by one more margin.
     """
-    Z = np.empty((3, *a.shape))
-    Z[0] = a
-    np.subtract(b, a, out=Z[1])
-    seg = geometry2d.segment_lower_stacked(Z)  # segment_distance_lower_xy, bit for bit
+    seg = geometry2d.segment_distance_lower_xy(ax, ay, bx - ax, by - ay)
     out: FloatArray = seg - r - tol.margin(np.abs(seg) + r, 2)
     return out
 

@@ -475,7 +475,7 @@ def test_segment_tier0_is_a_lower_bound_of_the_stadium_distance(entries):
 
     arr = np.array(entries, dtype=np.float64)
     with np.errstate(all="ignore"):
-        out = _segment_tier0(arr[:, 0:2].T, arr[:, 2:4].T, arr[:, 4])
+        out = _segment_tier0(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4])
     for (ax, ay, bx, by, r), bound in zip(entries, out, strict=True):
         if not np.isfinite(bound) or bound <= 0.0:
             continue  # says nothing (or -inf on overflow)

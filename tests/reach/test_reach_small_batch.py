@@ -338,54 +338,6 @@ def test_the_comparison_can_fail():
     np.testing.assert_raises(AssertionError, _same_bits, d2, d1)
 
 
-@st.composite
-def segment_batches(draw):
-    rng = np.random.default_rng(draw(SEEDS))
-    shape = draw(st.sampled_from([(0,), (1,), (7,), (3, 5), (12, 21)]))
-    scale = 2.0 ** draw(st.sampled_from([0, 0, -30, 30, -500, 500, -1000, 1000, -1070]))
-    a = rng.normal(size=(2, *shape)) * scale
-    kind = draw(st.sampled_from(["generic", "still", "through", "endpoint", "axis", "zero", "huge_step"]))
-    if kind == "still":
-        b = a.copy()
-    elif kind == "through":
-        b = -a * rng.uniform(0.1, 3.0)  # the segment passes the origin
-    elif kind == "endpoint":
-        b = a + rng.normal(size=a.shape) * scale * 1e-9
-    elif kind == "zero":
-        a[:] = rng.choice([0.0, -0.0], size=a.shape)
-        b = rng.choice([0.0, -0.0, 1.0], size=a.shape) * scale
-    elif kind == "huge_step":
-        b = a + rng.normal(size=a.shape) * scale * 1e6
-    else:
-        b = a + rng.normal(size=a.shape) * scale * 0.1
-        if kind == "axis":
-            a[1] = 0.0
-            b[1] = 0.0
-    r = np.abs(rng.normal(size=shape)) * scale
-    return a, b, r
-
-
-@settings(max_examples=600, deadline=None)
-@given(segment_batches())
-def test_segment_tier0_has_the_former_bits(batch):
-    """The segments' tier-0 bound on stacked coordinates: the bits of the former
-    four-array formula (segment_distance_lower_xy on a, b - a, minus the radius)."""
-    from reach.reachability import _segment_tier0
-
-    a, b, r = batch
-    with np.errstate(all="ignore"):
-        want = _old_segment_tier0(a[0], a[1], b[0], b[1], r)
-        want_seg = _old_segment_distance_lower_xy(a[0], a[1], b[0] - a[0], b[1] - a[1])
-        Z = np.empty((3, *a.shape))
-        Z[0] = a
-        Z[1] = b - a
-        got_seg = geometry2d.segment_lower_stacked(Z)
-        got = _segment_tier0(a, b, r)
-    _same_bits(got_seg, want_seg)
-    _same_bits(got, want)
-    _same_bits(geometry2d.segment_distance_lower_xy(a[0], a[1], b[0] - a[0], b[1] - a[1]), want_seg)
-
-
 @settings(max_examples=60, deadline=None)
 @given(SEEDS, st.sampled_from([2, 3, 7]), st.sampled_from([1, 4, 12]), st.sampled_from(["safe", "unsafe", "unknown"]))
 def test_segment_radius_separation_paths_have_the_former_bits(seed, N, K, kind):
