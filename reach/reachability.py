@@ -719,7 +719,16 @@ class BlockReachSequence:
         W = np.asarray(W, dtype=np.float64)
         ci = self.centers[steps, ia][:, d]
         cj = self.centers[steps, ja][:, d]
-        val = (W * (ci - cj)).sum(axis=1)
+        return self._min_projection(steps, ia, ja, W, dims, ci, cj, ci - cj)
+
+    def _min_projection(
+        self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], W: FloatArray,
+        dims: tuple[int, ...], ci: FloatArray, cj: FloatArray, dc: FloatArray,
+    ) -> FloatArray:
+        """:meth:`pair_min_projection` from the gathered centres ``ci``, ``cj`` (B, dd)
+        and their difference ``dc = ci - cj`` (the tier-1 caller has them already)."""
+        d = _dims_index(tuple(dims))
+        val = (W * dc).sum(axis=1)
         gens_cat = self.plan.gens_cat
         if gens_cat is not None:
             # Both agents carry independent copies of the same generators.
@@ -936,14 +945,21 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         d = _dims_index(tuple(dims))
         for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
-            kc = ks[chunk]
-            dc = self.centers[kc, ia[chunk]][:, d] - self.centers[kc, ja[chunk]][:, d]
+            kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
+            ci = self.centers[kc, ic][:, d]
+            cj = self.centers[kc, jc][:, d]
+            dc = ci - cj
             nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
-            e1 = chunk[ok]
+            if ok.all():  # the usual case: no subset to gather
+                e1 = chunk
+            else:
+                e1 = chunk[ok]
+                kc, ic, jc, ci, cj, dc, nrm = kc[ok], ic[ok], jc[ok], ci[ok], cj[ok], dc[ok], nrm[ok]
             if e1.size:
-                w = dc[ok] / nrm[ok][:, None]
-                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
+                # pair_min_projection on the centres gathered here (the same numbers).
+                w = dc / nrm[:, None]
+                lb1 = direction_distance_bound(self._min_projection(kc, ic, jc, w, dims, ci, cj, dc), w)
                 better = lb1 > lower[e1]
                 lower[e1[better]] = lb1[better]
                 method[e1[better]] = 1

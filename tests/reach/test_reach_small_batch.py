@@ -364,3 +364,67 @@ def test_segment_radius_separation_paths_have_the_former_bits(seed, N, K, kind):
     ks = rng.integers(0, K, size=n).astype(np.intp)
     ps = rng.integers(0, ia.size, size=n)
     _same_bits(seq.segment_radius_separation_at(ks, ia[ps], ja[ps], dims), want[ks, ps])
+
+
+def _old_sample_tiers(seq, ks, ia, ja, lower, dims, threshold, first_failure):
+    """The former BlockReachSequence._sample_tiers (tier 1 through the public
+    pair_min_projection, which regathers the centres), restated."""
+    from reach.reachability import _chunks, _dims_index, direction_distance_bound
+
+    lower = np.array(lower, dtype=np.float64)
+    method = np.zeros(lower.shape, dtype=np.int8)
+    directions = np.zeros((lower.shape[0], 2))
+    d = _dims_index(tuple(dims))
+    for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
+        kc = ks[chunk]
+        dc = seq.centers[kc, ia[chunk]][:, d] - seq.centers[kc, ja[chunk]][:, d]
+        nrm = np.hypot.reduce(dc, axis=1)
+        ok = nrm > 0.0
+        e1 = chunk[ok]
+        if e1.size:
+            w = dc[ok] / nrm[ok][:, None]
+            lb1 = direction_distance_bound(seq.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
+            better = lb1 > lower[e1]
+            lower[e1[better]] = lb1[better]
+            method[e1[better]] = 1
+            directions[e1[better]] = w[better]
+        for sub in _chunks(chunk[lower[chunk] <= threshold], first_failure, 8):
+            lower[sub] = seq.exact_pair_distance(ks[sub], ia[sub], ja[sub], dims)
+            method[sub] = 2
+            directions[sub] = 0.0
+            if first_failure and not (lower[sub] > threshold).all():
+                return lower, method, directions
+    return lower, method, directions
+
+
+@settings(max_examples=80, deadline=None)
+@given(SEEDS, st.sampled_from([2, 3, 7, 14]), st.sampled_from([1, 3, 12]), st.booleans(), st.booleans(),
+       st.sampled_from(["A", "B"]))
+def test_sample_tiers_have_the_former_bits(seed, N, K, first_failure, coincide, case):
+    """Tiers 1 and 2 on (step, pair) entries, with tier 1 on the centres it gathered
+    itself: the former bounds, tiers and directions, bit for bit, including entries
+    with coincident centres (no tier-1 direction) and shared or disturbance
+    generators."""
+    from bbverify.reachability_checker import robot_scene
+
+    rng = np.random.default_rng(seed)
+    checker, x, proposal = robot_scene(case, N, K, radius=float(rng.uniform(0.5, 4.0)))
+    x = x + rng.normal(size=x.shape) * 0.2
+    if coincide:
+        x[4:6] = x[0:2]  # agents 0 and 1 at the same position: a zero centre difference
+        x[6:8] = x[2:4]
+    seq = checker.spec.plan(K).propagate(x, proposal.commands)
+    ia, ja = checker.spec.pairs
+    n = int(rng.integers(1, 40))
+    ks = np.sort(rng.integers(0, K + 1, size=n)).astype(np.intp)
+    ps = rng.integers(0, ia.size, size=n)
+    if coincide:
+        ps[: max(1, n // 3)] = 0
+    lower0 = seq.radius_separation_at(ks, ia[ps], ja[ps], checker.spec.position_dims)
+    thr = float(rng.choice([checker.spec.d_min, 3.0, 10.0]))
+    args = (ks, ia[ps], ja[ps], lower0, checker.spec.position_dims, thr, first_failure)
+    with np.errstate(all="ignore"):
+        want = _old_sample_tiers(seq, *args)
+        got = seq._sample_tiers(*args)
+    for g_arr, w_arr in zip(got, want, strict=True):
+        _same_bits(g_arr, w_arr)
