@@ -35,6 +35,7 @@ entry by entry the numbers of the full-grid methods).
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -934,17 +935,27 @@ class BlockReachSequence:
         """Tiers 1 and 2 on (step, i, j) entries whose tier-0 bound ``lower`` (B,) did
         not exceed ``threshold``; returns the new bounds, tiers and directions (B,).
 
-        ``first_failure=True``: in order, tier 1 in chunks of 256, 1024, ... entries,
-        the exact tier on a chunk's remaining entries in chunks of 8, 16, ...; the
-        first chunk holding an entry that fails both stops everything (later entries
-        keep their tier-0 bounds), so a violation costs the work of its chunk, not of
-        every entry. Entry by entry the numbers do not depend on the chunking.
+        ``first_failure=True``: in order, the first entry alone through both tiers,
+        then tier 1 in chunks of 256, 1024, ... entries, the exact tier on a chunk's
+        remaining entries in chunks of 8, 16, ...; the first chunk holding an entry
+        that fails both stops everything (later entries keep their tier-0 bounds), so
+        a violation costs the work of its chunk, not of every entry. The lead entry
+        goes alone because the exact tier is reached almost only next to a
+        violation, whose first entry in (step, pair) order is usually the violating
+        one (then one small batch of each tier is the whole cost; per-entry work is
+        a quarter of the exact tier's time on a batch of 6). Entry by entry the
+        numbers do not depend on the chunking.
         """
         lower = np.array(lower, dtype=np.float64)
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((lower.shape[0], 2))
         d = _dims_index(tuple(dims))
-        for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
+        every = np.arange(lower.shape[0], dtype=np.intp)
+        if first_failure and every.size > 1:
+            chunks: Iterator[NDArray[np.intp]] = itertools.chain((every[:1],), _chunks(every[1:], True, 256, 4))
+        else:
+            chunks = _chunks(every, first_failure, 256, 4)
+        for chunk in chunks:
             kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
             ci = self.centers[kc, ic][:, d]
             cj = self.centers[kc, jc][:, d]

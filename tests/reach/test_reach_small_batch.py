@@ -426,5 +426,42 @@ def test_sample_tiers_have_the_former_bits(seed, N, K, first_failure, coincide, 
     with np.errstate(all="ignore"):
         want = _old_sample_tiers(seq, *args)
         got = seq._sample_tiers(*args)
+    # With the early exit, entries after the first failure keep cheaper bounds (the
+    # new code stops after the lead entry when it fails, the former after its
+    # chunk): the first failing entry and everything up to it have the former bits,
+    # and without a failure every entry has.
+    bad_w = np.nonzero(~(want[0] > thr))[0]
+    bad_g = np.nonzero(~(got[0] > thr))[0]
+    upto = n
+    if first_failure and bad_w.size:
+        assert bad_g.size and bad_g[0] == bad_w[0]
+        upto = int(bad_w[0]) + 1
+    else:
+        assert np.array_equal(bad_g, bad_w)
     for g_arr, w_arr in zip(got, want, strict=True):
-        _same_bits(g_arr, w_arr)
+        _same_bits(g_arr[:upto], w_arr[:upto])
+
+
+@settings(max_examples=80, deadline=None)
+@given(SEEDS, st.sampled_from([2, 3, 7]), st.sampled_from([1, 3, 12]), st.integers(1, 40))
+def test_sample_tiers_each_entry_is_independent_of_its_batch(seed, N, K, n):
+    """The lead entry alone and the rest in one batch, or all in one batch: the same
+    bits entry by entry (tier 1's projections and the exact tier are per-entry
+    arithmetic), so the chunking cannot change a bound."""
+    from bbverify.reachability_checker import robot_scene
+
+    rng = np.random.default_rng(seed)
+    checker, x, proposal = robot_scene("A", N, K, radius=float(rng.uniform(0.5, 4.0)))
+    seq = checker.spec.plan(K).propagate(x + rng.normal(size=x.shape) * 0.2, proposal.commands)
+    ia, ja = checker.spec.pairs
+    ks = np.sort(rng.integers(0, K + 1, size=n)).astype(np.intp)
+    ps = rng.integers(0, ia.size, size=n)
+    pos = checker.spec.position_dims
+    lower0 = seq.radius_separation_at(ks, ia[ps], ja[ps], pos)
+    thr = 1e9  # every entry goes through both tiers
+    with np.errstate(all="ignore"):
+        whole = seq._sample_tiers(ks, ia[ps], ja[ps], lower0, pos, thr, False)
+        for b in range(n):
+            one = seq._sample_tiers(ks[b : b + 1], ia[ps[b : b + 1]], ja[ps[b : b + 1]], lower0[b : b + 1], pos, thr, False)
+            for g_arr, w_arr in zip(one, whole, strict=True):
+                _same_bits(g_arr, w_arr[b : b + 1])
