@@ -434,7 +434,8 @@ def test_sample_tiers_have_the_former_bits(seed, N, K, first_failure, coincide, 
     bad_g = np.nonzero(~(got[0] > thr))[0]
     upto = n
     if first_failure and bad_w.size:
-        assert bad_g.size and bad_g[0] == bad_w[0]
+        assert bad_g.size
+        assert bad_g[0] == bad_w[0]
         upto = int(bad_w[0]) + 1
     else:
         assert np.array_equal(bad_g, bad_w)
