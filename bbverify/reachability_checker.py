@@ -374,8 +374,11 @@ class ReachabilityChecker:
         C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
-        Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
-        Rv = 2.0 * seq._radius(spec.velocity_dims)[K].max() + seq.margin[K]
+        # seq._radius(dims)[K] (the plan's radius plus the rounding radius' length),
+        # with the rounding radius' length computed once for both groups.
+        en, mk = seq._err_norm2()[K], seq.margin[K]
+        Rp = 2.0 * (seq.plan.radius(spec.position_dims)[K] + en).max() + mk
+        Rv = 2.0 * (seq.plan.radius(spec.velocity_dims)[K] + en).max() + mk
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
             ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))

@@ -22,6 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
+from bbverify import reachability_checker as rc
 from reach import _tolerance as tol
 from reach import geometry2d
 
@@ -466,3 +467,85 @@ def test_sample_tiers_each_entry_is_independent_of_its_batch(seed, N, K, n):
             one = seq._sample_tiers(ks[b : b + 1], ia[ps[b : b + 1]], ja[ps[b : b + 1]], lower0[b : b + 1], pos, thr, False)
             for g_arr, w_arr in zip(one, whole, strict=True):
                 _same_bits(g_arr, w_arr[b : b + 1])
+
+
+# The former terminal search (bbverify/reachability_checker.py before the spread cache
+# and the shared rounding-radius length), restated.
+def _old_terminal_directions(self, seq, ps):
+    """Pick a direction per pair for the terminal certificate (untrusted search).
+
+    Tier 0 (closed form): with ``R_p, R_v`` the pair's radius bounds, the unit
+    directions with ``w . dp_c >= d_min + R_p`` and ``w . dv_c >= R_v`` form two
+    arcs; the midpoint of their intersection works for the exact supports too.
+    Tier 1, for pairs where the arcs miss: a grid of 256 directions scored with
+    the exact supports.
+    """
+    spec = self.spec
+    ia, ja = self._I[ps], self._J[ps]
+    K = seq.horizon
+    C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
+    dp = C[:, list(spec.position_dims)]
+    dv = C[:, list(spec.velocity_dims)]
+    Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
+    Rv = 2.0 * seq._radius(spec.velocity_dims)[K].max() + seq.margin[K]
+    na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
+        ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))
+        hb = np.arccos(np.minimum(np.maximum((spec.d_min + Rp) / nb, -1.0), 1.0))
+    ta = np.arctan2(dv[:, 1], dv[:, 0])
+    # Signed angle from dv to dp in (-pi, pi].
+    delta = np.arctan2(dv[:, 0] * dp[:, 1] - dv[:, 1] * dp[:, 0], (dv * dp).sum(axis=1))
+    lo = np.maximum(-ha, delta - hb)
+    hi = np.minimum(ha, delta + hb)
+    ok = (na > Rv) & (nb > spec.d_min + Rp) & (lo < hi)
+    theta = ta + 0.5 * (lo + hi)
+    W = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    if not ok.all():
+        W[~ok] = _old_grid_directions(self, seq, ps[~ok])
+    return W
+
+def _old_grid_directions(self, seq, ps):
+    spec = self.spec
+    grid = rc._TERMINAL_GRID  # (G, 2)
+    steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
+    ia, ja = self._I[ps], self._J[ps]
+    scores = []
+    K = seq.horizon
+    gens = seq.plan.gens_cat
+    C = seq.pair_differences_at(K, ia, ja)  # (s, B)
+    for dims in (spec.position_dims, spec.velocity_dims):
+        d = list(dims)
+        if gens is not None:
+            # Shared generator shape: the support part, 2 sum_g |w . g| plus the
+            # rounding box, is the same for every pair; one row per direction.
+            spread = 2.0 * np.abs(grid @ gens[K][d]).sum(axis=1) + 2.0 * (np.abs(grid) @ seq.err[K][d])
+            scores.append(C[d].T @ grid.T - spread)
+        else:
+            c, G = seq.pair_difference(steps, ia, ja, dims)
+            scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
+    score = np.minimum(scores[0] - spec.d_min, scores[1])
+    out = grid[np.argmax(score, axis=1)]
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS, st.sampled_from([2, 3, 7]), st.sampled_from([1, 4, 12]), st.sampled_from(["safe", "unsafe", "unknown"]),
+       st.sampled_from(["A", "B"]))
+def test_terminal_search_has_the_former_directions(seed, N, K, kind, case):
+    """The terminal search's directions (closed form, then the grid for the pairs it
+    misses): the former bits, also on pairs that need the grid."""
+    rng = np.random.default_rng(seed)
+    if case == "A":
+        checker, x, proposal = rc.grid_scene(N, K, kind)
+    else:
+        checker, x, proposal = rc.robot_scene("B", N, K, radius=float(rng.uniform(1.0, 4.0)))
+    x = x + rng.normal(size=x.shape) * float(rng.choice([0.0, 0.05, 0.5]))
+    seq = checker.spec.plan(K).propagate(x, proposal.commands)
+    ps = np.arange(checker.spec.pairs[0].size, dtype=np.intp)
+    with np.errstate(all="ignore"):
+        want = _old_terminal_directions(checker, seq, ps)
+        got = checker._terminal_directions(seq, ps)
+        want_grid = _old_grid_directions(checker, seq, ps)
+        got_grid = checker._grid_directions(seq, ps)
+    _same_bits(got, want)
+    _same_bits(got_grid, want_grid)
