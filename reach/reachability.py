@@ -35,7 +35,6 @@ entry by entry the numbers of the full-grid methods).
 from __future__ import annotations
 
 import functools
-import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -951,11 +950,25 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         d = _dims_index(tuple(dims))
         every = np.arange(lower.shape[0], dtype=np.intp)
-        if first_failure and every.size > 1:
-            chunks: Iterator[NDArray[np.intp]] = itertools.chain((every[:1],), _chunks(every[1:], True, 256, 4))
-        else:
-            chunks = _chunks(every, first_failure, 256, 4)
-        for chunk in chunks:
+        if first_failure and every.size:
+            # The lead entry: the loop body below for a one-entry chunk, with scalar
+            # bookkeeping (the same comparisons and assignments, entry 0 only).
+            k0, i0, j0 = ks[:1], ia[:1], ja[:1]
+            ci = self.centers[k0, i0][:, d]
+            cj = self.centers[k0, j0][:, d]
+            dc = ci - cj
+            nrm = np.hypot.reduce(dc, axis=1)
+            if nrm[0] > 0.0:
+                w = dc / nrm[:, None]
+                lb1 = direction_distance_bound(self._min_projection(k0, i0, j0, w, dims, ci, cj, dc), w)
+                if lb1[0] > lower[0]:
+                    lower[0], method[0], directions[0] = lb1[0], 1, w[0]
+            if lower[0] <= threshold:
+                lower[0], method[0], directions[0] = self.exact_pair_distance(k0, i0, j0, dims)[0], 2, 0.0
+                if not lower[0] > threshold:
+                    return lower, method, directions
+            every = every[1:]
+        for chunk in _chunks(every, first_failure, 256, 4):
             kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
             ci = self.centers[kc, ic][:, d]
             cj = self.centers[kc, jc][:, d]
