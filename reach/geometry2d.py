@@ -12,6 +12,7 @@ and generators ``G`` of shape ``(B, 2, m)``, one generator per column.
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -117,6 +118,8 @@ def _polygon_distance(
     (products commute exactly, ``a + (-b)`` is ``a - b``).
     """
     B, _, n = V.shape
+    if B == 1 and vertex_error is not None:
+        return _polygon_distance_one(V[0], q[0], float(vertex_error[0]))
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         Y = np.empty((B, 3, 2, n))
         np.subtract(V[:, :, 1:], V[:, :, :-1], out=Y[:, 2, :, :-1])
@@ -173,6 +176,51 @@ def _polygon_distance(
     edge = np.argmin(DS[:, 0], axis=1)
     R = np.where(inside[:, None], 0.0, np.take(DS, edge[:, None] + _pick_base(B, n)))
     return R[:, 0] / sc, np.where(inside, -1, edge), R[:, 1]
+
+
+def _polygon_distance_one(
+    V: NDArray[np.float64], q: NDArray[np.float64], vertex_error: float
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+    """:func:`_polygon_distance` for one zonotope problem (vertices ``(2, N)``, ``q``
+    ``(2,)``, its vertex error), bit for bit: the same operations element by element,
+    with the per-problem scalars (the scale, the box test, the chosen edge) as Python
+    floats (the same IEEE operations; ``math.frexp`` and ``math.ldexp`` are exact like
+    their numpy counterparts). The early exit's lead entry is one such problem."""
+    n = V.shape[1]
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        Y = np.empty((3, 2, n))
+        np.subtract(V[:, 1:], V[:, :-1], out=Y[2, :, :-1])
+        np.subtract(V[:, 0], V[:, -1], out=Y[2, :, -1])
+        np.subtract(q[:, None], V, out=Y[1])
+        WE = Y[1:]
+        aWE = np.abs(WE)
+        ex = math.frexp(float(np.maximum.reduce(aWE, axis=None)))[1]
+        sc = math.ldexp(1.0, min(max(-ex, -1020), 1020))  # 2^1020 stays finite
+        WE *= sc
+        np.multiply(Y[1, ::-1], _PLUS_MINUS, out=Y[0])
+        P = Y * Y[2:3]
+        S3 = P[:, 0] + P[:, 1]  # (3, N): cross, num, den
+        cross, num, den = S3[0], S3[1], S3[2]
+        e = vertex_error * sc
+        aWE *= sc
+        w1e1 = aWE[:, 0] + aWE[:, 1]  # (2, N): |W|_1, |E|_1
+        t1 = w1e1[1] + w1e1[0]
+        neg_slack = -8.0 * (e + tol.UNIT_ROUNDOFF * t1) * (t1 + 2.0 * e) * (1.0 + 2.0**-40)
+        lo = np.minimum.reduce(V, axis=1)
+        hi = np.maximum.reduce(V, axis=1)
+        inside = bool(
+            np.logical_and.reduce(cross >= neg_slack)
+            and lo[0] - vertex_error <= q[0] and lo[1] - vertex_error <= q[1]
+            and q[0] <= hi[0] + vertex_error and q[1] <= hi[1] + vertex_error
+        )
+        pos = den > 0.0
+        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+        T = WE[0] - s * WE[1]  # W - s E
+        d = np.hypot(T[0], T[1])  # hypot: no underflow of tiny distances
+    edge = int(np.argmin(d))
+    if inside:
+        return np.zeros(1), np.full(1, -1, dtype=np.intp), np.zeros(1)
+    return np.array([d[edge] / sc]), np.array([edge], dtype=np.intp), np.array([s[edge]])
 
 
 def merged_generators(G: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -229,9 +229,9 @@ def _same_bits(got, want) -> None:
 
 # ----------------------------------------------------------------- inputs
 @st.composite
-def zonotope_batches(draw):
+def zonotope_batches(draw, one=False):
     rng = np.random.default_rng(draw(SEEDS))
-    B = draw(st.integers(1, 9))
+    B = 1 if one else draw(st.integers(1, 9))
     m = draw(st.integers(1, 20))
     scale = 2.0 ** draw(st.sampled_from([0, 0, 0, -30, 30, -500, 500, -900, 900, -1060]))
     G = rng.normal(size=(B, 2, m)) * scale
@@ -311,6 +311,14 @@ def test_origin_distance_lower_has_the_former_bits(batch):
     _same_bits(lower, want_lower)
     for got_a, want_a in zip(data, want, strict=True):
         _same_bits(got_a, want_a)
+
+
+@settings(max_examples=600, deadline=None)
+@given(zonotope_batches(one=True))
+def test_single_problem_path_has_the_former_bits(batch):
+    """One problem (the early exit's lead entry) takes a scalar path: the former bits."""
+    test_origin_distance_lower_has_the_former_bits.hypothesis.inner_test(batch)
+    test_small_batch_zonotope_geometry_has_the_former_bits.hypothesis.inner_test(batch)
 
 
 @settings(max_examples=400, deadline=None)
