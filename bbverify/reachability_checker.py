@@ -223,11 +223,12 @@ class ReachabilityChecker:
             # Only the pairs whose first guess failed are searched and re-bounded
             # (the kernel re-derives every pair's bound from the final directions).
             redo = np.nonzero(~((dp_min > spec.d_min) & (dv_min >= 0.0)))[0]
-            W[redo] = self._terminal_directions(seq, redo)
+            W_redo = self._terminal_directions(seq, redo)
+            W[redo] = W_redo
             m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
-                seq.horizon, ia[redo], ja[redo], W[redo], (spec.position_dims, spec.velocity_dims)
+                seq.horizon, ia[redo], ja[redo], W_redo, (spec.position_dims, spec.velocity_dims)
             )
-            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W[redo]), m[1]
+            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
             term_margin = float(dp_min.min()) - spec.d_min
             bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
@@ -389,6 +390,8 @@ class ReachabilityChecker:
         lo = np.maximum(-ha, delta - hb)
         hi = np.minimum(ha, delta + hb)
         ok = (na > Rv) & (nb > spec.d_min + Rp) & (lo < hi)
+        if not ok.any():  # every arc pair misses (e.g. a lone UNKNOWN pair): the grid only
+            return self._grid_directions(seq, ps)
         theta = ta + 0.5 * (lo + hi)
         W = np.stack([np.cos(theta), np.sin(theta)], axis=1)
         if not ok.all():

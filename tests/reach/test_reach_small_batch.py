@@ -557,3 +557,6 @@ def test_terminal_search_has_the_former_directions(seed, N, K, kind, case):
         got_grid = checker._grid_directions(seq, ps)
     _same_bits(got, want)
     _same_bits(got_grid, want_grid)
+    for p in ps[:3]:  # one pair at a time, as the checker's redo of a failed guess
+        with np.errstate(all="ignore"):
+            _same_bits(checker._terminal_directions(seq, ps[p : p + 1]), _old_terminal_directions(checker, seq, ps[p : p + 1]))
