@@ -39,15 +39,6 @@ def _gather_base(B: int, m: int) -> NDArray[np.intp]:
     return out
 
 
-@functools.lru_cache(maxsize=64)
-def _pick_base(B: int, n: int) -> NDArray[np.intp]:
-    """Flat offsets ``2 b n`` and ``2 b n + n`` of rows 0 and 1 of a (B, 2, n) array,
-    shape (B, 2) (read-only)."""
-    out = np.arange(0, 2 * B * n, n, dtype=np.intp).reshape(B, 2)
-    out.flags.writeable = False
-    return out
-
-
 #: Multipliers (+1, -1) per row: [Wy, Wx] times them is [Wy, -Wx] (exact).
 _PLUS_MINUS = np.array([[1.0], [-1.0]])
 _PLUS_MINUS.flags.writeable = False
@@ -109,73 +100,56 @@ def _polygon_distance(
     interior point would get the distance to its nearest edge instead of 0. Calling
     a point within the rounding of an edge inside gives 0, which is a lower bound.
     ``None``: the vertices are exact (a polygon given by its vertices).
-
-    Layout (fewer calls, the same operations): one buffer ``Y`` (B, 3, 2, N) holds the
-    rows ``[Wy, -Wx], [Wx, Wy], [Ex, Ey]``; one product with its last row gives
-    ``[Ex Wy, -(Ey Wx)], [Ex Wx, Ey Wy], [Ex Ex, Ey Ey]`` and one sum of the row
-    pairs the cross products, the projections and the squared edge lengths, each
-    the same two roundings as ``Ex Wy - Ey Wx``, ``Wx Ex + Wy Ey``, ``Ex Ex + Ey Ey``
-    (products commute exactly, ``a + (-b)`` is ``a - b``).
     """
     B, _, n = V.shape
     if B == 1 and vertex_error is not None:
+        # One problem (the early exit's lead entry): the same arithmetic with the
+        # per-problem scalars as Python floats, far fewer numpy calls.
         return _polygon_distance_one(V[0], q[0], float(vertex_error[0]))
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        Y = np.empty((B, 3, 2, n))
-        np.subtract(V[:, :, 1:], V[:, :, :-1], out=Y[:, 2, :, :-1])
-        np.subtract(V[:, :, 0], V[:, :, -1], out=Y[:, 2, :, -1])
-        np.subtract(q[:, :, None], V, out=Y[:, 1])
-        # Scale each problem by a power of two (exact) so that the products below
-        # neither underflow (tiny polygons) nor overflow; distances are scaled back
-        # exactly.
-        WE = Y[:, 1:]
-        aWE = np.abs(WE)
-        _, ex = np.frexp(np.maximum.reduce(aWE.reshape(B, -1), axis=1))
-        sc = np.ldexp(1.0, np.minimum(np.maximum(-ex, -1020), 1020))  # 2^1020 stays finite
-        WE *= sc[:, None, None, None]
-        np.multiply(Y[:, 1, ::-1], _PLUS_MINUS, out=Y[:, 0])
-        P = Y * Y[:, 2:3]
-        S3 = P[:, :, 0] + P[:, :, 1]  # (B, 3, N): cross, num, den
-        cross, num, den = S3[:, 0], S3[:, 1], S3[:, 2]
-        cond = np.empty((B, n + 4), dtype=np.bool_)
-        if vertex_error is None:
-            np.greater_equal(cross, 0.0, out=cond[:, :n])
-            lo = np.minimum.reduce(V, axis=2)
-            hi = np.maximum.reduce(V, axis=2)
-        else:
-            # Exact vertex v, computed v' with |v' - v| <= e per coordinate: the exact
-            # edge and offset differ from the computed ones by at most 2e + u|E'| and
-            # e + u|W'| per coordinate, so the exact cross product differs from the
-            # computed one by at most (in the scaled units of E, W)
-            # 2 (2e + u|E|)(|W| + e + u|W|) + 2 |E| (e + u|W|) + 3 u |E| |W| (the
-            # products and the subtraction, |.| the 1-norms);
-            # 8 (e + u (|E| + |W|)) (|E| + |W| + 2e) bounds it, rounded up by the
-            # 1 + 2^-40 factor. An exact cross product >= 0 (a point of the exact
-            # polygon) then never fails the test below. (An overflow to inf calls the
-            # point inside: distance 0, still a lower bound.) The slack is computed
-            # negated (-8 instead of 8: the same magnitudes, exactly).
+    E = np.empty((B, 2, n))
+    E[:, :, :-1] = V[:, :, 1:] - V[:, :, :-1]
+    E[:, :, -1] = V[:, :, 0] - V[:, :, -1]
+    W = q[:, :, None] - V
+    # Scale each problem by a power of two (exact) so that the products below neither
+    # underflow (tiny polygons) nor overflow; distances are scaled back exactly.
+    _, ex = np.frexp(np.maximum(np.abs(W).max(axis=(1, 2)), np.abs(E).max(axis=(1, 2))))
+    sc = np.ldexp(1.0, np.minimum(np.maximum(-ex, -1020), 1020))  # 2^1020 stays finite
+    sc3 = sc[:, None, None]
+    E *= sc3
+    W *= sc3
+    Ex, Ey, Wx, Wy = E[:, 0], E[:, 1], W[:, 0], W[:, 1]
+    cross = Ex * Wy - Ey * Wx
+    if vertex_error is None:
+        in_box = ((V.min(axis=2) <= q) & (q <= V.max(axis=2))).all(axis=1)
+        inside = (cross >= 0.0).all(axis=1) & in_box
+    else:
+        # Exact vertex v, computed v' with |v' - v| <= e per coordinate: the exact edge
+        # and offset differ from the computed ones by at most 2e + u|E'| and
+        # e + u|W'| per coordinate, so the exact cross product differs from the
+        # computed one by at most (in the scaled units of E, W)
+        # 2 (2e + u|E|)(|W| + e + u|W|) + 2 |E| (e + u|W|) + 3 u |E| |W| (the products
+        # and the subtraction, |.| the 1-norms); 8 (e + u (|E| + |W|)) (|E| + |W| + 2e)
+        # bounds it, rounded up by the 1 + 2^-40 factor. An exact cross product >= 0
+        # (a point of the exact polygon) then never fails the test below.
+        # (An overflow to inf calls the point inside: distance 0, still a lower bound.)
+        with np.errstate(over="ignore"):
             e = (vertex_error * sc)[:, None]
-            aWE *= sc[:, None, None, None]  # |x sc| = |x| sc exactly: the scaled 1-norms
-            w1e1 = aWE[:, :, 0] + aWE[:, :, 1]  # (B, 2, N): |W|_1, |E|_1
-            t1 = w1e1[:, 1] + w1e1[:, 0]
-            neg_slack = -8.0 * (e + tol.UNIT_ROUNDOFF * t1) * (t1 + 2.0 * e) * (1.0 + 2.0**-40)
-            np.greater_equal(cross, neg_slack, out=cond[:, :n])
-            eb = vertex_error[:, None]
-            lo = np.minimum.reduce(V, axis=2) - eb
-            hi = np.maximum.reduce(V, axis=2) + eb
-        np.less_equal(lo, q, out=cond[:, n : n + 2])
-        np.less_equal(q, hi, out=cond[:, n + 2 :])
-        inside = np.logical_and.reduce(cond, axis=1)
-        pos = den > 0.0
-        DS = np.empty((B, 2, n))  # rows: distance to each edge, position on it
-        s = DS[:, 1]
-        np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0, out=s)
-        s[~pos] = 0.0
-        T = WE[:, 0] - s[:, None, :] * WE[:, 1]  # W - s E
-        np.hypot(T[:, 0], T[:, 1], out=DS[:, 0])  # hypot: no underflow of tiny distances
-    edge = np.argmin(DS[:, 0], axis=1)
-    R = np.where(inside[:, None], 0.0, np.take(DS, edge[:, None] + _pick_base(B, n)))
-    return R[:, 0] / sc, np.where(inside, -1, edge), R[:, 1]
+            e1 = np.abs(Ex) + np.abs(Ey)
+            w1 = np.abs(Wx) + np.abs(Wy)
+            slack = 8.0 * (e + tol.UNIT_ROUNDOFF * (e1 + w1)) * (e1 + w1 + 2.0 * e) * (1.0 + 2.0**-40)
+        eb = vertex_error[:, None]
+        in_box = ((V.min(axis=2) - eb <= q) & (q <= V.max(axis=2) + eb)).all(axis=1)
+        inside = (cross >= -slack).all(axis=1) & in_box
+    den = Ex * Ex + Ey * Ey
+    num = Wx * Ex + Wy * Ey
+    pos = den > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+    d = np.hypot(Wx - s * Ex, Wy - s * Ey)  # hypot: no underflow of tiny distances
+    edge = np.argmin(d, axis=1)
+    flat = edge + np.arange(B, dtype=np.intp) * n
+    dist = np.where(inside, 0.0, np.take(d, flat) / sc)
+    return dist, np.where(inside, -1, edge), np.where(inside, 0.0, np.take(s, flat))
 
 
 def _polygon_distance_one(
