@@ -1,20 +1,24 @@
-"""Small-batch fast paths of the exact 2-D tier (issue 16, "Reach at scale").
+"""Fast paths of the counterexample and UNKNOWN paths (issue 16, "Reach at scale").
 
-The exact tier runs on a handful of (step, pair) entries on the counterexample path,
-where numpy call overhead dominates, so :mod:`reach.geometry2d` computes it with fewer
-calls (a stacked buffer for edges and offsets, one product and one pairwise sum for
-the cross products, projections and squared lengths, one reduction for the inside
-test, the absolute values of ``c`` and ``G`` taken once). These tests hold the new
-code to the implementation it replaced, restated below as the oracle operation by
-operation: the same bits (compared as integers, so that ``-0.0`` and ``0.0`` and NaN
-payloads count) for vertices, distances, closest edges, edge positions, the vertex
-rounding bound and the distance margin, on degenerate generators (zero, parallel,
-a tiny generator tied in angle with a large one), tiny and huge coordinates
-(``2**-1060`` to ``2**900``), and query points far, near, inside, at the centre, on a
-vertex, on an edge and at the origin. The checker's verdicts on the same scenes are
-the subject of ``test_reach_fast_paths.py`` and ``test_reach_pruning.py``.
+With the early exit the sample tiers take their first entry alone through tier 1
+and the exact tier, so a counterexample usually costs one single-problem exact tier:
+:mod:`reach.geometry2d` computes one problem on a scalar path (a stacked buffer for
+edges and offsets, one product and one pairwise sum for the cross products,
+projections and squared lengths, the per-problem scale, box test and closest edge as
+Python floats), takes the absolute values of ``c`` and ``G`` once for the vertex error
+and the margin, and flips generators with one comparison. The terminal search caches
+its pair-independent grid spread per plan. These tests hold the new code to the
+implementation it replaced, restated below as the oracle operation by operation: the
+same bits (compared as integers, so that ``-0.0`` and ``0.0`` and NaN payloads count)
+for vertices, distances, closest edges, edge positions, the vertex rounding bound and
+the distance margin, on degenerate generators (zero, parallel, a tiny generator tied
+in angle with a large one, signed zeros), tiny and huge coordinates (``2**-1060`` to
+``2**900``), and query points far, near, inside, at the centre, on a vertex, on an edge
+and at the origin; the sample tiers' bounds, tiers and directions up to the first
+failure, and entry by entry independent of the batch; the segments' tier 0 on both
+paths; the terminal search's directions. The checker's verdicts on the same scenes
+are the subject of ``test_reach_fast_paths.py`` and ``test_reach_pruning.py``.
 """
-
 from __future__ import annotations
 
 import numpy as np
