@@ -950,25 +950,7 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         d = _dims_index(tuple(dims))
         every = np.arange(lower.shape[0], dtype=np.intp)
-        if first_failure and every.size:
-            # The lead entry: the loop body below for a one-entry chunk, with scalar
-            # bookkeeping (the same comparisons and assignments, entry 0 only).
-            k0, i0, j0 = ks[:1], ia[:1], ja[:1]
-            ci = self.centers[k0, i0][:, d]
-            cj = self.centers[k0, j0][:, d]
-            dc = ci - cj
-            nrm = np.hypot.reduce(dc, axis=1)
-            if nrm[0] > 0.0:
-                w = dc / nrm[:, None]
-                lb1 = direction_distance_bound(self._min_projection(k0, i0, j0, w, dims, ci, cj, dc), w)
-                if lb1[0] > lower[0]:
-                    lower[0], method[0], directions[0] = lb1[0], 1, w[0]
-            if lower[0] <= threshold:
-                lower[0], method[0], directions[0] = self.exact_pair_distance(k0, i0, j0, dims)[0], 2, 0.0
-                if not lower[0] > threshold:
-                    return lower, method, directions
-            every = every[1:]
-        for chunk in _chunks(every, first_failure, 256, 4):
+        for chunk in _chunks(every, first_failure, 256, 4, lead=1):
             kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
             ci = self.centers[kc, ic][:, d]
             cj = self.centers[kc, jc][:, d]
@@ -1505,15 +1487,19 @@ class PairCandidates(NamedTuple):
 
 
 def _chunks(
-    idx: NDArray[np.intp], first_failure: bool, first: int = 32, growth: int = 2
+    idx: NDArray[np.intp], first_failure: bool, first: int = 32, growth: int = 2, *, lead: int = 0
 ) -> Iterator[NDArray[np.intp]]:
     """``idx`` whole, or in chunks of ``first``, ``first * growth``, ... (early exit on a
-    failure; default 32, 64, 128, ...)."""
+    failure; default 32, 64, 128, ...), after a first chunk of ``lead`` entries when
+    ``lead > 0``."""
     if not first_failure:
         if idx.size:
             yield idx
         return
     start, size = 0, first
+    if lead > 0 and idx.size:
+        yield idx[:lead]
+        start = lead
     while start < idx.size:
         yield idx[start : start + size]
         start += size
