@@ -50,6 +50,7 @@ from bbverify.verdict import CheckResult, Counterexample
 from reach import geometry2d
 from reach.reachability import (
     BlockLinearSystem,
+    BlockReachPlan,
     BlockReachSequence,
     direction_distance_bound,
 )
@@ -157,6 +158,7 @@ class ReachabilityChecker:
         self._agents_states = (N, s)
         (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
         self._xy_rows = np.array([p0, v0, p1, v1], dtype=np.intp)
+        self._spread_cache: dict[tuple[int, tuple[int, int]], tuple[BlockReachPlan, FloatArray]] = {}
 
         def min_separation(x: FloatArray) -> float:
             X = np.asarray(x).reshape(N, s)
@@ -221,11 +223,12 @@ class ReachabilityChecker:
             # Only the pairs whose first guess failed are searched and re-bounded
             # (the kernel re-derives every pair's bound from the final directions).
             redo = np.nonzero(~((dp_min > spec.d_min) & (dv_min >= 0.0)))[0]
-            W[redo] = self._terminal_directions(seq, redo)
+            W_redo = self._terminal_directions(seq, redo)
+            W[redo] = W_redo
             m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
-                seq.horizon, ia[redo], ja[redo], W[redo], (spec.position_dims, spec.velocity_dims)
+                seq.horizon, ia[redo], ja[redo], W_redo, (spec.position_dims, spec.velocity_dims)
             )
-            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W[redo]), m[1]
+            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
             term_margin = float(dp_min.min()) - spec.d_min
             bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
@@ -372,8 +375,11 @@ class ReachabilityChecker:
         C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
-        Rp = 2.0 * seq._radius(spec.position_dims)[K].max() + seq.margin[K]
-        Rv = 2.0 * seq._radius(spec.velocity_dims)[K].max() + seq.margin[K]
+        # seq._radius(dims)[K] (the plan's radius plus the rounding radius' length),
+        # with the rounding radius' length computed once for both groups.
+        en, mk = seq._err_norm2()[K], seq.margin[K]
+        Rp = 2.0 * (seq.plan.radius(spec.position_dims)[K] + en).max() + mk
+        Rv = 2.0 * (seq.plan.radius(spec.velocity_dims)[K] + en).max() + mk
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
             ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))
@@ -384,6 +390,8 @@ class ReachabilityChecker:
         lo = np.maximum(-ha, delta - hb)
         hi = np.minimum(ha, delta + hb)
         ok = (na > Rv) & (nb > spec.d_min + Rp) & (lo < hi)
+        if not ok.any():  # every arc pair misses (e.g. a lone UNKNOWN pair): the grid only
+            return self._grid_directions(seq, ps)
         theta = ta + 0.5 * (lo + hi)
         W = np.stack([np.cos(theta), np.sin(theta)], axis=1)
         if not ok.all():
@@ -404,13 +412,32 @@ class ReachabilityChecker:
             if gens is not None:
                 # Shared generator shape: the support part, 2 sum_g |w . g| plus the
                 # rounding box, is the same for every pair; one row per direction.
-                spread = 2.0 * np.abs(grid @ gens[K][d]).sum(axis=1) + 2.0 * (np.abs(grid) @ seq.err[K][d])
+                # Its generator term depends only on the plan: computed once per
+                # plan, step and coordinates (the same numbers).
+                spread = self._grid_spread(seq.plan, K, dims) + 2.0 * (_TERMINAL_GRID_ABS @ seq.err[K][d])
                 scores.append(C[d].T @ grid.T - spread)
             else:
                 c, G = seq.pair_difference(steps, ia, ja, dims)
                 scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         out: FloatArray = grid[np.argmax(score, axis=1)]
+        return out
+
+    def _grid_spread(self, plan: BlockReachPlan, K: int, dims: tuple[int, int]) -> FloatArray:
+        """``2 sum_g |w . g|`` over the plan's shared step-K generators on ``dims``, one
+        entry per direction of the terminal grid (read-only, cached per plan)."""
+        key = (K, tuple(dims))
+        hit = self._spread_cache.get(key)
+        if hit is not None and hit[0] is plan:
+            return hit[1]
+        gens = plan.gens_cat
+        if gens is None:
+            raise InvalidArgument("_grid_spread: needs a shared generator shape")
+        out: FloatArray = 2.0 * np.abs(_TERMINAL_GRID @ gens[K][list(dims)]).sum(axis=1)
+        out.flags.writeable = False
+        if len(self._spread_cache) >= 16:  # bounded: horizons come from proposals
+            self._spread_cache.pop(next(iter(self._spread_cache)))
+        self._spread_cache[key] = (plan, out)
         return out
 
     # ------------------------------------------------------------------ failures
@@ -547,6 +574,8 @@ _TERMINAL_GRID = np.stack(
     axis=1,
 )
 _TERMINAL_GRID.flags.writeable = False
+_TERMINAL_GRID_ABS = np.abs(_TERMINAL_GRID)
+_TERMINAL_GRID_ABS.flags.writeable = False
 
 
 # ---------------------------------------------------------------------- robot scene

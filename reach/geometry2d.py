@@ -11,6 +11,8 @@ and generators ``G`` of shape ``(B, 2, m)``, one generator per column.
 
 from __future__ import annotations
 
+import functools
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -20,12 +22,26 @@ from reach import _tolerance as tol
 
 __all__ = [
     "closest_point_coefficients",
+    "origin_distance_lower",
     "point_polygon_distance",
     "segment_distance_lower",
     "segment_distance_lower_xy",
     "segment_origin_distance",
     "zonotope_vertices",
 ]
+
+
+@functools.lru_cache(maxsize=64)
+def _gather_base(B: int, m: int) -> NDArray[np.intp]:
+    """Flat offsets ``(2 b + i) m`` of a (B, 2, m) array, shape (B, 2, 1) (read-only)."""
+    out = np.arange(0, 2 * B * m, m, dtype=np.intp).reshape(B, 2, 1)
+    out.flags.writeable = False
+    return out
+
+
+#: Multipliers (+1, -1) per row: [Wy, Wx] times them is [Wy, -Wx] (exact).
+_PLUS_MINUS = np.array([[1.0], [-1.0]])
+_PLUS_MINUS.flags.writeable = False
 
 
 def _canonical_generators(
@@ -38,8 +54,9 @@ def _canonical_generators(
     """
     gx = G[:, 0, :]
     gy = G[:, 1, :]
-    flip = (gy < 0.0) | ((gy == 0.0) & (gx < 0.0))
-    sign = np.where(flip, -1.0, 1.0)
+    # Flip when gy < 0, or gy == 0 (either zero) and gx < 0: one comparison on
+    # gy, or gx where gy is zero (a NaN gy compares false, as before).
+    sign = np.where(np.where(gy == 0.0, gx, gy) < 0.0, -1.0, 1.0)
     H = G * sign[:, None, :]  # exact (a sign change)
     # Angles lie in [0, pi). arctan2 is monotone in the true angle up to one ulp, so
     # two generators can only be mis-ordered when they are parallel to within ~1e-16
@@ -48,8 +65,7 @@ def _canonical_generators(
     order = np.argsort(np.arctan2(H[:, 1, :], H[:, 0, :]), axis=1, kind="stable")
     B, m = order.shape
     # One gather for both coordinates: flat index (2 b + i) m + order[b, t].
-    base = np.arange(0, 2 * B * m, m, dtype=np.intp).reshape(B, 2, 1)
-    return np.take(H, order[:, None, :] + base), sign, order
+    return np.take(H, order[:, None, :] + _gather_base(B, m)), sign, order
 
 
 def _vertices(c: NDArray[np.float64], Hs: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -86,6 +102,10 @@ def _polygon_distance(
     ``None``: the vertices are exact (a polygon given by its vertices).
     """
     B, _, n = V.shape
+    if B == 1 and vertex_error is not None:
+        # One problem (the early exit's lead entry): the same arithmetic with the
+        # per-problem scalars as Python floats, far fewer numpy calls.
+        return _polygon_distance_one(V[0], q[0], float(vertex_error[0]))
     E = np.empty((B, 2, n))
     E[:, :, :-1] = V[:, :, 1:] - V[:, :, :-1]
     E[:, :, -1] = V[:, :, 0] - V[:, :, -1]
@@ -130,6 +150,51 @@ def _polygon_distance(
     flat = edge + np.arange(B, dtype=np.intp) * n
     dist = np.where(inside, 0.0, np.take(d, flat) / sc)
     return dist, np.where(inside, -1, edge), np.where(inside, 0.0, np.take(s, flat))
+
+
+def _polygon_distance_one(
+    V: NDArray[np.float64], q: NDArray[np.float64], vertex_error: float
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+    """:func:`_polygon_distance` for one zonotope problem (vertices ``(2, N)``, ``q``
+    ``(2,)``, its vertex error), bit for bit: the same operations element by element,
+    with the per-problem scalars (the scale, the box test, the chosen edge) as Python
+    floats (the same IEEE operations; ``math.frexp`` and ``math.ldexp`` are exact like
+    their numpy counterparts). The early exit's lead entry is one such problem."""
+    n = V.shape[1]
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        Y = np.empty((3, 2, n))
+        np.subtract(V[:, 1:], V[:, :-1], out=Y[2, :, :-1])
+        np.subtract(V[:, 0], V[:, -1], out=Y[2, :, -1])
+        np.subtract(q[:, None], V, out=Y[1])
+        WE = Y[1:]
+        aWE = np.abs(WE)
+        ex = math.frexp(float(np.maximum.reduce(aWE, axis=None)))[1]
+        sc = math.ldexp(1.0, min(max(-ex, -1020), 1020))  # 2^1020 stays finite
+        WE *= sc
+        np.multiply(Y[1, ::-1], _PLUS_MINUS, out=Y[0])
+        P = Y * Y[2:3]
+        S3 = P[:, 0] + P[:, 1]  # (3, N): cross, num, den
+        cross, num, den = S3[0], S3[1], S3[2]
+        e = vertex_error * sc
+        aWE *= sc
+        w1e1 = aWE[:, 0] + aWE[:, 1]  # (2, N): |W|_1, |E|_1
+        t1 = w1e1[1] + w1e1[0]
+        neg_slack = -8.0 * (e + tol.UNIT_ROUNDOFF * t1) * (t1 + 2.0 * e) * (1.0 + 2.0**-40)
+        lo = np.minimum.reduce(V, axis=1)
+        hi = np.maximum.reduce(V, axis=1)
+        inside = bool(
+            np.logical_and.reduce(cross >= neg_slack)
+            and lo[0] - vertex_error <= q[0] and lo[1] - vertex_error <= q[1]
+            and q[0] <= hi[0] + vertex_error and q[1] <= hi[1] + vertex_error
+        )
+        pos = den > 0.0
+        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+        T = WE[0] - s * WE[1]  # W - s E
+        d = np.hypot(T[0], T[1])  # hypot: no underflow of tiny distances
+    edge = int(np.argmin(d))
+    if inside:
+        return np.zeros(1), np.full(1, -1, dtype=np.intp), np.zeros(1)
+    return np.array([d[edge] / sc]), np.array([edge], dtype=np.intp), np.array([s[edge]])
 
 
 def merged_generators(G: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -300,6 +365,34 @@ def zonotope_distance_data(
     V = _vertices(c, Hs)
     dist, edge, s = _polygon_distance(V, q, vertex_error(c, G))
     return DistanceData(dist, edge, s, sign, order, V)
+
+
+def origin_distance_lower(
+    c: NDArray[np.float64], G: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], DistanceData]:
+    """Sound lower bounds of the distance from the origin to planar zonotopes, with
+    the data behind them.
+
+    ``c`` (B, 2), ``G`` (B, 2, m). Returns ``max(0, dist - margin)`` (B,) with
+    ``dist`` and the data of ``zonotope_distance_data(c, G, 0)`` and the margin of
+    ``distance_margin(c, G, 0)``, bit for bit (the same operations, with the
+    absolute values of ``c`` and ``G`` taken once and the zero query's terms, exact
+    zeros, left out).
+
+    Soundness: result <= the exact distance from the origin to each ``Z(c, G)``.
+    """
+    B, _, m = G.shape
+    aG = np.abs(G)
+    ac = np.abs(c)
+    Hs, sign, order = _canonical_generators(G)
+    V = _vertices(c, Hs)
+    # vertex_error(c, G) and distance_margin(c, G, 0): |q|_1 = +0.0 adds nothing, and
+    # the margin's magnitude is >= +0.0, so its absolute value is itself.
+    ve = tol.round_up(tol.gamma(m + 4) * (np.maximum.reduce(ac, axis=1) + 5.0 * np.maximum.reduce(aG.sum(axis=2), axis=1)), 2)
+    M = ac.sum(axis=1) + 2.0 * aG.sum(axis=(1, 2))
+    dist, edge, s = _polygon_distance(V, np.zeros((B, 2)), ve)
+    lower: NDArray[np.float64] = np.maximum(dist - (2.0 * tol.gamma(m + 20) * M + tol.TINY), 0.0)
+    return lower, DistanceData(dist, edge, s, sign, order, V)
 
 
 def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:

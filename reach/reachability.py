@@ -719,7 +719,16 @@ class BlockReachSequence:
         W = np.asarray(W, dtype=np.float64)
         ci = self.centers[steps, ia][:, d]
         cj = self.centers[steps, ja][:, d]
-        val = (W * (ci - cj)).sum(axis=1)
+        return self._min_projection(steps, ia, ja, W, dims, ci, cj, ci - cj)
+
+    def _min_projection(
+        self, steps: NDArray[np.intp], ia: NDArray[np.intp], ja: NDArray[np.intp], W: FloatArray,
+        dims: tuple[int, ...], ci: FloatArray, cj: FloatArray, dc: FloatArray,
+    ) -> FloatArray:
+        """:meth:`pair_min_projection` from the gathered centres ``ci``, ``cj`` (B, dd)
+        and their difference ``dc = ci - cj`` (the tier-1 caller has them already)."""
+        d = _dims_index(tuple(dims))
+        val = (W * dc).sum(axis=1)
         gens_cat = self.plan.gens_cat
         if gens_cat is not None:
             # Both agents carry independent copies of the same generators.
@@ -925,25 +934,38 @@ class BlockReachSequence:
         """Tiers 1 and 2 on (step, i, j) entries whose tier-0 bound ``lower`` (B,) did
         not exceed ``threshold``; returns the new bounds, tiers and directions (B,).
 
-        ``first_failure=True``: in order, tier 1 in chunks of 256, 1024, ... entries,
-        the exact tier on a chunk's remaining entries in chunks of 8, 16, ...; the
-        first chunk holding an entry that fails both stops everything (later entries
-        keep their tier-0 bounds), so a violation costs the work of its chunk, not of
-        every entry. Entry by entry the numbers do not depend on the chunking.
+        ``first_failure=True``: in order, the first entry alone through both tiers,
+        then tier 1 in chunks of 256, 1024, ... entries, the exact tier on a chunk's
+        remaining entries in chunks of 8, 16, ...; the first chunk holding an entry
+        that fails both stops everything (later entries keep their tier-0 bounds), so
+        a violation costs the work of its chunk, not of every entry. The lead entry
+        goes alone because the exact tier is reached almost only next to a
+        violation, whose first entry in (step, pair) order is usually the violating
+        one (then one small batch of each tier is the whole cost; per-entry work is
+        a quarter of the exact tier's time on a batch of 6). Entry by entry the
+        numbers do not depend on the chunking.
         """
         lower = np.array(lower, dtype=np.float64)
         method = np.zeros(lower.shape, dtype=np.int8)
         directions = np.zeros((lower.shape[0], 2))
         d = _dims_index(tuple(dims))
-        for chunk in _chunks(np.arange(lower.shape[0], dtype=np.intp), first_failure, 256, 4):
-            kc = ks[chunk]
-            dc = self.centers[kc, ia[chunk]][:, d] - self.centers[kc, ja[chunk]][:, d]
+        every = np.arange(lower.shape[0], dtype=np.intp)
+        for chunk in _chunks(every, first_failure, 256, 4, lead=1):
+            kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
+            ci = self.centers[kc, ic][:, d]
+            cj = self.centers[kc, jc][:, d]
+            dc = ci - cj
             nrm = np.hypot.reduce(dc, axis=1)
             ok = nrm > 0.0
-            e1 = chunk[ok]
+            if ok.all():  # the usual case: no subset to gather
+                e1 = chunk
+            else:
+                e1 = chunk[ok]
+                kc, ic, jc, ci, cj, dc, nrm = kc[ok], ic[ok], jc[ok], ci[ok], cj[ok], dc[ok], nrm[ok]
             if e1.size:
-                w = dc[ok] / nrm[ok][:, None]
-                lb1 = direction_distance_bound(self.pair_min_projection(ks[e1], ia[e1], ja[e1], w, dims), w)
+                # pair_min_projection on the centres gathered here (the same numbers).
+                w = dc / nrm[:, None]
+                lb1 = direction_distance_bound(self._min_projection(kc, ic, jc, w, dims, ci, cj, dc), w)
                 better = lb1 > lower[e1]
                 lower[e1[better]] = lb1[better]
                 method[e1[better]] = 1
@@ -1368,12 +1390,10 @@ class BlockReachSequence:
         Soundness: result <= exact distance.
         """
         c, G = self.pair_difference(steps, ia, ja, dims)
-        q = np.zeros_like(c)
-        data = geometry2d.zonotope_distance_data(c, G, q)
+        out, data = geometry2d.origin_distance_lower(c, G)
         # Kept for a witness of a failing entry (closest_point_coefficients_at):
         # the last batch only, read-only inputs, never part of a bound.
         self._cache["exact"] = (np.array(steps), np.array(ia), np.array(ja), tuple(dims), c, data)
-        out: FloatArray = np.maximum(data.dist - geometry2d.distance_margin(c, G, q), 0.0)
         return out
 
     def closest_point_coefficients_at(self, k: int, i: int, j: int, dims: tuple[int, int]) -> FloatArray:
@@ -1389,7 +1409,10 @@ class BlockReachSequence:
         if hit is not None:
             ks, ia, ja, hdims, c, data = hit
             if hdims == tuple(dims):
-                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                if ks.size == 1:  # the early exit's lead entry: no array search
+                    where = np.zeros(1, dtype=np.intp) if (ks[0] == k and ia[0] == i and ja[0] == j) else ks[:0]
+                else:
+                    where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
                 if where.size:
                     b = int(where[0])
                     coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
@@ -1464,15 +1487,19 @@ class PairCandidates(NamedTuple):
 
 
 def _chunks(
-    idx: NDArray[np.intp], first_failure: bool, first: int = 32, growth: int = 2
+    idx: NDArray[np.intp], first_failure: bool, first: int = 32, growth: int = 2, *, lead: int = 0
 ) -> Iterator[NDArray[np.intp]]:
     """``idx`` whole, or in chunks of ``first``, ``first * growth``, ... (early exit on a
-    failure; default 32, 64, 128, ...)."""
+    failure; default 32, 64, 128, ...), after a first chunk of ``lead`` entries when
+    ``lead > 0``."""
     if not first_failure:
         if idx.size:
             yield idx
         return
     start, size = 0, first
+    if lead > 0 and idx.size:
+        yield idx[:lead]
+        start = lead
     while start < idx.size:
         yield idx[start : start + size]
         start += size
