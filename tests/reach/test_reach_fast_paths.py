@@ -27,12 +27,13 @@ from hypothesis import strategies as st
 from bbverify import CommandSequence, Verdict
 from bbverify.kernel import check_proposal
 from bbverify.kernel.reach_certificate import terminal_lower_bounds
-from bbverify.reachability_checker import ReachabilityChecker, grid_scene, robot_scene
+from bbverify.reachability_checker import grid_scene, robot_scene
 from reach import BlockLinearSystem, Box, Polygon, geometry2d
 from reach.reachability import BlockReachPlan, BlockReachSequence
+from tests.reach._scenes import D_MIN, disc_checker
+from tests.reach.test_reach_small_batch import zonotope_batches
 
 SEEDS = st.integers(0, 2**32 - 1)
-D_MIN = 1.0
 
 
 # ----------------------------------------------------------------- reference geometry
@@ -128,41 +129,6 @@ def _ref_coefficients(c, G, q):
     return np.clip(coef * sign, -1.0, 1.0)
 
 
-@st.composite
-def zonotope_batches(draw):
-    rng = np.random.default_rng(draw(SEEDS))
-    B = draw(st.integers(1, 5))
-    m = draw(st.integers(1, 12))
-    scale = 2.0 ** draw(st.sampled_from([0, 0, -40, 40, -900, 900, -1060]))
-    G = rng.normal(size=(B, 2, m)) * scale
-    shape = draw(st.sampled_from(["generic", "zero", "parallel", "flat", "axis", "point"]))
-    if shape == "zero":
-        G[:, :, rng.integers(0, m)] = 0.0
-    elif shape == "parallel":
-        G[:, :, 1:] = G[:, :, :1] * rng.normal(size=(1, 1, m - 1))
-    elif shape == "flat":
-        G[:, 1, :] = 0.0
-    elif shape == "axis":
-        G = np.round(G / scale) * scale
-    elif shape == "point":
-        G[:] = 0.0
-    c = rng.normal(size=(B, 2)) * scale
-    where = draw(st.sampled_from(["far", "near", "centre", "inside", "vertex", "origin"]))
-    if where == "far":
-        q = c + rng.normal(size=(B, 2)) * scale * 10.0
-    elif where == "near":
-        q = c + rng.normal(size=(B, 2)) * scale
-    elif where == "centre":
-        q = c.copy()
-    elif where == "inside":
-        q = c + 0.3 * (G * rng.uniform(-1, 1, size=(B, 1, m))).sum(axis=2)
-    elif where == "vertex":
-        q = c + G.sum(axis=2)
-    else:
-        q = np.zeros((B, 2))
-    return c, G, q
-
-
 @settings(max_examples=400, deadline=None)
 @given(zonotope_batches())
 def test_geometry_on_coordinate_arrays_is_bit_identical(batch):
@@ -189,14 +155,7 @@ def test_geometry_on_coordinate_arrays_is_bit_identical(batch):
 
 # ----------------------------------------------------------------- reach scenes
 def _checker(N, r_pos, r_vel, w, separation="continuous", prune_above=8192):
-    system = BlockLinearSystem.double_integrator(0.3, N)
-    disc_p = Polygon.outer_regular([0, 0], r_pos, 8).to_zonotope()
-    disc_v = Polygon.outer_regular([0, 0], r_vel, 8).to_zonotope()
-    W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
-    return ReachabilityChecker(
-        system, disc_p.cartesian_product(disc_v), W, d_min=D_MIN, v_max=2.0, a_max=1.5,
-        persistent_disturbance=False, separation=separation, prune_above=prune_above,
-    )
+    return disc_checker(N, r_pos, r_vel, w, separation=separation, prune_above=prune_above)
 
 
 @st.composite

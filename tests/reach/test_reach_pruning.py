@@ -18,10 +18,10 @@ from bbverify import CommandSequence, Verdict
 from bbverify.errors import InvalidArgument
 from bbverify.kernel import check_proposal
 from bbverify.reachability_checker import ReachabilityChecker, grid_scene, robot_scene
-from reach import BlockLinearSystem, Box, Polygon
+from reach import BlockLinearSystem
 from reach.reachability import PRUNE_SLACK, BlockReachPlan, BlockReachSequence
+from tests.reach._scenes import D_MIN, disc_checker
 
-D_MIN = 1.0
 SEEDS = st.integers(0, 2**32 - 1)
 #: Relative offsets of the adversarial pair's box gap from the pruning threshold:
 #: below, at, and just past the rounding allowance and the relative slack.
@@ -29,14 +29,7 @@ NEAR = [-1e-6, -1e-12, 0.0, 1e-15, 1e-12, 1e-9, 0.5 * PRUNE_SLACK, 2 * PRUNE_SLA
 
 
 def _checker(N, r_pos, r_vel, w, prune, separation="continuous"):
-    system = BlockLinearSystem.double_integrator(0.3, N)
-    disc_p = Polygon.outer_regular([0, 0], r_pos, 8).to_zonotope()
-    disc_v = Polygon.outer_regular([0, 0], r_vel, 8).to_zonotope()
-    W = None if w == 0 else Box(-w * np.ones(4), w * np.ones(4))
-    return ReachabilityChecker(
-        system, disc_p.cartesian_product(disc_v), W, d_min=D_MIN, v_max=2.0, a_max=1.5,
-        persistent_disturbance=False, separation=separation, prune=prune, prune_above=0,
-    )
+    return disc_checker(N, r_pos, r_vel, w, separation=separation, prune=prune, prune_above=0)
 
 
 def _seq(checker, x, U):
