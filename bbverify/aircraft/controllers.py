@@ -28,10 +28,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bbverify.aircraft import f16
-from bbverify.aircraft.acasxu.advisory import NetworkSet, fleet_advisories
+from bbverify.aircraft.acasxu.advisory import NetworkSet, _fleet_advice, _float_array
 from bbverify.aircraft.checker import FleetChecker
 from bbverify.aircraft.fleet import COC, STRAIGHT, WAYPOINT, FleetModel
-from bbverify.aircraft.geometry import pairwise_distances
+from bbverify.aircraft.geometry import pair_indices
+from bbverify.errors import InvalidArgument
 from bbverify.sequence import CommandSequence
 
 __all__ = [
@@ -108,6 +109,9 @@ class AcasXuFleet:
     index_by
         ``"pair"`` (the reference: the pair's previous advisory picks the network)
         or ``"ownship"`` (the ownship's previous command).
+    inference_time, calls, queries
+        Seconds in :meth:`advise`, its calls, and the pair queries the networks
+        answered (ordered pairs within the range cut-off), summed over the calls.
     """
 
     networks: NetworkSet
@@ -117,8 +121,11 @@ class AcasXuFleet:
     prev_own: NDArray[np.int64] = field(init=False)
     inference_time: float = 0.0
     calls: int = 0
+    queries: int = 0
 
     def __post_init__(self) -> None:
+        if self.index_by not in ("pair", "ownship"):
+            raise InvalidArgument(f"AcasXuFleet: index_by must be 'pair' or 'ownship', got {self.index_by!r}")
         self.reset()
 
     def reset(self) -> None:
@@ -127,17 +134,23 @@ class AcasXuFleet:
         self.prev_own = np.zeros(self.n, dtype=np.int64)
 
     def advise(self, fleet_state: FloatArray) -> NDArray[np.int64]:
-        """The advisory (0..4) of every aircraft for fleet state ``(N, 16)``; updates memory."""
-        x = np.asarray(fleet_state).reshape(self.n, f16.NUM_STATES)
+        """The advisory (0..4) of every aircraft for fleet state ``(N, 16)``; updates memory.
+
+        The same advisories as :func:`~bbverify.aircraft.acasxu.advisory.fleet_advisories`
+        with ``check_ranges=False``; the previous advisories are this object's own
+        output (int64 codes 0..4, N x N), so they are not validated again.
+        """
+        x = _float_array("fleet_state", fleet_state, None, "AcasXuFleet.advise").reshape(self.n, f16.NUM_STATES)
         start = time.perf_counter()
-        advice = fleet_advisories(
-            x[:, f16.PN], x[:, f16.PE], x[:, f16.PSI], x[:, f16.VT], self.prev_pair, self.networks,
-            index_by=self.index_by, prev_own=self.prev_own, check_ranges=False,
+        advice, queries = _fleet_advice(
+            x[:, f16.PN], x[:, f16.PE], x[:, f16.PSI], x[:, f16.VT], self.prev_pair,
+            self.prev_own if self.index_by == "ownship" else None, self.networks,
         )
         self.inference_time += time.perf_counter() - start
         self.calls += 1
-        self.prev_pair = np.array(advice.pair_advisory)
-        self.prev_own = np.array(advice.command)
+        self.queries += queries
+        self.prev_pair = advice.pair_advisory  # read-only: only ever read, never written
+        self.prev_own = advice.command
         return np.array(advice.command)
 
 
@@ -151,10 +164,12 @@ def closer_than(positions: FloatArray, bound: float, *, prune: bool | None = Non
     bound
         Horizontal distance, ft.
     prune
-        Look only at pairs that can reach ``bound``: by the triangle inequality a pair
-        farther apart than ``bound + 2 D`` at the first sample, D the largest
-        displacement of any aircraft from its first position, stays farther than
-        ``bound`` at every sample. None (default): prune from
+        Both ways look only at pairs that can reach ``bound``: by the triangle
+        inequality a pair farther apart than ``bound + 2 D`` at the first sample, D
+        the largest displacement of any aircraft from its first position, stays
+        farther than ``bound`` at every sample. True: a k-d tree finds those pairs;
+        False: one distance per pair at the first sample does (cheaper for small
+        fleets). None (default): the tree from
         :data:`~bbverify.aircraft.acasxu.advisory.PRUNE_MIN_AIRCRAFT` aircraft on.
 
     Returns
@@ -169,13 +184,25 @@ def closer_than(positions: FloatArray, bound: float, *, prune: bool | None = Non
     n = pos.shape[1]
     if n < 2:
         return False
-    if not (n >= PRUNE_MIN_AIRCRAFT if prune is None else prune):
-        return bool(pairwise_distances(pos).min() < bound)
-    from scipy.spatial import cKDTree
-
+    # By the triangle inequality a pair farther apart than bound + 2 D at the first
+    # sample (D the largest displacement from the first position) stays farther than
+    # bound at every sample; the pad covers the rounding of both distance
+    # computations, so the candidates' distances decide, computed as
+    # pairwise_distances computes them (same elementwise hypot, same bits).
     reach = float(np.hypot(*(pos - pos[0]).transpose(2, 0, 1)).max())
     radius = (float(bound) + 2.0 * reach) * (1 + 1e-9) + 1e-6
-    pairs = cKDTree(pos[0]).query_pairs(radius, output_type="ndarray")
+    if not (n >= PRUNE_MIN_AIRCRAFT if prune is None else prune):
+        i, j = pair_indices(n)
+        d0 = pos[0, i] - pos[0, j]
+        keep = np.hypot(d0[:, 0], d0[:, 1]) <= radius
+        if not keep.any():
+            return False
+        i, j = i[keep], j[keep]
+        pairs = np.stack([i, j], 1)
+    else:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(pos[0]).query_pairs(radius, output_type="ndarray")
     if pairs.shape[0] == 0:
         return False
     d = pos[:, pairs[:, 0], :] - pos[:, pairs[:, 1], :]
@@ -193,7 +220,8 @@ class LbcStats:
     """Where an LBC call spent its time.
 
     ``reused_periods`` counts aircraft-periods taken from an earlier flight of the
-    same call instead of flown again (incremental rollouts); ``anytime`` the calls
+    same call instead of flown again (incremental rollouts); ``queries`` the ACAS Xu
+    pair queries (ordered pairs within range, summed over periods); ``anytime`` the calls
     that returned a screened but not yet certified proposal because the budget left
     no time for the terminal evidence.
     """
@@ -208,6 +236,7 @@ class LbcStats:
     anytime: int = 0
     flown_periods: int = 0
     reused_periods: int = 0
+    queries: int = 0
     lengths: list[int] = field(default_factory=list)
 
 
@@ -465,6 +494,7 @@ class AcasXuLBC:
                 commands.append(np.where(advisory == COC, on_coc, advisory.astype(np.float64)))
         finally:
             st.inference_time += advisor.inference_time
+            st.queries += advisor.queries
         commands.append(straight)
         st.lengths.append(len(commands))
         proposal = np.array(commands)

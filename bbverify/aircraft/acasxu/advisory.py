@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -265,27 +266,78 @@ class NetworkSet:
         precision: Precision,
         backend: Backend,
     ) -> NDArray[np.float64]:
+        out = np.empty((raw.shape[0], 5), dtype=np.float64)
+        for rows, s in self._grouped(raw, p, precision, backend):
+            out[rows] = s
+        return out
+
+    def _argmin(
+        self,
+        raw: NDArray[np.float64],
+        p: NDArray[np.int64],
+        precision: Precision,
+        backend: Backend,
+    ) -> NDArray[np.int64]:
+        """``argmin(_scores(...), axis=1)`` without the float64 score array.
+
+        The arg-min of the float32 outputs is the arg-min of their float64 copies
+        (the cast is exact and keeps order and ties), so this is the same advisory.
+        """
+        adv = np.empty(raw.shape[0], dtype=np.int64)
+        for rows, s in self._grouped(raw, p, precision, backend):
+            adv[rows] = np.argmin(s, axis=1)
+        return adv
+
+    def _grouped(
+        self,
+        raw: NDArray[np.float64],
+        p: NDArray[np.int64],
+        precision: Precision,
+        backend: Backend,
+    ) -> Iterator[tuple[NDArray[np.intp], NDArray[Any]]]:
+        """``(rows, scores of rows)`` per network that occurs, in network order.
+
+        Rows are grouped by network, each group in ascending row order: the same
+        forward calls on the same float32 arrays as one ``p == k`` mask per network
+        (so the same bits), found with one stable sort instead of five masks.
+        """
         if precision not in ("float32", "float64"):
             raise InvalidArgument(f"NetworkSet.scores: precision must be 'float32' or 'float64', got {precision!r}")
         if backend not in ("numpy", "torch"):
             raise InvalidArgument(f"NetworkSet.scores: backend must be 'numpy' or 'torch', got {backend!r}")
-        out = np.empty((raw.shape[0], 5), dtype=np.float64)
-        if raw.shape[0] == 0:
-            return out
+        m = raw.shape[0]
+        if m == 0:
+            return
+        scaled_all: NDArray[Any] | None = None
         if self._same_norm:
             net0 = self.networks[0]
+            # Elementwise, so scaling all rows at once gives each row the same bits
+            # as scaling its group; the float32 cast is elementwise too.
             scaled_all = (raw - net0.input_mean) / net0.input_range
-        for k in np.unique(p):
-            net = self.networks[int(k)]
-            rows = np.flatnonzero(p == k)
-            scaled = scaled_all[rows] if self._same_norm else (raw[rows] - net.input_mean) / net.input_range
-            if precision == "float64":
-                out[rows] = net.evaluate(scaled)
-            elif backend == "numpy":
-                out[rows] = net._forward32(scaled.astype(np.float32))
+            if precision == "float32":
+                scaled_all = scaled_all.astype(np.float32)
+        order = np.argsort(p, kind="stable")
+        counts = np.bincount(p, minlength=5)
+        start = 0
+        for k in range(5):
+            c = int(counts[k])
+            if c == 0:
+                continue
+            rows = order[start:start + c]
+            start += c
+            net = self.networks[k]
+            if scaled_all is not None:
+                scaled = scaled_all[rows] if c < m else scaled_all
             else:
-                out[rows] = net._forward_torch(np.ascontiguousarray(scaled, dtype=np.float32))
-        return out
+                scaled = (raw[rows] - net.input_mean) / net.input_range
+                if precision == "float32":
+                    scaled = scaled.astype(np.float32)
+            if precision == "float64":
+                yield rows, net.evaluate(scaled)
+            elif backend == "numpy":
+                yield rows, net._forward32(np.ascontiguousarray(scaled, dtype=np.float32))
+            else:
+                yield rows, net._forward_torch(np.ascontiguousarray(scaled, dtype=np.float32))
 
     def advisories(self, raw_inputs: Any, prev: Any, **options: Any) -> NDArray[np.int64]:
         """Arg-min of :meth:`scores` (ties to the lowest index); no range cut-off.
@@ -611,39 +663,70 @@ def fleet_advisories(
     prev = _int_array("prev_pair", prev_pair, (n, n), who)
     if not isinstance(networks, NetworkSet):
         raise InvalidArgument(f"{who}: networks must be a NetworkSet, got {type(networks).__name__}")
-    if index_by == "pair":
-        net_idx = prev
-    elif index_by == "ownship":
+    po: NDArray[np.int64] | None = None
+    if index_by == "ownship":
         if prev_own is None:
             raise InvalidArgument(f"{who}: index_by='ownship' needs prev_own (N,), got None")
         po = _int_array("prev_own", prev_own, (n,), who)
-        net_idx = np.broadcast_to(po[:, None], (n, n))
-    else:
+    elif index_by != "pair":
         raise InvalidArgument(f"{who}: index_by must be 'pair' or 'ownship', got {index_by!r}")
+    return _fleet_advice(pn_a, pe_a, psi_a, vt_a, prev, po, networks, precision, backend, check_ranges, prune)[0]
+
+
+def _fleet_advice(
+    pn: NDArray[np.float64],
+    pe: NDArray[np.float64],
+    psi: NDArray[np.float64],
+    vt: NDArray[np.float64],
+    prev_pair: NDArray[np.int64],
+    prev_own: NDArray[np.int64] | None,
+    networks: NetworkSet,
+    precision: Precision = "float32",
+    backend: Backend = "numpy",
+    check_ranges: bool = False,
+    prune: bool | None = None,
+) -> tuple[FleetAdvice, int]:
+    """:func:`fleet_advisories` on validated arrays (float64 ``(N,)``, int64 advisories),
+    and the number of pair queries the networks answered.
+
+    ``prev_own`` not None selects ``index_by="ownship"``. The work after the pair
+    selection grows with the pairs in range, not with N**2 (only the returned
+    ``pair_advisory`` matrix is N x N).
+    """
+    n = pn.shape[0]
     if n == 0:
         empty = np.zeros(0, dtype=np.int64)
-        return FleetAdvice(command=empty, pair_advisory=np.zeros((0, 0), dtype=np.int64), closest=empty)
-    ii, jj = pairs_in_range(pn_a, pe_a, RANGE_CUTOFF_FT, prune=prune)
-    raw = _encounter_inputs(pn_a[ii], pe_a[ii], psi_a[ii], vt_a[ii], pn_a[jj], pe_a[jj], psi_a[jj], vt_a[jj])
+        return FleetAdvice(command=empty, pair_advisory=np.zeros((0, 0), dtype=np.int64), closest=empty), 0
+    ii, jj = pairs_in_range(pn, pe, RANGE_CUTOFF_FT, prune=prune)
+    raw = _encounter_inputs(pn[ii], pe[ii], psi[ii], vt[ii], pn[jj], pe[jj], psi[jj], vt[jj])
     near = raw[:, 0] <= RANGE_CUTOFF_FT
+    if not near.all():
+        ii, jj, raw = ii[near], jj[near], raw[near]
     pair_adv = np.zeros((n, n), dtype=np.int64)
-    if near.any():
-        q_raw = raw[near]
-        q_prev = net_idx[ii[near], jj[near]]
-        if check_ranges:
-            q_raw, q_prev = networks.check_inputs(q_raw, q_prev)
-        s = networks._scores(q_raw, q_prev, precision, backend)
-        pair_adv[ii[near], jj[near]] = np.argmin(s, axis=1)
-    # "Closest" compares squared ranges, not rho: the symmetric circle starts have
-    # pairs at the same rho to the last bit, and the reference's choice between them
-    # follows the squared distances (checked on its 15-aircraft decisions).
-    dist2 = np.full((n, n), np.inf)
-    dn = pn_a[jj] - pn_a[ii]
-    de = pe_a[jj] - pe_a[ii]
-    dist2[ii, jj] = de * de + dn * dn
-    dist2[pair_adv == COC] = np.inf
-    closest = np.argmin(dist2, axis=1)
-    has = np.isfinite(dist2[np.arange(n), closest])
-    closest = np.where(has, closest, -1)
-    command = np.where(has, pair_adv[np.arange(n), np.maximum(closest, 0)], COC)
-    return FleetAdvice(command=command, pair_advisory=pair_adv, closest=closest)
+    command = np.zeros(n, dtype=np.int64)
+    closest = np.full(n, -1, dtype=np.int64)
+    if ii.shape[0] == 0:
+        return FleetAdvice(command=command, pair_advisory=pair_adv, closest=closest), 0
+    q_prev = prev_pair[ii, jj] if prev_own is None else prev_own[ii]
+    if check_ranges:
+        raw, q_prev = networks.check_inputs(raw, q_prev)
+    adv = networks._argmin(raw, q_prev, precision, backend)
+    pair_adv[ii, jj] = adv
+    # Ownship i flies the advisory of its nearest alerting intruder. "Nearest"
+    # compares squared ranges, not rho: the symmetric circle starts have pairs at the
+    # same rho to the last bit, and the reference's choice between them follows the
+    # squared distances (checked on its 15-aircraft decisions). Exact ties go to the
+    # lowest intruder index, as a row-wise argmin over an N x N matrix would.
+    alert = adv != COC
+    if alert.any():
+        ia, ja, aa = ii[alert], jj[alert], adv[alert]
+        dn = pn[ja] - pn[ia]
+        de = pe[ja] - pe[ia]
+        d2 = de * de + dn * dn
+        order = np.lexsort((ja, d2, ia))
+        first = np.ones(order.shape[0], dtype=bool)
+        first[1:] = ia[order[1:]] != ia[order[:-1]]
+        win = order[first]
+        closest[ia[win]] = ja[win]
+        command[ia[win]] = aa[win]
+    return FleetAdvice(command=command, pair_advisory=pair_adv, closest=closest), int(ii.shape[0])
