@@ -31,8 +31,11 @@ machine is shared, so absolute times are noisy; look at medians, tails and ratio
     kernel re-check), ACAS Xu inference and whole step, median per aircraft; the LBC
     and the check per aircraft-period of the step's proposal (the DM accepts or
     rejects the whole fleet's proposal, so the copies' look-aheads couple through it
-    and the proposals grow with the number of copies); then the ratio of the largest
-    fleet's cost to the smallest's.
+    and the proposals grow with the number of copies); the LBC per aircraft-period
+    its look-ahead flew (proposal and terminal tails) and the inference per pair
+    query, the two costs per unit of work that do not depend on the decisions; then
+    per column the ratio of the largest fleet's cost to the smallest's and the
+    spread (max / min) over all sizes.
 
 The real networks are read from ``--networks`` (default ``../shared/acasxu`` when it
 exists); without them the project's own networks are used, and the header says so.
@@ -229,14 +232,60 @@ def part_threads(n: int, steps: int, networks: NetworkSet) -> None:
           f"{1e3 * np.percentile(out[1], 95):.1f}); ratio default / 1 thread {d / o:.2f}; {_load()}")
 
 
+#: Columns of the scaling table that are costs (the ratio and max / min lines cover these).
+SCALING_COLUMNS = (
+    "LBC ms/aircraft", "DM check ms/aircraft", "ACAS Xu inference ms/aircraft", "whole step ms/aircraft",
+    "LBC us per aircraft-period of the proposal", "DM check us per aircraft-period of the proposal",
+    "LBC us per aircraft-period flown", "ACAS Xu inference us per pair query",
+)
+
+
+def scaling_row(n: int, timings: dict[str, np.ndarray], lengths: list[int], call_periods: list[int],
+                call_queries: list[int]) -> list[float]:
+    """The cost columns of one fleet size (see :data:`SCALING_COLUMNS`), medians over steps.
+
+    Per aircraft: the step's time over the fleet size. Per aircraft-period of the
+    proposal: over fleet size x proposal length (the DM's check flies the proposal and
+    its tail). Per aircraft-period flown: the LBC's time over the aircraft-periods its
+    look-ahead flew or reused (proposal and terminal tails: the LBC's own unit of work,
+    which the proposal length undercounts when terminal attempts fail). Per pair
+    query: the network time over the pairs in range it scored. NaN where the LBC's
+    per-call counts do not line up with the steps (a worker process, a missed call).
+    """
+    t = timings
+    steps = len(t["lbc"])
+    per = [1e3 * float(np.median(t[k])) / n for k in ("lbc", "check", "inference", "total")]
+
+    def per_unit(key: str, work: list[int] | np.ndarray, scale: float = 1e6) -> float:
+        w = np.asarray(work, dtype=float)
+        if w.size != steps or steps == 0 or np.any(w <= 0):
+            return math.nan
+        return scale * float(np.median(t[key] / w))
+
+    lengths_a = np.asarray(lengths, dtype=float)
+    per += [per_unit("lbc", n * lengths_a), per_unit("check", n * lengths_a),
+            per_unit("lbc", call_periods), per_unit("inference", call_queries)]
+    return per
+
+
+def spread_lines(rows: list[list[float]], sizes: list[int]) -> tuple[list[float], list[float]]:
+    """Per column: the largest fleet's value over the smallest's, and max / min over all sizes."""
+    a = np.array(rows, dtype=float)
+    ratio = list(a[-1] / a[0])
+    with np.errstate(invalid="ignore"):
+        spread = list(np.nanmax(a, axis=0) / np.nanmin(a, axis=0))
+    return ratio, spread
+
+
 def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
     print(f"\n## cost per aircraft with constant work per aircraft (tiles of the {TILE.n}-aircraft scenario "
           f"{TILE_SPACING:,.0f} ft apart, headings perturbed by up to {TILE_HEADING_JITTER} rad), {steps} BSA "
           "steps without deadlines, medians per step; "
           f"threads BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS}")
-    print("| fleet | pairs in range | LBC ms/aircraft | DM check ms/aircraft | ACAS Xu inference ms/aircraft "
-          "| whole step ms/aircraft | proposal length median | LBC / DM check us per aircraft-period | load |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| fleet | pairs in range | " + " | ".join(SCALING_COLUMNS[:4]) + " | proposal length median "
+          "| LBC / DM check us per aircraft-period of the proposal | LBC us per aircraft-period flown "
+          "| inference us per pair query | terminal attempts / horizon cap | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
         tiles = max(1, round(n / TILE.n))
@@ -247,24 +296,23 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
                 numba_threads=DEFAULT_NUMBA_THREADS)
         run = run_bsa(scenario, steps=steps, networks=networks,  # type: ignore[arg-type]
                       blas_threads=DEFAULT_BLAS_THREADS, numba_threads=DEFAULT_NUMBA_THREADS)
-        t = run.timings
-        per = [1e3 * float(np.median(t[k])) / scenario.n for k in ("lbc", "check", "inference", "total")]
-        lengths = np.array(run.lbc_stats.lengths if run.lbc_stats is not None else [], dtype=float)
-        # Work of a step: aircraft x periods of its proposal (the LBC flies them, the
-        # check flies them and the tail twice); without deadlines one proposal per step.
-        if lengths.size == len(t["lbc"]):
-            work = scenario.n * lengths
-            per += [1e6 * float(np.median(t["lbc"] / work)), 1e6 * float(np.median(t["check"] / work))]
-        else:
-            per += [math.nan, math.nan]
+        st = run.lbc_stats
+        lengths = st.lengths if st is not None else []
+        per = scaling_row(scenario.n, run.timings, lengths, st.call_periods if st else [],
+                          st.call_queries if st else [])
         rows.append(per)
         print(f"| {scenario.n} | {pairs} | {per[0]:.2f} | {per[1]:.2f} | {per[2]:.2f} | {per[3]:.2f} | "
-              f"{np.median(lengths) if lengths.size else math.nan:.0f} | {per[4]:.0f} / {per[5]:.0f} | {_load()} |",
+              f"{np.median(lengths) if lengths else math.nan:.0f} | {per[4]:.0f} / {per[5]:.0f} | {per[6]:.0f} | "
+              f"{per[7]:.2f} | {st.terminal_attempts if st else 0} / {st.gave_up if st else 0} | {_load()} |",
               flush=True)
     if len(rows) > 1:
-        ratio = [rows[-1][k] / rows[0][k] for k in range(6)]
-        print(f"| ratio {sizes[-1]} / {sizes[0]} | | {ratio[0]:.2f} | {ratio[1]:.2f} | {ratio[2]:.2f} | "
-              f"{ratio[3]:.2f} | | {ratio[4]:.2f} / {ratio[5]:.2f} | |")
+        ratio, spread = spread_lines(rows, sizes)
+        for label, r in ((f"ratio {sizes[-1]} / {sizes[0]}", ratio), ("max / min over all sizes", spread)):
+            print(f"| {label} | | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | | {r[4]:.2f} / {r[5]:.2f} "
+                  f"| {r[6]:.2f} | {r[7]:.2f} | | |")
+        worst = max(range(len(SCALING_COLUMNS)), key=lambda k: spread[k] if math.isfinite(spread[k]) else 0.0)
+        print(f"\nwidest spread: {SCALING_COLUMNS[worst]} {spread[worst]:.2f}x; within 2x: "
+              f"{all(v <= 2.0 for v in spread if math.isfinite(v))}")
 
 
 def main() -> None:

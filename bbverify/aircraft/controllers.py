@@ -221,7 +221,9 @@ class LbcStats:
 
     ``reused_periods`` counts aircraft-periods taken from an earlier flight of the
     same call instead of flown again (incremental rollouts); ``queries`` the ACAS Xu
-    pair queries (ordered pairs within range, summed over periods); ``anytime`` the calls
+    pair queries (ordered pairs within range, summed over periods); ``call_periods``
+    and ``call_queries`` the same two units of work (aircraft-periods flown or
+    reused, pair queries) of each call, in call order; ``anytime`` the calls
     that returned a screened but not yet certified proposal because the budget left
     no time for the terminal evidence.
     """
@@ -238,6 +240,8 @@ class LbcStats:
     reused_periods: int = 0
     queries: int = 0
     lengths: list[int] = field(default_factory=list)
+    call_periods: list[int] = field(default_factory=list)
+    call_queries: list[int] = field(default_factory=list)
 
 
 class _Tail:
@@ -438,6 +442,7 @@ class AcasXuLBC:
     def _propose(self, x: FloatArray, z: FloatArray, began: float) -> CommandSequence:
         m, st = self.model, self.stats
         st.calls += 1
+        periods_before = st.flown_periods + st.reused_periods
         self._attempt_cost_previous, self._attempt_cost = self._attempt_cost, 0.0
         advisor = AcasXuFleet(self.networks, m.n)
         fleet = np.asarray(x, dtype=np.float64).reshape(m.n, f16.NUM_STATES)
@@ -495,6 +500,8 @@ class AcasXuLBC:
         finally:
             st.inference_time += advisor.inference_time
             st.queries += advisor.queries
+            st.call_periods.append(st.flown_periods + st.reused_periods - periods_before)
+            st.call_queries.append(advisor.queries)
         commands.append(straight)
         st.lengths.append(len(commands))
         proposal = np.array(commands)
