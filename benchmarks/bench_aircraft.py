@@ -249,8 +249,10 @@ def scaling_row(n: int, timings: dict[str, np.ndarray], lengths: list[int], call
     its tail). Per aircraft-period flown: the LBC's time over the aircraft-periods its
     look-ahead flew or reused (proposal and terminal tails: the LBC's own unit of work,
     which the proposal length undercounts when terminal attempts fail). Per pair
-    query: the network time over the pairs in range it scored. NaN where the LBC's
-    per-call counts do not line up with the steps (a worker process, a missed call).
+    query: the network time over the pairs in range it scored. Steps without that
+    work (a proposal certified before any query) are left out of its median; NaN
+    where the LBC's per-call counts do not line up with the steps (a worker process,
+    a missed call) or no step did the work.
     """
     t = timings
     steps = len(t["lbc"])
@@ -258,9 +260,10 @@ def scaling_row(n: int, timings: dict[str, np.ndarray], lengths: list[int], call
 
     def per_unit(key: str, work: list[int] | np.ndarray, scale: float = 1e6) -> float:
         w = np.asarray(work, dtype=float)
-        if w.size != steps or steps == 0 or np.any(w <= 0):
+        if w.size != steps or not np.any(w > 0):
             return math.nan
-        return scale * float(np.median(t[key] / w))
+        some = w > 0
+        return scale * float(np.median(t[key][some] / w[some]))
 
     lengths_a = np.asarray(lengths, dtype=float)
     per += [per_unit("lbc", n * lengths_a), per_unit("check", n * lengths_a),

@@ -186,3 +186,41 @@ def test_closer_than_equals_the_brute_force(seed, n, k, bound, spread) -> None:
     brute = bool(pairwise_distances(pos).min() < bound) if n >= 2 else False
     for prune in (None, True, False):
         assert closer_than(pos, bound, prune=prune) is brute
+
+
+def _reference_advise(self: AcasXuFleet, fleet_state: np.ndarray) -> np.ndarray:
+    """The replaced ``AcasXuFleet.advise``: public fleet_advisories path, copied memory."""
+    x = np.asarray(fleet_state).reshape(self.n, f16.NUM_STATES)
+    advice = reference_fleet(x[:, f16.PN], x[:, f16.PE], x[:, f16.PSI], x[:, f16.VT], self.prev_pair,
+                             self.networks, self.index_by, self.prev_own)
+    self.calls += 1
+    self.prev_pair = np.array(advice.pair_advisory)
+    self.prev_own = np.array(advice.command)
+    return np.array(advice.command)
+
+
+def test_a_short_bsa_run_takes_the_replaced_codes_decisions(networks, monkeypatch) -> None:
+    from bbverify.aircraft.scenarios import CircleScenario
+    from bbverify.aircraft.system import run_bsa
+
+    def run():
+        records = []
+        result = run_bsa(CircleScenario(7, 70000.0), steps=4, networks=networks,
+                         progress=lambda i, r: records.append(r))
+        return result, records
+
+    new, new_records = run()
+    with monkeypatch.context() as m:
+        m.setattr(AcasXuFleet, "advise", _reference_advise)
+        old, old_records = run()
+    np.testing.assert_array_equal(new.commands, old.commands)
+    np.testing.assert_array_equal(new.positions, old.positions)
+    assert len(new_records) == len(old_records) == 4
+    for a, b in zip(new_records, old_records):
+        assert (a.proposal is None) == (b.proposal is None)
+        if a.proposal is not None:
+            np.testing.assert_array_equal(np.asarray(a.proposal.commands), np.asarray(b.proposal.commands))
+        assert (a.decision is None) == (b.decision is None)
+        if a.decision is not None:
+            assert (a.decision.accepted, a.decision.reason) == (b.decision.accepted, b.decision.reason)
+    assert new.lbc_stats is not None and new.lbc_stats.queries > 0
