@@ -223,4 +223,16 @@ def test_a_short_bsa_run_takes_the_replaced_codes_decisions(networks, monkeypatc
         assert (a.decision is None) == (b.decision is None)
         if a.decision is not None:
             assert (a.decision.accepted, a.decision.reason) == (b.decision.accepted, b.decision.reason)
-    assert new.lbc_stats is not None and new.lbc_stats.queries > 0
+    assert new.lbc_stats is not None
+    assert new.lbc_stats.queries > 0
+
+
+def test_bad_memory_is_rejected_not_skipped(networks) -> None:
+    """The unchecked core never leaves rows of an unknown network unscored."""
+    fleet = AcasXuFleet(networks, 2)
+    fleet.prev_pair = np.array([[0, 7], [0, 0]])
+    x = np.zeros((2, f16.NUM_STATES))
+    x[:, f16.VT] = 807.0
+    x[1, f16.PN] = 5000.0
+    with pytest.raises(ValueError, match=r"advisories 0\.\.4"):
+        fleet.advise(x)

@@ -317,6 +317,10 @@ class NetworkSet:
             if precision == "float32":
                 scaled_all = scaled_all.astype(np.float32)
         order = np.argsort(p, kind="stable")
+        if p.min() < 0 or p.max() > 4:
+            # A caller of the unchecked core passed bad memory: never skip its rows.
+            raise InvalidArgument(f"NetworkSet.scores: prev must hold advisories 0..4, got values in "
+                                  f"[{int(p.min())}, {int(p.max())}]")
         counts = np.bincount(p, minlength=5)
         start = 0
         for k in range(5):
