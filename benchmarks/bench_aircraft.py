@@ -35,7 +35,14 @@ machine is shared, so absolute times are noisy; look at medians, tails and ratio
     its look-ahead flew (proposal and terminal tails) and the inference per pair
     query, the two costs per unit of work that do not depend on the decisions; then
     per column the ratio of the largest fleet's cost to the smallest's and the
-    spread (max / min) over all sizes.
+    spread (max / min) over all sizes. The copies do not make the work per aircraft
+    constant: the diverging-flight certificate needs every pair to separate, and an
+    aircraft and its copy in another tile fly parallel at the same speed (relative
+    velocity ~0, inside the certificate's track and speed cones), so from two copies
+    on no proposal that the single tile certifies is certified: the LBC's terminal
+    attempts fail (30 and 60 aircraft) or its straight-line screen already fails
+    (120, 240), proposals run to the horizon cap, and the per-aircraft columns
+    follow those decisions (the "terminal attempts / horizon cap" column).
 
 The real networks are read from ``--networks`` (default ``../shared/acasxu`` when it
 exists); without them the project's own networks are used, and the header says so.
