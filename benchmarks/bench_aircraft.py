@@ -287,39 +287,61 @@ def spread_lines(rows: list[list[float]], sizes: list[int]) -> tuple[list[float]
     return ratio, spread
 
 
-def part_scaling(sizes: list[int], networks: NetworkSet, steps: int) -> None:
+def part_scaling(sizes: list[int], networks: NetworkSet, steps: int, rounds: int = 3) -> None:
     print(f"\n## cost per aircraft with constant work per aircraft (tiles of the {TILE.n}-aircraft scenario "
           f"{TILE_SPACING:,.0f} ft apart, headings perturbed by up to {TILE_HEADING_JITTER} rad), {steps} BSA "
-          "steps without deadlines, medians per step; "
-          f"threads BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS}")
+          f"steps without deadlines per size and round, {rounds} interleaved rounds, medians over all "
+          f"{rounds * steps} steps; threads BLAS {DEFAULT_BLAS_THREADS}, numba {DEFAULT_NUMBA_THREADS}")
+    # One unmeasured run of the first size, as long as the measured ones: the first
+    # calls of each compiled function (numba's cache loads) and library (scipy's tree)
+    # cost once per process, and a one-step warm-up does not reach every path (tail
+    # reuse, offered flights, accepted proposals).
+    first = TiledScenario(max(1, round(sizes[0] / TILE.n)), TILE)
+    run_bsa(first, steps=steps, networks=networks, blas_threads=DEFAULT_BLAS_THREADS,  # type: ignore[arg-type]
+            numba_threads=DEFAULT_NUMBA_THREADS)
+    # Rounds interleave the sizes (15, 30, ..., 240, 15, 30, ...) so that a change of
+    # the machine's load hits every size alike: on the shared 2-core machine at load
+    # ~4 one size's 8-step median moved by up to 1.7x from one repetition to the next.
+    runs: dict[int, list[AircraftRun]] = {n: [] for n in sizes}
+    loads: dict[int, list[str]] = {n: [] for n in sizes}
+    for _ in range(rounds):
+        for n in sizes:
+            run = run_bsa(TiledScenario(max(1, round(n / TILE.n)), TILE), steps=steps,  # type: ignore[arg-type]
+                          networks=networks, blas_threads=DEFAULT_BLAS_THREADS, numba_threads=DEFAULT_NUMBA_THREADS)
+            runs[n].append(run)
+            loads[n].append(_load().split(" (")[0].removeprefix("load "))
     print("| fleet | pairs in range | " + " | ".join(SCALING_COLUMNS[:4]) + " | proposal length median "
           "| LBC / DM check us per aircraft-period of the proposal | LBC us per aircraft-period flown "
-          "| inference us per pair query | terminal attempts / horizon cap | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| inference us per pair query | terminal attempts / horizon cap per round "
+          "| whole step: round medians max / min | same decisions every round | load (1 / 5 min) per round |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
-        tiles = max(1, round(n / TILE.n))
-        scenario = TiledScenario(tiles, TILE)
+        scenario = TiledScenario(max(1, round(n / TILE.n)), TILE)
         x = scenario.initial_state()
         pairs = pairs_in_range(x[:, f16.PN], x[:, f16.PE], prune=True)[0].shape[0]
-        run_bsa(scenario, steps=1, networks=networks, blas_threads=DEFAULT_BLAS_THREADS,  # type: ignore[arg-type]
-                numba_threads=DEFAULT_NUMBA_THREADS)
-        run = run_bsa(scenario, steps=steps, networks=networks,  # type: ignore[arg-type]
-                      blas_threads=DEFAULT_BLAS_THREADS, numba_threads=DEFAULT_NUMBA_THREADS)
-        st = run.lbc_stats
-        lengths = st.lengths if st is not None else []
-        per = scaling_row(scenario.n, run.timings, lengths, st.call_periods if st else [],
-                          st.call_queries if st else [])
+        rs = runs[n]
+        stats = [r.lbc_stats for r in rs]
+        timings = {k: np.concatenate([r.timings[k] for r in rs]) for k in ("lbc", "check", "inference", "total")}
+
+        def joined(name: str) -> list[int]:
+            return [v for s in stats if s is not None for v in getattr(s, name, [])]
+
+        lengths = joined("lengths")
+        per = scaling_row(scenario.n, timings, lengths, joined("call_periods"), joined("call_queries"))
         rows.append(per)
+        medians = [float(np.median(r.timings["total"])) for r in rs]
+        same = all(np.array_equal(r.commands, rs[0].commands) for r in rs)
+        st = stats[0]
         print(f"| {scenario.n} | {pairs} | {per[0]:.2f} | {per[1]:.2f} | {per[2]:.2f} | {per[3]:.2f} | "
               f"{np.median(lengths) if lengths else math.nan:.0f} | {per[4]:.0f} / {per[5]:.0f} | {per[6]:.0f} | "
-              f"{per[7]:.2f} | {st.terminal_attempts if st else 0} / {st.gave_up if st else 0} | {_load()} |",
-              flush=True)
+              f"{per[7]:.2f} | {st.terminal_attempts if st else 0} / {st.gave_up if st else 0} | "
+              f"{max(medians) / min(medians):.2f} | {same} | {', '.join(loads[n])} |", flush=True)
     if len(rows) > 1:
         ratio, spread = spread_lines(rows, sizes)
         for label, r in ((f"ratio {sizes[-1]} / {sizes[0]}", ratio), ("max / min over all sizes", spread)):
             print(f"| {label} | | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | | {r[4]:.2f} / {r[5]:.2f} "
-                  f"| {r[6]:.2f} | {r[7]:.2f} | | |")
+                  f"| {r[6]:.2f} | {r[7]:.2f} | | | | |")
         worst = max(range(len(SCALING_COLUMNS)), key=lambda k: spread[k] if math.isfinite(spread[k]) else 0.0)
         print(f"\nwidest spread: {SCALING_COLUMNS[worst]} {spread[worst]:.2f}x; within 2x: "
               f"{all(v <= 2.0 for v in spread if math.isfinite(v))}")
@@ -335,15 +357,19 @@ def main() -> None:
     parser.add_argument("--parts", nargs="+", choices=("table", "threads", "scaling"),
                         default=["table", "threads", "scaling"])
     parser.add_argument("--scaling-steps", type=int, default=8)
+    parser.add_argument("--scaling-rounds", type=int, default=3, help="interleaved repetitions of the scaling sizes")
     parser.add_argument("--quick", action="store_true", help="few steps and small fleets (a smoke run)")
     parser.add_argument("--lbc-deadline", type=float, default=None, help="override the default LBC deadline")
     parser.add_argument("--check-deadline", type=float, default=None, help="override the default check deadline")
     parser.add_argument("--deadlines-only", action="store_true", help="table: only the runs with deadlines")
     args = parser.parse_args()
+    if args.scaling_rounds < 1 or args.scaling_steps < 1:
+        parser.error(f"--scaling-rounds and --scaling-steps must be at least 1, got {args.scaling_rounds} "
+                     f"and {args.scaling_steps}")
     global DEFAULT_LBC_DEADLINE, DEFAULT_CHECK_DEADLINE, TABLE_VARIANTS
     if args.quick:
         global TILE
-        args.steps, args.sizes, args.threads_size, args.scaling_steps = 2, [3], 3, 1
+        args.steps, args.sizes, args.threads_size, args.scaling_steps, args.scaling_rounds = 2, [3], 3, 1, 2
         TILE, args.scaling_sizes = CircleScenario(3, 90000.0), [3, 6]
     if args.lbc_deadline is not None:
         DEFAULT_LBC_DEADLINE = args.lbc_deadline
@@ -358,7 +384,7 @@ def main() -> None:
     if "threads" in args.parts:
         part_threads(args.threads_size, args.steps, networks)
     if "scaling" in args.parts:
-        part_scaling(args.scaling_sizes, networks, args.scaling_steps)
+        part_scaling(args.scaling_sizes, networks, args.scaling_steps, args.scaling_rounds)
 
 
 if __name__ == "__main__":
