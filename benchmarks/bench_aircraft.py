@@ -244,6 +244,7 @@ SCALING_COLUMNS = (
     "LBC ms/aircraft", "DM check ms/aircraft", "ACAS Xu inference ms/aircraft", "whole step ms/aircraft",
     "LBC us per aircraft-period of the proposal", "DM check us per aircraft-period of the proposal",
     "LBC us per aircraft-period flown", "ACAS Xu inference us per pair query",
+    "whole step CPU ms/aircraft",
 )
 
 
@@ -256,7 +257,9 @@ def scaling_row(n: int, timings: dict[str, np.ndarray], lengths: list[int], call
     its tail). Per aircraft-period flown: the LBC's time over the aircraft-periods its
     look-ahead flew or reused (proposal and terminal tails: the LBC's own unit of work,
     which the proposal length undercounts when terminal attempts fail). Per pair
-    query: the network time over the pairs in range it scored. Steps without that
+    query: the network time over the pairs in range it scored. Last, the whole step's
+    CPU time per aircraft (``timings["cpu"]``, NaN when absent): the calling thread's
+    CPU clock, which time spent descheduled on a loaded machine does not inflate. Steps without that
     work (a proposal certified before any query) are left out of its median; NaN
     where the LBC's per-call counts do not line up with the steps (a worker process,
     a missed call) or no step did the work.
@@ -275,6 +278,7 @@ def scaling_row(n: int, timings: dict[str, np.ndarray], lengths: list[int], call
     lengths_a = np.asarray(lengths, dtype=float)
     per += [per_unit("lbc", n * lengths_a), per_unit("check", n * lengths_a),
             per_unit("lbc", call_periods), per_unit("inference", call_queries)]
+    per.append(1e3 * float(np.median(t["cpu"])) / n if "cpu" in t and len(t["cpu"]) else math.nan)
     return per
 
 
@@ -312,9 +316,9 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int, rounds: int
             loads[n].append(_load().split(" (")[0].removeprefix("load "))
     print("| fleet | pairs in range | " + " | ".join(SCALING_COLUMNS[:4]) + " | proposal length median "
           "| LBC / DM check us per aircraft-period of the proposal | LBC us per aircraft-period flown "
-          "| inference us per pair query | terminal attempts / horizon cap per round "
+          "| inference us per pair query | whole step CPU ms/aircraft | terminal attempts / horizon cap per round "
           "| whole step: round medians max / min | same decisions every round | load (1 / 5 min) per round |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
         scenario = TiledScenario(max(1, round(n / TILE.n)), TILE)
@@ -322,7 +326,8 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int, rounds: int
         pairs = pairs_in_range(x[:, f16.PN], x[:, f16.PE], prune=True)[0].shape[0]
         rs = runs[n]
         stats = [r.lbc_stats for r in rs]
-        timings = {k: np.concatenate([r.timings[k] for r in rs]) for k in ("lbc", "check", "inference", "total")}
+        timings = {k: np.concatenate([r.timings[k] for r in rs])
+                   for k in ("lbc", "check", "inference", "total", "cpu")}
 
         def joined(name: str) -> list[int]:
             return [v for s in stats if s is not None for v in getattr(s, name, [])]
@@ -335,13 +340,13 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int, rounds: int
         st = stats[0]
         print(f"| {scenario.n} | {pairs} | {per[0]:.2f} | {per[1]:.2f} | {per[2]:.2f} | {per[3]:.2f} | "
               f"{np.median(lengths) if lengths else math.nan:.0f} | {per[4]:.0f} / {per[5]:.0f} | {per[6]:.0f} | "
-              f"{per[7]:.2f} | {st.terminal_attempts if st else 0} / {st.gave_up if st else 0} | "
+              f"{per[7]:.2f} | {per[8]:.2f} | {st.terminal_attempts if st else 0} / {st.gave_up if st else 0} | "
               f"{max(medians) / min(medians):.2f} | {same} | {', '.join(loads[n])} |", flush=True)
     if len(rows) > 1:
         ratio, spread = spread_lines(rows, sizes)
         for label, r in ((f"ratio {sizes[-1]} / {sizes[0]}", ratio), ("max / min over all sizes", spread)):
             print(f"| {label} | | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | | {r[4]:.2f} / {r[5]:.2f} "
-                  f"| {r[6]:.2f} | {r[7]:.2f} | | | | |")
+                  f"| {r[6]:.2f} | {r[7]:.2f} | {r[8]:.2f} | | | | |")
         worst = max(range(len(SCALING_COLUMNS)), key=lambda k: spread[k] if math.isfinite(spread[k]) else 0.0)
         print(f"\nwidest spread: {SCALING_COLUMNS[worst]} {spread[worst]:.2f}x; within 2x: "
               f"{all(v <= 2.0 for v in spread if math.isfinite(v))}")

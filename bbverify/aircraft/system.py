@@ -134,7 +134,12 @@ class AircraftRun:
     safety_distance
         The DM's bound (NaN for the original system).
     timings
-        Per-step seconds: ``lbc``, ``check``, ``inference``, ``total``.
+        Per-step seconds: ``lbc``, ``check``, ``inference``, ``total`` (wall clock), and
+        ``cpu``, the calling thread's CPU time over the whole step (Black-Box Simplex
+        runs only). ``cpu`` holds all of a step's work only when the run has no
+        deadlines and no process isolation (then the controllers and the check run in
+        the calling thread, BLAS and numba pinned to it); it does not count time spent
+        descheduled, so it measures the work whatever the machine's load.
     deadlines
         ``(lbc_deadline, check_deadline)`` of the run, s (None: no cap).
     misses
@@ -275,11 +280,16 @@ def run_bsa(
     check_times: list[float] = []
     inference: list[float] = []
     totals: list[float] = []
+    cpu: list[float] = []
     seen_inference = 0.0  # the LBC's cumulative network time at the previous step
+    seen_cpu = 0.0  # the calling thread's CPU clock at the end of the previous step
     basis = {"THM-ASL": 0, "A-SL": 0}
 
     def on_step(i: int, record: StepRecord) -> None:
-        nonlocal seen_inference
+        nonlocal seen_inference, seen_cpu
+        now = time.thread_time()
+        cpu.append(now - seen_cpu)
+        seen_cpu = now
         lbc_times.append(record.lbc_time)
         check_times.append(0.0 if record.decision is None else record.decision.check_time)
         inference.append(lbc.stats.inference_time - seen_inference)
@@ -293,13 +303,14 @@ def run_bsa(
             progress(i, record)
 
     with bsa, threadpool_limits(limits=blas_threads, user_api="blas"):
+        seen_cpu = time.thread_time()
         trace = bsa.run(x0, steps, progress=on_step)
     model = bsa.dm.checker.model  # type: ignore[attr-defined]
     pos, times, psi = _fly(model, x0, trace.commands)
     return AircraftRun(
         scenario, pos, times, psi, trace.commands, trace, float(safety_distance),
         {"lbc": np.array(lbc_times), "check": np.array(check_times),
-         "inference": np.array(inference), "total": np.array(totals)},
+         "inference": np.array(inference), "total": np.array(totals), "cpu": np.array(cpu)},
         label=f"Black-Box Simplex ({terminal} certificate, {safety_distance:g} ft)",
         deadlines=(lbc_deadline, check_deadline),
         misses=deadline_misses(trace),

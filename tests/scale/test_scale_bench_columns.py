@@ -27,17 +27,25 @@ def bench():
 
 def test_scaling_row_divides_by_each_unit_of_work(bench) -> None:
     t = {"lbc": np.array([0.30, 0.60]), "check": np.array([0.10, 0.20]),
-         "inference": np.array([0.03, 0.06]), "total": np.array([0.40, 0.80])}
+         "inference": np.array([0.03, 0.06]), "total": np.array([0.40, 0.80]), "cpu": np.array([0.2, 0.3])}
     row = bench.scaling_row(10, t, lengths=[10, 20], call_periods=[300, 600], call_queries=[100, 200])
     assert len(row) == len(bench.SCALING_COLUMNS)
     np.testing.assert_allclose(row[:4], [45.0, 15.0, 4.5, 60.0])  # median ms / aircraft
-    np.testing.assert_allclose(row[4:], [3000.0, 1000.0, 1000.0, 300.0])  # us per unit
+    np.testing.assert_allclose(row[4:8], [3000.0, 1000.0, 1000.0, 300.0])  # us per unit
+    assert row[8] == pytest.approx(25.0)  # median CPU ms / aircraft
+
+
+def test_scaling_row_without_cpu_timings_has_a_nan_cpu_column(bench) -> None:
+    t = {k: np.array([0.1, 0.2]) for k in ("lbc", "check", "inference", "total")}
+    row = bench.scaling_row(2, t, lengths=[1, 1], call_periods=[1, 1], call_queries=[1, 1])
+    assert math.isnan(row[8])
+    assert all(math.isfinite(v) for v in row[:8])
 
 
 def test_scaling_row_is_nan_when_counts_do_not_line_up(bench) -> None:
     t = {k: np.array([0.1, 0.1, 0.1]) for k in ("lbc", "check", "inference", "total")}
     row = bench.scaling_row(5, t, lengths=[4, 4], call_periods=[0, 0, 0], call_queries=[])
-    assert all(math.isnan(v) for v in row[4:])
+    assert all(math.isnan(v) for v in row[4:])  # the CPU column too: no "cpu" timings
     assert all(math.isfinite(v) for v in row[:4])
 
 

@@ -108,6 +108,22 @@ def test_no_deadlines_is_todays_run(networks):
     assert b.misses == {"lbc": 0, "check": 0}
 
 
+def test_cpu_timings_count_the_calling_threads_work_per_step(networks):
+    """``timings["cpu"]``: one entry per step, each positive (every step runs the AC,
+    the LBC and the check in this thread), together no more than the thread's CPU
+    clock advanced over the whole call."""
+    import time
+
+    scenario = CircleScenario(3, 90000.0)
+    before = time.thread_time()
+    run = run_bsa(scenario, steps=4, networks=networks)
+    spent = time.thread_time() - before
+    cpu = run.timings["cpu"]
+    assert cpu.shape == (4,)
+    assert (cpu > 0.0).all()
+    assert float(cpu.sum()) <= spent
+
+
 def test_lbc_past_its_budget_gives_no_proposal(networks):
     """A budget no call can meet (1 ns) makes the LBC give up: no proposal, counted as a miss."""
     scenario = CircleScenario(3, 90000.0)
