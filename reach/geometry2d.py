@@ -374,25 +374,15 @@ def origin_distance_lower(
     the data behind them.
 
     ``c`` (B, 2), ``G`` (B, 2, m). Returns ``max(0, dist - margin)`` (B,) with
-    ``dist`` and the data of ``zonotope_distance_data(c, G, 0)`` and the margin of
-    ``distance_margin(c, G, 0)``, bit for bit (the same operations, with the
-    absolute values of ``c`` and ``G`` taken once and the zero query's terms, exact
-    zeros, left out).
+    ``dist`` and the data of :func:`zonotope_distance_data` at the origin and the
+    margin of :func:`distance_margin` there (one definition of each rounding bound).
 
     Soundness: result <= the exact distance from the origin to each ``Z(c, G)``.
     """
-    B, _, m = G.shape
-    aG = np.abs(G)
-    ac = np.abs(c)
-    Hs, sign, order = _canonical_generators(G)
-    V = _vertices(c, Hs)
-    # vertex_error(c, G) and distance_margin(c, G, 0): |q|_1 = +0.0 adds nothing, and
-    # the margin's magnitude is >= +0.0, so its absolute value is itself.
-    ve = tol.round_up(tol.gamma(m + 4) * (np.maximum.reduce(ac, axis=1) + 5.0 * np.maximum.reduce(aG.sum(axis=2), axis=1)), 2)
-    M = ac.sum(axis=1) + 2.0 * aG.sum(axis=(1, 2))
-    dist, edge, s = _polygon_distance(V, np.zeros((B, 2)), ve)
-    lower: NDArray[np.float64] = np.maximum(dist - (2.0 * tol.gamma(m + 20) * M + tol.TINY), 0.0)
-    return lower, DistanceData(dist, edge, s, sign, order, V)
+    q = np.zeros((c.shape[0], 2))
+    data = zonotope_distance_data(c, G, q)
+    lower: NDArray[np.float64] = np.maximum(data.dist - distance_margin(c, G, q), 0.0)
+    return lower, data
 
 
 def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -1409,10 +1409,7 @@ class BlockReachSequence:
         if hit is not None:
             ks, ia, ja, hdims, c, data = hit
             if hdims == tuple(dims):
-                if ks.size == 1:  # the early exit's lead entry: no array search
-                    where = np.zeros(1, dtype=np.intp) if (ks[0] == k and ia[0] == i and ja[0] == j) else ks[:0]
-                else:
-                    where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
                 if where.size:
                     b = int(where[0])
                     coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
