@@ -38,8 +38,7 @@ from numpy.typing import NDArray
 from bbverify.decision import DecisionModule
 from bbverify.errors import InvalidArgument
 from bbverify.fuzz.targets import FuzzTarget, System
-from bbverify.robots.braking import braking_command as _braking
-from bbverify.robots.braking import clip_norms as _clip_norms
+from bbverify.robots.braking import braking_command, clip_norms
 from bbverify.sequence import CommandSequence
 
 __all__ = ["robots_target"]
@@ -74,7 +73,7 @@ def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
     def ac(x: FloatArray) -> FloatArray:
         s = np.asarray(x, dtype=np.float64).reshape(n, 4)
         a = 0.8 * (goals - s[:, :2]) - 1.6 * s[:, 2:]
-        return _clip_norms(a, a_max).reshape(-1)
+        return clip_norms(a, a_max).reshape(-1)
 
     first, second = np.triu_indices(n, 1)
     d_min = rp.d_min
@@ -103,7 +102,7 @@ def _robots_system(seed: int, params: Mapping[str, Any]) -> System:
         for _ in range(30):
             if coasting_is_fine(state):
                 break
-            a = _braking(state.reshape(n, 4)[:, 2:], dt, a_max).reshape(-1)
+            a = braking_command(state.reshape(n, 4)[:, 2:], dt, a_max).reshape(-1)
             rows.append(a)
             state = plant.step(state, a)
         rows.append(np.zeros(2 * n))
