@@ -39,6 +39,10 @@ def _gather_base(B: int, m: int) -> NDArray[np.intp]:
     return out
 
 
+#: The flip signs by the flip test's outcome (False, True) (read-only).
+_SIGNS = np.array([1.0, -1.0])
+_SIGNS.flags.writeable = False
+
 #: Multipliers (+1, -1) per row: [Wy, Wx] times them is [Wy, -Wx] (exact).
 _PLUS_MINUS = np.array([[1.0], [-1.0]])
 _PLUS_MINUS.flags.writeable = False
@@ -159,8 +163,19 @@ def _polygon_distance_one(
     ``(2,)``, its vertex error), bit for bit: the same operations element by element,
     with the per-problem scalars (the scale, the box test, the chosen edge) as Python
     floats (the same IEEE operations; ``math.frexp`` and ``math.ldexp`` are exact like
-    their numpy counterparts). The early exit's lead entry is one such problem."""
+    their numpy counterparts). The early exit's lead entry is one such problem.
+
+    The box test comes first and an inside point returns before the edge
+    projections: the result of an inside point does not depend on them (a
+    counterexample's exact tier is usually such a point)."""
     n = V.shape[1]
+    lo = np.minimum.reduce(V, axis=1).tolist()
+    hi = np.maximum.reduce(V, axis=1).tolist()
+    q0, q1 = q.tolist()
+    in_box = (
+        lo[0] - vertex_error <= q0 and lo[1] - vertex_error <= q1
+        and q0 <= hi[0] + vertex_error and q1 <= hi[1] + vertex_error
+    )
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         Y = np.empty((3, 2, n))
         np.subtract(V[:, 1:], V[:, :-1], out=Y[2, :, :-1])
@@ -174,26 +189,20 @@ def _polygon_distance_one(
         np.multiply(Y[1, ::-1], _PLUS_MINUS, out=Y[0])
         P = Y * Y[2:3]
         S3 = P[:, 0] + P[:, 1]  # (3, N): cross, num, den
-        cross, num, den = S3[0], S3[1], S3[2]
-        e = vertex_error * sc
-        aWE *= sc
-        w1e1 = aWE[:, 0] + aWE[:, 1]  # (2, N): |W|_1, |E|_1
-        t1 = w1e1[1] + w1e1[0]
-        neg_slack = -8.0 * (e + tol.UNIT_ROUNDOFF * t1) * (t1 + 2.0 * e) * (1.0 + 2.0**-40)
-        lo = np.minimum.reduce(V, axis=1)
-        hi = np.maximum.reduce(V, axis=1)
-        inside = bool(
-            np.logical_and.reduce(cross >= neg_slack)
-            and lo[0] - vertex_error <= q[0] and lo[1] - vertex_error <= q[1]
-            and q[0] <= hi[0] + vertex_error and q[1] <= hi[1] + vertex_error
-        )
+        if in_box:
+            e = vertex_error * sc
+            aWE *= sc
+            w1e1 = aWE[:, 0] + aWE[:, 1]  # (2, N): |W|_1, |E|_1
+            t1 = w1e1[1] + w1e1[0]
+            neg_slack = -8.0 * (e + tol.UNIT_ROUNDOFF * t1) * (t1 + 2.0 * e) * (1.0 + 2.0**-40)
+            if np.logical_and.reduce(S3[0] >= neg_slack):
+                return np.zeros(1), np.full(1, -1, dtype=np.intp), np.zeros(1)
+        num, den = S3[1], S3[2]
         pos = den > 0.0
         s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
         T = WE[0] - s * WE[1]  # W - s E
         d = np.hypot(T[0], T[1])  # hypot: no underflow of tiny distances
     edge = int(np.argmin(d))
-    if inside:
-        return np.zeros(1), np.full(1, -1, dtype=np.intp), np.zeros(1)
     return np.array([d[edge] / sc]), np.array([edge], dtype=np.intp), np.array([s[edge]])
 
 
@@ -383,6 +392,58 @@ def origin_distance_lower(
     data = zonotope_distance_data(c, G, q)
     lower: NDArray[np.float64] = np.maximum(data.dist - distance_margin(c, G, q), 0.0)
     return lower, data
+
+
+def origin_distance_lower_one(
+    c: NDArray[np.float64], G: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], DistanceData]:
+    """:func:`origin_distance_lower` for one zonotope, bit for bit, in fewer numpy calls.
+
+    ``c`` (2,), ``G`` (2, m) C-contiguous (one problem of a batch, e.g. ``G[0]`` of a
+    fresh (1, 2, m) array); returns the bound (1,) and the data with a batch axis of
+    one. The same operations as the batched path on the same row layouts (the
+    angular sort, the vertex sums, :func:`vertex_error`, :func:`distance_margin` at
+    the origin), with the per-problem scalars as Python floats (the same IEEE
+    operations; a numpy sum of two terms is ``(0 + a) + b``, which keeps the signs
+    of zeros the same). The absolute generators are taken once for the vertex error
+    and the margin.
+
+    Soundness: as :func:`origin_distance_lower` (result <= the exact distance).
+    """
+    m = G.shape[1]
+    if m == 0 or G.ndim != 2 or not G.flags.c_contiguous:
+        lower_b, data_b = origin_distance_lower(c[None, :], G[None, :, :])
+        return lower_b, data_b
+    gx, gy = G[0], G[1]
+    # The flip test of _canonical_generators (gy < 0, or gy == 0 and gx < 0; a NaN
+    # compares false either way), and ndarray methods rather than the numpy
+    # functions' wrappers: the same operations.
+    sign = _SIGNS.take(((gy < 0.0) | ((gy == 0.0) & (gx < 0.0))).view(np.int8))
+    H = G * sign  # exact (a sign change)
+    order = np.arctan2(H[1], H[0]).argsort(kind="stable")
+    Hs = H.take(order, axis=1)
+    # _vertices on one problem: V[:, 1:m+1] = start + steps includes the top vertex.
+    start = c - Hs.sum(axis=1)
+    steps = Hs.cumsum(axis=1)
+    steps *= 2.0
+    V = np.empty((1, 2, 2 * m))
+    V0 = V[0]
+    np.add(start[:, None], steps, out=V0[:, 1 : m + 1])
+    V0[:, 0] = start
+    np.subtract(V0[:, m : m + 1], steps[:, :-1], out=V0[:, m + 1 :])
+    aG = np.abs(G)
+    r0, r1 = aG.sum(axis=1).tolist()
+    total = float(aG.sum())  # the same pairwise sum as np.abs(G).sum(axis=(1, 2))
+    c0, c1 = abs(float(c[0])), abs(float(c[1]))
+    # vertex_error: round_up(gamma(m + 4) (max |c| + 5 max_i sum_j |g_ij|), 2).
+    mag = max(c0, c1) + 5.0 * max(r0, r1)
+    ve = tol.gamma(m + 4) * mag * (1.0 + 2.0 * tol.gamma(2 + 4)) + tol.TINY
+    dist, edge, s = _polygon_distance_one(V0, np.zeros(2), ve)
+    # distance_margin at q = 0: M = |q|_1 + |c|_1 + 2 sum |g|, margin(M, m + 16).
+    M = (0.0 + ((0.0 + c0) + c1)) + 2.0 * total
+    mg = 2.0 * tol.gamma(m + 16 + 4) * abs(M) + tol.TINY
+    lower: NDArray[np.float64] = np.maximum(dist - mg, 0.0)
+    return lower, DistanceData(dist, edge, s, sign[None, :], order[None, :], V)
 
 
 def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -829,6 +829,8 @@ class BlockReachSequence:
         steps = np.asarray(steps, dtype=np.intp)
         B = steps.shape[0]
         p0, kq = self.gens0.shape[3], self.gens_w.shape[2]
+        if B == 1 and steps.ndim == 1:
+            return self._pair_difference_one(int(steps[0]), int(ia[0]), int(ja[0]), d, dd, p0, kq)
         # Columns written in place (no concatenation): the same numbers as
         # [gi, gw, -gj, -gw, 2 diag(err)].
         G = np.empty((B, dd, 2 * p0 + 2 * kq + dd))
@@ -854,6 +856,32 @@ class BlockReachSequence:
         e = 2.0 * self.err[steps][:, d]
         for t in range(dd):
             tail[:, t, t] = e[:, t]
+        return c, G
+
+    def _pair_difference_one(
+        self, k: int, i: int, j: int, d: slice | list[int], dd: int, p0: int, kq: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`pair_difference` of one (step, i, j) entry by basic indexing (no
+        gathers; negative or out-of-range indices behave as numpy's indexing):
+        the same numbers, shapes (1, dd) and (1, dd, 2 p0 + 2 kq + dd)."""
+        ct = self.centers_t[k]
+        c = (ct[d, i] - ct[d, j])[None, :]
+        G = np.empty((1, dd, 2 * p0 + 2 * kq + dd))
+        g = G[0]
+        g0 = self.gens0[k]
+        gi = g0[0 if self.shared_generators else i][d]
+        gj = gi if self.shared_generators else g0[j][d]
+        g[:, :p0] = gi
+        np.negative(gj, out=g[:, p0 + kq : 2 * p0 + kq])
+        if kq:
+            gw = self.gens_w[k][d]
+            g[:, p0 : p0 + kq] = gw
+            np.negative(gw, out=g[:, 2 * p0 + kq : 2 * p0 + 2 * kq])
+        tail = g[:, 2 * p0 + 2 * kq :]
+        tail[...] = 0.0
+        e = (2.0 * self.err[k][d]).tolist()
+        for t in range(dd):
+            tail[t, t] = e[t]
         return c, G
 
     def split_coefficients(self, alpha: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -951,6 +979,19 @@ class BlockReachSequence:
         d = _dims_index(tuple(dims))
         every = np.arange(lower.shape[0], dtype=np.intp)
         for chunk in _chunks(every, first_failure, 256, 4, lead=1):
+            gens_cat = self.plan.gens_cat
+            if chunk.size == 1 and gens_cat is not None:
+                # One entry (the lead): tier 1 on Python floats, the same bits.
+                b = int(chunk[0])
+                lb_w = self._tier1_one(gens_cat, int(ks[b]), int(ia[b]), int(ja[b]), d, dims)
+                if lb_w is not None and lb_w[0] > lower[b]:
+                    lower[b], method[b], directions[b] = lb_w[0], 1, lb_w[1]
+                if lower[b] <= threshold:
+                    lower[chunk] = self.exact_pair_distance(ks[chunk], ia[chunk], ja[chunk], dims)
+                    method[b], directions[b] = 2, 0.0
+                    if first_failure and not lower[b] > threshold:
+                        return lower, method, directions
+                continue
             kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
             ci = self.centers[kc, ic][:, d]
             cj = self.centers[kc, jc][:, d]
@@ -977,6 +1018,42 @@ class BlockReachSequence:
                 if first_failure and not (lower[sub] > threshold).all():
                     return lower, method, directions
         return lower, method, directions
+
+    def _tier1_one(
+        self, gens_cat: FloatArray, k: int, i: int, j: int, d: slice | list[int], dims: tuple[int, int]
+    ) -> tuple[float, FloatArray] | None:
+        """Tier 1 of :meth:`_sample_tiers` on one (step, i, j) entry with a shared
+        generator shape: ``(bound, direction)``, or None for coincident centres.
+
+        The same bits as the batched path on a batch of one (the centre difference,
+        ``hypot.reduce``, the direction, the generator projections and their
+        pairwise sum in numpy; the two-term sums ``(0 + a) + b`` as numpy sums
+        them, the margin and :func:`direction_distance_bound` on Python floats)."""
+        ck = self.centers_t[k]
+        ci, cj = ck[d, i], ck[d, j]
+        dc = (ci - cj)[None, :]
+        nrm = np.hypot.reduce(dc, axis=1)
+        if not nrm[0] > 0.0:
+            return None
+        w = dc / nrm[:, None]
+        rad_g = float(2.0 * np.abs(np.einsum("bd,bdg->bg", w, gens_cat[k][d][None])).sum(axis=1)[0])
+        (w0, w1), (d0, d1) = w[0].tolist(), dc[0].tolist()
+        (i0, i1), (j0, j1) = ci.tolist(), cj.tolist()
+        e0, e1 = self.err[k][d].tolist()
+        a0, a1 = abs(w0), abs(w1)
+        val = (0.0 + w0 * d0) + w1 * d1
+        rad = rad_g + 2.0 * ((0.0 + a0 * e0) + a1 * e1)
+        mag = ((0.0 + a0 * (abs(i0) + abs(j0))) + a1 * (abs(i1) + abs(j1))) + rad
+        mp = val - rad - (2.0 * tol.gamma(2 * self.plan.n_generators + 2 * len(dims) + 4 + 4) * abs(mag) + tol.TINY)
+        # direction_distance_bound(mp, w) for d = 2.
+        h = float(np.hypot(w0, w1))
+        if not (h > 0.0 and math.isfinite(h)):
+            return 0.0, w[0]
+        lb = mp / h * (1.0 - 12.0 * tol.UNIT_ROUNDOFF)
+        if not lb > 0.0:
+            # fmax(lb, 0): 0 for a negative lb or a NaN; a zero goes through numpy.
+            lb = float(np.fmax(lb, 0.0)) if lb == 0.0 else 0.0
+        return lb, w[0]
 
     def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
         """Return the tier-0 bound ``|c_i - c_j| - R_i - R_j`` (rounded down), (K+1, P).
@@ -1390,7 +1467,10 @@ class BlockReachSequence:
         Soundness: result <= exact distance.
         """
         c, G = self.pair_difference(steps, ia, ja, dims)
-        out, data = geometry2d.origin_distance_lower(c, G)
+        if c.shape[0] == 1:  # the early exit's lead entry: the same bits, fewer calls
+            out, data = geometry2d.origin_distance_lower_one(c[0], G[0])
+        else:
+            out, data = geometry2d.origin_distance_lower(c, G)
         # Kept for a witness of a failing entry (closest_point_coefficients_at):
         # the last batch only, read-only inputs, never part of a bound.
         self._cache["exact"] = (np.array(steps), np.array(ia), np.array(ja), tuple(dims), c, data)
