@@ -1489,7 +1489,11 @@ class BlockReachSequence:
         if hit is not None:
             ks, ia, ja, hdims, c, data = hit
             if hdims == tuple(dims):
-                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                if ks.shape[0] == 1:  # the lead entry's batch: no search
+                    found = ks[0] == k and ia[0] == i and ja[0] == j
+                    where = np.zeros(1 if found else 0, dtype=np.intp)
+                else:
+                    where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
                 if where.size:
                     b = int(where[0])
                     coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
