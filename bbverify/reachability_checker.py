@@ -29,6 +29,7 @@ certificate exists and the verdict is UNKNOWN).
 from __future__ import annotations
 
 import argparse
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -47,6 +48,7 @@ from bbverify.kernel.reach_certificate import (
 from bbverify.plant import LinearPlant, SafetySpec
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Counterexample
+from reach import _tolerance as tol
 from reach import geometry2d
 from reach.reachability import (
     BlockLinearSystem,
@@ -228,7 +230,10 @@ class ReachabilityChecker:
             m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
                 seq.horizon, ia[redo], ja[redo], W_redo, (spec.position_dims, spec.velocity_dims)
             )
-            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
+            if redo.shape[0] == 1:  # one pair: direction_distance_bound on floats
+                dp_min[redo], dv_min[redo] = _distance_bound_one(float(m[0, 0]), W_redo[0]), m[1]
+            else:
+                dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
             term_margin = float(dp_min.min()) - spec.d_min
             bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
@@ -380,6 +385,10 @@ class ReachabilityChecker:
         en, mk = seq._err_norm2()[K], seq.margin[K]
         Rp = 2.0 * (seq.plan.radius(spec.position_dims)[K] + en).max() + mk
         Rv = 2.0 * (seq.plan.radius(spec.velocity_dims)[K] + en).max() + mk
+        if ps.shape[0] == 1:
+            # One pair (the usual UNKNOWN): the same operations on Python floats
+            # (numpy's hypot, arccos, arctan2, cos and sin on the scalars).
+            return self._terminal_direction_one(seq, ps, C[0], float(Rp), float(Rv))
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
             ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))
@@ -397,6 +406,38 @@ class ReachabilityChecker:
         if not ok.all():
             W[~ok] = self._grid_directions(seq, ps[~ok])
         return W
+
+    def _terminal_direction_one(
+        self, seq: BlockReachSequence, ps: NDArray[np.intp], c: FloatArray, Rp: float, Rv: float
+    ) -> FloatArray:
+        """:meth:`_terminal_directions` for one pair ``ps`` (1,) with step-K centre
+        difference ``c`` (s,): the same bits, shape (1, 2).
+
+        The arc test's elementwise operations on Python floats (the same IEEE
+        operations; a numpy sum of two terms is ``(0 + a) + b``), and numpy's own
+        ``hypot``, ``arccos``, ``arctan2``, ``cos`` and ``sin`` on the scalars. The
+        clipping ``min(max(r, -1), 1)`` of the batched path matters only where the
+        arcs exist (``r`` in [0, 1) there); elsewhere the grid decides, as before."""
+        spec = self.spec
+        (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        cl = c.tolist()
+        dp0, dp1, dv0, dv1 = cl[p0], cl[p1], cl[v0], cl[v1]
+        na, nb = float(np.hypot(dv0, dv1)), float(np.hypot(dp0, dp1))
+        reach_p = spec.d_min + Rp
+        if not (na > Rv and nb > reach_p):
+            return self._grid_directions(seq, ps)
+        ha = float(np.arccos(min(max(Rv / na, -1.0), 1.0)))
+        hb = float(np.arccos(min(max(reach_p / nb, -1.0), 1.0)))
+        ta = float(np.arctan2(dv1, dv0))
+        delta = float(np.arctan2(dv0 * dp1 - dv1 * dp0, (0.0 + dv0 * dp0) + dv1 * dp1))
+        if delta != delta:  # NaN (an overflowed product): numpy's max/min keep it, lo < hi fails
+            return self._grid_directions(seq, ps)
+        lo = max(-ha, delta - hb)
+        hi = min(ha, delta + hb)
+        if not lo < hi:
+            return self._grid_directions(seq, ps)
+        theta = ta + 0.5 * (lo + hi)
+        return np.array([[float(np.cos(theta)), float(np.sin(theta))]])
 
     def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
         spec = self.spec
@@ -583,6 +624,22 @@ class ReachabilityChecker:
         if not np.logical_and.reduce(np.isfinite(states[-1])):
             raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
+
+
+def _distance_bound_one(m: float, w: FloatArray) -> float:
+    """:func:`~reach.reachability.direction_distance_bound` of one bound ``m`` and one
+    direction ``w`` (2,), bit for bit: the norm by numpy's ``hypot``, the quotient
+    and the factor ``1 - 12 u`` on Python floats, ``fmax(val, 0)`` (0 for a negative
+    or NaN quotient; a zero quotient through numpy's ``fmax``, whose sign of zero
+    it keeps), 0 for a zero or non-finite norm."""
+    w0, w1 = w.tolist()
+    h = float(np.hypot(w0, w1))
+    if not (h > 0.0 and math.isfinite(h)):
+        return 0.0
+    val = m / h * (1.0 - 12.0 * tol.UNIT_ROUNDOFF)
+    if val > 0.0:
+        return val
+    return float(np.fmax(val, 0.0)) if val == 0.0 else 0.0
 
 
 def _dot_is_matmul(

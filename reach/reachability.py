@@ -783,6 +783,8 @@ class BlockReachSequence:
             steps = np.full(len(ia), k, dtype=np.intp)
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
         P, dd = W.shape
+        if P == 1:
+            return self._min_projection_one(k, int(ia[0]), int(ja[0]), W, dims_list)
         pdk = self.pair_differences_at(k, ia, ja)  # (s, P)
         WT = np.ascontiguousarray(W.T)  # (dd, P): pairs along the contiguous axis
         # The coordinate groups' centre differences in one gather, (R, dd, P).
@@ -797,6 +799,35 @@ class BlockReachSequence:
         # seq.margin[k] covers these sums for |w|_1 <= 2; scaled up for longer directions.
         margin = np.maximum(0.5 * w1, 1.0) * self.margin[k]
         out: FloatArray = val - 2.0 * (proj + w1 * self.err_max[k]) - margin
+        return out
+
+    def _min_projection_one(
+        self, k: int, i: int, j: int, W: FloatArray, dims_list: tuple[tuple[int, ...], ...]
+    ) -> FloatArray:
+        """:meth:`min_projection_at` (shared generator shape) for one pair, (R, 1): the
+        same bits. The generator projections and their sums as the batched path
+        computes them (the same product and reduction on a batch of one); the
+        centre term, ``|w|_1`` and the margin on Python floats (a numpy sum of
+        ``dd`` terms is ``((0 + a) + b) + ...``)."""
+        R = len(dims_list)
+        dd = W.shape[1]
+        ct = self.centers_t[k]
+        pd = (ct[:, i] - ct[:, j]).tolist()  # pair_differences_at(k, [i], [j])[:, 0]
+        WT = np.ascontiguousarray(W.T)  # (dd, 1)
+        T = self.plan.grouped_generators(k, tuple(dims_list)).T @ WT
+        proj = np.abs(T, out=T).reshape(R, -1, 1).sum(axis=1)[:, 0].tolist()  # (R,)
+        w = W[0].tolist()
+        w1 = 0.0
+        for t in range(dd):
+            w1 += abs(w[t])
+        margin = max(0.5 * w1, 1.0) * float(self.margin[k])
+        e = w1 * float(self.err_max[k])
+        out = np.empty((R, 1))
+        for r, dims in enumerate(dims_list):
+            val = 0.0
+            for t in range(dd):
+                val += w[t] * pd[dims[t]]
+            out[r, 0] = val - 2.0 * (proj[r] + e) - margin
         return out
 
     def pair_difference(
