@@ -378,8 +378,6 @@ class ReachabilityChecker:
         ia, ja = self._I[ps], self._J[ps]
         K = seq.horizon
         C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
-        dp = C[:, list(spec.position_dims)]
-        dv = C[:, list(spec.velocity_dims)]
         # seq._radius(dims)[K] (the plan's radius plus the rounding radius' length),
         # with the rounding radius' length computed once for both groups.
         en, mk = seq._err_norm2()[K], seq.margin[K]
@@ -389,6 +387,8 @@ class ReachabilityChecker:
             # One pair (the usual UNKNOWN): the same operations on Python floats
             # (numpy's hypot, arccos, arctan2, cos and sin on the scalars).
             return self._terminal_direction_one(seq, ps, C[0], float(Rp), float(Rv))
+        dp = C[:, list(spec.position_dims)]
+        dv = C[:, list(spec.velocity_dims)]
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
             ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))

@@ -199,10 +199,12 @@ def _polygon_distance_one(
                 return np.zeros(1), np.full(1, -1, dtype=np.intp), np.zeros(1)
         num, den = S3[1], S3[2]
         pos = den > 0.0
-        s = np.where(pos, np.minimum(np.maximum(num / np.where(pos, den, 1.0), 0.0), 1.0), 0.0)
+        # The quotient where den <= 0 (a zero-length edge) is discarded by the
+        # final where, so num / den takes the place of num / where(pos, den, 1).
+        s = np.where(pos, np.minimum(np.maximum(num / den, 0.0), 1.0), 0.0)
         T = WE[0] - s * WE[1]  # W - s E
         d = np.hypot(T[0], T[1])  # hypot: no underflow of tiny distances
-    edge = int(np.argmin(d))
+    edge = int(d.argmin())
     return np.array([d[edge] / sc]), np.array([edge], dtype=np.intp), np.array([s[edge]])
 
 
@@ -410,10 +412,10 @@ def origin_distance_lower_one(
 
     Soundness: as :func:`origin_distance_lower` (result <= the exact distance).
     """
-    m = G.shape[1]
-    if m == 0 or G.ndim != 2 or not G.flags.c_contiguous:
+    if G.ndim != 2 or G.shape[1] == 0 or not G.flags.c_contiguous:
         lower_b, data_b = origin_distance_lower(c[None, :], G[None, :, :])
         return lower_b, data_b
+    m = G.shape[1]
     gx, gy = G[0], G[1]
     # The flip test of _canonical_generators (gy < 0, or gy == 0 and gx < 0; a NaN
     # compares false either way), and ndarray methods rather than the numpy
