@@ -442,6 +442,8 @@ class ReachabilityChecker:
     def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
         spec = self.spec
         grid = _TERMINAL_GRID  # (G, 2)
+        if ps.shape[0] == 1 and seq.plan.gens_cat is not None:
+            return self._grid_direction_one(seq, int(ps[0]))
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
         ia, ja = self._I[ps], self._J[ps]
         scores = []
@@ -462,6 +464,26 @@ class ReachabilityChecker:
                 scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         out: FloatArray = grid[np.argmax(score, axis=1)]
+        return out
+
+    def _grid_direction_one(self, seq: BlockReachSequence, p: int) -> FloatArray:
+        """:meth:`_grid_directions` of one pair ``p`` with a shared generator shape,
+        (1, 2): the same bits. ``grid.dot(c)`` and ``|grid|.dot(e)`` are the BLAS
+        gemv calls that ``c @ grid.T`` (a row times the transposed grid) and
+        ``|grid| @ e`` make on these C-contiguous float64 operands, with less
+        dispatch; the best direction is the first maximum, as ``argmax``."""
+        spec = self.spec
+        K = seq.horizon
+        ct = seq.centers_t[K]
+        c = ct[:, int(self._I[p])] - ct[:, int(self._J[p])]  # pair_differences_at(K, [i], [j])[:, 0]
+        err = seq.err[K]
+        scores = []
+        for dims in (spec.position_dims, spec.velocity_dims):
+            d = list(dims)
+            spread = self._grid_spread(seq.plan, K, dims) + 2.0 * _TERMINAL_GRID_ABS.dot(err[d])
+            scores.append(_TERMINAL_GRID.dot(c[d]) - spread)
+        score = np.minimum(scores[0] - spec.d_min, scores[1])
+        out: FloatArray = _TERMINAL_GRID[int(score.argmax())][None, :].copy()
         return out
 
     def _grid_spread(self, plan: BlockReachPlan, K: int, dims: tuple[int, int]) -> FloatArray:

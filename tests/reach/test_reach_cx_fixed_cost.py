@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from bbverify import reachability_checker as rc
 from bbverify.errors import InvalidArgument
 from bbverify.kernel import check_proposal
+from bbverify.reachability_checker import _TERMINAL_GRID, _TERMINAL_GRID_ABS
 from bbverify.verdict import CheckResult, Counterexample
 from reach import BlockLinearSystem, BlockReachPlan, geometry2d
 from reach import _tolerance as tol
@@ -392,6 +393,31 @@ def _old_replay(self, x0: FloatArray, U: FloatArray, Wd: FloatArray, upto: int) 
     return states
 
 
+def _old_grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
+    spec = self.spec
+    grid = _TERMINAL_GRID  # (G, 2)
+    steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
+    ia, ja = self._I[ps], self._J[ps]
+    scores = []
+    K = seq.horizon
+    gens = seq.plan.gens_cat
+    C = seq.pair_differences_at(K, ia, ja)  # (s, B)
+    for dims in (spec.position_dims, spec.velocity_dims):
+        d = list(dims)
+        if gens is not None:
+            # Shared generator shape: the support part, 2 sum_g |w . g| plus the
+            # rounding box, is the same for every pair; one row per direction.
+            # Its generator term depends only on the plan: computed once per
+            # plan, step and coordinates (the same numbers).
+            spread = self._grid_spread(seq.plan, K, dims) + 2.0 * (_TERMINAL_GRID_ABS @ seq.err[K][d])
+            scores.append(C[d].T @ grid.T - spread)
+        else:
+            c, G = seq.pair_difference(steps, ia, ja, dims)
+            scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
+    score = np.minimum(scores[0] - spec.d_min, scores[1])
+    out: FloatArray = grid[np.argmax(score, axis=1)]
+    return out
+
 def _old_distance_bound(m: float, w: FloatArray) -> float:
     """The former check's bound of one redo pair: ``direction_distance_bound(m[0], W_redo)``."""
     return float(direction_distance_bound(np.array([m]), w[None, :])[0])
@@ -407,7 +433,7 @@ def former_code() -> Iterator[None]:
                          ("closest_point_coefficients_at", _old_closest_point_coefficients_at),
                          ("min_projection_at", _old_min_projection_at)]:
             mp.setattr(BlockReachSequence, name, fn)
-        for name, fn in [("_terminal_directions", _old_terminal_directions),
+        for name, fn in [("_terminal_directions", _old_terminal_directions), ("_grid_directions", _old_grid_directions),
                          ("_separation_failure", _old_separation_failure), ("_replay", _old_replay)]:
             mp.setattr(rc.ReachabilityChecker, name, fn)
         mp.setattr(rc, "_distance_bound_one", _old_distance_bound)
@@ -574,15 +600,20 @@ def test_min_projection_at_one_pair_has_the_former_bits(data, seed, how, dims_li
 @settings(max_examples=100, deadline=None)
 @given(st.data(), SEEDS, st.sampled_from([1.0, 1e150, 1e-150]))
 def test_terminal_direction_of_one_pair_has_the_former_bits(data, seed, scale):
-    """The arc test of one pair on floats (the checker's redo of a failed guess): the
-    former direction for pairs whose arcs meet, miss, or overflow (huge states)."""
+    """The arc test and the grid search of one pair (the checker's redo of a failed
+    guess): the former directions for pairs whose arcs meet, miss, or overflow (huge
+    states)."""
     rng = np.random.default_rng(seed)
     checker, x, proposal = _scene(data.draw, rng)
     with np.errstate(all="ignore"):
         seq = checker.spec.plan(proposal.commands.shape[0]).propagate(x * scale, proposal.commands)
         for p in rng.permutation(checker.spec.pairs[0].size)[:4]:
             ps = np.array([p], dtype=np.intp)
-            _same_bits(checker._terminal_directions(seq, ps), _old_terminal_directions(checker, seq, ps))
+            got, got_grid = checker._terminal_directions(seq, ps), checker._grid_directions(seq, ps)
+            with former_code():
+                want, want_grid = checker._terminal_directions(seq, ps), checker._grid_directions(seq, ps)
+            _same_bits(got, want)
+            _same_bits(got_grid, want_grid)
 
 
 FLOATS = st.sampled_from([0.0, -0.0, 1.0, -1.0, 2.0**-1074, -(2.0**-1074), 1e-300, 1e300, math.inf, -math.inf,
