@@ -375,18 +375,23 @@ class ReachabilityChecker:
         the exact supports.
         """
         spec = self.spec
-        ia, ja = self._I[ps], self._J[ps]
         K = seq.horizon
-        C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
         # seq._radius(dims)[K] (the plan's radius plus the rounding radius' length),
         # with the rounding radius' length computed once for both groups.
         en, mk = seq._err_norm2()[K], seq.margin[K]
-        Rp = 2.0 * (seq.plan.radius(spec.position_dims)[K] + en).max() + mk
-        Rv = 2.0 * (seq.plan.radius(spec.velocity_dims)[K] + en).max() + mk
-        if ps.shape[0] == 1:
-            # One pair (the usual UNKNOWN): the same operations on Python floats
-            # (numpy's hypot, arccos, arctan2, cos and sin on the scalars).
-            return self._terminal_direction_one(seq, ps, C[0], float(Rp), float(Rv))
+        rp, rv = seq.plan.radius(spec.position_dims)[K], seq.plan.radius(spec.velocity_dims)[K]
+        if ps.shape[0] == 1 and rp.shape[0] == 1:
+            # One pair (the usual UNKNOWN), shared generator shape: the same
+            # operations on Python floats (the max over one agent's radius is that
+            # radius; numpy's hypot, arccos, arctan2, cos and sin on the scalars).
+            enf, mkf = float(en), float(mk)
+            Rp1 = 2.0 * (float(rp[0]) + enf) + mkf
+            Rv1 = 2.0 * (float(rv[0]) + enf) + mkf
+            return self._terminal_direction_one(seq, int(ps[0]), Rp1, Rv1)
+        ia, ja = self._I[ps], self._J[ps]
+        C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
+        Rp = 2.0 * (rp + en).max() + mk
+        Rv = 2.0 * (rv + en).max() + mk
         dp = C[:, list(spec.position_dims)]
         dv = C[:, list(spec.velocity_dims)]
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
@@ -407,11 +412,9 @@ class ReachabilityChecker:
             W[~ok] = self._grid_directions(seq, ps[~ok])
         return W
 
-    def _terminal_direction_one(
-        self, seq: BlockReachSequence, ps: NDArray[np.intp], c: FloatArray, Rp: float, Rv: float
-    ) -> FloatArray:
-        """:meth:`_terminal_directions` for one pair ``ps`` (1,) with step-K centre
-        difference ``c`` (s,): the same bits, shape (1, 2).
+    def _terminal_direction_one(self, seq: BlockReachSequence, p: int, Rp: float, Rv: float) -> FloatArray:
+        """:meth:`_terminal_directions` for one pair ``p`` (radius bounds ``Rp``,
+        ``Rv``): the same bits, shape (1, 2).
 
         The arc test's elementwise operations on Python floats (the same IEEE
         operations; a numpy sum of two terms is ``(0 + a) + b``), and numpy's own
@@ -420,30 +423,37 @@ class ReachabilityChecker:
         arcs exist (``r`` in [0, 1) there); elsewhere the grid decides, as before."""
         spec = self.spec
         (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        ct = seq.centers_t[seq.horizon]
+        c = ct[:, int(self._I[p])] - ct[:, int(self._J[p])]  # pair_differences_at(K, [i], [j])[:, 0]
         cl = c.tolist()
         dp0, dp1, dv0, dv1 = cl[p0], cl[p1], cl[v0], cl[v1]
         na, nb = float(np.hypot(dv0, dv1)), float(np.hypot(dp0, dp1))
         reach_p = spec.d_min + Rp
+        ps = np.array([p], dtype=np.intp)
         if not (na > Rv and nb > reach_p):
-            return self._grid_directions(seq, ps)
+            return self._grid_directions(seq, ps, c)
         ha = float(np.arccos(min(max(Rv / na, -1.0), 1.0)))
         hb = float(np.arccos(min(max(reach_p / nb, -1.0), 1.0)))
         ta = float(np.arctan2(dv1, dv0))
         delta = float(np.arctan2(dv0 * dp1 - dv1 * dp0, (0.0 + dv0 * dp0) + dv1 * dp1))
         if delta != delta:  # NaN (an overflowed product): numpy's max/min keep it, lo < hi fails
-            return self._grid_directions(seq, ps)
+            return self._grid_directions(seq, ps, c)
         lo = max(-ha, delta - hb)
         hi = min(ha, delta + hb)
         if not lo < hi:
-            return self._grid_directions(seq, ps)
+            return self._grid_directions(seq, ps, c)
         theta = ta + 0.5 * (lo + hi)
         return np.array([[float(np.cos(theta)), float(np.sin(theta))]])
 
-    def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
+    def _grid_directions(
+        self, seq: BlockReachSequence, ps: NDArray[np.intp], c1: FloatArray | None = None
+    ) -> FloatArray:
+        """The terminal grid search on pairs ``ps`` (see :meth:`_terminal_directions`);
+        ``c1`` (s,): the step-K centre difference of a lone pair, when known."""
         spec = self.spec
         grid = _TERMINAL_GRID  # (G, 2)
         if ps.shape[0] == 1 and seq.plan.gens_cat is not None:
-            return self._grid_direction_one(seq, int(ps[0]))
+            return self._grid_direction_one(seq, int(ps[0]), c1)
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
         ia, ja = self._I[ps], self._J[ps]
         scores = []
@@ -466,7 +476,7 @@ class ReachabilityChecker:
         out: FloatArray = grid[np.argmax(score, axis=1)]
         return out
 
-    def _grid_direction_one(self, seq: BlockReachSequence, p: int) -> FloatArray:
+    def _grid_direction_one(self, seq: BlockReachSequence, p: int, c: FloatArray | None = None) -> FloatArray:
         """:meth:`_grid_directions` of one pair ``p`` with a shared generator shape,
         (1, 2): the same bits. ``grid.dot(c)`` and ``|grid|.dot(e)`` are the BLAS
         gemv calls that ``c @ grid.T`` (a row times the transposed grid) and
@@ -474,8 +484,9 @@ class ReachabilityChecker:
         dispatch; the best direction is the first maximum, as ``argmax``."""
         spec = self.spec
         K = seq.horizon
-        ct = seq.centers_t[K]
-        c = ct[:, int(self._I[p])] - ct[:, int(self._J[p])]  # pair_differences_at(K, [i], [j])[:, 0]
+        if c is None:
+            ct = seq.centers_t[K]
+            c = ct[:, int(self._I[p])] - ct[:, int(self._J[p])]  # pair_differences_at(K, [i], [j])[:, 0]
         err = seq.err[K]
         scores = []
         for dims in (spec.position_dims, spec.velocity_dims):
