@@ -596,6 +596,56 @@ def test_min_projection_at_one_pair_has_the_former_bits(data, seed, how, dims_li
     _same_bits(got, want)
 
 
+@settings(max_examples=100, deadline=None)
+@given(st.data(), SEEDS, st.integers(1, 6))
+def test_exact_pair_distance_has_the_former_bits(data, seed, n):
+    """The exact tier on one entry (the fused path) and on a batch: the former bounds,
+    and the witness coefficients of every entry, from the cache or a fresh pass."""
+    rng = np.random.default_rng(seed)
+    checker, x, proposal = _scene(data.draw, rng)
+    spec = checker.spec
+    seq = spec.plan(proposal.commands.shape[0]).propagate(x, proposal.commands)
+    ia, ja = spec.pairs
+    ks = rng.integers(0, seq.horizon + 1, size=n).astype(np.intp)
+    ps = rng.integers(0, ia.size, size=n)
+    dims = spec.position_dims if rng.random() < 0.8 else spec.velocity_dims
+    entries = [(int(ks[b]), int(ia[ps[b]]), int(ja[ps[b]])) for b in range(n)]
+    with np.errstate(all="ignore"):
+        with former_code():
+            want = seq.exact_pair_distance(ks, ia[ps], ja[ps], dims)
+            want_cx = [seq.closest_point_coefficients_at(*e, dims) for e in entries]
+            want_miss = seq.closest_point_coefficients_at(0, int(ia[-1]), int(ja[-1]), dims)
+        got = seq.exact_pair_distance(ks, ia[ps], ja[ps], dims)
+        got_cx = [seq.closest_point_coefficients_at(*e, dims) for e in entries]
+        got_miss = seq.closest_point_coefficients_at(0, int(ia[-1]), int(ja[-1]), dims)
+    _same_bits(got, want)
+    for g, w in zip(got_cx, want_cx, strict=True):
+        _same_bits(g, w)
+    _same_bits(got_miss, want_miss)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.data(), SEEDS)
+def test_separation_failure_has_the_former_result(data, seed):
+    """A failed separation bound at any (step, pair), replayed: the former result
+    (UNSAFE with its counterexample when the replay comes within d_min, else UNKNOWN
+    with the replayed distance), after the exact tier ran on that entry or not."""
+    rng = np.random.default_rng(seed)
+    checker, x, proposal = _scene(data.draw, rng)
+    spec = checker.spec
+    U = proposal.commands
+    seq = spec.plan(U.shape[0]).propagate(x, U)
+    k, p = int(rng.integers(0, seq.horizon + 1)), int(rng.integers(0, spec.pairs[0].size))
+    if rng.random() < 0.5:  # the exact tier's cache holds the entry
+        seq.exact_pair_distance(np.array([k]), spec.pairs[0][p : p + 1], spec.pairs[1][p : p + 1], spec.position_dims)
+    bound = float(rng.uniform(0.0, 2.0))
+    with np.errstate(all="ignore"):
+        with former_code():
+            want = checker._separation_failure(seq, x, U, k, p, bound)
+        got = checker._separation_failure(seq, x, U, k, p, bound)
+    _same_result(got, want)
+
+
 # ----------------------------------------------------------------- the checker
 @settings(max_examples=100, deadline=None)
 @given(st.data(), SEEDS, st.sampled_from([1.0, 1e150, 1e-150]))
