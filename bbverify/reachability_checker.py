@@ -230,26 +230,39 @@ class ReachabilityChecker:
             m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
                 seq.horizon, ia[redo], ja[redo], W_redo, (spec.position_dims, spec.velocity_dims)
             )
-            if redo.shape[0] == 1:  # one pair: direction_distance_bound on floats
-                dp_min[redo], dv_min[redo] = _distance_bound_one(float(m[0, 0]), W_redo[0]), m[1]
+            if redo.shape[0] == 1:
+                # One pair: direction_distance_bound on floats, and only that pair
+                # can still fail (every other pair passed with its first guess).
+                r = int(redo[0])
+                dp_r, dv_r = _distance_bound_one(float(m[0, 0]), W_redo[0]), float(m[1, 0])
+                dp_min[r], dv_min[r] = dp_r, dv_r
+                term_margin = float(dp_min.min()) - spec.d_min
+                if not (dp_r > spec.d_min and dv_r >= 0.0):
+                    return self._terminal_unknown(r, dp_min[r], dv_min[r])
+                bad = None
             else:
                 dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
-            term_margin = float(dp_min.min()) - spec.d_min
-            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+                term_margin = float(dp_min.min()) - spec.d_min
+                bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
             bad = None
         if bad is not None and bad.any():
             p = int(np.argmax(bad))
-            return CheckResult.unknown(
-                f"terminal: no divergence direction found for agents ({int(ia[p])}, {int(ja[p])}) over the "
-                f"final set (best min w.dp = {dp_min[p]:.6g}, min w.dv = {dv_min[p]:.6g})"
-            )
+            return self._terminal_unknown(p, dp_min[p], dv_min[p])
         cert = ReachCertificate(
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
             terminal_directions=W, margins=margins, segment_directions=seg_dirs,
         )
         margin = min(prefix_margin, term_margin)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
+
+    def _terminal_unknown(self, p: int, dp: np.float64, dv: np.float64) -> CheckResult:
+        """The UNKNOWN result of pair ``p`` without a divergence direction (its best
+        bounds ``dp``, ``dv``)."""
+        return CheckResult.unknown(
+            f"terminal: no divergence direction found for agents ({int(self._I[p])}, {int(self._J[p])}) over the "
+            f"final set (best min w.dp = {dp:.6g}, min w.dv = {dv:.6g})"
+        )
 
     def check_prefix(self, x: FloatArray, U: FloatArray) -> CheckResult | PrefixEvidence:
         """The claims of the ``K`` commands ``U`` from ``x`` (validated), before any terminal:
