@@ -498,14 +498,20 @@ def _segment_xy(
         _, expo = np.frexp(big)
         sc = np.ldexp(1.0, np.minimum(np.maximum(-expo, -1020), 1020))  # -clip(expo, -1020, 1020)
         ax, ay, ex, ey = ax * sc, ay * sc, ex * sc, ey * sc
-        bx, by = ax + ex, ay + ey
         ae = ax * ex + ay * ey
-        be = bx * ex + by * ey
         na = np.hypot(ax, ay)
         ne = np.hypot(ex, ey)
-        line = np.abs(ax * ey - ay * ex) / ne
-        # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
-        out: NDArray[np.float64] = np.where(ae >= 0, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
+        first = ae >= 0
+        if first.all():
+            # a.e >= 0 everywhere (no NaN): |a| throughout, and the other branches'
+            # values are not needed (the same result as the selection below).
+            out: NDArray[np.float64] = na / sc
+        else:
+            bx, by = ax + ex, ay + ey
+            be = bx * ex + by * ey
+            line = np.abs(ax * ey - ay * ex) / ne
+            # e == 0 gives a.e == 0: the first branch (|a|), never the line (0 / 0).
+            out = np.where(first, na, np.where(be <= 0, np.hypot(bx, by), line)) / sc
         return out, (na + ne) / sc
 
 

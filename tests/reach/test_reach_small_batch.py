@@ -379,6 +379,41 @@ def test_segment_radius_separation_paths_have_the_former_bits(seed, N, K, kind):
     _same_bits(seq.segment_radius_separation_at(ks, ia[ps], ja[ps], dims), want[ks, ps])
 
 
+_SPECIAL = (0.0, -0.0, 1.0, -1.0, 2.0**-1074, -(2.0**-1060), 2.0**900, -(2.0**1000), 1e308, np.inf, -np.inf, np.nan)
+
+
+@st.composite
+def segment_problems(draw):
+    """Coordinate arrays ``(ax, ay, ex, ey)`` of one shape: random scales from
+    ``2**-1070`` to ``2**1000``, special values, and batches where every ``a . e >= 0``
+    (segments leading away from the origin: the branch that skips the other two)."""
+    rng = np.random.default_rng(draw(SEEDS))
+    shape = draw(st.sampled_from([(), (1,), (5,), (3, 4), (0,)]))
+    out = []
+    for _ in range(4):
+        v = rng.normal(size=shape) * 2.0 ** float(rng.integers(-1070, 1000))
+        if rng.random() < 0.3:
+            v = np.where(rng.random(shape) < 0.4, rng.choice(_SPECIAL, size=shape), v)
+        out.append(np.asarray(v, dtype=np.float64))
+    if draw(st.booleans()):  # e a positive multiple of a: a . e >= 0 everywhere
+        f = np.abs(rng.normal(size=shape)) * 2.0 ** float(rng.integers(-40, 40))
+        out[2], out[3] = out[0] * f, out[1] * f
+    return out
+
+
+@given(segment_problems())
+@settings(max_examples=300, deadline=None)
+def test_segment_distance_has_the_former_bits(problem):
+    """``_segment_xy`` (which skips the line and far-end branches when every ``a . e >= 0``)
+    gives the former formula's distance and magnitude bit for bit, NaN and inf included."""
+    with np.errstate(all="ignore"):
+        want = _old_segment_xy(*problem)
+        got = geometry2d._segment_xy(*problem)
+        _same_bits(geometry2d.segment_distance_lower_xy(*problem), _old_segment_distance_lower_xy(*problem))
+    for g, w in zip(got, want, strict=True):
+        _same_bits(g, w)
+
+
 def _old_sample_tiers(seq, ks, ia, ja, lower, dims, threshold, first_failure):
     """The former BlockReachSequence._sample_tiers (tier 1 through the public
     pair_min_projection, which regathers the centres), restated."""
