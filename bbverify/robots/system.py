@@ -379,26 +379,29 @@ def make_system(scenario: RobotScenario) -> RobotSystem:
     gate = _Gate()
     timings: dict[str, list[float]] = {"ac": [], "bc": [], "ac_cut": [], "bc_cut": [], "braking": []}
 
+    # Every call is recorded, also one that raises (no plan in time): its time was spent.
     def timed_ac(x: FloatArray) -> FloatArray:
         gate.check()
         start = time.perf_counter()
-        out = ac(x)
-        timings["ac"].append(time.perf_counter() - start)
-        timings["ac_cut"].append(float(ac.last_info is not None and ac.last_info.cut_short))
-        return out
+        try:
+            return ac(x)
+        finally:
+            timings["ac"].append(time.perf_counter() - start)
+            timings["ac_cut"].append(float(ac.last_info is not None and ac.last_info.cut_short))
 
     def timed_bc(x: FloatArray) -> FloatArray:
         start = time.perf_counter()
-        out = bc(x)
-        timings["bc"].append(time.perf_counter() - start)
-        timings["bc_cut"].append(float(bc.last_info is not None and bc.last_info.cut_short))
-        return out
+        try:
+            return bc(x)
+        finally:
+            timings["bc"].append(time.perf_counter() - start)
+            timings["bc_cut"].append(float(bc.last_info is not None and bc.last_info.cut_short))
 
     checker = make_checker(params, scenario.certificate, separation=scenario.separation_mode)
     dm = DecisionModule(checker, zero_sequence(params), scenario.check_deadline)
     lbc = make_lbc(params, timed_bc, braking_fallback=scenario.bc_budget is not None,
                    cut_short=lambda: bool(bc.last_info is not None and bc.last_info.cut_short),
-                   on_fallback=lambda: timings["braking"].append(1.0))
+                   on_fallback=lambda: timings["braking"].append(float(len(timings["bc"]))))
     bsa = BlackBoxSimplex(robot_plant(params), timed_ac, lbc, dm,
                           lbc_deadline=scenario.lbc_deadline, isolation=scenario.isolation)
     return RobotSystem(scenario, params, bsa, ac, bc, x0, goals, gate, timings)
@@ -427,6 +430,9 @@ class RobotRun:
         Per AC and BC call, whether its budget cut the solve short (anytime: the
         plan is the best feasible iterate found in time); ``None`` when the
         controllers ran in a worker process (their solve records stay there).
+    braking_calls
+        The BC calls (numbered from 1) after which the LBC proposed its braking plan
+        (``make_lbc(..., braking_fallback=True)``); ``None`` as for ``ac_cut``.
     """
 
     scenario: RobotScenario
@@ -439,6 +445,15 @@ class RobotRun:
     observed: FloatArray | None = None
     ac_cut: FloatArray | None = None
     bc_cut: FloatArray | None = None
+    braking_calls: FloatArray | None = None
+
+    @property
+    def braking_text(self) -> str:
+        """``"b of M LBC calls"``: how often the anytime LBC proposed ``z`` then full
+        braking to rest instead of a cut or missing BC plan."""
+        if self.braking_calls is None:
+            return "n/a (not recorded: controllers in a worker process)"
+        return f"{self.braking_calls.size} of {self.bc_time.size} BC calls"
 
     @property
     def cut_short_text(self) -> str:
@@ -506,6 +521,8 @@ class RobotRun:
             ("DM check time (median)", _ms(tr.check_time[tr.check_time > 0])),
             *([("MPC solves cut short (anytime)", self.cut_short_text)]
               if self.scenario.ac_budget is not None or self.scenario.lbc_deadline is not None else []),
+            *([("LBC braking fallbacks (z, then brake to rest)", self.braking_text)]
+              if self.scenario.bc_budget is not None else []),
         ]
 
     def table(self) -> str:
@@ -558,8 +575,9 @@ def run_scenario(
     trace = system.bsa._trace(system.x0, records)
     ac_time, bc_time = controller_times(system, records)
     ac_cut, bc_cut = controller_cuts(system)
+    braking = None if scenario.isolation is not None else np.array(system.timings["braking"])
     return RobotRun(scenario, system.params, trace, system.goals, proposals_of(records), ac_time, bc_time,
-                    ac_cut=ac_cut, bc_cut=bc_cut)
+                    ac_cut=ac_cut, bc_cut=bc_cut, braking_calls=braking)
 
 
 def controller_cuts(system: RobotSystem) -> tuple[FloatArray | None, FloatArray | None]:

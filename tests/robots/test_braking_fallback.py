@@ -110,3 +110,33 @@ def test_the_library_default_has_no_fallback_and_real_time_scenarios_have_it():
     timed = make_system(RobotScenario(n_agents=3, steps=1, solver="qp", lbc_deadline=0.16, check_deadline=0.1))
     assert timed.scenario.bc_budget is not None
     assert "braking" in timed.timings
+
+
+def test_a_run_counts_and_prints_its_braking_fallbacks(monkeypatch):
+    """Each LBC call that proposes the braking plan is recorded (the BC call it followed)
+    and the run's summary prints the count; a BC that always has no plan falls back on
+    every LBC call."""
+    from bbverify.robots import system as rsys
+    from bbverify.robots.mpc import MPCBudgetExceeded
+
+    def no_plan(x):
+        raise MPCBudgetExceeded("no feasible iterate within the budget")
+
+    scenario = RobotScenario(n_agents=3, steps=3, solver="qp", lbc_deadline=0.16, check_deadline=0.1)
+    real_make = rsys.make_system
+
+    def make(s):
+        sys_ = real_make(s)
+        monkeypatch.setattr(sys_.bc, "plan", no_plan)  # the BC never has a plan
+        return sys_
+
+    monkeypatch.setattr(rsys, "make_system", make)
+    run = rsys.run_scenario(scenario)
+    calls = run.braking_calls
+    assert calls is not None
+    assert calls.size == run.bc_time.size > 0
+    np.testing.assert_array_equal(calls, np.arange(1, calls.size + 1))
+    rows = dict(run.rows())
+    assert rows["LBC braking fallbacks (z, then brake to rest)"] == f"{calls.size} of {calls.size} BC calls"
+    plain = rsys.run_scenario(RobotScenario(n_agents=3, steps=1, solver="qp"))
+    assert "LBC braking fallbacks (z, then brake to rest)" not in dict(plain.rows())
