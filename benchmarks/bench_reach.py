@@ -16,7 +16,9 @@ time spent descheduled on a loaded machine does not count), each sample the mean
 batch of calls, with the wall-clock median alongside. Cost per agent-step (``N (K + 1)``) and per agent-pair-step
 (``N (N - 1) / 2 (K + 1)``), and the ratio of the largest to the smallest per
 agent-step cost over the sizes, overall and per horizon K (the fleet-size scaling at
-that K, with its own affine fit: fixed ms + us per agent-step). BLAS is pinned to ``--blas-threads`` (default 1,
+that K, with its own affine fit: fixed ms + us per agent-step, and the per-call floor:
+the same scene with 2 agents, measured in the same rounds, and the cost per agent-step
+above it). BLAS is pinned to ``--blas-threads`` (default 1,
 threadpoolctl if installed; 0 leaves the library default) so that the small matrix
 products do not spin threads on a shared machine.
 
@@ -80,6 +82,8 @@ def dense_box_bounds(A, B, c0, G0, U, W_gens=None):
 
 SIZES = [(7, 12), (14, 12), (28, 12), (56, 12), (7, 48), (14, 48), (28, 48), (56, 48)]
 QUICK_SIZES = [(7, 12), (14, 12), (7, 48)]
+#: The scene measured for the per-call floor (the smallest fleet the scenes take).
+FLOOR_AGENTS = 2
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -146,6 +150,10 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
                 jobs[N, K, kind, "kernel"] = functools.partial(
                     check_proposal, result.certificate, checker.problem, x, proposal.commands
                 )
+    for K in sorted({k for _, k in sizes}):  # the per-call floor: two agents, the same scenes
+        for kind in kinds:
+            checker, x, proposal = grid_scene(FLOOR_AGENTS, K, kind)
+            jobs[FLOOR_AGENTS, K, kind, "check"] = functools.partial(checker.check, x, proposal)
     batch: dict[tuple[int, int, str, str], int] = {}
     for key, fn in jobs.items():  # warm-up (plans, caches), and calls per sample (~4 ms of CPU)
         fn()
@@ -192,33 +200,28 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
         vals = per_unit[kind]
         big, small = vals[int(np.argmax([n * (k + 1) for n, k in sizes]))], vals[0]
         print(f"  {kind}: cost per agent-step, largest / smallest size {big / small:.2f} "
-              f"(max / min over the sizes {max(vals) / min(vals):.2f})")
-    units = np.array([n * (k + 1) for n, k in sizes], dtype=np.float64)
-    for kind in kinds:
-        times = np.array([med[n, k, kind, "check"] for n, k in sizes])
-        slope, fixed = np.polyfit(units, times, 1)
-        print(f"  {kind}: least-squares fit over the sizes: {fixed:.2f} ms fixed + "
-              f"{slope * 1e3:.2f} us per agent-step")
-    for K in sorted({k for _, k in sizes}):
-        at_k = [(n, k) for n, k in sizes if k == K]
-        if len(at_k) < 2:
-            continue
-        ns = ", ".join(str(n) for n, _ in at_k)
-        u_k = np.array([n * (K + 1) for n, _ in at_k], dtype=np.float64)
-        for kind in kinds:
-            vals = [med[n, K, kind, "check"] / (n * (K + 1)) * 1e3 for n, _ in at_k]
-            slope, fixed = np.polyfit(u_k, np.array([med[n, K, kind, "check"] for n, _ in at_k]), 1)
-            print(f"  K = {K} (N = {ns}), {kind}: cost per agent-step, max / min {max(vals) / min(vals):.2f} "
-                  f"(min {min(vals):.2f} us, max {max(vals):.2f} us); fit {fixed:.2f} ms fixed + "
-                  f"{slope * 1e3:.2f} us per agent-step")
+              f"(max / min over the sizes {max(vals) / min(vals):.2f}, {min(vals):.2f} to {max(vals):.2f} us)")
     kernel_units = [med[N, K, "safe", "kernel"] / (N * (K + 1)) for N, K in sizes if (N, K, "safe", "kernel") in med]
     if kernel_units:
         print(f"  kernel re-check (safe): cost per agent-step, max / min over the sizes "
               f"{max(kernel_units) / min(kernel_units):.2f}")
-    for kind in kinds:
-        vals = per_unit[kind]
-        print(f"  {kind}: cost per agent-step over the sizes, min {min(vals):.2f} us, max {max(vals):.2f} us, "
-              f"max / min {max(vals) / min(vals):.2f}")
+    print(f"  per horizon K, over the fleet sizes: us per agent-step (max / min), the affine fit, the "
+          f"per-call floor ({FLOOR_AGENTS} agents, same scene) and the cost above it per agent-step")
+    for K in sorted({k for _, k in sizes}):
+        at_k = [n for n, k in sizes if k == K]
+        if len(at_k) < 2:
+            continue
+        u_k = np.array([n * (K + 1) for n in at_k], dtype=np.float64)
+        for kind in kinds:
+            t_k = np.array([med[n, K, kind, "check"] for n in at_k])
+            vals = t_k / u_k * 1e3
+            slope, fixed = np.polyfit(u_k, t_k, 1)
+            floor = med[FLOOR_AGENTS, K, kind, "check"]
+            above = (t_k - floor) / (u_k - FLOOR_AGENTS * (K + 1)) * 1e3
+            print(f"  K = {K:2d} {kind:>8s}  N = {', '.join(str(n) for n in at_k)}: "
+                  f"{' '.join(f'{v:.2f}' for v in vals)} us (max / min {vals.max() / vals.min():.2f}); "
+                  f"fit {fixed:.2f} ms + {slope * 1e3:.2f} us/agent-step; floor {floor:.2f} ms, above it "
+                  f"{' '.join(f'{v:.2f}' for v in above)} us (max / min {above.max() / above.min():.2f})")
     print("  per size, median against median in the same run: unsafe / safe, unknown / safe, kernel / check (safe)")
     for N, K in sizes:
         safe = med[N, K, "safe", "check"]

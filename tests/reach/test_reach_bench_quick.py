@@ -26,7 +26,10 @@ def test_bench_reach_quick_prints_the_scaling_table():
         assert verdict in text
     assert "cost per agent-step, largest / smallest size" in text
     assert "kernel re-check (safe)" in text
-    assert "cost per agent-step over the sizes, min" in text
+    # Per horizon: the fleet-size scaling, the fit, the 2-agent floor and the cost above it.
+    per_k = [ln for ln in text.splitlines() if ln.strip().startswith("K = 12") and "floor" in ln]
+    assert len(per_k) == 3
+    assert all("above it" in ln and "fit" in ln for ln in per_k)
     assert "unsafe / safe, unknown / safe, kernel / check" in text
     # One ratio line per size, each with the three ratios.
     for row in ("7 x 12", "14 x 12", "7 x 48"):
