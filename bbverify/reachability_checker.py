@@ -29,7 +29,6 @@ certificate exists and the verdict is UNKNOWN).
 from __future__ import annotations
 
 import argparse
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -48,13 +47,13 @@ from bbverify.kernel.reach_certificate import (
 from bbverify.plant import LinearPlant, SafetySpec
 from bbverify.sequence import CommandSequence
 from bbverify.verdict import CheckResult, Counterexample
-from reach import _tolerance as tol
 from reach import geometry2d
 from reach.reachability import (
     BlockLinearSystem,
     BlockReachPlan,
     BlockReachSequence,
     direction_distance_bound,
+    direction_distance_bound_one,
 )
 from reach.sets import Box, Zonotope
 
@@ -234,7 +233,8 @@ class ReachabilityChecker:
                 # One pair: direction_distance_bound on floats, and only that pair
                 # can still fail (every other pair passed with its first guess).
                 r = int(redo[0])
-                dp_r, dv_r = _distance_bound_one(float(m[0, 0]), W_redo[0]), float(m[1, 0])
+                dp_r = direction_distance_bound_one(float(m[0, 0]), *W_redo[0].tolist())
+                dv_r = float(m[1, 0])
                 dp_min[r], dv_min[r] = dp_r, dv_r
                 term_margin = float(dp_min.min()) - spec.d_min
                 if not (dp_r > spec.d_min and dv_r >= 0.0):
@@ -670,22 +670,6 @@ class ReachabilityChecker:
         if not np.logical_and.reduce(np.isfinite(states[-1])):
             raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
-
-
-def _distance_bound_one(m: float, w: FloatArray) -> float:
-    """:func:`~reach.reachability.direction_distance_bound` of one bound ``m`` and one
-    direction ``w`` (2,), bit for bit: the norm by numpy's ``hypot``, the quotient
-    and the factor ``1 - 12 u`` on Python floats, ``fmax(val, 0)`` (0 for a negative
-    or NaN quotient; a zero quotient through numpy's ``fmax``, whose sign of zero
-    it keeps), 0 for a zero or non-finite norm."""
-    w0, w1 = w.tolist()
-    h = float(np.hypot(w0, w1))
-    if not (h > 0.0 and math.isfinite(h)):
-        return 0.0
-    val = m / h * (1.0 - 12.0 * tol.UNIT_ROUNDOFF)
-    if val > 0.0:
-        return val
-    return float(np.fmax(val, 0.0)) if val == 0.0 else 0.0
 
 
 def _dot_is_matmul(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -302,7 +302,13 @@ def distance_margin(
     vertex sums, the edge projection and the norm).
     """
     M = np.abs(q).sum(axis=1) + np.abs(c).sum(axis=1) + 2.0 * np.abs(G).sum(axis=(1, 2))
-    return tol.margin(M, G.shape[2] + 16)
+    return _distance_margin_of(M, G.shape[2])
+
+
+def _distance_margin_of(M: Any, m: int) -> NDArray[np.float64]:
+    """:func:`distance_margin` from its magnitude ``M`` and ``m`` generators (arrays or
+    floats: one definition for the batched and the one-problem path)."""
+    return tol.margin(M, m + 16)
 
 
 def closest_point_coefficients(
@@ -437,13 +443,11 @@ def origin_distance_lower_one(
     r0, r1 = aG.sum(axis=1).tolist()
     total = float(aG.sum())  # the same pairwise sum as np.abs(G).sum(axis=(1, 2))
     c0, c1 = abs(float(c[0])), abs(float(c[1]))
-    # vertex_error: round_up(gamma(m + 4) (max |c| + 5 max_i sum_j |g_ij|), 2).
-    mag = max(c0, c1) + 5.0 * max(r0, r1)
-    ve = tol.gamma(m + 4) * mag * (1.0 + 2.0 * tol.gamma(2 + 4)) + tol.TINY
+    ve = float(_vertex_error_of(max(c0, c1), max(r0, r1), m))
     dist, edge, s = _polygon_distance_one(V0, np.zeros(2), ve)
-    # distance_margin at q = 0: M = |q|_1 + |c|_1 + 2 sum |g|, margin(M, m + 16).
-    M = (0.0 + ((0.0 + c0) + c1)) + 2.0 * total
-    mg = 2.0 * tol.gamma(m + 16 + 4) * abs(M) + tol.TINY
+    # distance_margin at q = 0: M = |q|_1 + |c|_1 + 2 sum |g|, each numpy sum of two
+    # terms as (0 + a) + b.
+    mg = float(_distance_margin_of((0.0 + ((0.0 + c0) + c1)) + 2.0 * total, m))
     lower: NDArray[np.float64] = np.maximum(dist - mg, 0.0)
     return lower, DistanceData(dist, edge, s, sign[None, :], order[None, :], V)
 
@@ -457,9 +461,13 @@ def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.f
     ``m + 3`` roundings of terms no larger than ``|c| + 5 sum |h|``:
     ``gamma_(m+4) (|c| + 5 sum_j |g_j|)`` (the largest coordinate), rounded up.
     """
-    m = G.shape[2]
-    mag = np.abs(c).max(axis=1) + 5.0 * np.abs(G).sum(axis=2).max(axis=1)
-    return tol.round_up(tol.gamma(m + 4) * mag, 2)
+    return _vertex_error_of(np.abs(c).max(axis=1), np.abs(G).sum(axis=2).max(axis=1), G.shape[2])
+
+
+def _vertex_error_of(c_max: Any, row_max: Any, m: int) -> NDArray[np.float64]:
+    """:func:`vertex_error` from ``max |c|`` and ``max_i sum_j |g_ij|`` (arrays or
+    floats: one definition for the batched and the one-problem path)."""
+    return tol.round_up(tol.gamma(m + 4) * (c_max + 5.0 * row_max), 2)
 
 
 def _inside_coefficients(

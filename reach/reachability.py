@@ -744,8 +744,13 @@ class BlockReachSequence:
         aW = np.abs(W)
         rad = rad + 2.0 * (aW * self.err[steps][:, d]).sum(axis=1)
         mag = (aW * (np.abs(ci) + np.abs(cj))).sum(axis=1) + rad
-        out: FloatArray = val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+        out: FloatArray = val - rad - tol.margin(mag, self._projection_terms(dims))
         return out
+
+    def _projection_terms(self, dims: tuple[int, ...]) -> int:
+        """The rounding chain length of :meth:`pair_min_projection`'s bound (one definition
+        for the batched and the one-entry tier 1)."""
+        return int(2 * self.plan.n_generators + 2 * len(dims) + 4)
 
     def min_projection_at(
         self,
@@ -1075,16 +1080,8 @@ class BlockReachSequence:
         val = (0.0 + w0 * d0) + w1 * d1
         rad = rad_g + 2.0 * ((0.0 + a0 * e0) + a1 * e1)
         mag = ((0.0 + a0 * (abs(i0) + abs(j0))) + a1 * (abs(i1) + abs(j1))) + rad
-        mp = val - rad - (2.0 * tol.gamma(2 * self.plan.n_generators + 2 * len(dims) + 4 + 4) * abs(mag) + tol.TINY)
-        # direction_distance_bound(mp, w) for d = 2.
-        h = float(np.hypot(w0, w1))
-        if not (h > 0.0 and math.isfinite(h)):
-            return 0.0, w[0]
-        lb = mp / h * (1.0 - 12.0 * tol.UNIT_ROUNDOFF)
-        if not lb > 0.0:
-            # fmax(lb, 0): 0 for a negative lb or a NaN; a zero goes through numpy.
-            lb = float(np.fmax(lb, 0.0)) if lb == 0.0 else 0.0
-        return lb, w[0]
+        mp = val - rad - float(tol.margin(mag, self._projection_terms(dims)))
+        return direction_distance_bound_one(mp, w0, w1), w[0]
 
     def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
         """Return the tier-0 bound ``|c_i - c_j| - R_i - R_j`` (rounded down), (K+1, P).
@@ -1783,11 +1780,31 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     h = np.hypot(w[..., 0], w[..., 1]) if d == 2 else np.hypot.reduce(w, axis=-1)
     # A zero direction has m = -margin < 0 (pair_min_projection), so m / 0 is -inf.
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        val = np.asarray(min_projection, dtype=np.float64) / h * (1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF)
+        val = np.asarray(min_projection, dtype=np.float64) / h * _distance_factor(d)
     # m <= 0 (or w = 0) says nothing: 0. fmax also maps a NaN (0 / 0) to 0, and a zero
     # (or non-finite) norm never gives a bound, whatever m claims.
     out: FloatArray = np.where((h > 0) & np.isfinite(h), np.fmax(val, 0.0), 0.0)
     return out
+
+
+def _distance_factor(d: int) -> float:
+    """``1 - (4 d + 4) u``: the factor of :func:`direction_distance_bound` (exact in binary64)."""
+    return 1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF
+
+
+def direction_distance_bound_one(min_projection: float, w0: float, w1: float) -> float:
+    """:func:`direction_distance_bound` of one bound and one 2-D direction ``(w0, w1)``
+    on Python floats, bit for bit: the norm by numpy's ``hypot``, the quotient and
+    :func:`_distance_factor` as floats, ``fmax(val, 0)`` (0 for a negative or NaN
+    quotient; a zero quotient through numpy's ``fmax``, whose sign of zero it keeps),
+    and 0 for a zero or non-finite norm."""
+    h = float(np.hypot(w0, w1))
+    if not (h > 0.0 and math.isfinite(h)):
+        return 0.0
+    val = min_projection / h * _distance_factor(2)
+    if val > 0.0:
+        return val
+    return float(np.fmax(val, 0.0)) if val == 0.0 else 0.0
 
 
 def block_reach(

@@ -436,7 +436,7 @@ def former_code() -> Iterator[None]:
         for name, fn in [("_terminal_directions", _old_terminal_directions), ("_grid_directions", _old_grid_directions),
                          ("_separation_failure", _old_separation_failure), ("_replay", _old_replay)]:
             mp.setattr(rc.ReachabilityChecker, name, fn)
-        mp.setattr(rc, "_distance_bound_one", _old_distance_bound)
+        mp.setattr(rc, "direction_distance_bound_one", lambda m, w0, w1: _old_distance_bound(m, np.array([w0, w1])))
         yield
 
 
@@ -678,7 +678,7 @@ def test_distance_bound_of_one_pair_matches_direction_distance_bound(m, w0, w1):
     for bit, for zero, signed-zero, subnormal, huge, infinite and NaN inputs."""
     w = np.array([w0, w1])
     with np.errstate(all="ignore"):
-        _same_bits(np.float64(rc._distance_bound_one(m, w)), np.float64(_old_distance_bound(m, w)))
+        _same_bits(np.float64(rc.direction_distance_bound_one(m, *w.tolist())), np.float64(_old_distance_bound(m, w)))
 
 
 @settings(max_examples=100, deadline=None)
