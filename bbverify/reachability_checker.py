@@ -53,6 +53,7 @@ from reach.reachability import (
     BlockReachPlan,
     BlockReachSequence,
     direction_distance_bound,
+    direction_distance_bound_one,
 )
 from reach.sets import Box, Zonotope
 
@@ -228,23 +229,40 @@ class ReachabilityChecker:
             m = seq.min_projection_at(  # terminal_lower_bounds on those pairs
                 seq.horizon, ia[redo], ja[redo], W_redo, (spec.position_dims, spec.velocity_dims)
             )
-            dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
-            term_margin = float(dp_min.min()) - spec.d_min
-            bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
+            if redo.shape[0] == 1:
+                # One pair: direction_distance_bound on floats, and only that pair
+                # can still fail (every other pair passed with its first guess).
+                r = int(redo[0])
+                dp_r = direction_distance_bound_one(float(m[0, 0]), *W_redo[0].tolist())
+                dv_r = float(m[1, 0])
+                dp_min[r], dv_min[r] = dp_r, dv_r
+                term_margin = float(dp_min.min()) - spec.d_min
+                if not (dp_r > spec.d_min and dv_r >= 0.0):
+                    return self._terminal_unknown(r, dp_min[r], dv_min[r])
+                bad = None
+            else:
+                dp_min[redo], dv_min[redo] = direction_distance_bound(m[0], W_redo), m[1]
+                term_margin = float(dp_min.min()) - spec.d_min
+                bad = ~((dp_min > spec.d_min) & (dv_min >= 0.0))
         else:
             bad = None
         if bad is not None and bad.any():
             p = int(np.argmax(bad))
-            return CheckResult.unknown(
-                f"terminal: no divergence direction found for agents ({int(ia[p])}, {int(ja[p])}) over the "
-                f"final set (best min w.dp = {dp_min[p]:.6g}, min w.dv = {dv_min[p]:.6g})"
-            )
+            return self._terminal_unknown(p, dp_min[p], dv_min[p])
         cert = ReachCertificate(
             x0=x, commands=U, separation_method=method, separation_directions=dirs,
             terminal_directions=W, margins=margins, segment_directions=seg_dirs,
         )
         margin = min(prefix_margin, term_margin)
         return CheckResult.safe(cert, margin, "reach sets separated, within limits, diverging forever")
+
+    def _terminal_unknown(self, p: int, dp: np.float64, dv: np.float64) -> CheckResult:
+        """The UNKNOWN result of pair ``p`` without a divergence direction (its best
+        bounds ``dp``, ``dv``)."""
+        return CheckResult.unknown(
+            f"terminal: no divergence direction found for agents ({int(self._I[p])}, {int(self._J[p])}) over the "
+            f"final set (best min w.dp = {dp:.6g}, min w.dv = {dv:.6g})"
+        )
 
     def check_prefix(self, x: FloatArray, U: FloatArray) -> CheckResult | PrefixEvidence:
         """The claims of the ``K`` commands ``U`` from ``x`` (validated), before any terminal:
@@ -370,16 +388,25 @@ class ReachabilityChecker:
         the exact supports.
         """
         spec = self.spec
-        ia, ja = self._I[ps], self._J[ps]
         K = seq.horizon
-        C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
-        dp = C[:, list(spec.position_dims)]
-        dv = C[:, list(spec.velocity_dims)]
         # seq._radius(dims)[K] (the plan's radius plus the rounding radius' length),
         # with the rounding radius' length computed once for both groups.
         en, mk = seq._err_norm2()[K], seq.margin[K]
-        Rp = 2.0 * (seq.plan.radius(spec.position_dims)[K] + en).max() + mk
-        Rv = 2.0 * (seq.plan.radius(spec.velocity_dims)[K] + en).max() + mk
+        rp, rv = seq.plan.radius(spec.position_dims)[K], seq.plan.radius(spec.velocity_dims)[K]
+        if ps.shape[0] == 1 and rp.shape[0] == 1:
+            # One pair (the usual UNKNOWN), shared generator shape: the same
+            # operations on Python floats (the max over one agent's radius is that
+            # radius; numpy's hypot, arccos, arctan2, cos and sin on the scalars).
+            enf, mkf = float(en), float(mk)
+            Rp1 = 2.0 * (float(rp[0]) + enf) + mkf
+            Rv1 = 2.0 * (float(rv[0]) + enf) + mkf
+            return self._terminal_direction_one(seq, int(ps[0]), Rp1, Rv1)
+        ia, ja = self._I[ps], self._J[ps]
+        C = seq.pair_differences_at(K, ia, ja).T  # (len(ps), s)
+        Rp = 2.0 * (rp + en).max() + mk
+        Rv = 2.0 * (rv + en).max() + mk
+        dp = C[:, list(spec.position_dims)]
+        dv = C[:, list(spec.velocity_dims)]
         na, nb = np.hypot(dv[:, 0], dv[:, 1]), np.hypot(dp[:, 0], dp[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):  # clip by min/max: fewer calls
             ha = np.arccos(np.minimum(np.maximum(Rv / na, -1.0), 1.0))
@@ -398,9 +425,48 @@ class ReachabilityChecker:
             W[~ok] = self._grid_directions(seq, ps[~ok])
         return W
 
-    def _grid_directions(self, seq: BlockReachSequence, ps: NDArray[np.intp]) -> FloatArray:
+    def _terminal_direction_one(self, seq: BlockReachSequence, p: int, Rp: float, Rv: float) -> FloatArray:
+        """:meth:`_terminal_directions` for one pair ``p`` (radius bounds ``Rp``,
+        ``Rv``): the same bits, shape (1, 2).
+
+        The arc test's elementwise operations on Python floats (the same IEEE
+        operations; a numpy sum of two terms is ``(0 + a) + b``), and numpy's own
+        ``hypot``, ``arccos``, ``arctan2``, ``cos`` and ``sin`` on the scalars. The
+        clipping ``min(max(r, -1), 1)`` of the batched path matters only where the
+        arcs exist (``r`` in [0, 1) there); elsewhere the grid decides, as before."""
+        spec = self.spec
+        (p0, p1), (v0, v1) = spec.position_dims, spec.velocity_dims
+        ct = seq.centers_t[seq.horizon]
+        c = ct[:, int(self._I[p])] - ct[:, int(self._J[p])]  # pair_differences_at(K, [i], [j])[:, 0]
+        cl = c.tolist()
+        dp0, dp1, dv0, dv1 = cl[p0], cl[p1], cl[v0], cl[v1]
+        na, nb = float(np.hypot(dv0, dv1)), float(np.hypot(dp0, dp1))
+        reach_p = spec.d_min + Rp
+        ps = np.array([p], dtype=np.intp)
+        if not (na > Rv and nb > reach_p):
+            return self._grid_directions(seq, ps, c)
+        ha = float(np.arccos(min(max(Rv / na, -1.0), 1.0)))
+        hb = float(np.arccos(min(max(reach_p / nb, -1.0), 1.0)))
+        ta = float(np.arctan2(dv1, dv0))
+        delta = float(np.arctan2(dv0 * dp1 - dv1 * dp0, (0.0 + dv0 * dp0) + dv1 * dp1))
+        if delta != delta:  # NaN (an overflowed product): numpy's max/min keep it, lo < hi fails
+            return self._grid_directions(seq, ps, c)
+        lo = max(-ha, delta - hb)
+        hi = min(ha, delta + hb)
+        if not lo < hi:
+            return self._grid_directions(seq, ps, c)
+        theta = ta + 0.5 * (lo + hi)
+        return np.array([[float(np.cos(theta)), float(np.sin(theta))]])
+
+    def _grid_directions(
+        self, seq: BlockReachSequence, ps: NDArray[np.intp], c1: FloatArray | None = None
+    ) -> FloatArray:
+        """The terminal grid search on pairs ``ps`` (see :meth:`_terminal_directions`);
+        ``c1`` (s,): the step-K centre difference of a lone pair, when known."""
         spec = self.spec
         grid = _TERMINAL_GRID  # (G, 2)
+        if ps.shape[0] == 1 and seq.plan.gens_cat is not None:
+            return self._grid_direction_one(seq, int(ps[0]), c1)
         steps = np.full(ps.shape[0], seq.horizon, dtype=np.intp)
         ia, ja = self._I[ps], self._J[ps]
         scores = []
@@ -421,6 +487,27 @@ class ReachabilityChecker:
                 scores.append(c @ grid.T - np.abs(np.einsum("gd,bdn->bgn", grid, G)).sum(axis=2))
         score = np.minimum(scores[0] - spec.d_min, scores[1])
         out: FloatArray = grid[np.argmax(score, axis=1)]
+        return out
+
+    def _grid_direction_one(self, seq: BlockReachSequence, p: int, c: FloatArray | None = None) -> FloatArray:
+        """:meth:`_grid_directions` of one pair ``p`` with a shared generator shape,
+        (1, 2): the same bits. ``grid.dot(c)`` and ``|grid|.dot(e)`` are the BLAS
+        gemv calls that ``c @ grid.T`` (a row times the transposed grid) and
+        ``|grid| @ e`` make on these C-contiguous float64 operands, with less
+        dispatch; the best direction is the first maximum, as ``argmax``."""
+        spec = self.spec
+        K = seq.horizon
+        if c is None:
+            ct = seq.centers_t[K]
+            c = ct[:, int(self._I[p])] - ct[:, int(self._J[p])]  # pair_differences_at(K, [i], [j])[:, 0]
+        err = seq.err[K]
+        scores = []
+        for dims in (spec.position_dims, spec.velocity_dims):
+            d = list(dims)
+            spread = self._grid_spread(seq.plan, K, dims) + 2.0 * _TERMINAL_GRID_ABS.dot(err[d])
+            scores.append(_TERMINAL_GRID.dot(c[d]) - spread)
+        score = np.minimum(scores[0] - spec.d_min, scores[1])
+        out: FloatArray = _TERMINAL_GRID[int(score.argmax())][None, :].copy()
         return out
 
     def _grid_spread(self, plan: BlockReachPlan, K: int, dims: tuple[int, int]) -> FloatArray:
@@ -453,8 +540,11 @@ class ReachabilityChecker:
         a0_i, aw_i, a0_j, aw_j = seq.split_coefficients(alpha)
         x_true, w_seq = self._witness(seq, x, {i: (a0_i, aw_i), j: (a0_j, aw_j)})
         trace = self._replay(x_true, U, w_seq, k)
-        d = trace[k].reshape(spec.system.n_agents, -1)[:, list(spec.position_dims)]
-        dist = float(np.hypot(*(d[i] - d[j])))
+        # The replayed positions' difference, coordinate by coordinate (the same
+        # subtractions and hypot as on the (N, 2) position rows).
+        s_, (p0, p1) = spec.system.agent_states, spec.position_dims
+        xk = trace[k]
+        dist = float(np.hypot(xk[i * s_ + p0] - xk[j * s_ + p0], xk[i * s_ + p1] - xk[j * s_ + p1]))
         if dist <= spec.d_min:
             return CheckResult.unsafe(
                 Counterexample(k, f"separation({i},{j})", dist - spec.d_min, trace[k]),
@@ -557,15 +647,44 @@ class ReachabilityChecker:
         plant = self._plant
         A, B, E = plant.A, plant.B, plant.E
         states = [np.asarray(x0, dtype=np.float64)]
+        U = np.asarray(U, dtype=np.float64)
+        Wd = np.asarray(Wd, dtype=np.float64)
         with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(upto):
-                out = A @ states[-1] + B @ U[k]
-                if E is not None:
-                    out = out + E @ Wd[k]
-                states.append(out)
-        if not np.isfinite(states[-1]).all():
+            if _dot_is_matmul(A, B, E, states[0], U, Wd):
+                # ndarray.dot on C-contiguous float64 operands is the BLAS gemv call
+                # of ``@`` (the same kernel and arguments, the same bits), with less
+                # dispatch per call.
+                Adot, Bdot = A.dot, B.dot
+                x = states[0]
+                for k in range(upto):
+                    x = Adot(x) + Bdot(U[k])
+                    if E is not None:
+                        x = x + E.dot(Wd[k])
+                    states.append(x)
+            else:
+                for k in range(upto):
+                    out = A @ states[-1] + B @ U[k]
+                    if E is not None:
+                        out = out + E @ Wd[k]
+                    states.append(out)
+        if not np.logical_and.reduce(np.isfinite(states[-1])):
             raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
+
+
+def _dot_is_matmul(
+    A: FloatArray, B: FloatArray, E: FloatArray | None, x: FloatArray, U: FloatArray, Wd: FloatArray
+) -> bool:
+    """True when the replay's operands are all C-contiguous float64 (then ``M.dot(v)``
+    and ``M @ v`` make the same BLAS call for a matrix ``M`` and a vector or row
+    ``v``; float64 is checked on the matrices, ``x``, ``U`` and ``Wd`` are float64
+    by construction)."""
+    f8 = np.float64
+    return bool(
+        A.dtype == f8 and B.dtype == f8 and A.flags.c_contiguous and B.flags.c_contiguous
+        and (E is None or (E.dtype == f8 and E.flags.c_contiguous))
+        and x.flags.c_contiguous and U.flags.c_contiguous and Wd.flags.c_contiguous
+    )
 
 
 #: The terminal search's grid of 256 unit directions (read-only, built once).

@@ -744,8 +744,13 @@ class BlockReachSequence:
         aW = np.abs(W)
         rad = rad + 2.0 * (aW * self.err[steps][:, d]).sum(axis=1)
         mag = (aW * (np.abs(ci) + np.abs(cj))).sum(axis=1) + rad
-        out: FloatArray = val - rad - tol.margin(mag, 2 * self.plan.n_generators + 2 * len(dims) + 4)
+        out: FloatArray = val - rad - tol.margin(mag, self._projection_terms(dims))
         return out
+
+    def _projection_terms(self, dims: tuple[int, ...]) -> int:
+        """The rounding chain length of :meth:`pair_min_projection`'s bound (one definition
+        for the batched and the one-entry tier 1)."""
+        return int(2 * self.plan.n_generators + 2 * len(dims) + 4)
 
     def min_projection_at(
         self,
@@ -783,6 +788,8 @@ class BlockReachSequence:
             steps = np.full(len(ia), k, dtype=np.intp)
             return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
         P, dd = W.shape
+        if P == 1:
+            return self._min_projection_one(k, int(ia[0]), int(ja[0]), W, dims_list)
         pdk = self.pair_differences_at(k, ia, ja)  # (s, P)
         WT = np.ascontiguousarray(W.T)  # (dd, P): pairs along the contiguous axis
         # The coordinate groups' centre differences in one gather, (R, dd, P).
@@ -797,6 +804,35 @@ class BlockReachSequence:
         # seq.margin[k] covers these sums for |w|_1 <= 2; scaled up for longer directions.
         margin = np.maximum(0.5 * w1, 1.0) * self.margin[k]
         out: FloatArray = val - 2.0 * (proj + w1 * self.err_max[k]) - margin
+        return out
+
+    def _min_projection_one(
+        self, k: int, i: int, j: int, W: FloatArray, dims_list: tuple[tuple[int, ...], ...]
+    ) -> FloatArray:
+        """:meth:`min_projection_at` (shared generator shape) for one pair, (R, 1): the
+        same bits. The generator projections and their sums as the batched path
+        computes them (the same product and reduction on a batch of one); the
+        centre term, ``|w|_1`` and the margin on Python floats (a numpy sum of
+        ``dd`` terms is ``((0 + a) + b) + ...``)."""
+        R = len(dims_list)
+        dd = W.shape[1]
+        ct = self.centers_t[k]
+        pd = (ct[:, i] - ct[:, j]).tolist()  # pair_differences_at(k, [i], [j])[:, 0]
+        WT = np.ascontiguousarray(W.T)  # (dd, 1)
+        T = self.plan.grouped_generators(k, tuple(dims_list)).T @ WT
+        proj = np.abs(T, out=T).reshape(R, -1, 1).sum(axis=1)[:, 0].tolist()  # (R,)
+        w = W[0].tolist()
+        w1 = 0.0
+        for t in range(dd):
+            w1 += abs(w[t])
+        margin = max(0.5 * w1, 1.0) * float(self.margin[k])
+        e = w1 * float(self.err_max[k])
+        out = np.empty((R, 1))
+        for r, dims in enumerate(dims_list):
+            val = 0.0
+            for t in range(dd):
+                val += w[t] * pd[dims[t]]
+            out[r, 0] = val - 2.0 * (proj[r] + e) - margin
         return out
 
     def pair_difference(
@@ -829,6 +865,8 @@ class BlockReachSequence:
         steps = np.asarray(steps, dtype=np.intp)
         B = steps.shape[0]
         p0, kq = self.gens0.shape[3], self.gens_w.shape[2]
+        if B == 1 and steps.ndim == 1:
+            return self._pair_difference_one(int(steps[0]), int(ia[0]), int(ja[0]), d, dd, p0, kq)
         # Columns written in place (no concatenation): the same numbers as
         # [gi, gw, -gj, -gw, 2 diag(err)].
         G = np.empty((B, dd, 2 * p0 + 2 * kq + dd))
@@ -854,6 +892,32 @@ class BlockReachSequence:
         e = 2.0 * self.err[steps][:, d]
         for t in range(dd):
             tail[:, t, t] = e[:, t]
+        return c, G
+
+    def _pair_difference_one(
+        self, k: int, i: int, j: int, d: slice | list[int], dd: int, p0: int, kq: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`pair_difference` of one (step, i, j) entry by basic indexing (no
+        gathers; negative or out-of-range indices behave as numpy's indexing):
+        the same numbers, shapes (1, dd) and (1, dd, 2 p0 + 2 kq + dd)."""
+        ct = self.centers_t[k]
+        c = (ct[d, i] - ct[d, j])[None, :]
+        G = np.empty((1, dd, 2 * p0 + 2 * kq + dd))
+        g = G[0]
+        g0 = self.gens0[k]
+        gi = g0[0 if self.shared_generators else i][d]
+        gj = gi if self.shared_generators else g0[j][d]
+        g[:, :p0] = gi
+        np.negative(gj, out=g[:, p0 + kq : 2 * p0 + kq])
+        if kq:
+            gw = self.gens_w[k][d]
+            g[:, p0 : p0 + kq] = gw
+            np.negative(gw, out=g[:, 2 * p0 + kq : 2 * p0 + 2 * kq])
+        tail = g[:, 2 * p0 + 2 * kq :]
+        tail[...] = 0.0
+        e = (2.0 * self.err[k][d]).tolist()
+        for t in range(dd):
+            tail[t, t] = e[t]
         return c, G
 
     def split_coefficients(self, alpha: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -951,6 +1015,19 @@ class BlockReachSequence:
         d = _dims_index(tuple(dims))
         every = np.arange(lower.shape[0], dtype=np.intp)
         for chunk in _chunks(every, first_failure, 256, 4, lead=1):
+            gens_cat = self.plan.gens_cat
+            if chunk.size == 1 and gens_cat is not None:
+                # One entry (the lead): tier 1 on Python floats, the same bits.
+                b = int(chunk[0])
+                lb_w = self._tier1_one(gens_cat, int(ks[b]), int(ia[b]), int(ja[b]), d, dims)
+                if lb_w is not None and lb_w[0] > lower[b]:
+                    lower[b], method[b], directions[b] = lb_w[0], 1, lb_w[1]
+                if lower[b] <= threshold:
+                    lower[chunk] = self.exact_pair_distance(ks[chunk], ia[chunk], ja[chunk], dims)
+                    method[b], directions[b] = 2, 0.0
+                    if first_failure and not lower[b] > threshold:
+                        return lower, method, directions
+                continue
             kc, ic, jc = ks[chunk], ia[chunk], ja[chunk]
             ci = self.centers[kc, ic][:, d]
             cj = self.centers[kc, jc][:, d]
@@ -977,6 +1054,34 @@ class BlockReachSequence:
                 if first_failure and not (lower[sub] > threshold).all():
                     return lower, method, directions
         return lower, method, directions
+
+    def _tier1_one(
+        self, gens_cat: FloatArray, k: int, i: int, j: int, d: slice | list[int], dims: tuple[int, int]
+    ) -> tuple[float, FloatArray] | None:
+        """Tier 1 of :meth:`_sample_tiers` on one (step, i, j) entry with a shared
+        generator shape: ``(bound, direction)``, or None for coincident centres.
+
+        The same bits as the batched path on a batch of one (the centre difference,
+        ``hypot.reduce``, the direction, the generator projections and their
+        pairwise sum in numpy; the two-term sums ``(0 + a) + b`` as numpy sums
+        them, the margin and :func:`direction_distance_bound` on Python floats)."""
+        ck = self.centers_t[k]
+        ci, cj = ck[d, i], ck[d, j]
+        dc = (ci - cj)[None, :]
+        nrm = np.hypot.reduce(dc, axis=1)
+        if not nrm[0] > 0.0:
+            return None
+        w = dc / nrm[:, None]
+        rad_g = float(2.0 * np.abs(np.einsum("bd,bdg->bg", w, gens_cat[k][d][None])).sum(axis=1)[0])
+        (w0, w1), (d0, d1) = w[0].tolist(), dc[0].tolist()
+        (i0, i1), (j0, j1) = ci.tolist(), cj.tolist()
+        e0, e1 = self.err[k][d].tolist()
+        a0, a1 = abs(w0), abs(w1)
+        val = (0.0 + w0 * d0) + w1 * d1
+        rad = rad_g + 2.0 * ((0.0 + a0 * e0) + a1 * e1)
+        mag = ((0.0 + a0 * (abs(i0) + abs(j0))) + a1 * (abs(i1) + abs(j1))) + rad
+        mp = val - rad - float(tol.margin(mag, self._projection_terms(dims)))
+        return direction_distance_bound_one(mp, w0, w1), w[0]
 
     def radius_separation(self, ia: NDArray[np.intp], ja: NDArray[np.intp], dims: tuple[int, int]) -> FloatArray:
         """Return the tier-0 bound ``|c_i - c_j| - R_i - R_j`` (rounded down), (K+1, P).
@@ -1390,7 +1495,10 @@ class BlockReachSequence:
         Soundness: result <= exact distance.
         """
         c, G = self.pair_difference(steps, ia, ja, dims)
-        out, data = geometry2d.origin_distance_lower(c, G)
+        if c.shape[0] == 1:  # the early exit's lead entry: the same bits, fewer calls
+            out, data = geometry2d.origin_distance_lower_one(c[0], G[0])
+        else:
+            out, data = geometry2d.origin_distance_lower(c, G)
         # Kept for a witness of a failing entry (closest_point_coefficients_at):
         # the last batch only, read-only inputs, never part of a bound.
         self._cache["exact"] = (np.array(steps), np.array(ia), np.array(ja), tuple(dims), c, data)
@@ -1409,7 +1517,11 @@ class BlockReachSequence:
         if hit is not None:
             ks, ia, ja, hdims, c, data = hit
             if hdims == tuple(dims):
-                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                if ks.shape[0] == 1:  # the lead entry's batch: no search
+                    found = ks[0] == k and ia[0] == i and ja[0] == j
+                    where = np.zeros(1 if found else 0, dtype=np.intp)
+                else:
+                    where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
                 if where.size:
                     b = int(where[0])
                     coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
@@ -1668,11 +1780,31 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     h = np.hypot(w[..., 0], w[..., 1]) if d == 2 else np.hypot.reduce(w, axis=-1)
     # A zero direction has m = -margin < 0 (pair_min_projection), so m / 0 is -inf.
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        val = np.asarray(min_projection, dtype=np.float64) / h * (1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF)
+        val = np.asarray(min_projection, dtype=np.float64) / h * _distance_factor(d)
     # m <= 0 (or w = 0) says nothing: 0. fmax also maps a NaN (0 / 0) to 0, and a zero
     # (or non-finite) norm never gives a bound, whatever m claims.
     out: FloatArray = np.where((h > 0) & np.isfinite(h), np.fmax(val, 0.0), 0.0)
     return out
+
+
+def _distance_factor(d: int) -> float:
+    """``1 - (4 d + 4) u``: the factor of :func:`direction_distance_bound` (exact in binary64)."""
+    return 1.0 - (4.0 * d + 4.0) * tol.UNIT_ROUNDOFF
+
+
+def direction_distance_bound_one(min_projection: float, w0: float, w1: float) -> float:
+    """:func:`direction_distance_bound` of one bound and one 2-D direction ``(w0, w1)``
+    on Python floats, bit for bit: the norm by numpy's ``hypot``, the quotient and
+    :func:`_distance_factor` as floats, ``fmax(val, 0)`` (0 for a negative or NaN
+    quotient; a zero quotient through numpy's ``fmax``, whose sign of zero it keeps),
+    and 0 for a zero or non-finite norm."""
+    h = float(np.hypot(w0, w1))
+    if not (h > 0.0 and math.isfinite(h)):
+        return 0.0
+    val = min_projection / h * _distance_factor(2)
+    if val > 0.0:
+        return val
+    return float(np.fmax(val, 0.0)) if val == 0.0 else 0.0
 
 
 def block_reach(
