@@ -74,7 +74,7 @@ from bbverify.aircraft.geometry import (
 )
 from bbverify.certificates import Certificate, TerminalCertificate, register_certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
-from bbverify.kernel._guard import guarded
+from bbverify.kernel._guard import guarded, identical
 from bbverify.verdict import CheckResult, Counterexample
 
 __all__ = [
@@ -510,9 +510,9 @@ def check_fleet_rollout(cert: FleetRolloutCertificate, problem: kernel.Problem) 
     terminal = cert.terminal
     if not isinstance(terminal, TerminalCertificate):
         raise MalformedCertificate("certificate: terminal must be a TerminalCertificate")
-    if not np.array_equal(np.asarray(terminal.state, dtype=np.float64).reshape(-1), final):
+    if not identical(np.asarray(terminal.state, dtype=np.float64).reshape(-1), final):
         return CheckResult.unknown("kernel: the terminal evidence is about another state than the re-flown final state")
-    if not np.array_equal(np.asarray(terminal.command, dtype=np.float64), commands[-1]):
+    if not identical(np.asarray(terminal.command, dtype=np.float64), commands[-1]):
         return CheckResult.unknown("kernel: the terminal evidence is about another command than the last")
     result = kernel.check(terminal, problem)
     if not result.is_safe:

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from bbverify.boundary import trusted_certificate, trusted_sequence, trusted_state
 from bbverify.certificates import Certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
+from bbverify.kernel._guard import identical
 from bbverify.plant import Plant, SafetySpec
 from bbverify.verdict import CheckResult
 
@@ -170,7 +171,8 @@ def check_proposal(
 
     A sequence-level certificate names its subject in two fields, ``x0`` (the state
     the sequence starts from) and ``commands`` (the sequence, shape ``(k, m)``). Both
-    must equal the decision's own state and proposal bit for bit; otherwise the
+    must equal the decision's own state and proposal bit for bit (signs of zero
+    included, :func:`bbverify.kernel._guard.identical`); otherwise the
     certificate proves something about another sequence and the result is UNKNOWN.
     Then :func:`check` re-derives the certificate's claims.
 
@@ -191,9 +193,9 @@ def check_proposal(
         raise MalformedCertificate(
             f"cert: {type(canonical).__name__} does not name its subject (fields x0, commands)"
         )
-    if not np.array_equal(subject_x, x):
+    if not identical(subject_x, x):
         return CheckResult.unknown("kernel: the certificate is about a different state")
-    if not np.array_equal(subject_u, commands):
+    if not identical(subject_u, commands):
         return CheckResult.unknown("kernel: the certificate is about a different sequence")
     return _check_canonical(canonical, problem)
 

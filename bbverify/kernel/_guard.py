@@ -15,10 +15,12 @@ import functools
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+import numpy as np
+
 from bbverify.errors import MalformedCertificate
 from bbverify.verdict import CheckResult
 
-__all__ = ["guarded"]
+__all__ = ["guarded", "identical"]
 
 _C = TypeVar("_C")
 _P = TypeVar("_P")
@@ -40,3 +42,19 @@ def guarded(fn: Callable[[_C, _P], CheckResult]) -> Callable[[_C, _P], CheckResu
             raise MalformedCertificate(f"certificate {name}: malformed field ({type(exc).__name__}: {exc})") from None
 
     return wrapper
+
+
+def identical(a: Any, b: Any) -> bool:
+    """True iff ``a`` and ``b`` hold the same numbers, signs of zero included.
+
+    ``np.array_equal`` calls ``-0.0`` and ``0.0`` equal, yet a plant may tell them
+    apart (``copysign``, ``arctan2``, ``1 / x``, ``signbit``), and ``-0.0 + 0.0`` is
+    ``0.0``: a claim checked at one zero is not a claim about the other. Every place
+    where the kernel accepts that two values are *the same* (a certificate's subject
+    and the decision's own state and sequence; a terminal's state and the
+    re-simulated one; a fixed point and its image) asks this instead. NaN is never
+    identical to anything (every acceptance test fails on NaN).
+    """
+    if not np.array_equal(a, b):
+        return False
+    return bool(np.array_equal(np.signbit(a), np.signbit(b)))

@@ -13,7 +13,7 @@ from bbverify.certificates import (
 )
 from bbverify.errors import MalformedCertificate
 from bbverify.kernel import Problem, check, register
-from bbverify.kernel._guard import guarded
+from bbverify.kernel._guard import guarded, identical
 from bbverify.verdict import CheckResult, Counterexample, Verdict
 
 FloatArray = NDArray[np.float64]
@@ -84,11 +84,11 @@ def check_rollout(cert: RolloutCertificate, problem: Problem) -> CheckResult:
     terminal = cert.terminal
     if not isinstance(terminal, TerminalCertificate):
         raise MalformedCertificate("certificate: terminal must be a TerminalCertificate")
-    if not np.array_equal(_vector(terminal.state, "terminal.state", n), x):
+    if not identical(_vector(terminal.state, "terminal.state", n), x):
         return CheckResult.unknown(
             "kernel: terminal certificate is about a different state than the re-simulated final state"
         )
-    if not np.array_equal(_vector(terminal.command, "terminal.command", m), commands[-1]):
+    if not identical(_vector(terminal.command, "terminal.command", m), commands[-1]):
         return CheckResult.unknown(
             "kernel: terminal certificate is about a different command than the sequence's last"
         )
@@ -113,7 +113,7 @@ def check_at_rest(cert: AtRestCertificate, problem: Problem) -> CheckResult:
     if failure is not None:
         return failure
     x_next = problem.plant.step(x, u)
-    if not np.array_equal(x_next, x):
+    if not identical(x_next, x):
         gap = float(np.max(np.abs(x_next - x)))
         return CheckResult.unsafe(
             Counterexample(1, "at_rest", -gap, x_next),
