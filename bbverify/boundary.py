@@ -289,6 +289,16 @@ def _plain(value: Any, where: str, depth: int) -> Any:
     if tp is np.ndarray:
         if value.dtype.kind not in _NUMERIC_KINDS:
             raise MalformedCertificate(f"{where}: expected a numeric array, got dtype {value.dtype}")
+        if value.dtype.kind == "f" and value.dtype.itemsize > 8:
+            # longdouble: no check computes in it, and its range exceeds float64's (a
+            # value that becomes inf in a check's float64 cast). Rounded here, once.
+            with np.errstate(over="raise", invalid="raise"):
+                try:
+                    arr = np.array(value, dtype=np.float64, order="C", copy=True)
+                except FloatingPointError:
+                    raise MalformedCertificate(f"{where}: a {value.dtype} value beyond float64's range") from None
+            arr.flags.writeable = False
+            return arr
         arr = np.array(value, order="C", copy=True)
         arr.flags.writeable = False
         return arr
@@ -351,7 +361,7 @@ def trusted_certificate(cert: Any) -> Certificate:
     -------
     Certificate
         A new instance of ``type(cert)`` whose fields are fresh read-only arrays
-        (numeric dtypes only), exact Python scalars, ``Fraction`` s, tuples of these,
+        (numeric dtypes only; floats wider than float64 rounded to float64), exact Python scalars, ``Fraction`` s, tuples of these,
         or canonical nested certificates. Nothing of ``cert`` is read again.
 
     Raises

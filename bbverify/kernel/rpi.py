@@ -57,9 +57,11 @@ from numpy.typing import NDArray
 from bbverify.certificates import Certificate, register_certificate
 from bbverify.errors import InvalidArgument, MalformedCertificate
 from bbverify.kernel import Problem, register
+from bbverify.kernel._guard import guarded
 from bbverify.kernel.reach_certificate import (
     ReachCertificate,
     ReachSpec,
+    _array,
     check_reach_certificate,
 )
 from bbverify.verdict import CheckResult
@@ -697,6 +699,7 @@ class HoldReachCertificate(Certificate):
 
 
 @register(HoldReachCertificate)
+@guarded
 def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -> CheckResult:
     """Re-derive every claim of a hold certificate: the prefix, then the hold terminal."""
     spec = problem.extra.get("reach")
@@ -724,9 +727,18 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
     if isinstance(hset, str):
         return CheckResult.unknown(f"kernel: {hset}")
     Kp = prefix.shape[0]
+    P = spec.pairs[0].shape[0]
     margin = math.inf
+    if Kp == 0:
+        # No prefix: the tier fields go unused, but a field that is not what the
+        # format says is malformed, as in every other certificate (the prefix check
+        # validates them when there is a prefix).
+        _array(cert.separation_method, "separation_method", (1, P), integral=True)
+        _array(cert.separation_directions, "separation_directions", (1, P, 2))
+        _array(cert.margins, "margins", (1,))
+        if cert.segment_directions is not None:
+            _array(cert.segment_directions, "segment_directions", (0, P, 2))
     if Kp >= 1:
-        P = spec.pairs[0].shape[0]
         inner = ReachCertificate(
             x0=x0, commands=prefix, separation_method=cert.separation_method,
             separation_directions=cert.separation_directions, terminal_directions=np.zeros((P, 2)),
