@@ -220,6 +220,8 @@ def from_dict(data: dict[str, Any]) -> Certificate:
     if not isinstance(data, dict) or "kind" not in data:
         raise MalformedCertificate("certificate: expected a dict with a 'kind' entry")
     kind = data["kind"]
+    if type(kind) is not str:
+        raise MalformedCertificate(f"certificate: 'kind' must be a string, got {type(kind).__name__}")
     cls = _REGISTRY.get(kind)
     if cls is None:
         raise MalformedCertificate(
@@ -235,6 +237,8 @@ def from_dict(data: dict[str, Any]) -> Certificate:
         cert = cls(**{name: _decode(data[name]) for name in names})
     except MalformedCertificate:
         raise
+    except RecursionError:  # nesting deeper than the interpreter's stack
+        raise MalformedCertificate(f"certificate {kind!r}: nested too deeply") from None
     except (TypeError, ValueError, OverflowError, KeyError, AttributeError) as exc:
         raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
     _validate_numbers(cert)
@@ -287,9 +291,19 @@ def save_certificate(cert: Certificate, path: str | Path) -> None:
 
 
 def load_certificate(path: str | Path) -> Certificate:
-    """Read a certificate written by :func:`save_certificate`."""
+    """Read a certificate written by :func:`save_certificate`.
+
+    Raises
+    ------
+    MalformedCertificate
+        On anything that is not such a certificate: an unreadable file, invalid UTF-8
+        or JSON, nesting deeper than the interpreter's stack, integers beyond Python's
+        string-conversion limit, an unknown kind or malformed fields (one line each).
+    """
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except RecursionError:
+        raise MalformedCertificate(f"path: cannot read a certificate from {path}: nested too deeply") from None
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON, bad UTF-8, an integer of > 4300 digits
         raise MalformedCertificate(f"path: cannot read a certificate from {path}: {exc}") from None
     return from_dict(data)
