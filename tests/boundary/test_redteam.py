@@ -1,0 +1,280 @@
+"""An attacker's notebook, part 4: a red-team pass over the trusted base.
+
+Each test performs one attack class against the kernel, the boundary, the decision
+module or the process wire and asserts the safe outcome (a rejection, UNKNOWN, a clear
+one-line error). The earlier parts (``test_proposals``, ``test_certificates``,
+``test_exceptions_and_deadlines``, ``tests/isolation``, the mutation fuzzer) are not
+repeated here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bbverify import (
+    AtRestCertificate,
+    CheckResult,
+    CommandSequence,
+    DecisionModule,
+    FunctionPlant,
+    MalformedCertificate,
+    RolloutCertificate,
+    SafetySpec,
+    Verdict,
+    kernel,
+)
+from bbverify.kernel._guard import identical
+
+# ------------------------------------------------------------------ signed zeros
+#
+# A plant that tells -0.0 from 0.0 (copysign, arctan2, 1/x, signbit all do): at the
+# origin it drifts by 2 unless the zero is negative. -0.0 is a fixed point under the
+# command -0.0 (-0.0 + -0.0 is -0.0); 0.0 is not. The admissible set is |x| <= 1.
+
+
+def _origin_drift(x, u, w):
+    return np.where(np.signbit(x), x + u, x + u + 2.0 * (x == 0.0))
+
+
+def _zero_problem() -> kernel.Problem:
+    plant = FunctionPlant(_origin_drift, state_dim=1, command_dim=1)
+    spec = SafetySpec({"below_one": lambda x: 1.0 - x[0], "above_minus_one": lambda x: 1.0 + x[0]})
+    return kernel.Problem(plant, spec)
+
+
+NEG = np.array([-0.0])
+POS = np.array([0.0])
+
+
+def _replay_leaves(problem: kernel.Problem, x, u, steps: int = 3) -> bool:
+    """True when repeating ``u`` from ``x`` leaves the admissible set within ``steps``."""
+    for _ in range(steps):
+        x = problem.plant.step(x, u)
+        if problem.spec.min_margin(x)[1] < 0:
+            return True
+    return False
+
+
+def test_identical_tells_signed_zeros_apart_and_fails_on_nan():
+    assert identical(np.array([0.0, 1.5]), np.array([0.0, 1.5]))
+    assert not identical(NEG, POS)
+    assert not identical(np.array([np.nan]), np.array([np.nan]))
+    assert not identical(np.zeros(2), np.zeros(3))
+    assert identical(np.array([3], dtype=np.int8), np.array([3.0]))
+
+
+def test_at_rest_fixed_point_is_checked_bit_for_bit():
+    """AtRest claims f(state) == state bit for bit: -0.0 -> 0.0 is not at rest."""
+    problem = _zero_problem()
+    cert = AtRestCertificate(state=NEG, command=POS)
+    assert _replay_leaves(problem, NEG, POS)  # the claim is false: 0.0 then drifts
+    assert kernel.check(cert, problem).verdict is not Verdict.SAFE
+    honest = AtRestCertificate(state=NEG, command=NEG)
+    assert not _replay_leaves(problem, NEG, NEG, steps=50)
+    assert kernel.check(honest, problem).is_safe
+
+
+def _zero_rollout(x0, commands, state, command) -> RolloutCertificate:
+    return RolloutCertificate(
+        x0=np.asarray(x0), commands=np.asarray(commands), margins=np.ones(len(commands) + 1),
+        terminal=AtRestCertificate(state=np.asarray(state), command=np.asarray(command)),
+    )
+
+
+def test_subject_with_the_other_zero_is_not_the_decisions_subject():
+    """A certificate about (-0.0, [[-0.0]]) proves nothing about (0.0, [[0.0]])."""
+    problem = _zero_problem()
+    cert = _zero_rollout(NEG, [[-0.0]], NEG, NEG)
+    assert kernel.check(cert, problem).is_safe  # true of its own subject
+    assert _replay_leaves(problem, POS, POS)  # but the decision's subject drifts out
+    for x, u in ((POS, [[0.0]]), (POS, [[-0.0]]), (NEG, [[0.0]])):
+        result = kernel.check_proposal(cert, problem, x, np.array(u))
+        assert result.verdict is Verdict.UNKNOWN, (x, u)
+    assert kernel.check_proposal(cert, problem, NEG, np.array([[-0.0]])).is_safe
+
+
+def test_terminal_with_the_other_zero_is_not_the_resimulated_state():
+    """The rollout ends at 0.0 (from -0.0 under 0.0); a terminal at -0.0 is elsewhere."""
+    problem = _zero_problem()
+    cert = _zero_rollout(NEG, [[0.0]], NEG, POS)  # x1 = -0.0 + 0.0 = 0.0
+    assert _replay_leaves(problem, NEG, POS)
+    assert kernel.check(cert, problem).verdict is not Verdict.SAFE
+    cert = _zero_rollout(NEG, [[-0.0]], NEG, POS)  # the terminal's command is not the last
+    assert kernel.check(cert, problem).verdict is not Verdict.SAFE
+
+
+class _ForwardChecker:
+    """A non-kernel checker that returns a prepared certificate for every proposal."""
+
+    def __init__(self, cert, problem):
+        self.cert, self.problem = cert, problem
+
+    def check(self, x, proposal):
+        return CheckResult.safe(self.cert, 1.0, "trust me")
+
+
+def test_dm_never_actuates_a_proposal_certified_at_the_other_zero():
+    problem = _zero_problem()
+    cert = _zero_rollout(NEG, [[-0.0]], NEG, NEG)
+    dm = DecisionModule(_ForwardChecker(cert, problem), CommandSequence([[-0.0]]), problem=problem)
+    decision = dm.update(POS, CommandSequence([[0.0]]))
+    assert not decision.accepted
+    assert decision.kernel_verdict is Verdict.UNKNOWN
+    assert np.signbit(dm.stored.commands[0, 0])  # the stored sequence is unchanged
+
+
+# ------------------------------------------------------- in-memory field values
+#
+# The mutation fuzzer (tests/kernel/test_certificate_mutation.py) mutates saved
+# certificates, so only what JSON can say. In memory a producer can hand the kernel
+# values JSON cannot carry and the boundary passes as plain data: integers beyond
+# float64, Fractions, bools, ragged or empty tuples, empty and 0-size arrays, other
+# dtypes (float16, int8 at its edge, uint64, longdouble beyond float64), a nested
+# certificate where an array belongs. Each must be malformed, or not SAFE, or SAFE
+# and then safe on the fuzzer's independent long replay (a tighter tolerance, an
+# informative field, another honest state); never a raw exception out of the kernel.
+
+ODD_VALUES = {
+    "huge_int": 10**400,
+    "minus_huge_int": -(10**400),
+    "fraction": __import__("fractions").Fraction(1, 3),
+    "bool": True,
+    "str": "0.0",
+    "empty_tuple": (),
+    "ragged": ((1.0,), (1.0, 2.0)),
+    "zero_size": np.zeros((0,)),
+    "zero_size_2d": np.zeros((0, 3)),
+    "scalar_array": np.array(0.5),
+    "float16_max": np.full(3, np.finfo(np.float16).max, dtype=np.float16),
+    "int8_edge": np.array([127, -128], dtype=np.int8),
+    "uint64_max": np.array([np.iinfo(np.uint64).max], dtype=np.uint64),
+    "longdouble_huge": np.array([np.finfo(np.longdouble).max], dtype=np.longdouble),
+
+    "subnormal": np.array([5e-324, -5e-324]),
+    "nested_cert": AtRestCertificate(state=np.zeros(1), command=np.zeros(1)),
+}
+
+CASE_NAMES = ("robots_divergence", "robots_at_rest", "invariant", "lyapunov_rollout",
+              "reach", "reach_hold", "aircraft_diverging", "aircraft_circling")
+
+
+def _field_paths(cert, prefix=()):
+    import dataclasses as dc
+
+    out = []
+    for f in dc.fields(cert):
+        value = getattr(cert, f.name)
+        if dc.is_dataclass(value):
+            out.extend(_field_paths(value, (*prefix, f.name)))
+        else:
+            out.append((*prefix, f.name))
+    return out
+
+
+def _replace(cert, path, value):
+    import dataclasses as dc
+
+    if len(path) == 1:
+        return dc.replace(cert, **{path[0]: value})
+    return dc.replace(cert, **{path[0]: _replace(getattr(cert, path[0]), path[1:], value)})
+
+
+@pytest.mark.parametrize("name", CASE_NAMES)
+def test_odd_in_memory_field_values_never_pass_or_escape_raw(name):
+    if name.startswith("aircraft"):
+        pytest.importorskip("numba")
+    from tests.kernel.test_certificate_mutation import case
+
+    c = case(name)
+    assert kernel.check(c.cert, c.problem).is_safe
+    for path in _field_paths(c.cert):
+        for label, value in ODD_VALUES.items():
+            mutant = _replace(c.cert, path, value)
+            try:
+                result = kernel.check(mutant, c.problem)
+            except MalformedCertificate as exc:
+                why = str(exc)
+                assert "\n" not in why
+                continue
+            except Exception as exc:  # the point: nothing raw escapes
+                pytest.fail(f"{name}: {'.'.join(path)} = {label}: raw {type(exc).__name__}: {exc}")
+            if result.is_safe:
+                assert c.replay(mutant, c.problem), (
+                    f"{name}: {'.'.join(path)} = {label} was accepted and fails on replay"
+                )
+
+
+@pytest.mark.parametrize("field", ["separation_method", "separation_directions", "margins",
+                                   "segment_directions"])
+@pytest.mark.parametrize("label", ["str", "nested_cert", "ragged", "zero_size_2d", "bool"])
+def test_hold_certificate_without_prefix_still_validates_every_field(field, label):
+    """With no open-loop prefix the tier fields go unused; garbage there is still malformed."""
+    import dataclasses as dc
+
+    from tests.kernel.test_certificate_mutation import case
+
+    c = case("reach_hold")
+    assert c.cert.commands.shape[0] == 1  # the hold command alone: no prefix
+    mutant = dc.replace(c.cert, **{field: ODD_VALUES[label]})
+    with pytest.raises(MalformedCertificate, match=field):
+        kernel.check(mutant, c.problem)
+
+
+def test_longdouble_fields_are_rounded_once_at_the_boundary_or_malformed():
+    from bbverify.boundary import trusted_certificate
+
+    cert = AtRestCertificate(state=np.array([0.1], dtype=np.longdouble), command=np.zeros(1))
+    canonical = trusted_certificate(cert)
+    assert canonical.state.dtype == np.float64
+    assert canonical.state[0] == 0.1
+    with pytest.raises(MalformedCertificate, match="beyond float64"):
+        trusted_certificate(dataclass_replace(cert, state=ODD_VALUES["longdouble_huge"]))
+
+
+def dataclass_replace(obj, **kwargs):
+    import dataclasses as dc
+
+    return dc.replace(obj, **kwargs)
+
+
+# ------------------------------------------------------------ saved certificates
+
+_AT_REST = '"command": {"__array__": [0.0]}'
+
+SAVED_ATTACKS = {
+    "deep_arrays": '{"kind": "rollout", "x0": ' + "[" * 100_000 + "]" * 100_000 + "}",
+    "deep_tuples": '{"kind": "at_rest", "state": ' + '{"__tuple__": [' * 3000 + "]}" * 3000
+                   + ", " + _AT_REST + "}",
+    "integer_of_5000_digits": '{"kind": "at_rest", "state": {"__array__": [' + "9" * 5000 + "]}, "
+                              + _AT_REST + "}",
+    "kind_is_a_list": '{"kind": ["at_rest"]}',
+    "nested_kind_is_a_dict": '{"kind": "rollout", "x0": {"kind": {"a": 1}}, "commands": [], '
+                             '"margins": [], "terminal": null, "tolerance": 0}',
+    "not_utf8": b'\xff\xfe{"kind": "at_rest"}',
+    "structured_dtype": '{"kind": "at_rest", "state": {"__array__": [0.0], "dtype": "f8,f8"}, '
+                        + _AT_REST + "}",
+    "nan_literal": '{"kind": "at_rest", "state": {"__array__": [NaN]}, ' + _AT_REST + "}",
+}
+
+
+@pytest.mark.parametrize("attack", sorted(SAVED_ATTACKS))
+def test_a_hostile_saved_certificate_is_one_line_malformed(attack, tmp_path):
+    from bbverify.certificates import load_certificate
+
+    text = SAVED_ATTACKS[attack]
+    path = tmp_path / "cert.json"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    with pytest.raises(MalformedCertificate) as info:
+        load_certificate(path)
+    assert "\n" not in str(info.value)
+
+
+def test_a_deeply_nested_dict_given_to_from_dict_is_malformed():
+    from bbverify.certificates import from_dict
+
+    data: object = {"__array__": [0.0]}
+    for _ in range(5000):
+        data = {"__tuple__": [data]}
+    with pytest.raises(MalformedCertificate, match="nested too deeply"):
+        from_dict({"kind": "at_rest", "state": data, "command": {"__array__": [0.0]}})
