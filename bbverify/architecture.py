@@ -259,21 +259,23 @@ class BlackBoxSimplex:
         decision: Decision | None = None
         lbc_time = 0.0
 
-        start = time.perf_counter()
-        z, fault = call_converted(
-            self._runner, "ac", (untrusted_copy(x),), self.ac_deadline,
-            lambda value: read_command(value, m, "AC command"),
-        )
-        ac_time = time.perf_counter() - start
-        if z is not None:
+        # The controllers are untrusted: while they run, the DM refuses re-entrant calls.
+        with self.dm.sealed():
             start = time.perf_counter()
-            proposal, fault = call_converted(
-                self._runner, "lbc", (untrusted_copy(x), untrusted_copy(z)), self.lbc_deadline,
-                lambda value: read_proposal(value, m, "LBC proposal"),
+            z, fault = call_converted(
+                self._runner, "ac", (untrusted_copy(x),), self.ac_deadline,
+                lambda value: read_command(value, m, "AC command"),
             )
-            lbc_time = time.perf_counter() - start
-            if proposal is not None:
-                proposal, fault = _starts_with(proposal, z)
+            ac_time = time.perf_counter() - start
+            if z is not None:
+                start = time.perf_counter()
+                proposal, fault = call_converted(
+                    self._runner, "lbc", (untrusted_copy(x), untrusted_copy(z)), self.lbc_deadline,
+                    lambda value: read_proposal(value, m, "LBC proposal"),
+                )
+                lbc_time = time.perf_counter() - start
+                if proposal is not None:
+                    proposal, fault = _starts_with(proposal, z)
         if proposal is not None:
             decision = self.dm.update(x, proposal)
         u = self.dm.step()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -293,11 +295,42 @@ class DecisionModule:
         self._stored = trusted_sequence(initial, name="initial")
         self._command_dim = self._stored.command_dim
         self._abandoned = AbandonedCalls()
+        self._sealed = 0
 
     @property
     def stored(self) -> CommandSequence:
-        """The stored (last accepted) sequence, a trusted exact ``CommandSequence``."""
-        return self._stored
+        """A copy of the stored (last accepted) sequence, an exact ``CommandSequence``.
+
+        A copy, because the stored array owns its data: whoever held it could set
+        ``flags.writeable = True`` and rewrite the commands the DM actuates next.
+        """
+        return trusted_sequence(self._stored, name="stored")
+
+    @contextmanager
+    def sealed(self) -> Iterator[None]:
+        """While the body runs (untrusted code: the loop's controllers, the checker),
+        :meth:`update`, :meth:`step` and :meth:`verify_initial` refuse to run.
+
+        A controller or checker that calls back into the DM (a re-entrant ``step``
+        that skips stored commands without the plant moving, an ``update`` from a state
+        it made up) gets :class:`~bbverify.errors.InvalidArgument`, which is its fault;
+        the stored sequence is unchanged. In-process this covers every thread while the
+        body runs; a call abandoned at its deadline that keeps running afterwards
+        shares the DM's memory like any in-process code (``isolation="process"``
+        keeps controllers out of it).
+        """
+        self._sealed += 1
+        try:
+            yield
+        finally:
+            self._sealed -= 1
+
+    def _refuse_reentry(self, what: str) -> None:
+        if self._sealed:
+            raise InvalidArgument(
+                f"DecisionModule.{what}: called while untrusted code (a controller or the "
+                "checker) runs; a re-entrant call is refused"
+            )
 
     @property
     def abandoned_checks(self) -> int:
@@ -306,7 +339,9 @@ class DecisionModule:
 
     def verify_initial(self, x0: FloatArray) -> Decision:
         """Check the stored sequence itself from ``x0`` (without changing anything)."""
-        return decide(self.checker, x0, self._stored, self.config, self.problem, abandoned=self._abandoned)
+        self._refuse_reentry("verify_initial")
+        with self.sealed():
+            return decide(self.checker, x0, self._stored, self.config, self.problem, abandoned=self._abandoned)
 
     def update(self, x: FloatArray, proposal: CommandSequence) -> Decision:
         """``dm_update``: accept ``proposal`` iff it is certified permanently safe from ``x``.
@@ -319,9 +354,11 @@ class DecisionModule:
         ------
         InvalidArgument, DimensionMismatch
             If ``x`` is not a finite vector or ``proposal`` is not a well-formed
-            CommandSequence of the stored sequence's command size. (The architecture
+            CommandSequence of the stored sequence's command size; or (InvalidArgument)
+            when called while untrusted code runs under :meth:`sealed` (re-entry). (The architecture
             converts untrusted proposals in the boundary before they get here.)
         """
+        self._refuse_reentry("update")
         start = time.perf_counter()
         x = trusted_state(x)
         if self.problem is not None and x.shape != (self.problem.plant.state_dim,):
@@ -338,12 +375,14 @@ class DecisionModule:
                 f"proposal: commands have {trusted.command_dim} entries, expected "
                 f"{self._command_dim}"
             )
-        decision = _decide_trusted(self.checker, x, trusted, self.config, self.problem, self._abandoned, start)
+        with self.sealed():  # the checker is untrusted
+            decision = _decide_trusted(self.checker, x, trusted, self.config, self.problem, self._abandoned, start)
         if decision.accepted:
             self._stored = trusted
         return decision
 
     def step(self) -> FloatArray:
         """``dm_step``: return the next command (a fresh copy) and advance the stored sequence."""
+        self._refuse_reentry("step")
         u, self._stored = self._stored.step()
         return untrusted_copy(u)
