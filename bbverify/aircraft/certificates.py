@@ -648,7 +648,12 @@ def check_diverging(cert: DivergingFlightCertificate, problem: kernel.Problem) -
             np.stack([s_lo[j], s_hi[j]], 1), half[i], half[j],
         )
         slack = ROUNDING * (1.0 + np.abs(end).max())
-        good = (pos_m - slack > d) & (vel_m >= 0)
+        # The velocity margin is computed in floats (arctan2, mod, cos, products: a few
+        # ulps of the speeds, ~1e-12 ft/s at 1000 ft/s) and a computed 0 can be an exact
+        # -4e-13: forever, that closes any position margin. Outward by ROUNDING per
+        # ft/s of the largest speed (1e-7 ft/s at 1000 ft/s), as the positions are.
+        vslack = ROUNDING * (1.0 + float(np.max(s_hi)))
+        good = (pos_m - slack > d) & (vel_m >= vslack)
     if not np.all(good):
         p = int(np.argmax(~good))
         return CheckResult.unknown(
@@ -676,8 +681,16 @@ def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckR
     omega = _real(cert.omega, "omega", -MAX_TURN_RATE, MAX_TURN_RATE)
     if not abs(omega) >= 1e-4:
         raise MalformedCertificate("certificate: omega must be a turn rate, |omega| >= 1e-4 rad/s")
+    period = 2 * math.pi / abs(omega)
+    if not period <= MAX_TAIL_SECONDS:
+        # The horizon covers one period; the work must stay bounded by the kernel's own
+        # longest flight (|omega| >= 1e-4 alone would let a certificate ask for 17 h).
+        return CheckResult.unknown(
+            f"kernel: one circle of {period:.0f} s exceeds the longest flight the kernel "
+            f"re-flies ({MAX_TAIL_SECONDS:g} s)"
+        )
     settle = max(_seconds(cert.settle, "settle"), a.circle_settle)
-    horizon = max(_seconds(cert.window, "window"), a.circling_horizon, 2 * math.pi / abs(omega))
+    horizon = max(_seconds(cert.window, "window"), a.circling_horizon, period)
     c = _array(cert.center, "center", (n, 2), -MAX_COORDINATE, MAX_COORDINATE)
     r = _array(cert.radius, "radius", (n,), 0.0, MAX_COORDINATE)
     ph = _array(cert.phase, "phase", (n,), -4 * math.pi, 4 * math.pi)
