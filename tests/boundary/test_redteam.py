@@ -26,6 +26,8 @@ from bbverify import (
 )
 from bbverify.kernel._guard import identical
 
+from .conftest import UNSAFE, assert_admissible, assert_trusted_store, line_dm, system
+
 # ------------------------------------------------------------------ signed zeros
 #
 # A plant that tells -0.0 from 0.0 (copysign, arctan2, 1/x, signbit all do): at the
@@ -278,3 +280,274 @@ def test_a_deeply_nested_dict_given_to_from_dict_is_malformed():
         data = {"__tuple__": [data]}
     with pytest.raises(MalformedCertificate, match="nested too deeply"):
         from_dict({"kind": "at_rest", "state": data, "command": {"__array__": [0.0]}})
+
+
+# ------------------------------------------------- re-entrancy and the DM's store
+#
+# Scene (tests/boundary/conftest.py): x' = x + u, |x| <= 1. From 0 the sequence
+# [0.8, -1.6, 0.8, 0] stays admissible (0.8, -0.8, 0, 0); each command matters in its
+# place: from 0.8, skipping -1.6 actuates 0.8 and leaves (1.6).
+
+ZIGZAG = [[0.8], [-1.6], [0.8], [0.0]]
+
+
+def _zigzag_lbc(attack):
+    """Proposes the zigzag at the first call; at the second runs ``attack()`` and goes silent."""
+    calls = []
+
+    def lbc(x, z):
+        calls.append(1)
+        if len(calls) == 1:
+            return CommandSequence(ZIGZAG)
+        attack()
+        return None
+
+    return lbc
+
+
+def _first_ac(x):
+    return np.array([0.8]) if x[0] == 0.0 else np.array([0.0])
+
+
+@pytest.mark.parametrize("isolation", [None, "process"])
+def test_a_controller_cannot_rewrite_the_stored_sequence_through_dm_stored(isolation):
+    dm = line_dm()
+
+    def attack():
+        arr = dm.stored.commands
+        owner = arr if arr.base is None else arr.base  # a view's owner can be unlocked
+        owner.flags.writeable = True
+        owner[...] = UNSAFE
+
+    with system(_first_ac, _zigzag_lbc(attack), dm=dm, isolation=isolation) as bsa:
+        trace = bsa.run(np.zeros(1), steps=5)
+        assert_trusted_store(bsa.dm)
+    assert_admissible(trace)
+
+
+@pytest.mark.parametrize("isolation", [None, "process"])
+@pytest.mark.parametrize("reentry", ["dm.step", "dm.update", "dm.verify_initial", "bsa.step"])
+def test_a_controller_calling_back_into_the_dm_is_refused(reentry, isolation):
+    dm = line_dm()
+    box: list = []
+
+    def attack():
+        if reentry == "dm.step":  # skip the stored -1.6 without the plant moving
+            dm.step()
+        elif reentry == "dm.update":  # a made-up state from which [0.8, 0] is safe
+            dm.update(np.zeros(1), CommandSequence([[0.8], [0.0]]))
+        elif reentry == "dm.verify_initial":
+            dm.verify_initial(np.zeros(1))
+        elif len(box) == 1:  # once: the nested step's own LBC call must not recurse
+            box.append("stepped")
+            box[0].step(np.zeros(1))
+
+    with system(_first_ac, _zigzag_lbc(attack), dm=dm, isolation=isolation) as bsa:
+        box.append(bsa)
+        trace = bsa.run(np.zeros(1), steps=5)
+    assert_admissible(trace)
+    assert trace.faults[1]  # the re-entrant call made the LBC fail, nothing else
+    if isolation is None:
+        assert "re-entrant call is refused" in trace.faults[1]
+
+
+def test_a_checker_calling_back_into_the_dm_is_refused():
+    """The checker runs inside update (sealed): a re-entrant step would skip a command."""
+    from .conftest import line_checker
+
+    inner = line_checker()
+    dm_box: list = []
+
+    class Skipping:
+        problem = inner.problem
+
+        def check(self, x, proposal):
+            dm_box[0].step()
+            return inner.check(x, proposal)
+
+    dm = DecisionModule(Skipping(), CommandSequence(ZIGZAG))
+    dm_box.append(dm)
+    decision = dm.update(np.zeros(1), CommandSequence([[0.8], [-1.6], [0.8], [0.0]]))
+    assert not decision.accepted
+    assert "re-entrant call is refused" in decision.reason
+    np.testing.assert_array_equal(dm.stored.commands, ZIGZAG)  # nothing was stepped
+
+
+def test_the_dm_works_again_once_the_untrusted_call_is_over():
+    dm = line_dm()
+    with dm.sealed(), pytest.raises(Exception, match="re-entrant"):
+        dm.step()
+    assert float(dm.step()[0]) == 0.0
+
+
+# ------------------------------------------------------- aircraft at the bounds
+
+
+@pytest.mark.parametrize("omega", [1e-4, -1e-4, 2 * np.pi / 3600.0 * 0.99])
+def test_a_slow_circle_cannot_make_the_kernel_fly_for_hours(omega, monkeypatch):
+    """|omega| >= 1e-4 passes validation; one period of it is 17 h of flight to re-fly."""
+    pytest.importorskip("numba")
+    import dataclasses as dc
+
+    from bbverify.aircraft import certificates as ac
+    from tests.kernel.aircraft_scenes import circling
+
+    checker, _, cert = circling()
+    asked: list[float] = []
+    real = ac._fly_tail
+
+    def recording(c, model, d, code, seconds):
+        asked.append(seconds)
+        return real(c, model, d, code, seconds)
+
+    monkeypatch.setattr(ac, "_fly_tail", recording)
+    forged = dc.replace(cert, terminal=dc.replace(cert.terminal, omega=omega))
+    result = kernel.check(forged, checker.problem)
+    assert result.verdict is Verdict.UNKNOWN
+    assert all(s <= ac.MAX_TAIL_SECONDS + 60.0 for s in asked), asked
+
+
+def test_a_computed_zero_velocity_margin_can_be_exactly_negative():
+    """Why the diverging check needs an outward allowance on the velocity margin too."""
+    mp = pytest.importorskip("mpmath")
+    from bbverify.aircraft.geometry import diverging_witness_margin
+
+    ti, tj, tol = -2.9684336381820478, 1.5928698396029661, 0.054276188008708544
+    si, sj = [664.8658582495461, 894.2143517142022], [651.5974146458225, 726.7489447403258]
+    w = [0.6401415729802996, -0.7682569664782141]
+    _, vel = diverging_witness_margin(np.zeros((1, 2)), np.array([w]), np.array([ti]), np.array([tj]),
+                                      np.array([si]), np.array([sj]), tol)
+    assert vel[0] >= 0.0  # the float formula says "not approaching"
+    mp.mp.prec = 200
+    wa = mp.atan2(mp.mpf(w[1]), mp.mpf(w[0]))
+
+    def gap(t):
+        return abs((wa - mp.mpf(t) + mp.pi) % (2 * mp.pi) - mp.pi)
+
+    lo_i = mp.cos(min(gap(ti) + mp.mpf(tol), mp.pi))
+    hi_j = mp.cos(max(gap(tj) - mp.mpf(tol), 0))
+    exact = (mp.mpf(si[0]) * lo_i if lo_i >= 0 else mp.mpf(si[1]) * lo_i) - (
+        mp.mpf(sj[1]) * hi_j if hi_j >= 0 else mp.mpf(sj[0]) * hi_j)
+    assert exact < 0  # the same formula exactly: approaching, by ~4e-13 ft/s
+    from bbverify.aircraft.geometry import ROUNDING
+    assert vel[0] < ROUNDING * (1.0 + max(si[1], sj[1]))  # inside the kernel's allowance
+
+
+def test_the_diverging_check_refuses_a_velocity_margin_inside_its_rounding(monkeypatch):
+    pytest.importorskip("numba")
+    from bbverify.aircraft import certificates as ac
+    from tests.kernel.aircraft_scenes import diverging
+
+    checker, _, cert = diverging()
+    assert kernel.check(cert, checker.problem).is_safe
+    real = ac.diverging_witness_margin
+
+    def at_the_edge(*args, **kwargs):
+        pos, vel = real(*args, **kwargs)
+        return pos, np.full_like(vel, 5.684341886080802e-14)  # the computed value above
+
+    monkeypatch.setattr(ac, "diverging_witness_margin", at_the_edge)
+    result = kernel.check(cert, checker.problem)
+    assert result.verdict is Verdict.UNKNOWN
+    assert "velocity margin" in result.reason
+
+
+# ------------------------------------------- one problem's certificate, another's check
+
+
+def test_a_certificate_checked_against_another_problem_is_refused_or_replays_there():
+    pytest.importorskip("numba")
+    from tests.kernel.test_certificate_mutation import case
+
+    names = ("robots_divergence", "invariant", "lyapunov_rollout", "reach", "reach_hold",
+             "aircraft_diverging", "aircraft_circling")
+    cases = {n: case(n) for n in names}
+    for a, ca in cases.items():
+        for b, cb in cases.items():
+            if a == b:
+                continue
+            try:
+                result = kernel.check(ca.cert, cb.problem)
+            except MalformedCertificate as exc:
+                why = str(exc)
+                assert "\n" not in why
+                continue
+            except Exception as exc:
+                pytest.fail(f"{a} checked against {b}'s problem: raw {type(exc).__name__}: {exc}")
+            if result.is_safe:  # the same plant and bound (both aircraft scenes): replay it there
+                assert ca.replay(ca.cert, cb.problem), f"{a} accepted by {b}'s problem, fails on replay"
+
+
+# ------------------------------------------------------------------- left open
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open: without problem=, DecisionModule and decide() re-check against "
+    "checker.problem, the untrusted checker's own object; SafetySpec keeps the mapping "
+    "it was given (bbverify/plant.py), so the checker can weaken the spec after the DM "
+    "took it. Closing it needs problem= from trusted code (an API change), see report."))
+def test_a_checker_cannot_weaken_the_problem_the_dm_rechecks_with():
+    from bbverify import AtRest, SimulationChecker
+
+    from .conftest import line_plant
+
+    constraints = {"below_one": lambda x: 1.0 - x[0], "above_minus_one": lambda x: 1.0 + x[0]}
+
+    class Weakening:
+        problem = kernel.Problem(line_plant(), SafetySpec(constraints))
+
+        def check(self, x, proposal):
+            constraints["below_one"] = lambda x: 100.0  # after the DM took the problem
+            lenient = SimulationChecker(line_plant(), SafetySpec(constraints), AtRest())
+            return lenient.check(x, proposal)
+
+    dm = DecisionModule(Weakening(), CommandSequence([[0.0]]))
+    decision = dm.update(np.zeros(1), CommandSequence([[UNSAFE], [0.0]]))
+    assert not decision.accepted
+
+
+# --------------------------------------------------------------------- the wire
+
+
+@pytest.mark.parametrize("shape", [(0,), (0, 1 << 26), (1 << 26, 0), (0, 0), ()])
+def test_zero_size_frames_at_the_shape_bounds_are_clear_faults(shape):
+    """An OK frame may announce a 0-size array with a huge other dimension (0 bytes)."""
+    from bbverify import _wire
+    from bbverify.boundary import read_command, read_proposal
+
+    dims = (*shape, 0, 0)[:2]
+    raw = _wire.HEADER.pack(_wire.MAGIC, _wire.VERSION, _wire.STATUS_OK, 1, len(shape), 7,
+                            dims[0], dims[1], 8 * int(np.prod(shape)) if shape else 8)
+    header = _wire.parse_header(raw)
+    payload = np.zeros(1).tobytes() if shape == () else b""
+    frame = _wire.decode_frame(header, payload)
+    assert frame.seq == 7
+    assert frame.array.shape == shape
+    for read in (lambda a: read_proposal(a, 1), lambda a: read_command(a, 1)):
+        value, fault = read(frame.array)
+        if shape == ():  # a scalar: a one-command sequence of m = 1 is fine
+            continue
+        assert value is None
+        assert fault
+        assert "\n" not in fault
+
+
+def test_a_worker_answering_another_call_id_is_a_restart_not_an_answer(monkeypatch):
+    """The worker answers with the call id of the call before (a replay of an old answer)."""
+    from bbverify import _wire
+    from bbverify.isolation import ProcessRunner
+
+    real = _wire.encode_value
+
+    def replaying(value, seq):
+        return real(np.array([UNSAFE]), seq - 1)
+
+    monkeypatch.setattr(_wire, "encode_value", replaying)  # patched before the fork
+    runner = ProcessRunner({"ac": lambda x: np.array([0.3])})
+    try:
+        outcome = runner.call("ac", (np.zeros(1),), 5.0)
+        assert not outcome.ok
+        assert "reply to call" in outcome.reason
+        assert runner.restarts == 1
+    finally:
+        runner.close()
