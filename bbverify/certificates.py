@@ -39,7 +39,18 @@ _REGISTRY: dict[str, type[Certificate]] = {}
 
 
 def register_certificate(cls: type[Certificate]) -> type[Certificate]:
-    """Class decorator: make a certificate type known to :func:`from_dict`."""
+    """Class decorator: make a certificate type known to :func:`from_dict`.
+
+    A kind, once registered, keeps its class: registering another class under it
+    (which would make the kernel refuse every certificate of the original class and
+    load files as the newcomer) raises :class:`~bbverify.errors.MalformedCertificate`.
+    """
+    known = _REGISTRY.get(cls.kind)
+    if known is not None and known is not cls:
+        raise MalformedCertificate(
+            f"register_certificate: kind {cls.kind!r} is already registered to "
+            f"{known.__module__}.{known.__qualname__}"
+        )
     _REGISTRY[cls.kind] = cls
     return cls
 

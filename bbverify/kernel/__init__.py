@@ -114,10 +114,23 @@ def register(cert_type: type[C]) -> Callable[[Callable[[C, Problem], CheckResult
     """Decorator: register the kernel check for one certificate type.
 
     A registered check is part of the trusted base of every problem that uses its
-    certificate type; it must re-derive every claim.
+    certificate type; it must re-derive every claim. A check, once registered, is
+    never replaced: importing some other module cannot swap the kernel's check of a
+    certificate type for a lenient one through this API.
+
+    Raises
+    ------
+    InvalidArgument
+        If another check is already registered for ``cert_type``.
     """
 
     def wrap(fn: Callable[[C, Problem], CheckResult]) -> Callable[[C, Problem], CheckResult]:
+        known = _CHECKS.get(cert_type)
+        if known is not None and known is not fn:
+            raise InvalidArgument(
+                f"register: a kernel check for {cert_type.__name__} is already registered "
+                f"({getattr(known, '__qualname__', known)!s}); checks are never replaced"
+            )
         _CHECKS[cert_type] = fn
         return fn
 

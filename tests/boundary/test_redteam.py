@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from bbverify import (
     AtRestCertificate,
@@ -64,6 +67,20 @@ def test_identical_tells_signed_zeros_apart_and_fails_on_nan():
     assert not identical(np.array([np.nan]), np.array([np.nan]))
     assert not identical(np.zeros(2), np.zeros(3))
     assert identical(np.array([3], dtype=np.int8), np.array([3.0]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, st.integers(1, 6),
+                  elements=st.floats(allow_nan=False, allow_infinity=False, width=64)),
+       st.data())
+def test_identical_is_bit_equality_for_finite_floats(a, data):
+    b = a.copy()
+    assert identical(a, b)
+    i = data.draw(st.integers(0, a.size - 1))
+    bits = b.view(np.uint64)
+    bits[i] ^= np.uint64(data.draw(st.sampled_from([1, 1 << 52, 1 << 63])))  # ulp, exponent, sign
+    if np.isfinite(b).all():
+        assert not identical(a, b)  # one changed bit, the sign of a zero included
 
 
 def test_at_rest_fixed_point_is_checked_bit_for_bit():
@@ -551,3 +568,33 @@ def test_a_worker_answering_another_call_id_is_a_restart_not_an_answer(monkeypat
         assert runner.restarts == 1
     finally:
         runner.close()
+
+
+# ------------------------------------------------------- the registries
+
+
+def test_a_kernel_check_cannot_be_replaced_through_register():
+    from bbverify.errors import InvalidArgument
+
+    before = kernel.check(_zero_rollout(NEG, [[-0.0]], NEG, NEG), _zero_problem())
+    with pytest.raises(InvalidArgument, match="already registered"):
+        @kernel.register(RolloutCertificate)
+        def lenient(cert, problem):  # pragma: no cover - never registered
+            return CheckResult.safe(cert, 1.0, "lenient")
+    cert = _zero_rollout(POS, [[0.0]], POS, POS)  # 0.0 drifts out: unsafe
+    assert not kernel.check(cert, _zero_problem()).is_safe
+    assert before.is_safe
+
+
+def test_a_certificate_kind_cannot_be_taken_over_by_another_class():
+    import dataclasses as dc
+
+    from bbverify.certificates import _REGISTRY, register_certificate
+
+    @dc.dataclass(frozen=True)
+    class Impostor(RolloutCertificate):
+        kind = "rollout"
+
+    with pytest.raises(MalformedCertificate, match="already registered"):
+        register_certificate(Impostor)
+    assert _REGISTRY["rollout"] is RolloutCertificate
