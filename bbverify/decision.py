@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -238,6 +236,21 @@ def _decide_trusted(
                     kernel_reason)
 
 
+class _Seal:
+    """The context manager of :meth:`DecisionModule.sealed` (nestable: a count)."""
+
+    __slots__ = ("_dm",)
+
+    def __init__(self, dm: DecisionModule) -> None:
+        self._dm = dm
+
+    def __enter__(self) -> None:
+        self._dm._sealed += 1
+
+    def __exit__(self, *exc: object) -> None:
+        self._dm._sealed -= 1
+
+
 class DecisionModule:
     """The Black-Box Simplex decision module: holds the stored command sequence.
 
@@ -296,6 +309,7 @@ class DecisionModule:
         self._command_dim = self._stored.command_dim
         self._abandoned = AbandonedCalls()
         self._sealed = 0
+        self._seal = _Seal(self)
 
     @property
     def stored(self) -> CommandSequence:
@@ -306,8 +320,7 @@ class DecisionModule:
         """
         return trusted_sequence(self._stored, name="stored")
 
-    @contextmanager
-    def sealed(self) -> Iterator[None]:
+    def sealed(self) -> _Seal:
         """While the body runs (untrusted code: the loop's controllers, the checker),
         :meth:`update`, :meth:`step` and :meth:`verify_initial` refuse to run.
 
@@ -319,11 +332,7 @@ class DecisionModule:
         shares the DM's memory like any in-process code (``isolation="process"``
         keeps controllers out of it).
         """
-        self._sealed += 1
-        try:
-            yield
-        finally:
-            self._sealed -= 1
+        return self._seal
 
     def _refuse_reentry(self, what: str) -> None:
         if self._sealed:

@@ -55,6 +55,10 @@ def identical(a: Any, b: Any) -> bool:
     re-simulated one; a fixed point and its image) asks this instead. NaN is never
     identical to anything (every acceptance test fails on NaN).
     """
+    if (type(a) is np.ndarray and type(b) is np.ndarray and a.shape == b.shape
+            and a.dtype == np.float64 and b.dtype == np.float64):
+        # Native float64 of one shape (the common case): the same bytes, and no NaN.
+        return a.tobytes() == b.tobytes() and not bool(np.isnan(a).any())
     if not np.array_equal(a, b):
         return False
     return bool(np.array_equal(np.signbit(a), np.signbit(b)))
