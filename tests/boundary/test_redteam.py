@@ -598,3 +598,21 @@ def test_a_certificate_kind_cannot_be_taken_over_by_another_class():
     with pytest.raises(MalformedCertificate, match="already registered"):
         register_certificate(Impostor)
     assert _REGISTRY["rollout"] is RolloutCertificate
+
+
+# --------------------------------------------------------------- cyclic data
+
+
+def test_cyclic_certificates_and_fields_are_malformed_not_a_recursion():
+    from bbverify.boundary import trusted_certificate
+
+    cert = _zero_rollout(NEG, [[-0.0]], NEG, NEG)
+    object.__setattr__(cert, "terminal", cert)  # a certificate that is its own terminal
+    with pytest.raises(MalformedCertificate, match="nested deeper"):
+        trusted_certificate(cert)
+    loop: list = []
+    loop.append(loop)
+    cyclic = _zero_rollout(NEG, [[-0.0]], NEG, NEG)
+    object.__setattr__(cyclic, "margins", loop)
+    with pytest.raises(MalformedCertificate, match="nested deeper"):
+        kernel.check(cyclic, _zero_problem())
