@@ -112,14 +112,25 @@ def check_at_rest(cert: AtRestCertificate, problem: Problem) -> CheckResult:
     failure = _admissible(problem, x, 0)
     if failure is not None:
         return failure
+    margin = problem.spec.min_margin(x)[1]
     x_next = problem.plant.step(x, u)
+    if np.array_equal(x_next, x) and not identical(x_next, x):
+        # The same values with other signs of zero (-0.0 + 0.0 is 0.0): the first step
+        # settles them, and the settled state must be the fixed point, bit for bit.
+        failure = _admissible(problem, x_next, 1)
+        if failure is not None:
+            return failure
+        margin = min(margin, problem.spec.min_margin(x_next)[1])
+        x, x_next = x_next, problem.plant.step(x_next, u)
+        if np.array_equal(x_next, x) and not identical(x_next, x):
+            return CheckResult.unknown("kernel: the plant keeps flipping the sign of a zero")
     if not identical(x_next, x):
         gap = float(np.max(np.abs(x_next - x)))
         return CheckResult.unsafe(
             Counterexample(1, "at_rest", -gap, x_next),
             f"kernel: state is not a fixed point of the plant (moves by {gap:.3g})",
         )
-    return CheckResult.safe(cert, problem.spec.min_margin(x)[1], "kernel: at rest")
+    return CheckResult.safe(cert, margin, "kernel: at rest")
 
 
 @register(InvariantCertificate)

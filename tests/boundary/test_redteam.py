@@ -94,6 +94,19 @@ def test_at_rest_fixed_point_is_checked_bit_for_bit():
     assert kernel.check(honest, problem).is_safe
 
 
+def test_at_rest_after_one_step_that_settles_the_signs_of_zero():
+    """x' = x + u maps -0.0 to 0.0 under u = 0.0, then stays: honest, and accepted."""
+    from bbverify.kernel import Problem
+
+    plant = FunctionPlant(lambda x, u, w: x + u, state_dim=1, command_dim=1)
+    spec = SafetySpec({"below_one": lambda x: 1.0 - x[0]})
+    problem = Problem(plant, spec)
+    assert kernel.check(AtRestCertificate(state=NEG, command=POS), problem).is_safe
+    flipping = FunctionPlant(lambda x, u, w: -x, state_dim=1, command_dim=1)  # 0 <-> -0 forever
+    result = kernel.check(AtRestCertificate(state=NEG, command=POS), Problem(flipping, spec))
+    assert result.verdict is Verdict.UNKNOWN
+
+
 def _zero_rollout(x0, commands, state, command) -> RolloutCertificate:
     return RolloutCertificate(
         x0=np.asarray(x0), commands=np.asarray(commands), margins=np.ones(len(commands) + 1),
