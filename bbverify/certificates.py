@@ -39,7 +39,18 @@ _REGISTRY: dict[str, type[Certificate]] = {}
 
 
 def register_certificate(cls: type[Certificate]) -> type[Certificate]:
-    """Class decorator: make a certificate type known to :func:`from_dict`."""
+    """Class decorator: make a certificate type known to :func:`from_dict`.
+
+    A kind, once registered, keeps its class: registering another class under it
+    (which would make the kernel refuse every certificate of the original class and
+    load files as the newcomer) raises :class:`~bbverify.errors.MalformedCertificate`.
+    """
+    known = _REGISTRY.get(cls.kind)
+    if known is not None and known is not cls:
+        raise MalformedCertificate(
+            f"register_certificate: kind {cls.kind!r} is already registered to "
+            f"{known.__module__}.{known.__qualname__}"
+        )
     _REGISTRY[cls.kind] = cls
     return cls
 
@@ -220,6 +231,8 @@ def from_dict(data: dict[str, Any]) -> Certificate:
     if not isinstance(data, dict) or "kind" not in data:
         raise MalformedCertificate("certificate: expected a dict with a 'kind' entry")
     kind = data["kind"]
+    if type(kind) is not str:
+        raise MalformedCertificate(f"certificate: 'kind' must be a string, got {type(kind).__name__}")
     cls = _REGISTRY.get(kind)
     if cls is None:
         raise MalformedCertificate(
@@ -235,6 +248,8 @@ def from_dict(data: dict[str, Any]) -> Certificate:
         cert = cls(**{name: _decode(data[name]) for name in names})
     except MalformedCertificate:
         raise
+    except RecursionError:  # nesting deeper than the interpreter's stack
+        raise MalformedCertificate(f"certificate {kind!r}: nested too deeply") from None
     except (TypeError, ValueError, OverflowError, KeyError, AttributeError) as exc:
         raise MalformedCertificate(f"certificate {kind!r}: {exc}") from None
     _validate_numbers(cert)
@@ -287,9 +302,19 @@ def save_certificate(cert: Certificate, path: str | Path) -> None:
 
 
 def load_certificate(path: str | Path) -> Certificate:
-    """Read a certificate written by :func:`save_certificate`."""
+    """Read a certificate written by :func:`save_certificate`.
+
+    Raises
+    ------
+    MalformedCertificate
+        On anything that is not such a certificate: an unreadable file, invalid UTF-8
+        or JSON, nesting deeper than the interpreter's stack, integers beyond Python's
+        string-conversion limit, an unknown kind or malformed fields (one line each).
+    """
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except RecursionError:
+        raise MalformedCertificate(f"path: cannot read a certificate from {path}: nested too deeply") from None
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON, bad UTF-8, an integer of > 4300 digits
         raise MalformedCertificate(f"path: cannot read a certificate from {path}: {exc}") from None
     return from_dict(data)
