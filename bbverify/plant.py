@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -305,6 +306,9 @@ class SafetySpec:
                 raise InvalidArgument(
                     f"constraints: expected str -> callable, got {name!r} -> {type(fn).__name__}"
                 )
+        # A read-only copy: the caller's mapping (which a checker or controller may also
+        # hold) can change later without changing what this spec admits.
+        object.__setattr__(self, "constraints", MappingProxyType(dict(self.constraints)))
 
     def margins(self, x: FloatArray) -> dict[str, float]:
         """Every constraint's margin at ``x``; NaN margins become ``-inf`` (violated)."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, TypeVar
 
 import numpy as np
@@ -108,6 +109,13 @@ class Problem:
         tol = self.tolerance
         if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 <= tol < float("inf"):
             raise InvalidArgument(f"tolerance: expected a finite number >= 0, got {tol!r}")
+        for name in ("invariants", "extra"):
+            value = getattr(self, name)
+            if not isinstance(value, Mapping):
+                raise InvalidArgument(f"{name}: expected a mapping, got {type(value).__name__}")
+            # Read-only copies: whoever else holds the mapping given here (a checker
+            # the DM took this problem from, say) cannot change the problem later.
+            object.__setattr__(self, name, MappingProxyType(dict(value)))
 
 
 def register(cert_type: type[C]) -> Callable[[Callable[[C, Problem], CheckResult]], Callable[[C, Problem], CheckResult]]:

@@ -508,15 +508,13 @@ def test_a_certificate_checked_against_another_problem_is_refused_or_replays_the
                 assert ca.replay(ca.cert, cb.problem), f"{a} accepted by {b}'s problem, fails on replay"
 
 
-# ------------------------------------------------------------------- left open
+# ------------------------------------------------------------- the trusted problem
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open: without problem=, DecisionModule and decide() re-check against "
-    "checker.problem, the untrusted checker's own object; SafetySpec keeps the mapping "
-    "it was given (bbverify/plant.py), so the checker can weaken the spec after the DM "
-    "took it. Closing it needs problem= from trusted code (an API change), see report."))
 def test_a_checker_cannot_weaken_the_problem_the_dm_rechecks_with():
+    """The DM takes its problem from the checker when not given one; a checker that
+    keeps the constraint mapping and weakens it later changes nothing: a SafetySpec and
+    a Problem keep read-only copies of the mappings they are built from."""
     from bbverify import AtRest, SimulationChecker
 
     from .conftest import line_plant
@@ -534,6 +532,17 @@ def test_a_checker_cannot_weaken_the_problem_the_dm_rechecks_with():
     dm = DecisionModule(Weakening(), CommandSequence([[0.0]]))
     decision = dm.update(np.zeros(1), CommandSequence([[UNSAFE], [0.0]]))
     assert not decision.accepted
+    # The class: every mapping a problem is built from is copied, read-only.
+    extra, invariants = {"k": 1}, {}
+    problem = kernel.Problem(line_plant(), SafetySpec(constraints), invariants=invariants, extra=extra)
+    extra["k"] = 2
+    invariants["made_up"] = object()
+    constraints["extra_constraint"] = lambda x: 1.0
+    assert dict(problem.extra) == {"k": 1}
+    assert dict(problem.invariants) == {}
+    assert "extra_constraint" not in problem.spec.constraints
+    with pytest.raises(TypeError):
+        problem.extra["k"] = 3  # type: ignore[index]
 
 
 # --------------------------------------------------------------------- the wire
