@@ -345,16 +345,35 @@ def rounding_deficit(
         eta = np.minimum(tol.margin(arena + dt * np.abs(V), 4 * n),
                          dt * np.abs(V) * (1.0 + 8.0 * tol.UNIT_ROUNDOFF) + tol.TINY)
         eta = np.where(V != 0.0, eta, 0.0)
-        # Steps to leave the arena, per coordinate that provably moves.
-        step = dt * np.abs(V) - eta
+        # Steps to leave the arena, per coordinate that provably moves. K must not
+        # fall below the exact count (a smaller K hides deficit): the room is rounded
+        # up, the per-step move down (fl(dt |v|) - eta has two roundings of at most u
+        # of dt |v| + eta each, and dt |v| itself one), and the quotient up before
+        # the floor (red team 2: a computed room / step just below an integer loses a
+        # step).
+        move = dt * np.abs(V)
+        step = move - eta - tol.margin(move + eta, 2)
         room = arena - np.sign(V) * P
-        k_c = np.where(step > 0, np.floor(room / np.where(step > 0, step, 1.0)) + 1.0, np.inf)
+        room = room + tol.margin(arena + np.abs(P), 1)
+        quot = room / np.where(step > 0, step, 1.0)
+        k_c = np.where(step > 0, np.floor(quot + tol.margin(quot, 1)) + 1.0, np.inf)
         k_agent = np.minimum(k_c.min(axis=1), horizon_steps)
         K = np.minimum(k_agent[I], k_agent[J])
         rho = np.abs(W[:, 0]) * (eta[I, 0] + eta[J, 0]) + np.abs(W[:, 1]) * (eta[I, 1] + eta[J, 1])
         rho = rho * (1.0 + 1e-6)
         dv = V[I] - V[J]
         closing = rho - dt * (W[:, 0] * dv[:, 0] + W[:, 1] * dv[:, 1])
+        # The closing rate rho - dt w . dv decides whether the pair can close in at all
+        # and is a difference of nearly equal numbers exactly where that is in doubt
+        # (w almost perpendicular to dv, dt w . dv ~ rho ~ 1e-12): the 2-term dot
+        # product w . dv cancels, and its rounding (up to gamma_4 dt sum_c |w_c| |dv_c|,
+        # with dv = fl(v_i - v_j) and the product by dt) is far above the 1e-6 relative
+        # inflation of rho. Red team 2 found computed closing rates <= 0 (no deficit)
+        # whose exact value was positive. Outward by Higham's bound on the magnitude;
+        # two static agents (every eta zero, dv = 0) close at exactly 0.
+        static = (eta[I] == 0.0).all(axis=1) & (eta[J] == 0.0).all(axis=1)
+        mag = dt * (np.abs(W[:, 0]) * np.abs(dv[:, 0]) + np.abs(W[:, 1]) * np.abs(dv[:, 1])) + rho
+        closing = np.where(static, closing, closing + tol.margin(mag + np.abs(closing), 4))
         out = np.where(closing > 0, K * np.where(closing > 0, closing, 0.0), 0.0)
     return np.where(np.isnan(out), np.inf, out)
 
