@@ -1782,9 +1782,17 @@ def direction_distance_bound(min_projection: float | FloatArray, w: FloatArray) 
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         val = np.asarray(min_projection, dtype=np.float64) / h * _distance_factor(d)
     # m <= 0 (or w = 0) says nothing: 0. fmax also maps a NaN (0 / 0) to 0, and a zero
-    # (or non-finite) norm never gives a bound, whatever m claims.
-    out: FloatArray = np.where((h > 0) & np.isfinite(h), np.fmax(val, 0.0), 0.0)
+    # (or non-finite) norm never gives a bound, whatever m claims. A subnormal quotient
+    # carries an absolute, not a relative, rounding error (red team 2: m = 1e-300 over
+    # |w| = 1e9 gave 1.0086e-309 > m / |w|), so it says nothing either: 0. Every normal
+    # result keeps its bits.
+    useful = (h > 0) & np.isfinite(h) & ~((val > 0.0) & (val < _SMALLEST_NORMAL))
+    out: FloatArray = np.where(useful, np.fmax(val, 0.0), 0.0)
     return out
+
+
+#: The smallest positive normal binary64 number (below it, quotients lose relative accuracy).
+_SMALLEST_NORMAL = float(np.finfo(np.float64).tiny)
 
 
 def _distance_factor(d: int) -> float:
@@ -1802,8 +1810,10 @@ def direction_distance_bound_one(min_projection: float, w0: float, w1: float) ->
     if not (h > 0.0 and math.isfinite(h)):
         return 0.0
     val = min_projection / h * _distance_factor(2)
-    if val > 0.0:
+    if val >= _SMALLEST_NORMAL:
         return val
+    if val > 0.0:
+        return 0.0  # subnormal: no relative accuracy (direction_distance_bound)
     return float(np.fmax(val, 0.0)) if val == 0.0 else 0.0
 
 

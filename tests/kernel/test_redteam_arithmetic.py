@@ -19,6 +19,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bbverify import Verdict, kernel
+from bbverify.aircraft.geometry import ROUNDING, diverging_witness_margin
+from bbverify.kernel import rpi
 from bbverify.kernel.divergence import (
     DEFAULT_ARENA,
     DEFAULT_HORIZON_STEPS,
@@ -28,6 +30,7 @@ from bbverify.kernel.divergence import (
 )
 from bbverify.robots.model import RobotParams, robot_plant, robot_spec
 from reach import _tolerance as tol
+from reach.reachability import direction_distance_bound
 
 mpmath.mp.dps = 200
 F = Fraction
@@ -157,3 +160,267 @@ def test_a_divergence_certificate_resting_on_a_cancelled_closing_rate_holds_exac
                 safe += 1
                 assert _exact_divergence_holds(x, W, 0.0, arena), (theta, tilt)
     assert safe > 0  # the sweep reaches the accepting side
+
+
+# --------------------------------------------------------------------------------------
+# reach_certificate.py / reachability.py: direction distances and acceleration margins
+# --------------------------------------------------------------------------------------
+def _fr_norm_sq(w) -> Fraction:
+    return sum((F(float(c)) ** 2 for c in w), F(0))
+
+
+magnitudes = st.one_of(st.floats(1e-300, 1e300), st.floats(-1e300, -1e-300), st.sampled_from([0.0, 1.0, -1.0]))
+
+
+@settings(max_examples=500, deadline=None)
+@given(m=st.one_of(st.floats(1e-300, 1e300), st.floats(0.5, 2.0)), w0=magnitudes, w1=magnitudes,
+       nudge=st.integers(-3, 3))
+def test_direction_distance_bound_never_exceeds_m_over_the_exact_norm(m, w0, w1, nudge):
+    """direction_distance_bound: decides every reach and hold separation (``> d_min``).
+    Attack: huge, tiny and unit directions, ``m`` a few ulps around ``|w|`` (the bound
+    lands right at 1). Exact: ``b |w| <= m``, i.e. ``b^2 (w0^2 + w1^2) <= m^2``."""
+    if nudge and w0 and w1:
+        m = float(np.hypot(w0, w1))
+        if not math.isfinite(m) or m == 0.0:
+            return
+        for _ in range(abs(nudge)):
+            m = math.nextafter(m, math.inf if nudge > 0 else 0.0)
+    w = np.array([w0, w1])
+    b = float(direction_distance_bound(m, w))
+    assert b >= 0.0
+    if b == math.inf:
+        # m / |w| overflows (m ~ 1e8 over |w| ~ 1e-300): inf is not the exact value but
+        # the decision it feeds, b > d_min for a finite d_min, is right: the exact
+        # quotient exceeds (nearly) the largest float.
+        top = F(np.finfo(np.float64).max) * (1 - F(1, 2**40))
+        assert F(m) ** 2 >= top**2 * _fr_norm_sq(w)
+    elif b > 0.0:
+        assert F(b) ** 2 * _fr_norm_sq(w) <= F(m) ** 2
+
+
+@settings(max_examples=300, deadline=None)
+@given(a_max=st.floats(1e-6, 1e6), angle=st.floats(0.0, 2 * math.pi), ulps=st.integers(-4, 4))
+def test_acceleration_margin_is_below_the_exact_margin_at_the_limit(a_max, angle, ulps):
+    """acceleration_margins: ``a_max - |a| >= 0`` decides the input limit. Attack: ``|a|``
+    within a few ulps of ``a_max`` in every direction. Exact: computed margin <= a_max - |a|."""
+    from bbverify.kernel.reach_certificate import acceleration_margins
+
+    ax, ay = a_max * math.cos(angle), a_max * math.sin(angle)
+    for _ in range(abs(ulps)):
+        ax = math.nextafter(ax, math.inf if ulps > 0 else -math.inf)
+
+    class _Sys:
+        n_agents = 1
+
+    class _Spec:
+        system = _Sys()
+
+    _Spec.a_max = a_max
+    got = float(acceleration_margins(_Spec(), np.array([[ax, ay]]))[0, 0])  # type: ignore[arg-type]
+    # got <= a_max - |a|  <=>  a_max - got >= |a|  (exact, both sides >= 0 when got <= a_max)
+    lhs = F(a_max) - F(got)
+    assert lhs >= 0 and lhs * lhs >= F(ax) ** 2 + F(ay) ** 2
+
+
+# --------------------------------------------------------------------------------------
+# rpi.py: the hold terminal's projections, pair bounds and norms
+# --------------------------------------------------------------------------------------
+DIRS = rpi.TEMPLATE_DIRECTIONS
+
+
+def _dirs() -> np.ndarray:
+    theta = 2.0 * np.pi * np.arange(DIRS) / DIRS
+    return np.stack([np.cos(theta), np.sin(theta)], axis=1)
+
+
+big = st.floats(-1e8, 1e8)
+small_pos = st.floats(0.0, 1e3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(cx=big, cy=big, k=st.integers(0, DIRS - 1), rot=st.booleans(),
+       ri=small_pos, rj=small_pos, err=st.floats(0.0, 1e-3))
+def test_pair_projections_are_below_the_exact_projection(cx, cy, k, rot, ri, rj, err):
+    """rpi._pair_projections: ``d_k . cd - r_i - r_j - err`` rounded down feeds every
+    between-samples bound. Attack: huge centre differences perpendicular to ``d_k``
+    (the 2-term product cancels), radii comparable to the result."""
+    dirs = _dirs()
+    if rot:  # cd perpendicular to d_k, scaled: d_k . cd is a pure cancellation
+        cx, cy = -dirs[k, 1] * cx, dirs[k, 0] * cx
+    cd = np.array([cx, cy])
+    out = rpi._pair_projections(cd, np.full(DIRS, err), np.full(DIRS, ri), np.full(DIRS, rj), dirs)
+    for q in range(DIRS):
+        exact = F(dirs[q, 0]) * F(cx) + F(dirs[q, 1]) * F(cy) - F(ri) - F(rj) - F(err)
+        assert F(float(out[q])) <= exact
+
+
+@settings(max_examples=300, deadline=None)
+@given(cx=big, cy=big, ri=small_pos, rj=small_pos, err=st.floats(0.0, 1e-3))
+def test_pair_lower_is_below_the_exact_distance_bound(cx, cy, ri, rj, err):
+    """rpi._pair_lower: decides the hold's separation at the samples (``> d_min``). Exact:
+    with d the chosen template direction, ``b |d| <= d . cd - r_i - r_j - err``."""
+    dirs = _dirs()
+    cd = np.array([cx, cy])
+    b = float(rpi._pair_lower(cd, np.full(DIRS, err), np.full(DIRS, ri), np.full(DIRS, rj), dirs))
+    if b > 0.0:
+        M = DIRS
+        k = int(np.mod(np.rint(np.arctan2(cy, cx) / (2.0 * np.pi / M)), M))
+        d = dirs[k]
+        m = F(d[0]) * F(cx) + F(d[1]) * F(cy) - F(ri) - F(rj) - F(err)
+        assert m > 0 and F(b) ** 2 * _fr_norm_sq(d) <= m * m
+
+
+@settings(max_examples=200, deadline=None)
+@given(m0=st.lists(big, min_size=DIRS, max_size=DIRS), m1=st.lists(big, min_size=DIRS, max_size=DIRS),
+       gi=st.floats(0.0, 1e6), gj=st.floats(0.0, 1e6))
+def test_segment_lower_is_below_every_exact_direction_bound(m0, m1, gi, gj):
+    """rpi._segment_lower: the between-samples bound ``max_k (min(m0, m1) - g_i - g_j) / |d_k|``.
+    Exact: the best direction's bound times ``|d_k|`` is at most its exact numerator."""
+    dirs = _dirs()
+    m0a, m1a = np.array(m0), np.array(m1)
+    b = float(rpi._segment_lower(m0a, m1a, np.full(DIRS, gi), np.full(DIRS, gj), dirs))
+    if b > 0.0:
+        ok = False
+        for q in range(DIRS):
+            num = min(F(m0[q]), F(m1[q])) - F(gi) - F(gj)
+            if num > 0 and F(b) ** 2 * _fr_norm_sq(dirs[q]) <= num * num:
+                ok = True
+                break
+        assert ok
+
+
+@settings(max_examples=300, deadline=None)
+@given(cs=st.lists(st.floats(-1e6, 1e6), min_size=DIRS, max_size=DIRS),
+       r=st.lists(st.floats(0.0, 1e6), min_size=DIRS, max_size=DIRS))
+def test_max_norm_up_is_above_the_exact_polygon_value(cs, r):
+    """rpi._max_norm_up: decides the hold's speed and input limits (``<= v_max``).
+    Exact: result >= sec * max_k (c_k + r_k)."""
+    sec = 1.0 / math.cos(math.pi / DIRS)
+    out = float(rpi._max_norm_up(np.array(cs), np.array(r), sec))
+    assert F(out) >= F(sec) * max(F(c) + F(q) for c, q in zip(cs, r))
+
+
+def test_template_polygon_secant_bounds_every_norm_exactly():
+    """HoldSet.sec: ``|y| <= sec max_k d_k . y`` for every y, with the *computed* template
+    directions (not exactly unit, not exactly at 2 pi k / M). The worst y of each arc is
+    where two neighbouring directions give equal projections; checked at 200 digits."""
+    dirs = _dirs()
+    hset_sec = math.nextafter(1.0 / (math.cos(math.pi / DIRS) - 1e-9), math.inf) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    mp = mpmath.mp
+    worst = mp.mpf(10)
+    for k in range(DIRS):
+        a = [mp.mpf(float(v)) for v in dirs[k]]
+        b = [mp.mpf(float(v)) for v in dirs[(k + 1) % DIRS]]
+        # y perpendicular to a - b (unit), on the side of a + b
+        y = [-(a[1] - b[1]), a[0] - b[0]]
+        if y[0] * (a[0] + b[0]) + y[1] * (a[1] + b[1]) < 0:
+            y = [-y[0], -y[1]]
+        ny = mp.sqrt(y[0] ** 2 + y[1] ** 2)
+        worst = min(worst, (a[0] * y[0] + a[1] * y[1]) / ny)
+    assert mp.mpf(1) / worst <= mp.mpf(hset_sec)
+
+
+def test_hold_chord_and_arc_sigma_bounds_are_rounded_up():
+    """hold_terminal_margins: ``hi >= dt^2 / 2`` and ``lo >= dt^2 / 8`` exactly, for
+    awkward periods (the between-samples arc term)."""
+    for dt in (0.3, 0.1, 1.0 / 3.0, 0.7, 1e-3, 12.345):
+        hi = float(tol.round_up(dt * dt * 0.5, 1))
+        lo = float(tol.round_up(dt * dt * 0.125, 1))
+        assert F(hi) >= F(dt) ** 2 / 2 and F(lo) >= F(dt) ** 2 / 8
+
+
+@settings(max_examples=200, deadline=None)
+@given(hp=st.floats(-1e6, 1e6), hm=st.floats(-1e6, 1e6), dt=st.floats(1e-3, 2.0))
+def test_accel_offsets_bound_the_exact_arc_term(hp, hm, dt):
+    """rpi._accel_offsets: upper bounds of ``max sigma d . a`` over ``sigma in [-lo, hi]``."""
+    hi = float(tol.round_up(dt * dt * 0.5, 1))
+    lo = float(tol.round_up(dt * dt * 0.125, 1))
+    gp, gm = rpi._accel_offsets(np.array([hp]), np.array([hm]), hi, lo)
+    # max over sigma and a of sigma d.a with max d.a = hp, max -d.a = hm
+    want_p = max(F(hi) * F(hp), F(lo) * F(hm), F(0))
+    want_m = max(F(hi) * F(hm), F(lo) * F(hp), F(0))
+    assert F(float(gp[0])) >= want_p and F(float(gm[0])) >= want_m
+
+
+def test_a_subnormal_direction_distance_is_no_bound():
+    """direction_distance_bound (and its scalar twin): the quotient 1e-300 / 9.9e8 is
+    subnormal and was rounded above the exact m / |w| (a bound above the true distance,
+    decisive for a d_min between them). Now it says nothing (0), both forms alike."""
+    from reach.reachability import direction_distance_bound_one
+
+    m, w = 1e-300, np.array([1.0, 991468198.0])
+    for b in (float(direction_distance_bound(m, w)), direction_distance_bound_one(m, 1.0, 991468198.0)):
+        assert b == 0.0 or F(b) ** 2 * _fr_norm_sq(w) <= F(m) ** 2
+
+
+@settings(max_examples=300, deadline=None)
+@given(m=st.one_of(st.floats(1e-300, 1e300), st.floats(-1.0, 1.0)), w0=magnitudes, w1=magnitudes)
+def test_direction_distance_bound_one_is_the_array_form_bit_for_bit(m, w0, w1):
+    """The scalar form used by tier 1 and the terminal redo gives the same bits."""
+    from reach.reachability import direction_distance_bound_one
+
+    a = float(direction_distance_bound(m, np.array([w0, w1])))
+    b = direction_distance_bound_one(m, w0, w1)
+    assert np.float64(a).tobytes() == np.float64(b).tobytes() or (a == b == math.inf)
+
+
+# --------------------------------------------------------------------------------------
+# aircraft/geometry.py: the diverging check's cones (THM-ASL) and margins
+# --------------------------------------------------------------------------------------
+def _exact_min_velocity_margin(w, track_i, track_j, sp_i, sp_j, tol_i, tol_j) -> mpmath.mpf:
+    """min over the two velocity cones of w . (v_i - v_j), at 200 digits (w as given)."""
+    mp = mpmath.mp
+    wa = mp.atan2(mp.mpf(float(w[1])), mp.mpf(float(w[0])))
+    nw = mp.sqrt(mp.mpf(float(w[0])) ** 2 + mp.mpf(float(w[1])) ** 2)
+
+    def extreme(track, tol_, speeds, lowest):
+        g = wa - mp.mpf(float(track))
+        g = abs(mp.atan2(mp.sin(g), mp.cos(g)))  # wrapped to [0, pi]
+        t = mp.mpf(float(tol_))
+        c = mp.cos(min(g + t, mp.pi)) if lowest else mp.cos(max(g - t, mp.mpf(0)))
+        lo_s, hi_s = (mp.mpf(float(v)) for v in speeds)
+        if lowest:
+            return nw * (lo_s * c if c >= 0 else hi_s * c)
+        return nw * (hi_s * c if c >= 0 else lo_s * c)
+
+    return extreme(track_i, tol_i, sp_i, True) - extreme(track_j, tol_j, sp_j, False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(wa=st.floats(-math.pi, math.pi), edge=st.floats(-2e-10, 2e-10), tol_i=st.floats(0.0, math.pi / 4),
+       tol_j=st.floats(0.0, math.pi / 4), lo=st.floats(600.0, 900.0), spread=st.floats(0.0, 300.0),
+       side=st.booleans(), wrap=st.integers(-1, 1))
+def test_diverging_velocity_margin_at_the_cone_edge_is_sound_with_its_slack(wa, edge, tol_i, tol_j, lo, spread,
+                                                                           side, wrap):
+    """diverging_witness_margin + check_diverging's ``vel_m >= vslack``: the velocity
+    margin decides "forever". Attack: witness directions exactly perpendicular to a cone
+    edge (cos ~ 0, where the sign of w . v flips), tracks wrapped by 2 pi, both cones.
+    Exact (200 digits): whenever the computed margin clears the kernel's slack, the exact
+    minimum over both cones is >= 0."""
+    w = np.array([[math.cos(wa), math.sin(wa)]])
+    # aircraft i's cone edge at +90 deg from w (w . v_i = 0 on the edge); j's opposite
+    track_i = wa + (1 if side else -1) * (math.pi / 2 + tol_i + edge) + 2 * math.pi * wrap
+    track_j = wa - (1 if side else -1) * (math.pi / 2 + tol_j - edge)
+    sp = np.array([[lo, lo + spread]])
+    _, vel = diverging_witness_margin(np.zeros((1, 2)), w, np.array([track_i]), np.array([track_j]),
+                                      sp, sp, np.array([tol_i]), np.array([tol_j]))
+    vslack = ROUNDING * (1.0 + lo + spread)
+    if vel[0] >= vslack:
+        exact = _exact_min_velocity_margin(w[0], track_i, track_j, sp[0], sp[0], tol_i, tol_j)
+        assert exact >= 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(dx=st.floats(-1e6, 1e6), dy=st.floats(-1e6, 1e6), wa=st.floats(-math.pi, math.pi))
+def test_diverging_position_margin_with_its_slack_is_below_the_exact_projection(dx, dy, wa):
+    """check_diverging's ``pos_m - slack > d``: the position margin ``w . dp`` of the
+    normalised witness. Exact: ``w . dp - slack <= exact w . dp / |w|``."""
+    w = np.array([[math.cos(wa), math.sin(wa)]])
+    w = w / np.hypot(w[:, 0], w[:, 1])[:, None]
+    dp = np.array([[dx, dy]])
+    pos, _ = diverging_witness_margin(dp, w, np.zeros(1), np.zeros(1), np.ones((1, 2)), np.ones((1, 2)), 0.0)
+    slack = ROUNDING * (1.0 + max(abs(dx), abs(dy)))
+    mp = mpmath.mp
+    exact = (mp.mpf(float(w[0, 0])) * mp.mpf(dx) + mp.mpf(float(w[0, 1])) * mp.mpf(dy)) / mp.sqrt(
+        mp.mpf(float(w[0, 0])) ** 2 + mp.mpf(float(w[0, 1])) ** 2)
+    assert mp.mpf(float(pos[0])) - mp.mpf(slack) <= exact
