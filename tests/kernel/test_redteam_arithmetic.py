@@ -219,7 +219,8 @@ def test_acceleration_margin_is_below_the_exact_margin_at_the_limit(a_max, angle
     got = float(acceleration_margins(_Spec(), np.array([[ax, ay]]))[0, 0])  # type: ignore[arg-type]
     # got <= a_max - |a|  <=>  a_max - got >= |a|  (exact, both sides >= 0 when got <= a_max)
     lhs = F(a_max) - F(got)
-    assert lhs >= 0 and lhs * lhs >= F(ax) ** 2 + F(ay) ** 2
+    assert lhs >= 0
+    assert lhs * lhs >= F(ax) ** 2 + F(ay) ** 2
 
 
 # --------------------------------------------------------------------------------------
@@ -267,7 +268,8 @@ def test_pair_lower_is_below_the_exact_distance_bound(cx, cy, ri, rj, err):
         k = int(np.mod(np.rint(np.arctan2(cy, cx) / (2.0 * np.pi / M)), M))
         d = dirs[k]
         m = F(d[0]) * F(cx) + F(d[1]) * F(cy) - F(ri) - F(rj) - F(err)
-        assert m > 0 and F(b) ** 2 * _fr_norm_sq(d) <= m * m
+        assert m > 0
+        assert F(b) ** 2 * _fr_norm_sq(d) <= m * m
 
 
 @settings(max_examples=200, deadline=None)
@@ -326,7 +328,8 @@ def test_hold_chord_and_arc_sigma_bounds_are_rounded_up():
     for dt in (0.3, 0.1, 1.0 / 3.0, 0.7, 1e-3, 12.345):
         hi = float(tol.round_up(dt * dt * 0.5, 1))
         lo = float(tol.round_up(dt * dt * 0.125, 1))
-        assert F(hi) >= F(dt) ** 2 / 2 and F(lo) >= F(dt) ** 2 / 8
+        assert F(hi) >= F(dt) ** 2 / 2
+        assert F(lo) >= F(dt) ** 2 / 8
 
 
 @settings(max_examples=200, deadline=None)
@@ -339,7 +342,8 @@ def test_accel_offsets_bound_the_exact_arc_term(hp, hm, dt):
     # max over sigma and a of sigma d.a with max d.a = hp, max -d.a = hm
     want_p = max(F(hi) * F(hp), F(lo) * F(hm), F(0))
     want_m = max(F(hi) * F(hm), F(lo) * F(hp), F(0))
-    assert F(float(gp[0])) >= want_p and F(float(gm[0])) >= want_m
+    assert F(float(gp[0])) >= want_p
+    assert F(float(gm[0])) >= want_m
 
 
 def test_a_subnormal_direction_distance_is_no_bound():
