@@ -723,7 +723,13 @@ def check_circling(cert: CirclingCertificate, problem: kernel.Problem) -> CheckR
         return CheckResult.safe(cert, math.inf, what)
     i, j = pair_indices(n)
     with np.errstate(over="raise", invalid="raise"):
-        low = circling_pair_min_distance(c[i], r[i], ph[i], c[j], r[j], ph[j]) - dev[i] - dev[j] - slack
+        # Each fit was accepted up to dev + slack, so each aircraft may lie dev + slack
+        # off its ideal motion: one slack per aircraft, and a third for the rounding of
+        # the ideal motions' minimum distance itself (cos, sin, hypot and the cancelling
+        # difference of two norms: ~1e-15 of the coordinates, far below slack). Red team
+        # 2: with one slack in all, a pair fitted at dev + 0.9 slack each was claimed
+        # ~0.8 slack farther apart than its fits allow.
+        low = circling_pair_min_distance(c[i], r[i], ph[i], c[j], r[j], ph[j]) - dev[i] - dev[j] - 3.0 * slack
         apart = low > d
     if not np.all(apart):
         p = int(np.argmax(~apart))

@@ -15,6 +15,7 @@ from fractions import Fraction
 
 import mpmath
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -428,3 +429,67 @@ def test_diverging_position_margin_with_its_slack_is_below_the_exact_projection(
     exact = (mp.mpf(float(w[0, 0])) * mp.mpf(dx) + mp.mpf(float(w[0, 1])) * mp.mpf(dy)) / mp.sqrt(
         mp.mpf(float(w[0, 0])) ** 2 + mp.mpf(float(w[0, 1])) ** 2)
     assert mp.mpf(float(pos[0])) - mp.mpf(slack) <= exact
+
+
+# --------------------------------------------------------------------------------------
+# aircraft/certificates.py: check_circling's circle bound
+# --------------------------------------------------------------------------------------
+def test_circling_bound_allows_each_fit_its_own_slack(monkeypatch):
+    """check_circling: ``low > d`` with ``low`` the ideal motions' minimum distance minus
+    the deviations; each fit passes up to ``dev + slack``. Attack: deviations forged to
+    ``err - 0.9 slack`` (both fits still pass) and the problem's distance put just below the
+    old ``low``. Exact (200 digits): the kernel's SAFE margin must not exceed the ideal
+    minimum minus ``(dev_i + slack) + (dev_j + slack)``, what the fits allow."""
+    import dataclasses as dc
+
+    pytest.importorskip("numba")
+    from bbverify.aircraft import certificates as ac
+    from bbverify.aircraft.checker import FleetChecker
+    from tests.kernel.aircraft_scenes import circling, model_for
+
+    checker, x0, cert = circling()
+    term = cert.terminal
+    flown: list = []
+    real = ac._fly_tail
+
+    def recording(c, model, d, code, seconds):
+        out = real(c, model, d, code, seconds)
+        flown.append(out)
+        return out
+
+    monkeypatch.setattr(ac, "_fly_tail", recording)
+    assert kernel.check(cert, checker.problem).is_safe
+    model = checker.problem.plant.model if hasattr(checker.problem.plant, "model") else model_for(x0)
+    rollout = flown[-1]
+    a = ac.assumptions_of(checker.problem)
+    settle = max(float(term.settle), a.circle_settle)
+    settle_steps = round(math.ceil(settle / model.period - 1e-9) * model.period / model.dt)
+    pos = np.asarray(rollout.positions[settle_steps:])
+    t = np.arange(pos.shape[0]) * model.dt
+    c, r, ph, omega = (np.asarray(term.center), np.asarray(term.radius), np.asarray(term.phase),
+                       float(term.omega))
+    ang = ph[None, :] + omega * t[:, None]
+    ideal = c[None] + r[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    err = np.hypot(*(pos - ideal).transpose(2, 0, 1)).max(axis=0)
+    slack = ROUNDING * (1.0 + np.abs(pos).max())
+    dev = err - 0.9 * slack
+    mp = mpmath.mp
+    A = [mp.mpf(float(c[0, k])) - mp.mpf(float(c[1, k])) for k in range(2)]
+    B = [mp.mpf(float(r[0])) * f(mp.mpf(float(ph[0]))) - mp.mpf(float(r[1])) * f(mp.mpf(float(ph[1])))
+         for f in (mp.cos, mp.sin)]
+    ideal_min = abs(mp.sqrt(A[0] ** 2 + A[1] ** 2) - mp.sqrt(B[0] ** 2 + B[1] ** 2))
+    allowed = ideal_min - (mp.mpf(float(dev[0])) + slack) - (mp.mpf(float(dev[1])) + slack)
+    old_low = float(ideal_min) - dev[0] - dev[1] - slack
+    d = float(old_low) - 0.05 * slack  # between what the fits allow and the old bound
+    forged = dc.replace(cert, terminal=dc.replace(term, deviation=dev))
+    problem = FleetChecker(model_for(x0), d).problem
+    # Isolate the circle bound: the flown tail is the honest one (the same commands fly
+    # the same states; only its in-flight separation test against the new d is skipped),
+    # and the flown minimum (the transient comes closer than the circles) is taken out,
+    # so that the fits and ``low > d`` alone decide.
+    monkeypatch.setattr(ac, "_fly_tail", lambda *args: rollout)
+    monkeypatch.setattr(ac, "min_pairwise_distance", lambda positions: math.inf)
+    result = kernel.check(forged, problem)
+    assert "circle" in result.reason  # decided by the circle bound, either way
+    if result.is_safe:
+        assert mp.mpf(result.min_margin) <= allowed - d
