@@ -347,11 +347,44 @@ class LyapunovBounds:
     inputs: FloatArray
 
 
+#: Below this a computed Euclidean norm may have lost its squares to underflow.
+_NORM_FLOOR = 2.0**-500
+
+
+def _norm_up(x: FloatArray) -> float:
+    """The Euclidean (Frobenius) norm of ``x``, with every use of it an upper bound.
+
+    ``np.linalg.norm`` squares the entries: below ``2**-537`` the squares underflow and
+    the norm of a tiny nonzero matrix comes out 0 (red team 2). There the norm is
+    taken of ``x / max |x|`` (each entry that underflows in the division loses at most
+    ``2**-1074``, added back) and scaled up. Above ``_NORM_FLOOR`` the bits are numpy's:
+    the entries lost to underflow there weigh at most ``2**-574`` of the norm, inside
+    every caller's rounding slack.
+    """
+    a = np.abs(np.asarray(x, dtype=np.float64))
+    nrm = float(np.linalg.norm(a))
+    if not nrm < _NORM_FLOOR or a.size == 0:
+        return nrm
+    top = float(a.max())
+    if top == 0.0:
+        return 0.0
+    scaled = float(np.linalg.norm(a / top)) + a.size * 2.0**-1074
+    return top * scaled * (1.0 + 8.0 * _U)
+
+
 def _eig_lower(S: FloatArray) -> float:
     """A lower bound of the smallest eigenvalue of the exact symmetric part of ``S``."""
     n = int(S.shape[0])
     sym = 0.5 * (S + S.T)
-    allowance = EIG_FACTOR * (n + 1) * (n + 1) * _U * float(np.linalg.norm(sym)) + _U * float(np.abs(S).max())
+    # The relative bounds fail in gradual underflow: a subnormal product carries an
+    # absolute error (up to 2**-1075), and the Frobenius norm of a subnormal matrix
+    # squares its entries to 0. Red team 2: P with entries ~1e-321 and an unstable
+    # Acl (spectral radius 1.0009) got lambda_min(P - Acl^T P Acl) >= 5e-324 > 0. The
+    # absolute term (n + 1)^2 TINY dominates every such error (each entry of S is a sum
+    # of at most 2 n + m + 4 rounded products here) and vanishes below the rounding
+    # of the relative term for any P of normal size.
+    allowance = (EIG_FACTOR * (n + 1) * (n + 1) * _U * float(_norm_up(sym)) + _U * float(np.abs(S).max())
+                 + (n + 1) * (n + 1) * tol.TINY)
     return float(np.linalg.eigvalsh(sym)[0]) - 1.01 * allowance
 
 
@@ -376,7 +409,7 @@ def _inverse_form_upper(P: FloatArray, p_low: float, a: FloatArray) -> float:
     e_r = tol.gamma(n + 1) * (absP @ np.abs(y) + np.abs(a))
     quad = float(y @ Py) + tol.gamma(2 * n + 2) * float(np.abs(y) @ (absP @ np.abs(y)))
     cross = 2.0 * float(np.abs(y) @ (np.abs(r) + e_r))
-    rest = (float(np.linalg.norm(r)) + float(np.linalg.norm(e_r))) ** 2 / p_low
+    rest = (float(_norm_up(r)) + float(_norm_up(e_r))) ** 2 / p_low
     total = (quad + cross + rest) * (1.0 + tol.gamma(4 * n + 8))
     return total if math.isfinite(total) else math.inf
 
@@ -413,7 +446,7 @@ def lyapunov_bounds(system: ConstrainedLinearSystem, P: FloatArray, K: FloatArra
         absP = np.abs(P)
         M = P - Acl.T @ (P @ Acl)
         form_err = 2.0 * tol.gamma(2 * n + m + 4) * (absP + abs_acl.T @ (absP @ abs_acl))
-        invariance = _eig_lower(M) - 1.01 * float(np.linalg.norm(form_err))
+        invariance = _eig_lower(M) - 1.01 * float(_norm_up(form_err))
         if not math.isfinite(invariance):
             invariance = -math.inf
         p = system.H.shape[0]
@@ -440,9 +473,9 @@ def float_step_factor(system: ConstrainedLinearSystem, P: FloatArray, K: FloatAr
     if not (mu >= 0.0 and p_min > 0.0):
         return math.inf
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        L = float(np.linalg.norm(P)) * (1.0 + tol.gamma(n * n + 2))
+        L = float(_norm_up(P)) * (1.0 + tol.gamma(n * n + 2))
         delta = 2.0 * tol.gamma(n + m + 4) * (
-            float(np.linalg.norm(system.A)) + 2.0 * float(np.linalg.norm(system.B)) * float(np.linalg.norm(K))
+            float(_norm_up(system.A)) + 2.0 * float(_norm_up(system.B)) * float(_norm_up(K))
         ) * (1.0 + tol.gamma(2 * n * n + 8))
         tau = math.sqrt(n) * (n + m + 2) * tol.TINY
         rho = (math.sqrt(max(0.0, 1.0 - mu / L)) + delta * math.sqrt(L / p_min)) * (1.0 + 1e-12)
@@ -482,9 +515,9 @@ def ellipsoid_margin(P: FloatArray, level: float, x: FloatArray, error: FloatArr
     with np.errstate(over="ignore", invalid="ignore"):
         quad = float(x @ (P @ x)) + tol.gamma(2 * n + 2) * float(np.abs(x) @ (np.abs(P) @ np.abs(x)))
         quad = max(quad, 0.0) * (1.0 + 4.0 * _U)
-        e = float(np.linalg.norm(np.broadcast_to(np.asarray(error, dtype=np.float64), (n,))))
+        e = float(_norm_up(np.broadcast_to(np.asarray(error, dtype=np.float64), (n,))))
         if e > 0.0:
-            root = (math.sqrt(quad) + math.sqrt(float(np.linalg.norm(P))) * e) * (1.0 + 4.0 * _U)
+            root = (math.sqrt(quad) + math.sqrt(float(_norm_up(P))) * e) * (1.0 + 4.0 * _U)
             quad = root * root * (1.0 + 4.0 * _U)
         out = level - quad - 2.0 * _U * (abs(level) + quad)
     return out if math.isfinite(out) else -math.inf

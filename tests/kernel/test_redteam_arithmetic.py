@@ -493,3 +493,73 @@ def test_circling_bound_allows_each_fit_its_own_slack(monkeypatch):
     assert "circle" in result.reason  # decided by the circle bound, either way
     if result.is_safe:
         assert mp.mpf(result.min_margin) <= allowed - d
+
+
+# --------------------------------------------------------------------------------------
+# lyapunov.py: the LMI re-check in gradual underflow
+# --------------------------------------------------------------------------------------
+def _unstable_subnormal_case():
+    from bbverify.kernel.lyapunov import ConstrainedLinearSystem
+
+    th, g, units = 0.31010671418598235, 1.0000980396310832, 368
+    A = g * np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    system = ConstrainedLinearSystem(A=A, B=np.array([[0.0], [1.0]]), H=np.array([[1.0, 0.0]]),
+                                     h=np.array([1.0]), umax=np.array([1.0]))
+    return system, A
+
+
+@settings(max_examples=150, deadline=None)
+@given(th=st.floats(0.0, 2 * math.pi), grow=st.floats(1e-5, 1e-3), units=st.integers(20, 5000),
+       off=st.floats(-0.3, 0.3))
+def test_an_unstable_loop_never_gets_a_positive_invariance_margin(th, grow, units, off):
+    """lyapunov_bounds: ``lambda_min(P - Acl^T P Acl) > 0`` decides invariance. Attack: an
+    *unstable* closed loop (a rotation scaled by 1 + 1e-5 .. 1e-3: no P can satisfy the
+    LMI, so the exact value is < 0 for every P) with P in gradual underflow, where each
+    product's rounding is absolute and np.linalg.norm squares the entries to 0. Before
+    red team 2 six in 20000 such P got a margin of 5e-324 > 0."""
+    from bbverify.kernel.lyapunov import ConstrainedLinearSystem, lyapunov_bounds
+
+    A = (1.0 + grow) * np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    system = ConstrainedLinearSystem(A=A, B=np.array([[0.0], [1.0]]), H=np.array([[1.0, 0.0]]),
+                                     h=np.array([1.0]), umax=np.array([1.0]))
+    s = units * 2.0**-1074
+    o = math.floor(off * units) * 2.0**-1074
+    P = np.array([[s, o], [o, s]])
+    b = lyapunov_bounds(system, P, np.zeros((1, 2)), 1e-300)
+    assert not (b.invariance > 0.0 and b.p_min > 0.0)
+
+
+def test_the_found_subnormal_lyapunov_certificate_is_not_safe():
+    """check_lyapunov end to end on the case the search found (it was stopped before only
+    by a division by the underflowed |P|_F in the float-iteration factor)."""
+    from bbverify.kernel.lyapunov import LyapunovCertificate, linear_problem, lyapunov_bounds
+
+    system, _ = _unstable_subnormal_case()
+    P = np.array([[368 * 2.0**-1074, 0.0], [0.0, 368 * 2.0**-1074]])
+    assert not (lyapunov_bounds(system, P, np.zeros((1, 2)), 1e-300).invariance > 0.0)
+    cert = LyapunovCertificate(P=P, K=np.zeros((1, 2)), level=1e-300)
+    result = kernel.check(cert, linear_problem(system))
+    assert result.verdict is not Verdict.SAFE
+
+
+@settings(max_examples=300, deadline=None)
+@given(th=st.floats(0.0, 2 * math.pi), ulps=st.integers(1, 64), scale=st.sampled_from([2.0**-900, 2.0**-700, 1.0]),
+       off=st.floats(-0.3, 0.3))
+def test_a_barely_unstable_loop_never_gets_a_positive_invariance_margin(th, ulps, scale, off):
+    """lyapunov_bounds, normal range: the closed loop grows by a few ulps per step (the
+    exact margin is ~-1e-15 of P: pure rounding decides), P of size 1, 2**-700 and
+    2**-900 (there np.linalg.norm squared the entries to 0 and the allowances vanished)."""
+    from bbverify.kernel.lyapunov import ConstrainedLinearSystem, lyapunov_bounds
+
+    g = 1.0 + ulps * tol.UNIT_ROUNDOFF * 2
+    A = g * np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    system = ConstrainedLinearSystem(A=A, B=np.array([[0.0], [1.0]]), H=np.array([[1.0, 0.0]]),
+                                     h=np.array([1.0]), umax=np.array([1.0]))
+    P = scale * np.array([[1.0, off], [off, 1.0]])
+    b = lyapunov_bounds(system, P, np.zeros((1, 2)), 1.0)
+    # exact: Acl is g R with g > 1 (R orthogonal in exact arithmetic up to rounding of cos/sin;
+    # the computed entries give det(A) = g^2 (cos^2 + sin^2) > 1 - 4u... check exactly)
+    Af = [[F(float(v)) for v in row] for row in A]
+    det = Af[0][0] * Af[1][1] - Af[0][1] * Af[1][0]
+    if det > 1:  # |det Acl| > 1: an eigenvalue outside the unit disc, no P satisfies the LMI
+        assert not (b.invariance > 0.0 and b.p_min > 0.0)
