@@ -501,7 +501,7 @@ def test_circling_bound_allows_each_fit_its_own_slack(monkeypatch):
 def _unstable_subnormal_case():
     from bbverify.kernel.lyapunov import ConstrainedLinearSystem
 
-    th, g, units = 0.31010671418598235, 1.0000980396310832, 368
+    th, g = 0.31010671418598235, 1.0000980396310832  # P = 368 * 2**-1074 I (the test)
     A = g * np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
     system = ConstrainedLinearSystem(A=A, B=np.array([[0.0], [1.0]]), H=np.array([[1.0, 0.0]]),
                                      h=np.array([1.0]), umax=np.array([1.0]))
@@ -532,7 +532,11 @@ def test_an_unstable_loop_never_gets_a_positive_invariance_margin(th, grow, unit
 def test_the_found_subnormal_lyapunov_certificate_is_not_safe():
     """check_lyapunov end to end on the case the search found (it was stopped before only
     by a division by the underflowed |P|_F in the float-iteration factor)."""
-    from bbverify.kernel.lyapunov import LyapunovCertificate, linear_problem, lyapunov_bounds
+    from bbverify.kernel.lyapunov import (
+        LyapunovCertificate,
+        linear_problem,
+        lyapunov_bounds,
+    )
 
     system, _ = _unstable_subnormal_case()
     P = np.array([[368 * 2.0**-1074, 0.0], [0.0, 368 * 2.0**-1074]])
