@@ -567,3 +567,51 @@ def test_a_barely_unstable_loop_never_gets_a_positive_invariance_margin(th, ulps
     det = Af[0][0] * Af[1][1] - Af[0][1] * Af[1][0]
     if det > 1:  # |det Acl| > 1: an eigenvalue outside the unit disc, no P satisfies the LMI
         assert not (b.invariance > 0.0 and b.p_min > 0.0)
+
+
+# --------------------------------------------------------------------------------------
+# reach/reachability.py: the speed bound (max_norm_upper)
+# --------------------------------------------------------------------------------------
+def _exact_max_norm_sq(c, G) -> Fraction:
+    """max |x|^2 over the 2-D zonotope Z(c, G), exact over the vertices found by sweeping
+    the support direction between the generators' critical angles (a missed vertex can
+    only lower the value, so the comparison below stays a sound test)."""
+    c = [F(float(v)) for v in c]
+    cols = [(F(float(G[0, j])), F(float(G[1, j]))) for j in range(G.shape[1])
+            if G[0, j] != 0.0 or G[1, j] != 0.0]
+    crit = sorted({math.atan2(float(g1), float(g0)) + s * math.pi / 2 for g0, g1 in cols for s in (-1, 1)})
+    crit = [*crit, crit[0] + 2 * math.pi] if crit else [0.0, 2 * math.pi]
+    best = F(0)
+    for a, b in zip(crit[:-1], crit[1:]):
+        t = 0.5 * (a + b)
+        d = (F(math.cos(t)), F(math.sin(t)))
+        x0, x1 = c
+        for g0, g1 in cols:
+            s = 1 if d[0] * g0 + d[1] * g1 >= 0 else -1
+            x0, x1 = x0 + s * g0, x1 + s * g1
+        best = max(best, x0 * x0 + x1 * x1)
+    return best
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(2, 4), k=st.integers(1, 4), seed=st.integers(0, 2**32 - 1),
+       scale=st.sampled_from([1e-8, 1.0, 1e6]), w=st.sampled_from([0.0, 0.02]), threshold=st.sampled_from([0.0, math.inf]))
+def test_max_norm_upper_is_above_the_exact_speed(n, k, seed, scale, w, threshold):
+    """BlockReachSequence.max_norm_upper: decides the speed limit of every reach step.
+    Attack: tiny and huge scales, both paths (cheap bound, and the vertex enumeration
+    forced by threshold 0). Exact: result^2 >= max |v|^2 over the (sound) agent zonotope."""
+    from reach import Box
+    from reach.reachability import BlockLinearSystem, BlockReachPlan
+
+    rng = np.random.default_rng(seed)
+    system = BlockLinearSystem.double_integrator(0.3, n)
+    G0 = rng.normal(size=(4, 3)) * 0.1 * scale
+    W = None if w == 0 else Box(-w * scale * np.ones(4), w * scale * np.ones(4))
+    seq = BlockReachPlan(system, k, G0, W).propagate(rng.normal(size=4 * n) * 3 * scale,
+                                                     rng.normal(size=(k, 2 * n)) * scale)
+    out = seq.max_norm_upper((2, 3), threshold)
+    for step in range(k + 1):
+        for i in range(n):
+            Z = seq.agent(step, i, (2, 3))
+            want = _exact_max_norm_sq(np.asarray(Z.center), np.asarray(Z.generators))
+            assert F(float(out[step, i])) ** 2 >= want
