@@ -10,6 +10,7 @@ first red-team pass is ``tests/boundary/test_redteam.py``.
 
 from __future__ import annotations
 
+import itertools
 import math
 from fractions import Fraction
 
@@ -582,7 +583,7 @@ def _exact_max_norm_sq(c, G) -> Fraction:
     crit = sorted({math.atan2(float(g1), float(g0)) + s * math.pi / 2 for g0, g1 in cols for s in (-1, 1)})
     crit = [*crit, crit[0] + 2 * math.pi] if crit else [0.0, 2 * math.pi]
     best = F(0)
-    for a, b in zip(crit[:-1], crit[1:]):
+    for a, b in itertools.pairwise(crit):
         t = 0.5 * (a + b)
         d = (F(math.cos(t)), F(math.sin(t)))
         x0, x1 = c
