@@ -39,10 +39,6 @@ def _gather_base(B: int, m: int) -> NDArray[np.intp]:
     return out
 
 
-#: The flip signs by the flip test's outcome (False, True) (read-only).
-_SIGNS = np.array([1.0, -1.0])
-_SIGNS.flags.writeable = False
-
 #: Multipliers (+1, -1) per row: [Wy, Wx] times them is [Wy, -Wx] (exact).
 _PLUS_MINUS = np.array([[1.0], [-1.0]])
 _PLUS_MINUS.flags.writeable = False
@@ -409,9 +405,9 @@ def origin_distance_lower_one(
 
     ``c`` (2,), ``G`` (2, m) C-contiguous (one problem of a batch, e.g. ``G[0]`` of a
     fresh (1, 2, m) array); returns the bound (1,) and the data with a batch axis of
-    one. The same operations as the batched path on the same row layouts (the
-    angular sort, the vertex sums, :func:`vertex_error`, :func:`distance_margin` at
-    the origin), with the per-problem scalars as Python floats (the same IEEE
+    one. The batched path's angular sort and vertex sums on a batch of one, then
+    :func:`vertex_error`, the polygon distance and :func:`distance_margin` at the
+    origin with the per-problem scalars as Python floats (the same IEEE
     operations; a numpy sum of two terms is ``(0 + a) + b``, which keeps the signs
     of zeros the same). The absolute generators are taken once for the vertex error
     and the margin.
@@ -422,34 +418,20 @@ def origin_distance_lower_one(
         lower_b, data_b = origin_distance_lower(c[None, :], G[None, :, :])
         return lower_b, data_b
     m = G.shape[1]
-    gx, gy = G[0], G[1]
-    # The flip test of _canonical_generators (gy < 0, or gy == 0 and gx < 0; a NaN
-    # compares false either way), and ndarray methods rather than the numpy
-    # functions' wrappers: the same operations.
-    sign = _SIGNS.take(((gy < 0.0) | ((gy == 0.0) & (gx < 0.0))).view(np.int8))
-    H = G * sign  # exact (a sign change)
-    order = np.arctan2(H[1], H[0]).argsort(kind="stable")
-    Hs = H.take(order, axis=1)
-    # _vertices on one problem: V[:, 1:m+1] = start + steps includes the top vertex.
-    start = c - Hs.sum(axis=1)
-    steps = Hs.cumsum(axis=1)
-    steps *= 2.0
-    V = np.empty((1, 2, 2 * m))
-    V0 = V[0]
-    np.add(start[:, None], steps, out=V0[:, 1 : m + 1])
-    V0[:, 0] = start
-    np.subtract(V0[:, m : m + 1], steps[:, :-1], out=V0[:, m + 1 :])
+    # The angular sort and the vertex sums of the batched path, on a batch of one.
+    Hs, sign, order = _canonical_generators(G[None, :, :])
+    V = _vertices(c[None, :], Hs)
     aG = np.abs(G)
     r0, r1 = aG.sum(axis=1).tolist()
     total = float(aG.sum())  # the same pairwise sum as np.abs(G).sum(axis=(1, 2))
     c0, c1 = abs(float(c[0])), abs(float(c[1]))
     ve = float(_vertex_error_of(max(c0, c1), max(r0, r1), m))
-    dist, edge, s = _polygon_distance_one(V0, np.zeros(2), ve)
+    dist, edge, s = _polygon_distance_one(V[0], np.zeros(2), ve)
     # distance_margin at q = 0: M = |q|_1 + |c|_1 + 2 sum |g|, each numpy sum of two
     # terms as (0 + a) + b.
     mg = float(_distance_margin_of((0.0 + ((0.0 + c0) + c1)) + 2.0 * total, m))
     lower: NDArray[np.float64] = np.maximum(dist - mg, 0.0)
-    return lower, DistanceData(dist, edge, s, sign[None, :], order[None, :], V)
+    return lower, DistanceData(dist, edge, s, sign, order, V)
 
 
 def vertex_error(c: NDArray[np.float64], G: NDArray[np.float64]) -> NDArray[np.float64]:

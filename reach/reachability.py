@@ -1014,8 +1014,8 @@ class BlockReachSequence:
         directions = np.zeros((lower.shape[0], 2))
         d = _dims_index(tuple(dims))
         every = np.arange(lower.shape[0], dtype=np.intp)
+        gens_cat = self.plan.gens_cat
         for chunk in _chunks(every, first_failure, 256, 4, lead=1):
-            gens_cat = self.plan.gens_cat
             if chunk.size == 1 and gens_cat is not None:
                 # One entry (the lead): tier 1 on Python floats, the same bits.
                 b = int(chunk[0])
@@ -1517,11 +1517,7 @@ class BlockReachSequence:
         if hit is not None:
             ks, ia, ja, hdims, c, data = hit
             if hdims == tuple(dims):
-                if ks.shape[0] == 1:  # the lead entry's batch: no search
-                    found = ks[0] == k and ia[0] == i and ja[0] == j
-                    where = np.zeros(1 if found else 0, dtype=np.intp)
-                else:
-                    where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
+                where = np.nonzero((ks == k) & (ia == i) & (ja == j))[0]
                 if where.size:
                     b = int(where[0])
                     coef: FloatArray = data.coefficients(b, c[b], np.zeros(2))
