@@ -647,44 +647,15 @@ class ReachabilityChecker:
         plant = self._plant
         A, B, E = plant.A, plant.B, plant.E
         states = [np.asarray(x0, dtype=np.float64)]
-        U = np.asarray(U, dtype=np.float64)
-        Wd = np.asarray(Wd, dtype=np.float64)
         with np.errstate(over="ignore", invalid="ignore"):
-            if _dot_is_matmul(A, B, E, states[0], U, Wd):
-                # ndarray.dot on C-contiguous float64 operands is the BLAS gemv call
-                # of ``@`` (the same kernel and arguments, the same bits), with less
-                # dispatch per call.
-                Adot, Bdot = A.dot, B.dot
-                x = states[0]
-                for k in range(upto):
-                    x = Adot(x) + Bdot(U[k])
-                    if E is not None:
-                        x = x + E.dot(Wd[k])
-                    states.append(x)
-            else:
-                for k in range(upto):
-                    out = A @ states[-1] + B @ U[k]
-                    if E is not None:
-                        out = out + E @ Wd[k]
-                    states.append(out)
+            for k in range(upto):
+                out = A @ states[-1] + B @ U[k]
+                if E is not None:
+                    out = out + E @ Wd[k]
+                states.append(out)
         if not np.logical_and.reduce(np.isfinite(states[-1])):
             raise InvalidArgument("replay: the state overflowed to inf or NaN")
         return states
-
-
-def _dot_is_matmul(
-    A: FloatArray, B: FloatArray, E: FloatArray | None, x: FloatArray, U: FloatArray, Wd: FloatArray
-) -> bool:
-    """True when the replay's operands are all C-contiguous float64 (then ``M.dot(v)``
-    and ``M @ v`` make the same BLAS call for a matrix ``M`` and a vector or row
-    ``v``; float64 is checked on the matrices, ``x``, ``U`` and ``Wd`` are float64
-    by construction)."""
-    f8 = np.float64
-    return bool(
-        A.dtype == f8 and B.dtype == f8 and A.flags.c_contiguous and B.flags.c_contiguous
-        and (E is None or (E.dtype == f8 and E.flags.c_contiguous))
-        and x.flags.c_contiguous and U.flags.c_contiguous and Wd.flags.c_contiguous
-    )
 
 
 #: The terminal search's grid of 256 unit directions (read-only, built once).

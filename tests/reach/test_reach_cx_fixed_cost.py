@@ -3,12 +3,11 @@
 A counterexample usually costs one entry through each sample tier and one replay; an
 UNKNOWN terminal usually searches one pair. Those single-entry computations now run
 on fast paths with fewer numpy calls: the pair difference by basic indexing, the
-exact tier's vertices, vertex error and margin in one pass
+exact tier's vertex error and margin in one pass
 (:func:`reach.geometry2d.origin_distance_lower_one`, the box test before the edge
 scaling in ``_polygon_distance_one``), tier 1 of the lead entry on Python floats
-(``BlockReachSequence._tier1_one``), ``min_projection_at`` for one pair, the witness
-lookup of a one-entry batch, the replay through ``ndarray.dot`` (the BLAS call of
-``@``), the terminal arc test of one pair and its distance bound on floats.
+(``BlockReachSequence._tier1_one``), ``min_projection_at`` for one pair, the
+terminal arc test of one pair and its distance bound on floats.
 
 These tests hold every changed function to the implementation it replaced, copied
 below verbatim (apart from the names) as the frozen oracle: the same bits (compared as
@@ -684,9 +683,8 @@ def test_distance_bound_of_one_pair_matches_direction_distance_bound(m, w0, w1):
 @settings(max_examples=100, deadline=None)
 @given(st.data(), SEEDS, st.booleans())
 def test_replay_has_the_former_and_the_plants_bits(data, seed, fortran):
-    """The replay through ``ndarray.dot``: the former states and the plant's own
-    ``step``, bit for bit; non-contiguous commands take the ``@`` path; an overflow
-    is refused as before."""
+    """The replay: the former states and the plant's own ``step``, bit for bit, for
+    C- and Fortran-ordered commands; an overflow is refused as before."""
     rng = np.random.default_rng(seed)
     checker, x, proposal = _scene(data.draw, rng)
     K = proposal.commands.shape[0]
