@@ -35,7 +35,8 @@ machine is shared, so absolute times are noisy; look at medians, tails and ratio
     its look-ahead flew (proposal and terminal tails) and the inference per pair
     query, the two costs per unit of work that do not depend on the decisions; then
     per column the ratio of the largest fleet's cost to the smallest's and the
-    spread (max / min) over all sizes. The copies do not make the work per aircraft
+    spread (max / min) over all sizes, and the widest spread twice: among the
+    costs per unit of work (:data:`UNIT_COLUMNS`) and among all columns. The copies do not make the work per aircraft
     constant: the diverging-flight certificate needs every pair to separate, and an
     aircraft and its copy in another tile fly parallel at the same speed (relative
     velocity ~0, inside the certificate's track and speed cones), so from two copies
@@ -248,6 +249,26 @@ SCALING_COLUMNS = (
 )
 
 
+#: The costs per unit of work that do not follow the decisions (see the module docstring):
+#: the LBC per aircraft-period its look-ahead flew, the DM's check per aircraft-period of
+#: the proposal it flies, the networks per pair query they answered.
+UNIT_COLUMNS = (
+    "LBC us per aircraft-period flown", "DM check us per aircraft-period of the proposal",
+    "ACAS Xu inference us per pair query",
+)
+
+
+def widest_line(label: str, columns: tuple[str, ...], spread: list[float]) -> str:
+    """One summary line: the widest max / min spread among ``columns`` and whether all are within 2x."""
+    values = {c: spread[SCALING_COLUMNS.index(c)] for c in columns}
+    finite = {c: v for c, v in values.items() if math.isfinite(v)}
+    if not finite:
+        return f"widest spread, {label}: no finite values"
+    worst = max(finite, key=finite.__getitem__)
+    return (f"widest spread, {label}: {worst} {finite[worst]:.2f}x; within 2x: "
+            f"{all(v <= 2.0 for v in finite.values())}")
+
+
 def scaling_row(n: int, timings: dict[str, np.ndarray], lengths: list[int], call_periods: list[int],
                 call_queries: list[int]) -> list[float]:
     """The cost columns of one fleet size (see :data:`SCALING_COLUMNS`), medians over steps.
@@ -347,9 +368,9 @@ def part_scaling(sizes: list[int], networks: NetworkSet, steps: int, rounds: int
         for label, r in ((f"ratio {sizes[-1]} / {sizes[0]}", ratio), ("max / min over all sizes", spread)):
             print(f"| {label} | | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | | {r[4]:.2f} / {r[5]:.2f} "
                   f"| {r[6]:.2f} | {r[7]:.2f} | {r[8]:.2f} | | | | |")
-        worst = max(range(len(SCALING_COLUMNS)), key=lambda k: spread[k] if math.isfinite(spread[k]) else 0.0)
-        print(f"\nwidest spread: {SCALING_COLUMNS[worst]} {spread[worst]:.2f}x; within 2x: "
-              f"{all(v <= 2.0 for v in spread if math.isfinite(v))}")
+        print()
+        for label, columns in (("per unit of work", UNIT_COLUMNS), ("all columns", SCALING_COLUMNS)):
+            print(widest_line(label, columns, spread))
 
 
 def main() -> None:

@@ -207,6 +207,7 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
               f"{max(kernel_units) / min(kernel_units):.2f}")
     print(f"  per horizon K, over the fleet sizes: us per agent-step (max / min), the affine fit, the "
           f"per-call floor ({FLOOR_AGENTS} agents, same scene) and the cost above it per agent-step")
+    spreads: dict[str, dict[str, float]] = {"per agent-step": {}, "above the floor": {}}
     for K in sorted({k for _, k in sizes}):
         at_k = [n for n, k in sizes if k == K]
         if len(at_k) < 2:
@@ -222,6 +223,13 @@ def scaling_table(sizes: list[tuple[int, int]], rounds: int) -> None:
                   f"{' '.join(f'{v:.2f}' for v in vals)} us (max / min {vals.max() / vals.min():.2f}); "
                   f"fit {fixed:.2f} ms + {slope * 1e3:.2f} us/agent-step; floor {floor:.2f} ms, above it "
                   f"{' '.join(f'{v:.2f}' for v in above)} us (max / min {above.max() / above.min():.2f})")
+            spreads["per agent-step"][f"{kind} K = {K}"] = float(vals.max() / vals.min())
+            spreads["above the floor"][f"{kind} K = {K}"] = float(above.max() / above.min())
+    for label, by in spreads.items():
+        if by:
+            worst = max(by, key=by.__getitem__)
+            print(f"  widest spread per horizon, {label}: {worst} {by[worst]:.2f}x; within 2x: "
+                  f"{all(v <= 2.0 for v in by.values())}")
     print("  per size, median against median in the same run: unsafe / safe, unknown / safe, kernel / check (safe)")
     for N, K in sizes:
         safe = med[N, K, "safe", "check"]

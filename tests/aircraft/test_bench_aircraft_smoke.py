@@ -25,7 +25,8 @@ def test_bench_aircraft_quick_prints_every_table():
     assert "| ratio 6 / 3 |" in text
     assert "| max / min over all sizes |" in text
     assert "LBC us per aircraft-period flown" in text
-    assert "widest spread:" in text
+    assert "widest spread, per unit of work: " in text
+    assert "widest spread, all columns: " in text
     # Both table rows (deadlines on and off) for the quick fleet.
     assert "| 3 (90,000 ft) | on |" in text
     assert "| 3 (90,000 ft) | off |" in text

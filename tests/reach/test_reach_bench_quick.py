@@ -30,6 +30,8 @@ def test_bench_reach_quick_prints_the_scaling_table():
     per_k = [ln for ln in text.splitlines() if ln.strip().startswith("K = 12") and "floor" in ln]
     assert len(per_k) == 3
     assert all("above it" in ln and "fit" in ln for ln in per_k)
+    for label in ("per agent-step", "above the floor"):
+        assert f"widest spread per horizon, {label}: " in text
     assert "unsafe / safe, unknown / safe, kernel / check" in text
     # One ratio line per size, each with the three ratios.
     for row in ("7 x 12", "14 x 12", "7 x 48"):
