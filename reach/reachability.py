@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -366,6 +367,8 @@ class BlockReachPlan:
         self._pair_cache: dict[tuple[bytes, bytes], FloatArray] = {}
         self._last_pairs: tuple[NDArray[np.intp], NDArray[np.intp], FloatArray] | None = None
         self._group_cache: dict[tuple[int, tuple[tuple[int, ...], ...]], FloatArray] = {}
+        # Per-thread scratch memory of min_projection_at (see scratch()).
+        self._scratch = threading.local()
 
     @staticmethod
     def _initial(initial: Zonotope | Box | ArrayLike, N: int, s: int) -> tuple[FloatArray, FloatArray]:
@@ -519,6 +522,25 @@ class BlockReachPlan:
             self._group_cache[key] = out
         return out
 
+    def scratch(self, rows: int, cols: int) -> FloatArray:
+        """A C-contiguous (rows, cols) float buffer private to the calling thread,
+        reused from call to call (its contents are garbage on entry).
+
+        For the large temporary of :meth:`BlockReachSequence.min_projection_at`
+        (generators x pairs): a fresh array of that size is mapped afresh by the
+        allocator on every call (the heap top is trimmed between checks), about one
+        page fault per 4 KiB, which cost more than the arithmetic. The buffer only
+        holds a product until its sums are taken; nothing read from it outlives the
+        call, and each thread has its own, so results never depend on it.
+        """
+        n = rows * cols
+        buf: FloatArray | None = getattr(self._scratch, "buf", None)
+        if buf is None or buf.shape[0] < n:
+            buf = np.empty(n)
+            self._scratch.buf = buf
+        out: FloatArray = buf[:n].reshape(rows, cols)
+        return out
+
     def pair_matrix(self, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
         """Return the (P, N) incidence matrix with ``+1`` at ``ia[p]`` and ``-1`` at ``ja[p]``.
 
@@ -610,9 +632,22 @@ class BlockReachSequence:
 
     def pair_differences_at(self, k: int, ia: NDArray[np.intp], ja: NDArray[np.intp]) -> FloatArray:
         """Centre differences ``c_i - c_j`` at step k only, shape (s, P) (the same values
-        as ``pair_differences(ia, ja)[k]``)."""
+        as ``pair_differences(ia, ja)[k]``).
+
+        Called again with the same step and the same read-only pair arrays (the
+        checker's terminal guess, then the terminal bounds), the last result (read-only)
+        is reused.
+        """
+        last = self._cache.get("at")
+        if last is not None and last[0] == k and last[1] is ia and last[2] is ja:
+            hit: FloatArray = last[3]
+            return hit
         ck = self.centers_t[k]
-        out: FloatArray = ck[:, ia] - ck[:, ja]
+        # np.take along the pair axis gathers the same entries as ck[:, ia] with a
+        # cheaper inner loop (one contiguous row at a time).
+        out: FloatArray = np.take(ck, ia, axis=1) - np.take(ck, ja, axis=1)
+        if not (np.asarray(ia).flags.writeable or np.asarray(ja).flags.writeable):
+            self._cache["at"] = (k, ia, ja, frozen(out))
         return out
 
     @property
@@ -798,7 +833,11 @@ class BlockReachSequence:
         # one product against the coordinate groups side by side, Gg (dd, R ng), laid
         # out (R ng, P) with the pairs on the contiguous axis, so that the sum over
         # the generators runs across pairs (never a short reduction per pair).
-        T = self.plan.grouped_generators(k, tuple(dims_list)).T @ WT
+        Gg = self.plan.grouped_generators(k, tuple(dims_list))
+        # The product written into per-thread scratch memory: the same matmul (the
+        # same operands, shapes and layouts; only the destination differs), without
+        # faulting in a fresh (R ng, P) array on every call.
+        T = np.matmul(Gg.T, WT, out=self.plan.scratch(Gg.shape[1], P))
         proj = np.abs(T, out=T).reshape(R, -1, P).sum(axis=1)  # (R, P)
         w1 = np.abs(WT).sum(axis=0)  # |w|_1 bounds |w . e| for |e|_inf <= max err
         # seq.margin[k] covers these sums for |w|_1 <= 2; scaled up for longer directions.
@@ -1658,6 +1697,114 @@ def _all_pairs(R: int, N: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDAr
         arr.flags.writeable = False
     return out
 
+#: Partner offsets of the first block of :func:`_sweep_windows` (then doubling).
+_SWEEP_BLOCK = 8
+
+
+@functools.lru_cache(maxsize=32)
+def _sweep_layout(R: int, N: int) -> tuple[NDArray[np.intp], NDArray[np.bool_], NDArray[np.intp]]:
+    """The first block's fixed arrays of :func:`_sweep_windows` for ``R`` rows of ``N``
+    (read-only): ``left`` (R N,), ``N - 1 - t`` partners after flat rank position
+    ``r N + t``; ``past`` (D, R N), offset ``1 + j`` beyond the row's end; ``n_valid``
+    (R N,), the offsets of the block each position has partners for."""
+    D = min(_SWEEP_BLOCK, N - 1)
+    left = np.tile(np.arange(N - 1, -1, -1, dtype=np.intp), R)
+    past = np.arange(1, D + 1, dtype=np.intp)[:, None] > left
+    n_valid = np.minimum(left, D)
+    for arr in (left, past, n_valid):
+        arr.flags.writeable = False
+    return left, past, n_valid
+
+
+def _sweep_windows(
+    slo: FloatArray, shi: FloatArray, stop_rhs: FloatArray, c_stop: float, R: int, N: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp], FloatArray]:
+    """The sweep of :func:`_box_candidates` over rows of ``N`` boxes sorted by their
+    lower x bound: flat rank positions ``r N + t``, ``slo`` and ``shi`` (R N,) the
+    sorted lower and matching upper x bounds, ``stop_rhs`` (R N,) each anchor's stop
+    threshold.
+
+    Anchor t meets its partners t + 1, t + 2, ... in its row and stops at the first
+    partner u with ``fl(slo[u] - shi[t]) * c_stop > stop_rhs[t]``; the partners
+    before the stop (all after t in the row when it never stops) are its candidates.
+
+    Returns ``(flat_t, flat_u, stop_t, stop_xg)``: the candidate (anchor, partner)
+    positions, and the stopped anchors with the x gap ``fl(slo[u] - shi[t])`` at
+    their stop; both ordered by offset ``d = u - t`` first and position second.
+
+    Notes
+    -----
+    This is the loop "for d = 1, 2, ...: every anchor still sweeping tests partner
+    t + d, then stops or records the pair" run a block of offsets at a time (8, then
+    doubling, for the anchors that neither stopped nor ran out of partners), the
+    anchors along the contiguous axis: the same predicate on the same two floats for
+    every (anchor, offset) the loop tests; per anchor the first offset that stops it
+    or lies past its row's end (``argmax`` over the block with a sentinel row), the
+    records before it listed offset-major (``flatnonzero`` over the (offset,
+    anchor) layout) and the stops sorted stably by offset, so that all four arrays
+    are the loop's, element for element and in its order. Tests past an anchor's
+    stop or past its row's end are evaluated too (on padding or the next row's
+    values) but masked out: they decide nothing, and their floating-point warnings
+    are silenced.
+    """
+    empty_i = np.zeros(0, dtype=np.intp)
+    if R * N == 0 or N < 2:
+        return empty_i, empty_i, empty_i, np.zeros(0)
+    RN = R * N
+    left, past1, n_valid1 = _sweep_layout(R, N)
+    # Partners past the last row's end read this padding (masked out).
+    pad = np.concatenate([slo, np.zeros(N)])
+    got_t: list[NDArray[np.intp]] = []
+    got_d: list[NDArray[np.intp]] = []
+    stop_t: list[NDArray[np.intp]] = []
+    stop_xg: list[FloatArray] = []
+    at: NDArray[np.intp] | None = None  # None: every position (the first block)
+    d0, D = 1, min(_SWEEP_BLOCK, N - 1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        while D > 0:
+            offs = np.arange(d0, d0 + D, dtype=np.intp)[:, None]  # (D, 1)
+            if at is None:
+                # Row j is pad[d0 + j : d0 + j + R N]: a strided view, no gather.
+                win: FloatArray = np.ndarray(
+                    shape=(D, RN), dtype=np.float64, buffer=pad, offset=d0 * pad.itemsize,
+                    strides=(pad.itemsize, pad.itemsize),
+                )
+                sh, rhs, lf, past, n_valid = shi, stop_rhs, left, past1, n_valid1
+            else:
+                win = pad[offs + at]
+                sh, rhs, lf = shi[at], stop_rhs[at], left[at]
+                past = offs > lf
+                n_valid = np.minimum(np.maximum(lf - (d0 - 1), 0), D)
+            xg = win - sh  # (D, n)
+            n = xg.shape[1]
+            blocked = np.empty((D + 1, n), dtype=np.bool_)
+            np.greater(xg * c_stop, rhs, out=blocked[:D])
+            blocked[:D] |= past
+            blocked[D] = True  # sentinel: no stop and partners left in later blocks
+            first = blocked.argmax(axis=0)  # first stop or row end; records before it
+            has = first < n_valid  # a stop (not the row's end, not the sentinel)
+            j, i = np.divmod(np.flatnonzero(np.arange(D, dtype=np.intp)[:, None] < first), n)
+            i_s = np.flatnonzero(has)
+            js = first[i_s]
+            by_offset = np.argsort(js, kind="stable")
+            i_s, js = i_s[by_offset], js[by_offset]
+            if at is None:
+                got_t.append(i)
+                stop_t.append(i_s)
+            else:
+                got_t.append(at[i])
+                stop_t.append(at[i_s])
+            got_d.append(j + d0)
+            stop_xg.append(xg[js, i_s])
+            more = first == D  # neither stopped nor out of partners in this block
+            more &= lf >= d0 + D
+            at = more.nonzero()[0] if at is None else at[more]
+            d0 += D
+            D = min(2 * D, N - d0) if at.size else 0
+    ft = np.concatenate(got_t)
+    return ft, ft + np.concatenate(got_d), np.concatenate(stop_t), np.concatenate(stop_xg)
+
+
 def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str) -> PairCandidates:
     """The candidate pairs of boxes ``lo, hi`` (R, N, 2) for per-row thresholds ``thr`` (R,).
 
@@ -1686,31 +1833,10 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
         slo, shi = lox[order], hix[order]
         row_rhs = thr + PRUNE_SLACK * diam.reshape(R, N).max(axis=1)  # (R,)
         stop_rhs = (row_rhs[:, None] + PRUNE_SLACK * diam[order].reshape(R, N)).ravel()
-        c_stop = _DOWN8 * (1.0 - PRUNE_SLACK)
-        # Flat rank positions r N + t of the anchors still sweeping (t < N - 1).
-        at = (base + np.arange(N - 1, dtype=np.intp)[None]).ravel()
-        t_of = np.tile(np.arange(N, dtype=np.intp), R)  # rank within the row
-        got_at: list[NDArray[np.intp]] = []
-        got_d: list[int] = []
-        stop_at: list[NDArray[np.intp]] = []
-        stop_xg: list[FloatArray] = []
-        d = 1
-        while at.size:
-            xg = slo[at + d] - shi[at]
-            stop = xg * c_stop > stop_rhs[at]
-            if stop.any():
-                # Every later partner of a stopped anchor is at least this far.
-                stop_at.append(at[stop])
-                stop_xg.append(xg[stop])
-                at = at[~stop]
-            got_at.append(at)
-            got_d.append(d)
-            d += 1
-            at = at[t_of[at] + d < N]
-        if stop_at:
-            np.minimum.at(floor, np.concatenate(stop_at) // N, np.concatenate(stop_xg) * _DOWN8)
-        flat_t = np.concatenate(got_at) if got_at else np.zeros(0, dtype=np.intp)
-        flat_u = flat_t + np.repeat(np.array(got_d, dtype=np.intp), [g.size for g in got_at])
+        flat_t, flat_u, stop_t, stop_xg = _sweep_windows(slo, shi, stop_rhs, _DOWN8 * (1.0 - PRUNE_SLACK), R, N)
+        if stop_t.size:
+            # Every later partner of a stopped anchor is at least this far.
+            np.minimum.at(floor, stop_t // N, stop_xg * _DOWN8)
         oa, ob = order[flat_t], order[flat_u]
         fa, fb = np.minimum(oa, ob), np.maximum(oa, ob)  # same row: smaller flat = smaller agent
         r = flat_t // N
