@@ -1667,6 +1667,32 @@ def _box_gap_lower(
     return out
 
 
+def _pair_gap_lower(
+    lox: FloatArray, loy: FloatArray, hix: FloatArray, hiy: FloatArray,
+    fa: NDArray[np.intp], fb: NDArray[np.intp],
+) -> FloatArray:
+    """:func:`_box_gap_lower` of the boxes ``fa`` and ``fb`` (indices into the flat
+    bounds ``lox, loy, hix, hiy``): the same operations on the same operands in the
+    same order, gathered one axis at a time and evaluated in place (fewer live
+    temporaries of the pairs' length)."""
+    gx = lox[fb]
+    gx -= hix[fa]
+    t = lox[fa]
+    t -= hix[fb]
+    np.maximum(gx, t, out=gx)
+    np.maximum(gx, 0.0, out=gx)
+    gy = loy[fb]
+    gy -= hiy[fa]
+    np.subtract(loy[fa], hiy[fb], out=t)
+    np.maximum(gy, t, out=gy)
+    np.maximum(gy, 0.0, out=gy)
+    out: FloatArray = np.hypot(gx, gy)
+    np.maximum(gx, gy, out=gx)
+    np.maximum(out, gx, out=out)
+    out *= _DOWN8
+    return out
+
+
 @functools.lru_cache(maxsize=32)
 def _inf_floor(R: int) -> FloatArray:
     """``R`` infinities (read-only): the floor of rows where nothing was pruned."""
@@ -1786,7 +1812,9 @@ def _sweep_windows(
             j, i = np.divmod(np.flatnonzero(np.arange(D, dtype=np.intp)[:, None] < first), n)
             i_s = np.flatnonzero(has)
             js = first[i_s]
-            by_offset = np.argsort(js, kind="stable")
+            # A stable sort's permutation depends only on the key order; small
+            # integer keys (offsets < D) take numpy's radix sort.
+            by_offset = np.argsort(js.astype(np.int16) if D <= 32767 else js, kind="stable")
             i_s, js = i_s[by_offset], js[by_offset]
             if at is None:
                 got_t.append(i)
@@ -1840,9 +1868,16 @@ def _box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method: str
         oa, ob = order[flat_t], order[flat_u]
         fa, fb = np.minimum(oa, ob), np.maximum(oa, ob)  # same row: smaller flat = smaller agent
         r = flat_t // N
-    gap = _box_gap_lower(lox[fa], loy[fa], hix[fa], hiy[fa], lox[fb], loy[fb], hix[fb], hiy[fb])
-    pruned = gap * (1.0 - PRUNE_SLACK) > thr[r] + PRUNE_SLACK * (diam[fa] + diam[fb])
-    if pruned.any():
+    gap = _pair_gap_lower(lox, loy, hix, hiy, fa, fb)
+    # thr_r + PRUNE_SLACK (diam_a + diam_b), evaluated in that order, in place.
+    rhs = diam[fa]
+    rhs += diam[fb]
+    rhs *= PRUNE_SLACK
+    np.add(thr[r], rhs, out=rhs)
+    pruned = gap * (1.0 - PRUNE_SLACK) > rhs
+    if pruned.all():
+        np.minimum.at(floor, r, gap)  # the same entries in the same order as r[pruned]
+    elif pruned.any():
         np.minimum.at(floor, r[pruned], gap[pruned])
     keep = ~pruned
     if brute:
