@@ -522,6 +522,16 @@ class BlockReachPlan:
             self._group_cache[key] = out
         return out
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle and deepcopy state: everything but the per-thread scratch memory."""
+        state = self.__dict__.copy()
+        del state["_scratch"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._scratch = threading.local()
+
     def scratch(self, rows: int, cols: int) -> FloatArray:
         """A C-contiguous (rows, cols) float buffer private to the calling thread,
         reused from call to call (its contents are garbage on entry).

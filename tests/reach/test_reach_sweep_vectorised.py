@@ -451,3 +451,20 @@ def test_perturbed_scenes_have_the_former_results(data, seed, N, K, kind, prune_
         )
     x = x + rng.normal(size=x.shape) * float(rng.choice([0.0, 0.02, 0.3]))
     _check_both(checker, x, proposal)
+
+
+def test_plans_still_pickle_and_copy():
+    """The scratch memory stays out of a plan's pickled or copied state; the copy
+    gets its own and projects to the same bits."""
+    import copy
+    import pickle
+
+    checker, x, proposal = rc.grid_scene(14, 12, "safe")
+    checker.check(x, proposal)
+    plan = checker.spec.plan(12)
+    ia, ja = checker.spec.pairs
+    W = np.random.default_rng(3).normal(size=(ia.size, 2))
+    want = plan.propagate(x, proposal.commands).min_projection_at(12, ia, ja, W, ((0, 1), (2, 3)))
+    for other in (pickle.loads(pickle.dumps(plan)), copy.deepcopy(plan), copy.deepcopy(checker.spec).plan(12)):
+        assert other._scratch is not plan._scratch
+        _same_bits(other.propagate(x, proposal.commands).min_projection_at(12, ia, ja, W, ((0, 1), (2, 3))), want)
