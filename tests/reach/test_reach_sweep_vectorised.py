@@ -23,6 +23,8 @@ margin, counterexample, certificate arrays, the kernel's re-check) on
 from __future__ import annotations
 
 import contextlib
+import copy
+import pickle
 import threading
 from collections.abc import Iterator
 from typing import Any
@@ -456,9 +458,6 @@ def test_perturbed_scenes_have_the_former_results(data, seed, N, K, kind, prune_
 def test_plans_still_pickle_and_copy():
     """The scratch memory stays out of a plan's pickled or copied state; the copy
     gets its own and projects to the same bits."""
-    import copy
-    import pickle
-
     checker, x, proposal = rc.grid_scene(14, 12, "safe")
     checker.check(x, proposal)
     plan = checker.spec.plan(12)
