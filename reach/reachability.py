@@ -1337,8 +1337,15 @@ class BlockReachSequence:
         """
         if method not in ("auto", "sweep", "all"):
             raise InvalidArgument(f"prune_pairs: method must be 'auto', 'sweep' or 'all', got {method!r}")
-        lo, hi = self.position_boxes(dims)
-        alw = self.pruning_allowance(dims)
+        # The samples' and the segments' pruning share the boxes and the allowance:
+        # computed once per sequence and coordinates (read-only, never handed out).
+        key = f"boxes{tuple(int(d) for d in dims)}"
+        hit = self._cache.get(key)
+        if hit is None:
+            lo, hi = self.position_boxes(dims)
+            hit = (frozen(lo), frozen(hi), frozen(self.pruning_allowance(dims)))
+            self._cache[key] = hit
+        lo, hi, alw = hit
         if segments:
             lo = np.minimum(lo[:-1], lo[1:])
             hi = np.maximum(hi[:-1], hi[1:])

@@ -264,10 +264,12 @@ def test_nan_boxes_prune_nothing(monkeypatch):
     shape = (4, 9, 2)
     monkeypatch.setattr(BlockReachSequence, "position_boxes",
                         lambda self, dims: (np.full(shape, np.nan), np.full(shape, np.nan)))
+    seq = _seq(checker, x, proposal.commands)  # a fresh sequence: prune_pairs keeps its boxes
     for method in ("sweep", "all"):
         assert seq.prune_pairs((0, 1), 1.7, method=method).rows.size == 4 * 36
     monkeypatch.undo()
     monkeypatch.setattr(BlockReachSequence, "pruning_allowance", lambda self, dims: np.full(4, np.nan))
+    seq = _seq(checker, x, proposal.commands)
     for method in ("sweep", "all"):
         assert seq.prune_pairs((0, 1), 1.7, method=method).rows.size == 4 * 36
 

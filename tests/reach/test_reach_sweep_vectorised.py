@@ -467,3 +467,25 @@ def test_plans_still_pickle_and_copy():
     for other in (pickle.loads(pickle.dumps(plan)), copy.deepcopy(plan), copy.deepcopy(checker.spec).plan(12)):
         assert other._scratch is not plan._scratch
         _same_bits(other.propagate(x, proposal.commands).min_projection_at(12, ia, ja, W, ((0, 1), (2, 3))), want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data(), SEEDS, st.permutations([((0, 1), False), ((0, 1), True), ((1, 0), False), ((1, 0), True)]))
+def test_prune_pairs_reuses_boxes_per_coordinates(data, seed, calls):
+    """The sequence's shared boxes: any order of sample and segment pruning, on either
+    coordinate order, gives what a fresh sequence gives for that call alone."""
+    rng = np.random.default_rng(seed)
+    checker, x, proposal = _scene(data.draw, rng)
+    plan = checker.spec.plan(proposal.commands.shape[0])
+    seq = plan.propagate(x, proposal.commands)
+    for dims, segments in calls:
+        thr = float(rng.choice([0.5, 1.7, 3.0]))
+        with np.errstate(all="ignore"):
+            got = seq.prune_pairs(dims, thr, segments=segments, method="sweep")
+            fresh = plan.propagate(x, proposal.commands)
+            lo, hi = fresh.position_boxes(dims)
+            alw = fresh.pruning_allowance(dims)
+            if segments:
+                lo, hi, alw = np.minimum(lo[:-1], lo[1:]), np.maximum(hi[:-1], hi[1:]), np.maximum(alw[:-1], alw[1:])
+            want = _old_box_candidates(lo, hi, thr + alw, "sweep")
+        _same_candidates(got, want)
