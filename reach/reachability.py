@@ -1787,8 +1787,9 @@ def _sweep_windows(
     anchor) layout) and the stops sorted stably by offset, so that all four arrays
     are the loop's, element for element and in its order. Tests past an anchor's
     stop or past its row's end are evaluated too (on padding or the next row's
-    values) but masked out: they decide nothing, and their floating-point warnings
-    are silenced.
+    values) but masked out: they decide nothing. The block's floating-point
+    warnings are silenced (those tests could raise warnings the loop never did;
+    the values are the same either way).
     """
     empty_i = np.zeros(0, dtype=np.intp)
     if R * N == 0 or N < 2:
