@@ -347,6 +347,8 @@ class LyapunovBounds:
     inputs: FloatArray
 
 
+#: The smallest positive normal binary64 number.
+_SMALLEST_NORMAL = 2.0**-1022
 #: Below this a computed Euclidean norm may have lost its squares to underflow.
 _NORM_FLOOR = 2.0**-500
 
@@ -394,7 +396,23 @@ def _inverse_form_upper(P: FloatArray, p_low: float, a: FloatArray) -> float:
     Any approximate solution ``y`` of ``P y = a`` gives, with ``r = P y - a``
     (exactly), ``a^T P^{-1} a = y^T P y - 2 y^T r + r^T P^{-1} r``; the three terms
     are bounded from above by their float values plus rounding allowances
-    (``|r_exact - r_float| <= gamma(n + 1) (|P| |y| + |a|)`` elementwise).
+    (``|r_exact - r_float| <= gamma(n + 1) (|P| |y| + |a|) + TINY`` elementwise).
+
+    Notes
+    -----
+    Gradual underflow (red team 3): a rounded product or quotient is
+    ``x (1 + delta) + eta`` with ``|eta| <= 2**-1075``, an *absolute* error that no
+    relative allowance covers. With ``a = (1e-200, 0)`` and ``P = I`` every term
+    underflowed to 0 and the bound was 0 < 1e-400 = the exact value, so a
+    constraint row ``1e-200 x_1 <= 1e-250`` was accepted on the unit ball. The
+    absolute errors are: ``n eta`` per entry of ``P y`` (so of ``r``), which the
+    ``TINY = 2**75 eta`` in ``e_r`` covers; ``n eta (1 + |y|_1)`` in ``y^T P y``
+    (its own dot product, and ``|y|`` times the error of ``P y``), covered by
+    ``TINY (1 + |y|_1)``; ``n eta`` in the dot product of ``cross``, one ``TINY``;
+    and in ``rest`` the square of a tiny norm, which is why ``rest`` is formed as
+    ``x (x / p_low)`` where ``x x`` is not a normal float (a quotient by a small
+    ``p_low`` would otherwise amplify the underflow of ``x x``), plus one ``TINY``.
+    For operands of normal size the added ``TINY`` terms do not change a bit.
     """
     n = P.shape[0]
     try:
@@ -406,10 +424,13 @@ def _inverse_form_upper(P: FloatArray, p_low: float, a: FloatArray) -> float:
     absP = np.abs(P)
     Py = P @ y
     r = Py - a
-    e_r = tol.gamma(n + 1) * (absP @ np.abs(y) + np.abs(a))
-    quad = float(y @ Py) + tol.gamma(2 * n + 2) * float(np.abs(y) @ (absP @ np.abs(y)))
-    cross = 2.0 * float(np.abs(y) @ (np.abs(r) + e_r))
-    rest = (float(_norm_up(r)) + float(_norm_up(e_r))) ** 2 / p_low
+    e_r = tol.gamma(n + 1) * (absP @ np.abs(y) + np.abs(a)) + tol.TINY
+    y1 = float(np.abs(y).sum())
+    quad = (float(y @ Py) + tol.gamma(2 * n + 2) * float(np.abs(y) @ (absP @ np.abs(y)))
+            + tol.TINY * (1.0 + y1))
+    cross = 2.0 * float(np.abs(y) @ (np.abs(r) + e_r)) + tol.TINY
+    x = float(_norm_up(r)) + float(_norm_up(e_r))
+    rest = (x ** 2 / p_low if x * x >= _SMALLEST_NORMAL else x * (x / p_low)) + tol.TINY
     total = (quad + cross + rest) * (1.0 + tol.gamma(4 * n + 8))
     return total if math.isfinite(total) else math.inf
 
@@ -486,7 +507,15 @@ def float_step_factor(system: ConstrainedLinearSystem, P: FloatArray, K: FloatAr
 def _support_margin(P: FloatArray, p_low: float, level: float, a: FloatArray, b: float) -> float:
     """Lower bound of ``b - sqrt(level a^T P^{-1} a)`` (the support of E along ``a``)."""
     q = _inverse_form_upper(P, p_low, a)
-    support = math.sqrt(level * q) * (1.0 + 4.0 * _U) if math.isfinite(q) else math.inf
+    if not math.isfinite(q):
+        support = math.inf
+    elif level * q >= _SMALLEST_NORMAL:
+        support = math.sqrt(level * q) * (1.0 + 4.0 * _U)
+    else:
+        # Red team 3: level * q can underflow (level 1e-300, q 1e-40 gave 0 for the
+        # exact 1e-170). The two square roots are normal (q >= TINY); their product
+        # may be subnormal, whose absolute rounding (a few 2**-1075) TINY covers.
+        support = math.sqrt(level) * math.sqrt(q) * (1.0 + 4.0 * _U) + tol.TINY
     margin = b - support
     return margin - 2.0 * _U * (abs(b) + support) if math.isfinite(margin) else -math.inf
 
@@ -513,7 +542,10 @@ def ellipsoid_margin(P: FloatArray, level: float, x: FloatArray, error: FloatArr
     """
     n = x.shape[0]
     with np.errstate(over="ignore", invalid="ignore"):
-        quad = float(x @ (P @ x)) + tol.gamma(2 * n + 2) * float(np.abs(x) @ (np.abs(P) @ np.abs(x)))
+        # TINY (1 + |x|_1): the absolute rounding of products in gradual underflow (n eta
+        # per entry of P x, times |x|, plus n eta in the dot product; red team 3).
+        quad = (float(x @ (P @ x)) + tol.gamma(2 * n + 2) * float(np.abs(x) @ (np.abs(P) @ np.abs(x)))
+                + tol.TINY * (1.0 + float(np.abs(x).sum())))
         quad = max(quad, 0.0) * (1.0 + 4.0 * _U)
         e = float(_norm_up(np.broadcast_to(np.asarray(error, dtype=np.float64), (n,))))
         if e > 0.0:

@@ -476,6 +476,32 @@ def _reduce(G: FloatArray) -> FloatArray:
     return out
 
 
+def hold_beta(D: FloatArray, magD: FloatArray, G: FloatArray, absG1: FloatArray, F: FloatArray,
+              w: FloatArray) -> FloatArray:
+    """``beta_i`` with ``A_K^T (Z_i - xh_i) ⊆ beta_i W`` for every agent, ``(N,)``.
+
+    ``D`` ``(N, s)`` are the computed centres ``c_i - xh_i`` (within ``u magD``),
+    ``G`` ``(N, s, p)`` the generators, ``absG1 = sum_p |G|``, ``F`` the rounded
+    ``A_K^T`` (within ``u |F|`` per entry) and ``w`` the half-widths of ``W``.
+    ``ext`` bounds the exact support ``|(A_K^T (c - xh))_r| + sum_p |(A_K^T g_p)_r|``
+    from above: the centre's product, the radius's products and sum and the
+    errors of ``D`` and ``F`` all lie inside ``tol.margin`` of the magnitude
+    ``magD |F|^T + absG1 |F|^T + rad`` (chains of at most ``p + s + 8`` terms; the
+    ``TINY`` there covers underflow). The quotient by ``w`` and the maximum lose at
+    most ``u`` relative, or ``2**-1075`` absolute in underflow; the factor
+    ``1 + 4 u`` covers the first, and the caller's ``(1 + beta) (1 + 4 u)`` the second.
+
+    Soundness: result >= the exact ``max_r sup |(A_K^T e)_r| / w_r`` over ``e in Z_i - xh_i``.
+    """
+    s = D.shape[1]
+    ce = D @ F.T
+    rad = np.abs(np.einsum("rs,nsp->nrp", F, G)).sum(axis=2)
+    mag = magD @ np.abs(F).T + absG1 @ np.abs(F).T + rad
+    ext = np.abs(ce) + rad + tol.margin(mag, G.shape[2] + s + 8)
+    out: FloatArray = (ext / w).max(axis=1) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    return out
+
+
 def hold_terminal_margins(
     seq: BlockReachSequence, spec: Any, hold: HoldSpec, hset: HoldSet, holds: FloatArray
 ) -> tuple[float, str]:
@@ -622,13 +648,7 @@ def hold_terminal_margins(
                     f"hold: agents ({int(ia[q])}, {int(ja[q])}) not separated between hold steps {t} "
                     f"and {t + 1} (lower bound {seg[t, q]:.6g} <= d_min)")
             worst = min(worst, float(seg.min()) - spec.d_min)
-    # beta_i: A_K^T (Z_i - xh_i) inside beta_i W (interval hull, rounded up).
-    F = hset.powers[T]
-    ce = D @ F.T
-    rad = np.abs(np.einsum("rs,nsp->nrp", F, G)).sum(axis=2)
-    mag = magD @ np.abs(F).T + absG1 @ np.abs(F).T + rad
-    ext = np.abs(ce) + rad + tol.margin(mag, G.shape[2] + s + 8)
-    beta = (ext / hold.w).max(axis=1) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    beta = hold_beta(D, magD, G, absG1, hset.powers[T], hold.w)
     f = (1.0 + beta) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)  # (N,)
     zero = np.zeros((N, dirs.shape[0]))
     speed_f = _max_norm_up(zero, f[:, None] * hset.support_velocity, sec)

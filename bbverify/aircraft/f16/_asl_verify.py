@@ -41,6 +41,7 @@ __all__ = [
     "AslCheck",
     "certified_lambda_min",
     "imatmul",
+    "scale_pow2",
     "sub_boxes",
     "verify_asl_proof",
 ]
@@ -69,6 +70,22 @@ def _sdn(x: float) -> float:
 
 def _sup(x: float) -> float:
     return math.nextafter(x, _INF)
+
+
+def scale_pow2(x: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Enclosure ``[lo, hi]`` of the exact products ``x * f`` for powers of two ``f``.
+
+    The product by a power of two is exact unless it leaves the normal range: a
+    nonzero product below the smallest normal float (subnormal, or 0 by underflow)
+    carries an absolute rounding error (red team 3), so there the result is moved
+    one ulp outward (ulp = 2**-1074 >= that error). Exact zeros stay exact; an
+    overflow gives an infinite bound, which every caller rejects.
+
+    Soundness: lo <= x * f <= hi, elementwise.
+    """
+    y = x * f
+    inexact = (np.abs(y) < np.finfo(np.float64).tiny) & (x != 0.0)
+    return np.where(inexact, _dn(y), y), np.where(inexact, _up(y), y)
 
 
 def imatmul(
@@ -409,8 +426,9 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:
             kinks += 1
         jlo, jhi = _jac(xd)
         # scaled Jacobian D^-1 J D (exact: powers of two)
-        sj_lo = jlo * scale[None, :] / scale[:, None]
-        sj_hi = jhi * scale[None, :] / scale[:, None]
+        ratio = scale[None, :] / scale[:, None]  # exact: a ratio of powers of two
+        sj_lo = scale_pow2(jlo, ratio)[0]
+        sj_hi = scale_pow2(jhi, ratio)[1]
         pj_lo, pj_hi = imatmul(p, p, sj_lo, sj_hi)
         m_lo = -_up(_up(pj_hi + pj_hi.T) + _up(two_c * p))
         m_hi = -_dn(_dn(pj_lo + pj_lo.T) + _dn(two_c * p))
@@ -422,12 +440,12 @@ def verify_asl_proof(data: Mapping[str, Any]) -> AslCheck:
         ):
             out.failures.append("internal: interval evaluation lost its type")
             break
-        g_psi = np.maximum(g_psi, psi_dot.gmag() * scale)
+        g_psi = np.maximum(g_psi, scale_pow2(psi_dot.gmag(), scale)[1])
         if not vn0.lo > 0.0:
             out.failures.append("north ground speed at heading 0 not positive on B")
             break
         delta = (ve0 / vn0).atan()
-        g_del = np.maximum(g_del, delta.gmag() * scale)
+        g_del = np.maximum(g_del, scale_pow2(delta.gmag(), scale)[1])
         del_max = max(del_max, delta.mag())
         spd = (vn0 * vn0 + ve0 * ve0).sqrt()
         spd_lo, spd_hi = min(spd_lo, spd.lo), max(spd_hi, spd.hi)
