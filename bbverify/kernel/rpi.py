@@ -77,6 +77,8 @@ __all__ = [
     "check_hold_reach_certificate",
     "disturbance_covered",
     "double_integrator_step",
+    "hold_beta",
+    "hold_points_at_rest",
     "hold_terminal_margins",
     "split_hold_commands",
     "verify_hold_set",
@@ -557,6 +559,9 @@ def hold_terminal_margins(
     K = seq.horizon
     pos, vel = list(spec.position_dims), list(spec.velocity_dims)
     holds = np.asarray(holds, dtype=np.float64)
+    why = hold_points_at_rest(spec.system.A, holds, spec.position_dims)
+    if why:
+        return -math.inf, why
     continuous = spec.separation == "continuous"
     hi = lo = dt = 0.0
     if continuous:
@@ -775,6 +780,33 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
     where = "at and between samples" if spec.separation == "continuous" else "at the samples"
     return CheckResult.safe(cert, min(margin, term),
                             f"kernel: prefix reach sets and the RPI hold terminal re-derived (separation {where})")
+
+
+def hold_points_at_rest(A: FloatArray, holds: FloatArray, position_dims: tuple[int, int] = (0, 1)) -> str:
+    """'' when every hold point ``xh_i = (h_i, 0)`` is a rest point of the agent, ``A xh_i = xh_i``.
+
+    THM-RPI's hold phase rests on ``e_{t+1} = A_K e_t + w_t`` for ``e = x - xh``, which
+    holds exactly when ``A xh = xh`` (then ``x+ = A x - B K e + w`` gives
+    ``e+ = A_K e + (A xh - xh) + w``). The double integrator satisfies it for every
+    ``h``; any other ``A`` the problem may declare (with ``separation="samples"``
+    nothing else tests the structure of ``A``) must too. Red team 3: with the
+    positions leaking (``A_pp = 0.9``) seven agents held 3.5 apart on a circle were
+    certified while the model itself contracts them to 1.39 < d_min = 1.7. Exact:
+    ``fractions.Fraction``.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    s = A.shape[0]
+    pos = list(position_dims)
+    Af = _frac_matrix(A)
+    for i, h in enumerate(np.asarray(holds, dtype=np.float64)):
+        xh = [Fraction(0)] * s
+        for d, v in zip(pos, h):
+            xh[d] = Fraction(float(v))
+        for r in range(s):
+            if sum((Af[r][d] * xh[d] for d in pos), Fraction(0)) != xh[r]:
+                return (f"hold: the hold point of agent {i} is not a rest point of the agent's dynamics "
+                        f"(A xh != xh in row {r}); THM-RPI needs e+ = A_K e + w")
+    return ""
 
 
 def disturbance_covered(spec: Any, hold: HoldSpec) -> str:

@@ -160,7 +160,8 @@ def test_a_subnormal_state_just_outside_the_ellipsoid_is_not_proved_inside():
     level = float(quad)
     if F(level) >= quad:
         level = math.nextafter(level, 0.0)
-    assert 0.0 < level and F(level) < quad
+    assert 0.0 < level
+    assert F(level) < quad
     assert lyap.ellipsoid_margin(np.eye(2), level, x) < 0.0
 
 
@@ -263,13 +264,68 @@ def test_hold_beta_bounds_the_exact_extent(seed, s, p, c_exp, g_exp, f_exp, w_ex
         assert not np.all(f <= 1e300)
 
 
+def _hold_scene_with_leak(leak: float, radius: float):
+    """The robots' hold checker (separation at the samples) on a model whose positions
+    leak by ``leak`` per step, and a hold-only certificate: seven agents at rest on
+    their hold points on a circle of ``radius`` (neighbours 0.87 radius apart)."""
+    import dataclasses
+
+    from bbverify.kernel import Problem
+    from bbverify.robots import uncertain
+    from bbverify.robots.model import RobotParams
+    from reach.reachability import BlockLinearSystem
+
+    c = uncertain.uncertain_checker(RobotParams(), "disturbance", "samples")
+    spec, hold = c.spec, c.hold
+    N = spec.system.n_agents
+    A = np.array(spec.system.A, dtype=float)
+    A[0, 0] = A[1, 1] = leak
+    spec2 = dataclasses.replace(spec, system=BlockLinearSystem(A, spec.system.B, n_agents=N))
+    problem = Problem(c.plant, c.problem.spec, extra={"reach": spec2, "hold": hold},
+                      command_spec=c.problem.command_spec)
+    ang = 2 * np.pi * np.arange(N) / N
+    H = radius * np.stack([np.cos(ang), np.sin(ang)], 1)
+    P = len(spec.pairs[0])
+    cert = rpi.HoldReachCertificate(
+        x0=np.hstack([H, np.zeros((N, 2))]).reshape(-1), commands=np.append(H.reshape(-1), 1.0)[None],
+        separation_method=np.zeros((1, P), dtype=np.int8), separation_directions=np.zeros((1, P, 2)),
+        margins=np.zeros(1))
+    return problem, cert, A, spec.system.B, hold.gain, H, spec.d_min
+
+
+@pytest.mark.parametrize(("leak", "radius"), [(1.0, 5.0), (0.9, 4.0)])
+def test_a_hold_point_that_is_no_rest_point_is_not_certified(leak, radius):
+    """THM-RPI's hold phase needs ``A xh = xh`` (then ``e+ = A_K e + w``). The kernel
+    tested the double-integrator structure only for the between-samples bound, so with
+    ``separation="samples"`` and positions leaking (A_pp = 0.9) it certified seven
+    agents held 3.5 apart while the model itself, flown without any disturbance,
+    draws them to 1.39 < d_min = 1.7 (the hole). Ground truth: the model's own
+    iteration. With the double integrator (leak 1.0, a wider circle) it is SAFE."""
+    problem, cert, A, B, K, H, d_min = _hold_scene_with_leak(leak, radius)
+    result = kernel.check(cert, problem)
+    X = np.hstack([H, np.zeros_like(H)])
+    XH = X.copy()
+    for _ in range(2000):
+        X = X @ A.T + (-(X - XH) @ K.T) @ B.T
+    n = H.shape[0]
+    closest = min(float(np.hypot(*(X[i, :2] - X[j, :2]))) for i in range(n) for j in range(i + 1, n))
+    if leak == 1.0:
+        assert result.verdict is Verdict.SAFE
+        assert closest > d_min
+    else:
+        assert closest < d_min  # the model is unsafe from this certificate's state
+        assert result.verdict is not Verdict.SAFE
+        assert "rest point" in result.reason
+
+
 def test_hold_beta_with_zero_extent_and_t_zero_is_still_an_upper_bound():
     """E = 0 (a point reach set on the hold point) and T = 0 (F = I): beta is >= 0
     and finite, never negative (a computed 0 is the exact 0 here plus TINY)."""
     D = np.zeros((1, 4))
     G = np.zeros((1, 4, 0))
     beta = rpi.hold_beta(D, np.zeros((1, 4)), G, np.zeros((1, 4)), np.eye(4), np.full(4, 1e-3))
-    assert beta.shape == (1,) and 0.0 <= beta[0] < 1e-290
+    assert beta.shape == (1,)
+    assert 0.0 <= beta[0] < 1e-290
 
 
 def test_hold_beta_with_nan_or_inf_input_is_not_finite():
@@ -362,8 +418,9 @@ def _scaled_field(proof, w):
     return [t.xd[i] / mpmath.mpf(float(proof["scale"][i])) for i in range(13)], t
 
 
-def _scaled_jacobian(proof, w, h=mpmath.mpf("1e-18")):
+def _scaled_jacobian(proof, w):
     """D^-1 J D at x = xhat + D w by central differences (50 digits: error ~1e-30)."""
+    h = mpmath.mpf("1e-18")
     J = mpmath.matrix(13, 13)
     for j in range(13):
         wp = list(w)
@@ -477,7 +534,8 @@ def test_scale_pow2_encloses_the_exact_product(x, k):
     # the hole the helper closes: an odd subnormal multiple times 1/2 is not exact
     y = 3 * 2.0**-1074
     lo, hi = _asl_verify.scale_pow2(np.array([y]), np.array([0.5]))
-    assert F(float(lo[0])) <= F(y) / 2 <= F(float(hi[0])) and lo[0] < hi[0]
+    assert F(float(lo[0])) <= F(y) / 2 <= F(float(hi[0]))
+    assert lo[0] < hi[0]
 
 
 @pytest.fixture(scope="module")
@@ -525,7 +583,7 @@ def test_the_equilibrium_lies_in_e_with_zero_heading_rate_and_track_offset(proof
     the stored box E, has q = 0 (to the Newton residual), the lateral derivatives,
     the heading rate and the east ground speed are exactly 0 there, and
     ||x* - xhat||_P <= e_P."""
-    z, t, resid = equilibrium
+    z, _t, resid = equilibrium
     with _mp_model():
         assert resid < mpmath.mpf("1e-30")
         for i in range(13):
@@ -536,7 +594,8 @@ def test_the_equilibrium_lies_in_e_with_zero_heading_rate_and_track_offset(proof
         t0 = _terms(proof, z0)
         for i in _asl_field.LATERAL:
             assert t0.xd[i] == 0
-        assert t0.psi_dot == 0 and t0.ve0 == 0
+        assert t0.psi_dot == 0
+        assert t0.ve0 == 0
         w = [(z[i] - mpmath.mpf(float(proof["xhat"][i]))) / mpmath.mpf(float(proof["scale"][i])) for i in range(13)]
         wv = mpmath.matrix(w)
         ep = mpmath.sqrt((wv.T * _mp_matrix(proof["P"]) * wv)[0])
@@ -699,3 +758,33 @@ def test_krawczyk_and_lateral_zero_steps_use_exact_zeros(proof):
         t = _terms(proof, z)
         zeros = all(t.xd[i].lo == 0.0 and t.xd[i].hi == 0.0 for i in _asl_field.LATERAL)
         assert zeros is (q_iv is not None)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), spread=st.sampled_from([1e-6, 1e-3, 1.0]), psi=st.floats(-10.0, 10.0))
+def test_the_fleets_straight_code_flies_the_proved_field(proof, seed, spread, psi):
+    """The theorem's use in ``certificates.py``: the fleet's STRAIGHT code (BANK_HOLD at
+    bank 0 with the fleet's set points) is the field THM-ASL is proved for, bit for
+    bit on the 13 reduced derivatives, and the model's (pn', pe') is (vn0, ve0) turned
+    by psi (so the ground track is psi + atan(ve0 / vn0), the proof's chi)."""
+    from bbverify.aircraft import fleet
+    from bbverify.aircraft.f16 import _kernels
+
+    fm = fleet.FleetModel(waypoints=np.zeros((1, 2)))
+    modes, params = fm.autopilot_arrays(np.array([[fleet.STRAIGHT]]))
+    rng = np.random.default_rng(seed)
+    z = np.array(proof["xhat"]) + spread * np.array(proof["scale"]) * rng.normal(size=13) * 20.0
+    x16 = np.zeros(16)
+    x16[list(asl.REDUCED_INDICES)] = z
+    x16[asl._PSI] = psi
+    out = np.empty((1, 16))
+    _kernels.closed_loop_batch(x16.reshape(1, 16).copy(), modes[0], params[0], 0, 0, out)
+    t = _terms(proof, [float(v) for v in z])
+    assert np.array_equal(out[0, list(asl.REDUCED_INDICES)], np.array(t.xd))
+    assert fm.h_set == proof["h_cmd"]
+    assert fm.v_set == proof["v_cmd"]
+    assert fm.model == "morelli"
+    pn, pe = t.vn0 * math.cos(psi) - t.ve0 * math.sin(psi), t.vn0 * math.sin(psi) + t.ve0 * math.cos(psi)
+    assert abs(out[0, 9] - pn) <= 1e-12 * 1000.0
+    assert abs(out[0, 10] - pe) <= 1e-12 * 1000.0
+    assert abs(out[0, 5] - t.psi_dot) <= 1e-15 * (1.0 + abs(t.psi_dot))
