@@ -190,9 +190,19 @@ def _matmul(a: Matrix, b: Matrix) -> Matrix:
             for i in range(len(a))]
 
 
+def _float_or_inf(q: Fraction) -> float:
+    """``float(q)`` (correctly rounded), or +-inf where ``|q|`` is beyond the binary64 range."""
+    try:
+        return float(q)
+    except OverflowError:
+        return math.inf if q > 0 else -math.inf
+
+
 def _up(q: Fraction) -> float:
-    """The smallest float >= q (q finite)."""
-    f = float(q)
+    """The smallest float >= q (q finite; inf beyond the binary64 range)."""
+    f = _float_or_inf(q)
+    if not math.isfinite(f):
+        return f
     return f if Fraction(f) >= q else math.nextafter(f, math.inf)
 
 
@@ -263,8 +273,14 @@ def verify_hold_set(
     Fw = np.empty((N, 3, 2, s))
     for t in range(max(N, T) + 1):
         KP = _matmul(Kf, power)
-        F = np.array([[float(v) for v in row] for row in power])
-        FK = np.array([[float(v) for v in row] for row in KP])
+        F = np.array([[_float_or_inf(v) for v in row] for row in power])
+        FK = np.array([[_float_or_inf(v) for v in row] for row in KP])
+        if not (np.isfinite(F).all() and np.isfinite(FK).all()):
+            # Red team 3: a Fraction beyond the float range raised OverflowError, which
+            # the guard reported as a malformed *certificate*; it is the problem's hold mode.
+            result = f"hold: A_K^{t} or K A_K^{t} leaves the binary64 range (the hold mode cannot be checked)"
+            hold._cache["set"] = (key, result)
+            return result
         if t <= T:
             powers[t] = F
             input_powers[t] = FK
@@ -278,7 +294,7 @@ def verify_hold_set(
             bad = [r for r in range(s) if not rows[r] <= alpha * w[r]]
             if bad:
                 result = (f"hold: A_K^{N} W is not inside {hold.alpha:g} W (row {bad[0]}: "
-                          f"{float(rows[bad[0]]):.6g} > {float(alpha * w[bad[0]]):.6g})")
+                          f"{_float_or_inf(rows[bad[0]]):.6g} > {_float_or_inf(alpha * w[bad[0]]):.6g})")
                 hold._cache["set"] = (key, result)
                 return result
         power = _matmul(AK, power)
@@ -286,6 +302,10 @@ def verify_hold_set(
         arr.flags.writeable = False
     om = np.array([_up(scale * o) for o in omega])
     ou = np.array([_up(scale * o) for o in omega_u])
+    if not (np.isfinite(om).all() and np.isfinite(ou).all()):
+        result = "hold: the hull of Omega or K Omega leaves the binary64 range (w too large)"
+        hold._cache["set"] = (key, result)
+        return result
     om.flags.writeable = False
     ou.flags.writeable = False
     # h_{F_t}(d) = sum_{j<t} sum_c |d . F_j[:, c]| w_c, cumulative over j. The inner
@@ -797,6 +817,8 @@ def hold_points_at_rest(A: FloatArray, holds: FloatArray, position_dims: tuple[i
     A = np.asarray(A, dtype=np.float64)
     s = A.shape[0]
     pos = list(position_dims)
+    if np.array_equal(A[:, pos], np.eye(s)[:, pos]):
+        return ""  # A's position columns are unit columns: A xh = xh for every h (exactly)
     Af = _frac_matrix(A)
     for i, h in enumerate(np.asarray(holds, dtype=np.float64)):
         xh = [Fraction(0)] * s

@@ -318,6 +318,20 @@ def test_a_hold_point_that_is_no_rest_point_is_not_certified(leak, radius):
         assert "rest point" in result.reason
 
 
+def test_a_hold_mode_beyond_the_float_range_is_a_clear_reason_not_a_malformed_certificate():
+    """w near the float maximum, or an unstable A_K iterated past 1e308: the exact
+    Fraction bounds do not fit a float. Before, ``float(Fraction)`` raised
+    OverflowError, which the kernel's guard reported as a malformed *certificate*."""
+    dt = 0.3
+    A = np.array([[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    B = np.array([[0, 0], [0, 0], [dt, 0], [0, dt]])
+    K = np.array([[2.0 / 9.0, 0, 1, 0], [0, 2.0 / 9.0, 0, 1]])
+    huge_w = rpi.HoldSpec(gain=K, w=np.full(4, 1e308), terms=40, alpha=0.5, transient=10)
+    assert "binary64" in rpi.verify_hold_set(huge_w, A, B)
+    unstable = rpi.HoldSpec(gain=-100 * K, w=np.ones(4), terms=400, alpha=0.5, transient=300)
+    assert "binary64" in rpi.verify_hold_set(unstable, A, B)
+
+
 def test_hold_beta_with_zero_extent_and_t_zero_is_still_an_upper_bound():
     """E = 0 (a point reach set on the hold point) and T = 0 (F = I): beta is >= 0
     and finite, never negative (a computed 0 is the exact 0 here plus TINY)."""
