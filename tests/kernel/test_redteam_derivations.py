@@ -332,6 +332,41 @@ def test_a_hold_mode_beyond_the_float_range_is_a_clear_reason_not_a_malformed_ce
     assert "binary64" in rpi.verify_hold_set(unstable, A, B)
 
 
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), s=st.integers(2, 4), p=st.integers(0, 5), c_exp=st.integers(-1000, 900),
+       g_exp=st.integers(-1074, 900), f_exp=st.integers(-40, 40), cancel=st.booleans())
+def test_transient_supports_bound_the_exact_supports(seed, s, p, c_exp, g_exp, f_exp, cancel):
+    """The transient's supports (``rpi._supports``, the same derivation as beta for
+    ``t < T``): for every template direction ``d``, ``sum_p |d . R g_p| <= r`` and
+    ``|d . (yc - R (c - xh))| <= ec`` exactly, ``R`` any exact matrix the float rows
+    round, with cancelling rows and tiny to huge scales."""
+    C, XH, G, Fl, rng = _beta_inputs(seed, s, p, c_exp, g_exp, f_exp, cancel)
+    rows = np.stack([Fl[:2], Fl[1:3] if s > 2 else Fl[::-1][:2]])  # (T=2, 2, s)
+    M = 6
+    theta = 2.0 * np.pi * np.arange(M) / M
+    dirs = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    with np.errstate(all="ignore"):
+        D = C - XH
+        magD = np.abs(C) + np.abs(XH)
+        absG1 = np.abs(G).sum(axis=2)
+        yc, r, ec = rpi._supports(rows, D, G, magD, absG1, dirs)
+    if not (np.isfinite(yc).all() and np.isfinite(r).all() and np.isfinite(ec).all()):
+        return
+    for t in range(2):
+        R = _exact_matrix_near(rows[t], rng)
+        for n in range(2):
+            e = [F(float(C[n, j])) - F(float(XH[n, j])) for j in range(s)]
+            Re = [sum((R[q][j] * e[j] for j in range(s)), F(0)) for q in range(2)]
+            Rg = [[sum((R[q][j] * F(float(G[n, j, k])) for j in range(s)), F(0)) for q in range(2)]
+                  for k in range(p)]
+            for kk in range(M):
+                d = (F(float(dirs[kk, 0])), F(float(dirs[kk, 1])))
+                rad = sum((abs(d[0] * g[0] + d[1] * g[1]) for g in Rg), F(0))
+                assert rad <= F(float(r[t, n, kk]))
+                cen = abs(d[0] * (F(float(yc[t, n, 0])) - Re[0]) + d[1] * (F(float(yc[t, n, 1])) - Re[1]))
+                assert cen <= F(float(ec[t, n, kk]))
+
+
 def test_hold_beta_with_zero_extent_and_t_zero_is_still_an_upper_bound():
     """E = 0 (a point reach set on the hold point) and T = 0 (F = I): beta is >= 0
     and finite, never negative (a computed 0 is the exact 0 here plus TINY)."""
