@@ -405,8 +405,9 @@ def _inverse_form_upper(P: FloatArray, p_low: float, a: FloatArray) -> float:
     relative allowance covers. With ``a = (1e-200, 0)`` and ``P = I`` every term
     underflowed to 0 and the bound was 0 < 1e-400 = the exact value, so a
     constraint row ``1e-200 x_1 <= 1e-250`` was accepted on the unit ball. The
-    absolute errors are: ``n eta`` per entry of ``P y`` (so of ``r``), which the
-    ``TINY = 2**75 eta`` in ``e_r`` covers; ``n eta (1 + |y|_1)`` in ``y^T P y``
+    absolute errors are: ``n eta`` per entry of ``P y`` (so of ``r``), which one
+    ``TINY = 2**75 eta`` per entry of ``e_r`` covers (added as scalars: ``2 TINY |y|_1``
+    in ``cross``, ``n TINY`` in the norm); ``n eta (1 + |y|_1)`` in ``y^T P y``
     (its own dot product, and ``|y|`` times the error of ``P y``), covered by
     ``TINY (1 + |y|_1)``; ``n eta`` in the dot product of ``cross``, one ``TINY``;
     and in ``rest`` the square of a tiny norm, which is why ``rest`` is formed as
@@ -421,15 +422,17 @@ def _inverse_form_upper(P: FloatArray, p_low: float, a: FloatArray) -> float:
         return math.inf
     if not np.all(np.isfinite(y)):
         return math.inf
-    absP = np.abs(P)
+    absy = np.abs(y)
+    Pa = np.abs(P) @ absy
     Py = P @ y
     r = Py - a
-    e_r = tol.gamma(n + 1) * (absP @ np.abs(y) + np.abs(a)) + tol.TINY
-    y1 = float(np.abs(y).sum())
-    quad = (float(y @ Py) + tol.gamma(2 * n + 2) * float(np.abs(y) @ (absP @ np.abs(y)))
-            + tol.TINY * (1.0 + y1))
-    cross = 2.0 * float(np.abs(y) @ (np.abs(r) + e_r)) + tol.TINY
-    x = float(_norm_up(r)) + float(_norm_up(e_r))
+    # |r_exact - r| <= e_r + TINY elementwise; the TINY parts are added as scalars below
+    # (2 TINY |y|_1 in cross, sqrt(n) TINY <= n TINY in the norm).
+    e_r = tol.gamma(n + 1) * (Pa + np.abs(a))
+    y1 = float(absy.sum())
+    quad = float(y @ Py) + tol.gamma(2 * n + 2) * float(absy @ Pa) + tol.TINY * (1.0 + y1)
+    cross = 2.0 * float(absy @ (np.abs(r) + e_r)) + tol.TINY * (1.0 + 2.0 * y1)
+    x = float(_norm_up(r)) + float(_norm_up(e_r)) + n * tol.TINY
     rest = (x ** 2 / p_low if x * x >= _SMALLEST_NORMAL else x * (x / p_low)) + tol.TINY
     total = (quad + cross + rest) * (1.0 + tol.gamma(4 * n + 8))
     return total if math.isfinite(total) else math.inf
