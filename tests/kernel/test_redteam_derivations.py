@@ -105,8 +105,9 @@ def test_inverse_form_upper_bounds_the_exact_form(n, seed, log_cond, p_exp, a_ex
     """``_inverse_form_upper(P, p_low, a) >= a^T P^-1 a`` exactly, with ``p_low`` the
     kernel's own ``_eig_lower(P)`` (what it is called with), for ill-conditioned P
     (condition up to 1e13) at scales 2**-990 .. 2**990 and ``a`` from subnormal to
-    huge, some entries exactly 0. Attack: the sign of ``bound - exact`` in underflow
-    and at the edge of ``p_low``."""
+    huge, some entries exactly 0; and with ``p_low`` at the edge of its contract (the
+    exact lambda_min, mpmath at 60 digits, rounded down). Attack: the sign of
+    ``bound - exact`` in underflow and at the edge of ``p_low``."""
     P = _spd(n, seed, log_cond, p_exp)
     if not np.all(np.isfinite(P)):
         return
@@ -117,11 +118,19 @@ def test_inverse_form_upper_bounds_the_exact_form(n, seed, log_cond, p_exp, a_ex
     rng = np.random.default_rng(seed + 1)
     a = np.ldexp(rng.normal(size=n), a_exp)
     a[[(zeros >> k) & 1 == 1 for k in range(n)]] = 0.0
-    with np.errstate(all="ignore"):  # as in lyapunov_bounds, its only caller
-        q = lyap._inverse_form_upper(P, p_low, a)
-    if math.isinf(q):
-        return
-    assert F(q) >= _exact_inverse_form(P, a)
+    with mpmath.workdps(60):  # the tightest p_low the contract allows: lambda_min rounded down
+        lam = min(mpmath.eigsy(mpmath.matrix(P.tolist()), eigvals_only=True))
+        edge = float(lam)
+        if mpmath.mpf(edge) > lam:
+            edge = math.nextafter(edge, 0.0)
+    exact = _exact_inverse_form(P, a)
+    for low in (p_low, edge):
+        if not low > 0.0:
+            continue
+        with np.errstate(all="ignore"):  # as in lyapunov_bounds, its only caller
+            q = lyap._inverse_form_upper(P, low, a)
+        if not math.isinf(q):
+            assert F(q) >= exact
 
 
 @settings(max_examples=80, deadline=None)
