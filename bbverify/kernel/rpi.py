@@ -77,6 +77,8 @@ __all__ = [
     "check_hold_reach_certificate",
     "disturbance_covered",
     "double_integrator_step",
+    "hold_beta",
+    "hold_points_at_rest",
     "hold_terminal_margins",
     "split_hold_commands",
     "verify_hold_set",
@@ -188,9 +190,19 @@ def _matmul(a: Matrix, b: Matrix) -> Matrix:
             for i in range(len(a))]
 
 
+def _float_or_inf(q: Fraction) -> float:
+    """``float(q)`` (correctly rounded), or +-inf where ``|q|`` is beyond the binary64 range."""
+    try:
+        return float(q)
+    except OverflowError:
+        return math.inf if q > 0 else -math.inf
+
+
 def _up(q: Fraction) -> float:
-    """The smallest float >= q (q finite)."""
-    f = float(q)
+    """The smallest float >= q (q finite; inf beyond the binary64 range)."""
+    f = _float_or_inf(q)
+    if not math.isfinite(f):
+        return f
     return f if Fraction(f) >= q else math.nextafter(f, math.inf)
 
 
@@ -261,8 +273,14 @@ def verify_hold_set(
     Fw = np.empty((N, 3, 2, s))
     for t in range(max(N, T) + 1):
         KP = _matmul(Kf, power)
-        F = np.array([[float(v) for v in row] for row in power])
-        FK = np.array([[float(v) for v in row] for row in KP])
+        F = np.array([[_float_or_inf(v) for v in row] for row in power])
+        FK = np.array([[_float_or_inf(v) for v in row] for row in KP])
+        if not (np.isfinite(F).all() and np.isfinite(FK).all()):
+            # Red team 3: a Fraction beyond the float range raised OverflowError, which
+            # the guard reported as a malformed *certificate*; it is the problem's hold mode.
+            result = f"hold: A_K^{t} or K A_K^{t} leaves the binary64 range (the hold mode cannot be checked)"
+            hold._cache["set"] = (key, result)
+            return result
         if t <= T:
             powers[t] = F
             input_powers[t] = FK
@@ -276,7 +294,7 @@ def verify_hold_set(
             bad = [r for r in range(s) if not rows[r] <= alpha * w[r]]
             if bad:
                 result = (f"hold: A_K^{N} W is not inside {hold.alpha:g} W (row {bad[0]}: "
-                          f"{float(rows[bad[0]]):.6g} > {float(alpha * w[bad[0]]):.6g})")
+                          f"{_float_or_inf(rows[bad[0]]):.6g} > {_float_or_inf(alpha * w[bad[0]]):.6g})")
                 hold._cache["set"] = (key, result)
                 return result
         power = _matmul(AK, power)
@@ -284,6 +302,10 @@ def verify_hold_set(
         arr.flags.writeable = False
     om = np.array([_up(scale * o) for o in omega])
     ou = np.array([_up(scale * o) for o in omega_u])
+    if not (np.isfinite(om).all() and np.isfinite(ou).all()):
+        result = "hold: the hull of Omega or K Omega leaves the binary64 range (w too large)"
+        hold._cache["set"] = (key, result)
+        return result
     om.flags.writeable = False
     ou.flags.writeable = False
     # h_{F_t}(d) = sum_{j<t} sum_c |d . F_j[:, c]| w_c, cumulative over j. The inner
@@ -476,6 +498,32 @@ def _reduce(G: FloatArray) -> FloatArray:
     return out
 
 
+def hold_beta(D: FloatArray, magD: FloatArray, G: FloatArray, absG1: FloatArray, F: FloatArray,
+              w: FloatArray) -> FloatArray:
+    """``beta_i`` with ``A_K^T (Z_i - xh_i) ⊆ beta_i W`` for every agent, ``(N,)``.
+
+    ``D`` ``(N, s)`` are the computed centres ``c_i - xh_i`` (within ``u magD``),
+    ``G`` ``(N, s, p)`` the generators, ``absG1 = sum_p |G|``, ``F`` the rounded
+    ``A_K^T`` (within ``u |F|`` per entry) and ``w`` the half-widths of ``W``.
+    ``ext`` bounds the exact support ``|(A_K^T (c - xh))_r| + sum_p |(A_K^T g_p)_r|``
+    from above: the centre's product, the radius's products and sum and the
+    errors of ``D`` and ``F`` all lie inside ``tol.margin`` of the magnitude
+    ``magD |F|^T + absG1 |F|^T + rad`` (chains of at most ``p + s + 8`` terms; the
+    ``TINY`` there covers underflow). The quotient by ``w`` and the maximum lose at
+    most ``u`` relative, or ``2**-1075`` absolute in underflow; the factor
+    ``1 + 4 u`` covers the first, and the caller's ``(1 + beta) (1 + 4 u)`` the second.
+
+    Soundness: result >= the exact ``max_r sup |(A_K^T e)_r| / w_r`` over ``e in Z_i - xh_i``.
+    """
+    s = D.shape[1]
+    ce = D @ F.T
+    rad = np.abs(np.einsum("rs,nsp->nrp", F, G)).sum(axis=2)
+    mag = magD @ np.abs(F).T + absG1 @ np.abs(F).T + rad
+    ext = np.abs(ce) + rad + tol.margin(mag, G.shape[2] + s + 8)
+    out: FloatArray = (ext / w).max(axis=1) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    return out
+
+
 def hold_terminal_margins(
     seq: BlockReachSequence, spec: Any, hold: HoldSpec, hset: HoldSet, holds: FloatArray
 ) -> tuple[float, str]:
@@ -531,6 +579,9 @@ def hold_terminal_margins(
     K = seq.horizon
     pos, vel = list(spec.position_dims), list(spec.velocity_dims)
     holds = np.asarray(holds, dtype=np.float64)
+    why = hold_points_at_rest(spec.system.A, holds, spec.position_dims)
+    if why:
+        return -math.inf, why
     continuous = spec.separation == "continuous"
     hi = lo = dt = 0.0
     if continuous:
@@ -622,13 +673,7 @@ def hold_terminal_margins(
                     f"hold: agents ({int(ia[q])}, {int(ja[q])}) not separated between hold steps {t} "
                     f"and {t + 1} (lower bound {seg[t, q]:.6g} <= d_min)")
             worst = min(worst, float(seg.min()) - spec.d_min)
-    # beta_i: A_K^T (Z_i - xh_i) inside beta_i W (interval hull, rounded up).
-    F = hset.powers[T]
-    ce = D @ F.T
-    rad = np.abs(np.einsum("rs,nsp->nrp", F, G)).sum(axis=2)
-    mag = magD @ np.abs(F).T + absG1 @ np.abs(F).T + rad
-    ext = np.abs(ce) + rad + tol.margin(mag, G.shape[2] + s + 8)
-    beta = (ext / hold.w).max(axis=1) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)
+    beta = hold_beta(D, magD, G, absG1, hset.powers[T], hold.w)
     f = (1.0 + beta) * (1.0 + 4.0 * tol.UNIT_ROUNDOFF)  # (N,)
     zero = np.zeros((N, dirs.shape[0]))
     speed_f = _max_norm_up(zero, f[:, None] * hset.support_velocity, sec)
@@ -755,6 +800,35 @@ def check_hold_reach_certificate(cert: HoldReachCertificate, problem: Problem) -
     where = "at and between samples" if spec.separation == "continuous" else "at the samples"
     return CheckResult.safe(cert, min(margin, term),
                             f"kernel: prefix reach sets and the RPI hold terminal re-derived (separation {where})")
+
+
+def hold_points_at_rest(A: FloatArray, holds: FloatArray, position_dims: tuple[int, int] = (0, 1)) -> str:
+    """'' when every hold point ``xh_i = (h_i, 0)`` is a rest point of the agent, ``A xh_i = xh_i``.
+
+    THM-RPI's hold phase rests on ``e_{t+1} = A_K e_t + w_t`` for ``e = x - xh``, which
+    holds exactly when ``A xh = xh`` (then ``x+ = A x - B K e + w`` gives
+    ``e+ = A_K e + (A xh - xh) + w``). The double integrator satisfies it for every
+    ``h``; any other ``A`` the problem may declare (with ``separation="samples"``
+    nothing else tests the structure of ``A``) must too. Red team 3: with the
+    positions leaking (``A_pp = 0.9``) seven agents held 3.5 apart on a circle were
+    certified while the model itself contracts them to 1.39 < d_min = 1.7. Exact:
+    ``fractions.Fraction``.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    s = A.shape[0]
+    pos = list(position_dims)
+    if np.array_equal(A[:, pos], np.eye(s)[:, pos]):
+        return ""  # A's position columns are unit columns: A xh = xh for every h (exactly)
+    Af = _frac_matrix(A)
+    for i, h in enumerate(np.asarray(holds, dtype=np.float64)):
+        xh = [Fraction(0)] * s
+        for d, v in zip(pos, h):
+            xh[d] = Fraction(float(v))
+        for r in range(s):
+            if sum((Af[r][d] * xh[d] for d in pos), Fraction(0)) != xh[r]:
+                return (f"hold: the hold point of agent {i} is not a rest point of the agent's dynamics "
+                        f"(A xh != xh in row {r}); THM-RPI needs e+ = A_K e + w")
+    return ""
 
 
 def disturbance_covered(spec: Any, hold: HoldSpec) -> str:
