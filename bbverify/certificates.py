@@ -196,7 +196,13 @@ def _decode(value: Any) -> Any:
             dtype = value.get("dtype", "float64")
             if not _numeric_dtype(dtype):
                 raise MalformedCertificate(f"certificate: array dtype {dtype!r} is not numeric")
-            arr = np.array(value["__array__"], dtype=dtype)
+            try:
+                # A value that does not fit the declared dtype is malformed, never a
+                # silent inf (numpy only warns on an overflowing float cast).
+                with np.errstate(over="raise", invalid="raise"):
+                    arr = np.array(value["__array__"], dtype=dtype)
+            except FloatingPointError as exc:
+                raise MalformedCertificate(f"certificate: array values do not fit dtype {dtype!r}") from exc
             arr = arr.reshape(value.get("shape", arr.shape))
             arr.flags.writeable = False
             return arr

@@ -9,6 +9,8 @@ repeated here.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -287,6 +289,12 @@ SAVED_ATTACKS = {
     "structured_dtype": '{"kind": "at_rest", "state": {"__array__": [0.0], "dtype": "f8,f8"}, '
                         + _AT_REST + "}",
     "nan_literal": '{"kind": "at_rest", "state": {"__array__": [NaN]}, ' + _AT_REST + "}",
+    # Values that do not fit the declared dtype: never a silent inf or a wrapped integer.
+    "float16_overflow": '{"kind": "at_rest", "state": {"__array__": [1e300], "dtype": "float16"}, '
+                        + _AT_REST + "}",
+    "int8_overflow": '{"kind": "at_rest", "state": {"__array__": [300], "dtype": "int8"}, ' + _AT_REST + "}",
+    "nan_into_int": '{"kind": "at_rest", "state": {"__array__": [NaN], "dtype": "int64"}, ' + _AT_REST + "}",
+    "float_into_int": '{"kind": "at_rest", "state": {"__array__": [1e300], "dtype": "int64"}, ' + _AT_REST + "}",
 }
 
 
@@ -297,8 +305,10 @@ def test_a_hostile_saved_certificate_is_one_line_malformed(attack, tmp_path):
     text = SAVED_ATTACKS[attack]
     path = tmp_path / "cert.json"
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
-    with pytest.raises(MalformedCertificate) as info:
-        load_certificate(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning on the way either
+        with pytest.raises(MalformedCertificate) as info:
+            load_certificate(path)
     assert "\n" not in str(info.value)
 
 
