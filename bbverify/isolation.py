@@ -53,11 +53,12 @@ import struct
 import sys
 import threading
 import time
+import warnings
 import weakref
 from collections.abc import Callable
 from typing import Any
 
-from bbverify import _wire
+from bbverify import _sandbox, _wire
 from bbverify.errors import InvalidArgument, UnsupportedOperation
 
 __all__ = [
@@ -454,7 +455,7 @@ def _watch_parent(fd: int) -> None:
 
 def _worker_main(
     req_fd: int, rep_fd: int, watchdog_fd: int, parent_pid: int, controllers: dict[str, Callable[..., Any]],
-    pdeathsig: bool = True,
+    pdeathsig: bool = True, sandbox: bool = False,
 ) -> None:
     """The body of a forked worker process; never returns (``os._exit``).
 
@@ -465,6 +466,11 @@ def _worker_main(
     watchdog thread that exits when the parent's end of the watchdog pipe closes.
     (Linux sends the parent-death signal when the *thread* that forked exits, so it
     is only armed, ``pdeathsig``, for workers forked by the main thread.)
+    With ``sandbox``, the worker then leaves the parent's session (``setsid``: no
+    controlling terminal, its own process group) and installs the seccomp filter of
+    :mod:`bbverify._sandbox` before it starts any thread or runs any controller; if
+    the kernel refuses the filter the worker exits (every call is then a fault: fail
+    closed, never an unfiltered worker the caller believes filtered).
     Each request ``(seq, name, args)`` is answered by one frame of :mod:`bbverify._wire`.
     """
     global _WORKER_REPLY_FD
@@ -492,6 +498,10 @@ def _worker_main(
             if hi > lo + 1:
                 os.closerange(lo + 1, hi)
         _WORKER_REPLY_FD = rep_fd
+        if sandbox:
+            with contextlib.suppress(OSError):  # already a group leader: keep going
+                os.setsid()
+            _sandbox.install()  # before any thread: threads inherit the filter
         threading.Thread(target=_watch_parent, args=(watchdog_fd,), daemon=True, name="bbverify-watchdog").start()
         while True:
             message = _read_request(req_fd)
@@ -525,7 +535,7 @@ class _WorkerProcess:
 
     __slots__ = ("pid", "rep_r", "req_w", "wd_w")
 
-    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
+    def __init__(self, controllers: dict[str, Callable[..., Any]], sandbox: bool = False) -> None:
         req_r, req_w = os.pipe()
         rep_r, rep_w = os.pipe()
         wd_r, wd_w = os.pipe()
@@ -533,7 +543,7 @@ class _WorkerProcess:
         pdeathsig = threading.current_thread() is threading.main_thread()
         pid = os.fork()
         if pid == 0:  # the child
-            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers, pdeathsig)
+            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers, pdeathsig, sandbox)
         for fd in (req_r, rep_w, wd_r):
             os.close(fd)
         os.set_blocking(req_w, False)  # writes are bounded by the call's deadline
@@ -609,6 +619,20 @@ class ProcessRunner:
     ----------
     controllers
         Name -> callable.
+    sandbox
+        Install the seccomp filter of :mod:`bbverify._sandbox` in the worker (default
+        on): the controllers cannot write files, signal, trace or write the memory of
+        other processes, nor start processes. Where it cannot be installed (not
+        Linux, an unknown architecture, no seccomp) a ``RuntimeWarning`` says so and
+        the runner works without it (:attr:`sandboxed` is False, :attr:`sandbox_reason`
+        says why). ``sandbox=False`` is for controllers that must write files.
+
+    Attributes
+    ----------
+    sandboxed : bool
+        Whether the workers run under the filter.
+    sandbox_reason : str or None
+        Why they do not (None when they do, or when ``sandbox=False``).
 
     Notes
     -----
@@ -632,9 +656,16 @@ class ProcessRunner:
     controller that waits for it hangs, which the deadline then handles).
     """
 
-    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
+    def __init__(self, controllers: dict[str, Callable[..., Any]], sandbox: bool = True) -> None:
         if not hasattr(os, "fork"):
             raise UnsupportedOperation("isolation='process' needs os.fork (POSIX)")
+        if not isinstance(sandbox, bool):
+            raise InvalidArgument(f"sandbox: expected True or False, got {sandbox!r}")
+        self.sandbox_reason = _sandbox.unavailable_reason() if sandbox else None
+        self.sandboxed = sandbox and self.sandbox_reason is None
+        if self.sandbox_reason is not None:
+            warnings.warn(f"isolation='process': the worker runs without its seccomp filter "
+                          f"({self.sandbox_reason})", RuntimeWarning, stacklevel=2)
         self._controllers = dict(controllers)
         self._box: list[_WorkerProcess | None] = [None]
         self._finalizer = weakref.finalize(self, _kill_all, self._box)
@@ -642,7 +673,7 @@ class ProcessRunner:
         self._seq = 0
         self._closed = False
         self.restarts = 0
-        self._box[0] = _WorkerProcess(self._controllers)
+        self._box[0] = _WorkerProcess(self._controllers, self.sandboxed)
 
     @property
     def pid(self) -> int | None:
@@ -653,7 +684,7 @@ class ProcessRunner:
     def _restart(self) -> None:
         _kill_all(self._box)
         self.restarts += 1
-        self._box[0] = _WorkerProcess(self._controllers)
+        self._box[0] = _WorkerProcess(self._controllers, self.sandboxed)
 
     def call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
         """Call controller ``name`` in the worker; hangs, bad frames and crashes restart it."""
