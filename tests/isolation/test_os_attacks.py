@@ -393,6 +393,19 @@ def _open_write(path, mode):
     return np.zeros(1)
 
 
+def _creat(path):
+    if "creat" not in NR:  # aarch64 has none: the same open through openat
+        return os.open(path, os.O_CREAT | os.O_WRONLY | os.O_TRUNC)
+    name = ctypes.create_string_buffer(os.fsencode(path))  # alive until the call returns
+    return libc_syscall(NR["creat"], ctypes.addressof(name), 0o644)
+
+
+def _openat2(path):
+    name = ctypes.create_string_buffer(os.fsencode(path))
+    how = (ctypes.c_uint64 * 3)(0, 0, 0)  # struct open_how: flags, mode, resolve (read-only)
+    return libc_syscall(NR["openat2"], -100, ctypes.addressof(name), ctypes.addressof(how), 24)
+
+
 FILE_ATTACKS = {
     "w": lambda p: _open_write(p, "w"),
     "a": lambda p: _open_write(p, "a"),
@@ -404,10 +417,8 @@ FILE_ATTACKS = {
     "O_TMPFILE": lambda p: os.open(os.path.dirname(p), os.O_TMPFILE | os.O_WRONLY),
     "openat-dirfd": lambda p: os.open(os.path.basename(p), os.O_RDWR,
                                       dir_fd=os.open(os.path.dirname(p), os.O_RDONLY)),
-    "creat": lambda p: libc_syscall(NR["creat"], ctypes.addressof(ctypes.create_string_buffer(os.fsencode(p))), 0o644)
-    if "creat" in NR else os.open(p, os.O_CREAT | os.O_WRONLY | os.O_TRUNC),
-    "openat2": lambda p: libc_syscall(NR["openat2"], -100, ctypes.addressof(ctypes.create_string_buffer(
-        os.fsencode(p))), ctypes.addressof((ctypes.c_uint64 * 3)(0, 0, 0)), 24),
+    "creat": lambda p: _creat(p),
+    "openat2": lambda p: _openat2(p),
     "rename": lambda p: os.rename(p, str(p) + ".moved"),
     "replace": lambda p: os.replace(str(p) + ".evil", p),
     "unlink": lambda p: os.unlink(p),
