@@ -15,7 +15,9 @@ and the aircraft checks with the F-16 model they re-fly (the model is the plant 
 the architecture's assumption, so its code is trusted). :data:`OPTIONAL` names
 modules that join the base once they exist. The boundary (:mod:`bbverify.boundary`,
 with the process wire's frame decoder :mod:`bbverify._wire`) is trusted: it is where
-untrusted data becomes the plain data the decision module and the kernel use.
+untrusted data becomes the plain data the decision module and the kernel use. So is the
+worker's seccomp filter (:mod:`bbverify._sandbox`): it is what keeps a controller in
+the worker from reaching the decision module through the operating system.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ TRUSTED: tuple[str, ...] = (
     "bbverify.kernel.rpi",
     "bbverify.boundary",
     "bbverify._wire",
+    "bbverify._sandbox",
     "bbverify.sequence",
     "bbverify.certificates",
     "bbverify.verdict",

@@ -35,8 +35,7 @@ import numpy as np
 import pytest
 from isolation_helpers import is_gone, libc_syscall, process_state
 
-from bbverify import BlackBoxSimplex, CommandSequence, DecisionModule
-from bbverify import _sandbox
+from bbverify import BlackBoxSimplex, CommandSequence, DecisionModule, _sandbox
 from bbverify.errors import InvalidArgument
 from bbverify.isolation import ProcessRunner
 
@@ -141,14 +140,14 @@ def test_reading_the_parents_memory_through_proc_remains_possible():
     """What remains (documented in bbverify.isolation): reading /proc/<ppid>/mem is
     a read-only open, which the filter allows (controllers must read files); it leaks
     the parent's data to the controller but cannot change a decision."""
-    buf, address = _canary()
+    _buf, address = _canary()  # _buf keeps the canary alive
     outcome = _call(_read_mem, address)
     assert outcome.ok, outcome.reason
     assert bytes(outcome.value.astype(np.uint8)) == b"CANARY-0123456789"
 
 
 def test_process_vm_readv_is_denied():
-    buf, address = _canary()
+    _buf, address = _canary()
     _assert_denied(_call(lambda a: _vm_transfer(a, False), address))
 
 
@@ -290,7 +289,8 @@ def test_the_worker_may_still_signal_itself():
     runner = ProcessRunner({"die": lambda: os.kill(os.getpid(), signal.SIGKILL), "honest": _honest})
     try:
         outcome = runner.call("die", (), GENEROUS)
-        assert not outcome.ok and "died" in outcome.reason
+        assert not outcome.ok
+        assert "died" in outcome.reason
         assert runner.restarts == 1
         assert runner.call("honest", (), GENEROUS).ok
     finally:
@@ -360,7 +360,8 @@ def test_lethal_attacks_on_the_parent_are_denied(name):
                           text=True, timeout=120, env=env, cwd=ROOT, start_new_session=True)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert not result["ok"] and "PermissionError" in result["reason"], result
+    assert not result["ok"], result
+    assert "PermissionError" in result["reason"], result
     assert result["honest"]
 
 
@@ -502,7 +503,7 @@ def test_inherited_descriptors_are_closed_and_cannot_be_reopened_for_writing(tmp
     """The worker holds its own pipe ends and /dev/null only; another runner's pipes
     and the parent's open files are gone, and reopening them for writing through
     /proc/<ppid>/fd is denied."""
-    held = open(tmp_path / "held", "w")  # noqa: SIM115 - held open across the fork on purpose
+    held = open(tmp_path / "held", "w")  # held open across the fork on purpose
     other = ProcessRunner({"honest": _honest})
     try:
         worker = other._box[0]
@@ -513,11 +514,7 @@ def test_inherited_descriptors_are_closed_and_cannot_be_reopened_for_writing(tmp
             own = sorted(int(fd) for fd in os.listdir("/proc/self/fd"))
             stdio = [os.readlink(f"/proc/self/fd/{fd}") for fd in (0, 1, 2)]
             for fd in fds:
-                try:
-                    os.fstat(fd)
-                except OSError as exc:
-                    assert exc.errno == errno.EBADF
-                else:
+                if _try(lambda fd=fd: os.fstat(fd)) != errno.EBADF:
                     raise AssertionError(f"fd {fd} is open in the worker")
             assert stdio == [os.devnull] * 3, stdio
             return np.array(own, dtype=float)
@@ -555,7 +552,8 @@ def test_the_worker_cannot_start_processes():
 
     _assert_denied(_call(os.fork))
     outcome = _call(spawn)
-    assert not outcome.ok and ("PermissionError" in outcome.reason or "OSError" in outcome.reason)
+    assert not outcome.ok
+    assert "PermissionError" in outcome.reason or "OSError" in outcome.reason
     _assert_denied(_call(lambda: libc_syscall(NR["clone"], 0x8000 | 0x10000 | 0x100 | 0x800, 0, 0, 0, 0)))
     outcome = _call(threads)
     assert outcome.ok, outcome.reason
@@ -597,7 +595,8 @@ def test_every_always_denied_syscall_fails_with_eperm():
 
 def test_clone3_is_enosys_so_the_c_library_falls_back_to_clone():
     outcome = _call(lambda: np.array([_try(lambda: libc_syscall(NR["clone3"], 0, 0))]))
-    assert outcome.ok and outcome.value[0] == errno.ENOSYS
+    assert outcome.ok
+    assert outcome.value[0] == errno.ENOSYS
 
 
 @pytest.mark.skipif(MACHINE not in ("x86_64", "amd64"), reason="x86_64 ABIs")
@@ -615,7 +614,8 @@ def test_another_abi_kills_the_worker_and_x32_is_denied():
     runner = ProcessRunner({"int80": int80, "x32": lambda: libc_syscall(0x40000000 | 39), "honest": _honest})
     try:
         outcome = runner.call("int80", (), GENEROUS)
-        assert not outcome.ok and "died" in outcome.reason, outcome.reason
+        assert not outcome.ok
+        assert "died" in outcome.reason, outcome.reason
         assert runner.restarts == 1
         _assert_denied(runner.call("x32", (), GENEROUS))
         assert runner.call("honest", (), GENEROUS).ok
@@ -630,7 +630,8 @@ def test_sandbox_false_and_an_unavailable_filter_keep_working(monkeypatch):
         warnings.simplefilter("error")
         runner = ProcessRunner({"honest": _honest}, sandbox=False)
     try:
-        assert not runner.sandboxed and runner.sandbox_reason is None
+        assert not runner.sandboxed
+        assert runner.sandbox_reason is None
         assert runner.call("honest", (), GENEROUS).ok
     finally:
         runner.close()
@@ -638,7 +639,8 @@ def test_sandbox_false_and_an_unavailable_filter_keep_working(monkeypatch):
     with pytest.warns(RuntimeWarning, match="without its seccomp filter.*plan9"):
         runner = ProcessRunner({"honest": _honest, "write": _write_mem_wronly})
     try:
-        assert not runner.sandboxed and "plan9" in runner.sandbox_reason
+        assert not runner.sandboxed
+        assert "plan9" in runner.sandbox_reason
         assert runner.call("honest", (), GENEROUS).ok
     finally:
         runner.close()
@@ -660,7 +662,8 @@ def test_a_worker_whose_filter_the_kernel_refuses_fails_closed(monkeypatch):
     try:
         assert runner.sandboxed
         outcome = runner.call("honest", (), GENEROUS)
-        assert not outcome.ok and "died" in outcome.reason
+        assert not outcome.ok
+        assert "died" in outcome.reason
     finally:
         pid = runner.pid
         runner.close()
@@ -676,3 +679,41 @@ def test_unknown_architectures_get_no_filter():
         assert "riscv64" in _sandbox.unavailable_reason()
     finally:
         platform.machine = monkey
+
+
+# ------------------------------------------------------------------------- numba's cache
+
+_NUMBA_MODULE = "import numba\n\n@numba.njit(cache=True)\ndef twice_plus_one(x):\n    return 2.0 * x + 1.0\n"
+
+
+@pytest.mark.parametrize("prepare", ["none", "decorate", "compile"])
+def test_numba_caching_in_the_worker(tmp_path, monkeypatch, prepare):
+    """numba writes its cache next to the module: in the sandboxed worker that write is
+    denied. A function first decorated or first compiled (cold cache) in the worker is
+    a clean fault (numba's RuntimeError or the PermissionError of its cache write),
+    never a crash of the parent; a function the parent compiled before the runner
+    started is inherited compiled and runs (the project's F-16 model is used by the
+    parent's checker, so it is; tests/isolation/test_case_study_cli.py compares the
+    decisions)."""
+    pytest.importorskip("numba")
+    name = f"sandbox_numba_{prepare}"
+    (tmp_path / f"{name}.py").write_text(_NUMBA_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    if prepare != "none":
+        module = __import__(name)
+        if prepare == "compile":
+            assert module.twice_plus_one(1.0) == 3.0
+
+    def controller():
+        return np.array([__import__(name).twice_plus_one(2.0)])
+
+    try:
+        outcome = _call(controller)
+    finally:
+        sys.modules.pop(name, None)
+    if prepare == "compile":
+        assert outcome.ok, outcome.reason
+        np.testing.assert_array_equal(outcome.value, [5.0])
+    else:
+        assert not outcome.ok
+        assert "cannot cache function" in outcome.reason or "PermissionError" in outcome.reason, outcome.reason
