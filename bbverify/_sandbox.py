@@ -30,7 +30,10 @@ breakpoint, ``SIGXCPU`` after ``prlimit64`` on the parent), starve it
   ``F_SETOWN_EX``, ``F_SETSIG`` and ``ioctl`` ``FIOSETOWN``, ``SIOCSPGRP``,
   ``TIOCSPGRP``, ``TIOCSTI``, ``TIOCSCTTY`` (signal-on-I/O and terminal job control);
   ``prlimit64``, ``sched_setparam``, ``sched_setscheduler``, ``sched_setaffinity``,
-  ``sched_setattr`` aimed at another process (pid not 0);
+  ``sched_setattr`` aimed at another process (pid not 0); ``socket(AF_UNIX, ...)``
+  (a same-user service on a Unix socket, the user's D-Bus session and its systemd
+  manager, an ssh or gpg agent, would act for the controller outside the filter;
+  ``socketpair`` stays allowed: it reaches nobody);
 * a call from another ABI (``int 0x80`` on x86_64: a different ``arch`` field) kills
   the worker (``SECCOMP_RET_KILL_PROCESS``); x32 calls (``nr | 0x40000000``) are
   denied.
@@ -108,6 +111,8 @@ _SIOCSPGRP = 0x8902
 _TIOCSCTTY = 0x540E
 _TIOCSPGRP = 0x5410
 _TIOCSTI = 0x5412
+#: include/linux/socket.h
+_AF_UNIX = 1
 _CLONE_PARENT = 0x00008000
 _CLONE_THREAD = 0x00010000
 
@@ -137,7 +142,7 @@ class _Arch:
 
 # arch/x86/entry/syscalls/syscall_64.tbl (common/64 entries).
 _X86_64 = {
-    "open": 2, "ioctl": 16, "clone": 56, "fork": 57, "vfork": 58, "kill": 62, "fcntl": 72,
+    "open": 2, "ioctl": 16, "socket": 41, "clone": 56, "fork": 57, "vfork": 58, "kill": 62, "fcntl": 72,
     "truncate": 76, "ftruncate": 77, "rename": 82, "mkdir": 83, "rmdir": 84, "creat": 85,
     "link": 86, "unlink": 87, "symlink": 88, "chmod": 90, "fchmod": 91, "chown": 92,
     "fchown": 93, "lchown": 94, "ptrace": 101, "rt_sigqueueinfo": 129, "utime": 132,
@@ -162,7 +167,7 @@ _AARCH64 = {
     "setxattr": 5, "lsetxattr": 6, "fsetxattr": 7, "removexattr": 14, "lremovexattr": 15,
     "fremovexattr": 16, "fcntl": 25, "utimensat": 88, "ptrace": 117, "sched_setparam": 118,
     "sched_setscheduler": 119, "sched_setaffinity": 122, "kill": 129, "tkill": 130,
-    "tgkill": 131, "rt_sigqueueinfo": 138, "setpriority": 140, "clone": 220,
+    "tgkill": 131, "rt_sigqueueinfo": 138, "setpriority": 140, "socket": 198, "clone": 220,
     "rt_tgsigqueueinfo": 240, "perf_event_open": 241, "prlimit64": 261,
     "open_by_handle_at": 265, "process_vm_readv": 270, "process_vm_writev": 271,
     "sched_setattr": 274, "renameat2": 276, "bpf": 280, "pidfd_send_signal": 424,
@@ -274,6 +279,7 @@ def build_filter(machine: str, own_pid: int) -> bytes:
     prog += _rule_not(nr["tgkill"], 0, own_pid)
     prog += _rule_values(nr["fcntl"], 1, (_F_SETOWN, _F_SETOWN_EX, _F_SETSIG))
     prog += _rule_values(nr["ioctl"], 1, (_FIOSETOWN, _SIOCSPGRP, _TIOCSPGRP, _TIOCSTI, _TIOCSCTTY))
+    prog += _rule_values(nr["socket"], 0, (_AF_UNIX,))
     for name in _PID_ARG0:
         prog += _rule_not(nr[name], 0, 0)
     prog.append(_ret(_RET_ALLOW))

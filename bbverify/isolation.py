@@ -31,6 +31,48 @@ What each mode enforces:
 In-process, a controller shares the decision module's memory: it can rewrite the
 library itself (monkeypatching, ``ctypes``), which no in-process check can stop.
 
+The worker as an operating-system attacker. The worker runs as the same user as the
+decision module. Before any controller runs (and before it starts a thread) it closes
+every inherited descriptor but its three pipe ends (0, 1 and 2 become /dev/null),
+leaves the parent's session and process group (``setsid``), makes itself the
+out-of-memory killer's first choice, and (``sandbox=True``, the default, on Linux
+x86_64 and aarch64) installs the seccomp filter of :mod:`bbverify._sandbox`: writing
+or modifying files, writing or tracing other processes' memory (``/proc/<pid>/mem``
+opened for writing, ``process_vm_writev``, ``ptrace``), signalling any process but
+itself (directly, by pidfd, or by an I/O owner), changing other processes' limits
+or scheduling, starting processes and Unix-socket connections all fail with
+``EPERM``: a ``PermissionError`` in the controller, so a fault and no proposal
+(``tests/isolation/test_os_attacks.py`` attacks each channel). What remains:
+
+- *Reading*. Reads stay allowed (controllers import modules and read data lazily),
+  so a controller can read ``/proc/<ppid>/mem``, ``/proc/<ppid>/environ`` and every
+  file the user can read: a confidentiality leak, not a safety hole (nothing it
+  reads changes a decision). Through ``/proc/<ppid>/fd/<n>`` it can also reopen,
+  read-only, the parent's other pipes: it can consume requests or replies meant for
+  another runner's worker, whose call then times out (a fault: denial of service,
+  never a wrong decision).
+- *Lazy imports and later reads* of the parent see files the worker can no longer
+  write; a process other than the worker (anything the controller started before the
+  filter, i.e. nothing bbverify starts) is outside this runner's reach.
+- *Resources*. CPU, memory and threads are not capped: a worker can slow the machine
+  (its calls are still cut at their deadlines) or use up the user's process limit
+  (``RLIMIT_NPROC`` counts threads), so that the parent cannot start threads or
+  re-fork a worker. TCP/IP sockets stay allowed: a same-user service listening on
+  the network could act for the controller.
+- *Shared memory*. A writable ``MAP_SHARED`` mapping the parent holds at fork time is
+  shared with the worker (bbverify creates none).
+- *numba's cache*. numba writes its cache next to a module: a ``cache=True`` function
+  first decorated or compiled inside the worker is a fault (the cache write is
+  denied); one the parent compiled before the runner started runs (the F-16 model:
+  the parent's checker compiles it).
+- *No filter*. With ``sandbox=False``, on other systems or architectures, or where
+  seccomp is unavailable (then a ``RuntimeWarning`` says so and
+  :attr:`ProcessRunner.sandboxed` is False) none of the above holds beyond the
+  descriptor hygiene. Kernel bugs and side channels are out of scope.
+
+The real answer is a different user (or container, or machine) for the worker: then
+the kernel's permission checks, not a filter list, keep it from the parent.
+
 Two clocks (``clock=``): ``"wall"`` (the default, real time: a call is late when the
 caller has waited ``deadline`` seconds) and ``"cpu"``: a call is late when its worker
 thread has *used* ``deadline`` seconds of CPU time (Linux's per-thread CPU clock), or,
@@ -501,6 +543,10 @@ def _worker_main(
         if sandbox:
             with contextlib.suppress(OSError):  # already a group leader: keep going
                 os.setsid()
+            # The out-of-memory killer takes the worker first (raising one's own
+            # score needs no privilege), not the decision module.
+            with contextlib.suppress(OSError), open("/proc/self/oom_score_adj", "w") as f:
+                f.write("1000")
             _sandbox.install()  # before any thread: threads inherit the filter
         threading.Thread(target=_watch_parent, args=(watchdog_fd,), daemon=True, name="bbverify-watchdog").start()
         while True:
@@ -646,6 +692,10 @@ class ProcessRunner:
       frame and stalls, stops reading requests, or sends garbage or stale frames;
     - exits, signals and segfaults in the worker are faults, followed by a restart;
     - the worker never outlives the parent and holds none of its descriptors;
+    - sandboxed (the default, Linux x86_64/aarch64), the worker cannot write files,
+      write or trace the parent's memory, signal, re-limit or reschedule any other
+      process, start processes, nor reach Unix-socket services (the module docstring
+      lists what remains: reading, resources, TCP/IP);
     - ``close()`` leaves no process, thread or descriptor behind.
 
     What it does not: the DM's checker still runs in the parent (its results and

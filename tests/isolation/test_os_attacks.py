@@ -717,3 +717,27 @@ def test_numba_caching_in_the_worker(tmp_path, monkeypatch, prepare):
     else:
         assert not outcome.ok
         assert "cannot cache function" in outcome.reason or "PermissionError" in outcome.reason, outcome.reason
+
+
+def test_unix_sockets_are_denied_and_the_oom_killer_takes_the_worker_first(tmp_path):
+    """A same-user service on a Unix socket (D-Bus, systemd's user manager, an agent)
+    would act for the controller outside the filter: ``socket(AF_UNIX)`` is denied
+    (``socketpair`` reaches nobody and stays). The worker's OOM score is the highest."""
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    server.bind(str(tmp_path / "service.sock"))
+    server.listen(1)
+    try:
+        def connect(path):
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+                s.connect(path)
+            return np.zeros(1)
+
+        _assert_denied(_call(connect, str(tmp_path / "service.sock")))
+        assert _call(connect, str(tmp_path / "service.sock"), sandbox=False).ok
+        pair = _call(lambda: np.array([float(len(socket.socketpair()))]))
+        assert pair.ok, pair.reason
+        score = _call(lambda: np.array([float(Path("/proc/self/oom_score_adj").read_text())]))
+        assert score.ok
+        assert score.value[0] == 1000.0
+    finally:
+        server.close()
