@@ -741,3 +741,40 @@ def test_unix_sockets_are_denied_and_the_oom_killer_takes_the_worker_first(tmp_p
         assert score.value[0] == 1000.0
     finally:
         server.close()
+
+
+_STOLEN: list[int] = []
+
+
+def _steal_requests(pid, fd):
+    """Reopen, read-only, the parent's write end of another worker's request pipe
+    (allowed: a read-only open) and drain it from a thread."""
+    stolen = os.open(f"/proc/{pid}/fd/{fd}", os.O_RDONLY)
+
+    def drain():
+        while os.read(stolen, 1 << 16):
+            _STOLEN.append(1)
+
+    threading.Thread(target=drain, daemon=True).start()
+    return np.zeros(1)
+
+
+def test_a_worker_stealing_another_workers_requests_causes_faults_only():
+    """What remains (module docstring): a worker can consume another runner's
+    requests through /proc/<ppid>/fd. The victim's calls then time out: faults,
+    never a wrong value."""
+    victim = ProcessRunner({"honest": _honest})
+    thief = ProcessRunner({"steal": _steal_requests})
+    try:
+        worker = victim._box[0]
+        assert worker is not None
+        assert thief.call("steal", (os.getpid(), worker.req_w), GENEROUS).ok
+        outcomes = [victim.call("honest", (), 0.5) for _ in range(5)]
+        for outcome in outcomes:
+            if outcome.ok:
+                np.testing.assert_array_equal(outcome.value, np.ones(2))
+            else:
+                assert "deadline" in outcome.reason or "died" in outcome.reason, outcome.reason
+    finally:
+        thief.close()
+        victim.close()
