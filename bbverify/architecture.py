@@ -169,6 +169,10 @@ class BlackBoxSimplex:
         ``"cpu"`` (the CPU time each call used, so that an offline study's decisions
         do not depend on the machine's load; in-process only, see
         :mod:`bbverify.isolation`). The DM's check has its own (``DecisionModule``).
+    sandbox
+        With ``isolation="process"``: run the worker under its seccomp filter
+        (default; :class:`~bbverify.isolation.ProcessRunner`). ``False`` is for
+        controllers that must write files.
 
     Examples
     --------
@@ -198,6 +202,7 @@ class BlackBoxSimplex:
         isolation: str | None = None,
         spec: SafetySpec | None = None,
         deadline_clock: str = "wall",
+        sandbox: bool = True,
     ) -> None:
         if not isinstance(plant, Plant):
             raise InvalidArgument(f"plant: expected a Plant, got {type(plant).__name__}")
@@ -220,7 +225,7 @@ class BlackBoxSimplex:
             if deadline_clock != "wall":
                 raise InvalidArgument("deadline_clock: a worker process's calls are capped on the wall "
                                       "clock; 'cpu' needs isolation=None")
-            self._runner = ProcessRunner(controllers)
+            self._runner = ProcessRunner(controllers, sandbox=sandbox)
         else:
             raise InvalidArgument(f"isolation: expected None or 'process', got {isolation!r}")
         if spec is not None and not isinstance(spec, SafetySpec):

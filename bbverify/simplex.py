@@ -79,6 +79,9 @@ class ClassicalSimplex:
     isolation
         ``None`` (in-process) or ``"process"`` (a worker process), as for
         :class:`~bbverify.architecture.BlackBoxSimplex`.
+    sandbox
+        With ``isolation="process"``, the worker's seccomp filter (default on), as
+        for :class:`~bbverify.architecture.BlackBoxSimplex`.
 
     Raises
     ------
@@ -109,6 +112,7 @@ class ClassicalSimplex:
         system: ConstrainedLinearSystem,
         ac_deadline: float | None = None,
         isolation: str | None = None,
+        sandbox: bool = True,
     ) -> None:
         if not isinstance(plant, FeedbackModePlant):
             raise InvalidArgument(f"plant: expected a FeedbackModePlant, got {type(plant).__name__}")
@@ -128,7 +132,7 @@ class ClassicalSimplex:
         if isolation is None:
             self._runner: InProcessRunner | ProcessRunner = InProcessRunner({"ac": ac})
         elif isolation == "process":
-            self._runner = ProcessRunner({"ac": ac})
+            self._runner = ProcessRunner({"ac": ac}, sandbox=sandbox)
         else:
             raise InvalidArgument(f"isolation: expected None or 'process', got {isolation!r}")
         self.plant = plant

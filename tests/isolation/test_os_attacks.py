@@ -778,3 +778,25 @@ def test_a_worker_stealing_another_workers_requests_causes_faults_only():
     finally:
         thief.close()
         victim.close()
+
+
+def test_black_box_simplex_passes_sandbox_to_its_runner(tmp_path):
+    from bbverify.demo import demo_system
+
+    bsa0, x0 = demo_system()
+    target = tmp_path / "log.txt"
+
+    def logging_ac(x):
+        with open(target, "a") as f:
+            f.write("called\n")
+        return np.array([0.0])
+
+    for sandbox in (True, False):
+        bsa = BlackBoxSimplex(bsa0.plant, logging_ac, lambda x, z: [z, [0.0]],
+                              DecisionModule(bsa0.dm.checker, CommandSequence(np.zeros((1, 1)))),
+                              isolation="process", ac_deadline=GENEROUS, lbc_deadline=GENEROUS, sandbox=sandbox)
+        with bsa:
+            assert bsa._runner.sandboxed is sandbox
+            trace = bsa.run(x0, 3)
+        assert ("advanced" in trace.sources) is (not sandbox)  # the sandboxed AC's write is a fault
+        assert target.exists() is (not sandbox)
