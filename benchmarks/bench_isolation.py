@@ -23,10 +23,14 @@ Part ``calls``: median and p95 of one ``runner.call`` for
    sequence of 12 commands x 24 entries (288 floats) comes back,
 
 with :class:`~bbverify.isolation.ProcessRunner` (request pickled, reply a data-only
-frame read under the deadline) and :class:`~bbverify.isolation.InProcessRunner`
+frame read under the deadline; with its seccomp filter, the default, and with
+``sandbox=False``) and :class:`~bbverify.isolation.InProcessRunner`
 (with a deadline: a hand-off to a worker thread; without: a direct call), and the
 ratios process / in-process. The machine has 2 shared, noisy cores: the numbers move
 with the load.
+
+Part ``startup``: median and p95 of a worker's start (``ProcessRunner(...)`` and its
+first empty call: fork, set-up, filter, first reply), sandboxed and not, interleaved.
 """
 
 from __future__ import annotations
@@ -129,7 +133,8 @@ def _scene(name: str, steps: int, repeats: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--parts", default="calls,scenes", help="calls, scenes or both")
+    parser.add_argument("--parts", default="calls,scenes", help="calls, scenes, startup (comma-separated)")
+    parser.add_argument("--starts", type=int, default=60, help="worker starts per mode (part startup)")
     parser.add_argument("--calls", type=int, default=2000)
     parser.add_argument("--steps", type=int, default=10,
                         help="steps per mode, scene and repeat (robots: <= 10, before the rejection)")
@@ -141,16 +146,40 @@ def main() -> None:
         scenes(args.scenes.split(","), args.steps, args.repeats)
     if "calls" in parts:
         calls(args.calls)
+    if "startup" in parts:
+        startup(args.starts)
+
+
+def startup(n_starts: int) -> None:
+    times: dict[bool, list[float]] = {True: [], False: []}
+    for i in range(2 * n_starts):
+        sandbox = i % 2 == 0
+        t0 = time.perf_counter()
+        runner = ProcessRunner({"empty": _empty}, sandbox=sandbox)
+        try:
+            outcome = runner.call("empty", (), 10.0)
+            times[sandbox].append(time.perf_counter() - t0)
+        finally:
+            runner.close()
+        if not outcome.ok:
+            raise SystemExit(f"startup: {outcome.reason}")
+    print(f"worker start to first reply, {n_starts} starts each, interleaved (milliseconds)")
+    for sandbox in (True, False):
+        t = np.asarray(times[sandbox]) * 1e3
+        print(f"  sandbox={sandbox!s:<5}  median {np.median(t):7.2f}  p95 {np.percentile(t, 95):7.2f}")
+    print(f"ratio sandboxed / unsandboxed (medians): {np.median(times[True]) / np.median(times[False]):.2f}x")
 
 
 def calls(n_calls: int) -> None:
     controllers = {"empty": _empty, "robot": _robot}
     runners = {
         "process (deadline 1 s)": ProcessRunner(controllers),
+        "process, no sandbox (1 s)": ProcessRunner(controllers, sandbox=False),
         "in-process (deadline 1 s)": InProcessRunner(controllers),
         "in-process (no deadline)": InProcessRunner(controllers),
     }
-    deadlines = {"process (deadline 1 s)": 1.0, "in-process (deadline 1 s)": 1.0, "in-process (no deadline)": None}
+    deadlines = {"process (deadline 1 s)": 1.0, "process, no sandbox (1 s)": 1.0, "in-process (deadline 1 s)": 1.0,
+                 "in-process (no deadline)": None}
     results: dict[tuple[str, str], tuple[float, float]] = {}
     try:
         for call, cargs in (("empty", ()), ("robot", (STATE,))):
@@ -165,8 +194,8 @@ def calls(n_calls: int) -> None:
         print(f"{call:<8} {label:<28} {med:9.1f} {p95:9.1f}")
     for call in ("empty", "robot"):
         proc = results[(call, "process (deadline 1 s)")][0]
-        for base in ("in-process (deadline 1 s)", "in-process (no deadline)"):
-            print(f"ratio {call}: process / {base}: {proc / results[(call, base)][0]:.1f}x")
+        for base in ("process, no sandbox (1 s)", "in-process (deadline 1 s)", "in-process (no deadline)"):
+            print(f"ratio {call}: process / {base}: {proc / results[(call, base)][0]:.2f}x")
 
 
 if __name__ == "__main__":
