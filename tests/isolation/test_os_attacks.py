@@ -41,11 +41,20 @@ from bbverify.isolation import ProcessRunner
 
 LINUX = sys.platform.startswith("linux")
 MACHINE = platform.machine().lower()
-pytestmark = [
-    pytest.mark.skipif(not hasattr(os, "fork"), reason="process isolation needs fork"),
-    pytest.mark.skipif(not LINUX or _sandbox.unavailable_reason() is not None,
-                       reason=f"the seccomp filter is unavailable here: {_sandbox.unavailable_reason()}"),
-]
+
+
+@pytest.fixture(autouse=True)
+def _needs_the_filter(request):
+    """Every test here but the filter-program ones (which interpret the BPF program
+    in Python, so they run everywhere) needs fork and a working seccomp filter."""
+    if request.node.name.startswith("test_filter_program"):
+        return
+    if not hasattr(os, "fork"):
+        pytest.skip("process isolation needs fork")
+    reason = _sandbox.unavailable_reason()
+    if reason is not None:
+        pytest.skip(f"the seccomp filter is unavailable here: {reason}")
+
 NR = _sandbox.ARCHES["x86_64" if MACHINE in ("x86_64", "amd64") else "aarch64"].nr
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -800,3 +809,101 @@ def test_black_box_simplex_passes_sandbox_to_its_runner(tmp_path):
             trace = bsa.run(x0, 3)
         assert ("advanced" in trace.sources) is (not sandbox)  # the sandboxed AC's write is a fault
         assert target.exists() is (not sandbox)
+
+
+# --------------------------------------------- the filter program, interpreted in Python
+
+_RET_KILL, _RET_ALLOW = 0x80000000, 0x7FFF0000
+
+
+def _eperm() -> int:
+    return 0x00050000 | errno.EPERM
+
+
+def _run_bpf(program: bytes, nr: int, arch: int, args: tuple[int, ...]) -> int:
+    """A classic-BPF interpreter for the instructions the filter uses (LD ABS W,
+    JEQ/JGE/JSET K, RET K) on a ``struct seccomp_data``; anything else fails."""
+    import struct as st
+
+    data = st.pack("<iIQ6Q", nr, arch, 0, *args)
+    insns = [st.unpack_from("=HBBI", program, 8 * i) for i in range(len(program) // 8)]
+    acc, pc = 0, 0
+    while True:
+        code, jt, jf, k = insns[pc]
+        if code == 0x20:  # BPF_LD | BPF_W | BPF_ABS
+            (acc,) = st.unpack_from("<I", data, k)
+            pc += 1
+        elif code == 0x06:  # BPF_RET | BPF_K
+            return k
+        elif code in (0x15, 0x35, 0x45):  # BPF_JMP | JEQ / JGE / JSET, K
+            hit = acc == k if code == 0x15 else acc >= k if code == 0x35 else bool(acc & k)
+            pc += 1 + (jt if hit else jf)
+        else:
+            raise AssertionError(f"unexpected BPF instruction {code:#x}")
+
+
+def _expected(machine: str, pid: int, nr: int, arch: int, args: tuple[int, ...]) -> int:
+    """The policy of bbverify._sandbox's docstring, written out independently."""
+    table = _sandbox.ARCHES[machine]
+    if arch != table.audit:
+        return _RET_KILL
+    if machine == "x86_64" and nr >= 0x40000000:
+        return _eperm()
+    names = {v: n for n, v in table.nr.items()}
+    name = names.get(nr)
+    low = [a & 0xFFFFFFFF for a in args]
+    write = 0o1 | 0o2 | 0o100 | 0o1000 | 0o2000
+    denied = (
+        name in _sandbox._ALWAYS
+        or (name == "open" and low[1] & write)
+        or (name == "openat" and low[2] & write)
+        or (name == "clone" and (not low[0] & 0x10000 or low[0] & 0x8000))
+        or (name in ("kill", "tgkill") and low[0] != pid)
+        or (name == "fcntl" and low[1] in (8, 10, 15))
+        or (name == "ioctl" and low[1] in (0x8901, 0x8902, 0x5410, 0x5412, 0x540E))
+        or (name == "socket" and low[0] == 1)
+        or (name in _sandbox._PID_ARG0 and low[0] != 0)
+    )
+    if name == "clone3":
+        return 0x00050000 | errno.ENOSYS
+    return _eperm() if denied else _RET_ALLOW
+
+
+_INTERESTING_ARGS = [0, 1, 2, 8, 10, 15, 0o100, 0o1000, 0o2000, 0x10000, 0x18000, 0x8000, 0x5410, 0x8901,
+                     0x11, 4242, 2**32 + 4242, 2**32, 2**63, 2**64 - 1]
+
+
+def test_filter_program_matches_the_policy_on_every_listed_call():
+    """Both architectures, every named call, arguments chosen at the rules' edges
+    (including values whose high 32 bits are set: the kernel reads ints as 32 bits)."""
+    for machine, table in _sandbox.ARCHES.items():
+        program = _sandbox.build_filter(machine, 4242)
+        assert len(program) // 8 < 4096
+        for nr in [*table.nr.values(), 0, 1, 3, 39, 63, 231, 500, 0x40000000 | 257, 2**31 - 1]:
+            for i in range(6):
+                for value in _INTERESTING_ARGS:
+                    args = tuple(value if j == i else 0 for j in range(6))
+                    got = _run_bpf(program, nr, table.audit, args)
+                    assert got == _expected(machine, 4242, nr, table.audit, args), (machine, nr, args)
+        for other in (0x40000003, 0xC000003E, 0xC00000B7, 0):  # i386, the other 64-bit one, none
+            if other != table.audit:
+                assert _run_bpf(program, 257, other, (0,) * 6) == _RET_KILL
+
+
+def test_filter_program_agrees_with_the_policy_on_random_calls():
+    hypothesis = pytest.importorskip("hypothesis")
+    strategies = pytest.importorskip("hypothesis.strategies")
+    programs = {m: _sandbox.build_filter(m, 4242) for m in _sandbox.ARCHES}
+    word = strategies.one_of(strategies.sampled_from(_INTERESTING_ARGS), strategies.integers(0, 2**64 - 1))
+
+    @hypothesis.settings(max_examples=400, database=None, deadline=None)
+    @hypothesis.given(
+        machine=strategies.sampled_from(sorted(_sandbox.ARCHES)),
+        nr=strategies.one_of(strategies.integers(0, 600), strategies.integers(0, 2**31 - 1)),
+        args=strategies.tuples(*[word] * 6),
+    )
+    def check(machine, nr, args):
+        audit = _sandbox.ARCHES[machine].audit
+        assert _run_bpf(programs[machine], nr, audit, args) == _expected(machine, 4242, nr, audit, args)
+
+    check()
