@@ -33,7 +33,7 @@ library itself (monkeypatching, ``ctypes``), which no in-process check can stop.
 
 The worker as an operating-system attacker. The worker runs as the same user as the
 decision module. Before any controller runs (and before it starts a thread) it closes
-every inherited descriptor but its three pipe ends (0, 1 and 2 become /dev/null),
+every inherited descriptor but its three channel ends (0, 1 and 2 become /dev/null),
 leaves the parent's session and process group (``setsid``), makes itself the
 out-of-memory killer's first choice, and (``sandbox=True``, the default, on Linux
 x86_64 and aarch64) installs the seccomp filter of :mod:`bbverify._sandbox`: writing
@@ -46,11 +46,11 @@ or scheduling, starting processes and Unix-socket connections all fail with
 
 - *Reading*. Reads stay allowed (controllers import modules and read data lazily),
   so a controller can read ``/proc/<ppid>/mem``, ``/proc/<ppid>/environ`` and every
-  file the user can read: a confidentiality leak, not a safety hole (nothing it
-  reads changes a decision). Through ``/proc/<ppid>/fd/<n>`` it can also reopen,
-  read-only, the parent's other pipes: it can consume requests or replies meant for
-  another runner's worker, whose call then times out (a fault: denial of service,
-  never a wrong decision).
+  file the user can read, including, read-only through ``/proc/<ppid>/fd/<n>``, the
+  files the parent has open: a confidentiality leak, not a safety hole (nothing it
+  reads changes a decision). The runners' channels are Unix socket pairs, not pipes,
+  because /proc reopens a pipe (read-only, past the filter) and a worker could then
+  drain another runner's requests; a socket it does not reopen.
 - *Lazy imports and later reads* of the parent see files the worker can no longer
   write; a process other than the worker (anything the controller started before the
   filter, i.e. nothing bbverify starts) is outside this runner's reach.
@@ -437,7 +437,7 @@ class InProcessRunner:
 _LEN = struct.Struct("<Q")
 #: Bytes of one request (parent -> worker); requests are the DM's own data.
 _MAX_REQUEST = 1 << 30
-#: The reply pipe's descriptor inside a worker process (None elsewhere). Exposed for
+#: The reply channel's descriptor inside a worker process (None elsewhere). Exposed for
 #: the hostile-controller library (bbverify.testing.hostile), which writes partial
 #: frames to it; hostile code could find the descriptor in /proc/self/fd anyway.
 _WORKER_REPLY_FD: int | None = None
@@ -487,7 +487,7 @@ def _read_request(fd: int) -> Any:
 
 
 def _watch_parent(fd: int) -> None:
-    """Exit the worker when the parent's end of the watchdog pipe closes (it died)."""
+    """Exit the worker when the parent's end of the watchdog channel closes (it died)."""
     try:
         while os.read(fd, 1):
             pass
@@ -501,11 +501,11 @@ def _worker_main(
 ) -> None:
     """The body of a forked worker process; never returns (``os._exit``).
 
-    Detaches from everything of the parent's but its three pipe ends: every other
+    Detaches from everything of the parent's but its three channel ends: every other
     descriptor is closed and fds 0, 1, 2 point to /dev/null (so a supervisor that
     waits for the parent's stdout to close is not held up by the worker). The
     worker dies with its parent: ``PR_SET_PDEATHSIG`` on Linux, and everywhere a
-    watchdog thread that exits when the parent's end of the watchdog pipe closes.
+    watchdog thread that exits when the parent's end of the watchdog channel closes.
     (Linux sends the parent-death signal when the *thread* that forked exits, so it
     is only armed, ``pdeathsig``, for workers forked by the main thread.)
     With ``sandbox``, the worker then leaves the parent's session (``setsid``: no
@@ -524,7 +524,7 @@ def _worker_main(
             os._exit(0)
         # The user's Ctrl-C is the parent's to handle (it then closes the runner).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        # A parent started with a closed stdio descriptor may have handed us a pipe
+        # A parent started with a closed stdio descriptor may have handed us a channel
         # end as 0, 1 or 2: move it clear of the /dev/null redirection first.
         import fcntl  # POSIX only, like fork: imported here so that Windows imports bbverify
 
@@ -576,15 +576,28 @@ def _max_fd() -> int:
         return 65536
 
 
+def _channel() -> tuple[int, int]:
+    """A one-way byte channel ``(read_fd, write_fd)``, like ``os.pipe()`` but a Unix
+    socket pair shut down the other way: a socket cannot be reopened through
+    ``/proc/<pid>/fd/<n>`` (a pipe can, read-only even under the worker's filter), so
+    a controller in one worker cannot drain or read another runner's channels."""
+    import socket  # stdlib; here so that importing bbverify does not load it
+
+    reader, writer = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+    reader.shutdown(socket.SHUT_WR)
+    writer.shutdown(socket.SHUT_RD)
+    return reader.detach(), writer.detach()
+
+
 class _WorkerProcess:
-    """One forked worker: its pid and the parent's ends of its three pipes."""
+    """One forked worker: its pid and the parent's ends of its three channels."""
 
     __slots__ = ("pid", "rep_r", "req_w", "wd_w")
 
     def __init__(self, controllers: dict[str, Callable[..., Any]], sandbox: bool = False) -> None:
-        req_r, req_w = os.pipe()
-        rep_r, rep_w = os.pipe()
-        wd_r, wd_w = os.pipe()
+        req_r, req_w = _channel()
+        rep_r, rep_w = _channel()
+        wd_r, wd_w = _channel()
         parent_pid = os.getpid()
         pdeathsig = threading.current_thread() is threading.main_thread()
         pid = os.fork()
@@ -608,7 +621,7 @@ class _WorkerProcess:
         return self.pid is not None
 
     def kill(self) -> None:
-        """SIGKILL, reap, close the pipes (idempotent)."""
+        """SIGKILL, reap, close the channels (idempotent)."""
         for name in ("req_w", "rep_r", "wd_w"):
             fd = getattr(self, name)
             if fd >= 0:
@@ -654,12 +667,13 @@ class ProcessRunner:
     and restarted (``restarts`` counts them), and the call is a fault. Without a
     deadline a call waits until the worker answers or dies.
 
-    The worker holds only its own pipe ends (no other descriptor of the parent, and
+    The worker holds only its own channel ends (one-way Unix socket pairs, which
+    unlike pipes cannot be reopened through /proc; no other descriptor of the parent, and
     /dev/null as stdin, stdout and stderr) and dies with the parent: by
     ``PR_SET_PDEATHSIG`` on Linux for workers started from the main thread (Linux
     delivers that signal when the *thread* that forked exits, so a worker started
     from another thread relies on the watchdog alone), and everywhere when the
-    parent's end of a watchdog pipe closes.
+    parent's end of a watchdog channel closes.
 
     Parameters
     ----------
@@ -774,7 +788,7 @@ class ProcessRunner:
         return CallOutcome(False, reason=f"{name} raised {frame.message}")
 
     def close(self) -> None:
-        """Kill the worker process and close its pipes (idempotent; later calls raise)."""
+        """Kill the worker process and close its channels (idempotent; later calls raise)."""
         with self._lock:
             self._closed = True
             self._finalizer()

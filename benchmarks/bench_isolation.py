@@ -23,8 +23,9 @@ Part ``calls``: median and p95 of one ``runner.call`` for
    sequence of 12 commands x 24 entries (288 floats) comes back,
 
 with :class:`~bbverify.isolation.ProcessRunner` (request pickled, reply a data-only
-frame read under the deadline; with its seccomp filter, the default, and with
-``sandbox=False``) and :class:`~bbverify.isolation.InProcessRunner`
+frame read under the deadline; with its seccomp filter, the default, with
+``sandbox=False``, and as before red team 4: no filter and ``os.pipe`` channels
+instead of Unix socket pairs) and :class:`~bbverify.isolation.InProcessRunner`
 (with a deadline: a hand-off to a worker thread; without: a direct call), and the
 ratios process / in-process. The machine has 2 shared, noisy cores: the numbers move
 with the load.
@@ -36,6 +37,7 @@ first empty call: fork, set-up, filter, first reply), sandboxed and not, interle
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,6 +46,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bbverify import isolation
 from bbverify.isolation import InProcessRunner, ProcessRunner
 
 STATE = np.linspace(0.0, 1.0, 48)
@@ -170,15 +173,27 @@ def startup(n_starts: int) -> None:
     print(f"ratio sandboxed / unsandboxed (medians): {np.median(times[True]) / np.median(times[False]):.2f}x")
 
 
+def _pipe_runner(controllers: dict) -> ProcessRunner:
+    """The runner as it was before red team 4: os.pipe channels, no filter."""
+    channel = isolation._channel
+    isolation._channel = os.pipe
+    try:
+        return ProcessRunner(controllers, sandbox=False)
+    finally:
+        isolation._channel = channel
+
+
 def calls(n_calls: int) -> None:
     controllers = {"empty": _empty, "robot": _robot}
     runners = {
         "process (deadline 1 s)": ProcessRunner(controllers),
         "process, no sandbox (1 s)": ProcessRunner(controllers, sandbox=False),
+        "process, pipes, no sandbox": _pipe_runner(controllers),
         "in-process (deadline 1 s)": InProcessRunner(controllers),
         "in-process (no deadline)": InProcessRunner(controllers),
     }
-    deadlines = {"process (deadline 1 s)": 1.0, "process, no sandbox (1 s)": 1.0, "in-process (deadline 1 s)": 1.0,
+    deadlines = {"process (deadline 1 s)": 1.0, "process, no sandbox (1 s)": 1.0, "process, pipes, no sandbox": 1.0,
+                 "in-process (deadline 1 s)": 1.0,
                  "in-process (no deadline)": None}
     results: dict[tuple[str, str], tuple[float, float]] = {}
     try:
@@ -194,7 +209,8 @@ def calls(n_calls: int) -> None:
         print(f"{call:<8} {label:<28} {med:9.1f} {p95:9.1f}")
     for call in ("empty", "robot"):
         proc = results[(call, "process (deadline 1 s)")][0]
-        for base in ("process, no sandbox (1 s)", "in-process (deadline 1 s)", "in-process (no deadline)"):
+        for base in ("process, no sandbox (1 s)", "process, pipes, no sandbox", "in-process (deadline 1 s)",
+                     "in-process (no deadline)"):
             print(f"ratio {call}: process / {base}: {proc / results[(call, base)][0]:.2f}x")
 
 

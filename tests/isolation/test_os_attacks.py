@@ -531,8 +531,7 @@ def test_inherited_descriptors_are_closed_and_cannot_be_reopened_for_writing(tmp
         outcome = _call(probe, foreign)
         assert outcome.ok, outcome.reason
         assert len(outcome.value) <= 3 + 3 + 1  # 0-2, three pipe ends, listdir's own descriptor
-        for fd in (held.fileno(), worker.req_w):
-            _assert_denied(_call(lambda p: open(p, "wb").close(), f"/proc/{os.getpid()}/fd/{fd}"))
+        _assert_denied(_call(lambda p: open(p, "wb").close(), f"/proc/{os.getpid()}/fd/{held.fileno()}"))
         assert other.call("honest", (), GENEROUS).ok
     finally:
         other.close()
@@ -768,22 +767,25 @@ def _steal_requests(pid, fd):
     return np.zeros(1)
 
 
-def test_a_worker_stealing_another_workers_requests_causes_faults_only():
-    """What remains (module docstring): a worker can consume another runner's
-    requests through /proc/<ppid>/fd. The victim's calls then time out: faults,
-    never a wrong value."""
+@pytest.mark.parametrize("end", ["req_w", "rep_r", "wd_w"])
+def test_a_worker_cannot_reopen_another_runners_channels(end):
+    """Pipes could be reopened read-only through /proc/<ppid>/fd/<n> (a read-only open
+    passes the filter), so that one worker drained another runner's requests, whose
+    calls then timed out. The channels are Unix socket pairs, which /proc does not
+    reopen (ENXIO): the thief's call is a fault, the victim's calls all succeed."""
     victim = ProcessRunner({"honest": _honest})
     thief = ProcessRunner({"steal": _steal_requests})
     try:
         worker = victim._box[0]
         assert worker is not None
-        assert thief.call("steal", (os.getpid(), worker.req_w), GENEROUS).ok
-        outcomes = [victim.call("honest", (), 0.5) for _ in range(5)]
-        for outcome in outcomes:
-            if outcome.ok:
-                np.testing.assert_array_equal(outcome.value, np.ones(2))
-            else:
-                assert "deadline" in outcome.reason or "died" in outcome.reason, outcome.reason
+        outcome = thief.call("steal", (os.getpid(), getattr(worker, end)), GENEROUS)
+        assert not outcome.ok
+        assert "No such device or address" in outcome.reason, outcome.reason
+        for _ in range(5):
+            answer = victim.call("honest", (), GENEROUS)
+            assert answer.ok, answer.reason
+            np.testing.assert_array_equal(answer.value, np.ones(2))
+        assert victim.restarts == 0
     finally:
         thief.close()
         victim.close()
