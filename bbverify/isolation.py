@@ -508,9 +508,10 @@ def _worker_main(
     watchdog thread that exits when the parent's end of the watchdog channel closes.
     (Linux sends the parent-death signal when the *thread* that forked exits, so it
     is only armed, ``pdeathsig``, for workers forked by the main thread.)
-    With ``sandbox``, the worker then leaves the parent's session (``setsid``: no
-    controlling terminal, its own process group) and installs the seccomp filter of
-    :mod:`bbverify._sandbox` before it starts any thread or runs any controller; if
+    The worker then leaves the parent's session (``setsid``: no controlling
+    terminal, its own process group), raises its OOM score to the maximum and, with
+    ``sandbox``, installs the seccomp filter of :mod:`bbverify._sandbox` before it
+    starts any thread or runs any controller; if
     the kernel refuses the filter the worker exits (every call is then a fault: fail
     closed, never an unfiltered worker the caller believes filtered).
     Each request ``(seq, name, args)`` is answered by one frame of :mod:`bbverify._wire`.
@@ -540,13 +541,15 @@ def _worker_main(
             if hi > lo + 1:
                 os.closerange(lo + 1, hi)
         _WORKER_REPLY_FD = rep_fd
+        # No controlling terminal, no share in the parent's process group (a
+        # group-wide signal or job control from the worker reaches itself only).
+        with contextlib.suppress(OSError):  # already a group leader: keep going
+            os.setsid()
+        # The out-of-memory killer takes the worker first (raising one's own score
+        # needs no privilege), not the decision module.
+        with contextlib.suppress(OSError), open("/proc/self/oom_score_adj", "w") as f:
+            f.write("1000")
         if sandbox:
-            with contextlib.suppress(OSError):  # already a group leader: keep going
-                os.setsid()
-            # The out-of-memory killer takes the worker first (raising one's own
-            # score needs no privilege), not the decision module.
-            with contextlib.suppress(OSError), open("/proc/self/oom_score_adj", "w") as f:
-                f.write("1000")
             _sandbox.install()  # before any thread: threads inherit the filter
         threading.Thread(target=_watch_parent, args=(watchdog_fd,), daemon=True, name="bbverify-watchdog").start()
         while True:
