@@ -19,7 +19,8 @@ breakpoint, ``SIGXCPU`` after ``prlimit64`` on the parent), starve it
   ``unlink*``, ``link*``, ``symlink*``, ``mkdir*``, ``rmdir``, ``mknod*``,
   ``truncate``, ``ftruncate``, ``chmod*``, ``chown*``, ``utime*``, ``*setxattr``,
   ``*removexattr``), ``setpriority`` and ``ioprio_set`` (they reach other processes
-  of the user with ``who = 0``); ``clone3`` fails with ``ENOSYS`` (its flags are in a
+  of the user with ``who = 0``), ``add_key``, ``request_key`` and ``keyctl`` (the
+  user's keyrings are shared with the parent); ``clone3`` fails with ``ENOSYS`` (its flags are in a
   struct; the C library then falls back to ``clone``);
 * denied by argument: ``open``/``openat`` whose flags ask for writing (``O_WRONLY``,
   ``O_RDWR``, ``O_CREAT``, ``O_TRUNC``, ``O_APPEND``; ``O_TMPFILE`` needs one of the
@@ -126,6 +127,7 @@ _ALWAYS = (
     "ftruncate", "chmod", "fchmod", "fchmodat", "fchmodat2", "chown", "fchown", "lchown",
     "fchownat", "utime", "utimes", "futimesat", "utimensat", "setxattr", "lsetxattr",
     "fsetxattr", "removexattr", "lremovexattr", "fremovexattr", "setpriority", "ioprio_set",
+    "add_key", "request_key", "keyctl",
 )
 #: System calls denied when the given argument is not 0 (another process's pid).
 _PID_ARG0 = ("prlimit64", "sched_setparam", "sched_setscheduler", "sched_setaffinity", "sched_setattr")
@@ -149,7 +151,7 @@ _X86_64 = {
     "mknod": 133, "setpriority": 141, "sched_setparam": 142, "sched_setscheduler": 144,
     "setxattr": 188, "lsetxattr": 189, "fsetxattr": 190, "removexattr": 197,
     "lremovexattr": 198, "fremovexattr": 199, "tkill": 200, "sched_setaffinity": 203,
-    "tgkill": 234, "utimes": 235, "ioprio_set": 251, "openat": 257, "mkdirat": 258,
+    "tgkill": 234, "utimes": 235, "add_key": 248, "request_key": 249, "keyctl": 250, "ioprio_set": 251, "openat": 257, "mkdirat": 258,
     "mknodat": 259, "fchownat": 260, "futimesat": 261, "unlinkat": 263, "renameat": 264,
     "linkat": 265, "symlinkat": 266, "fchmodat": 268, "utimensat": 280,
     "rt_tgsigqueueinfo": 297, "perf_event_open": 298, "prlimit64": 302,
@@ -167,7 +169,8 @@ _AARCH64 = {
     "setxattr": 5, "lsetxattr": 6, "fsetxattr": 7, "removexattr": 14, "lremovexattr": 15,
     "fremovexattr": 16, "fcntl": 25, "utimensat": 88, "ptrace": 117, "sched_setparam": 118,
     "sched_setscheduler": 119, "sched_setaffinity": 122, "kill": 129, "tkill": 130,
-    "tgkill": 131, "rt_sigqueueinfo": 138, "setpriority": 140, "socket": 198, "clone": 220,
+    "tgkill": 131, "rt_sigqueueinfo": 138, "setpriority": 140, "socket": 198, "add_key": 217, "request_key": 218,
+    "keyctl": 219, "clone": 220,
     "rt_tgsigqueueinfo": 240, "perf_event_open": 241, "prlimit64": 261,
     "open_by_handle_at": 265, "process_vm_readv": 270, "process_vm_writev": 271,
     "sched_setattr": 274, "renameat2": 276, "bpf": 280, "pidfd_send_signal": 424,

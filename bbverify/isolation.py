@@ -60,7 +60,9 @@ or scheduling, starting processes and Unix-socket connections all fail with
   re-fork a worker. TCP/IP sockets stay allowed: a same-user service listening on
   the network could act for the controller.
 - *Shared memory*. A writable ``MAP_SHARED`` mapping the parent holds at fork time is
-  shared with the worker (bbverify creates none).
+  shared with the worker, and a System V shared-memory segment the parent attached is
+  reachable by its key (bbverify creates neither; POSIX shared memory needs a
+  writable open, which is denied).
 - *numba's cache*. numba writes its cache next to a module: a ``cache=True`` function
   first decorated or compiled inside the worker is a fault (the cache write is
   denied); one the parent compiled before the runner started runs (the F-16 model:
