@@ -678,15 +678,11 @@ def test_a_worker_whose_filter_the_kernel_refuses_fails_closed(monkeypatch):
     assert pid is None or is_gone(pid)
 
 
-def test_unknown_architectures_get_no_filter():
+def test_unknown_architectures_get_no_filter(monkeypatch):
     with pytest.raises(ValueError, match="no seccomp syscall table"):
         _sandbox.build_filter("riscv64", 1)
-    monkey = platform.machine
-    try:
-        platform.machine = lambda: "riscv64"
-        assert "riscv64" in _sandbox.unavailable_reason()
-    finally:
-        platform.machine = monkey
+    monkeypatch.setattr(platform, "machine", lambda: "riscv64")
+    assert "riscv64" in _sandbox.unavailable_reason()
 
 
 # ------------------------------------------------------------------------- numba's cache
