@@ -31,6 +31,50 @@ What each mode enforces:
 In-process, a controller shares the decision module's memory: it can rewrite the
 library itself (monkeypatching, ``ctypes``), which no in-process check can stop.
 
+The worker as an operating-system attacker. The worker runs as the same user as the
+decision module. Before any controller runs (and before it starts a thread) it closes
+every inherited descriptor but its three channel ends (0, 1 and 2 become /dev/null),
+leaves the parent's session and process group (``setsid``), makes itself the
+out-of-memory killer's first choice, and (``sandbox=True``, the default, on Linux
+x86_64 and aarch64) installs the seccomp filter of :mod:`bbverify._sandbox`: writing
+or modifying files, writing or tracing other processes' memory (``/proc/<pid>/mem``
+opened for writing, ``process_vm_writev``, ``ptrace``), signalling any process but
+itself (directly, by pidfd, or by an I/O owner), changing other processes' limits
+or scheduling, starting processes and Unix-socket connections all fail with
+``EPERM``: a ``PermissionError`` in the controller, so a fault and no proposal
+(``tests/isolation/test_os_attacks.py`` attacks each channel). What remains:
+
+- *Reading*. Reads stay allowed (controllers import modules and read data lazily),
+  so a controller can read ``/proc/<ppid>/mem``, ``/proc/<ppid>/environ`` and every
+  file the user can read, including, read-only through ``/proc/<ppid>/fd/<n>``, the
+  files the parent has open: a confidentiality leak, not a safety hole (nothing it
+  reads changes a decision). The runners' channels are Unix socket pairs, not pipes,
+  because /proc reopens a pipe (read-only, past the filter) and a worker could then
+  drain another runner's requests; a socket it does not reopen.
+- *Lazy imports and later reads* of the parent see files the worker can no longer
+  write; a process other than the worker (anything the controller started before the
+  filter, i.e. nothing bbverify starts) is outside this runner's reach.
+- *Resources*. CPU, memory and threads are not capped: a worker can slow the machine
+  (its calls are still cut at their deadlines) or use up the user's process limit
+  (``RLIMIT_NPROC`` counts threads), so that the parent cannot start threads or
+  re-fork a worker. TCP/IP sockets stay allowed: a same-user service listening on
+  the network could act for the controller.
+- *Shared memory*. A writable ``MAP_SHARED`` mapping the parent holds at fork time is
+  shared with the worker, and a System V shared-memory segment the parent attached is
+  reachable by its key (bbverify creates neither; POSIX shared memory needs a
+  writable open, which is denied).
+- *numba's cache*. numba writes its cache next to a module: a ``cache=True`` function
+  first decorated or compiled inside the worker is a fault (the cache write is
+  denied); one the parent compiled before the runner started runs (the F-16 model:
+  the parent's checker compiles it).
+- *No filter*. With ``sandbox=False``, on other systems or architectures, or where
+  seccomp is unavailable (then a ``RuntimeWarning`` says so and
+  :attr:`ProcessRunner.sandboxed` is False) none of the above holds beyond the
+  descriptor hygiene. Kernel bugs and side channels are out of scope.
+
+The real answer is a different user (or container, or machine) for the worker: then
+the kernel's permission checks, not a filter list, keep it from the parent.
+
 Two clocks (``clock=``): ``"wall"`` (the default, real time: a call is late when the
 caller has waited ``deadline`` seconds) and ``"cpu"``: a call is late when its worker
 thread has *used* ``deadline`` seconds of CPU time (Linux's per-thread CPU clock), or,
@@ -53,11 +97,12 @@ import struct
 import sys
 import threading
 import time
+import warnings
 import weakref
 from collections.abc import Callable
 from typing import Any
 
-from bbverify import _wire
+from bbverify import _sandbox, _wire
 from bbverify.errors import InvalidArgument, UnsupportedOperation
 
 __all__ = [
@@ -394,7 +439,7 @@ class InProcessRunner:
 _LEN = struct.Struct("<Q")
 #: Bytes of one request (parent -> worker); requests are the DM's own data.
 _MAX_REQUEST = 1 << 30
-#: The reply pipe's descriptor inside a worker process (None elsewhere). Exposed for
+#: The reply channel's descriptor inside a worker process (None elsewhere). Exposed for
 #: the hostile-controller library (bbverify.testing.hostile), which writes partial
 #: frames to it; hostile code could find the descriptor in /proc/self/fd anyway.
 _WORKER_REPLY_FD: int | None = None
@@ -444,7 +489,7 @@ def _read_request(fd: int) -> Any:
 
 
 def _watch_parent(fd: int) -> None:
-    """Exit the worker when the parent's end of the watchdog pipe closes (it died)."""
+    """Exit the worker when the parent's end of the watchdog channel closes (it died)."""
     try:
         while os.read(fd, 1):
             pass
@@ -454,17 +499,23 @@ def _watch_parent(fd: int) -> None:
 
 def _worker_main(
     req_fd: int, rep_fd: int, watchdog_fd: int, parent_pid: int, controllers: dict[str, Callable[..., Any]],
-    pdeathsig: bool = True,
+    pdeathsig: bool = True, sandbox: bool = False,
 ) -> None:
     """The body of a forked worker process; never returns (``os._exit``).
 
-    Detaches from everything of the parent's but its three pipe ends: every other
+    Detaches from everything of the parent's but its three channel ends: every other
     descriptor is closed and fds 0, 1, 2 point to /dev/null (so a supervisor that
     waits for the parent's stdout to close is not held up by the worker). The
     worker dies with its parent: ``PR_SET_PDEATHSIG`` on Linux, and everywhere a
-    watchdog thread that exits when the parent's end of the watchdog pipe closes.
+    watchdog thread that exits when the parent's end of the watchdog channel closes.
     (Linux sends the parent-death signal when the *thread* that forked exits, so it
     is only armed, ``pdeathsig``, for workers forked by the main thread.)
+    The worker then leaves the parent's session (``setsid``: no controlling
+    terminal, its own process group), raises its OOM score to the maximum and, with
+    ``sandbox``, installs the seccomp filter of :mod:`bbverify._sandbox` before it
+    starts any thread or runs any controller; if
+    the kernel refuses the filter the worker exits (every call is then a fault: fail
+    closed, never an unfiltered worker the caller believes filtered).
     Each request ``(seq, name, args)`` is answered by one frame of :mod:`bbverify._wire`.
     """
     global _WORKER_REPLY_FD
@@ -476,7 +527,7 @@ def _worker_main(
             os._exit(0)
         # The user's Ctrl-C is the parent's to handle (it then closes the runner).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        # A parent started with a closed stdio descriptor may have handed us a pipe
+        # A parent started with a closed stdio descriptor may have handed us a channel
         # end as 0, 1 or 2: move it clear of the /dev/null redirection first.
         import fcntl  # POSIX only, like fork: imported here so that Windows imports bbverify
 
@@ -492,6 +543,16 @@ def _worker_main(
             if hi > lo + 1:
                 os.closerange(lo + 1, hi)
         _WORKER_REPLY_FD = rep_fd
+        # No controlling terminal, no share in the parent's process group (a
+        # group-wide signal or job control from the worker reaches itself only).
+        with contextlib.suppress(OSError):  # already a group leader: keep going
+            os.setsid()
+        # The out-of-memory killer takes the worker first (raising one's own score
+        # needs no privilege), not the decision module.
+        with contextlib.suppress(OSError), open("/proc/self/oom_score_adj", "w") as f:
+            f.write("1000")
+        if sandbox:
+            _sandbox.install()  # before any thread: threads inherit the filter
         threading.Thread(target=_watch_parent, args=(watchdog_fd,), daemon=True, name="bbverify-watchdog").start()
         while True:
             message = _read_request(req_fd)
@@ -520,20 +581,33 @@ def _max_fd() -> int:
         return 65536
 
 
+def _channel() -> tuple[int, int]:
+    """A one-way byte channel ``(read_fd, write_fd)``, like ``os.pipe()`` but a Unix
+    socket pair shut down the other way: a socket cannot be reopened through
+    ``/proc/<pid>/fd/<n>`` (a pipe can, read-only even under the worker's filter), so
+    a controller in one worker cannot drain or read another runner's channels."""
+    import socket  # stdlib; here so that importing bbverify does not load it
+
+    reader, writer = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+    reader.shutdown(socket.SHUT_WR)
+    writer.shutdown(socket.SHUT_RD)
+    return reader.detach(), writer.detach()
+
+
 class _WorkerProcess:
-    """One forked worker: its pid and the parent's ends of its three pipes."""
+    """One forked worker: its pid and the parent's ends of its three channels."""
 
     __slots__ = ("pid", "rep_r", "req_w", "wd_w")
 
-    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
-        req_r, req_w = os.pipe()
-        rep_r, rep_w = os.pipe()
-        wd_r, wd_w = os.pipe()
+    def __init__(self, controllers: dict[str, Callable[..., Any]], sandbox: bool = False) -> None:
+        req_r, req_w = _channel()
+        rep_r, rep_w = _channel()
+        wd_r, wd_w = _channel()
         parent_pid = os.getpid()
         pdeathsig = threading.current_thread() is threading.main_thread()
         pid = os.fork()
         if pid == 0:  # the child
-            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers, pdeathsig)
+            _worker_main(req_r, rep_w, wd_r, parent_pid, controllers, pdeathsig, sandbox)
         for fd in (req_r, rep_w, wd_r):
             os.close(fd)
         os.set_blocking(req_w, False)  # writes are bounded by the call's deadline
@@ -552,7 +626,7 @@ class _WorkerProcess:
         return self.pid is not None
 
     def kill(self) -> None:
-        """SIGKILL, reap, close the pipes (idempotent)."""
+        """SIGKILL, reap, close the channels (idempotent)."""
         for name in ("req_w", "rep_r", "wd_w"):
             fd = getattr(self, name)
             if fd >= 0:
@@ -598,17 +672,32 @@ class ProcessRunner:
     and restarted (``restarts`` counts them), and the call is a fault. Without a
     deadline a call waits until the worker answers or dies.
 
-    The worker holds only its own pipe ends (no other descriptor of the parent, and
+    The worker holds only its own channel ends (one-way Unix socket pairs, which
+    unlike pipes cannot be reopened through /proc; no other descriptor of the parent, and
     /dev/null as stdin, stdout and stderr) and dies with the parent: by
     ``PR_SET_PDEATHSIG`` on Linux for workers started from the main thread (Linux
     delivers that signal when the *thread* that forked exits, so a worker started
     from another thread relies on the watchdog alone), and everywhere when the
-    parent's end of a watchdog pipe closes.
+    parent's end of a watchdog channel closes.
 
     Parameters
     ----------
     controllers
         Name -> callable.
+    sandbox
+        Install the seccomp filter of :mod:`bbverify._sandbox` in the worker (default
+        on): the controllers cannot write files, signal, trace or write the memory of
+        other processes, nor start processes. Where it cannot be installed (not
+        Linux, an unknown architecture, no seccomp) a ``RuntimeWarning`` says so and
+        the runner works without it (:attr:`sandboxed` is False, :attr:`sandbox_reason`
+        says why). ``sandbox=False`` is for controllers that must write files.
+
+    Attributes
+    ----------
+    sandboxed : bool
+        Whether the workers run under the filter.
+    sandbox_reason : str or None
+        Why they do not (None when they do, or when ``sandbox=False``).
 
     Notes
     -----
@@ -622,6 +711,10 @@ class ProcessRunner:
       frame and stalls, stops reading requests, or sends garbage or stale frames;
     - exits, signals and segfaults in the worker are faults, followed by a restart;
     - the worker never outlives the parent and holds none of its descriptors;
+    - sandboxed (the default, Linux x86_64/aarch64), the worker cannot write files,
+      write or trace the parent's memory, signal, re-limit or reschedule any other
+      process, start processes, nor reach Unix-socket services (the module docstring
+      lists what remains: reading, resources, TCP/IP);
     - ``close()`` leaves no process, thread or descriptor behind.
 
     What it does not: the DM's checker still runs in the parent (its results and
@@ -632,9 +725,16 @@ class ProcessRunner:
     controller that waits for it hangs, which the deadline then handles).
     """
 
-    def __init__(self, controllers: dict[str, Callable[..., Any]]) -> None:
+    def __init__(self, controllers: dict[str, Callable[..., Any]], sandbox: bool = True) -> None:
         if not hasattr(os, "fork"):
             raise UnsupportedOperation("isolation='process' needs os.fork (POSIX)")
+        if not isinstance(sandbox, bool):
+            raise InvalidArgument(f"sandbox: expected True or False, got {sandbox!r}")
+        self.sandbox_reason = _sandbox.unavailable_reason() if sandbox else None
+        self.sandboxed = sandbox and self.sandbox_reason is None
+        if self.sandbox_reason is not None:
+            warnings.warn(f"isolation='process': the worker runs without its seccomp filter "
+                          f"({self.sandbox_reason})", RuntimeWarning, stacklevel=2)
         self._controllers = dict(controllers)
         self._box: list[_WorkerProcess | None] = [None]
         self._finalizer = weakref.finalize(self, _kill_all, self._box)
@@ -642,7 +742,7 @@ class ProcessRunner:
         self._seq = 0
         self._closed = False
         self.restarts = 0
-        self._box[0] = _WorkerProcess(self._controllers)
+        self._box[0] = _WorkerProcess(self._controllers, self.sandboxed)
 
     @property
     def pid(self) -> int | None:
@@ -653,7 +753,7 @@ class ProcessRunner:
     def _restart(self) -> None:
         _kill_all(self._box)
         self.restarts += 1
-        self._box[0] = _WorkerProcess(self._controllers)
+        self._box[0] = _WorkerProcess(self._controllers, self.sandboxed)
 
     def call(self, name: str, args: tuple[Any, ...], deadline: float | None) -> CallOutcome:
         """Call controller ``name`` in the worker; hangs, bad frames and crashes restart it."""
@@ -693,7 +793,7 @@ class ProcessRunner:
         return CallOutcome(False, reason=f"{name} raised {frame.message}")
 
     def close(self) -> None:
-        """Kill the worker process and close its pipes (idempotent; later calls raise)."""
+        """Kill the worker process and close its channels (idempotent; later calls raise)."""
         with self._lock:
             self._closed = True
             self._finalizer()
