@@ -1,7 +1,7 @@
 """The reach check's pair terms after issue 16's sweep rework: the same bits as before.
 
 Three trusted changes, each held to the implementation it replaced (copied below
-verbatim apart from the names, commit 91d02ec, as the frozen oracle):
+verbatim apart from the names and the sweep loop, which the two sweep oracles share; commit 91d02ec, as the frozen oracle):
 
 * the box sweep of :func:`reach.reachability._box_candidates` tests a block of
   partner offsets per numpy pass (:func:`reach.reachability._sweep_windows`) instead
@@ -78,31 +78,13 @@ def _old_box_candidates(lo: FloatArray, hi: FloatArray, thr: FloatArray, method:
         slo, shi = lox[order], hix[order]
         row_rhs = thr + PRUNE_SLACK * diam.reshape(R, N).max(axis=1)  # (R,)
         stop_rhs = (row_rhs[:, None] + PRUNE_SLACK * diam[order].reshape(R, N)).ravel()
-        c_stop = _DOWN8 * (1.0 - PRUNE_SLACK)
-        # Flat rank positions r N + t of the anchors still sweeping (t < N - 1).
-        at = (base + np.arange(N - 1, dtype=np.intp)[None]).ravel()
-        t_of = np.tile(np.arange(N, dtype=np.intp), R)  # rank within the row
-        got_at: list[NDArray[np.intp]] = []
-        got_d: list[int] = []
-        stop_at: list[NDArray[np.intp]] = []
-        stop_xg: list[FloatArray] = []
-        d = 1
-        while at.size:
-            xg = slo[at + d] - shi[at]
-            stop = xg * c_stop > stop_rhs[at]
-            if stop.any():
-                # Every later partner of a stopped anchor is at least this far.
-                stop_at.append(at[stop])
-                stop_xg.append(xg[stop])
-                at = at[~stop]
-            got_at.append(at)
-            got_d.append(d)
-            d += 1
-            at = at[t_of[at] + d < N]
-        if stop_at:
-            np.minimum.at(floor, np.concatenate(stop_at) // N, np.concatenate(stop_xg) * _DOWN8)
-        flat_t = np.concatenate(got_at) if got_at else np.zeros(0, dtype=np.intp)
-        flat_u = flat_t + np.repeat(np.array(got_d, dtype=np.intp), [g.size for g in got_at])
+        # The former loop (one partner offset per iteration), shared with the
+        # sweep-array test below: the same frozen code.
+        flat_t, flat_u, stop_at, stop_xg = _former_sweep_arrays(
+            slo, shi, stop_rhs, _DOWN8 * (1.0 - PRUNE_SLACK), R, N
+        )
+        if stop_at.size:
+            np.minimum.at(floor, stop_at // N, stop_xg * _DOWN8)
         oa, ob = order[flat_t], order[flat_u]
         fa, fb = np.minimum(oa, ob), np.maximum(oa, ob)  # same row: smaller flat = smaller agent
         r = flat_t // N
