@@ -46,13 +46,15 @@ from reach.reachability import (
     PairCandidates,
     _all_pairs,
     _box_gap_lower,
-    _dims_index,
 )
 from tests.reach.test_reach_cx_fixed_cost import (
     _directions,
     _same_result,
     _scene,
     _separate_plan_seq,
+)
+from tests.reach.test_reach_cx_fixed_cost import (
+    _old_min_projection_at as _cx_old_min_projection_at,
 )
 from tests.reach.test_reach_small_batch import _same_bits
 
@@ -114,25 +116,13 @@ def _old_min_projection_at(
     self: BlockReachSequence, k: int, ia: NDArray[np.intp], ja: NDArray[np.intp], W: FloatArray,
     dims_list: tuple[tuple[int, ...], ...],
 ) -> FloatArray:
-    """:meth:`pair_min_projection` at one step for many pairs (the former fast path)."""
+    """:meth:`pair_min_projection` at one step for many pairs (the former fast path):
+    the one-pair path the counterexample work added, in front of
+    ``test_reach_cx_fixed_cost``'s frozen copy of the batched path (unchanged since)."""
     W = np.asarray(W, dtype=np.float64)
-    R = len(dims_list)
-    gens_cat = self.plan.gens_cat
-    if gens_cat is None:
-        steps = np.full(len(ia), k, dtype=np.intp)
-        return np.stack([self.pair_min_projection(steps, ia, ja, W, dims) for dims in dims_list])
-    P, dd = W.shape
-    if P == 1:
+    if self.plan.gens_cat is not None and W.shape[0] == 1:
         return self._min_projection_one(k, int(ia[0]), int(ja[0]), W, dims_list)
-    pdk = self.pair_differences_at(k, ia, ja)  # (s, P)
-    WT = np.ascontiguousarray(W.T)  # (dd, P): pairs along the contiguous axis
-    val = (WT * pdk[_dims_index(sum(dims_list, ()))].reshape(R, dd, P)).sum(axis=1)  # (R, P)
-    T = self.plan.grouped_generators(k, tuple(dims_list)).T @ WT
-    proj = np.abs(T, out=T).reshape(R, -1, P).sum(axis=1)  # (R, P)
-    w1 = np.abs(WT).sum(axis=0)  # |w|_1 bounds |w . e| for |e|_inf <= max err
-    margin = np.maximum(0.5 * w1, 1.0) * self.margin[k]
-    out: FloatArray = val - 2.0 * (proj + w1 * self.err_max[k]) - margin
-    return out
+    return _cx_old_min_projection_at(self, k, ia, ja, W, dims_list)
 
 
 @contextlib.contextmanager
